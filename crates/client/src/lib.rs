@@ -1,0 +1,1 @@
+//! motiongen-client (placeholder, filled in by its issue).

@@ -1,0 +1,1 @@
+//! motiongen-control (placeholder, filled in by its issue).

@@ -1,0 +1,1 @@
+//! motiongen-daemon (placeholder, filled in by its issue).

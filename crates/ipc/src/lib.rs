@@ -1,0 +1,1 @@
+//! motiongen-ipc (placeholder, filled in by its issue).

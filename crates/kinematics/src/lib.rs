@@ -1,0 +1,1 @@
+//! motiongen-kinematics (placeholder, filled in by its issue).
