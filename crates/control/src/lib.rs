@@ -1,1 +1,8 @@
-//! motiongen-control (placeholder, filled in by its issue).
+//! motiongen-control: position-level IK, trajectory IK, the nullspace controller, limit
+//! handling and task-trajectory generation.
+//!
+//! This crate owns the preallocated workspaces the real-time loop steps on; everything is sized
+//! at construction and the hot-path calls do not allocate. It does no I/O (no files, sockets,
+//! clocks, threads or logging): those belong to the daemon.
+
+pub mod trajectory;
