@@ -1,1 +1,21 @@
-//! motiongen-ipc (placeholder, filled in by its issue).
+//! motiongen-ipc: the shared-memory ABI between the motiongen daemon and its clients.
+//!
+//! What lives here: the `#[repr(C)]` messages ([`TaskSetpoint`], [`JointCommand`],
+//! [`DaemonStatus`]) with their stable iceoryx2 type names and the ABI version, the numeric
+//! codes carried inside them, the service names derived from a per-robot prefix
+//! ([`ServiceNames`]), the quality-of-service settings both sides must agree on ([`qos`]) and a
+//! machine-readable description of every field ([`layout`]) from which `docs/ABI.md` is checked.
+//!
+//! What may not live here: math, clocks, threads, I/O or anything that allocates on a hot path.
+//! The daemon and the clients depend on this crate; it depends on nothing of theirs.
+
+pub mod layout;
+pub mod messages;
+pub mod names;
+pub mod qos;
+
+pub use messages::{
+    ActiveLimits, DaemonState, DaemonStatus, JointCommand, RtFlags, SetpointMode, TaskSetpoint,
+    ABI_VERSION, MAX_JOINTS, N_ACTUATED_MAX, N_POSE, N_TASK,
+};
+pub use names::{NameError, ServiceKind, ServiceNames, ABI_ATTRIBUTE_KEY};

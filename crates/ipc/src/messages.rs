@@ -1,0 +1,379 @@
+//! The three messages of the motiongen ABI and the numeric codes inside them.
+//!
+//! Every message is `#[repr(C)]`, 8-byte aligned, has no implicit padding (checked at compile
+//! time below and field by field in `tests/abi.rs`), starts with `abi_version: u32` and carries
+//! a stable iceoryx2 type name. All physical quantities are SI: m, rad, s and their
+//! derivatives; times are nanoseconds of `CLOCK_MONOTONIC` on the daemon's machine.
+//!
+//! No math and no validation beyond "is this code known" lives here: the daemon decides what
+//! a valid setpoint is, the controller what a reachable one is.
+
+use core::mem::{align_of, offset_of, size_of};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Version of the message layout. Bumped whenever any message changes size, order or meaning.
+/// The daemon stamps it into every message and into the `motiongen.abi_version` attribute of
+/// every service; clients refuse a daemon with another version.
+pub const ABI_VERSION: u32 = 1;
+
+/// Capacity of the all-joints arrays (`q`, `qd`, `qdd`): 36 = 6 legs × 6 joints of a 6-UPS
+/// hexapod. Only the first `n_joints` entries are valid; the rest are zero.
+pub const MAX_JOINTS: usize = 36;
+/// Capacity of the actuated-joint arrays (`theta*`). Only the first `n_actuated` are valid.
+pub const N_ACTUATED_MAX: usize = 6;
+/// Task coordinates y = (r_x, r_y, r_z, φx, φy): position in m, Cardan angles in rad.
+pub const N_TASK: usize = 5;
+/// Operational coordinates x = (r_x, r_y, r_z, φx, φy, φz).
+pub const N_POSE: usize = 6;
+
+/// What a setpoint asks for. Travels as `u32` in [`TaskSetpoint::mode`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum SetpointMode {
+    /// Follow y, ẏ, ÿ as streamed (one setpoint per cycle expected).
+    Track = 1,
+    /// y is a goal pose; the daemon generates a jerk-limited approach (ẏ, ÿ ignored).
+    Target = 2,
+    /// Hold the current pose (y, ẏ, ÿ ignored).
+    Hold = 3,
+    /// Controlled stop: decelerate to rest within the limits, then hold.
+    Stop = 4,
+}
+
+impl SetpointMode {
+    /// The mode for a raw code, `None` for an unknown one.
+    pub const fn from_u32(code: u32) -> Option<Self> {
+        match code {
+            1 => Some(Self::Track),
+            2 => Some(Self::Target),
+            3 => Some(Self::Hold),
+            4 => Some(Self::Stop),
+            _ => None,
+        }
+    }
+}
+
+/// State of the daemon's loop. Travels as `u32` in [`JointCommand::daemon_state`] and
+/// [`DaemonStatus::state`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum DaemonState {
+    /// Services are being created and the controller warmed; no command yet.
+    Starting = 1,
+    /// Running, but no valid setpoint received yet: controlled stop / hold.
+    Idle = 2,
+    /// Running and answering a live setpoint stream.
+    Tracking = 3,
+    /// The setpoint stream went stale (no new setpoint within the timeout): controlled stop,
+    /// then hold until a new setpoint arrives.
+    Stale = 4,
+    /// SIGTERM/SIGINT received: controlled stop before exit.
+    ShuttingDown = 5,
+    /// The loop has ended; this is the final status.
+    Stopped = 6,
+}
+
+impl DaemonState {
+    /// The state for a raw code, `None` for an unknown one.
+    pub const fn from_u32(code: u32) -> Option<Self> {
+        match code {
+            1 => Some(Self::Starting),
+            2 => Some(Self::Idle),
+            3 => Some(Self::Tracking),
+            4 => Some(Self::Stale),
+            5 => Some(Self::ShuttingDown),
+            6 => Some(Self::Stopped),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name as printed by tools.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Starting => "starting",
+            Self::Idle => "idle",
+            Self::Tracking => "tracking",
+            Self::Stale => "stale",
+            Self::ShuttingDown => "shutting-down",
+            Self::Stopped => "stopped",
+        }
+    }
+}
+
+/// Bits of [`JointCommand::active_limits`]: which limit handling shaped this command.
+/// Set by the controller; bits not listed are reserved and zero.
+pub struct ActiveLimits;
+impl ActiveLimits {
+    /// A joint position limit was active (position-limit nullspace term or clamp).
+    pub const POSITION: u32 = 1 << 0;
+    /// A joint velocity limit was active.
+    pub const VELOCITY: u32 = 1 << 1;
+    /// A joint acceleration limit was active (nullspace acceleration scaled or clipped).
+    pub const ACCELERATION: u32 = 1 << 2;
+    /// The hyperbolic joint-limit potential was non-zero for at least one joint.
+    pub const LIMIT_POTENTIAL: u32 = 1 << 3;
+    /// The task itself could not be followed within the limits (task acceleration clipped).
+    pub const TASK_CLIPPED: u32 = 1 << 4;
+}
+
+/// Bits of [`DaemonStatus::rt_flags`]: which real-time settings the OS granted.
+pub struct RtFlags;
+impl RtFlags {
+    /// The loop thread runs under SCHED_FIFO with the configured priority.
+    pub const SCHED_FIFO: u32 = 1 << 0;
+    /// The loop thread is pinned to the configured CPUs.
+    pub const AFFINITY: u32 = 1 << 1;
+    /// `mlockall(MCL_CURRENT | MCL_FUTURE)` succeeded.
+    pub const MLOCKALL: u32 = 1 << 2;
+}
+
+/// A pointing-task setpoint, client → daemon, service `{prefix}/setpoint`.
+///
+/// 144 bytes, 8-byte aligned. The client fills every field; `sequence` must strictly increase
+/// over the life of a stream (the daemon ignores and counts repeats and steps backwards).
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("motiongen.TaskSetpoint")]
+#[repr(C)]
+pub struct TaskSetpoint {
+    /// Must equal [`ABI_VERSION`].
+    pub abi_version: u32,
+    /// A [`SetpointMode`] code.
+    pub mode: u32,
+    /// Strictly increasing per stream; 0 is never valid (0 means "none" in commands).
+    pub sequence: u64,
+    /// Client's send time, ns of CLOCK_MONOTONIC (informational; the daemon uses receive time).
+    pub timestamp_ns: u64,
+    /// Task coordinates y = (r_x, r_y, r_z [m], φx, φy [rad]).
+    pub y: [f64; N_TASK],
+    /// ẏ: m/s and rad/s.
+    pub yd: [f64; N_TASK],
+    /// ÿ: m/s² and rad/s².
+    pub ydd: [f64; N_TASK],
+}
+
+impl TaskSetpoint {
+    /// A setpoint with the current ABI version.
+    pub const fn new(
+        sequence: u64,
+        timestamp_ns: u64,
+        mode: SetpointMode,
+        y: [f64; N_TASK],
+        yd: [f64; N_TASK],
+        ydd: [f64; N_TASK],
+    ) -> Self {
+        Self {
+            abi_version: ABI_VERSION,
+            mode: mode as u32,
+            sequence,
+            timestamp_ns,
+            y,
+            yd,
+            ydd,
+        }
+    }
+
+    /// The mode, `None` for an unknown code.
+    pub const fn mode(&self) -> Option<SetpointMode> {
+        SetpointMode::from_u32(self.mode)
+    }
+}
+
+/// One joint command, daemon → clients (robot controller, recorders), service `{prefix}/command`,
+/// one per executed cycle.
+///
+/// 1128 bytes, 8-byte aligned. The daemon fills the header (`abi_version` … `wakeup_ns`); the
+/// controller fills the rest.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("motiongen.JointCommand")]
+#[repr(C)]
+pub struct JointCommand {
+    /// Equals [`ABI_VERSION`].
+    pub abi_version: u32,
+    /// Controller status/fault code of this step; 0 = ok.
+    pub status: u32,
+    /// Strictly increasing, +1 per command the loop produced (a gap means a dropped command).
+    pub sequence: u64,
+    /// Index of the period this command was computed in (0 = first period after start).
+    pub cycle: u64,
+    /// `sequence` of the newest setpoint the controller had accepted; 0 = none yet.
+    pub setpoint_sequence: u64,
+    /// Release time of the period (its absolute deadline start), ns CLOCK_MONOTONIC.
+    pub timestamp_ns: u64,
+    /// A [`DaemonState`] code.
+    pub daemon_state: u32,
+    /// Number of valid entries in `q`, `qd`, `qdd` (≤ [`MAX_JOINTS`]).
+    pub n_joints: u32,
+    /// Number of valid entries in `theta`, `thetad`, `thetadd` (≤ [`N_ACTUATED_MAX`]).
+    pub n_actuated: u32,
+    /// [`ActiveLimits`] bits.
+    pub active_limits: u32,
+    /// Time from wake-up to the end of the controller step, ns.
+    pub compute_ns: u32,
+    /// Wake-up latency of this period (actual wake-up − release time), ns, saturated at u32::MAX.
+    pub wakeup_ns: u32,
+    /// All joint positions q: rad (revolute) or m (prismatic).
+    pub q: [f64; MAX_JOINTS],
+    /// All joint velocities q̇: rad/s or m/s.
+    pub qd: [f64; MAX_JOINTS],
+    /// All joint accelerations q̈: rad/s² or m/s².
+    pub qdd: [f64; MAX_JOINTS],
+    /// Actuated joint positions θ: rad or m.
+    pub theta: [f64; N_ACTUATED_MAX],
+    /// Actuated joint velocities θ̇.
+    pub thetad: [f64; N_ACTUATED_MAX],
+    /// Actuated joint accelerations θ̈.
+    pub thetadd: [f64; N_ACTUATED_MAX],
+    /// Full pose x = (r_x, r_y, r_z [m], φx, φy, φz [rad]) incl. the chosen redundant φz.
+    pub x: [f64; N_POSE],
+    /// Optimisation criterion h (condition number of the manipulator Jacobian), dimensionless.
+    pub h: f64,
+}
+
+impl JointCommand {
+    /// All zeros with the current ABI version.
+    pub const EMPTY: Self = Self {
+        abi_version: ABI_VERSION,
+        status: 0,
+        sequence: 0,
+        cycle: 0,
+        setpoint_sequence: 0,
+        timestamp_ns: 0,
+        daemon_state: DaemonState::Starting as u32,
+        n_joints: 0,
+        n_actuated: 0,
+        active_limits: 0,
+        compute_ns: 0,
+        wakeup_ns: 0,
+        q: [0.0; MAX_JOINTS],
+        qd: [0.0; MAX_JOINTS],
+        qdd: [0.0; MAX_JOINTS],
+        theta: [0.0; N_ACTUATED_MAX],
+        thetad: [0.0; N_ACTUATED_MAX],
+        thetadd: [0.0; N_ACTUATED_MAX],
+        x: [0.0; N_POSE],
+        h: 0.0,
+    };
+}
+
+impl Default for JointCommand {
+    fn default() -> Self {
+        Self::EMPTY
+    }
+}
+
+/// Health and counters of the daemon, service `{prefix}/status`, published by a non-real-time
+/// thread at the configured rate and once more, with `state = Stopped`, at exit.
+///
+/// 272 bytes, 8-byte aligned. Counters are totals since start. Identities that hold in the
+/// final status (and, up to the commands in flight, in every status):
+/// `cycles = steps + skipped_periods` and `steps = commands_published + command_drops +
+/// publish_errors`, hence `cycles = commands_published + (skipped_periods + command_drops +
+/// publish_errors)`. Latency figures are p50/p99/max since start with ≤ 3.2 % bucket error
+/// (max is exact).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("motiongen.DaemonStatus")]
+#[repr(C)]
+pub struct DaemonStatus {
+    /// Equals [`ABI_VERSION`].
+    pub abi_version: u32,
+    /// A [`DaemonState`] code.
+    pub state: u32,
+    /// [`RtFlags`] bits: what the OS granted.
+    pub rt_flags: u32,
+    /// Status code of the controller's most recent step; 0 = ok.
+    pub controller_status: u32,
+    /// +1 per status message.
+    pub sequence: u64,
+    /// Time the status was assembled, ns CLOCK_MONOTONIC.
+    pub timestamp_ns: u64,
+    /// Loop period, ns.
+    pub period_ns: u64,
+    /// Periods elapsed since the loop started (executed or skipped).
+    pub cycles: u64,
+    /// Controller steps executed (= commands produced).
+    pub steps: u64,
+    /// Commands sent on `{prefix}/command`.
+    pub commands_published: u64,
+    /// Periods not executed because the loop fell behind (skip policy, or beyond the catch-up cap).
+    pub skipped_periods: u64,
+    /// Commands dropped because the hand-off queue to the publisher thread was full.
+    pub command_drops: u64,
+    /// Commands the publisher thread failed to loan or send.
+    pub publish_errors: u64,
+    /// Overruns (step ended after its deadline) attributed to a late wake-up.
+    pub overruns_wakeup: u64,
+    /// Overruns attributed to compute time.
+    pub overruns_compute: u64,
+    /// Periods executed late, back-to-back, under the catch-up policy.
+    pub catch_up_cycles: u64,
+    /// Setpoints accepted.
+    pub setpoints_accepted: u64,
+    /// Setpoints ignored: wrong `abi_version`.
+    pub rejected_abi: u64,
+    /// Setpoints ignored: `sequence` not greater than the last accepted one.
+    pub rejected_sequence: u64,
+    /// Setpoints ignored: unknown `mode`.
+    pub rejected_mode: u64,
+    /// Setpoints ignored: a NaN or infinite value in y, ẏ or ÿ.
+    pub rejected_non_finite: u64,
+    /// Valid setpoints superseded by a newer one received in the same cycle.
+    pub setpoints_superseded: u64,
+    /// Errors returned by the setpoint subscriber.
+    pub receive_errors: u64,
+    /// Times the setpoint stream went stale (no new setpoint within the timeout).
+    pub stale_events: u64,
+    /// Log events dropped because the loop's log queue was full.
+    pub log_drops: u64,
+    /// `sequence` of the last accepted setpoint; 0 = none.
+    pub last_setpoint_sequence: u64,
+    /// `sequence` of the last command produced; 0 = none.
+    pub last_command_sequence: u64,
+    /// Wake-up latency (actual wake-up − release time) p50, ns.
+    pub wakeup_p50_ns: u64,
+    /// Wake-up latency p99, ns.
+    pub wakeup_p99_ns: u64,
+    /// Wake-up latency max, ns.
+    pub wakeup_max_ns: u64,
+    /// Compute time (wake-up → step done) p50, ns.
+    pub compute_p50_ns: u64,
+    /// Compute time p99, ns.
+    pub compute_p99_ns: u64,
+    /// Compute time max, ns.
+    pub compute_max_ns: u64,
+    /// Hand-off latency (command enqueued by the loop → sent by the publisher thread) p50, ns.
+    pub handoff_p50_ns: u64,
+    /// Hand-off latency p99, ns.
+    pub handoff_p99_ns: u64,
+    /// Hand-off latency max, ns.
+    pub handoff_max_ns: u64,
+}
+
+// Layout guards: a change here is an ABI change (bump ABI_VERSION, regenerate docs/ABI.md).
+const _: () = assert!(size_of::<TaskSetpoint>() == 144);
+const _: () = assert!(align_of::<TaskSetpoint>() == 8);
+const _: () = assert!(offset_of!(TaskSetpoint, mode) == 4);
+const _: () = assert!(offset_of!(TaskSetpoint, sequence) == 8);
+const _: () = assert!(offset_of!(TaskSetpoint, timestamp_ns) == 16);
+const _: () = assert!(offset_of!(TaskSetpoint, y) == 24);
+const _: () = assert!(offset_of!(TaskSetpoint, yd) == 64);
+const _: () = assert!(offset_of!(TaskSetpoint, ydd) == 104);
+
+const _: () = assert!(size_of::<JointCommand>() == 1128);
+const _: () = assert!(align_of::<JointCommand>() == 8);
+const _: () = assert!(offset_of!(JointCommand, sequence) == 8);
+const _: () = assert!(offset_of!(JointCommand, timestamp_ns) == 32);
+const _: () = assert!(offset_of!(JointCommand, daemon_state) == 40);
+const _: () = assert!(offset_of!(JointCommand, wakeup_ns) == 60);
+const _: () = assert!(offset_of!(JointCommand, q) == 64);
+const _: () = assert!(offset_of!(JointCommand, qd) == 352);
+const _: () = assert!(offset_of!(JointCommand, qdd) == 640);
+const _: () = assert!(offset_of!(JointCommand, theta) == 928);
+const _: () = assert!(offset_of!(JointCommand, x) == 1072);
+const _: () = assert!(offset_of!(JointCommand, h) == 1120);
+
+const _: () = assert!(size_of::<DaemonStatus>() == 272);
+const _: () = assert!(align_of::<DaemonStatus>() == 8);
+const _: () = assert!(offset_of!(DaemonStatus, sequence) == 16);
+const _: () = assert!(offset_of!(DaemonStatus, cycles) == 40);
+const _: () = assert!(offset_of!(DaemonStatus, wakeup_p50_ns) == 200);
+const _: () = assert!(offset_of!(DaemonStatus, handoff_max_ns) == 264);

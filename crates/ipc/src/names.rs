@@ -1,0 +1,136 @@
+//! Service names of one daemon instance, derived from a per-robot prefix.
+//!
+//! One daemon serves one robot under a prefix such as `motiongen/hexapod`; its services are
+//! `{prefix}/setpoint`, `{prefix}/command` and `{prefix}/status`. This module only builds and
+//! validates the strings; creating or opening the services is the daemon's and the client's job.
+
+use core::fmt;
+
+/// Key of the iceoryx2 service attribute that carries [`crate::ABI_VERSION`] (value: decimal).
+pub const ABI_ATTRIBUTE_KEY: &str = "motiongen.abi_version";
+
+/// Longest prefix accepted: iceoryx2 allows 255 bytes per service name, minus "/setpoint".
+pub const MAX_PREFIX_LEN: usize = 255 - "/setpoint".len();
+
+/// The three services of a daemon.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ServiceKind {
+    /// Client → daemon task setpoints.
+    Setpoint,
+    /// Daemon → clients joint commands.
+    Command,
+    /// Daemon → clients status record.
+    Status,
+}
+
+impl ServiceKind {
+    /// The suffix after the prefix.
+    pub const fn suffix(self) -> &'static str {
+        match self {
+            Self::Setpoint => "setpoint",
+            Self::Command => "command",
+            Self::Status => "status",
+        }
+    }
+}
+
+/// Why a prefix was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NameError {
+    /// The prefix is empty.
+    Empty,
+    /// The prefix is longer than [`MAX_PREFIX_LEN`] bytes.
+    TooLong,
+    /// The prefix contains a character outside `[A-Za-z0-9_.-/]`, or starts or ends with `/`,
+    /// or contains `//`.
+    InvalidCharacter,
+}
+
+impl fmt::Display for NameError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Empty => write!(f, "the service prefix is empty"),
+            Self::TooLong => write!(
+                f,
+                "the service prefix is longer than {MAX_PREFIX_LEN} bytes"
+            ),
+            Self::InvalidCharacter => write!(
+                f,
+                "the service prefix may only contain A-Z a-z 0-9 _ . - and single inner '/'"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for NameError {}
+
+/// The validated names of one daemon's services.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ServiceNames {
+    prefix: String,
+    setpoint: String,
+    command: String,
+    status: String,
+}
+
+impl ServiceNames {
+    /// Validate `prefix` and derive the three names.
+    pub fn new(prefix: &str) -> Result<Self, NameError> {
+        if prefix.is_empty() {
+            return Err(NameError::Empty);
+        }
+        if prefix.len() > MAX_PREFIX_LEN {
+            return Err(NameError::TooLong);
+        }
+        let chars_ok = prefix
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'.' | b'-' | b'/'));
+        if !chars_ok || prefix.starts_with('/') || prefix.ends_with('/') || prefix.contains("//") {
+            return Err(NameError::InvalidCharacter);
+        }
+        let name = |kind: ServiceKind| format!("{prefix}/{}", kind.suffix());
+        Ok(Self {
+            prefix: prefix.to_owned(),
+            setpoint: name(ServiceKind::Setpoint),
+            command: name(ServiceKind::Command),
+            status: name(ServiceKind::Status),
+        })
+    }
+
+    /// The prefix as given.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    /// The full service name of `kind`.
+    pub fn get(&self, kind: ServiceKind) -> &str {
+        match kind {
+            ServiceKind::Setpoint => &self.setpoint,
+            ServiceKind::Command => &self.command,
+            ServiceKind::Status => &self.status,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_follow_the_prefix() {
+        let n = ServiceNames::new("motiongen/hexapod-1").unwrap();
+        assert_eq!(n.get(ServiceKind::Setpoint), "motiongen/hexapod-1/setpoint");
+        assert_eq!(n.get(ServiceKind::Command), "motiongen/hexapod-1/command");
+        assert_eq!(n.get(ServiceKind::Status), "motiongen/hexapod-1/status");
+    }
+
+    #[test]
+    fn bad_prefixes_are_refused() {
+        assert_eq!(ServiceNames::new(""), Err(NameError::Empty));
+        assert_eq!(ServiceNames::new("/a"), Err(NameError::InvalidCharacter));
+        assert_eq!(ServiceNames::new("a/"), Err(NameError::InvalidCharacter));
+        assert_eq!(ServiceNames::new("a//b"), Err(NameError::InvalidCharacter));
+        assert_eq!(ServiceNames::new("a b"), Err(NameError::InvalidCharacter));
+        assert_eq!(ServiceNames::new(&"a".repeat(300)), Err(NameError::TooLong));
+    }
+}

@@ -1,0 +1,77 @@
+//! Quality-of-service settings of the three services (iceoryx2 publish-subscribe).
+//!
+//! The daemon creates the services with exactly these settings; clients only open them and
+//! create ports within them. All three services use iceoryx2's *safe overflow*: a full
+//! subscriber buffer drops its oldest sample, so a slow reader never blocks a writer (the
+//! daemon's command publisher in particular never waits for a client).
+
+/// Settings of one publish-subscribe service, as documented in `docs/ABI.md`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ServiceQos {
+    /// Samples a late-joining subscriber can receive from before it connected.
+    pub history_size: usize,
+    /// Upper bound of a subscriber's receive buffer (in samples).
+    pub subscriber_max_buffer_size: usize,
+    /// Buffer the motiongen side's own subscriber asks for.
+    pub subscriber_buffer_size: usize,
+    /// Samples a subscriber may hold (borrow) at once.
+    pub subscriber_max_borrowed_samples: usize,
+    /// Publishers the service admits at once.
+    pub max_publishers: usize,
+    /// Subscribers the service admits at once.
+    pub max_subscribers: usize,
+    /// Nodes (processes or in-process nodes) that may open the service at once.
+    pub max_nodes: usize,
+    /// Oldest sample is overwritten when a subscriber buffer is full.
+    pub safe_overflow: bool,
+}
+
+/// `{prefix}/setpoint`: clients publish, the daemon's loop subscribes. Two publishers so that a
+/// new client can connect while a crashed one is still being cleaned up; the loop drains its
+/// buffer every cycle and keeps the newest valid setpoint.
+pub const SETPOINT: ServiceQos = ServiceQos {
+    history_size: 0,
+    subscriber_max_buffer_size: 16,
+    subscriber_buffer_size: 16,
+    subscriber_max_borrowed_samples: 2,
+    max_publishers: 2,
+    max_subscribers: 2,
+    max_nodes: 16,
+    safe_overflow: true,
+};
+
+/// `{prefix}/command`: the daemon publishes one sample per executed cycle; the robot controller
+/// and recorders subscribe. History 1 gives a late subscriber the newest command at once; a
+/// subscriber that reads less often than every 1 ms keeps up to 256 commands.
+pub const COMMAND: ServiceQos = ServiceQos {
+    history_size: 1,
+    subscriber_max_buffer_size: 256,
+    subscriber_buffer_size: 256,
+    subscriber_max_borrowed_samples: 2,
+    max_publishers: 1,
+    max_subscribers: 8,
+    max_nodes: 16,
+    safe_overflow: true,
+};
+
+/// `{prefix}/status`: the daemon publishes at its status rate; tools subscribe. History 1 so that
+/// `motiongen status` sees the newest record immediately.
+pub const STATUS: ServiceQos = ServiceQos {
+    history_size: 1,
+    subscriber_max_buffer_size: 4,
+    subscriber_buffer_size: 4,
+    subscriber_max_borrowed_samples: 2,
+    max_publishers: 1,
+    max_subscribers: 8,
+    max_nodes: 16,
+    safe_overflow: true,
+};
+
+/// The settings of a service kind.
+pub const fn of(kind: crate::ServiceKind) -> ServiceQos {
+    match kind {
+        crate::ServiceKind::Setpoint => SETPOINT,
+        crate::ServiceKind::Command => COMMAND,
+        crate::ServiceKind::Status => STATUS,
+    }
+}
