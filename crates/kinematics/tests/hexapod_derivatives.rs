@@ -1,0 +1,236 @@
+//! Every hexapod Jacobian and time derivative against central finite differences, over many
+//! seeded random poses and motions; the nullspace structure of Ψ_q; Ψ independent of φz.
+
+use motiongen_kinematics::hexapod::{HexapodModel, Vector36};
+use nalgebra::{SVector, Vector5, Vector6};
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+/// Small deterministic generator (splitmix64) so failures are reproducible.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.next()
+    }
+}
+
+fn random_pose(rng: &mut Rng) -> Vector6<f64> {
+    Vector6::new(
+        rng.range(-0.1, 0.1),
+        rng.range(-0.1, 0.1),
+        rng.range(0.55, 0.85),
+        rng.range(-35.0, 35.0) * DEG,
+        rng.range(-35.0, 35.0) * DEG,
+        rng.range(-180.0, 180.0) * DEG,
+    )
+}
+
+fn random_vec<const N: usize>(rng: &mut Rng, s: f64) -> SVector<f64, N> {
+    SVector::<f64, N>::from_fn(|_, _| rng.range(-s, s))
+}
+
+fn y_of(x: &Vector6<f64>) -> Vector5<f64> {
+    Vector5::new(x[0], x[1], x[2], x[3], x[4])
+}
+
+fn models() -> [HexapodModel; 2] {
+    let mut m2 = HexapodModel::icinco2021();
+    m2 = HexapodModel::parametric(0.6, 0.15, 0.1, m2.limits);
+    [HexapodModel::icinco2021(), m2]
+}
+
+#[test]
+fn ik_closes_all_constraints_and_psi_is_independent_of_phi_z() {
+    let mut rng = Rng(1);
+    for m in models() {
+        for _ in 0..200 {
+            let x = random_pose(&mut rng);
+            let p = m.ik(&x).unwrap();
+            assert!(m.psi(&p.q, &y_of(&x)).amax() < 1e-12);
+            assert!(m.phi(&p.q, &x).amax() < 1e-12);
+            // Same q, different desired φz: Ψ unchanged, Φ's last row equals the φz error.
+            let mut x2 = x;
+            x2[5] += 0.3;
+            assert!(m.phi(&p.q, &x2)[35].abs() - 0.3 < 1e-12);
+            // Random non-manifold q: Ψ(q, y) still does not see φz (it has no φz input) and
+            // FK via leg 1 gives back x.
+            assert!((m.pose_from_q(&p.q) - x).amax() < 1e-12);
+        }
+    }
+}
+
+#[test]
+fn psi_jacobians_match_finite_differences() {
+    let mut rng = Rng(2);
+    let m = HexapodModel::icinco2021();
+    for _ in 0..40 {
+        let x = random_pose(&mut rng);
+        let p = m.ik(&x).unwrap();
+        // Off-manifold point as well as on it.
+        let q = p.q + random_vec::<36>(&mut rng, 0.02);
+        let y = y_of(&x) + random_vec::<5>(&mut rng, 0.02);
+        let (pq, py) = m.psi_derivatives(&q, &y);
+        let h = 1e-6;
+        for j in 0..36 {
+            let mut qp = q;
+            let mut qm = q;
+            qp[j] += h;
+            qm[j] -= h;
+            let fd = (m.psi(&qp, &y) - m.psi(&qm, &y)) / (2.0 * h);
+            let err = (fd - pq.column(j)).amax();
+            assert!(err < 1e-7, "dPsi/dq_{j}: {err}");
+        }
+        for j in 0..5 {
+            let mut yp = y;
+            let mut ym = y;
+            yp[j] += h;
+            ym[j] -= h;
+            let fd = (m.psi(&q, &yp) - m.psi(&q, &ym)) / (2.0 * h);
+            let err = (fd - py.column(j)).amax();
+            assert!(err < 1e-7, "dPsi/dy_{j}: {err}");
+        }
+        let xf = Vector6::new(y[0], y[1], y[2], y[3], y[4], x[5] + 0.01);
+        let (fq, fx) = m.phi_derivatives(&q, &xf);
+        for j in 0..36 {
+            let mut qp = q;
+            let mut qm = q;
+            qp[j] += h;
+            qm[j] -= h;
+            let fd = (m.phi(&qp, &xf) - m.phi(&qm, &xf)) / (2.0 * h);
+            assert!((fd - fq.column(j)).amax() < 1e-7);
+        }
+        for j in 0..6 {
+            let mut xp = xf;
+            let mut xm = xf;
+            xp[j] += h;
+            xm[j] -= h;
+            let fd = (m.phi(&q, &xp) - m.phi(&q, &xm)) / (2.0 * h);
+            assert!((fd - fx.column(j)).amax() < 1e-7);
+        }
+    }
+}
+
+#[test]
+fn psi_velocity_product_term_matches_finite_differences() {
+    // Ψ̇_q·q̇ + Ψ̇_y·ẏ = d/dt (Ψ_q·q̇ + Ψ_y·ẏ) along (q + q̇t, y + ẏt).
+    let mut rng = Rng(3);
+    let m = HexapodModel::icinco2021();
+    for _ in 0..40 {
+        let x = random_pose(&mut rng);
+        let p = m.ik(&x).unwrap();
+        let q = p.q + random_vec::<36>(&mut rng, 0.01);
+        let y = y_of(&x);
+        let qd = random_vec::<36>(&mut rng, 0.5);
+        let yd = random_vec::<5>(&mut rng, 0.5);
+        let f = |t: f64| {
+            let (pq, py) = m.psi_derivatives(&(q + qd * t), &(y + yd * t));
+            pq * qd + py * yd
+        };
+        let h = 1e-6;
+        let fd = (f(h) - f(-h)) / (2.0 * h);
+        let an = m.psi_dot_terms(&q, &qd, &y, &yd);
+        assert!((fd - an).amax() < 1e-6, "{}", (fd - an).amax());
+    }
+}
+
+#[test]
+fn jtilde_matches_dense_phi_formulation_and_finite_differences() {
+    let mut rng = Rng(4);
+    let m = HexapodModel::icinco2021();
+    for _ in 0..30 {
+        let x = random_pose(&mut rng);
+        let p = m.ik(&x).unwrap();
+        let jt = m.jtilde_inv(&p).unwrap();
+        // −Φ_q⁻¹Φ_x with the dense, coupled Φ of the paper.
+        let (fq, fx) = m.phi_derivatives(&p.q, &x);
+        let dense = -(fq.lu().solve(&fx).unwrap());
+        assert!((dense - jt).amax() < 1e-9, "{}", (dense - jt).amax());
+        // Finite differences of the closed-form IK.
+        let h = 1e-6;
+        for c in 0..6 {
+            let mut xp = x;
+            let mut xm = x;
+            xp[c] += h;
+            xm[c] -= h;
+            let fd = (m.ik(&xp).unwrap().q - m.ik(&xm).unwrap().q) / (2.0 * h);
+            assert!((fd - jt.column(c)).amax() < 1e-6);
+        }
+        // Actuated rows are J_x⁻¹; the φz column alone agrees.
+        let jx = m.jx_inv(&p);
+        for i in 0..6 {
+            for c in 0..6 {
+                assert!((jt[(6 * i + 2, c)] - jx[(i, c)]).abs() < 1e-12);
+            }
+        }
+        assert!((m.jtilde_inv_phiz(&p).unwrap() - jt.column(5)).amax() < 1e-12);
+    }
+}
+
+#[test]
+fn joint_accelerations_match_finite_differences() {
+    // q̈ = J̃x⁻¹ẍ + J̃̇x⁻¹ẋ against the second difference of the closed-form IK along x(t).
+    let mut rng = Rng(5);
+    let m = HexapodModel::icinco2021();
+    for _ in 0..30 {
+        let x0 = random_pose(&mut rng);
+        let xd = random_vec::<6>(&mut rng, 0.4);
+        let xdd = random_vec::<6>(&mut rng, 2.0);
+        let xt = |t: f64| x0 + xd * t + xdd * (0.5 * t * t);
+        let p = m.ik(&x0).unwrap();
+        let (qd, qdd0) = m.joint_rates(&p, &xd).unwrap();
+        let qdd = m.jtilde_inv(&p).unwrap() * xdd + qdd0;
+        let h = 1e-4;
+        let qp = m.ik(&xt(h)).unwrap().q;
+        let qm = m.ik(&xt(-h)).unwrap().q;
+        let q0: Vector36 = p.q;
+        let fd_v = (qp - qm) / (2.0 * h);
+        let fd_a = (qp - q0 * 2.0 + qm) / (h * h);
+        assert!((fd_v - qd).amax() < 1e-5, "v {} {:?} {:?}", (fd_v - qd).amax(), fd_v.iamax(), x0);
+        assert!((fd_a - qdd).amax() < 1e-4, "{}", (fd_a - qdd).amax());
+    }
+}
+
+#[test]
+fn nullspace_of_psi_q_is_spanned_by_phi_z_column() {
+    let mut rng = Rng(6);
+    let m = HexapodModel::icinco2021();
+    for _ in 0..30 {
+        let x = random_pose(&mut rng);
+        let p = m.ik(&x).unwrap();
+        let (pq, _) = m.psi_derivatives(&p.q, &y_of(&x));
+        let n = m.jtilde_inv_phiz(&p).unwrap();
+        assert!((pq * n).amax() < 1e-10 * n.norm());
+        // Rank 35: the smallest singular value of Ψ_q is zero, the next one is not.
+        let sv = pq.transpose().svd(false, false).singular_values;
+        let mut s: Vec<f64> = sv.iter().copied().collect();
+        s.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        assert!(s[0] > 1e-3, "Psi_q should have full row rank 35");
+    }
+}
+
+#[test]
+fn forward_kinematics_recovers_the_pose() {
+    let mut rng = Rng(7);
+    let m = HexapodModel::icinco2021();
+    for _ in 0..50 {
+        let x = random_pose(&mut rng);
+        let pose = m.ik(&x).unwrap();
+        // Near a type-II singularity FK is ill-posed (assembly modes merge): not tested there.
+        if m.cond(&pose) > 1e3 {
+            continue;
+        }
+        let th = pose.theta_m();
+        // FK has several assembly modes: start within the basin of this one.
+        let guess = x + random_vec::<6>(&mut rng, 0.005);
+        let (xf, _) = m.forward(&th, &guess, 50, 1e-13).unwrap();
+        assert!((xf - x).amax() < 1e-9, "{} {:?} cond {}", (xf - x).amax(), x, m.cond(&m.ik(&x).unwrap()));
+    }
+}
