@@ -5,6 +5,7 @@
 //! Everything here is a pure function on fixed-size nalgebra types: no I/O, no allocation, no
 //! panics in the numeric code. Units are SI (m, rad, s) throughout.
 
+pub mod config;
 pub mod criteria;
 pub mod hexapod;
 pub mod rotation;
