@@ -58,9 +58,9 @@
 //! while the generator moves is not blended in: every axis first brakes to rest, independently
 //! and time-optimally within its own acceleration and jerk limits, then the new rest-to-rest
 //! segment starts from wherever the brake ended. This is simple and provably inside the limits
-//! (the argument is at [`OnlineSCurve::set_target`]); it costs at most T_a + T_j of braking and
-//! a small deviation from the straight line during the brake (at 50 mm/s and 10 ms + 10 ms:
-//! at most 0.5 mm of braking distance).
+//! (the argument is at [`OnlineSCurve::set_target`]); it costs at most T_a + 2·T_j of braking
+//! (from full acceleration; T_a + T_j from cruise) and a small deviation from the straight line
+//! during the brake (Sec. 6.2 values: at most 30 ms and 1.5 mm; 20 ms and 0.5 mm from cruise).
 //!
 //! The Rust port of Ruckig (rsruckig 3.0.1) was checked as the online part: with a fixed DoF
 //! count its update loop allocated nothing in 20000 cycles with 207 mid-motion recalculations,
@@ -302,7 +302,11 @@ impl UnitSCurve {
             [j * tau.powi(3) / 6.0, 0.5 * j * tau * tau, j * tau]
         } else if tau < tj + tca {
             let x = tau - tj;
-            [c1[0] + c1[1] * x + 0.5 * c1[2] * x * x, c1[1] + c1[2] * x, c1[2]]
+            [
+                c1[0] + c1[1] * x + 0.5 * c1[2] * x * x,
+                c1[1] + c1[2] * x,
+                c1[2],
+            ]
         } else if tau < 2.0 * tj + tca {
             let x = tau - tj - tca;
             [
@@ -472,6 +476,11 @@ impl<const N: usize> MultipointSCurve<N> {
         let t = if t_s > 0.0 { t_s } else { 0.0 };
         let i = self.index_at(t);
         match (self.segments.get(i), self.start_s.get(i)) {
+            // Compared in absolute time, as in `waypoint_arrival_s`, so that the arrival sample
+            // is the exact waypoint at rest (t − t0 may differ from the duration by rounding).
+            (Some(seg), Some(&t0)) if t >= t0 + seg.duration_s() => {
+                (seg.end, SVector::zeros(), SVector::zeros())
+            }
             (Some(seg), Some(&t0)) => seg.eval(t - t0),
             _ => (SVector::zeros(), SVector::zeros(), SVector::zeros()),
         }
@@ -530,14 +539,11 @@ impl AxisBrake {
         }
         // Velocity reached if the acceleration were ramped to zero right away.
         let v_stop = v0 + a0 * a0.abs() / (2.0 * j_max);
-        let sigma = if v_stop > 0.0 {
+        // Direction of the braking acceleration; with v_stop = 0 only a0 is ramped to zero.
+        let sigma = if v_stop > 0.0 || (v_stop == 0.0 && a0 < 0.0) {
             -1.0
-        } else if v_stop < 0.0 {
-            1.0
-        } else if a0 >= 0.0 {
-            1.0
         } else {
-            -1.0
+            1.0
         };
         let (u0, b0) = (sigma * v0, sigma * a0);
         let need = -u0; // velocity change to realise, ≥ b0|b0|/(2j)
@@ -918,12 +924,20 @@ mod tests {
         let traj = MultipointSCurve::new(&table2_waypoints(), &params).expect("plans");
         let n = (traj.duration_s() / DT_S).ceil() as usize + 1;
         let mut acc_prev = Vector6::zeros();
+        let (mut v_ratio, mut a_ratio, mut j_ratio) = (0.0_f64, 0.0_f64, 0.0_f64);
         for i in 0..=n {
             let t = i as f64 * DT_S;
             let (_, vel, acc) = traj.sample(t);
             assert_within_limits(&lim, &vel, &acc, &acc_prev, DT_S, t);
+            for k in 0..6 {
+                v_ratio = v_ratio.max(vel[k].abs() / lim.v_max[k]);
+                a_ratio = a_ratio.max(acc[k].abs() / lim.a_max[k]);
+                j_ratio = j_ratio.max((acc[k] - acc_prev[k]).abs() / DT_S / lim.j_max[k]);
+            }
             acc_prev = acc;
         }
+        // The limits are used, not just respected: the leading axis reaches all three.
+        assert!(v_ratio > 1.0 - 1e-9 && a_ratio > 1.0 - 1e-9 && j_ratio > 1.0 - 1e-6);
     }
 
     #[test]
@@ -966,7 +980,10 @@ mod tests {
         let traj = MultipointSCurve::new(&wps, &params).expect("plans");
         for (i, w) in wps.iter().enumerate() {
             let t = traj.waypoint_arrival_s(i).expect("waypoint exists");
-            let times = if i + 1 < wps.len() {
+            // At rest from arrival to the end of the dwell (none before the first segment).
+            let times = if i == 0 {
+                [0.0, -1.0, 0.0]
+            } else if i + 1 < wps.len() {
                 [t, t + 0.5 * DT_S, t + DT_S]
             } else {
                 [t, t + 1.0, t]
@@ -1048,17 +1065,20 @@ mod tests {
     }
 
     /// Runs the online generator for `n` steps and checks limits and consistency of every step.
-    fn run_checked(gen: &mut OnlineSCurve<6>, n: usize, dt_s: f64) {
-        let lim = *gen.params().limits();
-        let (mut p0, mut v0, mut a0) = gen.state();
+    fn run_checked(otg: &mut OnlineSCurve<6>, n: usize, dt_s: f64) {
+        let lim = *otg.params().limits();
+        let (mut p0, mut v0, mut a0) = otg.state();
         for _ in 0..n {
-            let (p1, v1, a1) = gen.step(dt_s);
+            let (p1, v1, a1) = otg.step(dt_s);
             assert_within_limits(&lim, &v1, &a1, &a0, dt_s, f64::NAN);
             for k in 0..6 {
                 // Exact for a cubic piece; a corner inside the step costs O(jerk·dt³).
                 let hermite = p1[k] - p0[k] - 0.5 * dt_s * (v0[k] + v1[k])
                     + dt_s * dt_s * (a1[k] - a0[k]) / 12.0;
-                assert!(hermite.abs() <= lim.j_max[k] * dt_s.powi(3) + 1e-13, "{hermite}");
+                assert!(
+                    hermite.abs() <= lim.j_max[k] * dt_s.powi(3) + 1e-13,
+                    "{hermite}"
+                );
                 let trap = v1[k] - v0[k] - 0.5 * dt_s * (a0[k] + a1[k]);
                 assert!(trap.abs() <= lim.j_max[k] * dt_s * dt_s + 1e-12, "{trap}");
             }
@@ -1088,7 +1108,7 @@ mod tests {
     fn online_retargeted_mid_motion_stays_within_limits_and_arrives() {
         let params = sec62_params();
         let wps = table2_waypoints();
-        let mut gen = OnlineSCurve::new(wps[0], &params).expect("valid start");
+        let mut otg = OnlineSCurve::new(wps[0], &params).expect("valid start");
         // Deterministic pseudo-random targets and retarget intervals (LCG).
         let mut seed: u64 = 0x2545_f491_4f6c_dd1d;
         let mut next = || {
@@ -1101,24 +1121,24 @@ mod tests {
         for _ in 0..60 {
             let w = &wps[(next() * 8.0) as usize % 8];
             let jitter = Vector6::from_fn(|k, _| (next() - 0.5) * if k < 3 { 0.02 } else { 0.2 });
-            gen.set_target(w + jitter).expect("finite target");
+            otg.set_target(w + jitter).expect("finite target");
             // 1 ms to 2.5 s: hits the jerk, acceleration, cruise and braking phases.
             let steps = 1 + (next() * next() * 2500.0) as usize;
-            run_checked(&mut gen, steps, DT_S);
-            saw_braking |= gen.phase() == OnlinePhase::Braking;
+            run_checked(&mut otg, steps, DT_S);
+            saw_braking |= otg.phase() == OnlinePhase::Braking;
         }
         assert!(saw_braking, "the test never retargeted during a brake");
         let last = wps[3];
-        gen.set_target(last).expect("finite target");
-        run_checked(&mut gen, 40_000, DT_S);
-        assert_eq!(gen.phase(), OnlinePhase::Rest);
-        assert_eq!(gen.state(), (last, Vector6::zeros(), Vector6::zeros()));
+        otg.set_target(last).expect("finite target");
+        run_checked(&mut otg, 40_000, DT_S);
+        assert_eq!(otg.phase(), OnlinePhase::Rest);
+        assert_eq!(otg.state(), (last, Vector6::zeros(), Vector6::zeros()));
         // Irregular step sizes are handled the same way.
-        gen.set_target(wps[4]).expect("finite target");
+        otg.set_target(wps[4]).expect("finite target");
         for i in 0..30_000 {
-            run_checked(&mut gen, 1, if i % 3 == 0 { 0.3e-3 } else { 1.7e-3 });
+            run_checked(&mut otg, 1, if i % 3 == 0 { 0.3e-3 } else { 1.7e-3 });
         }
-        assert_eq!(gen.state().0, wps[4]);
+        assert_eq!(otg.state().0, wps[4]);
     }
 
     #[test]
@@ -1128,34 +1148,37 @@ mod tests {
         let wps = table2_waypoints();
         // Stop during the jerk phase, the acceleration ramp, the cruise and the deceleration.
         for stop_after in [3, 10, 15, 2000, 5005, 5015] {
-            let mut gen = OnlineSCurve::new(wps[0], &params).expect("valid start");
-            gen.set_target(wps[1]).expect("finite target");
-            run_checked(&mut gen, stop_after, DT_S);
-            let (p_stop, v_stop, _) = gen.state();
-            gen.stop();
-            assert_eq!(gen.target(), None);
+            let mut otg = OnlineSCurve::new(wps[0], &params).expect("valid start");
+            otg.set_target(wps[1]).expect("finite target");
+            run_checked(&mut otg, stop_after, DT_S);
+            let (p_stop, v_stop, _) = otg.state();
+            otg.stop();
+            assert_eq!(otg.target(), None);
             let mut steps = 0;
-            while gen.phase() != OnlinePhase::Rest {
-                run_checked(&mut gen, 1, DT_S);
+            while otg.phase() != OnlinePhase::Rest {
+                run_checked(&mut otg, 1, DT_S);
                 steps += 1;
-                assert!(steps <= 21, "brake longer than T_a + T_j");
+                assert!(
+                    steps <= 31,
+                    "brake longer than T_a + 2 T_j after {stop_after} steps"
+                );
             }
-            let (p, v, a) = gen.state();
+            let (p, v, a) = otg.state();
             assert_eq!((v, a), (Vector6::zeros(), Vector6::zeros()));
             for k in 0..6 {
-                // Braking distance ≤ v·(T_a + T_j) (the brake never speeds up past |v + a|a|/2j|).
-                assert!((p[k] - p_stop[k]).abs() <= lim.v_max[k] * 20e-3 + 1e-12);
+                // Braking distance ≤ v_max·(T_a + 2 T_j): the speed never exceeds v_max.
+                assert!((p[k] - p_stop[k]).abs() <= lim.v_max[k] * 30e-3 + 1e-12);
                 assert!((p[k] - p_stop[k]) * v_stop[k] >= 0.0, "moved backwards");
             }
-            run_checked(&mut gen, 100, DT_S);
-            assert_eq!(gen.state().0, p, "moved after the stop");
+            run_checked(&mut otg, 100, DT_S);
+            assert_eq!(otg.state().0, p, "moved after the stop");
         }
-        let mut gen = OnlineSCurve::new(wps[0], &params).expect("valid start");
-        gen.stop();
-        assert_eq!(gen.step(DT_S).0, wps[0]);
+        let mut otg = OnlineSCurve::new(wps[0], &params).expect("valid start");
+        otg.stop();
+        assert_eq!(otg.step(DT_S).0, wps[0]);
         let mut bad = wps[1];
         bad[0] = f64::INFINITY;
-        assert_eq!(gen.set_target(bad), Err(TrajectoryError::NonFiniteWaypoint));
-        assert_eq!(gen.phase(), OnlinePhase::Rest);
+        assert_eq!(otg.set_target(bad), Err(TrajectoryError::NonFiniteWaypoint));
+        assert_eq!(otg.phase(), OnlinePhase::Rest);
     }
 }
