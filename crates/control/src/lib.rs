@@ -6,3 +6,4 @@
 //! clocks, threads or logging): those belong to the daemon.
 
 pub mod trajectory;
+pub mod nullspace;

@@ -1,0 +1,712 @@
+//! The acceleration-level nullspace controller (paper eq. 20/21/25, Fig. 1, DESIGN.md §4): one
+//! `step` per sample turns a task setpoint (y, ẏ, ÿ) into joint commands (q, q̇, q̈) that track
+//! the task exactly and use the one degree of task redundancy (φz) to lower the criterion
+//! h = cond(J_x⁻¹) and a joint-limit potential, inside the q, q̇ and q̈ limits.
+//!
+//! Built once ([`NullspaceController::new`]); every buffer is a fixed-size value owned by the
+//! controller, so [`NullspaceController::step`] never allocates, never does I/O, and never
+//! panics: failures are [`StepError`] values, and the output is only written when it is valid.
+//!
+//! # Formulation (hexapod)
+//! The constraint manifold of a hexapod is parametrised exactly by (y, φz): q = IK(y, φz) in
+//! closed form and q̇ = J̃x⁻¹·(ẏ, φ̇z). So step 1 of DESIGN.md §4 (correct q onto the manifold,
+//! project q̇) is exact: the state is (φz, φ̇z), and every joint-space quantity is evaluated on
+//! the manifold. At Ψ = 0 the nullspace of Ψ_q is span(n), n = J̃₆/‖J̃₆‖ with J̃₆ = J̃x⁻¹·e6,
+//! and N_q = n·nᵀ (an O(n_q) projector, no SVD). With that:
+//! - task acceleration (eq. 20): q̈_T = −Ψ_q^#(Ψ̇_q q̇ + Ψ̇_y ẏ + Ψ_y ÿ) is the minimum-norm joint
+//!   acceleration consistent with the task, = (I − n nᵀ)·a₀ with a₀ = J̃x⁻¹(ÿ, 0) + J̃̇x⁻¹ẋ
+//!   (tested against the dense eq. 20);
+//! - nullspace acceleration q̈_N = N·v (eq. 21) is J̃₆·α_N with α_N = J̃₆ᵀv/‖J̃₆‖²: a φz
+//!   acceleration. Total q̈ = a₀ + J̃₆·φ̈z, and φz integrates with constant acceleration.
+//!
+//! # Gradient and gains (eq. 28, Fig. 1)
+//! ∂h/∂φz by the two-evaluation quotient (h(x + Δx) − h(x))/Δφz. The joint-space gradient is
+//! `gradient_scale`·(∂h/∂φz)·J̃₆/‖J̃₆‖²: with [`GradientScale::Authors`] the factor is n_q (36),
+//! which is what the authors' element-wise division Δh/Δq_i amounts to after projection, so the
+//! paper's gains keep their meaning; [`GradientScale::MinimumNorm`] uses 1.
+//! v_D = −K_D∇h − K_D,lim∇h_lim (velocity level), v_P = −K_P∇h − K_P,lim∇h_lim − K_v·q̇ (the
+//! K_v branch is negative: erratum to the printed figure), q̈_N = N v_P + (N v_D|k − N v_D|k−1)/dt.
+//! The stored N v_D starts at 0 (the authors' choice: a kick of −K_D·N∇h/dt on the first sample,
+//! cut by the acceleration limits) or at the current value ([`DTermStart::Current`], no kick).
+//!
+//! # Limits (DESIGN.md §4 step 5)
+//! With one redundant coordinate every limit is an interval for φ̈z: acceleration limits on
+//! q̈ = a₀ + J̃₆φ̈z, velocity limits on the predicted q̇ + q̈·dt (this is q̇_N,max = q̇_max − q̇_T),
+//! and position limits on the predicted q together with a braking-distance bound on the
+//! velocity. The desired nullspace acceleration is scaled into the intersection (the joint that
+//! binds is brought exactly to its limit); the stored D term is wound back by the same factor
+//! (anti-windup). An `limit_margin` < 1 keeps the O(dt²) difference between predicted and
+//! re-evaluated manifold velocities inside the true limits.
+//!
+//! # Actuator space (eq. 25)
+//! J_x = (J_x⁻¹)⁻¹, J_y its first five rows, N_θ = I − J_y^#J_y, v_θ from the gradient
+//! (∂h/∂φz)·(row 6 of J_x) (eq. 29/30), mapped to all joints as J̃x⁻¹J_x·θ̈_N/‖J̃x⁻¹J_x‖₂
+//! (the k′ compensation of Sec. 6.1.2). It needs J_x and so fails near type-II singularities;
+//! [`NullspaceSpace::Auto`] uses it only while cond < threshold (the authors' `thresh_ns_qa`).
+
+use motiongen_kinematics::criteria::limit_potential;
+use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose, JointLimitArrays, Vector36, NQ};
+use motiongen_kinematics::KinError;
+use nalgebra::{Matrix5, Matrix5x6, Matrix6, SMatrix, Vector5, Vector6};
+
+/// A task setpoint in SI units: y = (r_m, φx_rad, φy_rad) and its first two time derivatives.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TaskSetpoint {
+    /// Task coordinates y (m, rad).
+    pub y: Vector5<f64>,
+    /// ẏ (m/s, rad/s).
+    pub yd: Vector5<f64>,
+    /// ÿ (m/s², rad/s²).
+    pub ydd: Vector5<f64>,
+}
+
+impl TaskSetpoint {
+    /// A setpoint at rest at `y`.
+    pub fn at_rest(y: Vector5<f64>) -> Self {
+        Self {
+            y,
+            yd: Vector5::zeros(),
+            ydd: Vector5::zeros(),
+        }
+    }
+}
+
+/// Which joint space the nullspace motion is computed in.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum NullspaceSpace {
+    /// Full joint space (eq. 21): works through type-II singularities.
+    FullJoint,
+    /// Actuator space (eq. 25): needs J_x.
+    Actuator,
+    /// Actuator space while cond(J_x⁻¹) < `cond_threshold`, else full joint space.
+    Auto {
+        /// The switching threshold (the authors' `thresh_ns_qa`).
+        cond_threshold: f64,
+    },
+}
+
+/// Scaling of the φz-quotient gradient in joint space (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GradientScale {
+    /// n_q·(∂h/∂φz)·J̃₆/‖J̃₆‖²: equals the authors' element-wise Δh/Δq_i after projection.
+    Authors,
+    /// (∂h/∂φz)·J̃₆/‖J̃₆‖²: the minimum-norm gradient.
+    MinimumNorm,
+}
+
+/// Initial value of the stored velocity-level D term.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DTermStart {
+    /// 0, as the authors' code: first sample gets −K_D·N∇h/dt (cut by the limits).
+    Zero,
+    /// The value of the first sample: no kick.
+    Current,
+}
+
+/// Controller parameters (validated by [`ControllerParams::validate`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControllerParams {
+    /// Sample time, s.
+    pub dt_s: f64,
+    /// Proportional gain on ∇h.
+    pub k_p: f64,
+    /// Derivative (velocity-level) gain on ∇h.
+    pub k_d: f64,
+    /// Damping gain on q̇.
+    pub k_v: f64,
+    /// Proportional gain on the joint-limit potential gradient.
+    pub k_p_lim: f64,
+    /// Derivative gain on the joint-limit potential gradient.
+    pub k_d_lim: f64,
+    /// Δφz of the gradient quotient, rad.
+    pub gradient_step_rad: f64,
+    /// Gradient scaling convention.
+    pub gradient_scale: GradientScale,
+    /// Nullspace joint space.
+    pub space: NullspaceSpace,
+    /// Initial D-term memory.
+    pub d_term_start: DTermStart,
+    /// Fraction (0, 1] of the q̇ and q̈ limits the controller plans with.
+    pub limit_margin: f64,
+    /// false: no nullspace motion at all (φz held: the non-redundant reference).
+    pub redundancy_enabled: bool,
+}
+
+impl Default for ControllerParams {
+    fn default() -> Self {
+        Self {
+            dt_s: 1e-3,
+            k_p: 0.05,
+            k_d: 0.01,
+            k_v: 0.03,
+            k_p_lim: 0.0,
+            k_d_lim: 0.0,
+            gradient_step_rad: 1e-6,
+            gradient_scale: GradientScale::Authors,
+            space: NullspaceSpace::FullJoint,
+            d_term_start: DTermStart::Current,
+            limit_margin: 0.98,
+            redundancy_enabled: true,
+        }
+    }
+}
+
+/// Why parameters are invalid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ParamError {
+    /// dt must be positive and finite.
+    SampleTime,
+    /// Gains must be finite and ≥ 0.
+    NegativeGain,
+    /// The gradient step must be positive and small (< 0.1 rad).
+    GradientStep,
+    /// limit_margin must be in (0, 1].
+    LimitMargin,
+    /// The model failed its own validation.
+    Model,
+}
+
+impl ParamError {
+    /// One-line description.
+    pub const fn describe(self) -> &'static str {
+        match self {
+            Self::SampleTime => "sample time must be positive and finite",
+            Self::NegativeGain => "gains must be finite and >= 0",
+            Self::GradientStep => "gradient step must be in (0, 0.1) rad",
+            Self::LimitMargin => "limit margin must be in (0, 1]",
+            Self::Model => "robot model invalid",
+        }
+    }
+}
+
+impl ControllerParams {
+    /// Check ranges.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if !(self.dt_s > 0.0 && self.dt_s.is_finite()) {
+            return Err(ParamError::SampleTime);
+        }
+        for g in [self.k_p, self.k_d, self.k_v, self.k_p_lim, self.k_d_lim] {
+            if !(g >= 0.0 && g.is_finite()) {
+                return Err(ParamError::NegativeGain);
+            }
+        }
+        if !(self.gradient_step_rad > 0.0 && self.gradient_step_rad < 0.1) {
+            return Err(ParamError::GradientStep);
+        }
+        if !(self.limit_margin > 0.0 && self.limit_margin <= 1.0) {
+            return Err(ParamError::LimitMargin);
+        }
+        Ok(())
+    }
+}
+
+/// Why a step failed. The controller state is unchanged when a step fails.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u16)]
+pub enum StepError {
+    /// The setpoint contains NaN or ±∞.
+    NonFinite = 1,
+    /// φy within the gimbal-lock margin.
+    GimbalLock = 2,
+    /// The kinematics failed (degenerate or type-I singular pose).
+    Kinematics = 3,
+    /// A leg stroke is outside its limits at this pose for the current φz.
+    OutsideWorkspace = 4,
+}
+
+impl StepError {
+    /// Stable numeric code.
+    pub const fn code(self) -> u16 {
+        self as u16
+    }
+    /// One-line description.
+    pub const fn describe(self) -> &'static str {
+        match self {
+            Self::NonFinite => "setpoint not finite",
+            Self::GimbalLock => "setpoint at Cardan gimbal lock",
+            Self::Kinematics => "kinematics failed at setpoint",
+            Self::OutsideWorkspace => "setpoint outside the joint position limits",
+        }
+    }
+}
+
+impl From<KinError> for StepError {
+    fn from(e: KinError) -> Self {
+        match e {
+            KinError::NonFinite => Self::NonFinite,
+            KinError::GimbalLock => Self::GimbalLock,
+            _ => Self::Kinematics,
+        }
+    }
+}
+
+/// Active-limit flags of a step (bit field, travels in the command message).
+pub mod flags {
+    /// The acceleration limits cut the nullspace acceleration.
+    pub const ACC_LIMIT: u32 = 1;
+    /// The velocity limits cut the nullspace acceleration.
+    pub const VEL_LIMIT: u32 = 2;
+    /// The position limits (with braking distance) cut the nullspace acceleration.
+    pub const POS_LIMIT: u32 = 4;
+    /// The task alone needs more than the limits allow (best effort applied).
+    pub const TASK_INFEASIBLE: u32 = 8;
+    /// The nullspace motion was computed in actuator space this step.
+    pub const ACTUATOR_SPACE: u32 = 16;
+    /// cond(J_x⁻¹) above 1e4: near a type-II singularity (degraded, still finite and limited).
+    pub const NEAR_SINGULAR: u32 = 32;
+}
+
+/// What a step reports besides the command.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepStatus {
+    /// Criterion h = cond(J_x⁻¹) at the commanded pose.
+    pub h: f64,
+    /// Joint-limit potential at the commanded pose.
+    pub h_lim: f64,
+    /// ∂h/∂φz, 1/rad.
+    pub dh_dphiz: f64,
+    /// Commanded φz, rad.
+    pub phi_z_rad: f64,
+    /// φ̇z, rad/s.
+    pub phi_z_rate_rad_s: f64,
+    /// φ̈z, rad/s².
+    pub phi_z_acc_rad_s2: f64,
+    /// [`flags`] bits.
+    pub active_limits: u32,
+}
+
+/// The joint command of one sample (hexapod: all 36 joints and the 6 actuated ones).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointCommand {
+    /// All joint positions (rad, m).
+    pub q: Vector36,
+    /// All joint velocities.
+    pub qd: Vector36,
+    /// All joint accelerations.
+    pub qdd: Vector36,
+    /// Full platform pose x including the chosen φz (m, rad).
+    pub x: Vector6<f64>,
+    /// ẋ (Cardan rates).
+    pub xd: Vector6<f64>,
+    /// ẍ.
+    pub xdd: Vector6<f64>,
+}
+
+impl Default for JointCommand {
+    fn default() -> Self {
+        Self {
+            q: Vector36::zeros(),
+            qd: Vector36::zeros(),
+            qdd: Vector36::zeros(),
+            x: Vector6::zeros(),
+            xd: Vector6::zeros(),
+            xdd: Vector6::zeros(),
+        }
+    }
+}
+
+impl JointCommand {
+    /// Actuated positions θ (leg lengths), m.
+    pub fn theta(&self) -> Vector6<f64> {
+        Vector6::from_fn(|i, _| self.q[6 * i + 2])
+    }
+    /// θ̇, m/s.
+    pub fn thetad(&self) -> Vector6<f64> {
+        Vector6::from_fn(|i, _| self.qd[6 * i + 2])
+    }
+    /// θ̈, m/s².
+    pub fn thetadd(&self) -> Vector6<f64> {
+        Vector6::from_fn(|i, _| self.qdd[6 * i + 2])
+    }
+}
+
+/// A closed interval for φ̈z, possibly empty (lo > hi).
+#[derive(Clone, Copy, Debug)]
+struct Interval {
+    lo: f64,
+    hi: f64,
+}
+
+impl Interval {
+    const ALL: Self = Self {
+        lo: f64::NEG_INFINITY,
+        hi: f64::INFINITY,
+    };
+    /// Intersect with {α : lo ≤ c + d·α ≤ hi}. Returns false if the constraint alone is
+    /// infeasible (d ≈ 0 and c outside).
+    fn constrain(&mut self, c: f64, d: f64, lo: f64, hi: f64) -> bool {
+        if d.abs() < 1e-12 {
+            return c >= lo && c <= hi;
+        }
+        let (a, b) = ((lo - c) / d, (hi - c) / d);
+        let (a, b) = if d > 0.0 { (a, b) } else { (b, a) };
+        self.lo = self.lo.max(a);
+        self.hi = self.hi.min(b);
+        true
+    }
+    fn is_empty(&self) -> bool {
+        self.lo > self.hi
+    }
+    fn clamp(&self, v: f64) -> f64 {
+        v.max(self.lo).min(self.hi)
+    }
+}
+
+/// The nullspace controller for a 6-UPS hexapod. Owns every buffer; `step` does not allocate.
+#[derive(Clone, Debug)]
+pub struct NullspaceController {
+    model: HexapodModel,
+    limits: JointLimitArrays<NQ>,
+    params: ControllerParams,
+    phi_z_rad: f64,
+    phi_z_rate_rad_s: f64,
+    /// Stored N·v_D of the previous sample (joint space).
+    nvd_prev: Vector36,
+    nvd_valid: bool,
+    /// The last command (what the robot was told), for stops and holds.
+    last: JointCommand,
+    has_last: bool,
+    steps: u64,
+}
+
+/// Result of evaluating the task part at a pose.
+struct TaskEval {
+    pose: HexapodPose,
+    j6: Vector36,
+    nn: f64,
+    xd: Vector6<f64>,
+    qd: Vector36,
+    /// q̈ with φ̈z = 0.
+    a0: Vector36,
+    jt: SMatrix<f64, NQ, 6>,
+}
+
+impl NullspaceController {
+    /// Build the controller for `model` with `params`, starting at φz = `phi_z0_rad` at rest.
+    pub fn new(
+        model: &HexapodModel,
+        params: &ControllerParams,
+        phi_z0_rad: f64,
+    ) -> Result<Self, ParamError> {
+        params.validate()?;
+        model.validate().map_err(|_| ParamError::Model)?;
+        if !phi_z0_rad.is_finite() {
+            return Err(ParamError::Model);
+        }
+        Ok(Self {
+            model: *model,
+            limits: model.joint_limits(),
+            params: *params,
+            phi_z_rad: phi_z0_rad,
+            phi_z_rate_rad_s: 0.0,
+            nvd_prev: Vector36::zeros(),
+            nvd_valid: params.d_term_start == DTermStart::Zero,
+            last: JointCommand::default(),
+            has_last: false,
+            steps: 0,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &HexapodModel {
+        &self.model
+    }
+    /// The parameters.
+    pub fn params(&self) -> &ControllerParams {
+        &self.params
+    }
+    /// Replace the gains (cold path; state kept).
+    pub fn set_params(&mut self, params: &ControllerParams) -> Result<(), ParamError> {
+        params.validate()?;
+        self.params = *params;
+        Ok(())
+    }
+    /// Current φz, rad.
+    pub fn phi_z_rad(&self) -> f64 {
+        self.phi_z_rad
+    }
+    /// Current φ̇z, rad/s.
+    pub fn phi_z_rate_rad_s(&self) -> f64 {
+        self.phi_z_rate_rad_s
+    }
+    /// The last command produced (valid once a step succeeded).
+    pub fn last_command(&self) -> Option<&JointCommand> {
+        self.has_last.then_some(&self.last)
+    }
+    /// Number of successful steps.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Reset the redundant coordinate to (φz, φ̇z) and forget the D-term memory.
+    pub fn reset(&mut self, phi_z_rad: f64, phi_z_rate_rad_s: f64) {
+        self.phi_z_rad = phi_z_rad;
+        self.phi_z_rate_rad_s = phi_z_rate_rad_s;
+        self.nvd_prev = Vector36::zeros();
+        self.nvd_valid = self.params.d_term_start == DTermStart::Zero;
+        self.has_last = false;
+    }
+
+    fn eval_task(&self, sp: &TaskSetpoint, phi_z: f64, phi_zd: f64) -> Result<TaskEval, StepError> {
+        let x = Vector6::new(sp.y[0], sp.y[1], sp.y[2], sp.y[3], sp.y[4], phi_z);
+        let pose = self.model.ik(&x)?;
+        let xd = Vector6::new(sp.yd[0], sp.yd[1], sp.yd[2], sp.yd[3], sp.yd[4], phi_zd);
+        let jt = self.model.jtilde_inv(&pose)?;
+        let (qd, qdd0) = self.model.joint_rates(&pose, &xd)?;
+        let xdd_task = Vector6::new(sp.ydd[0], sp.ydd[1], sp.ydd[2], sp.ydd[3], sp.ydd[4], 0.0);
+        let a0 = jt * xdd_task + qdd0;
+        let j6: Vector36 = jt.column(5).into_owned();
+        let nn = j6.norm_squared();
+        Ok(TaskEval {
+            pose,
+            j6,
+            nn,
+            xd,
+            qd,
+            a0,
+            jt,
+        })
+    }
+
+    /// Joint-limit potential and its gradient over all joints.
+    fn limit_potential(&self, q: &Vector36) -> (f64, Vector36) {
+        let mut h = 0.0;
+        let mut g = Vector36::zeros();
+        for i in 0..NQ {
+            let (hi, gi) = limit_potential(q[i], self.limits.q_min[i], self.limits.q_max[i]);
+            h += hi;
+            g[i] = gi;
+        }
+        (h, g)
+    }
+
+    /// One sample: setpoint in, command out. On error nothing is written and the state is kept.
+    pub fn step(
+        &mut self,
+        sp: &TaskSetpoint,
+        out: &mut JointCommand,
+    ) -> Result<StepStatus, StepError> {
+        if !(sp.y.iter().chain(sp.yd.iter()).chain(sp.ydd.iter())).all(|v| v.is_finite()) {
+            return Err(StepError::NonFinite);
+        }
+        let p = self.params;
+        let dt = p.dt_s;
+        let te = self.eval_task(sp, self.phi_z_rad, self.phi_z_rate_rad_s)?;
+        let q = te.pose.q;
+        for i in 0..NQ {
+            if q[i] < self.limits.q_min[i] || q[i] > self.limits.q_max[i] {
+                return Err(StepError::OutsideWorkspace);
+            }
+        }
+        let h0 = self.model.cond(&te.pose);
+        let (h_lim, g_lim) = self.limit_potential(&q);
+        let mut flags_out = 0u32;
+        if h0 > 1e4 {
+            flags_out |= flags::NEAR_SINGULAR;
+        }
+
+        // Gradient ∂h/∂φz by the two-evaluation quotient (eq. 28) on the closed-form IK.
+        let mut x1 = te.pose.x;
+        x1[5] += p.gradient_step_rad;
+        let h1 = self.model.cond_at(&x1).map(|v| v.0).unwrap_or(f64::INFINITY);
+        let mut dh = (h1 - h0) / p.gradient_step_rad;
+        if !dh.is_finite() {
+            dh = 0.0;
+        }
+
+        let nn = te.nn.max(1e-300);
+        // φz-coordinates of the projected vectors: N·w = J̃₆·(J̃₆ᵀw/‖J̃₆‖²).
+        let coord = |w: &Vector36| te.j6.dot(w) / nn;
+        let alpha_task = -coord(&te.a0);
+
+        let use_actuator = match p.space {
+            NullspaceSpace::FullJoint => false,
+            NullspaceSpace::Actuator => true,
+            NullspaceSpace::Auto { cond_threshold } => h0 < cond_threshold,
+        };
+
+        let (alpha_p, nvd) = if !p.redundancy_enabled {
+            (0.0, Vector36::zeros())
+        } else if use_actuator {
+            flags_out |= flags::ACTUATOR_SPACE;
+            self.actuator_terms(&te, dh, &g_lim)
+        } else {
+            let scale = match p.gradient_scale {
+                GradientScale::Authors => NQ as f64,
+                GradientScale::MinimumNorm => 1.0,
+            };
+            let s_h = scale * dh / nn;
+            let s_lim = coord(&g_lim);
+            let s_qd = coord(&te.qd);
+            let alpha_p = -p.k_p * s_h - p.k_p_lim * s_lim - p.k_v * s_qd;
+            let d = -p.k_d * s_h - p.k_d_lim * s_lim;
+            (alpha_p, te.j6 * d)
+        };
+        if !self.nvd_valid {
+            self.nvd_prev = nvd;
+            self.nvd_valid = true;
+        }
+        let alpha_d = coord(&(nvd - self.nvd_prev)) / dt;
+        let alpha_n = if p.redundancy_enabled {
+            alpha_p + alpha_d
+        } else {
+            // Reference: φz held, φ̇z brought to (and kept at) zero.
+            -self.phi_z_rate_rad_s / dt
+        };
+        let alpha_n = if alpha_n.is_finite() { alpha_n } else { 0.0 };
+
+        // Limits as intervals for the total φ̈z = α (q̈ = a₀ + J̃₆·α).
+        let m = p.limit_margin;
+        let mut acc = Interval::ALL;
+        let mut vel = Interval::ALL;
+        let mut pos = Interval::ALL;
+        let mut task_ok = true;
+        for i in 0..NQ {
+            let d = te.j6[i];
+            let amax = m * self.limits.qdd_max[i];
+            task_ok &= acc.constrain(te.a0[i], d, -amax, amax);
+            let vmax = m * self.limits.qd_max[i];
+            task_ok &= vel.constrain(te.qd[i] + te.a0[i] * dt, d * dt, -vmax, vmax);
+            let (lo, hi) = (self.limits.q_min[i], self.limits.q_max[i]);
+            if lo.is_finite() || hi.is_finite() {
+                let qn = q[i] + te.qd[i] * dt + 0.5 * te.a0[i] * dt * dt;
+                task_ok &= pos.constrain(qn, 0.5 * d * dt * dt, lo, hi);
+                // Braking distance: |q̇| must allow a stop before the limit.
+                let a_brake = 0.5 * amax;
+                let v_hi = (2.0 * a_brake * (hi - qn).max(0.0)).sqrt();
+                let v_lo = -(2.0 * a_brake * (qn - lo).max(0.0)).sqrt();
+                task_ok &= pos.constrain(te.qd[i] + te.a0[i] * dt, d * dt, v_lo, v_hi);
+            }
+        }
+        let desired = if p.redundancy_enabled {
+            alpha_task + alpha_n
+        } else {
+            alpha_n
+        };
+        let mut feasible = acc;
+        let mut both = feasible;
+        both.lo = both.lo.max(vel.lo);
+        both.hi = both.hi.min(vel.hi);
+        if !both.is_empty() {
+            feasible = both;
+            let mut all = feasible;
+            all.lo = all.lo.max(pos.lo);
+            all.hi = all.hi.min(pos.hi);
+            if !all.is_empty() {
+                feasible = all;
+            } else {
+                task_ok = false;
+            }
+        } else {
+            task_ok = false;
+        }
+        let alpha = if feasible.is_empty() {
+            task_ok = false;
+            // Acceleration limits cannot all be met: the least-violating value.
+            0.5 * (feasible.lo + feasible.hi)
+        } else {
+            feasible.clamp(desired)
+        };
+        if !task_ok {
+            flags_out |= flags::TASK_INFEASIBLE;
+        }
+        if alpha != desired {
+            if alpha < acc.lo + 1e-12 || alpha > acc.hi - 1e-12 {
+                flags_out |= flags::ACC_LIMIT;
+            }
+            if alpha <= vel.lo + 1e-12 || alpha >= vel.hi - 1e-12 {
+                flags_out |= flags::VEL_LIMIT;
+            }
+            if alpha <= pos.lo + 1e-12 || alpha >= pos.hi - 1e-12 {
+                flags_out |= flags::POS_LIMIT;
+            }
+        }
+        // Anti-windup: wind the stored D term forward only by the applied fraction.
+        let applied_n = if p.redundancy_enabled {
+            alpha - alpha_task
+        } else {
+            alpha
+        };
+        let kappa = if alpha_n.abs() > 1e-300 {
+            (applied_n / alpha_n).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        self.nvd_prev += (nvd - self.nvd_prev) * kappa;
+
+        // Command of this sample (on the manifold at (y_k, φz_k)).
+        out.q = q;
+        out.qd = te.qd;
+        out.qdd = te.a0 + te.j6 * alpha;
+        out.x = te.pose.x;
+        out.xd = te.xd;
+        out.xdd = Vector6::new(sp.ydd[0], sp.ydd[1], sp.ydd[2], sp.ydd[3], sp.ydd[4], alpha);
+        let _ = &te.jt;
+        let status = StepStatus {
+            h: h0,
+            h_lim,
+            dh_dphiz: dh,
+            phi_z_rad: self.phi_z_rad,
+            phi_z_rate_rad_s: self.phi_z_rate_rad_s,
+            phi_z_acc_rad_s2: alpha,
+            active_limits: flags_out,
+        };
+        // Integrate with constant acceleration over the sample.
+        self.phi_z_rad += self.phi_z_rate_rad_s * dt + 0.5 * alpha * dt * dt;
+        self.phi_z_rate_rad_s += alpha * dt;
+        self.last = *out;
+        self.has_last = true;
+        self.steps += 1;
+        Ok(status)
+    }
+
+    /// Nullspace terms in actuator space (eq. 25, 29, 30) mapped to all joints with the k′
+    /// compensation. Returns (α_P, N·v_D in joint space).
+    fn actuator_terms(&self, te: &TaskEval, dh: f64, g_lim: &Vector36) -> (f64, Vector36) {
+        let p = &self.params;
+        let jinv = self.model.jx_inv(&te.pose);
+        let Some(jx) = jinv.try_inverse() else {
+            return (0.0, Vector36::zeros());
+        };
+        let jy: Matrix5x6<f64> = jx.fixed_rows::<5>(0).into_owned();
+        let gram: Matrix5<f64> = jy * jy.transpose();
+        let Some(gi) = gram.try_inverse() else {
+            return (0.0, Vector36::zeros());
+        };
+        let n_theta: Matrix6<f64> = Matrix6::identity() - jy.transpose() * gi * jy;
+        // q̇ = J̃x⁻¹·J_x·θ̇ (eq. 24).
+        let map: SMatrix<f64, NQ, 6> = te.jt * jx;
+        let kprime = map.norm().max(1e-300); // Frobenius ≥ 2-norm; see below
+        let kprime = two_norm_36x6(&map).unwrap_or(kprime);
+        let grad_theta: Vector6<f64> = jx.row(5).transpose() * dh;
+        let thetad = Vector6::from_fn(|i, _| te.qd[6 * i + 2]);
+        let g_lim_theta = Vector6::from_fn(|i, _| g_lim[6 * i + 2]);
+        let v_p = -grad_theta * p.k_p - g_lim_theta * p.k_p_lim - thetad * p.k_v;
+        let v_d = -grad_theta * p.k_d - g_lim_theta * p.k_d_lim;
+        let qdd_p = map * (n_theta * v_p) / kprime;
+        let nvd = map * (n_theta * v_d) / kprime;
+        let nn = te.nn.max(1e-300);
+        (te.j6.dot(&qdd_p) / nn, nvd)
+    }
+
+    /// A command that decelerates the redundant coordinate to rest within the limits and holds
+    /// the task at `sp` (used for holds and controlled stops of the nullspace motion).
+    pub fn hold_step(
+        &mut self,
+        sp: &TaskSetpoint,
+        out: &mut JointCommand,
+    ) -> Result<StepStatus, StepError> {
+        let saved = self.params.redundancy_enabled;
+        self.params.redundancy_enabled = false;
+        let r = self.step(sp, out);
+        self.params.redundancy_enabled = saved;
+        r
+    }
+}
+
+/// Spectral norm of a 36 × 6 matrix via the 6 × 6 Gram matrix (bounded, allocation-free).
+fn two_norm_36x6(m: &SMatrix<f64, NQ, 6>) -> Option<f64> {
+    let g: Matrix6<f64> = m.transpose() * m;
+    let ev = g.try_symmetric_eigen(1e-14, 200)?.eigenvalues;
+    Some(ev.max().max(0.0).sqrt())
+}
