@@ -79,13 +79,20 @@ mod tests {
         assert_eq!(limit_potential(0.9, lo, hi), (0.0, 0.0));
         for &q in &[0.601, 0.61, 0.62, 0.629, 1.171, 1.18, 1.19, 1.199] {
             let h = 1e-7;
-            let fd = (limit_potential(q + h, lo, hi).0 - limit_potential(q - h, lo, hi).0) / (2.0 * h);
+            let fd =
+                (limit_potential(q + h, lo, hi).0 - limit_potential(q - h, lo, hi).0) / (2.0 * h);
             let (_, g) = limit_potential(q, lo, hi);
-            assert!((g - fd).abs() <= 1e-5 * g.abs().max(1.0), "q={q} g={g} fd={fd}");
+            assert!(
+                (g - fd).abs() <= 1e-5 * g.abs().max(1.0),
+                "q={q} g={g} fd={fd}"
+            );
         }
         // Continuous and zero at the thresholds, infinite at the limit.
         assert!(limit_potential(1.17 + 1e-12, lo, hi).0 < 1e-20);
         assert_eq!(limit_potential(1.2, lo, hi).0, f64::INFINITY);
-        assert_eq!(limit_potential(0.3, f64::NEG_INFINITY, f64::INFINITY), (0.0, 0.0));
+        assert_eq!(
+            limit_potential(0.3, f64::NEG_INFINITY, f64::INFINITY),
+            (0.0, 0.0)
+        );
     }
 }

@@ -175,7 +175,11 @@ impl HexapodModel {
             let ak = (k as f64) * 120.0 * deg;
             let sign = if i % 2 == 0 { -1.0 } else { 1.0 };
             platform_points_m[i] = rot_z(ak)
-                * Vector3::new(platform_radius_m, sign * 0.5 * platform_pair_distance_m, 0.0);
+                * Vector3::new(
+                    platform_radius_m,
+                    sign * 0.5 * platform_pair_distance_m,
+                    0.0,
+                );
             platform_frames[i] = rot_z(90.0 * deg + ak);
         }
         Self {
@@ -279,7 +283,8 @@ impl HexapodModel {
         let zd4 = w4.cross(&z[4]);
         let zd5 = w5.cross(&z[5]);
         let ldot = z[0].cross(&fr.l) * qd[0] + z[1].cross(&fr.l) * qd[1] + z[2] * qd[2];
-        let v = z[0].cross(&ldot) * qd[0] + (zd1.cross(&fr.l) + z[1].cross(&ldot)) * qd[1]
+        let v = z[0].cross(&ldot) * qd[0]
+            + (zd1.cross(&fr.l) + z[1].cross(&ldot)) * qd[1]
             + zd2 * qd[2];
         let w = zd1 * qd[1] + zd3 * qd[3] + zd4 * qd[4] + zd5 * qd[5];
         Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z)
@@ -597,8 +602,7 @@ impl HexapodModel {
                     .unwrap_or_else(Matrix3::zeros);
                 let a = tinv * r1.transpose();
                 let row = 20 + 3 * (leg - 1);
-                pq.fixed_view_mut::<3, 6>(row, 6 * leg)
-                    .copy_from(&(a * jw));
+                pq.fixed_view_mut::<3, 6>(row, 6 * leg).copy_from(&(a * jw));
                 let j1w = legs[0].1.fixed_view::<3, 6>(3, 0);
                 pq.fixed_view_mut::<3, 6>(row, 0).copy_from(&(-(a * j1w)));
             }
@@ -664,7 +668,11 @@ impl HexapodModel {
     }
 
     /// Φ_q (36 × 36) and Φ_x (36 × 6) of the full constraints [`Self::phi`].
-    pub fn phi_derivatives(&self, q: &Vector36, x: &Vector6<f64>) -> (Matrix36, SMatrix<f64, NQ, 6>) {
+    pub fn phi_derivatives(
+        &self,
+        q: &Vector36,
+        x: &Vector6<f64>,
+    ) -> (Matrix36, SMatrix<f64, NQ, 6>) {
         let y = Vector5::new(x[0], x[1], x[2], x[3], x[4]);
         let (pq, py) = self.psi_derivatives(q, &y);
         let mut fq = Matrix36::zeros();
