@@ -1,1 +1,277 @@
-//! motiongen-client (placeholder, filled in by its issue).
+//! motiongen-client: talk to a running motiongen daemon over iceoryx2 shared memory.
+//!
+//! [`Client::connect`] opens the daemon's three services under a prefix, after checking that
+//! they exist and carry this crate's ABI version and message types; then
+//! [`Client::send_setpoint`] streams setpoints, [`Client::latest_command`] /
+//! [`Client::drain_commands`] read joint commands and [`Client::latest_status`] the status.
+//!
+//! Not real-time: connecting allocates and does I/O; `send_setpoint` allocates a few bytes per
+//! call inside iceoryx2 0.10. Use it from client processes and tools, never from the daemon's
+//! loop. The client's iceoryx2 node installs no signal handlers, so Ctrl-C behaves as usual.
+
+use core::fmt;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+use iceoryx2::service::port_factory::PortFactory as _;
+
+pub use iceoryx2::port::{ReceiveError, SendError};
+use motiongen_ipc::{qos, NameError, ServiceNames, ABI_ATTRIBUTE_KEY};
+pub use motiongen_ipc::{
+    DaemonState, DaemonStatus, JointCommand, ServiceKind, SetpointMode, TaskSetpoint, ABI_VERSION,
+};
+
+/// Why [`Client::connect`] failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConnectError {
+    /// The prefix is not a valid service prefix.
+    Prefix(NameError),
+    /// The client's iceoryx2 node could not be created.
+    Node,
+    /// The service does not exist: no daemon (or client) has it open under this prefix.
+    NotRunning(ServiceKind),
+    /// The service's ABI version differs from this client's ([`ABI_VERSION`]); `daemon` is the
+    /// service's version, `None` if it carries no readable version (not a motiongen service).
+    AbiMismatch {
+        /// Which service.
+        kind: ServiceKind,
+        /// The service's version.
+        daemon: Option<u32>,
+    },
+    /// Same ABI version but a different payload type name or size.
+    TypeMismatch {
+        /// Which service.
+        kind: ServiceKind,
+        /// Payload size the service declares, bytes.
+        found_size: usize,
+    },
+    /// iceoryx2 refused to open the service.
+    Open {
+        /// Which service.
+        kind: ServiceKind,
+        /// iceoryx2's reason.
+        error: PublishSubscribeOpenError,
+    },
+    /// A port (publisher or subscriber) could not be created, e.g. the service's maximum
+    /// number of publishers or subscribers is reached.
+    Port(ServiceKind),
+}
+
+impl fmt::Display for ConnectError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::Prefix(e) => write!(f, "{e}"),
+            Self::Node => write!(f, "cannot create an iceoryx2 node"),
+            Self::NotRunning(k) => write!(
+                f,
+                "no motiongen daemon is serving this prefix (service '{}' does not exist)",
+                k.suffix()
+            ),
+            Self::AbiMismatch {
+                kind,
+                daemon: Some(v),
+            } => write!(
+                f,
+                "ABI mismatch on service '{}': the daemon speaks ABI version {v}, this client \
+                 version {ABI_VERSION}; use matching motiongen versions",
+                kind.suffix()
+            ),
+            Self::AbiMismatch { kind, daemon: None } => write!(
+                f,
+                "service '{}' carries no motiongen ABI version: not a motiongen daemon",
+                kind.suffix()
+            ),
+            Self::TypeMismatch { kind, found_size } => write!(
+                f,
+                "message type mismatch on service '{}': the daemon's payload is {found_size} bytes \
+                 or has another type name than this client's",
+                kind.suffix()
+            ),
+            Self::Open { kind, error } => {
+                write!(f, "cannot open service '{}': {error:?}", kind.suffix())
+            }
+            Self::Port(k) => write!(
+                f,
+                "cannot create a port on service '{}' (too many clients connected?)",
+                k.suffix()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for ConnectError {}
+
+type Factory<T> = PortFactory<ipc::Service, T, ()>;
+
+/// A connection to one daemon. Not `Send` (iceoryx2 `ipc::Service` ports are single-threaded).
+pub struct Client {
+    names: ServiceNames,
+    setpoints: Publisher<ipc::Service, TaskSetpoint, ()>,
+    commands: Subscriber<ipc::Service, JointCommand, ()>,
+    status: Subscriber<ipc::Service, DaemonStatus, ()>,
+    last_status: Option<DaemonStatus>,
+    command_service: Factory<JointCommand>,
+    _services: (Factory<TaskSetpoint>, Factory<DaemonStatus>),
+    _node: Node<ipc::Service>,
+}
+
+/// Check that the service exists and carries our ABI version and payload type.
+fn check_service<T: ZeroCopySend>(
+    names: &ServiceNames,
+    kind: ServiceKind,
+) -> Result<ServiceName, ConnectError> {
+    let name =
+        ServiceName::new(names.get(kind)).map_err(|_| ConnectError::Prefix(NameError::TooLong))?;
+    let details = <ipc::Service as iceoryx2::service::Service>::details(
+        &name,
+        Config::global_config(),
+        MessagingPattern::PublishSubscribe,
+    )
+    .ok()
+    .flatten()
+    .ok_or(ConnectError::NotRunning(kind))?;
+    let key = AttributeKey::try_from(ABI_ATTRIBUTE_KEY).map_err(|_| ConnectError::Node)?;
+    let version = details
+        .static_details
+        .attributes()
+        .key_value(&key, 0)
+        .and_then(|v: &AttributeValue| v.to_string().parse::<u32>().ok());
+    if version != Some(ABI_VERSION) {
+        return Err(ConnectError::AbiMismatch {
+            kind,
+            daemon: version,
+        });
+    }
+    let payload = details
+        .static_details
+        .publish_subscribe()
+        .message_type_details()
+        .payload;
+    // SAFETY: type_name is unsafe only for implementors; reading it is fine.
+    let ours = unsafe { <T as ZeroCopySend>::type_name() };
+    if payload.type_name().to_string() != ours || payload.size() != core::mem::size_of::<T>() {
+        return Err(ConnectError::TypeMismatch {
+            kind,
+            found_size: payload.size(),
+        });
+    }
+    Ok(name)
+}
+
+fn open<T: ZeroCopySend + core::fmt::Debug>(
+    node: &Node<ipc::Service>,
+    names: &ServiceNames,
+    kind: ServiceKind,
+) -> Result<Factory<T>, ConnectError> {
+    let name = check_service::<T>(names, kind)?;
+    let key = AttributeKey::try_from(ABI_ATTRIBUTE_KEY).map_err(|_| ConnectError::Node)?;
+    let value = AttributeValue::try_from(ABI_VERSION.to_string().as_str())
+        .map_err(|_| ConnectError::Node)?;
+    let verifier = AttributeVerifier::new()
+        .require(&key, &value)
+        .map_err(|_| ConnectError::Node)?;
+    node.service_builder(&name)
+        .publish_subscribe::<T>()
+        .open_with_attributes(&verifier)
+        .map_err(|error| match error {
+            PublishSubscribeOpenError::DoesNotExist => ConnectError::NotRunning(kind),
+            PublishSubscribeOpenError::IncompatibleTypes => ConnectError::TypeMismatch {
+                kind,
+                found_size: 0,
+            },
+            PublishSubscribeOpenError::IncompatibleAttributes => {
+                ConnectError::AbiMismatch { kind, daemon: None }
+            }
+            error => ConnectError::Open { kind, error },
+        })
+}
+
+impl Client {
+    /// Connect to the daemon serving `prefix` (e.g. `"motiongen/hexapod"`).
+    pub fn connect(prefix: &str) -> Result<Self, ConnectError> {
+        let names = ServiceNames::new(prefix).map_err(ConnectError::Prefix)?;
+        let node = NodeName::new("motiongen-client")
+            .ok()
+            .and_then(|n| {
+                NodeBuilder::new()
+                    .name(&n)
+                    .signal_handling_mode(SignalHandlingMode::Disabled)
+                    .create::<ipc::Service>()
+                    .ok()
+            })
+            .ok_or(ConnectError::Node)?;
+        let command_service: Factory<JointCommand> = open(&node, &names, ServiceKind::Command)?;
+        let setpoint_service: Factory<TaskSetpoint> = open(&node, &names, ServiceKind::Setpoint)?;
+        let status_service: Factory<DaemonStatus> = open(&node, &names, ServiceKind::Status)?;
+        let setpoints = setpoint_service
+            .publisher_builder()
+            .create()
+            .map_err(|_| ConnectError::Port(ServiceKind::Setpoint))?;
+        let commands = command_service
+            .subscriber_builder()
+            .buffer_size(qos::COMMAND.subscriber_buffer_size)
+            .create()
+            .map_err(|_| ConnectError::Port(ServiceKind::Command))?;
+        let status = status_service
+            .subscriber_builder()
+            .buffer_size(qos::STATUS.subscriber_buffer_size)
+            .create()
+            .map_err(|_| ConnectError::Port(ServiceKind::Status))?;
+        Ok(Self {
+            names,
+            setpoints,
+            commands,
+            status,
+            last_status: None,
+            command_service,
+            _services: (setpoint_service, status_service),
+            _node: node,
+        })
+    }
+
+    /// The service names in use.
+    pub fn names(&self) -> &ServiceNames {
+        &self.names
+    }
+
+    /// Whether a daemon currently publishes commands (the command service has a publisher).
+    pub fn daemon_present(&self) -> bool {
+        self.command_service.dynamic_config().number_of_publishers() > 0
+    }
+
+    /// Send one setpoint as given (the caller sets `sequence`, strictly increasing; see
+    /// [`TaskSetpoint::new`] for one with the right ABI version).
+    pub fn send_setpoint(&self, sp: &TaskSetpoint) -> Result<(), SendError> {
+        self.setpoints.send_copy(*sp).map(|_| ())
+    }
+
+    /// Hand every received command, oldest first, to `f`; returns how many. Stops at the first
+    /// receive error and returns it.
+    pub fn drain_commands(&self, mut f: impl FnMut(&JointCommand)) -> Result<usize, ReceiveError> {
+        let mut n = 0;
+        while let Some(sample) = self.commands.receive()? {
+            f(sample.payload());
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// The newest command received since the last call, `None` if none arrived (older ones are
+    /// discarded; use [`Self::drain_commands`] to see all).
+    pub fn latest_command(&self) -> Option<JointCommand> {
+        let mut newest = None;
+        let _ = self.drain_commands(|c| newest = Some(*c));
+        newest
+    }
+
+    /// The newest status record received so far (kept across calls), `None` before the first.
+    pub fn latest_status(&mut self) -> Option<DaemonStatus> {
+        while let Ok(Some(sample)) = self.status.receive() {
+            self.last_status = Some(*sample.payload());
+        }
+        self.last_status
+    }
+}

@@ -1,1 +1,35 @@
-//! motiongen-daemon (placeholder, filled in by its issue).
+//! motiongen-daemon: the real-time loop and everything around it.
+//!
+//! - [`rt_loop`]: the loop thread's steady state (allocation-, lock- and I/O-free).
+//! - [`controller`]: the [`CycleController`] trait the motion controller implements.
+//! - [`daemon`]: start-up, supervision, shutdown ([`Daemon`], [`run`]).
+//! - [`publisher`], [`telemetry`]: the non-real-time threads that publish commands and status
+//!   and turn log events into `tracing` lines.
+//! - [`schedule`], [`clock`], [`histogram`], [`counters`], [`events`]: the loop's preallocated
+//!   building blocks.
+//! - [`config`], [`rt`], [`notify`], [`signals`], [`services`]: cold-path set-up.
+//!
+//! This crate knows nothing of kinematics: the math arrives through [`CycleController`].
+//! See `crates/daemon/README.md` for the threading and publishing design and its measured cost.
+
+pub mod clock;
+pub mod config;
+pub mod controller;
+pub mod counters;
+pub mod daemon;
+pub mod error;
+pub mod events;
+pub mod histogram;
+pub mod notify;
+pub mod publisher;
+pub mod rt;
+pub mod rt_loop;
+pub mod schedule;
+pub mod services;
+pub mod signals;
+pub mod telemetry;
+
+pub use config::DaemonConfig;
+pub use controller::{CycleController, CycleInfo, StatusCode, StopStatus};
+pub use daemon::{run, Daemon, Shared};
+pub use error::StartError;

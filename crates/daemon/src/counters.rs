@@ -1,0 +1,137 @@
+//! Shared, preallocated counters and latency histograms of a running daemon, and their
+//! snapshot into the [`DaemonStatus`] record.
+//!
+//! Every field has exactly one writing thread (noted per field) and is written with relaxed
+//! load + store, so the loop never executes a locked read-modify-write and never waits for a
+//! reader. Readers (telemetry) see each value atomically but not a consistent cut across fields;
+//! the final status, taken after all writers have stopped, is exact.
+
+use crate::histogram::AtomicHistogram;
+use core::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering::Relaxed};
+use motiongen_ipc::{DaemonStatus, ABI_VERSION};
+
+/// Add one to a single-writer counter.
+#[inline]
+pub(crate) fn bump(c: &AtomicU64) {
+    c.store(c.load(Relaxed).wrapping_add(1), Relaxed);
+}
+
+/// Add `n` to a single-writer counter.
+#[inline]
+pub(crate) fn add(c: &AtomicU64, n: u64) {
+    c.store(c.load(Relaxed).wrapping_add(n), Relaxed);
+}
+
+/// Counters and histograms shared by the daemon's threads (see the module docs).
+#[derive(Default)]
+pub struct Counters {
+    // --- written by the loop thread ---
+    /// Periods elapsed (executed or skipped).
+    pub cycles: AtomicU64,
+    /// Controller steps executed.
+    pub steps: AtomicU64,
+    /// Periods skipped.
+    pub skipped_periods: AtomicU64,
+    /// Commands dropped because the hand-off queue was full.
+    pub command_drops: AtomicU64,
+    /// Overruns caused by a late wake-up.
+    pub overruns_wakeup: AtomicU64,
+    /// Overruns caused by compute time.
+    pub overruns_compute: AtomicU64,
+    /// Late periods executed back-to-back.
+    pub catch_up_cycles: AtomicU64,
+    /// Setpoints accepted.
+    pub setpoints_accepted: AtomicU64,
+    /// Setpoints rejected: wrong ABI version.
+    pub rejected_abi: AtomicU64,
+    /// Setpoints rejected: sequence not increasing.
+    pub rejected_sequence: AtomicU64,
+    /// Setpoints rejected: unknown mode.
+    pub rejected_mode: AtomicU64,
+    /// Setpoints rejected: non-finite values.
+    pub rejected_non_finite: AtomicU64,
+    /// Valid setpoints superseded within one cycle.
+    pub setpoints_superseded: AtomicU64,
+    /// Subscriber receive errors.
+    pub receive_errors: AtomicU64,
+    /// Stale-stream events.
+    pub stale_events: AtomicU64,
+    /// Log events dropped (queue full).
+    pub log_drops: AtomicU64,
+    /// Last accepted setpoint sequence.
+    pub last_setpoint_sequence: AtomicU64,
+    /// Last produced command sequence.
+    pub last_command_sequence: AtomicU64,
+    /// Period index of the most recent cycle; advances while the loop is alive.
+    pub heartbeat: AtomicU64,
+    /// Current [`motiongen_ipc::DaemonState`] code.
+    pub state: AtomicU32,
+    /// Status code of the controller's most recent step.
+    pub controller_status: AtomicU32,
+    /// Wake-up latency, ns.
+    pub wakeup: AtomicHistogram,
+    /// Compute time, ns.
+    pub compute: AtomicHistogram,
+    // --- written by the publisher thread ---
+    /// Commands sent.
+    pub commands_published: AtomicU64,
+    /// Loan/send failures.
+    pub publish_errors: AtomicU64,
+    /// Enqueue → sent latency, ns.
+    pub handoff: AtomicHistogram,
+    // --- written once at start-up ---
+    /// [`motiongen_ipc::RtFlags`] granted.
+    pub rt_flags: AtomicU32,
+    /// Loop period, ns.
+    pub period_ns: AtomicU64,
+    /// Set by the loop thread when it has left its loop.
+    pub loop_done: AtomicBool,
+}
+
+impl Counters {
+    /// Assemble a status record (reader side; the caller sets `sequence`).
+    pub fn snapshot(&self, timestamp_ns: u64) -> DaemonStatus {
+        let w = self.wakeup.percentiles();
+        let c = self.compute.percentiles();
+        let h = self.handoff.percentiles();
+        let l = |a: &AtomicU64| a.load(Relaxed);
+        DaemonStatus {
+            abi_version: ABI_VERSION,
+            state: self.state.load(Relaxed),
+            rt_flags: self.rt_flags.load(Relaxed),
+            controller_status: self.controller_status.load(Relaxed),
+            sequence: 0,
+            timestamp_ns,
+            period_ns: l(&self.period_ns),
+            cycles: l(&self.cycles),
+            steps: l(&self.steps),
+            commands_published: l(&self.commands_published),
+            skipped_periods: l(&self.skipped_periods),
+            command_drops: l(&self.command_drops),
+            publish_errors: l(&self.publish_errors),
+            overruns_wakeup: l(&self.overruns_wakeup),
+            overruns_compute: l(&self.overruns_compute),
+            catch_up_cycles: l(&self.catch_up_cycles),
+            setpoints_accepted: l(&self.setpoints_accepted),
+            rejected_abi: l(&self.rejected_abi),
+            rejected_sequence: l(&self.rejected_sequence),
+            rejected_mode: l(&self.rejected_mode),
+            rejected_non_finite: l(&self.rejected_non_finite),
+            setpoints_superseded: l(&self.setpoints_superseded),
+            receive_errors: l(&self.receive_errors),
+            stale_events: l(&self.stale_events),
+            log_drops: l(&self.log_drops),
+            last_setpoint_sequence: l(&self.last_setpoint_sequence),
+            last_command_sequence: l(&self.last_command_sequence),
+            wakeup_p50_ns: w.p50,
+            wakeup_p99_ns: w.p99,
+            wakeup_max_ns: w.max,
+            compute_p50_ns: c.p50,
+            compute_p99_ns: c.p99,
+            compute_max_ns: c.max,
+            handoff_p50_ns: h.p50,
+            handoff_p99_ns: h.p99,
+            handoff_max_ns: h.max,
+        }
+    }
+}

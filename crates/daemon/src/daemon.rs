@@ -1,0 +1,417 @@
+//! Start-up, supervision and shutdown of the daemon's threads.
+//!
+//! [`Daemon::start`] does everything that may allocate or fail: it validates names, locks
+//! memory, cleans up iceoryx2 resources of dead nodes (a daemon killed with SIGKILL leaves
+//! them), creates the three services, spawns the publisher, telemetry and loop threads (each
+//! creates its own node and port) and returns once the loop has executed its first period.
+//! [`Daemon::shutdown`] requests the controlled stop and joins everything, releasing all iceoryx2
+//! resources. [`run`] adds what the binary needs: signals, sd_notify READY/WATCHDOG/STOPPING.
+
+use crate::config::DaemonConfig;
+use crate::controller::CycleController;
+use crate::counters::Counters;
+use crate::error::StartError;
+use crate::events::EventQueue;
+use crate::notify::{watchdog_interval, Notifier};
+use crate::rt::{self, RtRefusal};
+use crate::rt_loop::Stamped;
+use crate::services::{create_node, open_or_create, Factory};
+use crate::signals::TerminationSignals;
+use crate::{publisher, rt_loop, telemetry};
+use core::sync::atomic::{
+    AtomicBool,
+    Ordering::{Acquire, Relaxed, Release},
+};
+use crossbeam::queue::ArrayQueue;
+use iceoryx2::prelude::*;
+use motiongen_ipc::{DaemonStatus, JointCommand, RtFlags, ServiceKind, ServiceNames, TaskSetpoint};
+use std::sync::mpsc;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// Stack prefaulted by the loop thread before its first period.
+const LOOP_STACK_PREFAULT: usize = 256 * 1024;
+/// How long [`Daemon::start`] waits for the first period.
+const START_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// State shared by the daemon's threads. Preallocated at start-up; see [`Counters`] for who
+/// writes what.
+pub struct Shared {
+    /// Counters and histograms.
+    pub counters: Counters,
+    /// Loop → telemetry log events.
+    pub events: EventQueue,
+    /// Loop → publisher commands.
+    pub commands: ArrayQueue<Stamped>,
+    /// Set by the supervisor: controlled stop, then exit.
+    pub stop: AtomicBool,
+    /// Set by the supervisor after the loop and publisher ended: publish the final status.
+    pub telemetry_stop: AtomicBool,
+}
+
+/// Sets `loop_done` and wakes the publisher when the loop thread leaves, even by panic.
+struct LoopExit<'a> {
+    shared: &'a Shared,
+    publisher: std::thread::Thread,
+}
+
+impl Drop for LoopExit<'_> {
+    fn drop(&mut self) {
+        self.shared.counters.loop_done.store(true, Release);
+        self.publisher.unpark();
+    }
+}
+
+/// A running daemon. Not `Send`: it keeps the services open from the creating thread.
+pub struct Daemon<C> {
+    shared: Arc<Shared>,
+    names: ServiceNames,
+    loop_thread: Option<JoinHandle<C>>,
+    publisher_thread: Option<JoinHandle<()>>,
+    telemetry_thread: Option<JoinHandle<DaemonStatus>>,
+    // Dropped last: the services stay alive until every thread's ports are gone.
+    _services: (
+        Factory<TaskSetpoint>,
+        Factory<JointCommand>,
+        Factory<DaemonStatus>,
+    ),
+    _node: Node<ipc::Service>,
+}
+
+type Ready<T> = mpsc::SyncSender<Result<T, StartError>>;
+
+fn log_refusal(r: RtRefusal) {
+    tracing::warn!("{r}");
+}
+
+impl<C: CycleController + Send + 'static> Daemon<C> {
+    /// Start the daemon with `cfg`, driving `controller` on the loop thread.
+    pub fn start(cfg: &DaemonConfig, controller: C) -> Result<Self, StartError> {
+        let names = ServiceNames::new(&cfg.service_prefix).map_err(StartError::Prefix)?;
+        let shared = Arc::new(Shared {
+            counters: Counters::default(),
+            events: EventQueue::new(cfg.loop_.log_queue_capacity),
+            commands: ArrayQueue::new(cfg.loop_.command_queue_capacity),
+            stop: AtomicBool::new(false),
+            telemetry_stop: AtomicBool::new(false),
+        });
+        let c = &shared.counters;
+        c.period_ns.store(cfg.loop_.period_ns, Relaxed);
+        c.state
+            .store(motiongen_ipc::DaemonState::Starting as u32, Relaxed);
+
+        if cfg.rt.mlockall {
+            match rt::lock_memory() {
+                Ok(()) => {
+                    c.rt_flags.fetch_or(RtFlags::MLOCKALL, Relaxed);
+                }
+                Err(r) => log_refusal(r),
+            }
+        }
+
+        let node = create_node(&format!("motiongen-daemon:{}", names.prefix()))?;
+        let cleanup = node.try_cleanup_dead_nodes();
+        if cleanup.cleanups > 0 || cleanup.failed_cleanups > 0 {
+            tracing::info!(
+                cleaned = cleanup.cleanups,
+                failed = cleanup.failed_cleanups,
+                "removed iceoryx2 resources of dead nodes"
+            );
+        }
+        let sp: Factory<TaskSetpoint> = open_or_create(&node, &names, ServiceKind::Setpoint)?;
+        let cmd: Factory<JointCommand> = open_or_create(&node, &names, ServiceKind::Command)?;
+        let st: Factory<DaemonStatus> = open_or_create(&node, &names, ServiceKind::Status)?;
+        if cmd.dynamic_config().number_of_publishers() > 0 {
+            return Err(StartError::AnotherDaemon);
+        }
+
+        let mut daemon = Self {
+            shared: shared.clone(),
+            names: names.clone(),
+            loop_thread: None,
+            publisher_thread: None,
+            telemetry_thread: None,
+            _services: (sp, cmd, st),
+            _node: node,
+        };
+
+        // Publisher thread.
+        let (tx, rx) = mpsc::sync_channel(1);
+        let (s, n, prio) = (shared.clone(), names.clone(), cfg.rt.publisher_priority);
+        let handle = std::thread::Builder::new()
+            .name("mg-publisher".into())
+            .spawn(move || publisher_thread(&s, &n, prio, tx))
+            .map_err(|_| StartError::Thread)?;
+        let publisher_handle = handle.thread().clone();
+        daemon.publisher_thread = Some(handle);
+        if let Some(r) = wait_ready(&rx)? {
+            log_refusal(r);
+        }
+
+        // Telemetry thread.
+        let (tx, rx) = mpsc::sync_channel(1);
+        let period = Duration::from_secs_f64(1.0 / cfg.telemetry.status_rate_hz);
+        let (s, n) = (shared.clone(), names.clone());
+        daemon.telemetry_thread = Some(
+            std::thread::Builder::new()
+                .name("mg-telemetry".into())
+                .spawn(move || telemetry_thread(&s, &n, period, tx))
+                .map_err(|_| StartError::Thread)?,
+        );
+        wait_ready(&rx)?;
+
+        // Loop thread.
+        let (tx, rx) = mpsc::sync_channel(1);
+        let (s, n, lc, rtc) = (shared.clone(), names, cfg.loop_.clone(), cfg.rt.clone());
+        daemon.loop_thread = Some(
+            std::thread::Builder::new()
+                .name("mg-loop".into())
+                .spawn(move || loop_thread(controller, &s, &n, &lc, &rtc, publisher_handle, tx))
+                .map_err(|_| StartError::Thread)?,
+        );
+        wait_ready(&rx)?.into_iter().flatten().for_each(log_refusal);
+
+        let t0 = Instant::now();
+        while daemon.shared.counters.steps.load(Relaxed) == 0 {
+            if t0.elapsed() > START_TIMEOUT || daemon.shared.counters.loop_done.load(Acquire) {
+                return Err(StartError::LoopNotRunning);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        Ok(daemon)
+    }
+}
+
+impl<C> Daemon<C> {
+    /// The service names in use.
+    pub fn names(&self) -> &ServiceNames {
+        &self.names
+    }
+
+    /// Live counters (for supervision and tests).
+    pub fn counters(&self) -> &Counters {
+        &self.shared.counters
+    }
+
+    /// Ask the loop for a controlled stop followed by exit (non-blocking).
+    pub fn request_stop(&self) {
+        self.shared.stop.store(true, Relaxed);
+    }
+
+    /// Whether the loop thread has left its loop.
+    pub fn loop_finished(&self) -> bool {
+        self.shared.counters.loop_done.load(Acquire)
+    }
+
+    /// Controlled stop, join all threads, publish and return the final status and the
+    /// controller (`None` if the loop thread panicked).
+    pub fn shutdown(mut self) -> (DaemonStatus, Option<C>) {
+        self.stop_threads()
+    }
+
+    fn stop_threads(&mut self) -> (DaemonStatus, Option<C>) {
+        self.request_stop();
+        let ctl = self.loop_thread.take().and_then(|h| h.join().ok());
+        // A loop that never started leaves loop_done unset; the publisher must still end.
+        self.shared.counters.loop_done.store(true, Release);
+        if let Some(h) = self.publisher_thread.take() {
+            h.thread().unpark();
+            let _ = h.join();
+        }
+        self.shared.telemetry_stop.store(true, Release);
+        let status = self
+            .telemetry_thread
+            .take()
+            .and_then(|h| h.join().ok())
+            .unwrap_or_else(|| self.shared.counters.snapshot(crate::clock::monotonic_ns()));
+        (status, ctl)
+    }
+}
+
+impl<C> Drop for Daemon<C> {
+    fn drop(&mut self) {
+        if self.loop_thread.is_some()
+            || self.publisher_thread.is_some()
+            || self.telemetry_thread.is_some()
+        {
+            self.stop_threads();
+        }
+    }
+}
+
+fn wait_ready<T>(rx: &mpsc::Receiver<Result<T, StartError>>) -> Result<T, StartError> {
+    rx.recv().map_err(|_| StartError::Thread)?
+}
+
+fn publisher_thread(
+    shared: &Shared,
+    names: &ServiceNames,
+    priority: Option<i32>,
+    ready: Ready<Option<RtRefusal>>,
+) {
+    let refusal = priority.and_then(|p| rt::set_current_thread_fifo(p).err());
+    let setup = || -> Result<_, StartError> {
+        let node = create_node(&format!("motiongen-publisher:{}", names.prefix()))?;
+        let service: Factory<JointCommand> = open_or_create(&node, names, ServiceKind::Command)?;
+        let publisher =
+            service
+                .publisher_builder()
+                .create()
+                .map_err(|error| StartError::Publisher {
+                    kind: ServiceKind::Command,
+                    error,
+                })?;
+        Ok((node, service, publisher))
+    };
+    match setup() {
+        Ok((_node, _service, p)) => {
+            if ready.send(Ok(refusal)).is_ok() {
+                publisher::run(&p, shared);
+            }
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+        }
+    }
+}
+
+fn telemetry_thread(
+    shared: &Shared,
+    names: &ServiceNames,
+    period: Duration,
+    ready: Ready<()>,
+) -> DaemonStatus {
+    let setup = || -> Result<_, StartError> {
+        let node = create_node(&format!("motiongen-telemetry:{}", names.prefix()))?;
+        let service: Factory<DaemonStatus> = open_or_create(&node, names, ServiceKind::Status)?;
+        let publisher =
+            service
+                .publisher_builder()
+                .create()
+                .map_err(|error| StartError::Publisher {
+                    kind: ServiceKind::Status,
+                    error,
+                })?;
+        Ok((node, service, publisher))
+    };
+    match setup() {
+        Ok((_node, _service, p)) => {
+            if ready.send(Ok(())).is_ok() {
+                return telemetry::run(&p, shared, period);
+            }
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+        }
+    }
+    shared.counters.snapshot(crate::clock::monotonic_ns())
+}
+
+fn loop_thread<C: CycleController>(
+    mut controller: C,
+    shared: &Shared,
+    names: &ServiceNames,
+    cfg: &crate::config::LoopConfig,
+    rtc: &crate::config::RtConfig,
+    publisher: std::thread::Thread,
+    ready: Ready<[Option<RtRefusal>; 2]>,
+) -> C {
+    let _exit = LoopExit {
+        shared,
+        publisher: publisher.clone(),
+    };
+    let c = &shared.counters;
+    let mut refusals = [None, None];
+    if !rtc.loop_cpus.is_empty() {
+        match rt::pin_current_thread(&rtc.loop_cpus) {
+            Ok(()) => {
+                c.rt_flags.fetch_or(RtFlags::AFFINITY, Relaxed);
+            }
+            Err(r) => refusals[0] = Some(r),
+        }
+    }
+    if let Some(p) = rtc.loop_priority {
+        match rt::set_current_thread_fifo(p) {
+            Ok(()) => {
+                c.rt_flags.fetch_or(RtFlags::SCHED_FIFO, Relaxed);
+            }
+            Err(r) => refusals[1] = Some(r),
+        }
+    }
+    let setup = || -> Result<_, StartError> {
+        let node = create_node(&format!("motiongen-loop:{}", names.prefix()))?;
+        let service: Factory<TaskSetpoint> = open_or_create(&node, names, ServiceKind::Setpoint)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(motiongen_ipc::qos::SETPOINT.subscriber_buffer_size)
+            .create()
+            .map_err(StartError::Subscriber)?;
+        Ok((node, service, subscriber))
+    };
+    match setup() {
+        Ok((_node, _service, mut subscriber)) => {
+            controller.warm_up();
+            rt::prefault_stack(LOOP_STACK_PREFAULT);
+            if ready.send(Ok(refusals)).is_ok() {
+                rt_loop::run(&mut controller, &mut subscriber, shared, cfg, &publisher);
+            }
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+        }
+    }
+    controller
+}
+
+/// Run the daemon until SIGTERM or SIGINT, as the `motiongen run` binary does: block the
+/// signals, start, send `READY=1` once the loop runs, feed the watchdog only while the loop's
+/// heartbeat advances, and on a signal perform the controlled stop and return the final status.
+pub fn run<C: CycleController + Send + 'static>(
+    cfg: &DaemonConfig,
+    controller: C,
+) -> Result<DaemonStatus, StartError> {
+    let signals = TerminationSignals::block().map_err(|_| StartError::Thread)?;
+    let notifier = Notifier::from_env();
+    let daemon = Daemon::start(cfg, controller)?;
+    tracing::info!(prefix = daemon.names().prefix(), "daemon ready");
+    notifier.notify("READY=1");
+
+    let feed_every = watchdog_interval().map(|d| d / 2);
+    let mut last_beat = daemon.counters().heartbeat.load(Relaxed);
+    let mut last_feed = Instant::now();
+    let mut stall_logged = false;
+    loop {
+        if let Some(sig) = signals.wait(Duration::from_millis(20)) {
+            tracing::info!(signal = sig, "termination signal: controlled stop");
+            break;
+        }
+        if daemon.loop_finished() {
+            tracing::error!("the loop thread ended on its own");
+            break;
+        }
+        if let Some(every) = feed_every {
+            if last_feed.elapsed() >= every {
+                let beat = daemon.counters().heartbeat.load(Relaxed);
+                if beat != last_beat {
+                    notifier.notify("WATCHDOG=1");
+                    last_beat = beat;
+                    last_feed = Instant::now();
+                    stall_logged = false;
+                } else if !stall_logged {
+                    tracing::error!("loop heartbeat stalled: not feeding the watchdog");
+                    stall_logged = true;
+                }
+            }
+        }
+    }
+    notifier.notify("STOPPING=1");
+    let (status, _) = daemon.shutdown();
+    tracing::info!(
+        cycles = status.cycles,
+        published = status.commands_published,
+        skipped = status.skipped_periods,
+        "daemon stopped"
+    );
+    Ok(status)
+}
