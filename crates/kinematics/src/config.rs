@@ -681,16 +681,27 @@ fn optional_positive_angle(
         .transpose()
 }
 
-/// An angle array (deg or rad by name), in rad, every element finite. Its path is returned for
-/// follow-up checks.
+/// An angle array read from a `_deg` or `_rad` field, converted to rad.
+struct AngleArr<const N: usize> {
+    rad: [f64; N],
+    /// The field it came from, for follow-up checks.
+    path: String,
+    span: Range<usize>,
+}
+
+/// An angle array (deg or rad by name), every element finite; `None` if absent.
 fn angle_arr<const N: usize>(
     ctx: &Ctx<'_>,
     table: &str,
     deg: (&Option<SArr<N>>, &str),
     rad: (&Option<SArr<N>>, &str),
-) -> Result<Option<([f64; N], String, Range<usize>)>, ConfigError> {
+) -> Result<Option<AngleArr<N>>, ConfigError> {
     match pick_angle(ctx, table, deg, rad, span_of)? {
-        Some((a, k, path)) => Ok(Some((finite_arr(ctx, a, &path, k)?, path, span_of(a)))),
+        Some((a, k, path)) => Ok(Some(AngleArr {
+            rad: finite_arr(ctx, a, &path, k)?,
+            path,
+            span: span_of(a),
+        })),
         None => Ok(None),
     }
 }
@@ -700,7 +711,7 @@ fn required_angle_arr<const N: usize>(
     table: (&str, Range<usize>),
     deg: (&Option<SArr<N>>, &str),
     rad: (&Option<SArr<N>>, &str),
-) -> Result<([f64; N], String, Range<usize>), ConfigError> {
+) -> Result<AngleArr<N>, ConfigError> {
     angle_arr(ctx, table.0, deg, rad)?
         .ok_or_else(|| missing(ctx, table.1, table.0, &[deg.1, rad.1]))
 }
@@ -736,7 +747,7 @@ fn check_distinct(
                     span,
                     field,
                     format!(
-                        "{what} of leg {} coincides with that of leg {} (distance {dist:e} m < {COINCIDENT_POINT_TOL_M:e} m)",
+                        "{what} of leg {} coincides with that of leg {} (distance {dist} m, closer than {COINCIDENT_POINT_TOL_M} m)",
                         k + 1,
                         i + 1
                     ),
@@ -800,7 +811,11 @@ impl RawHexapodFile {
 }
 
 fn validate_leg_chain(ctx: &Ctx<'_>, chain: &RawLegChain) -> Result<(), ConfigError> {
-    let Some((alpha, path, span)) = angle_arr(
+    let Some(AngleArr {
+        rad: alpha,
+        path,
+        span,
+    }) = angle_arr(
         ctx,
         "leg_chain",
         (&chain.mdh_alpha_deg, "mdh_alpha_deg"),
@@ -995,7 +1010,7 @@ fn explicit_hexapod(
             (&leg.base_frame_cardan_deg, "base_frame_cardan_deg"),
             (&leg.base_frame_cardan_rad, "base_frame_cardan_rad"),
         )? {
-            Some((a, _, _)) => cardan_xyz_to_matrix(&Vector3::from(a)),
+            Some(a) => cardan_xyz_to_matrix(&Vector3::from(a.rad)),
             None => radial_frame(&m.base_points_m[i]),
         };
         m.platform_frames[i] = match angle_arr(
@@ -1004,7 +1019,7 @@ fn explicit_hexapod(
             (&leg.platform_frame_cardan_deg, "platform_frame_cardan_deg"),
             (&leg.platform_frame_cardan_rad, "platform_frame_cardan_rad"),
         )? {
-            Some((a, _, _)) => cardan_xyz_to_matrix(&Vector3::from(a)),
+            Some(a) => cardan_xyz_to_matrix(&Vector3::from(a.rad)),
             None => radial_frame(&m.platform_points_m[i]),
         };
     }
@@ -1048,7 +1063,7 @@ fn frame(
         (&f.cardan_deg, "cardan_deg"),
         (&f.cardan_rad, "cardan_rad"),
     )? {
-        Some((a, _, _)) => cardan_xyz_to_matrix(&Vector3::from(a)),
+        Some(a) => cardan_xyz_to_matrix(&Vector3::from(a.rad)),
         None => Matrix3::identity(),
     };
     Ok(Isometry3::from_parts(
@@ -1064,19 +1079,20 @@ impl RawSerialFile {
         let dh = self.dh.get_ref();
         let a_m = finite_arr(ctx, &dh.a_m, "dh.a_m", 1.0)?;
         let d_m = finite_arr(ctx, &dh.d_m, "dh.d_m", 1.0)?;
-        let (alpha_rad, _, _) = required_angle_arr(
+        let alpha_rad = required_angle_arr(
             ctx,
             ("dh", dh_span),
             (&dh.alpha_deg, "alpha_deg"),
             (&dh.alpha_rad, "alpha_rad"),
-        )?;
+        )?
+        .rad;
         let theta_offset_rad = angle_arr(
             ctx,
             "dh",
             (&dh.theta_offset_deg, "theta_offset_deg"),
             (&dh.theta_offset_rad, "theta_offset_rad"),
         )?
-        .map_or([0.0; N_JOINTS], |(a, _, _)| a);
+        .map_or([0.0; N_JOINTS], |a| a.rad);
         let convention = match dh.convention {
             RawConvention::Standard => DhConvention::Standard,
             RawConvention::Modified => DhConvention::Modified,
@@ -1108,13 +1124,21 @@ fn validate_serial_limits(
 ) -> Result<SerialLimits, ConfigError> {
     let t = ("limits", limits.span());
     let l = limits.get_ref();
-    let (q_min_rad, min_path, _) = required_angle_arr(
+    let AngleArr {
+        rad: q_min_rad,
+        path: min_path,
+        ..
+    } = required_angle_arr(
         ctx,
         t.clone(),
         (&l.q_min_deg, "q_min_deg"),
         (&l.q_min_rad, "q_min_rad"),
     )?;
-    let (q_max_rad, max_path, _) = required_angle_arr(
+    let AngleArr {
+        rad: q_max_rad,
+        path: max_path,
+        ..
+    } = required_angle_arr(
         ctx,
         t.clone(),
         (&l.q_max_deg, "q_max_deg"),
