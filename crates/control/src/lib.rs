@@ -7,3 +7,4 @@
 
 pub mod trajectory;
 pub mod nullspace;
+pub mod serial_controller;
