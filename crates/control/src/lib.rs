@@ -7,4 +7,6 @@
 
 pub mod trajectory;
 pub mod nullspace;
+pub mod pose_opt;
 pub mod serial_controller;
+pub mod scenario;

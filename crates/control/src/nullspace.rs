@@ -583,29 +583,31 @@ impl NullspaceController {
         } else {
             alpha_n
         };
-        let mut feasible = acc;
-        let mut both = feasible;
-        both.lo = both.lo.max(vel.lo);
-        both.hi = both.hi.min(vel.hi);
-        if !both.is_empty() {
-            feasible = both;
-            let mut all = feasible;
-            all.lo = all.lo.max(pos.lo);
-            all.hi = all.hi.min(pos.hi);
-            if !all.is_empty() {
-                feasible = all;
+        // Priorities: acceleration limits (hard), then velocity, then position. Where a lower
+        // priority cannot be met inside the higher ones, take the value nearest to it (the
+        // least violation): with one redundant coordinate this is exact.
+        let nearest = |iv: &Interval, v: f64| {
+            if iv.is_empty() {
+                0.5 * (iv.lo + iv.hi)
             } else {
-                task_ok = false;
+                iv.clamp(v)
             }
+        };
+        let mut av = acc;
+        av.lo = av.lo.max(vel.lo);
+        av.hi = av.hi.min(vel.hi);
+        let mut avp = av;
+        avp.lo = avp.lo.max(pos.lo);
+        avp.hi = avp.hi.min(pos.hi);
+        let alpha = if !avp.is_empty() {
+            avp.clamp(desired)
+        } else if !av.is_empty() {
+            task_ok = false;
+            av.clamp(nearest(&pos, desired))
         } else {
             task_ok = false;
-        }
-        let alpha = if feasible.is_empty() {
-            task_ok = false;
-            // Acceleration limits cannot all be met: the least-violating value.
-            0.5 * (feasible.lo + feasible.hi)
-        } else {
-            feasible.clamp(desired)
+            let v = nearest(&vel, desired);
+            nearest(&acc, v)
         };
         if !task_ok {
             flags_out |= flags::TASK_INFEASIBLE;
