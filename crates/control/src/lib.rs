@@ -10,3 +10,4 @@ pub mod nullspace;
 pub mod pose_opt;
 pub mod serial_controller;
 pub mod scenario;
+pub mod analysis;
