@@ -152,7 +152,7 @@ fn check_service<T: ZeroCopySend>(
         .payload;
     // SAFETY: type_name is unsafe only for implementors; reading it is fine.
     let ours = unsafe { <T as ZeroCopySend>::type_name() };
-    if payload.type_name().to_string() != ours || payload.size() != core::mem::size_of::<T>() {
+    if *payload.type_name() != ours || payload.size() != core::mem::size_of::<T>() {
         return Err(ConnectError::TypeMismatch {
             kind,
             found_size: payload.size(),

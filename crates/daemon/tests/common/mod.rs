@@ -82,8 +82,10 @@ pub fn no_hook(_: u64) {}
 
 /// A config with a prefix unique to this process and test.
 pub fn test_config(test: &str) -> DaemonConfig {
-    let mut cfg = DaemonConfig::default();
-    cfg.service_prefix = format!("motiongen-test/{test}-{}", std::process::id());
+    let mut cfg = DaemonConfig {
+        service_prefix: format!("motiongen-test/{test}-{}", std::process::id()),
+        ..DaemonConfig::default()
+    };
     cfg.telemetry.status_rate_hz = 50.0;
     cfg
 }
@@ -130,7 +132,10 @@ pub fn connect(prefix: &str) -> Client {
         match Client::connect(prefix) {
             Ok(c) => return c,
             Err(e) if t0.elapsed() > Duration::from_secs(10) => panic!("connect: {e}"),
-            Err(_) => std::thread::sleep(Duration::from_millis(10)),
+            Err(e) => {
+                eprintln!("connect retry: {e}");
+                std::thread::sleep(Duration::from_millis(10))
+            }
         }
     }
 }
