@@ -188,6 +188,8 @@ pub enum PoseOptError {
     CriterionUndefined = 6,
     /// The method is not available for this robot ([`Method::Search`] needs a closed-form IK).
     MethodUnsupported = 7,
+    /// The task's φy is within the gimbal-lock margin of ±90° (|cos φy| < 1e-6).
+    GimbalLock = 8,
 }
 
 impl PoseOptError {
@@ -205,6 +207,7 @@ impl PoseOptError {
             Self::TaskNotConverged => "start could not be brought onto the task manifold",
             Self::CriterionUndefined => "criterion not finite at the start",
             Self::MethodUnsupported => "method not available for this robot",
+            Self::GimbalLock => "task at Cardan gimbal lock (phi_y near +-90 deg)",
         }
     }
 }
@@ -221,6 +224,7 @@ impl From<KinError> for PoseOptError {
     fn from(e: KinError) -> Self {
         match e {
             KinError::NonFinite => Self::NonFinite,
+            KinError::GimbalLock => Self::GimbalLock,
             _ => Self::Kinematics,
         }
     }
@@ -317,6 +321,17 @@ pub trait PoseProblem<const N: usize, const M: usize> {
 #[inline]
 fn task_x(y: &Vector5<f64>, phi_z: f64) -> Vector6<f64> {
     Vector6::new(y[0], y[1], y[2], y[3], y[4], phi_z)
+}
+
+/// Finite inputs, task away from the Cardan gimbal lock.
+fn check_inputs<const N: usize>(y: &Vector5<f64>, q: &SVector<f64, N>) -> Result<(), PoseOptError> {
+    if !(y.iter().all(|v| v.is_finite()) && q.iter().all(|v| v.is_finite())) {
+        return Err(PoseOptError::NonFinite);
+    }
+    if y[4].cos().abs() < 1e-6 {
+        return Err(PoseOptError::GimbalLock);
+    }
+    Ok(())
 }
 
 #[inline]
@@ -535,9 +550,7 @@ where
     where
         F: FnMut(&PoseIterate<N>),
     {
-        if !(y.iter().all(|v| v.is_finite()) && q0.iter().all(|v| v.is_finite())) {
-            return Err(PoseOptError::NonFinite);
-        }
+        check_inputs(y, q0)?;
         match method {
             Method::Newton | Method::NewtonGeneral => self.newton(y, q0, method, observer),
             Method::Search => {
@@ -559,9 +572,7 @@ where
         q: &SVector<f64, N>,
         scheme: GradientScheme,
     ) -> Result<ProjectedGradient<N>, PoseOptError> {
-        if !(y.iter().all(|v| v.is_finite()) && q.iter().all(|v| v.is_finite())) {
-            return Err(PoseOptError::NonFinite);
-        }
+        check_inputs(y, q)?;
         let mut qc = *q;
         let mut cnt = Counters::default();
         self.correct(&mut qc, y, &mut cnt)?;
@@ -988,17 +999,24 @@ mod tests {
     use super::*;
 
     #[test]
-    fn brent_finds_parabola_minimum() {
+    fn brent_finds_minima_to_tolerance() {
+        // Near a minimum f is flat to second order: x is resolvable to about sqrt(eps)·|x|,
+        // so the tolerance is 1e-7, not 1e-9.
         let mut n = 0;
         let mut f = |x: f64| {
             n += 1;
             (x - 0.3) * (x - 0.3) + 2.0
         };
         let f0 = f(0.0);
-        let out = brent(&mut f, -1.0, 1.0, 0.0, f0, 1e-9, 100);
+        let out = brent(&mut f, -1.0, 1.0, 0.0, f0, 1e-7, 100);
         assert!(out.converged);
-        assert!((out.x - 0.3).abs() < 1e-8, "x = {}", out.x);
+        assert!((out.x - 0.3).abs() < 3e-7, "x = {}", out.x);
         assert!(n < 20, "evaluations {n}");
+        let mut g = |x: f64| x.cos();
+        let out = brent(&mut g, 2.0, 4.0, 2.5, 2.5f64.cos(), 1e-7, 100);
+        assert!(out.converged && (out.x - core::f64::consts::PI).abs() < 3e-7);
+        let capped = brent(&mut g, 2.0, 4.0, 2.5, 2.5f64.cos(), 1e-7, 2);
+        assert!(!capped.converged && capped.iterations == 2);
     }
 
     #[test]

@@ -490,6 +490,12 @@ fn caps_and_errors() {
         opt.optimize(&y, &nan, Method::Newton),
         Err(PoseOptError::NonFinite)
     );
+    let mut y_lock = y;
+    y_lock[4] = 90.0 * DEG;
+    assert_eq!(
+        opt.optimize(&y_lock, &q0, Method::Search),
+        Err(PoseOptError::GimbalLock)
+    );
     let bad = PoseOptParams {
         max_step_rad: 0.0,
         ..Default::default()
