@@ -35,9 +35,10 @@
 //! stops as converged when |∂h/∂φz| ≤ `grad_tol`·max(h, 1) (per rad) and the last accepted
 //! change of h (or, at a start that is already stationary, the first-order change the next
 //! step would make) is ≤ `h_tol`·max(h, 1). If `max_rejections` halvings in a row find no
-//! decrease, it stops, converged if the gradient test holds. Every loop has a cap (`max_iterations` nullspace steps,
-//! `max_task_iterations` corrections per step, `max_rejections` consecutive halvings); hitting a
-//! cap returns the best iterate with `converged = false`, not an error.
+//! decrease, it stops, converged if the gradient test holds. Every loop has a cap
+//! (`max_iterations` nullspace steps, `max_task_iterations` corrections per step,
+//! `max_rejections` consecutive halvings); hitting a cap returns the best iterate with
+//! `converged = false`, not an error.
 //!
 //! # What it may not do
 //! No heap allocation (all buffers are fixed-size values owned by [`PoseOptimizer`], built once),
