@@ -1,1 +1,196 @@
-fn main() {}
+//! `motiongen`: the command-line front end. One subcommand per user task, thin over the crates:
+//! raw arguments (mm, deg) are validated and converted to SI here, at the edge, and everything
+//! else is done by motiongen-kinematics / motiongen-control (and the daemon crate for `run`).
+
+mod cli_daemon;
+mod cli_ik;
+mod cli_offline;
+mod plot;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "motiongen",
+    version,
+    about = "Real-time nullspace motion generation for task-redundant robots in pointing tasks"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Validate a robot model (and/or a daemon config) and print a summary.
+    Check {
+        /// Robot model file (TOML).
+        #[arg(long)]
+        robot: Option<PathBuf>,
+        /// Daemon config file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Evaluate h = cond(J_x^-1) over phi_z at a task pose: minima, singularities, limits.
+    Sweep {
+        /// Robot model file.
+        #[arg(long)]
+        robot: PathBuf,
+        /// Task pose x_mm,y_mm,z_mm,phix_deg,phiy_deg.
+        #[arg(long, allow_hyphen_values = true)]
+        pose: String,
+        /// First phi_z, deg.
+        #[arg(long, default_value_t = -180.0, allow_hyphen_values = true)]
+        from: f64,
+        /// Last phi_z, deg.
+        #[arg(long, default_value_t = 180.0, allow_hyphen_values = true)]
+        to: f64,
+        /// Step, deg.
+        #[arg(long, default_value_t = 0.1)]
+        step: f64,
+        /// Write every sample as CSV.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Kinematics at one configuration: serial --q (rad), hexapod --pose (mm, deg).
+    Kin {
+        /// Robot model file.
+        #[arg(long)]
+        robot: PathBuf,
+        /// Joint angles q1,..,q6 in rad (serial arms).
+        #[arg(long, allow_hyphen_values = true)]
+        q: Option<String>,
+        /// Pose x_mm,y_mm,z_mm,phix_deg,phiy_deg,phiz_deg (hexapods).
+        #[arg(long, allow_hyphen_values = true)]
+        pose: Option<String>,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Position-level IK with nullspace optimisation of phi_z (paper eq. 6).
+    Ik {
+        /// Robot model file.
+        #[arg(long)]
+        robot: PathBuf,
+        /// Task pose x_mm,y_mm,z_mm,phix_deg,phiy_deg.
+        #[arg(long, allow_hyphen_values = true)]
+        pose: String,
+        /// Start value of phi_z, deg.
+        #[arg(long, allow_hyphen_values = true, default_value_t = 0.0)]
+        phi_z_start: f64,
+        /// newton (phi_z quotient, eq. 16/28) | newton-general (per joint, eq. 9/27) | search.
+        #[arg(long, default_value = "newton")]
+        method: String,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Simulate a scenario offline with the real-time controller.
+    Simulate {
+        /// Scenario file (config/scenarios/*.toml).
+        #[arg(long)]
+        scenario: PathBuf,
+        /// Run only this setting (default: all).
+        #[arg(long)]
+        setting: Option<String>,
+        /// Per-sample CSV (with several settings: one file per setting, suffixed).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Plot h(t) and phi_z(t) as PNG.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Machine-readable summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The performance map of Fig. 5a over a trajectory scenario.
+    Map {
+        /// Scenario file with a multipoint task.
+        #[arg(long)]
+        scenario: PathBuf,
+        /// phi_z resolution, deg.
+        #[arg(long, default_value_t = 1.0)]
+        phi_step: f64,
+        /// Number of path samples (columns).
+        #[arg(long, default_value_t = 1062)]
+        samples: usize,
+        /// CSV output (s, phi_z_deg, cond, violation).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// PNG output with the simulated phi_z(s) of every setting drawn over it.
+        #[arg(long)]
+        png: Option<PathBuf>,
+        /// Machine-readable summary.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Check { robot, config } => cli_offline::check(robot.as_deref(), config.as_deref()),
+        Cmd::Sweep {
+            robot,
+            pose,
+            from,
+            to,
+            step,
+            out,
+            json,
+        } => cli_offline::sweep(&robot, &pose, from, to, step, out.as_deref(), json),
+        Cmd::Kin {
+            robot,
+            q,
+            pose,
+            json,
+        } => cli_offline::kin(&robot, q.as_deref(), pose.as_deref(), json),
+        Cmd::Ik {
+            robot,
+            pose,
+            phi_z_start,
+            method,
+            json,
+        } => cli_offline::ik(&robot, &pose, phi_z_start, &method, json),
+        Cmd::Simulate {
+            scenario,
+            setting,
+            out,
+            plot,
+            json,
+        } => cli_offline::simulate(
+            &scenario,
+            setting.as_deref(),
+            out.as_deref(),
+            plot.as_deref(),
+            json,
+        ),
+        Cmd::Map {
+            scenario,
+            phi_step,
+            samples,
+            out,
+            png,
+            json,
+        } => cli_offline::map(
+            &scenario,
+            phi_step,
+            samples,
+            out.as_deref(),
+            png.as_deref(),
+            json,
+        ),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("motiongen: error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

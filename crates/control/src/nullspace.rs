@@ -269,8 +269,10 @@ pub struct StepStatus {
     pub phi_z_rad: f64,
     /// φ̇z, rad/s.
     pub phi_z_rate_rad_s: f64,
-    /// φ̈z, rad/s².
+    /// φ̈z commanded (after the limits), rad/s².
     pub phi_z_acc_rad_s2: f64,
+    /// φ̈z the controller asked for before the limits (task + nullspace), rad/s².
+    pub phi_z_acc_demand_rad_s2: f64,
     /// [`flags`] bits.
     pub active_limits: u32,
 }
@@ -319,6 +321,9 @@ impl JointCommand {
         Vector6::from_fn(|i, _| self.qdd[6 * i + 2])
     }
 }
+
+/// Above this cond(J_x⁻¹) the actuator-space scheme has no J_x to work with.
+pub const ACTUATOR_COND_MAX: f64 = 1e12;
 
 /// A closed interval for φ̈z, possibly empty (lo > hi).
 #[derive(Clone, Copy, Debug)]
@@ -508,16 +513,33 @@ impl NullspaceController {
         // Gradient ∂h/∂φz by the two-evaluation quotient (eq. 28) on the closed-form IK.
         let mut x1 = te.pose.x;
         x1[5] += p.gradient_step_rad;
-        let h1 = self.model.cond_at(&x1).map(|v| v.0).unwrap_or(f64::INFINITY);
+        let h_at = |phi_z: f64| {
+            let mut xx = te.pose.x;
+            xx[5] = phi_z;
+            self.model
+                .cond_at(&xx)
+                .map(|v| v.0)
+                .unwrap_or(f64::INFINITY)
+        };
+        let h1 = h_at(x1[5]);
         let mut dh = (h1 - h0) / p.gradient_step_rad;
         if !dh.is_finite() {
-            dh = 0.0;
+            // Numerically exactly singular here (h = ∞): the slope still points away from the
+            // singularity; take it from a wider central difference, or from the finite side.
+            let w = 1e3 * p.gradient_step_rad;
+            let (hp, hm) = (h_at(te.pose.x[5] + w), h_at(te.pose.x[5] - w));
+            dh = match (hp.is_finite(), hm.is_finite()) {
+                (true, true) => (hp - hm) / (2.0 * w),
+                (true, false) => -1e6 / w,
+                (false, true) => 1e6 / w,
+                (false, false) => 0.0,
+            };
         }
 
         let nn = te.nn.max(1e-300);
         // φz-coordinates of the projected vectors: N·w = J̃₆·(J̃₆ᵀw/‖J̃₆‖²).
         let coord = |w: &Vector36| te.j6.dot(w) / nn;
-        let alpha_task = -coord(&te.a0);
+        let mut alpha_task = -coord(&te.a0);
 
         let use_actuator = match p.space {
             NullspaceSpace::FullJoint => false,
@@ -529,7 +551,9 @@ impl NullspaceController {
             (0.0, Vector36::zeros())
         } else if use_actuator {
             flags_out |= flags::ACTUATOR_SPACE;
-            self.actuator_terms(&te, dh, &g_lim)
+            let (a_task, a_p, nvd) = self.actuator_terms(&te, h0, dh, &g_lim, &sp.ydd);
+            alpha_task = a_task;
+            (a_p, nvd)
         } else {
             let scale = match p.gradient_scale {
                 GradientScale::Authors => NQ as f64,
@@ -651,6 +675,7 @@ impl NullspaceController {
             phi_z_rad: self.phi_z_rad,
             phi_z_rate_rad_s: self.phi_z_rate_rad_s,
             phi_z_acc_rad_s2: alpha,
+            phi_z_acc_demand_rad_s2: desired,
             active_limits: flags_out,
         };
         // Integrate with constant acceleration over the sample.
@@ -662,24 +687,56 @@ impl NullspaceController {
         Ok(status)
     }
 
-    /// Nullspace terms in actuator space (eq. 25, 29, 30) mapped to all joints with the k′
-    /// compensation. Returns (α_P, N·v_D in joint space).
-    fn actuator_terms(&self, te: &TaskEval, dh: f64, g_lim: &Vector36) -> (f64, Vector36) {
+    /// Task and nullspace terms in actuator space (eq. 25, 29, 30), the nullspace part mapped to
+    /// all joints with the k′ compensation. Returns (φ̈z of the task part θ̈_T, α_P, N·v_D in
+    /// joint space). Everything here goes through J_x = (J_x⁻¹)⁻¹, so it degrades with
+    /// cond(J_x⁻¹); without J_x (singular) it returns no motion.
+    fn actuator_terms(
+        &self,
+        te: &TaskEval,
+        h0: f64,
+        dh: f64,
+        g_lim: &Vector36,
+        ydd: &Vector5<f64>,
+    ) -> (f64, f64, Vector36) {
         let p = &self.params;
         let jinv = self.model.jx_inv(&te.pose);
+        // J_x = (J_x⁻¹)⁻¹ carries a relative error of about cond·ε: beyond cond = 1e12 it is
+        // numerically undefined (at the singularity it does not exist), so there is no
+        // actuator-space motion to compute.
+        if h0.is_nan() || h0 >= ACTUATOR_COND_MAX {
+            return (0.0, 0.0, Vector36::zeros());
+        }
         let Some(jx) = jinv.try_inverse() else {
-            return (0.0, Vector36::zeros());
+            return (0.0, 0.0, Vector36::zeros());
         };
         let jy: Matrix5x6<f64> = jx.fixed_rows::<5>(0).into_owned();
         let gram: Matrix5<f64> = jy * jy.transpose();
         let Some(gi) = gram.try_inverse() else {
-            return (0.0, Vector36::zeros());
+            return (0.0, 0.0, Vector36::zeros());
         };
-        let n_theta: Matrix6<f64> = Matrix6::identity() - jy.transpose() * gi * jy;
+        let jy_pinv = jy.transpose() * gi;
+        let n_theta: Matrix6<f64> = Matrix6::identity() - jy_pinv * jy;
+        // θ̈_T = J_y^#(ÿ − J̇_y θ̇) with J̇_x θ̇ = −J_x·(J̇_x⁻¹ẋ) (the actuated rows of J̃̇x⁻¹ẋ).
+        // a₀ = J̃x⁻¹(ÿ, 0) + J̃̇x⁻¹ẋ: its actuated rows minus J_x⁻¹(ÿ, 0) are J̇_x⁻¹ẋ.
+        let xdd = Vector6::new(ydd[0], ydd[1], ydd[2], ydd[3], ydd[4], 0.0);
+        let qdd0_theta = Vector6::from_fn(|i, _| te.a0[6 * i + 2]) - jinv * xdd;
+        let jdot_theta_d: Vector6<f64> = -(jx * qdd0_theta);
+        let jy_dot_theta_d = Vector5::new(
+            jdot_theta_d[0],
+            jdot_theta_d[1],
+            jdot_theta_d[2],
+            jdot_theta_d[3],
+            jdot_theta_d[4],
+        );
+        let theta_dd_t = jy_pinv * (ydd - jy_dot_theta_d);
+        // The platform acceleration this implies: ẍ = J_x·(θ̈ − J̇_x⁻¹ẋ); its φz component.
+        let alpha_task = (jx * (theta_dd_t - qdd0_theta))[5];
         // q̇ = J̃x⁻¹·J_x·θ̇ (eq. 24).
         let map: SMatrix<f64, NQ, 6> = te.jt * jx;
-        let kprime = map.norm().max(1e-300); // Frobenius ≥ 2-norm; see below
-        let kprime = two_norm_36x6(&map).unwrap_or(kprime);
+        let kprime = two_norm_36x6(&map)
+            .unwrap_or_else(|| map.norm())
+            .max(1e-300);
         let grad_theta: Vector6<f64> = jx.row(5).transpose() * dh;
         let thetad = Vector6::from_fn(|i, _| te.qd[6 * i + 2]);
         let g_lim_theta = Vector6::from_fn(|i, _| g_lim[6 * i + 2]);
@@ -688,7 +745,12 @@ impl NullspaceController {
         let qdd_p = map * (n_theta * v_p) / kprime;
         let nvd = map * (n_theta * v_d) / kprime;
         let nn = te.nn.max(1e-300);
-        (te.j6.dot(&qdd_p) / nn, nvd)
+        let a = (alpha_task, te.j6.dot(&qdd_p) / nn, nvd);
+        if a.0.is_finite() && a.1.is_finite() && nvd.iter().all(|v| v.is_finite()) {
+            a
+        } else {
+            (0.0, 0.0, Vector36::zeros())
+        }
     }
 
     /// A command that decelerates the redundant coordinate to rest within the limits and holds

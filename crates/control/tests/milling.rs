@@ -4,7 +4,10 @@ use motiongen_control::scenario::*;
 use motiongen_kinematics::hexapod::{HexapodLimits, HexapodModel};
 
 fn scenario() -> ScenarioFile {
-    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/scenarios/milling_bezel.toml");
+    let p = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/scenarios/milling_bezel.toml"
+    );
     parse_scenario(&std::fs::read_to_string(p).unwrap(), p).unwrap()
 }
 
@@ -13,7 +16,11 @@ fn milling_reference_and_settings() {
     let s = scenario();
     let model = HexapodModel::parametric(0.6, 0.15, 0.1, HexapodLimits::ICINCO2021);
     let traj = TaskTrajectory::from_scenario(&s).unwrap();
-    assert!((traj.duration_s() - 63.1).abs() < 0.1, "{}", traj.duration_s());
+    assert!(
+        (traj.duration_s() - 63.1).abs() < 0.1,
+        "{}",
+        traj.duration_s()
+    );
     let mut ref_37 = f64::INFINITY;
     for st in &s.settings {
         let p = st.params(s.dt_s).unwrap();
@@ -44,8 +51,15 @@ fn milling_reference_and_settings() {
         if st.name == "ref" {
             ref_37 = max_in(3.5, 3.9);
         }
-        println!("  violations where the task alone is infeasible: {}", r.task_infeasible_violations);
-        assert_eq!(r.limit_violations, r.task_infeasible_violations, "{}", st.name);
+        println!(
+            "  violations where the task alone is infeasible: {}",
+            r.task_infeasible_violations
+        );
+        assert_eq!(
+            r.limit_violations, r.task_infeasible_violations,
+            "{}",
+            st.name
+        );
         assert!(max_res < 1e-9 && max_te < 1e-9);
         if st.name == "ref" {
             assert!(max_in(1.0, 2.0) > 1e4);
@@ -54,41 +68,5 @@ fn milling_reference_and_settings() {
             // s ≈ 3.7: every setting stays below the reference ("avoided").
             assert!(max_in(3.5, 3.9) < ref_37, "{}", st.name);
         }
-    }
-}
-
-#[test]
-#[ignore]
-fn debug_reference_violations() {
-    let s = scenario();
-    let model = HexapodModel::parametric(0.6, 0.15, 0.1, HexapodLimits::ICINCO2021);
-    let traj = TaskTrajectory::from_scenario(&s).unwrap();
-    let lim = model.joint_limits();
-    for st in &s.settings[2..3] {
-        let p = st.params(s.dt_s).unwrap();
-        let r = simulate(&model, &traj, &p, st.phi_z0_deg.to_radians()).unwrap();
-        for x in &r.samples {
-            for i in 0..36 {
-                if (x.cmd.qd[i].abs() > lim.qd_max[i] || x.cmd.qdd[i].abs() > lim.qdd_max[i]) && x.flags & 8 == 0 {
-                    println!("t {:.3} s {:.3} j {i} qd {:.4} qdd {:.3} cond {:.0} flags {} phi {:.3}", x.t_s, x.s, x.cmd.qd[i], x.cmd.qdd[i], x.cond, x.flags, x.phi_z_rad.to_degrees());
-                }
-            }
-        }
-    }
-}
-
-#[test]
-#[ignore]
-fn debug_vel_prediction() {
-    let s = scenario();
-    let model = HexapodModel::parametric(0.6, 0.15, 0.1, HexapodLimits::ICINCO2021);
-    let traj = TaskTrajectory::from_scenario(&s).unwrap();
-    let st = &s.settings[2];
-    let p = st.params(s.dt_s).unwrap();
-    let r = simulate(&model, &traj, &p, st.phi_z0_deg.to_radians()).unwrap();
-    for k in 14425..14440 {
-        let a = &r.samples[k];
-        let b = &r.samples[k + 1];
-        println!("t {:.3} qd17 {:.5} qdd17 {:.3} pred {:.5} next {:.5} flags {} phidd {:.3}", a.t_s, a.cmd.qd[17], a.cmd.qdd[17], a.cmd.qd[17] + a.cmd.qdd[17] * 1e-3, b.cmd.qd[17], a.flags, a.cmd.xdd[5]);
     }
 }
