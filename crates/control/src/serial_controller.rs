@@ -37,23 +37,40 @@
 //!    v_D = −K_D∇h − K_D,lim∇h_lim, v_P = −K_P∇h − K_P,lim∇h_lim − K_v q̇, and
 //!    q̈_N = N v_P + (N v_D|k − N v_D|k−1)/dt. The stored N v_D starts at 0
 //!    ([`DTermStart::Zero`], the authors' kick on the first sample) or at the first sample's
-//!    value ([`DTermStart::Current`], no kick).
-//! 6. **Limits** as intervals for α (q̈ = q̈_T + n·α): acceleration; velocity of the predicted
-//!    q̇ + q̈dt (this is q̇_N,max = q̇_max − q̇_T); position of the predicted q (planned
-//!    [`POSITION_PLAN_MARGIN_RAD`] inside the limits, for the next correction); and a braking
-//!    bound: the nullspace share n_i·s of each joint velocity (s = nᵀq̇) must be small enough to
-//!    stop before the limit with half the deceleration the nullspace can give that joint,
-//!    ½·|n_i|·min_j(q̈_max,j/|n_j|) — a joint that hardly takes part in the self-motion cannot be
-//!    braked by it. The desired α is clamped into the intersection (the binding joint reaches
-//!    its limit exactly); if the sets do not intersect, priority is acceleration > velocity >
-//!    position and [`flags::TASK_INFEASIBLE`] is set. The stored D term is wound forward only by
-//!    the applied fraction (anti-windup). `limit_margin` < 1 leaves room for the O(dt²) change
-//!    of q̇ by the next sample's projection.
+//!    value ([`DTermStart::Current`], no kick). **Anti-windup** differs from
+//!    [`crate::nullspace`] (which carries the part of the D increment the limits cut into later
+//!    samples): here the stored N v_D always takes the current value, so a cut increment is
+//!    dropped. Reason, measured on the UR5 near its wrist singularity: there the gradient is
+//!    10³–10⁶, P saturates the acceleration for hundreds of samples, and the carried-over D
+//!    backlog (a velocity demand of thousands of rad/s, also changed by the rotation of n)
+//!    grew until it reversed the motion — a limit cycle at cond ≈ 250–450 that never left the
+//!    singularity; with the increment dropped it leaves it in < 1 s with all three paper gain
+//!    sets. Without active limits both are the same.
+//! 6. **Limits** as intervals for α (q̈ = q̈_T + n·α), in lexicographic priority: acceleration;
+//!    velocity of the predicted q̇ + q̈dt (this is q̇_N,max = q̇_max − q̇_T); position of the
+//!    predicted q (planned [`POSITION_PLAN_MARGIN_RAD`] inside the limits, for the next
+//!    correction) with a braking bound — the nullspace share n_i·s of each joint velocity
+//!    (s = nᵀq̇) must allow a stop before the limit with half the deceleration the nullspace can
+//!    give that joint, ½·|n_i|·min_j(q̈_max,j/|n_j|) (a joint that hardly takes part in the
+//!    self-motion cannot be braked by it); last, a curvature bound on s: moving along the
+//!    self-motion at rate s costs the task acceleration s²·c, c = −Ψ_q^#Ψ̇_q(n)n, which grows
+//!    fast near singularities; with κ = max_i |c_i|/q̈_max,i, extrapolated linearly over the
+//!    braking time of s, s²·(κ + κ̇⁺T_b) ≤ [`CURVATURE_ACC_SHARE`]. The desired α is clamped into
+//!    the intersection (the binding joint reaches its limit exactly); where a set does not meet
+//!    the ones before it, α is the point of those nearest to it, and for the hard limits
+//!    [`flags::TASK_INFEASIBLE`] is set (then q̈_T alone may exceed the limits: the task keeps
+//!    priority). `limit_margin` < 1 leaves room for the O(dt²) change of q̇ by the next sample's
+//!    projection.
 //! 7. **Integrate** with constant acceleration: q += q̇dt + ½q̈dt², q̇ += q̈dt (the prediction the
 //!    next sample corrects).
 //!
 //! The serial arm's joints are all actuated, so actuator space and full joint space coincide:
 //! [`ControllerParams::space`](crate::nullspace::ControllerParams) is ignored here.
+//!
+//! Known limit: from a start very close to a singularity (UR5 wrist, cond(J_x) ≳ 10⁵) the
+//! self-motion bends within a fraction of a sample's travel; the curvature bound reacts too late
+//! there and a few samples of the first 0.2 s need task accelerations above the limits
+//! (flagged [`flags::TASK_INFEASIBLE`]). Up to cond ≈ 10⁴ the limits hold on every sample.
 //!
 //! Note for the UR5 with an identity tool: the tool axis is joint 6's axis, so the self-motion is
 //! joint 6 alone, and neither J_geo (independent of q6) nor T(φ) (independent of φz) changes
@@ -87,6 +104,9 @@ pub const NEWTON_MAX_STEP_RAD: f64 = 0.2;
 pub const COND_FALLBACK: f64 = 1e6;
 /// Above this cond(J_x) the step reports [`flags::NEAR_SINGULAR`].
 pub const COND_NEAR_SINGULAR: f64 = 1e4;
+/// Share of each acceleration limit the curvature term s²·c of the self-motion may take (it
+/// bounds the nullspace velocity s near singularities).
+pub const CURVATURE_ACC_SHARE: f64 = 0.25;
 /// Inner margin of the position limits the controller plans with, rad.
 pub const POSITION_PLAN_MARGIN_RAD: f64 = 1e-6;
 /// |cos φy| of the setpoint below which it is rejected as Cardan gimbal lock.
@@ -186,6 +206,9 @@ pub struct SerialNullspaceController {
     nvd_valid: bool,
     /// Nullspace direction of the previous sample (sign continuity of the SVD fallback).
     n_prev: Vector6<f64>,
+    /// Normalised self-motion curvature κ of the previous sample (see `step`).
+    kappa_c_prev: f64,
+    kappa_c_valid: bool,
     /// false until the first successful step after construction or reset.
     settled: bool,
     last: SerialCommand,
@@ -234,6 +257,8 @@ impl SerialNullspaceController {
             nvd_prev: Vector6::zeros(),
             nvd_valid: params.d_term_start == DTermStart::Zero,
             n_prev: Vector6::zeros(),
+            kappa_c_prev: 0.0,
+            kappa_c_valid: false,
             settled: false,
             last: SerialCommand::default(),
             has_last: false,
@@ -287,6 +312,7 @@ impl SerialNullspaceController {
         self.nvd_prev = Vector6::zeros();
         self.nvd_valid = self.params.d_term_start == DTermStart::Zero;
         self.n_prev = Vector6::zeros();
+        self.kappa_c_valid = false;
         self.settled = false;
         self.has_last = false;
         Ok(())
@@ -414,8 +440,12 @@ impl SerialNullspaceController {
         let jdx_qd = self.model.jdot_x_qdot(&q, &qd).map_err(kin)?;
         let h0 = cond6(&jx);
         let (n, j6_norm) = self.nullspace_direction(&jx, &tj.psi_q, h0)?;
+        let psi_q_dot_n = self
+            .model
+            .psi_q_dot(&q, &n, y, &Vector5::zeros())
+            .map_err(kin)?;
         let mut flags_out = 0u32;
-        if !(h0 < COND_NEAR_SINGULAR) || j6_norm.is_none() {
+        if h0 >= COND_NEAR_SINGULAR || j6_norm.is_none() {
             flags_out |= flags::NEAR_SINGULAR;
         }
         let step = p.gradient_step_rad;
@@ -463,10 +493,29 @@ impl SerialNullspaceController {
         let alpha_cap = (0..N_JOINTS)
             .map(|j| m * lim.qdd_max_rad_s2[j] / n[j].abs().max(1e-300))
             .fold(f64::INFINITY, f64::min);
-        // Nullspace velocity coordinate of the next sample at α = 0.
-        let s_next = n.dot(&(qd + qdd_t * dt));
         let (mut acc, mut vel, mut pos) = (Interval::ALL, Interval::ALL, Interval::ALL);
         let mut task_ok = true;
+        // Nullspace velocity coordinate of the next sample at α = 0.
+        let s_next = n.dot(&(qd + qdd_t * dt));
+        // Curvature of the self-motion: moving along n at rate s needs the task acceleration
+        // s²·c (c = −Ψ_q^#Ψ̇_q(n)n), which grows quickly near a singularity. With
+        // κ = max_i |c_i|/q̈_max,i (limit share per (rad/s)²), extrapolated linearly over the time
+        // T_b = |s|/(½α_cap) it takes to brake the nullspace motion, keep
+        // s²·(κ + κ̇⁺T_b) ≤ CURVATURE_ACC_SHARE.
+        let curv = -tj.pinv_mul(&(psi_q_dot_n * n));
+        let kappa_c = (0..N_JOINTS)
+            .map(|i| curv[i].abs() / (m * lim.qdd_max_rad_s2[i]))
+            .fold(0.0, f64::max);
+        let kappa_rate = if self.kappa_c_valid {
+            ((kappa_c - self.kappa_c_prev) / dt).max(0.0)
+        } else {
+            0.0
+        };
+        let t_brake = s_qd.abs() / (0.5 * alpha_cap);
+        let s_curv = (CURVATURE_ACC_SHARE / (kappa_c + kappa_rate * t_brake).max(1e-300)).sqrt();
+        let mut curv_iv = Interval::ALL;
+        curv_iv.constrain(s_next, dt, -s_curv, s_curv);
+
         for i in 0..N_JOINTS {
             let d = n[i];
             let amax = m * lim.qdd_max_rad_s2[i];
@@ -493,22 +542,27 @@ impl SerialNullspaceController {
                 pos.constrain(d * s_next, d * dt, v_lo, v_hi);
             }
         }
-        // Priority acc > vel > pos: α in the intersection, else the point of the higher-priority
-        // set nearest to the lower-priority one.
-        let av = acc.intersect(&vel);
-        let avp = av.intersect(&pos);
-        let alpha = if !avp.is_empty() {
-            avp.clamp(alpha_n)
-        } else if !av.is_empty() {
-            task_ok = false;
-            av.clamp(pos.clamp(alpha_n))
-        } else if !acc.is_empty() {
-            task_ok = false;
-            acc.clamp(vel.clamp(alpha_n))
-        } else {
+        // Lexicographic priority acc > vel > pos > curvature: intersect in that order; where a
+        // set does not meet the ones before it, take the point of those nearest to it and stop.
+        // Only the hard limits (acc, vel, pos) make the step TASK_INFEASIBLE; the curvature
+        // bound is a planning margin.
+        let alpha = if acc.is_empty() {
             task_ok = false;
             // The acceleration limits cannot all be met: the least-violating value.
             0.5 * (acc.lo + acc.hi)
+        } else {
+            let mut set = acc;
+            let mut point = None;
+            for (iv, hard) in [(&vel, true), (&pos, true), (&curv_iv, false)] {
+                let cut = set.intersect(iv);
+                if cut.is_empty() {
+                    point = Some(set.clamp(iv.clamp(alpha_n)));
+                    task_ok &= !hard;
+                    break;
+                }
+                set = cut;
+            }
+            point.unwrap_or_else(|| set.clamp(alpha_n))
         };
         if !task_ok {
             flags_out |= flags::TASK_INFEASIBLE;
@@ -517,19 +571,14 @@ impl SerialNullspaceController {
             if alpha <= acc.lo + 1e-12 || alpha >= acc.hi - 1e-12 {
                 flags_out |= flags::ACC_LIMIT;
             }
-            if alpha <= vel.lo + 1e-12 || alpha >= vel.hi - 1e-12 {
+            let near = |iv: &Interval| alpha <= iv.lo + 1e-12 || alpha >= iv.hi - 1e-12;
+            if near(&vel) || near(&curv_iv) {
                 flags_out |= flags::VEL_LIMIT;
             }
             if alpha <= pos.lo + 1e-12 || alpha >= pos.hi - 1e-12 {
                 flags_out |= flags::POS_LIMIT;
             }
         }
-        // Anti-windup: the stored D term advances only by the applied fraction.
-        let kappa = if alpha_n.abs() > 1e-300 {
-            (alpha / alpha_n).clamp(0.0, 1.0)
-        } else {
-            1.0
-        };
         let qdd = qdd_t + n * alpha;
 
         // Output (all values finite by construction; checked once more to keep the promise).
@@ -538,6 +587,7 @@ impl SerialNullspaceController {
             .phi(&q, &Vector6::new(y[0], y[1], y[2], y[3], y[4], 0.0))[3];
         let phi_zd = jx.row(5).transpose().dot(&qd);
         let phi_zdd = jx.row(5).transpose().dot(&qdd) + jdx_qd[5];
+        let phi_zdd_demand = jx.row(5).transpose().dot(&(qdd_t + n * alpha_n)) + jdx_qd[5];
         let cmd = SerialCommand {
             q,
             qd,
@@ -554,9 +604,13 @@ impl SerialNullspaceController {
         }
 
         // Commit: D-term memory, 6. integration, bookkeeping.
-        self.nvd_prev = nvd_prev + (nvd - nvd_prev) * kappa;
+        // Anti-windup: the stored D term always takes the current value, so what the limits
+        // cut from its increment is dropped, not carried into later samples.
+        self.nvd_prev = nvd;
         self.nvd_valid = true;
         self.n_prev = n;
+        self.kappa_c_prev = kappa_c;
+        self.kappa_c_valid = true;
         self.q = q + qd * dt + qdd * (0.5 * dt * dt);
         self.qd = qd + qdd * dt;
         self.settled = true;
@@ -571,6 +625,7 @@ impl SerialNullspaceController {
             phi_z_rad: phi_z,
             phi_z_rate_rad_s: phi_zd,
             phi_z_acc_rad_s2: phi_zdd,
+            phi_z_acc_demand_rad_s2: phi_zdd_demand,
             active_limits: flags_out,
         })
     }
@@ -587,5 +642,44 @@ impl SerialNullspaceController {
         let r = self.step(sp, out);
         self.params.redundancy_enabled = saved;
         r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Isometry3, Vector3};
+
+    /// The SVD fallback finds the same nullspace line as J_x⁻¹e6 (up to sign), and it is the
+    /// nullspace of Ψ_q.
+    #[test]
+    fn svd_fallback_direction_matches_jx_inverse_e6() -> Result<(), StepError> {
+        let mut m = SerialModel::ur5();
+        m.tool = Isometry3::new(Vector3::new(0.0, 0.0, 0.1), Vector3::new(0.0, 0.5, 0.0));
+        let c = SerialNullspaceController::new(
+            &m,
+            &ControllerParams::default(),
+            &Vector6::new(0.05, -1.3, 1.9, -2.0, -0.4, 1.35),
+        )
+        .map_err(|_| StepError::Kinematics)?;
+        for q in [
+            Vector6::new(0.05, -1.3, 1.9, -2.0, -0.4, 1.35),
+            Vector6::new(-0.7, -1.1, 1.2, -1.4, -1.4, -1.0),
+            Vector6::new(0.9, -2.0, 0.7, -2.0, -2.2, 0.5),
+        ] {
+            let x = m.fk_x(&q);
+            let y = Vector5::new(x[0], x[1], x[2], x[3], x[4]);
+            let jx = m.jacobian_x(&q).map_err(kin)?;
+            let psi_q = m.psi_q(&q, &y).map_err(kin)?;
+            let h = cond6(&jx);
+            let (n_lu, nrm) = c.nullspace_direction(&jx, &psi_q, h)?;
+            assert!(nrm.is_some());
+            let (n_svd, none) = c.nullspace_direction(&jx, &psi_q, f64::INFINITY)?;
+            assert!(none.is_none());
+            assert!((n_lu.dot(&n_svd).abs() - 1.0).abs() < 1e-10);
+            assert!((psi_q * n_svd).amax() < 1e-12);
+            assert!((psi_q * n_lu).amax() < 1e-12);
+        }
+        Ok(())
     }
 }

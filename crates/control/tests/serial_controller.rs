@@ -423,3 +423,37 @@ fn constructor_rejects_bad_input() {
     };
     assert!(SerialNullspaceController::new(&m, &p, &q_start()).is_err());
 }
+
+#[test]
+fn leaves_a_wrist_singularity_with_the_papers_gain_sets() {
+    // q5 = 1e-3 rad: joints 4 and 6 almost aligned, cond(J_x) ≈ 9e3. Gains: paper Sec. 6.1.1
+    // and both sets of Sec. 6.1.2. Every sample within the limits, task error zero.
+    let m = ur5_angled_tool();
+    let mut q0 = q_start();
+    q0[4] = Q5_NEAR_SINGULAR;
+    for (k_v, k_p, k_d) in [(0.8, 1.0, 0.5), (0.03, 0.05, 0.01), (0.2, 0.5, 0.03)] {
+        let p = ControllerParams {
+            k_p,
+            k_d,
+            k_v,
+            ..Default::default()
+        };
+        let v = run_static(&m, &p, &q0, 10_000);
+        assert!(v[0].h > 9e3, "start cond {}", v[0].h);
+        let t_below = v.iter().position(|s| s.h < 100.0);
+        println!(
+            "K_v {k_v} K_p {k_p} K_d {k_d}: cond {:.3e} -> {:.3} (< 100 after {:?} ms)",
+            v[0].h, v[9999].h, t_below
+        );
+        assert!(
+            t_below.is_some_and(|k| k < 3000),
+            "cond < 100 at {t_below:?}"
+        );
+        assert!(v[9999].h < 15.0, "final cond {}", v[9999].h);
+        assert!(v
+            .iter()
+            .all(|s| s.active_limits & flags::TASK_INFEASIBLE == 0));
+    }
+}
+
+const Q5_NEAR_SINGULAR: f64 = 1e-3;
