@@ -80,6 +80,15 @@ impl AtomicHistogram {
         }
     }
 
+    /// Forget everything recorded. Only while the writer is quiescent (not recording), e.g. to
+    /// drop a warm-up phase; a concurrent `record` may be lost or half-kept.
+    pub fn reset(&self) {
+        for b in self.buckets.iter() {
+            b.store(0, Relaxed);
+        }
+        self.max.store(0, Relaxed);
+    }
+
     /// p50, p99 and max of everything recorded so far. Reader side, O(buckets).
     pub fn percentiles(&self) -> Percentiles {
         let count: u64 = self.buckets.iter().map(|b| b.load(Relaxed)).sum();
