@@ -152,7 +152,7 @@ fn actuator_space_is_unusable_at_the_singular_pose() {
         .map(|s| (s.1 - phi_sing).abs())
         .fold(0.0, f64::max);
     println!("start cond {:.3e}; min cond within 2 s: full {min_f:.1}, actuator {min_a:.3e} (moved {moved_a:.2e} deg)", vf[0].2);
-    assert!(!(vf[0].2 < 1e12), "not at the singularity: {}", vf[0].2);
+    assert!(vf[0].2 >= 1e12, "not at the singularity: {}", vf[0].2);
     assert!(min_f < 1000.0);
     assert!(
         !(min_a < 1e6),
