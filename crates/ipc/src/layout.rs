@@ -135,9 +135,36 @@ pub const MESSAGES: [Message; 3] = [
     }),
 ];
 
-/// The offsets tables of all messages as Markdown (the generated part of `docs/ABI.md`).
+/// The services table (names, payloads, QoS) and the offsets tables of all messages as
+/// Markdown: the generated part of `docs/ABI.md`.
 pub fn markdown() -> String {
+    use crate::{qos, ServiceKind};
     let mut out = String::new();
+    out.push_str("### Services and QoS\n\n");
+    out.push_str(
+        "| service | payload | writer → reader | history | max subscriber buffer | \
+         max borrowed per subscriber | max publishers | max subscribers | max nodes | \
+         safe overflow |\n|---|---|---|---:|---:|---:|---:|---:|---:|---|\n",
+    );
+    for (kind, payload, flow) in [
+        (ServiceKind::Setpoint, MESSAGES[0].name, "client → daemon loop"),
+        (ServiceKind::Command, MESSAGES[1].name, "daemon → clients"),
+        (ServiceKind::Status, MESSAGES[2].name, "daemon → clients"),
+    ] {
+        let q = qos::of(kind);
+        out.push_str(&format!(
+            "| `{{prefix}}/{}` | `{payload}` | {flow} | {} | {} | {} | {} | {} | {} | {} |\n",
+            kind.suffix(),
+            q.history_size,
+            q.subscriber_max_buffer_size,
+            q.subscriber_max_borrowed_samples,
+            q.max_publishers,
+            q.max_subscribers,
+            q.max_nodes,
+            if q.safe_overflow { "yes" } else { "no" },
+        ));
+    }
+    out.push('\n');
     for m in &MESSAGES {
         out.push_str(&format!(
             "### {}\n\niceoryx2 type name `{}`, size {} bytes, alignment {}.\n\n",
