@@ -147,7 +147,11 @@ pub fn markdown() -> String {
          safe overflow |\n|---|---|---|---:|---:|---:|---:|---:|---:|---|\n",
     );
     for (kind, payload, flow) in [
-        (ServiceKind::Setpoint, MESSAGES[0].name, "client → daemon loop"),
+        (
+            ServiceKind::Setpoint,
+            MESSAGES[0].name,
+            "client → daemon loop",
+        ),
         (ServiceKind::Command, MESSAGES[1].name, "daemon → clients"),
         (ServiceKind::Status, MESSAGES[2].name, "daemon → clients"),
     ] {
