@@ -120,8 +120,12 @@ impl StepStats {
 /// One controller run over a trajectory.
 struct Run {
     label: String,
-    /// Per-step compute times, ns (one per sample, in order).
+    /// Per-step compute times, ns (one per successful sample, in order).
     ns: Vec<u64>,
+    /// Samples of the trajectory.
+    planned: usize,
+    /// Where and why the run stopped early (a step error), if it did.
+    failure: Option<(f64, &'static str)>,
 }
 
 /// Find the repository's `config/` tree: the working directory first, then the source tree
@@ -173,22 +177,22 @@ fn run_hexapod(
         .collect();
     let mut ns = Vec::with_capacity(n);
     let mut out = JointCommand::default();
+    let mut failure = None;
     for (k, sp) in sps.iter().enumerate() {
         let t0 = Instant::now();
         let r = c.step(sp, &mut out);
         let dt = t0.elapsed();
         if let Err(e) = r {
-            return Err(format!(
-                "{label}: step failed at t = {:.3} s: {}",
-                k as f64 * params.dt_s,
-                e.describe()
-            ));
+            failure = Some((k as f64 * params.dt_s, e.describe()));
+            break;
         }
         ns.push(dt.as_nanos() as u64);
     }
     Ok(Run {
         label: label.into(),
         ns,
+        planned: n,
+        failure,
     })
 }
 
@@ -203,7 +207,7 @@ pub fn ur5_bench_model() -> SerialModel {
 pub const UR5_Q0_RAD: [f64; 6] = [0.05, -1.3, 1.9, -2.0, -0.4, 1.35];
 
 /// Tilt of the tool to one side along each edge of the UR5 path, rad.
-pub const UR5_TILT_RAD: f64 = 20.0 * DEG;
+pub const UR5_TILT_RAD: f64 = 30.0 * DEG;
 
 /// The UR5's streamed trajectory (see module docs): from the start pose y0 to the rectangle's
 /// first corner, then around the rectangle (x ∈ x0 + [−125, 125] mm, y ∈ y0 + [−100, 100] mm)
@@ -263,16 +267,14 @@ fn run_ur5() -> Result<(Run, f64), String> {
         .collect();
     let mut ns = Vec::with_capacity(n);
     let mut out = SerialCommand::default();
+    let mut failure = None;
     for (k, sp) in sps.iter().enumerate() {
         let t0 = Instant::now();
         let r = c.step(sp, &mut out);
         let dt = t0.elapsed();
         if let Err(e) = r {
-            return Err(format!(
-                "ur5: step failed at t = {:.3} s: {}",
-                k as f64 * p.dt_s,
-                e.describe()
-            ));
+            failure = Some((k as f64 * p.dt_s, e.describe()));
+            break;
         }
         ns.push(dt.as_nanos() as u64);
     }
@@ -280,9 +282,36 @@ fn run_ur5() -> Result<(Run, f64), String> {
         Run {
             label: "ur5".into(),
             ns,
+            planned: n,
+            failure,
         },
         traj.duration_s(),
     ))
+}
+
+impl Run {
+    /// Statistics of the timed steps (sorts them).
+    fn stats(&mut self) -> StepStats {
+        StepStats::from_ns(&mut self.ns)
+    }
+
+    /// Completion as JSON: samples planned, whether the run reached the end, the error.
+    fn completion_json(&self) -> Value {
+        json!({
+            "planned_samples": self.planned,
+            "completed": self.failure.is_none(),
+            "stopped_at_s": self.failure.map(|f| f.0),
+            "error": self.failure.map(|f| f.1),
+        })
+    }
+
+    fn json(&mut self, paper_us: f64) -> Value {
+        let mut v = self.stats().json(paper_us);
+        if let (Value::Object(o), Value::Object(c)) = (&mut v, self.completion_json()) {
+            o.extend(c);
+        }
+        v
+    }
 }
 
 fn row(label: &str, s: &StepStats, paper_us: f64) -> String {
@@ -298,9 +327,22 @@ fn row(label: &str, s: &StepStats, paper_us: f64) -> String {
     )
 }
 
+fn print_run(label: &str, r: &mut Run, paper_us: f64) {
+    let st = r.stats();
+    println!("{}", row(label, &st, paper_us));
+    if let Some((t, e)) = r.failure {
+        println!(
+            "    stopped at t = {t:.3} s ({} of {} samples): {e}",
+            r.ns.len(),
+            r.planned
+        );
+    }
+}
+
 /// `motiongen bench step [--json]`: every controller over its whole trajectory, per-step
 /// compute time median / p99 / p99.9 / max and the ratio to the paper's 0.87 ms per sample
-/// (see the module docs for the trajectories and settings).
+/// (see the module docs for the trajectories and settings). A run whose step fails stops there
+/// and is reported with the samples it completed, the time and the error.
 pub fn bench_step(json_out: bool) -> Result<(), String> {
     let (s, model, traj) = milling()?;
     let mut full: Vec<Run> = Vec::new();
@@ -328,30 +370,30 @@ pub fn bench_step(json_out: bool) -> Result<(), String> {
         space: NullspaceSpace::Actuator,
         ..p1
     };
-    let mut actuator = run_hexapod("set1", &model, &traj, &act_params, phi1)?;
+    let mut actuator = run_hexapod("actuator set1", &model, &traj, &act_params, phi1)?;
     let (mut ur5, ur5_duration_s) = run_ur5()?;
 
-    let mut pooled: Vec<u64> = full.iter().flat_map(|r| r.ns.iter().copied()).collect();
-    let full_stats = StepStats::from_ns(&mut pooled);
-    let mut per_setting: Vec<(String, StepStats)> = full
-        .iter_mut()
-        .map(|r| (r.label.clone(), StepStats::from_ns(&mut r.ns)))
-        .collect();
-    let ref_stats = reference.map(|mut r| StepStats::from_ns(&mut r.ns));
-    let act_stats = StepStats::from_ns(&mut actuator.ns);
-    let ur5_stats = StepStats::from_ns(&mut ur5.ns);
+    let mut pooled = Run {
+        label: "all Table 3".into(),
+        ns: full.iter().flat_map(|r| r.ns.iter().copied()).collect(),
+        planned: full.iter().map(|r| r.planned).sum(),
+        failure: full.iter().find_map(|r| r.failure),
+    };
+    let full_stats = pooled.stats();
+    full.sort_by(|a, b| a.label.cmp(&b.label));
 
     if json_out {
         let mut by_setting = serde_json::Map::new();
-        for (name, st) in &per_setting {
-            by_setting.insert(name.clone(), st.json(PAPER_STEP_US));
+        for r in &mut full {
+            by_setting.insert(r.label.clone(), r.json(PAPER_STEP_US));
         }
         let v = json!({
-            "hexapod_full": full_stats.json(PAPER_STEP_US),
-            "hexapod_actuator": act_stats.json(PAPER_STEP_US),
-            "ur5": ur5_stats.json(PAPER_STEP_US),
+            "hexapod_full": pooled.json(PAPER_STEP_US),
+            "hexapod_actuator": actuator.json(PAPER_STEP_US),
+            "ur5": ur5.json(PAPER_STEP_US),
             "hexapod_full_by_setting": by_setting,
-            "hexapod_reference_nonredundant": ref_stats.map(|s| s.json(PAPER_STEP_NONREDUNDANT_US)),
+            "hexapod_reference_nonredundant":
+                reference.as_mut().map(|r| r.json(PAPER_STEP_NONREDUNDANT_US)),
             "trajectory_s": {"hexapod": traj.duration_s(), "ur5": ur5_duration_s},
             "paper_us": {"redundant": PAPER_STEP_US, "nonredundant": PAPER_STEP_NONREDUNDANT_US},
         });
@@ -368,41 +410,22 @@ pub fn bench_step(json_out: bool) -> Result<(), String> {
         "{:<30} {:>7} {:>8} {:>8} {:>8} {:>9} {:>6} {:>10}",
         "controller", "samples", "med_us", "p99_us", "p99.9_us", "max_us", ">50us", "paper/med"
     );
-    per_setting.sort_by(|a, b| a.0.cmp(&b.0));
-    for (name, st) in &per_setting {
-        println!(
-            "{}",
-            row(&format!("hexapod full {name}"), st, PAPER_STEP_US)
-        );
+    for r in &mut full {
+        let label = format!("hexapod full {}", r.label);
+        print_run(&label, r, PAPER_STEP_US);
     }
-    println!(
-        "{}",
-        row("hexapod full (all Table 3)", &full_stats, PAPER_STEP_US)
-    );
-    println!(
-        "{}",
-        row("hexapod actuator set1", &act_stats, PAPER_STEP_US)
-    );
-    if let Some(r) = &ref_stats {
-        println!(
-            "{}",
-            row("hexapod ref (vs 0.20 ms)", r, PAPER_STEP_NONREDUNDANT_US)
-        );
+    print_run("hexapod full (all Table 3)", &mut pooled, PAPER_STEP_US);
+    print_run("hexapod actuator set1", &mut actuator, PAPER_STEP_US);
+    if let Some(r) = &mut reference {
+        print_run("hexapod ref (vs 0.20 ms)", r, PAPER_STEP_NONREDUNDANT_US);
     }
-    println!("{}", row("ur5", &ur5_stats, PAPER_STEP_US));
+    print_run("ur5", &mut ur5, PAPER_STEP_US);
+    let verdict = |ok: bool| if ok { "met" } else { "missed" };
     println!(
         "goal hexapod full: median <= 10 us ({}), worst <= 50 us ({}); this VM loses up to ~20 ms \
          at times, so compare the worst case with cyclictest in the same run",
-        if full_stats.median_us <= 10.0 {
-            "met"
-        } else {
-            "missed"
-        },
-        if full_stats.max_us <= 50.0 {
-            "met"
-        } else {
-            "missed"
-        },
+        verdict(full_stats.median_us <= 10.0),
+        verdict(full_stats.max_us <= 50.0),
     );
     Ok(())
 }

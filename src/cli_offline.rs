@@ -131,7 +131,7 @@ pub fn sweep(
     out: Option<&Path>,
     json_out: bool,
 ) -> CliResult {
-    if !(step > 0.0) || !(to > from) {
+    if step.is_nan() || step <= 0.0 || to.is_nan() || from.is_nan() || to <= from {
         return Err("sweep: need --to > --from and --step > 0".into());
     }
     let spec = load(robot)?;
@@ -524,7 +524,7 @@ pub fn map(
     let t0 = std::time::Instant::now();
     let quiet = json_out;
     let progress = |d: usize, n: usize| {
-        if !quiet && (d % 20 == 0 || d == n) {
+        if !quiet && (d.is_multiple_of(20) || d == n) {
             eprint!(
                 "\rmap: {d}/{n} path samples ({:.0} %)",
                 100.0 * d as f64 / n as f64

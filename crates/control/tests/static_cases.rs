@@ -154,10 +154,7 @@ fn actuator_space_is_unusable_at_the_singular_pose() {
     println!("start cond {:.3e}; min cond within 2 s: full {min_f:.1}, actuator {min_a:.3e} (moved {moved_a:.2e} deg)", vf[0].2);
     assert!(vf[0].2 >= 1e12, "not at the singularity: {}", vf[0].2);
     assert!(min_f < 1000.0);
-    assert!(
-        !(min_a < 1e6),
-        "actuator space left the singularity: {min_a}"
-    );
+    assert!(min_a >= 1e6, "actuator space left the singularity: {min_a}");
     assert!(moved_a < 1e-6);
 }
 
