@@ -84,7 +84,13 @@ pub fn golden_min(m: &HexapodModel, y: &Vector5<f64>, mut a: f64, mut b: f64) ->
 }
 
 /// Sweep h over φz ∈ [from, to] with `step` (deg) at task pose y.
-pub fn sweep(m: &HexapodModel, y: &Vector5<f64>, from_deg: f64, to_deg: f64, step_deg: f64) -> Sweep {
+pub fn sweep(
+    m: &HexapodModel,
+    y: &Vector5<f64>,
+    from_deg: f64,
+    to_deg: f64,
+    step_deg: f64,
+) -> Sweep {
     let n = (((to_deg - from_deg) / step_deg).round() as usize) + 1;
     let mut out = Sweep::default();
     let mut dets = Vec::with_capacity(n);
@@ -102,12 +108,8 @@ pub fn sweep(m: &HexapodModel, y: &Vector5<f64>, from_deg: f64, to_deg: f64, ste
     for k in 1..n.saturating_sub(1) {
         let (a, b, c) = (out.cond[k - 1], out.cond[k], out.cond[k + 1]);
         if b < a && b <= c && b.is_finite() {
-            out.minima.push(golden_min(
-                m,
-                y,
-                out.phi_z_deg[k - 1],
-                out.phi_z_deg[k + 1],
-            ));
+            out.minima
+                .push(golden_min(m, y, out.phi_z_deg[k - 1], out.phi_z_deg[k + 1]));
         }
     }
     for k in 1..n {
@@ -157,7 +159,9 @@ pub fn perf_map(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> PerfMapData {
     let n_phi = ((360.0 / phi_step_deg).round() as usize) + 1;
-    let phi_deg: Vec<f64> = (0..n_phi).map(|j| -180.0 + j as f64 * phi_step_deg).collect();
+    let phi_deg: Vec<f64> = (0..n_phi)
+        .map(|j| -180.0 + j as f64 * phi_step_deg)
+        .collect();
     let dur = traj.duration_s();
     let ts: Vec<f64> = (0..n_s)
         .map(|i| dur * i as f64 / (n_s.max(2) - 1) as f64)

@@ -5,9 +5,9 @@
 //! at construction and the hot-path calls do not allocate. It does no I/O (no files, sockets,
 //! clocks, threads or logging): those belong to the daemon.
 
-pub mod trajectory;
+pub mod analysis;
 pub mod nullspace;
 pub mod pose_opt;
-pub mod serial_controller;
 pub mod scenario;
-pub mod analysis;
+pub mod serial_controller;
+pub mod trajectory;

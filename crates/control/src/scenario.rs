@@ -6,8 +6,8 @@
 //! per-step compute time. It does no file I/O: callers pass the text in and write results out.
 
 use crate::nullspace::{
-    ControllerParams, DTermStart, GradientScale, JointCommand, NullspaceController,
-    NullspaceSpace, StepError, TaskSetpoint,
+    ControllerParams, DTermStart, GradientScale, JointCommand, NullspaceController, NullspaceSpace,
+    StepError, TaskSetpoint,
 };
 use crate::trajectory::{MultipointSCurve, SCurveParams};
 use motiongen_kinematics::hexapod::HexapodModel;
@@ -141,10 +141,14 @@ pub fn parse_scenario(text: &str, file: &str) -> Result<ScenarioFile, ScenarioEr
         ScenarioError(format!("{file}:{line}: {}", e.message()))
     })?;
     if !(s.dt_s > 0.0 && s.dt_s < 1.0) {
-        return Err(ScenarioError(format!("{file}: field 'dt_s' must be in (0, 1) s")));
+        return Err(ScenarioError(format!(
+            "{file}: field 'dt_s' must be in (0, 1) s"
+        )));
     }
     if s.settings.is_empty() {
-        return Err(ScenarioError(format!("{file}: at least one [[settings]] is needed")));
+        return Err(ScenarioError(format!(
+            "{file}: at least one [[settings]] is needed"
+        )));
     }
     for st in &s.settings {
         st.params(s.dt_s)
@@ -290,7 +294,13 @@ impl TaskTrajectory {
 
 /// (x_mm, y_mm, z_mm, φx_deg, φy_deg) → y in SI.
 pub fn y_from_mm_deg(p: &[f64; 5]) -> Vector5<f64> {
-    Vector5::new(p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3, p[3] * DEG, p[4] * DEG)
+    Vector5::new(
+        p[0] * 1e-3,
+        p[1] * 1e-3,
+        p[2] * 1e-3,
+        p[3] * DEG,
+        p[4] * DEG,
+    )
 }
 
 /// One recorded sample.

@@ -12,7 +12,11 @@ fn sec61_sweep_reproduces_the_paper() {
     let y = Vector5::new(0.05, 0.03, 0.6, 30.0 * DEG, -30.0 * DEG);
     let sw = sweep(&m, &y, -180.0, 180.0, 0.1);
     let at = |phi: f64| {
-        let k = sw.phi_z_deg.iter().position(|p| (p - phi).abs() < 1e-9).unwrap();
+        let k = sw
+            .phi_z_deg
+            .iter()
+            .position(|p| (p - phi).abs() < 1e-9)
+            .unwrap();
         sw.cond[k]
     };
     // cond 107.5 at φz = 0 (4 significant digits).

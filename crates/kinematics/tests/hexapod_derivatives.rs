@@ -193,7 +193,13 @@ fn joint_accelerations_match_finite_differences() {
         let q0: Vector36 = p.q;
         let fd_v = (qp - qm) / (2.0 * h);
         let fd_a = (qp - q0 * 2.0 + qm) / (h * h);
-        assert!((fd_v - qd).amax() < 1e-5, "v {} {:?} {:?}", (fd_v - qd).amax(), fd_v.iamax(), x0);
+        assert!(
+            (fd_v - qd).amax() < 1e-5,
+            "v {} {:?} {:?}",
+            (fd_v - qd).amax(),
+            fd_v.iamax(),
+            x0
+        );
         assert!((fd_a - qdd).amax() < 1e-4, "{}", (fd_a - qdd).amax());
     }
 }
@@ -231,6 +237,12 @@ fn forward_kinematics_recovers_the_pose() {
         // FK has several assembly modes: start within the basin of this one.
         let guess = x + random_vec::<6>(&mut rng, 0.005);
         let (xf, _) = m.forward(&th, &guess, 50, 1e-13).unwrap();
-        assert!((xf - x).amax() < 1e-9, "{} {:?} cond {}", (xf - x).amax(), x, m.cond(&m.ik(&x).unwrap()));
+        assert!(
+            (xf - x).amax() < 1e-9,
+            "{} {:?} cond {}",
+            (xf - x).amax(),
+            x,
+            m.cond(&m.ik(&x).unwrap())
+        );
     }
 }
