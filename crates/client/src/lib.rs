@@ -167,15 +167,9 @@ fn open<T: ZeroCopySend + core::fmt::Debug>(
     kind: ServiceKind,
 ) -> Result<Factory<T>, ConnectError> {
     let name = check_service::<T>(names, kind)?;
-    let key = AttributeKey::try_from(ABI_ATTRIBUTE_KEY).map_err(|_| ConnectError::Node)?;
-    let value = AttributeValue::try_from(ABI_VERSION.to_string().as_str())
-        .map_err(|_| ConnectError::Node)?;
-    let verifier = AttributeVerifier::new()
-        .require(&key, &value)
-        .map_err(|_| ConnectError::Node)?;
     node.service_builder(&name)
         .publish_subscribe::<T>()
-        .open_with_attributes(&verifier)
+        .open_with_attributes(&motiongen_ipc::abi_attribute())
         .map_err(|error| match error {
             PublishSubscribeOpenError::DoesNotExist => ConnectError::NotRunning(kind),
             PublishSubscribeOpenError::IncompatibleTypes => ConnectError::TypeMismatch {

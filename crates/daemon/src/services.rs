@@ -8,9 +8,8 @@
 use crate::error::StartError;
 use core::fmt::Debug;
 use iceoryx2::prelude::*;
-use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
-use motiongen_ipc::{qos, ServiceKind, ServiceNames, ABI_ATTRIBUTE_KEY, ABI_VERSION};
+use motiongen_ipc::{abi_attribute, qos, ServiceKind, ServiceNames};
 
 /// A publish-subscribe service handle of payload `T` (no user header).
 pub type Factory<T> = PortFactory<ipc::Service, T, ()>;
@@ -23,16 +22,6 @@ pub fn create_node(name: &str) -> Result<Node<ipc::Service>, StartError> {
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|_| StartError::Node)
-}
-
-/// The attribute every motiongen service carries: `motiongen.abi_version = "<ABI_VERSION>"`.
-pub fn abi_attribute() -> AttributeVerifier {
-    let key = AttributeKey::try_from(ABI_ATTRIBUTE_KEY).expect("constant key is valid");
-    let value =
-        AttributeValue::try_from(ABI_VERSION.to_string().as_str()).expect("decimal is valid");
-    AttributeVerifier::new()
-        .require(&key, &value)
-        .expect("one attribute fits")
 }
 
 /// Open the service of `kind`, or create it with the QoS of [`motiongen_ipc::qos`] and the

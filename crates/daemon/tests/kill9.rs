@@ -9,26 +9,13 @@ mod common;
 use common::*;
 use motiongen_daemon::Daemon;
 use motiongen_ipc::DaemonState;
-use std::process::{Child, Command};
 use std::time::{Duration, Instant};
-
-const ROLE: &str = "MOTIONGEN_TEST_CHILD_ROLE";
-const PREFIX: &str = "MOTIONGEN_TEST_CHILD_PREFIX";
-
-fn spawn_child(role: &str, prefix: &str) -> Child {
-    Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "child_entry", "--ignored", "--nocapture"])
-        .env(ROLE, role)
-        .env(PREFIX, prefix)
-        .spawn()
-        .expect("spawn child")
-}
 
 /// Entry point of the child processes; does nothing when run directly.
 #[test]
 #[ignore]
 fn child_entry() {
-    let (Ok(role), Ok(prefix)) = (std::env::var(ROLE), std::env::var(PREFIX)) else {
+    let Some((role, prefix)) = child_role() else {
         return;
     };
     match role.as_str() {
@@ -63,7 +50,7 @@ fn wait_until(what: &str, mut f: impl FnMut() -> bool) {
 #[test]
 fn daemon_restarts_after_sigkill_despite_stale_shared_memory() {
     let prefix = format!("motiongen-test/kill9-daemon-{}", std::process::id());
-    let mut child = spawn_child("daemon", &prefix);
+    let mut child = spawn_child("daemon", &prefix, &[]);
     let client = connect(&prefix);
     wait_until("child daemon", || client.daemon_present());
     let mut cmds = Vec::new();
@@ -103,7 +90,7 @@ fn daemon_restarts_after_sigkill_despite_stale_shared_memory() {
 fn client_killed_mid_stream_daemon_stops_and_serves_a_new_client() {
     let cfg = test_config("kill9-client");
     let daemon = Daemon::start(&cfg, EchoController::new(no_hook)).expect("daemon");
-    let mut child = spawn_child("client", &cfg.service_prefix);
+    let mut child = spawn_child("client", &cfg.service_prefix, &[]);
     wait_until("child client streaming", || {
         daemon
             .counters()

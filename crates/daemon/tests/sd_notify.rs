@@ -7,17 +7,14 @@ mod common;
 use common::*;
 use motiongen_ipc::DaemonState;
 use std::os::unix::net::UnixDatagram;
-use std::process::{Child, Command};
+use std::process::Child;
 use std::time::{Duration, Instant};
-
-const ROLE: &str = "MOTIONGEN_TEST_CHILD_ROLE";
-const PREFIX: &str = "MOTIONGEN_TEST_CHILD_PREFIX";
 
 /// Entry point of the child processes; does nothing when run directly.
 #[test]
 #[ignore]
 fn child_entry() {
-    let (Ok(role), Ok(prefix)) = (std::env::var(ROLE), std::env::var(PREFIX)) else {
+    let Some((role, prefix)) = child_role() else {
         return;
     };
     let mut cfg = test_config("unused");
@@ -40,23 +37,15 @@ fn child_entry() {
 }
 
 fn spawn(role: &str, prefix: &str, socket: &std::path::Path) -> Child {
-    Command::new(std::env::current_exe().unwrap())
-        // One test thread: libtest then runs the test on its main thread, so `run` blocks
-        // SIGTERM in the only thread there is, as in the real binary.
-        .args([
-            "--exact",
-            "child_entry",
-            "--ignored",
-            "--nocapture",
-            "--test-threads=1",
-        ])
-        .env(ROLE, role)
-        .env(PREFIX, prefix)
-        .env("NOTIFY_SOCKET", socket)
-        .env("WATCHDOG_USEC", "100000")
-        .env_remove("WATCHDOG_PID")
-        .spawn()
-        .expect("spawn child")
+    // spawn_child removes WATCHDOG_PID, so the child takes WATCHDOG_USEC as its own.
+    spawn_child(
+        role,
+        prefix,
+        &[
+            ("NOTIFY_SOCKET", socket.as_os_str()),
+            ("WATCHDOG_USEC", "100000".as_ref()),
+        ],
+    )
 }
 
 fn recv_all(sock: &UnixDatagram, for_: Duration) -> Vec<String> {

@@ -18,4 +18,4 @@ pub use messages::{
     ActiveLimits, DaemonState, DaemonStatus, JointCommand, RtFlags, SetpointMode, TaskSetpoint,
     ABI_VERSION, MAX_JOINTS, N_ACTUATED_MAX, N_POSE, N_TASK,
 };
-pub use names::{NameError, ServiceKind, ServiceNames, ABI_ATTRIBUTE_KEY};
+pub use names::{abi_attribute, NameError, ServiceKind, ServiceNames, ABI_ATTRIBUTE_KEY};

@@ -5,9 +5,23 @@
 //! validates the strings; creating or opening the services is the daemon's and the client's job.
 
 use core::fmt;
+use iceoryx2::prelude::AttributeVerifier;
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 
 /// Key of the iceoryx2 service attribute that carries [`crate::ABI_VERSION`] (value: decimal).
 pub const ABI_ATTRIBUTE_KEY: &str = "motiongen.abi_version";
+
+/// The attribute every motiongen service carries, as an iceoryx2 verifier:
+/// [`ABI_ATTRIBUTE_KEY`] = [`crate::ABI_VERSION`] in decimal. Creating a service with it defines
+/// the attribute; opening with it requires it.
+pub fn abi_attribute() -> AttributeVerifier {
+    let key = AttributeKey::try_from(ABI_ATTRIBUTE_KEY).expect("constant key fits");
+    let value = AttributeValue::try_from(crate::ABI_VERSION.to_string().as_str())
+        .expect("a decimal u32 fits");
+    AttributeVerifier::new()
+        .require(&key, &value)
+        .expect("one attribute fits")
+}
 
 /// Longest prefix accepted: iceoryx2 allows 255 bytes per service name, minus "/setpoint".
 pub const MAX_PREFIX_LEN: usize = 255 - "/setpoint".len();

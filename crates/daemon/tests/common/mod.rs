@@ -139,3 +139,47 @@ pub fn connect(prefix: &str) -> Client {
         }
     }
 }
+
+/// Environment variables that tell a re-executed test binary which child it is.
+pub const CHILD_ROLE: &str = "MOTIONGEN_TEST_CHILD_ROLE";
+/// Service prefix for the child.
+pub const CHILD_PREFIX: &str = "MOTIONGEN_TEST_CHILD_PREFIX";
+
+/// Re-run this test binary as a child process executing its ignored `child_entry` test with
+/// `role` and `prefix` (plus `env`). libtest's own threads predate any signal mask the child
+/// sets up, which the SIGTERM tests rely on.
+pub fn spawn_child(
+    role: &str,
+    prefix: &str,
+    env: &[(&str, &std::ffi::OsStr)],
+) -> std::process::Child {
+    let mut cmd = std::process::Command::new(std::env::current_exe().unwrap());
+    cmd.args(["--exact", "child_entry", "--ignored", "--nocapture"])
+        .env(CHILD_ROLE, role)
+        .env(CHILD_PREFIX, prefix)
+        .env_remove("WATCHDOG_PID");
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    cmd.spawn().expect("spawn child")
+}
+
+/// `(role, prefix)` when running as a child, `None` when run directly.
+pub fn child_role() -> Option<(String, String)> {
+    Some((
+        std::env::var(CHILD_ROLE).ok()?,
+        std::env::var(CHILD_PREFIX).ok()?,
+    ))
+}
+
+/// Poll `f` every 5 ms until it holds; panic after 10 s.
+pub fn wait_until(what: &str, mut f: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !f() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "timed out waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
