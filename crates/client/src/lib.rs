@@ -254,7 +254,8 @@ impl Client {
     }
 
     /// The newest command received since the last call, `None` if none arrived (older ones are
-    /// discarded; use [`Self::drain_commands`] to see all).
+    /// discarded; a receive error ends the drain early; use [`Self::drain_commands`] to see
+    /// every command and every error).
     pub fn latest_command(&self) -> Option<JointCommand> {
         let mut newest = None;
         let _ = self.drain_commands(|c| newest = Some(*c));

@@ -15,8 +15,13 @@ use motiongen_ipc::{abi_attribute, qos, ServiceKind, ServiceNames};
 pub type Factory<T> = PortFactory<ipc::Service, T, ()>;
 
 /// A node that installs no signal handlers (the daemon handles SIGTERM/SIGINT itself).
+/// Names longer than iceoryx2's 128-byte limit are cut (names are informational only).
 pub fn create_node(name: &str) -> Result<Node<ipc::Service>, StartError> {
-    let name = NodeName::new(name).map_err(|_| StartError::Node)?;
+    let mut end = name.len().min(iceoryx2::constants::MAX_NODE_NAME_LENGTH);
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    let name = NodeName::new(&name[..end]).map_err(|_| StartError::Node)?;
     NodeBuilder::new()
         .name(&name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
