@@ -15,10 +15,11 @@
 //!   `hexapod_full`) and once for the non-redundant reference (`ref`, φz held); the actuator-space
 //!   variant (`NullspaceSpace::Actuator`) runs with setting set1.
 //! - UR5: no paper trajectory exists for it, so [`ur5_trajectory`] builds a comparable one: the
-//!   same shape as the milling bezel (a 250 mm × 200 mm rectangle with the tool tilted to one side
-//!   along each edge, tilts swapped at the corners), scaled to the UR5's workspace, rest-to-rest
+//!   shape of the milling bezel (a 250 mm × 200 mm rectangle around the start pose, the tool
+//!   tilted 30° to one side along each edge, the tilt changed at rest at the corners; 45° as in
+//!   the milling path winds a UR5 joint past ±360° in the second half), two laps, rest-to-rest
 //!   jerk-limited segments with the milling limits (50 mm/s, 10 °/s, 10 ms acceleration and jerk
-//!   times, 1 ms samples). The arm carries the angled tool of the serial-controller tests (0.1 m
+//!   times, 1 ms samples): about 66 s. The arm carries the angled tool of the serial-controller tests (0.1 m
 //!   along the flange axis, tilted 0.5 rad about the flange y-axis) so that cond(J_x) depends on
 //!   φz and the nullspace motion has work to do; gains K_P = 1, K_D = 0.5, K_v = 0.8 (Sec. 6.1.1).
 //!
@@ -209,10 +210,13 @@ pub const UR5_Q0_RAD: [f64; 6] = [0.05, -1.3, 1.9, -2.0, -0.4, 1.35];
 /// Tilt of the tool to one side along each edge of the UR5 path, rad.
 pub const UR5_TILT_RAD: f64 = 30.0 * DEG;
 
+/// Laps of the UR5 path: two make it about as long as the milling trajectory (≈ 66 s vs 63.1 s).
+pub const UR5_LAPS: usize = 2;
+
 /// The UR5's streamed trajectory (see module docs): from the start pose y0 to the rectangle's
-/// first corner, then around the rectangle (x ∈ x0 + [−125, 125] mm, y ∈ y0 + [−100, 100] mm)
-/// with the tilt about x, then y, then −x, then −y, changed at rest at the corners, back to
-/// the first corner.
+/// first corner, then [`UR5_LAPS`] times around the rectangle (x ∈ x0 + [−125, 125] mm,
+/// y ∈ y0 + [−100, 100] mm) with the tool tilted by [`UR5_TILT_RAD`] about x, then y, then −x,
+/// then −y (one per edge; changed at rest at the corners) back to the first corner.
 pub fn ur5_trajectory(model: &SerialModel) -> Result<MultipointSCurve<5>, String> {
     let q0 = Vector6::from_row_slice(&UR5_Q0_RAD);
     let x0 = model.fk_x(&q0);
@@ -222,9 +226,7 @@ pub fn ur5_trajectory(model: &SerialModel) -> Result<MultipointSCurve<5>, String
     let corner = |sx: f64, sy: f64, tx: f64, ty: f64| {
         y0 + Vector5::new(sx * dx, sy * dy, 0.0, tx * a, ty * a)
     };
-    let pts = [
-        y0,
-        corner(-1.0, 1.0, 1.0, 0.0),
+    let lap = [
         corner(1.0, 1.0, 1.0, 0.0),
         corner(1.0, 1.0, 0.0, -1.0),
         corner(1.0, -1.0, 0.0, -1.0),
@@ -234,6 +236,10 @@ pub fn ur5_trajectory(model: &SerialModel) -> Result<MultipointSCurve<5>, String
         corner(-1.0, 1.0, 0.0, 1.0),
         corner(-1.0, 1.0, 1.0, 0.0),
     ];
+    let mut pts = vec![y0, corner(-1.0, 1.0, 1.0, 0.0)];
+    for _ in 0..UR5_LAPS {
+        pts.extend_from_slice(&lap);
+    }
     let (v, w) = (0.05, 10.0 * DEG);
     let params = SCurveParams::new(Vector5::new(v, v, v, w, w), 0.01, 0.01, 1e-3)
         .and_then(|p| p.with_dwell_s(1e-3))
