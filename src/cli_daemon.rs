@@ -1,10 +1,598 @@
-//! Daemon-side subcommands (check --config for now).
+//! Daemon-side subcommands: `run` (the service), `status`, `stream` (a client that streams a
+//! scenario's task trajectory at 1 kHz and checks every answer) and `demo` (daemon + client on
+//! the embedded Sec. 6.2 hexapod). Process, file and terminal I/O live here, never in the loop.
 
-use crate::cli_offline::CliResult;
-use std::path::Path;
+use crate::app_config::{self, AppConfig, DEFAULT_CONFIG, DEFAULT_ROBOT};
+use crate::cli_offline::{load_scenario, CliResult};
+use crate::motion::MotionController;
+use motiongen_client::Client;
+use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
+use motiongen_daemon::clock::{monotonic_ns, sleep_until_ns};
+use motiongen_ipc::messages::{
+    DaemonState, DaemonStatus, JointCommand, SetpointMode, TaskSetpoint,
+};
+use motiongen_kinematics::config::parse_robot;
+use motiongen_kinematics::hexapod::HexapodModel;
+use nalgebra::Vector5;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+/// The scenario the demo streams (embedded).
+pub const DEMO_SCENARIO: &str = include_str!("../config/scenarios/milling_bezel_30ms.toml");
 
 pub fn check_config(p: &Path) -> CliResult {
-    let cfg = motiongen_daemon::config::load(p).map_err(|e| e.to_string())?;
-    println!("{}: ok — {cfg:?}", p.display());
+    let cfg = app_config::load(p)?;
+    println!(
+        "{}: ok — robot '{}', service prefix '{}', period {} us, start pose x = ({:.1}, {:.1}, {:.1}) mm, ({:.2}, {:.2}, {:.2}) deg",
+        p.display(),
+        cfg.robot.name,
+        cfg.daemon.service_prefix,
+        cfg.daemon.loop_.period_ns / 1000,
+        cfg.motion.initial_x[0] * 1e3,
+        cfg.motion.initial_x[1] * 1e3,
+        cfg.motion.initial_x[2] * 1e3,
+        cfg.motion.initial_x[3] / DEG,
+        cfg.motion.initial_x[4] / DEG,
+        cfg.motion.initial_x[5] / DEG
+    );
+    Ok(())
+}
+
+fn init_logging(level: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_target(false)
+        .try_init();
+}
+
+/// Build the motion controller for a config (cold path).
+pub fn build_controller(cfg: &AppConfig) -> Result<MotionController, String> {
+    let mut c = MotionController::new(&cfg.model, &cfg.motion)?;
+    if let Some(theta) = cfg.measured_theta_m {
+        c.start_from_theta(&cfg.model, &theta)?;
+        tracing::info!("start pose from measured actuator positions (forward kinematics)");
+    }
+    Ok(c)
+}
+
+/// `motiongen run --config FILE`.
+pub fn run(config: &Path) -> CliResult {
+    let cfg = app_config::load(config)?;
+    init_logging(&cfg.log_level);
+    let ctl = build_controller(&cfg)?;
+    tracing::info!(
+        config = %config.display(),
+        robot = %cfg.robot.name,
+        prefix = %cfg.daemon.service_prefix,
+        "starting"
+    );
+    let st = motiongen_daemon::run(&cfg.daemon, ctl).map_err(|e| format!("daemon: {e}"))?;
+    print_status(&st, false);
+    Ok(())
+}
+
+fn state_name(s: u32) -> &'static str {
+    DaemonState::from_u32(s)
+        .map(|d| d.name())
+        .unwrap_or("unknown")
+}
+
+fn status_json(s: &DaemonStatus) -> serde_json::Value {
+    json!({
+        "state": state_name(s.state), "controller_status": s.controller_status, "rt_flags": s.rt_flags,
+        "cycles": s.cycles, "steps": s.steps, "commands_published": s.commands_published,
+        "skipped_periods": s.skipped_periods, "command_drops": s.command_drops, "publish_errors": s.publish_errors,
+        "overruns_wakeup": s.overruns_wakeup, "overruns_compute": s.overruns_compute, "catch_up_cycles": s.catch_up_cycles,
+        "setpoints_accepted": s.setpoints_accepted, "rejected_abi": s.rejected_abi, "rejected_sequence": s.rejected_sequence,
+        "rejected_mode": s.rejected_mode, "rejected_non_finite": s.rejected_non_finite,
+        "setpoints_superseded": s.setpoints_superseded, "stale_events": s.stale_events, "log_drops": s.log_drops,
+        "wakeup_ns": {"p50": s.wakeup_p50_ns, "p99": s.wakeup_p99_ns, "max": s.wakeup_max_ns},
+        "compute_ns": {"p50": s.compute_p50_ns, "p99": s.compute_p99_ns, "max": s.compute_max_ns},
+        "handoff_ns": {"p50": s.handoff_p50_ns, "p99": s.handoff_p99_ns, "max": s.handoff_max_ns},
+    })
+}
+
+fn print_status(s: &DaemonStatus, json_out: bool) {
+    if json_out {
+        println!("{}", status_json(s));
+        return;
+    }
+    println!(
+        "state {}  cycles {}  published {}  skipped {}  drops {}  overruns (wake-up/compute) {}/{}  setpoints {} (rejected: abi {}, seq {}, mode {}, non-finite {})  stale {}  controller status {}",
+        state_name(s.state),
+        s.cycles,
+        s.commands_published,
+        s.skipped_periods,
+        s.command_drops,
+        s.overruns_wakeup,
+        s.overruns_compute,
+        s.setpoints_accepted,
+        s.rejected_abi,
+        s.rejected_sequence,
+        s.rejected_mode,
+        s.rejected_non_finite,
+        s.stale_events,
+        s.controller_status
+    );
+    println!(
+        "  wake-up latency p50/p99/max {:.1}/{:.1}/{:.1} us   compute {:.1}/{:.1}/{:.1} us   hand-off {:.1}/{:.1}/{:.1} us",
+        s.wakeup_p50_ns as f64 * 1e-3,
+        s.wakeup_p99_ns as f64 * 1e-3,
+        s.wakeup_max_ns as f64 * 1e-3,
+        s.compute_p50_ns as f64 * 1e-3,
+        s.compute_p99_ns as f64 * 1e-3,
+        s.compute_max_ns as f64 * 1e-3,
+        s.handoff_p50_ns as f64 * 1e-3,
+        s.handoff_p99_ns as f64 * 1e-3,
+        s.handoff_max_ns as f64 * 1e-3
+    );
+}
+
+fn prefix_of(config: Option<&Path>, prefix: Option<&str>) -> Result<String, String> {
+    if let Some(p) = prefix {
+        return Ok(p.to_string());
+    }
+    match config {
+        Some(c) => Ok(app_config::load(c)?.daemon.service_prefix),
+        None => {
+            let d = app_config::parse(DEFAULT_CONFIG, Path::new("config/motiongen.toml"), &|_| {
+                Ok(DEFAULT_ROBOT.to_string())
+            })?;
+            Ok(d.daemon.service_prefix)
+        }
+    }
+}
+
+fn connect(prefix: &str, wait: Duration) -> Result<Client, String> {
+    let t0 = Instant::now();
+    loop {
+        match Client::connect(prefix) {
+            Ok(c) => return Ok(c),
+            Err(e) if t0.elapsed() >= wait => {
+                return Err(format!("cannot connect to the daemon at '{prefix}': {e}"))
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(50)),
+        }
+    }
+}
+
+/// `motiongen status`.
+pub fn status(
+    config: Option<&Path>,
+    prefix: Option<&str>,
+    watch: bool,
+    json_out: bool,
+) -> CliResult {
+    let prefix = prefix_of(config, prefix)?;
+    let mut c = connect(&prefix, Duration::from_secs(2))?;
+    let t0 = Instant::now();
+    loop {
+        let s = loop {
+            if let Some(s) = c.latest_status() {
+                break s;
+            }
+            if t0.elapsed() > Duration::from_secs(3) {
+                return Err("no status record received within 3 s".into());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        print_status(&s, json_out);
+        if !watch {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(500));
+    }
+}
+
+/// What the client saw while streaming.
+#[derive(Default)]
+pub struct StreamReport {
+    pub setpoints_sent: u64,
+    pub commands_received: u64,
+    pub invalid_commands: u64,
+    pub limit_violations: u64,
+    pub max_residual: f64,
+    pub sequence_errors: u64,
+    pub answer_order_errors: u64,
+    pub max_cond_tracking: f64,
+    pub final_phi_z_deg: f64,
+    pub final_cond: f64,
+    pub nonzero_status: u64,
+    pub t_s: Vec<f64>,
+    pub phi_z_deg: Vec<f64>,
+    pub cond: Vec<f64>,
+}
+
+struct Checker<'a> {
+    model: &'a HexapodModel,
+    lim: motiongen_kinematics::hexapod::JointLimitArrays<36>,
+    last_seq: u64,
+    last_answer: u64,
+}
+
+impl Checker<'_> {
+    fn check(&mut self, c: &JointCommand, r: &mut StreamReport) {
+        r.commands_received += 1;
+        if c.sequence <= self.last_seq {
+            r.sequence_errors += 1;
+        }
+        self.last_seq = c.sequence;
+        if c.setpoint_sequence < self.last_answer {
+            r.answer_order_errors += 1;
+        }
+        self.last_answer = c.setpoint_sequence;
+        if c.status != 0 && c.status != 21 && c.status != 20 {
+            r.nonzero_status += 1;
+            if std::env::var_os("MOTIONGEN_DEBUG").is_some() && r.nonzero_status < 5 {
+                eprintln!(
+                    "status {} at cycle {} daemon_state {}",
+                    c.status, c.cycle, c.daemon_state
+                );
+            }
+        }
+        let finite =
+            c.q.iter()
+                .chain(&c.qd)
+                .chain(&c.qdd)
+                .chain(&c.x)
+                .all(|v| v.is_finite());
+        if !finite || c.n_joints != 36 {
+            r.invalid_commands += 1;
+            return;
+        }
+        let l = &self.lim;
+        let bad = (0..36).any(|i| {
+            c.q[i] < l.q_min[i]
+                || c.q[i] > l.q_max[i]
+                || c.qd[i].abs() > l.qd_max[i] * (1.0 + 1e-9)
+                || c.qdd[i].abs() > l.qdd_max[i] * (1.0 + 1e-9)
+        });
+        r.limit_violations += bad as u64;
+        let q = motiongen_kinematics::hexapod::Vector36::from_column_slice(&c.q);
+        let y = Vector5::new(c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]);
+        let res = self.model.psi(&q, &y).amax();
+        r.max_residual = r.max_residual.max(res);
+    }
+}
+
+fn drain(
+    client: &Client,
+    chk: &mut Checker,
+    r: &mut StreamReport,
+    last: &mut Option<JointCommand>,
+) {
+    let _ = client.drain_commands(|c| {
+        chk.check(c, r);
+        *last = Some(*c);
+    });
+}
+
+/// Stream `traj` to the daemon: first a `target` approach to its start, then every sample as
+/// `track` at the daemon's period. `progress(t_s, last command)` is called about twice a second.
+pub fn stream_trajectory(
+    client: &mut Client,
+    model: &HexapodModel,
+    traj: &TaskTrajectory,
+    dt_s: f64,
+    progress: &mut dyn FnMut(f64, &JointCommand, Option<DaemonStatus>),
+) -> Result<StreamReport, String> {
+    let mut r = StreamReport::default();
+    let mut chk = Checker {
+        model,
+        lim: model.joint_limits(),
+        last_seq: 0,
+        last_answer: 0,
+    };
+    let mut last: Option<JointCommand> = None;
+    let period_ns = (dt_s * 1e9).round() as u64;
+    let mut seq = 0u64;
+    let (start, _) = traj.sample(0.0);
+    let goal: [f64; 5] = start.y.into();
+    // 1. Approach the start with a target setpoint (re-sent every period so the stream is live).
+    let t_ap = Instant::now();
+    let mut next = monotonic_ns();
+    let mut arrived_for = 0;
+    loop {
+        seq += 1;
+        let sp = TaskSetpoint::new(
+            seq,
+            monotonic_ns(),
+            SetpointMode::Target,
+            goal,
+            [0.0; 5],
+            [0.0; 5],
+        );
+        client
+            .send_setpoint(&sp)
+            .map_err(|e| format!("send: {e:?}"))?;
+        r.setpoints_sent += 1;
+        next += period_ns;
+        sleep_until_ns(next);
+        drain(client, &mut chk, &mut r, &mut last);
+        if let Some(c) = &last {
+            // The generated approach ends at rest exactly on the goal (the legs may still move:
+            // the nullspace optimisation goes on).
+            let d = (0..5).map(|i| (c.x[i] - goal[i]).abs()).fold(0.0, f64::max);
+            if d < 1e-9 {
+                arrived_for += 1;
+            } else {
+                arrived_for = 0;
+            }
+        }
+        if arrived_for > 5 {
+            break;
+        }
+        if t_ap.elapsed() > Duration::from_secs(60) {
+            return Err("the daemon did not reach the trajectory start within 60 s".into());
+        }
+    }
+    // 2. Track the trajectory.
+    let n = (traj.duration_s() / dt_s).round() as u64 + 1;
+    let t0 = monotonic_ns() + period_ns;
+    let mut last_progress = Instant::now();
+    let mut status = None;
+    for k in 0..n {
+        let t = k as f64 * dt_s;
+        let (sp, _) = traj.sample(t);
+        seq += 1;
+        let msg = TaskSetpoint::new(
+            seq,
+            monotonic_ns(),
+            SetpointMode::Track,
+            sp.y.into(),
+            sp.yd.into(),
+            sp.ydd.into(),
+        );
+        sleep_until_ns(t0 + k * period_ns);
+        client
+            .send_setpoint(&msg)
+            .map_err(|e| format!("send: {e:?}"))?;
+        r.setpoints_sent += 1;
+        drain(client, &mut chk, &mut r, &mut last);
+        if let Some(c) = &last {
+            if k % 10 == 0 {
+                r.t_s.push(t);
+                r.phi_z_deg.push(c.x[5] / DEG);
+                r.cond.push(c.h);
+            }
+            r.max_cond_tracking = r.max_cond_tracking.max(c.h);
+            if last_progress.elapsed() > Duration::from_millis(500) {
+                if let Some(s) = client.latest_status() {
+                    status = Some(s);
+                }
+                progress(t, c, status);
+                last_progress = Instant::now();
+            }
+        }
+    }
+    // 3. Let the last answers arrive.
+    let t_end = Instant::now();
+    while t_end.elapsed() < Duration::from_millis(100) {
+        std::thread::sleep(Duration::from_millis(5));
+        drain(client, &mut chk, &mut r, &mut last);
+    }
+    if let Some(c) = &last {
+        r.final_phi_z_deg = c.x[5] / DEG;
+        r.final_cond = c.h;
+    }
+    Ok(r)
+}
+
+fn report_json(r: &StreamReport) -> serde_json::Value {
+    json!({
+        "setpoints_sent": r.setpoints_sent, "commands_received": r.commands_received,
+        "invalid_commands": r.invalid_commands, "limit_violations": r.limit_violations,
+        "max_residual": r.max_residual, "sequence_errors": r.sequence_errors,
+        "answer_order_errors": r.answer_order_errors, "max_cond": r.max_cond_tracking,
+        "final_phi_z_deg": r.final_phi_z_deg, "final_cond": r.final_cond, "nonzero_status": r.nonzero_status,
+    })
+}
+
+fn print_report(r: &StreamReport) {
+    println!(
+        "streamed {} setpoints, received {} commands: {} invalid, {} outside a limit, max constraint residual {:.1e}, sequence errors {}, answer-order errors {}, non-ok status {}",
+        r.setpoints_sent,
+        r.commands_received,
+        r.invalid_commands,
+        r.limit_violations,
+        r.max_residual,
+        r.sequence_errors,
+        r.answer_order_errors,
+        r.nonzero_status
+    );
+    println!(
+        "max cond while tracking {:.1}; final phi_z {:.2} deg, cond {:.2}",
+        r.max_cond_tracking, r.final_phi_z_deg, r.final_cond
+    );
+}
+
+fn live_line(t: f64, c: &JointCommand, s: Option<DaemonStatus>) {
+    let (ov, cyc) = s
+        .map(|s| (s.overruns_wakeup + s.overruns_compute, s.cycles))
+        .unwrap_or((0, c.cycle));
+    eprint!(
+        "\r  t {t:6.2} s  cycle {cyc:7}  overruns {ov:4}  phi_z {:8.2} deg  cond {:8.1}   ",
+        c.x[5] / DEG,
+        c.h
+    );
+}
+
+/// `motiongen stream --scenario FILE`.
+pub fn stream(
+    scenario: &Path,
+    config: Option<&Path>,
+    prefix: Option<&str>,
+    json_out: bool,
+) -> CliResult {
+    let (s, model, traj) = load_scenario(scenario)?;
+    let prefix = prefix_of(config, prefix)?;
+    let mut client = connect(&prefix, Duration::from_secs(5))?;
+    let quiet = json_out;
+    let r = stream_trajectory(&mut client, &model, &traj, s.dt_s, &mut |t, c, st| {
+        if !quiet {
+            live_line(t, c, st)
+        }
+    })?;
+    if !quiet {
+        eprintln!();
+    }
+    if json_out {
+        println!("{}", report_json(&r));
+    } else {
+        print_report(&r);
+    }
+    if r.invalid_commands + r.limit_violations + r.sequence_errors > 0 {
+        return Err("the daemon sent commands that failed the client's checks".into());
+    }
+    Ok(())
+}
+
+/// Replace `key = value` inside `[table]` of a TOML text (line-based; the embedded default
+/// config has one key per line).
+fn set_key(text: &str, table: &str, key: &str, value: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut in_table = false;
+    for line in text.lines() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            in_table = t.trim_matches(|c| c == '[' || c == ']').trim() == table;
+        }
+        if in_table
+            && t.split_once('=')
+                .map(|(k, _)| k.trim() == key)
+                .unwrap_or(false)
+        {
+            out.push_str(&format!("{key} = {value}\n"));
+        } else {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// `motiongen demo`.
+pub fn demo(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
+    let scen = parse_scenario(DEMO_SCENARIO, "embedded milling_bezel_30ms.toml")
+        .map_err(|e| e.to_string())?;
+    let st = scen
+        .settings
+        .iter()
+        .find(|x| x.name == setting)
+        .ok_or_else(|| format!("--setting: no setting '{setting}' in the milling scenario"))?;
+    let traj = TaskTrajectory::from_scenario(&scen).map_err(|e| e.to_string())?;
+    let robot = parse_robot(DEFAULT_ROBOT, "embedded hexapod_icinco2021_traj.toml")
+        .map_err(|e| e.to_string())?;
+    let model = *robot
+        .model
+        .as_hexapod()
+        .ok_or("embedded robot is not a hexapod")?;
+    // A config for this run: the embedded default with the setting's gains and start phi_z.
+    let dir = std::env::temp_dir().join(format!("motiongen-demo-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("robots")).map_err(|e| e.to_string())?;
+    std::fs::write(
+        dir.join("robots/hexapod_icinco2021_traj.toml"),
+        DEFAULT_ROBOT,
+    )
+    .map_err(|e| e.to_string())?;
+    let prefix = format!("motiongen/demo{}", std::process::id());
+    let mut text = DEFAULT_CONFIG.to_string();
+    for (t, k, v) in [
+        ("controller", "k_p", st.k_p.to_string()),
+        ("controller", "k_d", st.k_d.to_string()),
+        ("controller", "k_v", st.k_v.to_string()),
+        ("controller", "redundancy", st.redundancy.to_string()),
+        ("initial", "phi_z_deg", st.phi_z0_deg.to_string()),
+        ("service", "prefix", format!("\"{prefix}\"")),
+        ("logging", "level", "\"warn\"".to_string()),
+    ] {
+        text = set_key(&text, t, k, &v);
+    }
+    if !keep_rt {
+        // No RT privileges are expected for a demo: skip the requests instead of logging refusals.
+        for k in ["loop_priority", "publisher_priority"] {
+            text = set_key(&text, "rt", k, "0");
+        }
+        text = set_key(&text, "rt", "mlockall", "false");
+    }
+    let cfg_path = dir.join("motiongen.toml");
+    std::fs::write(&cfg_path, &text).map_err(|e| e.to_string())?;
+    let cfg = app_config::load(&cfg_path)?;
+    println!(
+        "motiongen demo: Sec. 6.2 hexapod, milling path ({} s, 30 ms acceleration/jerk times), setting {} (K_p {}, K_d {}, K_v {}, phi_z0 {} deg), service '{}'",
+        (traj.duration_s() * 1000.0).round() / 1000.0,
+        st.name,
+        st.k_p,
+        st.k_d,
+        st.k_v,
+        st.phi_z0_deg,
+        prefix
+    );
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let child = std::process::Command::new(exe)
+        .args(["run", "--config"])
+        .arg(&cfg_path)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("starting the daemon: {e}"))?;
+    let result = (|| {
+        let mut client = connect(&prefix, Duration::from_secs(10))?;
+        println!(
+            "daemon running (pid {}); streaming from this process at 1 kHz ...",
+            child.id()
+        );
+        let r = stream_trajectory(
+            &mut client,
+            &model,
+            &traj,
+            cfg.motion.controller.dt_s,
+            &mut |t, c, s| live_line(t, c, s),
+        )?;
+        eprintln!();
+        let status = client.latest_status();
+        Ok::<_, String>((r, status))
+    })();
+    // Controlled stop and clean exit of the daemon.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let output = child.wait_with_output().map_err(|e| e.to_string())?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let (r, status) = result?;
+    print_report(&r);
+    if let Some(s) = status {
+        print_status(&s, false);
+    }
+    println!(
+        "daemon exit: {} — final status:\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout).trim_end()
+    );
+    std::fs::create_dir_all(out_dir).map_err(|e| e.to_string())?;
+    let png: PathBuf = out_dir.join("demo.png");
+    crate::plot::plot_time_series(
+        &png,
+        &format!(
+            "motiongen demo: executed milling trajectory (setting {})",
+            st.name
+        ),
+        &[crate::plot::RunSeries {
+            name: format!("daemon, {}", st.name),
+            t_s: r.t_s.clone(),
+            phi_z_deg: r.phi_z_deg.clone(),
+            cond: r.cond.clone(),
+        }],
+    )?;
+    println!("plot: {}", png.display());
+    if r.invalid_commands + r.limit_violations + r.sequence_errors > 0 || !output.status.success() {
+        return Err("demo finished with errors (see above)".into());
+    }
     Ok(())
 }

@@ -2,12 +2,9 @@
 //! raw arguments (mm, deg) are validated and converted to SI here, at the edge, and everything
 //! else is done by motiongen-kinematics / motiongen-control (and the daemon crate for `run`).
 
-mod cli_daemon;
-mod cli_ik;
-mod cli_offline;
-mod plot;
 
 use clap::{Parser, Subcommand};
+use motiongen::{cli_daemon, cli_offline};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -108,6 +105,57 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Run the real-time daemon (the systemd service's command).
+    Run {
+        /// Daemon config (config/motiongen.toml).
+        #[arg(long)]
+        config: PathBuf,
+    },
+    /// Print the daemon's status record.
+    Status {
+        /// Daemon config (for the service prefix); default: the embedded default.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Service prefix (overrides --config).
+        #[arg(long)]
+        prefix: Option<String>,
+        /// Keep printing twice a second.
+        #[arg(long)]
+        watch: bool,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Stream a scenario's task trajectory to the daemon at 1 kHz and check every answer.
+    Stream {
+        /// Scenario file.
+        #[arg(long)]
+        scenario: PathBuf,
+        /// Accepted for symmetry with `simulate`; the daemon's gains come from its config.
+        #[arg(long)]
+        setting: Option<String>,
+        /// Daemon config (for the service prefix).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Service prefix (overrides --config).
+        #[arg(long)]
+        prefix: Option<String>,
+        /// Machine-readable summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The main demo: daemon on the embedded Sec. 6.2 hexapod + a client streaming the milling path.
+    Demo {
+        /// Controller setting of Table 3 (set1..set4, ref).
+        #[arg(long, default_value = "set2")]
+        setting: String,
+        /// Output folder for the plot.
+        #[arg(long, default_value = "demo_out")]
+        out: PathBuf,
+        /// Keep the config's SCHED_FIFO / mlockall requests (needs privileges).
+        #[arg(long)]
+        rt: bool,
+    },
     /// The performance map of Fig. 5a over a trajectory scenario.
     Map {
         /// Scenario file with a multipoint task.
@@ -170,6 +218,21 @@ fn main() -> ExitCode {
             plot.as_deref(),
             json,
         ),
+        Cmd::Run { config } => cli_daemon::run(&config),
+        Cmd::Status {
+            config,
+            prefix,
+            watch,
+            json,
+        } => cli_daemon::status(config.as_deref(), prefix.as_deref(), watch, json),
+        Cmd::Stream {
+            scenario,
+            setting: _,
+            config,
+            prefix,
+            json,
+        } => cli_daemon::stream(&scenario, config.as_deref(), prefix.as_deref(), json),
+        Cmd::Demo { setting, out, rt } => cli_daemon::demo(&setting, &out, rt),
         Cmd::Map {
             scenario,
             phi_step,

@@ -1,0 +1,403 @@
+//! `motiongen.toml`: the daemon's full configuration — robot file, initial pose, controller
+//! gains, task-space limits of the motion layer, logging — composed with the daemon crate's own
+//! sections (`[service]`, `[loop]`, `[rt]`, `[telemetry]`). Typed twice: the raw file (serde,
+//! `deny_unknown_fields`, units in every field name) and the validated [`AppConfig`]. Every
+//! error names the file, the line and the field. Cold path only.
+
+use crate::motion::MotionParams;
+use motiongen_control::nullspace::{ControllerParams, DTermStart, GradientScale, NullspaceSpace};
+use motiongen_daemon::config::{RawDaemonConfig, RawLoop, RawRt, RawService, RawTelemetry};
+use motiongen_daemon::DaemonConfig;
+use motiongen_kinematics::config::{parse_robot, RobotModel, RobotSpec};
+use motiongen_kinematics::hexapod::HexapodModel;
+use nalgebra::{Vector5, Vector6};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+/// The default configuration, embedded (also written to `config/motiongen.toml`).
+pub const DEFAULT_CONFIG: &str = include_str!("../config/motiongen.toml");
+/// The embedded default robot (the Sec. 6.2 hexapod).
+pub const DEFAULT_ROBOT: &str = include_str!("../config/robots/hexapod_icinco2021_traj.toml");
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobot {
+    /// Robot model file, relative to this config file.
+    file: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInitial {
+    /// Start task pose (x_mm, y_mm, z_mm, φx_deg, φy_deg).
+    pose_mm_deg: [f64; 5],
+    /// Start φz, deg.
+    phi_z_deg: f64,
+    /// Measured actuator positions (leg lengths, mm): when given, the start pose is computed
+    /// from them by forward kinematics (with `pose_mm_deg`/`phi_z_deg` as the first guess).
+    #[serde(default)]
+    measured_theta_mm: Option<[f64; 6]>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawController {
+    k_p: f64,
+    k_d: f64,
+    k_v: f64,
+    #[serde(default)]
+    k_p_lim: f64,
+    #[serde(default)]
+    k_d_lim: f64,
+    #[serde(default = "d_space")]
+    space: String,
+    #[serde(default = "d_thresh")]
+    cond_threshold: f64,
+    #[serde(default = "d_gscale")]
+    gradient_scale: String,
+    #[serde(default = "d_dstart")]
+    d_term_start: String,
+    #[serde(default = "d_margin")]
+    limit_margin: f64,
+    #[serde(default = "d_true")]
+    redundancy: bool,
+}
+
+fn d_space() -> String {
+    "full".into()
+}
+fn d_thresh() -> f64 {
+    1e3
+}
+fn d_gscale() -> String {
+    "authors".into()
+}
+fn d_dstart() -> String {
+    "current".into()
+}
+fn d_margin() -> f64 {
+    0.98
+}
+fn d_true() -> bool {
+    true
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMotion {
+    v_max_mm_s: f64,
+    v_max_deg_s: f64,
+    a_max_mm_s2: f64,
+    a_max_deg_s2: f64,
+    t_jerk_s: f64,
+    jump_tolerance_mm: f64,
+    jump_tolerance_deg: f64,
+    gimbal_margin_deg: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLogging {
+    /// tracing filter, e.g. "info" or "motiongen=debug".
+    #[serde(default = "d_level")]
+    level: String,
+}
+
+fn d_level() -> String {
+    "info".into()
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawApp {
+    robot: RawRobot,
+    initial: RawInitial,
+    controller: RawController,
+    motion: RawMotion,
+    #[serde(default)]
+    logging: Option<RawLogging>,
+    service: RawService,
+    #[serde(rename = "loop")]
+    loop_: Option<RawLoop>,
+    rt: Option<RawRt>,
+    telemetry: Option<RawTelemetry>,
+}
+
+/// The validated configuration.
+pub struct AppConfig {
+    /// Where it was read from.
+    pub path: PathBuf,
+    /// The robot.
+    pub robot: RobotSpec,
+    /// The hexapod model (the daemon drives hexapods).
+    pub model: HexapodModel,
+    /// Motion-layer parameters.
+    pub motion: MotionParams,
+    /// Measured actuator positions to start from (m), if configured.
+    pub measured_theta_m: Option<Vector6<f64>>,
+    /// The daemon's own settings.
+    pub daemon: DaemonConfig,
+    /// Log filter.
+    pub log_level: String,
+}
+
+/// Line (1-based) of `key = ` inside `[table]` of `text`, for error messages (0 if not found).
+fn locate(text: &str, table: &str, key: &str) -> usize {
+    let mut in_table = table.is_empty();
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            in_table = t.trim_matches(|c| c == '[' || c == ']').trim() == table;
+            continue;
+        }
+        if in_table {
+            if let Some((k, _)) = t.split_once('=') {
+                if k.trim() == key {
+                    return i + 1;
+                }
+            }
+        }
+    }
+    0
+}
+
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+    (line, column)
+}
+
+/// Parse and validate a config text. `robot_text` supplies the robot file's text for a given
+/// resolved path (so the embedded default can run without files).
+pub fn parse(
+    text: &str,
+    path: &Path,
+    robot_text: &dyn Fn(&Path) -> Result<String, String>,
+) -> Result<AppConfig, String> {
+    let file = path.display().to_string();
+    let raw: RawApp = toml::from_str(text).map_err(|e| {
+        let (l, c) = e.span().map_or((0, 0), |s| line_col(text, s.start));
+        format!("{file}:{l}:{c}: {}", e.message().trim())
+    })?;
+    let err = |table: &str, key: &str, msg: String| {
+        format!(
+            "{file}:{}: field '{table}.{key}': {msg}",
+            locate(text, table, key)
+        )
+    };
+    // Robot.
+    let robot_path = path
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(&raw.robot.file);
+    let rtext = robot_text(&robot_path).map_err(|e| err("robot", "file", e))?;
+    let robot =
+        parse_robot(&rtext, &robot_path.display().to_string()).map_err(|e| e.to_string())?;
+    let model = match &robot.model {
+        RobotModel::Hexapod(m) => *m,
+        RobotModel::Serial(_) => {
+            return Err(err(
+                "robot",
+                "file",
+                "the daemon drives 6-UPS hexapods; serial arms are offline-only for now".into(),
+            ))
+        }
+    };
+    // Controller.
+    let c = &raw.controller;
+    for (k, v) in [
+        ("k_p", c.k_p),
+        ("k_d", c.k_d),
+        ("k_v", c.k_v),
+        ("k_p_lim", c.k_p_lim),
+        ("k_d_lim", c.k_d_lim),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(err(
+                "controller",
+                k,
+                format!("must be finite and >= 0 (got {v})"),
+            ));
+        }
+    }
+    let space = match c.space.as_str() {
+        "full" => NullspaceSpace::FullJoint,
+        "actuator" => NullspaceSpace::Actuator,
+        "auto" => NullspaceSpace::Auto {
+            cond_threshold: c.cond_threshold,
+        },
+        o => {
+            return Err(err(
+                "controller",
+                "space",
+                format!("expected full|actuator|auto, got '{o}'"),
+            ))
+        }
+    };
+    let gradient_scale = match c.gradient_scale.as_str() {
+        "authors" => GradientScale::Authors,
+        "minimum_norm" => GradientScale::MinimumNorm,
+        o => {
+            return Err(err(
+                "controller",
+                "gradient_scale",
+                format!("expected authors|minimum_norm, got '{o}'"),
+            ))
+        }
+    };
+    let d_term_start = match c.d_term_start.as_str() {
+        "zero" => DTermStart::Zero,
+        "current" => DTermStart::Current,
+        o => {
+            return Err(err(
+                "controller",
+                "d_term_start",
+                format!("expected zero|current, got '{o}'"),
+            ))
+        }
+    };
+    if !(c.limit_margin > 0.0 && c.limit_margin <= 1.0) {
+        return Err(err(
+            "controller",
+            "limit_margin",
+            format!("must be in (0, 1] (got {})", c.limit_margin),
+        ));
+    }
+    let daemon = motiongen_daemon::config::validate(
+        RawDaemonConfig {
+            service: raw.service,
+            loop_: raw.loop_,
+            rt: raw.rt,
+            telemetry: raw.telemetry,
+        },
+        path,
+    )
+    .map_err(|e| {
+        // Add the line of the field the daemon crate names.
+        let s = e.to_string();
+        if let motiongen_daemon::config::ConfigError::Invalid { field, .. } = &e {
+            if let Some((t, k)) = field.split_once('.') {
+                return s.replacen(
+                    &format!("{file}:"),
+                    &format!("{file}:{}:", locate(text, t, k)),
+                    1,
+                );
+            }
+        }
+        s
+    })?;
+    let controller = ControllerParams {
+        dt_s: daemon.loop_.period_ns as f64 * 1e-9,
+        k_p: c.k_p,
+        k_d: c.k_d,
+        k_v: c.k_v,
+        k_p_lim: c.k_p_lim,
+        k_d_lim: c.k_d_lim,
+        space,
+        gradient_scale,
+        d_term_start,
+        limit_margin: c.limit_margin,
+        redundancy_enabled: c.redundancy,
+        ..Default::default()
+    };
+    controller
+        .validate()
+        .map_err(|e| err("controller", "k_p", e.describe().into()))?;
+    // Motion.
+    let m = &raw.motion;
+    for (k, v) in [
+        ("v_max_mm_s", m.v_max_mm_s),
+        ("v_max_deg_s", m.v_max_deg_s),
+        ("a_max_mm_s2", m.a_max_mm_s2),
+        ("a_max_deg_s2", m.a_max_deg_s2),
+        ("t_jerk_s", m.t_jerk_s),
+        ("jump_tolerance_mm", m.jump_tolerance_mm),
+        ("jump_tolerance_deg", m.jump_tolerance_deg),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(err(
+                "motion",
+                k,
+                format!("must be finite and > 0 (got {v})"),
+            ));
+        }
+    }
+    if !(m.gimbal_margin_deg > 0.0 && m.gimbal_margin_deg < 45.0) {
+        return Err(err(
+            "motion",
+            "gimbal_margin_deg",
+            format!("must be in (0, 45) (got {})", m.gimbal_margin_deg),
+        ));
+    }
+    let (v, w) = (m.v_max_mm_s * 1e-3, m.v_max_deg_s * DEG);
+    let (a, al) = (m.a_max_mm_s2 * 1e-3, m.a_max_deg_s2 * DEG);
+    let (jt, jr) = (m.jump_tolerance_mm * 1e-3, m.jump_tolerance_deg * DEG);
+    // Initial pose.
+    let p = raw.initial.pose_mm_deg;
+    if p.iter().any(|v| !v.is_finite()) || !raw.initial.phi_z_deg.is_finite() {
+        return Err(err(
+            "initial",
+            "pose_mm_deg",
+            "values must be finite".into(),
+        ));
+    }
+    if p[4].abs() > 90.0 - m.gimbal_margin_deg {
+        return Err(err(
+            "initial",
+            "pose_mm_deg",
+            "phi_y within the gimbal-lock margin".into(),
+        ));
+    }
+    let initial_x = Vector6::new(
+        p[0] * 1e-3,
+        p[1] * 1e-3,
+        p[2] * 1e-3,
+        p[3] * DEG,
+        p[4] * DEG,
+        raw.initial.phi_z_deg * DEG,
+    );
+    let pose = model
+        .ik(&initial_x)
+        .map_err(|e| err("initial", "pose_mm_deg", format!("unreachable: {e}")))?;
+    let lim = model.joint_limits();
+    if (0..36).any(|i| pose.q[i] < lim.q_min[i] || pose.q[i] > lim.q_max[i]) {
+        return Err(err(
+            "initial",
+            "pose_mm_deg",
+            "unreachable: a leg stroke is outside its limits at this pose and phi_z".into(),
+        ));
+    }
+    let measured_theta_m = raw
+        .initial
+        .measured_theta_mm
+        .map(|t| Vector6::from_fn(|i, _| t[i] * 1e-3));
+    let motion = MotionParams {
+        controller,
+        task_v_max: Vector5::new(v, v, v, w, w),
+        task_a_max: Vector5::new(a, a, a, al, al),
+        task_t_jerk_s: m.t_jerk_s,
+        jump_tolerance: Vector5::new(jt, jt, jt, jr, jr),
+        gimbal_margin_rad: m.gimbal_margin_deg * DEG,
+        initial_x,
+    };
+    Ok(AppConfig {
+        path: path.to_path_buf(),
+        robot,
+        model,
+        motion,
+        measured_theta_m,
+        daemon,
+        log_level: raw.logging.map(|l| l.level).unwrap_or_else(d_level),
+    })
+}
+
+/// Read a config file (robot path relative to it).
+pub fn load(path: &Path) -> Result<AppConfig, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    parse(&text, path, &|p| {
+        std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))
+    })
+}

@@ -1,0 +1,15 @@
+//! The `motiongen` package: the binary's building blocks, public so that the integration tests
+//! in `tests/` and the benchmarks can drive them. The robot math lives in the crates below
+//! (`motiongen-kinematics`, `motiongen-control`); the loop in `motiongen-daemon`.
+//!
+//! - [`motion`]: the daemon's motion layer (setpoint semantics, controlled stops, safety gate).
+//! - [`app_config`]: the daemon configuration file, `motiongen.toml`.
+//! - [`cli_offline`], [`cli_ik`], [`cli_daemon`]: the subcommands (I/O at the edge).
+//! - [`plot`]: PNG plots.
+
+pub mod app_config;
+pub mod cli_daemon;
+pub mod cli_ik;
+pub mod cli_offline;
+pub mod motion;
+pub mod plot;
