@@ -323,6 +323,7 @@ fn loop_thread<C: CycleController>(
     };
     let c = &shared.counters;
     let mut refusals = [None, None];
+    rt::minimize_timer_slack();
     if !rtc.loop_cpus.is_empty() {
         match rt::pin_current_thread(&rtc.loop_cpus) {
             Ok(()) => {
@@ -381,6 +382,7 @@ pub fn run<C: CycleController + Send + 'static>(
     let mut last_beat = daemon.counters().heartbeat.load(Relaxed);
     let mut last_feed = Instant::now();
     let mut stall_logged = false;
+    let mut loop_died = false;
     loop {
         if let Some(sig) = signals.wait(Duration::from_millis(20)) {
             tracing::info!(signal = sig, "termination signal: controlled stop");
@@ -388,6 +390,7 @@ pub fn run<C: CycleController + Send + 'static>(
         }
         if daemon.loop_finished() {
             tracing::error!("the loop thread ended on its own");
+            loop_died = true;
             break;
         }
         if let Some(every) = feed_every {
@@ -413,5 +416,9 @@ pub fn run<C: CycleController + Send + 'static>(
         skipped = status.skipped_periods,
         "daemon stopped"
     );
+    if loop_died {
+        // Exit non-zero so that systemd's Restart=on-failure restarts the service.
+        return Err(StartError::LoopEnded);
+    }
     Ok(status)
 }

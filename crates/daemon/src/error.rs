@@ -35,6 +35,8 @@ pub enum StartError {
     Thread,
     /// The loop did not execute its first period within the start-up timeout.
     LoopNotRunning,
+    /// The loop thread ended on its own while running (not by a stop request).
+    LoopEnded,
 }
 
 impl fmt::Display for StartError {
@@ -63,6 +65,7 @@ impl fmt::Display for StartError {
             ),
             Self::Thread => write!(f, "a daemon thread could not be started"),
             Self::LoopNotRunning => write!(f, "the loop did not start within the timeout"),
+            Self::LoopEnded => write!(f, "the loop thread ended on its own"),
         }
     }
 }

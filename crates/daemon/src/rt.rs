@@ -114,3 +114,12 @@ pub fn prefault_stack(bytes: usize) {
     }
     touch(bytes.div_ceil(CHUNK).max(1));
 }
+
+/// Set this thread's timer slack to 1 ns (PR_SET_TIMERSLACK). Normal (SCHED_OTHER) threads
+/// get 50 µs of slack by default, which the kernel may add to every absolute-deadline sleep;
+/// SCHED_FIFO threads have none. Cheap; harmless when the thread is real-time anyway.
+pub fn minimize_timer_slack() -> bool {
+    // SAFETY: prctl with PR_SET_TIMERSLACK takes one integer argument and affects only the
+    // calling thread.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) == 0 }
+}
