@@ -667,6 +667,113 @@ impl HexapodModel {
         out
     }
 
+    /// Time derivative J̇ of a leg's geometric Jacobian along q̇_leg, closed form
+    /// (ż_j = ω_{j−1} × z_j, L̇ = v_B).
+    fn leg_jacobian_dot(fr: &LegFrames, qd: &[f64; 6]) -> Matrix6<f64> {
+        let z = &fr.z;
+        let w1 = z[0] * qd[0];
+        let w2 = w1 + z[1] * qd[1];
+        let w4 = w2 + z[3] * qd[3];
+        let w5 = w4 + z[4] * qd[4];
+        // ż_1 = 0 (fixed in the base); z_4 = z_3 rotates with ω_2 (prismatic adds no rotation).
+        let zd = [
+            Vector3::zeros(),
+            w1.cross(&z[1]),
+            w2.cross(&z[2]),
+            w2.cross(&z[3]),
+            w4.cross(&z[4]),
+            w5.cross(&z[5]),
+        ];
+        let ldot = z[0].cross(&fr.l) * qd[0] + z[1].cross(&fr.l) * qd[1] + z[2] * qd[2];
+        let mut j = Matrix6::zeros();
+        let c0 = zd[0].cross(&fr.l) + z[0].cross(&ldot);
+        let c1 = zd[1].cross(&fr.l) + z[1].cross(&ldot);
+        for r in 0..3 {
+            j[(r, 0)] = c0[r];
+            j[(r, 1)] = c1[r];
+            j[(r, 2)] = zd[2][r];
+            j[(r + 3, 0)] = zd[0][r];
+            j[(r + 3, 1)] = zd[1][r];
+            j[(r + 3, 3)] = zd[3][r];
+            j[(r + 3, 4)] = zd[4][r];
+            j[(r + 3, 5)] = zd[5][r];
+        }
+        j
+    }
+
+    /// Time derivatives Ψ̇_q (35 × 36) and Ψ̇_y (35 × 5) along (q̇, ẏ), closed form.
+    /// `Ψ̇_q·q̇ + Ψ̇_y·ẏ` equals [`Self::psi_dot_terms`] (tested).
+    pub fn psi_derivatives_dot(
+        &self,
+        q: &Vector36,
+        qd: &Vector36,
+        y: &Vector5<f64>,
+        yd: &Vector5<f64>,
+    ) -> (Matrix35x36, Matrix35x5) {
+        let legs = self.legs_for_derivatives(q);
+        let mut pq = Matrix35x36::zeros();
+        let mut py = Matrix35x5::zeros();
+        let phi_y = Vector3::new(y[3], y[4], 0.0);
+        let phid_y = Vector3::new(yd[3], yd[4], 0.0);
+        let ry = cardan_xyz_to_matrix(&phi_y);
+        let ty = cardan_rate_matrix(&phi_y);
+        let tyd = cardan_rate_matrix_dot(&phi_y, &phid_y);
+        let w_y = ty * phid_y;
+        let mut w = [Vector3::zeros(); 6];
+        let mut jd = [Matrix6::zeros(); 6];
+        for (leg, (fr, j, _)) in legs.iter().enumerate() {
+            let qdl = Self::leg_q(qd, leg);
+            let tw = j * Vector6::from_column_slice(&qdl);
+            w[leg] = Vector3::new(tw[3], tw[4], tw[5]);
+            jd[leg] = Self::leg_jacobian_dot(fr, &qdl);
+        }
+        // (A, Ȧ) for a rotation residual θ = zyx(R_aᵀR_b): A = T_zyx(θ)⁻¹R_aᵀ.
+        let a_and_dot =
+            |ra: &Matrix3<f64>, rb: &Matrix3<f64>, wa: &Vector3<f64>, wb: &Vector3<f64>| {
+                let th = matrix_to_zyx(&(ra.transpose() * rb));
+                let tinv = zyx_rate_matrix(&th)
+                    .try_inverse()
+                    .unwrap_or_else(Matrix3::zeros);
+                let a = tinv * ra.transpose();
+                let thd = a * (wb - wa);
+                let ad = -(tinv * zyx_rate_matrix_dot(&th, &thd) * a) - a * skew(wa);
+                (a, ad)
+            };
+        let r1 = legs[0].2;
+        for (leg, (_, j, rpl)) in legs.iter().enumerate() {
+            let rb = rpl * self.platform_points_m[leg];
+            let rbd = w[leg].cross(&rb);
+            let jw = j.fixed_view::<3, 6>(3, 0);
+            let jdv = jd[leg].fixed_view::<3, 6>(0, 0);
+            let jdw = jd[leg].fixed_view::<3, 6>(3, 0);
+            let t = jdv + skew(&rbd) * jw + skew(&rb) * jdw;
+            pq.fixed_view_mut::<3, 6>(3 * leg, 6 * leg).copy_from(&t);
+            if leg == 0 {
+                let (a, ad) = a_and_dot(&ry, rpl, &w_y, &w[0]);
+                let dq = ad * jw + a * jdw;
+                let dy = -(ad * ty + a * tyd);
+                for c in 0..6 {
+                    pq[(18, c)] = dq[(1, c)];
+                    pq[(19, c)] = dq[(2, c)];
+                }
+                for c in 0..2 {
+                    py[(18, 3 + c)] = dy[(1, c)];
+                    py[(19, 3 + c)] = dy[(2, c)];
+                }
+            } else {
+                let (a, ad) = a_and_dot(&r1, rpl, &w[0], &w[leg]);
+                let row = 20 + 3 * (leg - 1);
+                pq.fixed_view_mut::<3, 6>(row, 6 * leg)
+                    .copy_from(&(ad * jw + a * jdw));
+                let j1w = legs[0].1.fixed_view::<3, 6>(3, 0);
+                let jd1w = jd[0].fixed_view::<3, 6>(3, 0);
+                pq.fixed_view_mut::<3, 6>(row, 0)
+                    .copy_from(&(-(ad * j1w + a * jd1w)));
+            }
+        }
+        (pq, py)
+    }
+
     /// Φ_q (36 × 36) and Φ_x (36 × 6) of the full constraints [`Self::phi`].
     pub fn phi_derivatives(
         &self,

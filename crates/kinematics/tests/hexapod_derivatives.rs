@@ -246,3 +246,29 @@ fn forward_kinematics_recovers_the_pose() {
         );
     }
 }
+
+#[test]
+fn psi_jacobian_time_derivatives_match_finite_differences() {
+    // Ψ̇_q and Ψ̇_y against central differences of Ψ_q, Ψ_y along (q + q̇t, y + ẏt); and
+    // Ψ̇_q·q̇ + Ψ̇_y·ẏ against the velocity-product term.
+    let mut rng = Rng(8);
+    let m = HexapodModel::icinco2021();
+    for _ in 0..30 {
+        let x = random_pose(&mut rng);
+        let p = m.ik(&x).unwrap();
+        let q = p.q + random_vec::<36>(&mut rng, 0.01);
+        let y = y_of(&x);
+        let qd = random_vec::<36>(&mut rng, 0.5);
+        let yd = random_vec::<5>(&mut rng, 0.5);
+        let h = 1e-6;
+        let (qp, yp) = m.psi_derivatives(&(q + qd * h), &(y + yd * h));
+        let (qm, ym) = m.psi_derivatives(&(q - qd * h), &(y - yd * h));
+        let (dq, dy) = m.psi_derivatives_dot(&q, &qd, &y, &yd);
+        let fq = (qp - qm) / (2.0 * h);
+        let fy = (yp - ym) / (2.0 * h);
+        assert!((fq - dq).amax() < 1e-6, "dPsi_q/dt: {}", (fq - dq).amax());
+        assert!((fy - dy).amax() < 1e-6, "dPsi_y/dt: {}", (fy - dy).amax());
+        let terms = m.psi_dot_terms(&q, &qd, &y, &yd);
+        assert!((dq * qd + dy * yd - terms).amax() < 1e-10);
+    }
+}
