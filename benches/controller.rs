@@ -1,8 +1,10 @@
 //! One controller step, along the streamed trajectories of `motiongen bench step`: the hexapod
 //! full-joint-space controller (Table 3 setting set1) and its actuator-space variant on the
 //! Sec. 6.2 milling trajectory, and the UR5 controller on the bezel-shaped path of
-//! `src/cli_bench.rs`. Each iteration is the next sample of the trajectory; at its end the
-//! controller is reset to its start state outside the timed region.
+//! `src/cli_bench.rs`. Each iteration is the next sample of the trajectory; at its end, or after
+//! a failed step, the controller is reset to its start state outside the timed region (the
+//! actuator-space variant fails at t = 12.301 s of the milling trajectory, so it is measured
+//! over the first 12.3 s only; `motiongen bench step` reports that failure).
 //!
 //! `cargo bench --bench controller`
 
@@ -60,8 +62,13 @@ macro_rules! step_along {
             let t0 = Instant::now();
             let r = $ctrl.step(black_box(&$sps[*$k]), $out);
             total += t0.elapsed();
-            black_box(r).expect("step");
-            *$k += 1;
+            // A failed step (the actuator-space variant leaves the stroke limits at
+            // t = 12.301 s on this trajectory) ends the pass: restart from the beginning.
+            *$k = if black_box(r).is_ok() {
+                *$k + 1
+            } else {
+                $sps.len()
+            };
         }
         total
     }};

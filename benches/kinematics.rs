@@ -1,5 +1,6 @@
 //! Kinematics per call, over seeded random inputs: hexapod (Sec. 6.1 robot) closed-form IK,
-//! J̃x⁻¹ (36 × 6, one 6 × 6 solve per leg), J_x⁻¹, cond(J_x⁻¹) from a pose and `cond_at` (the
+//! J̃x⁻¹ (36 × 6, one 6 × 6 solve per leg), the joint rates (q̇, J̃̇x⁻¹ẋ) at a platform velocity
+//! (≤ 50 mm/s, 0.2 rad/s), J_x⁻¹, cond(J_x⁻¹) from a pose and `cond_at` (the
 //! IK-light path of sweeps and gradients); UR5 forward kinematics, geometric Jacobian and the
 //! Cardan-rate Jacobian J_x.
 //!
@@ -65,6 +66,16 @@ fn hexapod(c: &mut Criterion) {
     g.bench_function("ik", |b| b.iter(|| black_box(m.ik(black_box(&xs[next()])))));
     g.bench_function("jtilde_inv", |b| {
         b.iter(|| black_box(m.jtilde_inv(black_box(&poses[next()]))))
+    });
+    let mut rng = Rng(0x5eed_0003);
+    let xds: Vec<Vector6<f64>> = (0..N_INPUTS)
+        .map(|_| Vector6::from_fn(|i, _| rng.uniform(-1.0, 1.0) * if i < 3 { 0.05 } else { 0.2 }))
+        .collect();
+    g.bench_function("joint_rates", |b| {
+        b.iter(|| {
+            let i = next();
+            black_box(m.joint_rates(black_box(&poses[i]), black_box(&xds[i])))
+        })
     });
     g.bench_function("jx_inv", |b| {
         b.iter(|| black_box(m.jx_inv(black_box(&poses[next()]))))
