@@ -596,3 +596,71 @@ pub fn demo(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
     }
     Ok(())
 }
+
+/// The daemon side of `motiongen bench deadline`: the real daemon (`motiongen run`, with
+/// `opts`' period, SCHED_FIFO priority and CPU) while a separate client process streams the
+/// milling trajectory to it, for `opts.seconds`; returns the daemon's own wake-up and compute
+/// percentiles and overrun counts from its status record.
+pub fn deadline_daemon_side(
+    opts: &crate::cli_bench::DeadlineOptions,
+) -> Result<crate::cli_bench::DaemonLoopStats, String> {
+    use crate::cli_bench::{DaemonLoopStats, LatencyStats};
+    let dir = std::env::temp_dir().join(format!("motiongen-bench-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("robots")).map_err(|e| e.to_string())?;
+    std::fs::write(dir.join("robots/hexapod_icinco2021_traj.toml"), DEFAULT_ROBOT).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(dir.join("scenarios")).map_err(|e| e.to_string())?;
+    std::fs::write(dir.join("scenarios/milling.toml"), DEMO_SCENARIO).map_err(|e| e.to_string())?;
+    let prefix = format!("motiongen/bench{}", std::process::id());
+    let mut text = DEFAULT_CONFIG.to_string();
+    for (t, k, v) in [
+        ("service", "prefix", format!("\"{prefix}\"")),
+        ("loop", "period_us", opts.period_us.to_string()),
+        ("rt", "loop_priority", opts.priority.to_string()),
+        ("rt", "publisher_priority", (opts.priority - 1).max(1).to_string()),
+        ("rt", "loop_cpus", format!("[{}]", opts.cpu)),
+        ("logging", "level", "\"warn\"".to_string()),
+    ] {
+        text = set_key(&text, t, k, &v);
+    }
+    let cfg_path = dir.join("motiongen.toml");
+    std::fs::write(&cfg_path, &text).map_err(|e| e.to_string())?;
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut daemon = std::process::Command::new(&exe)
+        .args(["run", "--config"])
+        .arg(&cfg_path)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .map_err(|e| format!("starting the daemon: {e}"))?;
+    let result = (|| {
+        let mut watcher = connect(&prefix, Duration::from_secs(10))?;
+        let mut client = std::process::Command::new(&exe)
+            .args(["stream", "--json", "--prefix", &prefix, "--scenario"])
+            .arg(dir.join("scenarios/milling.toml"))
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .map_err(|e| format!("starting the client: {e}"))?;
+        std::thread::sleep(Duration::from_secs_f64(opts.seconds));
+        let s = watcher.latest_status();
+        let _ = client.kill();
+        let _ = client.wait();
+        let s = s.ok_or("no status record from the daemon")?;
+        let l = |p50: u64, p99: u64, max: u64| LatencyStats {
+            samples: s.cycles,
+            p50_us: p50 as f64 * 1e-3,
+            p99_us: p99 as f64 * 1e-3,
+            max_us: max as f64 * 1e-3,
+        };
+        Ok(DaemonLoopStats {
+            wakeup: l(s.wakeup_p50_ns, s.wakeup_p99_ns, s.wakeup_max_ns),
+            compute: l(s.compute_p50_ns, s.compute_p99_ns, s.compute_max_ns),
+            overruns_wakeup: s.overruns_wakeup,
+            overruns_compute: s.overruns_compute,
+        })
+    })();
+    unsafe {
+        libc::kill(daemon.id() as i32, libc::SIGTERM);
+    }
+    let _ = daemon.wait();
+    let _ = std::fs::remove_dir_all(&dir);
+    result
+}

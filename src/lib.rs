@@ -9,7 +9,9 @@
 
 pub mod app_config;
 pub mod cli_daemon;
+pub mod cli_bench;
 pub mod cli_ik;
 pub mod cli_offline;
+pub mod cli_soak;
 pub mod motion;
 pub mod plot;

@@ -2,9 +2,8 @@
 //! raw arguments (mm, deg) are validated and converted to SI here, at the edge, and everything
 //! else is done by motiongen-kinematics / motiongen-control (and the daemon crate for `run`).
 
-
 use clap::{Parser, Subcommand};
-use motiongen::{cli_daemon, cli_offline};
+use motiongen::{cli_bench, cli_daemon, cli_offline};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -156,6 +155,11 @@ enum Cmd {
         #[arg(long)]
         rt: bool,
     },
+    /// Benchmarks (see BENCHMARKS.md).
+    Bench {
+        #[command(subcommand)]
+        what: BenchCmd,
+    },
     /// The performance map of Fig. 5a over a trajectory scenario.
     Map {
         /// Scenario file with a multipoint task.
@@ -174,6 +178,35 @@ enum Cmd {
         #[arg(long)]
         png: Option<PathBuf>,
         /// Machine-readable summary.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCmd {
+    /// Per-step compute time over the whole milling trajectory (each setting), and the UR5.
+    Step {
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Wake-up latency and overruns of the real daemon loop (milling trajectory streamed by a
+    /// client process) beside cyclictest with the same period, priority and CPU.
+    Deadline {
+        /// Duration of each side, s.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Put stress-ng on the other core.
+        #[arg(long)]
+        load: bool,
+        /// SCHED_FIFO priority of both.
+        #[arg(long, default_value_t = 80)]
+        priority: i32,
+        /// CPU of both.
+        #[arg(long, default_value_t = 1)]
+        cpu: usize,
+        /// Machine-readable output.
         #[arg(long)]
         json: bool,
     },
@@ -233,6 +266,25 @@ fn main() -> ExitCode {
             json,
         } => cli_daemon::stream(&scenario, config.as_deref(), prefix.as_deref(), json),
         Cmd::Demo { setting, out, rt } => cli_daemon::demo(&setting, &out, rt),
+        Cmd::Bench { what } => match what {
+            BenchCmd::Step { json } => cli_bench::bench_step(json),
+            BenchCmd::Deadline {
+                seconds,
+                load,
+                priority,
+                cpu,
+                json,
+            } => {
+                let opts = cli_bench::DeadlineOptions {
+                    seconds,
+                    load,
+                    priority,
+                    cpu,
+                    ..Default::default()
+                };
+                cli_bench::bench_deadline_with(&opts, json, Some(&cli_daemon::deadline_daemon_side))
+            }
+        },
         Cmd::Map {
             scenario,
             phi_step,
