@@ -214,6 +214,9 @@ enum BenchCmd {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // iceoryx2's own log: warnings such as "no config file, defaults used" are expected here
+    // (motiongen configures every service itself); IOX2_LOG_LEVEL overrides.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let r = match cli.cmd {
         Cmd::Check { robot, config } => cli_offline::check(robot.as_deref(), config.as_deref()),
         Cmd::Sweep {

@@ -456,8 +456,8 @@ impl NullspaceController {
         let x = Vector6::new(sp.y[0], sp.y[1], sp.y[2], sp.y[3], sp.y[4], phi_z);
         let pose = self.model.ik(&x)?;
         let xd = Vector6::new(sp.yd[0], sp.yd[1], sp.yd[2], sp.yd[3], sp.yd[4], phi_zd);
-        let jt = self.model.jtilde_inv(&pose)?;
-        let (qd, qdd0) = self.model.joint_rates(&pose, &xd)?;
+        let rates = self.model.rates(&pose, &xd)?;
+        let (jt, qd, qdd0) = (rates.jtilde_inv, rates.qd, rates.qdd_vp);
         let xdd_task = Vector6::new(sp.ydd[0], sp.ydd[1], sp.ydd[2], sp.ydd[3], sp.ydd[4], 0.0);
         let a0 = jt * xdd_task + qdd0;
         let j6: Vector36 = jt.column(5).into_owned();

@@ -126,6 +126,20 @@ pub struct HexapodPose {
     pub rb_m: [Vector3<f64>; N_LEGS],
     /// Leg geometric Jacobians at the coupling point (rows: v_B, ω), base frame.
     pub leg_jac: [Matrix6<f64>; N_LEGS],
+    /// Joint axes z_1..z_6 of every leg (base frame), for the time derivatives.
+    leg_axes: [[Vector3<f64>; 6]; N_LEGS],
+}
+
+/// Everything the controller needs from the velocity level at one state, computed with one
+/// factorisation per leg ([`HexapodModel::rates`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HexapodRates {
+    /// J̃x⁻¹ (36 × 6).
+    pub jtilde_inv: Matrix36x6,
+    /// q̇ = J̃x⁻¹·ẋ.
+    pub qd: Vector36,
+    /// J̃̇x⁻¹·ẋ (the velocity-product part of q̈).
+    pub qdd_vp: Vector36,
 }
 
 impl HexapodPose {
@@ -315,6 +329,7 @@ impl HexapodModel {
         let mut u = [Vector3::zeros(); N_LEGS];
         let mut rb_m = [Vector3::zeros(); N_LEGS];
         let mut leg_jac = [Matrix6::zeros(); N_LEGS];
+        let mut leg_axes = [[Vector3::zeros(); 6]; N_LEGS];
         let rx = rot_x_half_pi();
         for leg in 0..N_LEGS {
             let rbi = rp * self.platform_points_m[leg];
@@ -345,6 +360,7 @@ impl HexapodModel {
             u[leg] = l / len;
             rb_m[leg] = rbi;
             leg_jac[leg] = Self::leg_jacobian(&fr);
+            leg_axes[leg] = fr.z;
         }
         Ok(HexapodPose {
             x: *x,
@@ -354,6 +370,7 @@ impl HexapodModel {
             u,
             rb_m,
             leg_jac,
+            leg_axes,
         })
     }
 
@@ -451,6 +468,56 @@ impl HexapodModel {
             qdd0.fixed_rows_mut::<6>(6 * leg).copy_from(&qddl);
         }
         Ok((qd, qdd0))
+    }
+
+    /// J̃x⁻¹, q̇ = J̃x⁻¹ẋ and J̃̇x⁻¹ẋ in one pass: one LU factorisation per leg, the leg frames
+    /// taken from the IK. Equal to [`Self::jtilde_inv`] and [`Self::joint_rates`] (tested);
+    /// this is the controller's hot path.
+    pub fn rates(&self, pose: &HexapodPose, xd: &Vector6<f64>) -> Result<HexapodRates, KinError> {
+        let phi = Vector3::new(pose.x[3], pose.x[4], pose.x[5]);
+        let phid = Vector3::new(xd[3], xd[4], xd[5]);
+        let rd = Vector3::new(xd[0], xd[1], xd[2]);
+        let omega = pose.t_rate * phid;
+        let tdot_phid = cardan_rate_matrix_dot(&phi, &phid) * phid;
+        let mut out = HexapodRates {
+            jtilde_inv: Matrix36x6::zeros(),
+            qd: Vector36::zeros(),
+            qdd_vp: Vector36::zeros(),
+        };
+        for leg in 0..N_LEGS {
+            let rb = pose.rb_m[leg];
+            let lu = pose.leg_jac[leg].lu();
+            // Right-hand sides: the twist map (6 columns), the twist, the twist acceleration.
+            let mut rhs = SMatrix::<f64, 6, 8>::zeros();
+            rhs.fixed_view_mut::<6, 6>(0, 0)
+                .copy_from(&Self::twist_map(pose, leg));
+            let v = rd + omega.cross(&rb);
+            rhs.fixed_view_mut::<3, 1>(0, 6).copy_from(&v);
+            rhs.fixed_view_mut::<3, 1>(3, 6).copy_from(&omega);
+            if !lu.solve_mut(&mut rhs) {
+                return Err(KinError::LegSingular);
+            }
+            let qdl = [rhs[(0, 6)], rhs[(1, 6)], rhs[(2, 6)], rhs[(3, 6)], rhs[(4, 6)], rhs[(5, 6)]];
+            let fr = LegFrames {
+                z: pose.leg_axes[leg],
+                l: pose.u[leg] * pose.q[6 * leg + ACTUATED_IN_LEG],
+                r_end: Matrix3::identity(),
+            };
+            let jdqd = Self::leg_jdot_qdot(&fr, &qdl);
+            let a = tdot_phid.cross(&rb) + omega.cross(&omega.cross(&rb));
+            let mut acc = Vector6::new(a.x, a.y, a.z, tdot_phid.x, tdot_phid.y, tdot_phid.z) - jdqd;
+            if !lu.solve_mut(&mut acc) {
+                return Err(KinError::LegSingular);
+            }
+            out.jtilde_inv
+                .fixed_view_mut::<6, 6>(6 * leg, 0)
+                .copy_from(&rhs.fixed_view::<6, 6>(0, 0));
+            out.qd
+                .fixed_rows_mut::<6>(6 * leg)
+                .copy_from(&rhs.fixed_view::<6, 1>(0, 6));
+            out.qdd_vp.fixed_rows_mut::<6>(6 * leg).copy_from(&acc);
+        }
+        Ok(out)
     }
 
     /// Criterion h = cond(J_x⁻¹) (2-norm, Cardan rates). Infinite where J_x⁻¹ is singular.

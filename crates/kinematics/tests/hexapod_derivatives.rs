@@ -272,3 +272,19 @@ fn psi_jacobian_time_derivatives_match_finite_differences() {
         assert!((dq * qd + dy * yd - terms).amax() < 1e-10);
     }
 }
+
+#[test]
+fn one_pass_rates_equal_the_separate_functions() {
+    let mut rng = Rng(9);
+    let m = HexapodModel::icinco2021();
+    for _ in 0..30 {
+        let x = random_pose(&mut rng);
+        let xd = random_vec::<6>(&mut rng, 0.4);
+        let p = m.ik(&x).unwrap();
+        let r = m.rates(&p, &xd).unwrap();
+        let (qd, qdd) = m.joint_rates(&p, &xd).unwrap();
+        assert!((r.jtilde_inv - m.jtilde_inv(&p).unwrap()).amax() < 1e-12);
+        assert!((r.qd - qd).amax() < 1e-12);
+        assert!((r.qdd_vp - qdd).amax() < 1e-10);
+    }
+}
