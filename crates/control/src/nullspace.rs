@@ -322,6 +322,9 @@ impl JointCommand {
     }
 }
 
+/// Distance kept from position limits when planning, m or rad.
+pub const POSITION_MARGIN: f64 = 1e-6;
+
 /// Above this cond(J_x⁻¹) the actuator-space scheme has no J_x to work with.
 pub const ACTUATOR_COND_MAX: f64 = 1e12;
 
@@ -591,7 +594,12 @@ impl NullspaceController {
             task_ok &= acc.constrain(te.a0[i], d, -amax, amax);
             let vmax = m * self.limits.qd_max[i];
             task_ok &= vel.constrain(te.qd[i] + te.a0[i] * dt, d * dt, -vmax, vmax);
-            let (lo, hi) = (self.limits.q_min[i], self.limits.q_max[i]);
+            // Plan a hair inside the position limits: the re-evaluated manifold position of the
+            // next sample differs from this second-order prediction by O(dt³).
+            let (lo, hi) = (
+                self.limits.q_min[i] + POSITION_MARGIN,
+                self.limits.q_max[i] - POSITION_MARGIN,
+            );
             if lo.is_finite() || hi.is_finite() {
                 let qn = q[i] + te.qd[i] * dt + 0.5 * te.a0[i] * dt * dt;
                 task_ok &= pos.constrain(qn, 0.5 * d * dt * dt, lo, hi);
