@@ -497,7 +497,14 @@ impl HexapodModel {
             if !lu.solve_mut(&mut rhs) {
                 return Err(KinError::LegSingular);
             }
-            let qdl = [rhs[(0, 6)], rhs[(1, 6)], rhs[(2, 6)], rhs[(3, 6)], rhs[(4, 6)], rhs[(5, 6)]];
+            let qdl = [
+                rhs[(0, 6)],
+                rhs[(1, 6)],
+                rhs[(2, 6)],
+                rhs[(3, 6)],
+                rhs[(4, 6)],
+                rhs[(5, 6)],
+            ];
             let fr = LegFrames {
                 z: pose.leg_axes[leg],
                 l: pose.u[leg] * pose.q[6 * leg + ACTUATED_IN_LEG],
@@ -839,6 +846,54 @@ impl HexapodModel {
             }
         }
         (pq, py)
+    }
+
+    /// Time derivatives Φ̇_q (36 × 36) and Φ̇_x (36 × 6) of [`Self::phi_derivatives`] along
+    /// (q̇, ẋ), closed form: rows 0..35 are Ψ̇_q, Ψ̇_y; row 35 the derivative of leg 1's Z row.
+    pub fn phi_derivatives_dot(
+        &self,
+        q: &Vector36,
+        qd: &Vector36,
+        x: &Vector6<f64>,
+        xd: &Vector6<f64>,
+    ) -> (Matrix36, SMatrix<f64, NQ, 6>) {
+        let y = Vector5::new(x[0], x[1], x[2], x[3], x[4]);
+        let yd = Vector5::new(xd[0], xd[1], xd[2], xd[3], xd[4]);
+        let (pq, py) = self.psi_derivatives_dot(q, qd, &y, &yd);
+        let mut fq = Matrix36::zeros();
+        let mut fx = SMatrix::<f64, NQ, 6>::zeros();
+        fq.fixed_view_mut::<35, 36>(0, 0).copy_from(&pq);
+        fx.fixed_view_mut::<35, 5>(0, 0).copy_from(&py);
+        let ql = Self::leg_q(q, 0);
+        let qdl = Self::leg_q(qd, 0);
+        let fr = self.leg_frames(0, &ql);
+        let j = Self::leg_jacobian(&fr);
+        let jd = Self::leg_jacobian_dot(&fr, &qdl);
+        let (_, rpl) = self.platform_from_leg(0, &fr);
+        let phi = Vector3::new(x[3], x[4], x[5]);
+        let phid = Vector3::new(xd[3], xd[4], xd[5]);
+        let rx = cardan_xyz_to_matrix(&phi);
+        let t = cardan_rate_matrix(&phi);
+        let td = cardan_rate_matrix_dot(&phi, &phid);
+        let w_x = t * phid;
+        let tw = j * Vector6::from_column_slice(&qdl);
+        let w1 = Vector3::new(tw[3], tw[4], tw[5]);
+        let th = matrix_to_zyx(&(rx.transpose() * rpl));
+        let tinv = zyx_rate_matrix(&th)
+            .try_inverse()
+            .unwrap_or_else(Matrix3::zeros);
+        let a = tinv * rx.transpose();
+        let thd = a * (w1 - w_x);
+        let ad = -(tinv * zyx_rate_matrix_dot(&th, &thd) * a) - a * skew(&w_x);
+        let dq = ad * j.fixed_view::<3, 6>(3, 0) + a * jd.fixed_view::<3, 6>(3, 0);
+        let dx = -(ad * t + a * td);
+        for c in 0..6 {
+            fq[(35, c)] = dq[(0, c)];
+        }
+        for c in 0..3 {
+            fx[(35, 3 + c)] = dx[(0, c)];
+        }
+        (fq, fx)
     }
 
     /// Φ_q (36 × 36) and Φ_x (36 × 6) of the full constraints [`Self::phi`].

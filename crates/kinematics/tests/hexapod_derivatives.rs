@@ -288,3 +288,22 @@ fn one_pass_rates_equal_the_separate_functions() {
         assert!((r.qdd_vp - qdd).amax() < 1e-10);
     }
 }
+
+#[test]
+fn phi_jacobian_time_derivatives_match_finite_differences() {
+    let mut rng = Rng(10);
+    let m = HexapodModel::icinco2021();
+    for _ in 0..30 {
+        let x = random_pose(&mut rng);
+        let p = m.ik(&x).unwrap();
+        let q = p.q + random_vec::<36>(&mut rng, 0.01);
+        let qd = random_vec::<36>(&mut rng, 0.5);
+        let xd = random_vec::<6>(&mut rng, 0.5);
+        let h = 1e-6;
+        let (qp, xp) = m.phi_derivatives(&(q + qd * h), &(x + xd * h));
+        let (qm, xm) = m.phi_derivatives(&(q - qd * h), &(x - xd * h));
+        let (dq, dx) = m.phi_derivatives_dot(&q, &qd, &x, &xd);
+        assert!(((qp - qm) / (2.0 * h) - dq).amax() < 1e-6);
+        assert!(((xp - xm) / (2.0 * h) - dx).amax() < 1e-6);
+    }
+}
