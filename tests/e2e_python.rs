@@ -1,0 +1,438 @@
+//! End-to-end tests of the Python client (`crates/client/python/`) against the real daemon:
+//!
+//! - a venv in the target dir with PyPI's `iceoryx2` at the version of the Rust crate in
+//!   Cargo.lock (created once, reused while it matches); if python3, venv or pip fails, the
+//!   tests fail with the reason — they never pass silently;
+//! - `python_layout_matches_the_rust_abi`: the ctypes structures against `motiongen_ipc::layout`;
+//! - `python_client_streams_the_milling_path`: `stream_milling.py` streams the first 12 s of
+//!   the milling path (samples from `TaskTrajectory::sample`, as CSV) to `motiongen run`; its
+//!   own checks and summary, plus every command it received (dumped raw) through the Rust
+//!   checker (manifold, limits, jumps, sequences), plus the daemon's final status;
+//! - `abi_mismatch_is_refused_by_both_clients`: Python creates motiongen services with ABI
+//!   version 2; the Python and the Rust client both refuse them with an ABI mismatch.
+
+mod common;
+
+use common::*;
+use motiongen_client::{Client, ConnectError, JointCommand};
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// The iceoryx2 version the Rust side is built with (Cargo.lock).
+fn iceoryx2_version() -> String {
+    let lock = std::fs::read_to_string(repo("Cargo.lock")).unwrap();
+    let mut lines = lock.lines();
+    while let Some(l) = lines.next() {
+        if l.trim() == "name = \"iceoryx2\"" {
+            let v = lines.next().unwrap();
+            return v
+                .trim()
+                .trim_start_matches("version = ")
+                .trim_matches('"')
+                .to_string();
+        }
+    }
+    panic!("no iceoryx2 in Cargo.lock");
+}
+
+fn run(cmd: &mut Command, what: &str) -> std::process::Output {
+    let out = cmd
+        .output()
+        .unwrap_or_else(|e| panic!("{what}: cannot run {cmd:?}: {e}"));
+    assert!(
+        out.status.success(),
+        "{what} failed ({}): {cmd:?}\n--- stdout:\n{}\n--- stderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// The venv's python, with iceoryx2 installed (once per test binary; reused across runs).
+fn python() -> &'static Path {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| {
+        let t0 = Instant::now();
+        let ver = iceoryx2_version();
+        let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("py-venv-iceoryx2-{ver}"));
+        let py = venv.join("bin/python");
+        let check = format!(
+            "import importlib.metadata as m, iceoryx2; assert m.version('iceoryx2') == '{ver}', m.version('iceoryx2')"
+        );
+        let ok = py.exists()
+            && Command::new(&py)
+                .args(["-c", &check])
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success());
+        if !ok {
+            let _ = std::fs::remove_dir_all(&venv);
+            let base = std::env::var("MOTIONGEN_PYTHON").unwrap_or_else(|_| "python3".into());
+            run(
+                Command::new(&base).args(["-m", "venv"]).arg(&venv),
+                &format!("creating a venv with '{base} -m venv' (Debian: apt-get install python3-venv)"),
+            );
+            run(
+                Command::new(&py).args([
+                    "-m",
+                    "pip",
+                    "install",
+                    "--disable-pip-version-check",
+                    "--quiet",
+                    &format!("iceoryx2=={ver}"),
+                ]),
+                &format!("pip install iceoryx2=={ver} from PyPI (the Python client's dependency; CI needs PyPI access)"),
+            );
+            run(
+                Command::new(&py).args(["-c", &check]),
+                "importing the installed iceoryx2",
+            );
+        }
+        report(format!(
+            "python: venv {} with iceoryx2=={ver} {} in {:.1} s",
+            venv.display(),
+            if ok { "reused" } else { "created" },
+            t0.elapsed().as_secs_f64()
+        ));
+        py
+    })
+}
+
+fn script(name: &str) -> PathBuf {
+    repo("crates/client/python").join(name)
+}
+
+#[test]
+fn python_layout_matches_the_rust_abi() {
+    let out = run(
+        Command::new(python())
+            .arg(script("motiongen_client.py"))
+            .arg("layout"),
+        "motiongen_client.py layout",
+    );
+    let py: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let py = py.as_array().unwrap();
+    // The client's three messages; other ABI messages (robot side) are not the client's.
+    let names: Vec<&str> = py.iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["TaskSetpoint", "JointCommand", "DaemonStatus"]);
+    let mut n_fields = 0;
+    for p in py {
+        let m = motiongen_ipc::layout::MESSAGES
+            .iter()
+            .find(|m| m.name == p["name"])
+            .unwrap_or_else(|| panic!("no Rust message {}", p["name"]));
+        assert_eq!(p["type_name"], m.type_name, "{}", m.name);
+        assert_eq!(p["size"].as_u64(), Some(m.size as u64), "{}", m.name);
+        assert_eq!(p["align"].as_u64(), Some(m.align as u64), "{}", m.name);
+        let pf = p["fields"].as_array().unwrap();
+        assert_eq!(pf.len(), m.fields.len(), "{} field count", m.name);
+        for (f, q) in m.fields.iter().zip(pf) {
+            assert_eq!(q[0], f.name, "{} field order", m.name);
+            assert_eq!(
+                q[1].as_u64(),
+                Some(f.offset as u64),
+                "{}.{}",
+                m.name,
+                f.name
+            );
+            assert_eq!(q[2].as_u64(), Some(f.size as u64), "{}.{}", m.name, f.name);
+            n_fields += 1;
+        }
+    }
+    report(format!(
+        "python layout: 3 messages, {n_fields} fields: names, offsets, sizes, type names equal to motiongen_ipc::layout"
+    ));
+}
+
+/// CSV of the trajectory samples (t, y, ẏ, ÿ in SI) from 0 to the first rest point of the
+/// path at or after `t_min` (a waypoint: the stream ends at rest). Returns (samples, end time).
+fn write_trajectory_csv(path: &Path, t_min: f64) -> (usize, f64) {
+    let (_, traj, dt) = milling();
+    let mut k_end = (t_min / dt).round() as usize;
+    loop {
+        let (sp, _) = traj.sample(k_end as f64 * dt);
+        if k_end as f64 * dt >= traj.duration_s() || (sp.yd.amax() == 0.0 && sp.ydd.amax() == 0.0) {
+            break;
+        }
+        k_end += 1;
+    }
+    let n = k_end + 1;
+    let mut s = String::from("t_s,y0,y1,y2,y3,y4,yd0,yd1,yd2,yd3,yd4,ydd0,ydd1,ydd2,ydd3,ydd4\n");
+    for k in 0..n {
+        let t = k as f64 * dt;
+        let (sp, _) = traj.sample(t);
+        let v: Vec<String> = std::iter::once(t)
+            .chain(sp.y.iter().copied())
+            .chain(sp.yd.iter().copied())
+            .chain(sp.ydd.iter().copied())
+            .map(|x| format!("{x:?}"))
+            .collect();
+        s.push_str(&v.join(","));
+        s.push('\n');
+    }
+    std::fs::write(path, s).unwrap();
+    (n, k_end as f64 * dt)
+}
+
+fn write_limits_csv(path: &Path) {
+    let (model, _, _) = milling();
+    let l = model.joint_limits();
+    let mut s = String::new();
+    for (name, v) in [
+        ("q_min", l.q_min),
+        ("q_max", l.q_max),
+        ("qd_max", l.qd_max),
+        ("qdd_max", l.qdd_max),
+    ] {
+        let v: Vec<String> = v.iter().map(|x| format!("{x:?}")).collect();
+        s.push_str(&format!("{name},{}\n", v.join(",")));
+    }
+    std::fs::write(path, s).unwrap();
+}
+
+#[test]
+fn python_client_streams_the_milling_path() {
+    // The first segments up to the rest point at or after 10 s (the full path is e2e_rust's).
+    const T_MIN: f64 = 10.0;
+    let t_test = Instant::now();
+    let py = python();
+    let dir = TestDir::new("python");
+    let csv = dir.path().join("milling.csv");
+    let (n, t_end) = write_trajectory_csv(&csv, T_MIN);
+    let limits = dir.path().join("limits.csv");
+    write_limits_csv(&limits);
+    let dump = dir.path().join("commands.bin");
+    let prefix = unique_prefix("python");
+    let cfg = write_config(dir.path(), &prefix, &[]);
+    let mut d = DaemonProc::start(dir.path(), &cfg, &prefix, "daemon");
+    let mut watcher = d.connect(Duration::from_secs(20));
+    drop(watcher);
+
+    let t_py = Instant::now();
+    let mut child = Command::new(py)
+        .arg(script("stream_milling.py"))
+        .arg("--csv")
+        .arg(&csv)
+        .args(["--prefix", &prefix])
+        .arg("--limits")
+        .arg(&limits)
+        .arg("--dump")
+        .arg(&dump)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut summary = None;
+    let mut lines = Vec::new();
+    for line in BufReader::new(child.stdout.take().unwrap()).lines() {
+        let line = line.unwrap();
+        if let Some(j) = line.strip_prefix("SUMMARY ") {
+            summary = Some(serde_json::from_str::<serde_json::Value>(j).unwrap());
+        } else {
+            report(format!("python> {line}"));
+            lines.push(line);
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    let py_s = t_py.elapsed().as_secs_f64();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "stream_milling.py failed ({}):\n{}\n--- stderr:\n{stderr}",
+        out.status,
+        lines.join("\n")
+    );
+    let s = summary.expect("the script printed no SUMMARY line");
+    report(format!(
+        "python: streamed {n} samples ({t_end:.3} s of the path, ending at rest) in {py_s:.1} s: {}",
+        serde_json::json!({
+            "commands_received": s["commands_received"], "late_sends": s["late_sends"],
+            "approach_s": s["approach_s"], "track_wall_s": s["track_wall_s"],
+            "final_phi_z_deg": s["final_phi_z_deg"], "final_cond": s["final_cond"],
+            "max_cond": s["max_cond"], "by_status": s["by_status"], "by_state": s["by_state"],
+            "sequence_gaps": s["sequence_gaps"],
+        })
+    ));
+    // Its own checks.
+    assert_eq!(s["track_setpoints"].as_u64(), Some(n as u64));
+    assert!(s["commands_received"].as_u64().unwrap() as f64 > 0.95 * n as f64);
+    assert_eq!(s["answered_track"], true);
+    assert_eq!(s["limits_checked"], true);
+    for k in [
+        "bad_header",
+        "non_finite",
+        "limit_violations",
+        "sequence_errors",
+        "answer_order_errors",
+        "foreign_abi_commands",
+    ] {
+        assert_eq!(
+            s[k].as_u64(),
+            Some(0),
+            "script's {k}: {:?}",
+            s["first_problems"]
+        );
+    }
+    // φz printed every 0.5 s and at the end.
+    let printed = lines.iter().filter(|l| l.contains("phi_z")).count();
+    assert!(
+        printed as f64 >= t_end / 0.5,
+        "{printed} phi_z lines printed"
+    );
+    // Plausible final φz / cond (set2, phi_z0 45 deg; the offline simulation of the whole path
+    // stays below cond 550).
+    let phi = s["final_phi_z_deg"].as_f64().unwrap();
+    let cond = s["final_cond"].as_f64().unwrap();
+    assert!(phi.is_finite() && phi.abs() < 360.0, "final phi_z {phi}");
+    assert!(
+        cond.is_finite() && (1.0..1000.0).contains(&cond),
+        "final cond {cond}"
+    );
+    // ... and close to the offline simulation of the same setting at the same path time
+    // (compared below at the command answering the last track setpoint; after it the stream
+    // goes stale and the nullspace motion is brought to rest).
+    let sim_csv = dir.path().join("sim.csv");
+    run(
+        Command::new(BIN)
+            .args(["simulate", "--scenario"])
+            .arg(repo(MILLING))
+            .args(["--setting", "set2", "--out"])
+            .arg(&sim_csv),
+        "motiongen simulate",
+    );
+    let sim = std::fs::read_to_string(&sim_csv).unwrap();
+    let key = format!("{t_end:.3},");
+    let row: Vec<f64> = sim
+        .lines()
+        .find(|l| l.starts_with(&key))
+        .unwrap_or_else(|| panic!("no sample at t = {t_end:.3} s in the simulation"))
+        .split(',')
+        .map(|v| v.parse().unwrap_or(f64::NAN))
+        .collect();
+    let sim_at_end = (row[2], row[3]);
+
+    // Every command the script received, through the Rust checker (its raw bytes: this also
+    // proves the Python structure reads the wire format the Rust side writes).
+    let bytes = std::fs::read(&dump).unwrap();
+    let size = std::mem::size_of::<JointCommand>();
+    assert_eq!(bytes.len() % size, 0);
+    let (model, _, dt) = milling();
+    let mut chk = Checker::new(&model, dt);
+    for chunk in bytes.chunks_exact(size) {
+        // SAFETY: JointCommand is repr(C), Copy, plain old data (u32/u64/f64 only), any bit
+        // pattern is a valid value; read_unaligned copes with the Vec's alignment.
+        let c: JointCommand = unsafe { std::ptr::read_unaligned(chunk.as_ptr().cast()) };
+        chk.check(&c);
+    }
+    report(format!(
+        "python: Rust checker over the dump: {}",
+        chk.stats.summary()
+    ));
+    chk.stats
+        .assert_clean("commands received by the Python client");
+    assert_eq!(chk.stats.commands, s["commands_received"].as_u64().unwrap());
+    let last = chk.last.unwrap();
+    assert!((last.x[5] / DEG - phi).abs() < 1e-9);
+    let sent = s["setpoints_sent"].as_u64().unwrap();
+    let at_end = bytes
+        .chunks_exact(size)
+        .map(|b| unsafe { std::ptr::read_unaligned::<JointCommand>(b.as_ptr().cast()) })
+        .find(|c| c.setpoint_sequence == sent)
+        .expect("the last track setpoint was answered");
+    let (sim_phi, sim_cond) = sim_at_end;
+    report(format!(
+        "python: at the last track setpoint (t = {t_end:.3} s) phi_z {:.2} deg, cond {:.2}; offline simulation there: {sim_phi:.2} deg, {sim_cond:.2}; after the stale stop: {phi:.2} deg, {cond:.2}",
+        at_end.x[5] / DEG,
+        at_end.h
+    ));
+    assert!(
+        (at_end.x[5] / DEG - sim_phi).abs() < 1.0,
+        "phi_z {:.2} deg vs offline {sim_phi:.2} deg",
+        at_end.x[5] / DEG
+    );
+
+    watcher = d.connect(Duration::from_secs(5));
+    let (st, exit, stdout) = terminate(&mut d, &mut watcher, None);
+    report(format!("python: daemon final status: {}", status_line(&st)));
+    assert!(exit.success(), "{exit}: {stdout}");
+    check_counters(&st);
+    assert_eq!(
+        st.rejected_abi + st.rejected_mode + st.rejected_non_finite + st.rejected_sequence,
+        0
+    );
+    assert!(
+        st.setpoints_accepted as f64 > 0.5 * sent as f64 && st.setpoints_accepted <= sent,
+        "accepted {} of {sent}",
+        st.setpoints_accepted
+    );
+    report(format!(
+        "python: test took {:.1} s",
+        t_test.elapsed().as_secs_f64()
+    ));
+}
+
+/// Python side of the refusal test: create the three services under PREFIX with ABI version
+/// 2, check that the Python client refuses them, tell the Rust side, wait for stdin to close.
+const FAKE_DAEMON: &str = r#"
+import sys
+sys.path.insert(0, sys.argv[1])
+import motiongen_client as mg, iceoryx2 as iox2
+iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
+prefix = sys.argv[2]
+node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+attrs = iox2.AttributeSpecifier.new().define(
+    iox2.AttributeKey.new(mg.ABI_ATTRIBUTE_KEY), iox2.AttributeValue.new("2"))
+keep = []
+for kind, t in (("setpoint", mg.TaskSetpoint), ("command", mg.JointCommand), ("status", mg.DaemonStatus)):
+    s = node.service_builder(iox2.ServiceName.new(f"{prefix}/{kind}")).publish_subscribe(t).create_with_attributes(attrs)
+    keep.append(s)
+keep.append(keep[1].publisher_builder().create())
+try:
+    mg.Client.connect(prefix)
+    print("PY-CONNECTED", flush=True)
+except mg.AbiMismatch as e:
+    print("PY-REFUSED", e, flush=True)
+sys.stdin.read()
+"#;
+
+#[test]
+fn abi_mismatch_is_refused_by_both_clients() {
+    let py = python();
+    let prefix = unique_prefix("abi2");
+    let mut child = Command::new(py)
+        .args(["-c", FAKE_DAEMON])
+        .arg(repo("crates/client/python"))
+        .arg(&prefix)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stdout.as_mut().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    let rust = Client::connect(&prefix).map(|_| ());
+    drop(child.stdin.take()); // EOF: the fake daemon exits
+    let out = child.wait_with_output().unwrap();
+    report(format!(
+        "abi refusal: Python client: {}; Rust client: {:?}",
+        first.trim(),
+        rust.as_ref().map_err(|e| e.to_string())
+    ));
+    assert!(
+        first.starts_with("PY-REFUSED") && first.contains("ABI version 2"),
+        "Python client: {first:?}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    match rust {
+        Err(ConnectError::AbiMismatch {
+            daemon: Some(2), ..
+        }) => {}
+        other => panic!("Rust client: {other:?}"),
+    }
+}
