@@ -37,8 +37,31 @@ struct RawInitial {
     phi_z_deg: f64,
     /// Measured actuator positions (leg lengths, mm): when given, the start pose is computed
     /// from them by forward kinematics (with `pose_mm_deg`/`phi_z_deg` as the first guess).
+    /// Ignored when `joint_state_service` is set (the live measurement takes precedence).
     #[serde(default)]
     measured_theta_mm: Option<[f64; 6]>,
+    /// Joint-state service (iceoryx2 publish-subscribe, payload `motiongen.ActuatorState`) to
+    /// read the measured actuator positions from at start-up; `{prefix}` is replaced by
+    /// `[service] prefix`. When set, the start pose comes from one valid sample of it by forward
+    /// kinematics and `motiongen run` refuses to start without one.
+    #[serde(default)]
+    joint_state_service: Option<String>,
+    /// How long start-up waits for a valid joint-state sample, ms.
+    #[serde(default = "d_joint_state_timeout")]
+    joint_state_timeout_ms: u64,
+}
+
+fn d_joint_state_timeout() -> u64 {
+    2000
+}
+
+/// Where the start pose comes from when a joint-state service is configured.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct JointStateSource {
+    /// Full iceoryx2 service name (`{prefix}` already replaced).
+    pub service: String,
+    /// How long start-up waits for one valid sample, ms.
+    pub timeout_ms: u64,
 }
 
 #[derive(Debug, Deserialize)]
@@ -137,6 +160,9 @@ pub struct AppConfig {
     pub motion: MotionParams,
     /// Measured actuator positions to start from (m), if configured.
     pub measured_theta_m: Option<Vector6<f64>>,
+    /// Joint-state service to start from, if configured (takes precedence over
+    /// `measured_theta_m`).
+    pub joint_state: Option<JointStateSource>,
     /// The daemon's own settings.
     pub daemon: DaemonConfig,
     /// Log filter.
@@ -374,6 +400,40 @@ pub fn parse(
         .initial
         .measured_theta_mm
         .map(|t| Vector6::from_fn(|i, _| t[i] * 1e-3));
+    if let Some(t) = raw.initial.measured_theta_mm {
+        if t.iter().any(|v| !v.is_finite()) {
+            return Err(err(
+                "initial",
+                "measured_theta_mm",
+                "values must be finite".into(),
+            ));
+        }
+    }
+    let joint_state = match &raw.initial.joint_state_service {
+        None => None,
+        Some(name) => {
+            let service = name.replace("{prefix}", &daemon.service_prefix);
+            if let Err(e) = iceoryx2::prelude::ServiceName::new(&service) {
+                return Err(err(
+                    "initial",
+                    "joint_state_service",
+                    format!("'{service}' is not a valid iceoryx2 service name ({e:?})"),
+                ));
+            }
+            let t = raw.initial.joint_state_timeout_ms;
+            if !(1..=600_000).contains(&t) {
+                return Err(err(
+                    "initial",
+                    "joint_state_timeout_ms",
+                    format!("must be in 1..=600000 (got {t})"),
+                ));
+            }
+            Some(JointStateSource {
+                service,
+                timeout_ms: t,
+            })
+        }
+    };
     let motion = MotionParams {
         controller,
         task_v_max: Vector5::new(v, v, v, w, w),
@@ -389,6 +449,7 @@ pub fn parse(
         model,
         motion,
         measured_theta_m,
+        joint_state,
         daemon,
         log_level: raw.logging.map(|l| l.level).unwrap_or_else(d_level),
     })

@@ -52,10 +52,169 @@ fn init_logging(level: &str) {
         .try_init();
 }
 
-/// Build the motion controller for a config (cold path).
+/// Read one valid [`ActuatorState`] from the joint-state service `src` (cold path, start-up
+/// only): its own short-lived iceoryx2 node, the service opened or created with the ABI's QoS
+/// and ABI attribute, then wait up to the timeout for a sample with the right ABI version and
+/// `n_actuated`, finite and inside the stroke limits; the newest valid one received wins.
+/// Returns θ in m and the sample's sequence; the error names the reason (the caller adds the
+/// service).
+fn read_joint_state(
+    src: &crate::app_config::JointStateSource,
+    model: &HexapodModel,
+) -> Result<(nalgebra::Vector6<f64>, u64), String> {
+    use iceoryx2::prelude::*;
+    use iceoryx2::service::builder::publish_subscribe::{
+        PublishSubscribeOpenError as O, PublishSubscribeOpenOrCreateError as E,
+    };
+    use motiongen_ipc::{qos, ActuatorState, ABI_VERSION, N_ACTUATED_MAX};
+    let deadline = Instant::now() + Duration::from_millis(src.timeout_ms);
+    let name = ServiceName::new(&src.service).map_err(|e| format!("invalid name: {e:?}"))?;
+    let node = NodeName::new("motiongen-joint-state")
+        .ok()
+        .and_then(|n| {
+            NodeBuilder::new()
+                .name(&n)
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<ipc::Service>()
+                .ok()
+        })
+        .ok_or("cannot create an iceoryx2 node")?;
+    let q = qos::ACTUATOR_STATE;
+    // The robot's publisher may be creating the service right now: retry until the deadline.
+    let service = loop {
+        let r = node
+            .service_builder(&name)
+            .publish_subscribe::<ActuatorState>()
+            .history_size(q.history_size)
+            .subscriber_max_buffer_size(q.subscriber_max_buffer_size)
+            .subscriber_max_borrowed_samples(q.subscriber_max_borrowed_samples)
+            .max_publishers(q.max_publishers)
+            .max_subscribers(q.max_subscribers)
+            .max_nodes(q.max_nodes)
+            .enable_safe_overflow(q.safe_overflow)
+            .open_or_create_with_attributes(&motiongen_ipc::abi_attribute());
+        match r {
+            Ok(s) => break s,
+            Err(E::PublishSubscribeOpenError(O::IncompatibleTypes)) => {
+                return Err(format!(
+                    "the service exists with another payload type than 'motiongen.ActuatorState' \
+                     ({} bytes)",
+                    core::mem::size_of::<ActuatorState>()
+                ))
+            }
+            Err(E::PublishSubscribeOpenError(O::IncompatibleAttributes)) => {
+                return Err(format!(
+                    "the service lacks the attribute motiongen.abi_version = {ABI_VERSION}"
+                ))
+            }
+            Err(e) if Instant::now() >= deadline => {
+                return Err(format!("cannot open or create the service: {e:?}"))
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(10)),
+        }
+    };
+    let sub = service
+        .subscriber_builder()
+        .buffer_size(q.subscriber_buffer_size)
+        .create()
+        .map_err(|e| format!("cannot create a subscriber: {e:?}"))?;
+    let lim = &model.limits;
+    let check = |s: &ActuatorState| -> Result<nalgebra::Vector6<f64>, String> {
+        if s.abi_version != ABI_VERSION {
+            return Err(format!(
+                "abi_version {} (expected {ABI_VERSION})",
+                s.abi_version
+            ));
+        }
+        if s.n_actuated as usize != N_ACTUATED_MAX {
+            return Err(format!(
+                "n_actuated {} (the hexapod has {N_ACTUATED_MAX})",
+                s.n_actuated
+            ));
+        }
+        for (i, &t) in s.theta.iter().enumerate() {
+            if !t.is_finite() {
+                return Err(format!("theta[{i}] = {t} is not finite"));
+            }
+            if t < lim.stroke_min_m || t > lim.stroke_max_m {
+                return Err(format!(
+                    "theta[{i}] = {t} m is outside the stroke limits [{}, {}] m",
+                    lim.stroke_min_m, lim.stroke_max_m
+                ));
+            }
+        }
+        Ok(nalgebra::Vector6::from_column_slice(&s.theta))
+    };
+    let (mut received, mut last_reject) = (0u64, None::<String>);
+    loop {
+        let mut newest = None;
+        loop {
+            match sub.receive() {
+                Ok(Some(sample)) => {
+                    received += 1;
+                    let s = sample.payload();
+                    match check(s) {
+                        Ok(theta) => newest = Some((theta, s.sequence)),
+                        Err(e) => last_reject = Some(format!("sample {}: {e}", s.sequence)),
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    last_reject = Some(format!("receive error {e:?}"));
+                    break;
+                }
+            }
+        }
+        if let Some(v) = newest {
+            return Ok(v);
+        }
+        if Instant::now() >= deadline {
+            let publishers = service.dynamic_config().number_of_publishers();
+            return Err(match last_reject {
+                None => format!(
+                    "no sample received within {} ms ({publishers} publisher(s) connected; the \
+                     robot side must publish motiongen.ActuatorState periodically)",
+                    src.timeout_ms
+                ),
+                Some(r) => format!(
+                    "no valid sample within {} ms ({received} received; last rejected: {r})",
+                    src.timeout_ms
+                ),
+            });
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Build the motion controller for a config (cold path). The start pose comes, in this order
+/// of precedence, from the joint-state service (`[initial] joint_state_service`: one valid
+/// measured sample, forward kinematics; no sample or failed FK = error), the static
+/// `measured_theta_mm` (forward kinematics), or `pose_mm_deg`/`phi_z_deg`. Both FK cases use
+/// `pose_mm_deg`/`phi_z_deg` as the first guess.
 pub fn build_controller(cfg: &AppConfig) -> Result<MotionController, String> {
     let mut c = MotionController::new(&cfg.model, &cfg.motion)?;
-    if let Some(theta) = cfg.measured_theta_m {
+    if let Some(src) = &cfg.joint_state {
+        if cfg.measured_theta_m.is_some() {
+            tracing::warn!(
+                service = %src.service,
+                "[initial] measured_theta_mm ignored: joint_state_service takes precedence"
+            );
+        }
+        let refuse = |why: String| {
+            format!(
+                "start-up from joint-state service '{}' failed: {why}; refusing to start",
+                src.service
+            )
+        };
+        let (theta, seq) = read_joint_state(src, &cfg.model).map_err(refuse)?;
+        c.start_from_theta(&cfg.model, &theta).map_err(refuse)?;
+        tracing::info!(
+            service = %src.service,
+            sample = seq,
+            theta_mm = ?(theta * 1e3).as_slice(),
+            "start pose from the joint-state service (forward kinematics)"
+        );
+    } else if let Some(theta) = cfg.measured_theta_m {
         c.start_from_theta(&cfg.model, &theta)?;
         tracing::info!("start pose from measured actuator positions (forward kinematics)");
     }

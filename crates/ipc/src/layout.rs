@@ -4,8 +4,13 @@
 //! type-checked against its field, so this table cannot drift from the code. `tests/abi.rs`
 //! checks that the fields tile each struct without holes and that `docs/ABI.md` contains
 //! exactly the table [`markdown`] renders (run it with `MOTIONGEN_BLESS=1` to rewrite the file).
+//!
+//! [`MESSAGES`] are the three messages of the daemon's own services (what a client of the daemon
+//! must declare); [`ACTUATOR_STATE`] is the robot side's start-up input on the joint-state
+//! service, kept apart so that client-side layout checks over [`MESSAGES`] stay as they are. The
+//! unit tests below check it the way `tests/abi.rs` checks [`MESSAGES`].
 
-use crate::messages::{DaemonStatus, JointCommand, TaskSetpoint};
+use crate::messages::{ActuatorState, DaemonStatus, JointCommand, TaskSetpoint};
 use core::mem::{offset_of, size_of};
 
 /// One field of a message.
@@ -62,7 +67,7 @@ macro_rules! message {
     }};
 }
 
-/// The three messages of the ABI.
+/// The three messages of the daemon's services.
 pub const MESSAGES: [Message; 3] = [
     message!(TaskSetpoint, "motiongen.TaskSetpoint", {
         abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (1)";
@@ -135,6 +140,15 @@ pub const MESSAGES: [Message; 3] = [
     }),
 ];
 
+/// The joint-state message (robot → daemon, read once at start-up).
+pub const ACTUATOR_STATE: Message = message!(ActuatorState, "motiongen.ActuatorState", {
+    abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (1)";
+    n_actuated: u32 => "uint32_t", "count", "valid entries in theta; must be 6 (the hexapod's legs)";
+    sequence: u64 => "uint64_t", "count", "+1 per sample (informational)";
+    timestamp_ns: u64 => "uint64_t", "ns", "measurement time, publisher's CLOCK_MONOTONIC (informational)";
+    theta: [f64; 6] => "double[6]", "m", "measured actuator positions (leg lengths), legs in robot-file order";
+});
+
 /// The services table (names, payloads, QoS) and the offsets tables of all messages as
 /// Markdown: the generated part of `docs/ABI.md`.
 pub fn markdown() -> String {
@@ -146,7 +160,7 @@ pub fn markdown() -> String {
          max borrowed per subscriber | max publishers | max subscribers | max nodes | \
          safe overflow |\n|---|---|---|---:|---:|---:|---:|---:|---:|---|\n",
     );
-    for (kind, payload, flow) in [
+    for (suffix, payload, flow, q) in [
         (
             ServiceKind::Setpoint,
             MESSAGES[0].name,
@@ -154,11 +168,18 @@ pub fn markdown() -> String {
         ),
         (ServiceKind::Command, MESSAGES[1].name, "daemon → clients"),
         (ServiceKind::Status, MESSAGES[2].name, "daemon → clients"),
-    ] {
-        let q = qos::of(kind);
+    ]
+    .map(|(kind, payload, flow)| (kind.suffix(), payload, flow, qos::of(kind)))
+    .into_iter()
+    .chain([(
+        crate::ACTUATOR_STATE_SUFFIX,
+        ACTUATOR_STATE.name,
+        "robot → daemon (start-up only; name from `[initial] joint_state_service`)",
+        qos::ACTUATOR_STATE,
+    )]) {
         out.push_str(&format!(
             "| `{{prefix}}/{}` | `{payload}` | {flow} | {} | {} | {} | {} | {} | {} | {} |\n",
-            kind.suffix(),
+            suffix,
             q.history_size,
             q.subscriber_max_buffer_size,
             q.subscriber_max_borrowed_samples,
@@ -169,7 +190,7 @@ pub fn markdown() -> String {
         ));
     }
     out.push('\n');
-    for m in &MESSAGES {
+    for m in MESSAGES.iter().chain([&ACTUATOR_STATE]) {
         out.push_str(&format!(
             "### {}\n\niceoryx2 type name `{}`, size {} bytes, alignment {}.\n\n",
             m.name, m.type_name, m.size, m.align
@@ -185,4 +206,47 @@ pub fn markdown() -> String {
         out.push('\n');
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use iceoryx2::prelude::ZeroCopySend;
+
+    #[test]
+    fn actuator_state_fields_tile_the_message() {
+        let m = &ACTUATOR_STATE;
+        let mut next = 0;
+        for f in m.fields {
+            assert_eq!(
+                f.offset, next,
+                "{}.{}: hole or overlap before it",
+                m.name, f.name
+            );
+            assert_eq!(
+                f.offset % f.size.min(8),
+                0,
+                "{}.{} misaligned",
+                m.name,
+                f.name
+            );
+            next = f.offset + f.size;
+        }
+        assert_eq!(next, m.size);
+        assert_eq!((m.size, m.align), (72, 8));
+    }
+
+    #[test]
+    fn actuator_state_type_name_matches_the_derive() {
+        // SAFETY: type_name is unsafe only for implementors; reading it is fine.
+        let n = unsafe { <ActuatorState as ZeroCopySend>::type_name() };
+        assert_eq!(ACTUATOR_STATE.type_name, n);
+    }
+
+    #[test]
+    fn markdown_lists_the_joint_state_service_and_message() {
+        let md = markdown();
+        assert!(md.contains("| `{prefix}/actuator_state` | `ActuatorState` |"));
+        assert!(md.contains("### ActuatorState"));
+    }
 }

@@ -1,7 +1,7 @@
 //! motiongen-ipc: the shared-memory ABI between the motiongen daemon and its clients.
 //!
 //! What lives here: the `#[repr(C)]` messages ([`TaskSetpoint`], [`JointCommand`],
-//! [`DaemonStatus`]) with their stable iceoryx2 type names and the ABI version, the numeric
+//! [`DaemonStatus`], and the start-up input [`ActuatorState`]) with their stable iceoryx2 type names and the ABI version, the numeric
 //! codes carried inside them, the service names derived from a per-robot prefix
 //! ([`ServiceNames`]), the quality-of-service settings both sides must agree on ([`qos`]) and a
 //! machine-readable description of every field ([`layout`]) from which `docs/ABI.md` is checked.
@@ -15,7 +15,9 @@ pub mod names;
 pub mod qos;
 
 pub use messages::{
-    ActiveLimits, DaemonState, DaemonStatus, JointCommand, RtFlags, SetpointMode, TaskSetpoint,
-    ABI_VERSION, MAX_JOINTS, N_ACTUATED_MAX, N_POSE, N_TASK,
+    ActiveLimits, ActuatorState, DaemonState, DaemonStatus, JointCommand, RtFlags, SetpointMode,
+    TaskSetpoint, ABI_VERSION, MAX_JOINTS, N_ACTUATED_MAX, N_POSE, N_TASK,
 };
-pub use names::{abi_attribute, NameError, ServiceKind, ServiceNames, ABI_ATTRIBUTE_KEY};
+pub use names::{
+    abi_attribute, NameError, ServiceKind, ServiceNames, ABI_ATTRIBUTE_KEY, ACTUATOR_STATE_SUFFIX,
+};

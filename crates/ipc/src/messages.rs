@@ -1,4 +1,6 @@
-//! The three messages of the motiongen ABI and the numeric codes inside them.
+//! The messages of the motiongen ABI and the numeric codes inside them: the daemon's three
+//! (setpoint, command, status) and the robot side's [`ActuatorState`] (joint-state input read
+//! once at start-up).
 //!
 //! Every message is `#[repr(C)]`, 8-byte aligned, has no implicit padding (checked at compile
 //! time below and field by field in `tests/abi.rs`), starts with `abi_version: u32` and carries
@@ -348,6 +350,44 @@ pub struct DaemonStatus {
     pub handoff_max_ns: u64,
 }
 
+/// Measured actuator positions, robot controller → daemon, on the joint-state service
+/// (`[initial] joint_state_service` in the daemon config; conventionally
+/// `{prefix}/actuator_state`).
+///
+/// 72 bytes, 8-byte aligned, no padding (the two `u32` fill the first 8 bytes). The daemon reads
+/// it only at start-up, before its loop runs: it waits for one valid sample and computes the
+/// start pose from `theta` by hexapod forward kinematics. The robot side should publish it
+/// periodically (e.g. every cycle of its own loop): iceoryx2 hands the history sample to a newly
+/// connected subscriber on the publisher's next send.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("motiongen.ActuatorState")]
+#[repr(C)]
+pub struct ActuatorState {
+    /// Must equal [`ABI_VERSION`].
+    pub abi_version: u32,
+    /// Number of valid entries in `theta`; must equal the robot's actuated joints (6).
+    pub n_actuated: u32,
+    /// +1 per sample (informational).
+    pub sequence: u64,
+    /// Measurement time, ns CLOCK_MONOTONIC of the publisher's machine (informational).
+    pub timestamp_ns: u64,
+    /// Measured actuated joint positions θ (hexapod: leg lengths), m; leg order of the robot file.
+    pub theta: [f64; N_ACTUATED_MAX],
+}
+
+impl ActuatorState {
+    /// A sample with the current ABI version and all six entries valid.
+    pub const fn new(sequence: u64, timestamp_ns: u64, theta: [f64; N_ACTUATED_MAX]) -> Self {
+        Self {
+            abi_version: ABI_VERSION,
+            n_actuated: N_ACTUATED_MAX as u32,
+            sequence,
+            timestamp_ns,
+            theta,
+        }
+    }
+}
+
 // Layout guards: a change here is an ABI change (bump ABI_VERSION, regenerate docs/ABI.md).
 const _: () = assert!(size_of::<TaskSetpoint>() == 144);
 const _: () = assert!(align_of::<TaskSetpoint>() == 8);
@@ -377,3 +417,10 @@ const _: () = assert!(offset_of!(DaemonStatus, sequence) == 16);
 const _: () = assert!(offset_of!(DaemonStatus, cycles) == 40);
 const _: () = assert!(offset_of!(DaemonStatus, wakeup_p50_ns) == 200);
 const _: () = assert!(offset_of!(DaemonStatus, handoff_max_ns) == 264);
+
+const _: () = assert!(size_of::<ActuatorState>() == 72);
+const _: () = assert!(align_of::<ActuatorState>() == 8);
+const _: () = assert!(offset_of!(ActuatorState, n_actuated) == 4);
+const _: () = assert!(offset_of!(ActuatorState, sequence) == 8);
+const _: () = assert!(offset_of!(ActuatorState, timestamp_ns) == 16);
+const _: () = assert!(offset_of!(ActuatorState, theta) == 24);

@@ -1,7 +1,9 @@
 //! Service names of one daemon instance, derived from a per-robot prefix.
 //!
 //! One daemon serves one robot under a prefix such as `motiongen/hexapod`; its services are
-//! `{prefix}/setpoint`, `{prefix}/command` and `{prefix}/status`. This module only builds and
+//! `{prefix}/setpoint`, `{prefix}/command` and `{prefix}/status`. The robot side's joint-state
+//! service (start-up input, [`crate::ActuatorState`]) is named in the daemon config; its
+//! conventional name is `{prefix}/`[`ACTUATOR_STATE_SUFFIX`]. This module only builds and
 //! validates the strings; creating or opening the services is the daemon's and the client's job.
 
 use core::fmt;
@@ -22,6 +24,9 @@ pub fn abi_attribute() -> AttributeVerifier {
         .require(&key, &value)
         .expect("one attribute fits")
 }
+
+/// Suffix of the conventional joint-state service name `{prefix}/actuator_state`.
+pub const ACTUATOR_STATE_SUFFIX: &str = "actuator_state";
 
 /// Longest prefix accepted: iceoryx2 allows 255 bytes per service name, minus "/setpoint".
 pub const MAX_PREFIX_LEN: usize = 255 - "/setpoint".len();
@@ -116,6 +121,13 @@ impl ServiceNames {
         &self.prefix
     }
 
+    /// The conventional joint-state service name `{prefix}/actuator_state` (the daemon uses
+    /// whatever name its config gives; this is the suggested one). May exceed iceoryx2's
+    /// 255-byte limit for prefixes longer than 239 bytes; the daemon's config check refuses that.
+    pub fn actuator_state(&self) -> String {
+        format!("{}/{ACTUATOR_STATE_SUFFIX}", self.prefix)
+    }
+
     /// The full service name of `kind`.
     pub fn get(&self, kind: ServiceKind) -> &str {
         match kind {
@@ -136,6 +148,7 @@ mod tests {
         assert_eq!(n.get(ServiceKind::Setpoint), "motiongen/hexapod-1/setpoint");
         assert_eq!(n.get(ServiceKind::Command), "motiongen/hexapod-1/command");
         assert_eq!(n.get(ServiceKind::Status), "motiongen/hexapod-1/status");
+        assert_eq!(n.actuator_state(), "motiongen/hexapod-1/actuator_state");
     }
 
     #[test]

@@ -1,7 +1,9 @@
-//! Quality-of-service settings of the three services (iceoryx2 publish-subscribe).
+//! Quality-of-service settings of the services (iceoryx2 publish-subscribe).
 //!
-//! The daemon creates the services with exactly these settings; clients only open them and
-//! create ports within them. All three services use iceoryx2's *safe overflow*: a full
+//! The daemon creates its three services with exactly these settings; clients only open them and
+//! create ports within them. The joint-state service ([`ACTUATOR_STATE`]) is opened or created
+//! by whichever side comes first, the robot's publisher or the daemon at start-up, with these
+//! settings. All services use iceoryx2's *safe overflow*: a full
 //! subscriber buffer drops its oldest sample, so a slow reader never blocks a writer (the
 //! daemon's command publisher in particular never waits for a client).
 
@@ -57,6 +59,22 @@ pub const COMMAND: ServiceQos = ServiceQos {
 /// `{prefix}/status`: the daemon publishes at its status rate; tools subscribe. History 1 so that
 /// `motiongen status` sees the newest record immediately.
 pub const STATUS: ServiceQos = ServiceQos {
+    history_size: 1,
+    subscriber_max_buffer_size: 4,
+    subscriber_buffer_size: 4,
+    subscriber_max_borrowed_samples: 2,
+    max_publishers: 1,
+    max_subscribers: 8,
+    max_nodes: 16,
+    safe_overflow: true,
+};
+
+/// Joint-state service (`[initial] joint_state_service`, conventionally
+/// `{prefix}/actuator_state`): the robot controller publishes [`crate::ActuatorState`]
+/// periodically; the daemon subscribes once at start-up, before its loop runs, and takes the
+/// newest valid sample. History 1 gives the daemon's late subscriber the newest sample on the
+/// publisher's next send; one publisher (the robot), a few readers (daemon, tools).
+pub const ACTUATOR_STATE: ServiceQos = ServiceQos {
     history_size: 1,
     subscriber_max_buffer_size: 4,
     subscriber_buffer_size: 4,
