@@ -3,7 +3,7 @@
 # (Orocos KDL's Python bindings for the independent serial-arm check; systemd for
 # `systemd-analyze verify` of the unit files). Idempotent; needs root (or sudo).
 set -euo pipefail
-pkgs=(python3-pykdl systemd)
+pkgs=(python3-pykdl python3-venv systemd)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")

@@ -310,9 +310,18 @@ fn prefix_of(config: Option<&Path>, prefix: Option<&str>) -> Result<String, Stri
 }
 
 fn connect(prefix: &str, wait: Duration) -> Result<Client, String> {
+    connect_as(prefix, wait, true)
+}
+
+fn connect_as(prefix: &str, wait: Duration, publish: bool) -> Result<Client, String> {
     let t0 = Instant::now();
     loop {
-        match Client::connect(prefix) {
+        let c = if publish {
+            Client::connect(prefix)
+        } else {
+            Client::connect_observer(prefix)
+        };
+        match c {
             Ok(c) => return Ok(c),
             Err(e) if t0.elapsed() >= wait => {
                 return Err(format!("cannot connect to the daemon at '{prefix}': {e}"))
@@ -330,7 +339,7 @@ pub fn status(
     json_out: bool,
 ) -> CliResult {
     let prefix = prefix_of(config, prefix)?;
-    let mut c = connect(&prefix, Duration::from_secs(2))?;
+    let mut c = connect_as(&prefix, Duration::from_secs(2), false)?;
     let t0 = Instant::now();
     loop {
         let s = loop {
@@ -383,7 +392,9 @@ impl Checker<'_> {
             r.sequence_errors += 1;
         }
         self.last_seq = c.sequence;
-        if c.setpoint_sequence < self.last_answer {
+        // The first command a new client sees may be the previous stream's (history): the
+        // order of answered setpoints is checked from the second command on.
+        if r.commands_received > 1 && c.setpoint_sequence < self.last_answer {
             r.answer_order_errors += 1;
         }
         self.last_answer = c.setpoint_sequence;
@@ -766,7 +777,11 @@ pub fn deadline_daemon_side(
     use crate::cli_bench::{DaemonLoopStats, LatencyStats};
     let dir = std::env::temp_dir().join(format!("motiongen-bench-{}", std::process::id()));
     std::fs::create_dir_all(dir.join("robots")).map_err(|e| e.to_string())?;
-    std::fs::write(dir.join("robots/hexapod_icinco2021_traj.toml"), DEFAULT_ROBOT).map_err(|e| e.to_string())?;
+    std::fs::write(
+        dir.join("robots/hexapod_icinco2021_traj.toml"),
+        DEFAULT_ROBOT,
+    )
+    .map_err(|e| e.to_string())?;
     std::fs::create_dir_all(dir.join("scenarios")).map_err(|e| e.to_string())?;
     std::fs::write(dir.join("scenarios/milling.toml"), DEMO_SCENARIO).map_err(|e| e.to_string())?;
     let prefix = format!("motiongen/bench{}", std::process::id());
@@ -775,7 +790,11 @@ pub fn deadline_daemon_side(
         ("service", "prefix", format!("\"{prefix}\"")),
         ("loop", "period_us", opts.period_us.to_string()),
         ("rt", "loop_priority", opts.priority.to_string()),
-        ("rt", "publisher_priority", (opts.priority - 1).max(1).to_string()),
+        (
+            "rt",
+            "publisher_priority",
+            (opts.priority - 1).max(1).to_string(),
+        ),
         ("rt", "loop_cpus", format!("[{}]", opts.cpu)),
         ("logging", "level", "\"warn\"".to_string()),
     ] {
@@ -791,7 +810,7 @@ pub fn deadline_daemon_side(
         .spawn()
         .map_err(|e| format!("starting the daemon: {e}"))?;
     let result = (|| {
-        let mut watcher = connect(&prefix, Duration::from_secs(10))?;
+        let mut watcher = connect_as(&prefix, Duration::from_secs(10), false)?;
         let mut client = std::process::Command::new(&exe)
             .args(["stream", "--json", "--prefix", &prefix, "--scenario"])
             .arg(dir.join("scenarios/milling.toml"))

@@ -109,7 +109,8 @@ type Factory<T> = PortFactory<ipc::Service, T, ()>;
 /// A connection to one daemon. Not `Send` (iceoryx2 `ipc::Service` ports are single-threaded).
 pub struct Client {
     names: ServiceNames,
-    setpoints: Publisher<ipc::Service, TaskSetpoint, ()>,
+    /// `None` for an observer ([`Client::connect_observer`]).
+    setpoints: Option<Publisher<ipc::Service, TaskSetpoint, ()>>,
     commands: Subscriber<ipc::Service, JointCommand, ()>,
     status: Subscriber<ipc::Service, DaemonStatus, ()>,
     last_status: Option<DaemonStatus>,
@@ -184,8 +185,20 @@ fn open<T: ZeroCopySend + core::fmt::Debug>(
 }
 
 impl Client {
-    /// Connect to the daemon serving `prefix` (e.g. `"motiongen/hexapod"`).
+    /// Connect to the daemon serving `prefix` (e.g. `"motiongen/hexapod"`) as a setpoint
+    /// source: this takes one of the setpoint service's publisher slots.
     pub fn connect(prefix: &str) -> Result<Self, ConnectError> {
+        Self::connect_with(prefix, true)
+    }
+
+    /// Connect as an observer: commands and status only, no setpoint publisher (so monitors
+    /// such as `motiongen status --watch` do not use up the publisher slots).
+    /// [`Self::send_setpoint`] then fails with `ConnectionBrokenSinceSenderNoLongerExists`.
+    pub fn connect_observer(prefix: &str) -> Result<Self, ConnectError> {
+        Self::connect_with(prefix, false)
+    }
+
+    fn connect_with(prefix: &str, publish: bool) -> Result<Self, ConnectError> {
         let names = ServiceNames::new(prefix).map_err(ConnectError::Prefix)?;
         let node = NodeName::new("motiongen-client")
             .ok()
@@ -200,10 +213,16 @@ impl Client {
         let command_service: Factory<JointCommand> = open(&node, &names, ServiceKind::Command)?;
         let setpoint_service: Factory<TaskSetpoint> = open(&node, &names, ServiceKind::Setpoint)?;
         let status_service: Factory<DaemonStatus> = open(&node, &names, ServiceKind::Status)?;
-        let setpoints = setpoint_service
-            .publisher_builder()
-            .create()
-            .map_err(|_| ConnectError::Port(ServiceKind::Setpoint))?;
+        let setpoints = if publish {
+            Some(
+                setpoint_service
+                    .publisher_builder()
+                    .create()
+                    .map_err(|_| ConnectError::Port(ServiceKind::Setpoint))?,
+            )
+        } else {
+            None
+        };
         let commands = command_service
             .subscriber_builder()
             .buffer_size(qos::COMMAND.subscriber_buffer_size)
@@ -239,7 +258,10 @@ impl Client {
     /// Send one setpoint as given (the caller sets `sequence`, strictly increasing; see
     /// [`TaskSetpoint::new`] for one with the right ABI version).
     pub fn send_setpoint(&self, sp: &TaskSetpoint) -> Result<(), SendError> {
-        self.setpoints.send_copy(*sp).map(|_| ())
+        match &self.setpoints {
+            Some(p) => p.send_copy(*sp).map(|_| ()),
+            None => Err(SendError::ConnectionBrokenSinceSenderNoLongerExists),
+        }
     }
 
     /// Hand every received command, oldest first, to `f`; returns how many. Stops at the first

@@ -500,7 +500,20 @@ impl NullspaceController {
         let p = self.params;
         let dt = p.dt_s;
         let te = self.eval_task(sp, self.phi_z_rad, self.phi_z_rate_rad_s)?;
-        let q = te.pose.q;
+        let mut q = te.pose.q;
+        if self.has_last {
+            // Keep unlimited revolute joints continuous: the closed-form IK returns atan2
+            // angles in (−π, π]; add the multiple of 2π nearest to the last command.
+            for i in 0..NQ {
+                if i % 6 != 2
+                    && !self.limits.q_min[i].is_finite()
+                    && !self.limits.q_max[i].is_finite()
+                {
+                    let tau = core::f64::consts::TAU;
+                    q[i] += ((self.last.q[i] - q[i]) / tau).round() * tau;
+                }
+            }
+        }
         for i in 0..NQ {
             if q[i] < self.limits.q_min[i] || q[i] > self.limits.q_max[i] {
                 return Err(StepError::OutsideWorkspace);
