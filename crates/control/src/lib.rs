@@ -6,6 +6,7 @@
 //! clocks, threads or logging): those belong to the daemon.
 
 pub mod analysis;
+mod interval;
 pub mod nullspace;
 pub mod pose_opt;
 pub mod scenario;

@@ -44,6 +44,7 @@
 //! (the k′ compensation of Sec. 6.1.2). It needs J_x and so fails near type-II singularities;
 //! [`NullspaceSpace::Auto`] uses it only while cond < threshold (the authors' `thresh_ns_qa`).
 
+use crate::interval::Interval;
 use motiongen_kinematics::criteria::limit_potential;
 use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose, JointLimitArrays, Vector36, NQ};
 use motiongen_kinematics::KinError;
@@ -327,38 +328,6 @@ pub const POSITION_MARGIN: f64 = 1e-6;
 
 /// Above this cond(J_x⁻¹) the actuator-space scheme has no J_x to work with.
 pub const ACTUATOR_COND_MAX: f64 = 1e12;
-
-/// A closed interval for φ̈z, possibly empty (lo > hi).
-#[derive(Clone, Copy, Debug)]
-struct Interval {
-    lo: f64,
-    hi: f64,
-}
-
-impl Interval {
-    const ALL: Self = Self {
-        lo: f64::NEG_INFINITY,
-        hi: f64::INFINITY,
-    };
-    /// Intersect with {α : lo ≤ c + d·α ≤ hi}. Returns false if the constraint alone is
-    /// infeasible (d ≈ 0 and c outside).
-    fn constrain(&mut self, c: f64, d: f64, lo: f64, hi: f64) -> bool {
-        if d.abs() < 1e-12 {
-            return c >= lo && c <= hi;
-        }
-        let (a, b) = ((lo - c) / d, (hi - c) / d);
-        let (a, b) = if d > 0.0 { (a, b) } else { (b, a) };
-        self.lo = self.lo.max(a);
-        self.hi = self.hi.min(b);
-        true
-    }
-    fn is_empty(&self) -> bool {
-        self.lo > self.hi
-    }
-    fn clamp(&self, v: f64) -> f64 {
-        v.max(self.lo).min(self.hi)
-    }
-}
 
 /// The nullspace controller for a 6-UPS hexapod. Owns every buffer; `step` does not allocate.
 #[derive(Clone, Debug)]

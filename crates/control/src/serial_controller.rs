@@ -77,6 +77,7 @@
 //! along it — cond(J_x) is constant in φz. Use a tool whose axis is not joint 6's to have
 //! something to optimise.
 
+use crate::interval::Interval;
 use motiongen_kinematics::criteria::{cond6, limit_potential};
 use motiongen_kinematics::serial::{SerialError, SerialModel, N_JOINTS};
 use nalgebra::{Cholesky, Matrix5, Matrix5x6, Matrix6, Vector5, Vector6, U5};
@@ -127,45 +128,6 @@ pub struct SerialCommand {
     pub xd: Vector6<f64>,
     /// ẍ = (ÿ, φ̈z).
     pub xdd: Vector6<f64>,
-}
-
-/// A closed interval for α, possibly empty (lo > hi). Copied from the private helper in
-/// [`crate::nullspace`].
-#[derive(Clone, Copy, Debug)]
-struct Interval {
-    lo: f64,
-    hi: f64,
-}
-
-impl Interval {
-    const ALL: Self = Self {
-        lo: f64::NEG_INFINITY,
-        hi: f64::INFINITY,
-    };
-    /// Intersect with {α : lo ≤ c + d·α ≤ hi}. Returns false if the constraint alone is
-    /// infeasible (d ≈ 0 and c outside).
-    fn constrain(&mut self, c: f64, d: f64, lo: f64, hi: f64) -> bool {
-        if d.abs() < 1e-12 {
-            return c >= lo && c <= hi;
-        }
-        let (a, b) = ((lo - c) / d, (hi - c) / d);
-        let (a, b) = if d > 0.0 { (a, b) } else { (b, a) };
-        self.lo = self.lo.max(a);
-        self.hi = self.hi.min(b);
-        true
-    }
-    fn intersect(&self, o: &Self) -> Self {
-        Self {
-            lo: self.lo.max(o.lo),
-            hi: self.hi.min(o.hi),
-        }
-    }
-    fn is_empty(&self) -> bool {
-        self.lo > self.hi
-    }
-    fn clamp(&self, v: f64) -> f64 {
-        v.max(self.lo).min(self.hi)
-    }
 }
 
 fn kin(e: SerialError) -> StepError {
