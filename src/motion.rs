@@ -326,10 +326,7 @@ impl MotionController {
         }
     }
 
-    fn check_track(
-        &self,
-        sp: &TaskSetpoint,
-    ) -> Result<TaskState, u32> {
+    fn check_track(&self, sp: &TaskSetpoint) -> Result<TaskState, u32> {
         let y = Vector5::from_column_slice(&sp.y);
         let yd = Vector5::from_column_slice(&sp.yd);
         let ydd = Vector5::from_column_slice(&sp.ydd);
