@@ -8,8 +8,8 @@
 //! - [`plot`]: PNG plots.
 
 pub mod app_config;
-pub mod cli_daemon;
 pub mod cli_bench;
+pub mod cli_daemon;
 pub mod cli_ik;
 pub mod cli_offline;
 pub mod motion;
