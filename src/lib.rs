@@ -12,5 +12,6 @@ pub mod cli_bench;
 pub mod cli_daemon;
 pub mod cli_ik;
 pub mod cli_offline;
+pub mod cli_soak;
 pub mod motion;
 pub mod plot;

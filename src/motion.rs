@@ -1,24 +1,50 @@
 //! The motion layer the loop drives: setpoint semantics (track, target, hold, stop), controlled
 //! stops, jump rejection and the output safety gate around the hexapod
-//! [`NullspaceController`]. Implements [`CycleController`].
+//! [`NullspaceController`]. Implements [`CycleController`]. The fault model it implements is
+//! documented, row by row with its tests, in `docs/faults.md`.
 //!
 //! Rules (DESIGN.md §6): after construction nothing here allocates, locks, logs or does I/O;
-//! every step is bounded. Every command it writes is finite, inside the q, q̇ and q̈ limits and
-//! on the constraint manifold: a controller step whose output fails that gate is discarded
-//! (the controller state is restored from a copy) and the task is brought to a controlled stop
-//! from the last safe state instead.
+//! every step is bounded (at most 23 controller steps per cycle, on the worst fallback path).
 //!
-//! Semantics:
+//! # The output invariant
+//! Every command written is finite, inside the q, q̇ and q̈ limits and on the constraint manifold
+//! (|Φ(q, x)|∞ ≤ 1e-9, φz included): the **safety gate** checks each controller output before
+//! it is taken; an output that fails it is discarded (the controller state is restored from a
+//! copy) and a fallback is tried. The last fallback, [`codes::FROZEN`], repeats the last
+//! (gate-checked) pose with zero rates: inside every limit, but a velocity step — counted in
+//! [`MotionEvents::frozen`]; the fuzz (`tests/faults_fuzz.rs`) measures how often it happens.
+//!
+//! # State
+//! The task state (y, ẏ, ÿ) is always that of the last command written, and the controller's
+//! (φz, φ̇z) must equal that command integrated over one sample. Both are checked at the start
+//! of every cycle; a mismatch (a perturbed or corrupted state) is corrected from the last
+//! command within that cycle ([`codes::DRIFT_CORRECTED`], [`MotionEvents::drift_corrections`]).
+//! q itself is never integrated — it is the closed-form IK of (y, φz) — so it cannot drift off
+//! the manifold.
+//!
+//! # Semantics
 //! - `track`: the setpoint's (y, ẏ, ÿ) is the task of this sample. It must continue the
-//!   commanded task: |y − y_pred| ≤ `jump_tolerance` (y_pred = the last task state advanced by
-//!   one sample), |ẏ| ≤ v_max, |ÿ| ≤ a_max; otherwise it is rejected (counted in the status
-//!   code) and a controlled stop follows.
-//! - `target`: y is a goal pose; a jerk-limited rest-to-rest approach with the configured task
-//!   limits is generated here ([`OnlineSCurve`]). From motion the task first stops.
+//!   commanded task: |y − y_pred| ≤ `jump_tolerance`, |ẏ − ẏ_pred| ≤ 2·a_max·dt (y_pred, ẏ_pred:
+//!   the last task state advanced by one sample with constant acceleration; the factor 2 admits
+//!   one sample of stream jitter), |ẏ| ≤ v_max, |ÿ| ≤ a_max; its stopping point (braking at
+//!   ½·a_max) must be inside the joint position limits at the current φz; otherwise it is rejected
+//!   (counted, status = reason) and a controlled stop follows. Rejections are not blended.
+//! - `target`: y is a goal pose. It is refused if not finite, within the gimbal margin, or if no
+//!   φz (72 samples + the current one) puts every joint inside its position limits. Otherwise a
+//!   jerk-limited rest-to-rest approach with the configured task limits is generated here
+//!   ([`OnlineSCurve`]); from motion the task first stops. An approach the joints cannot follow
+//!   (the gate refuses it) is stopped and retried at half the task velocity, down to 1/16
+//!   ([`codes::SLOWED`]); an approach whose stopping point leaves the position limits is
+//!   stopped and the goal refused. A refused goal stays refused while it is re-sent.
 //! - `hold`: the task decelerates to rest and stays; the nullspace optimisation goes on.
-//! - `stop`: task and nullspace motion decelerate to rest and stay.
-//! - No new setpoint in a period: `track` extrapolates with constant acceleration; the loop
-//!   calls [`CycleController::controlled_stop`] once the stream is stale.
+//! - `stop` (and an unknown mode, which the loop filters anyway): task and nullspace motion
+//!   decelerate to rest and stay.
+//! - No new setpoint in a period: `track` extrapolates with constant acceleration; the loop calls
+//!   [`CycleController::controlled_stop`] once the stream is stale.
+//! - A controlled stop decelerates every task axis at `task_a_max` (the gate permitting;
+//!   otherwise at ½, ¼, ⅛ of it, coasting, or 2× and 4× it, in that order — counted in
+//!   [`MotionEvents::stop_fallbacks`]) and brakes φ̇z within the joint limits. At rest the
+//!   command has exactly q̇ = q̈ = 0 and `controlled_stop` reports `at_rest`.
 
 use motiongen_control::nullspace::{
     flags, ControllerParams, JointCommand as CtrlCommand, NullspaceController, StepStatus,
@@ -41,19 +67,35 @@ pub mod codes {
     pub const REJECT_GIMBAL_LOCK: u32 = 2;
     /// Setpoint rejected: the kinematics fail there.
     pub const REJECT_KINEMATICS: u32 = 3;
-    /// Setpoint rejected: a joint position limit cannot be met there.
+    /// Setpoint rejected: outside the workspace — no φz puts every joint (leg stroke) inside
+    /// its position limits there.
     pub const REJECT_WORKSPACE: u32 = 4;
+    /// Tracked setpoint rejected: a joint position limit is violated at the current φz (another
+    /// φz would meet the limits, but the redundancy cannot get there within a sample).
+    pub const REJECT_WORKSPACE_PHI_Z: u32 = 5;
+    /// Setpoint rejected: its stopping point (braking at the task acceleration limit) is outside
+    /// the joint position limits at the current φz — the motion would run into a stroke limit.
+    pub const REJECT_STOPPING_POINT: u32 = 6;
     /// Setpoint rejected: it jumps (position, velocity or acceleration beyond the task limits).
     pub const REJECT_JUMP: u32 = 10;
     /// The controller's output failed the safety gate (a limit would be exceeded): discarded,
     /// controlled stop.
     pub const REJECT_UNSAFE: u32 = 11;
+    /// The controller state did not match the last command (perturbed / corrupted) and was
+    /// corrected from it this cycle.
+    pub const DRIFT_CORRECTED: u32 = 12;
     /// Controlled stop in progress (task decelerating).
     pub const STOPPING: u32 = 20;
     /// Holding at rest.
     pub const HOLDING: u32 = 21;
+    /// No stop step passed the safety gate: the last pose is held with zero rates (inside every
+    /// limit, but a velocity step).
+    pub const FROZEN: u32 = 22;
     /// Near a type-II singularity: outputs finite and limited, quality degraded.
     pub const DEGRADED_SINGULAR: u32 = 30;
+    /// A target approach runs at reduced task velocity (the joints could not follow the
+    /// configured one).
+    pub const SLOWED: u32 = 31;
 }
 
 /// Validated parameters of the motion layer.
@@ -75,6 +117,21 @@ pub struct MotionParams {
     pub initial_x: Vector6<f64>,
 }
 
+/// Counts of the motion layer's fault handling (besides [`MotionController::rejections`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MotionEvents {
+    /// Cycles whose state was corrected from the last command ([`codes::DRIFT_CORRECTED`]).
+    pub drift_corrections: u64,
+    /// Stop cycles that needed a deceleration other than the nominal one.
+    pub stop_fallbacks: u64,
+    /// Cycles that ended in [`codes::FROZEN`].
+    pub frozen: u64,
+    /// Target approaches restarted at reduced velocity.
+    pub slowed_retries: u64,
+    /// Cycles whose output the safety gate refused (each followed by a fallback).
+    pub gate_refusals: u64,
+}
+
 /// What the task is doing.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum TaskMode {
@@ -84,36 +141,86 @@ enum TaskMode {
     Tracking,
     /// Following the generated approach to a target.
     Target,
-    /// Decelerating; then `then`.
+    /// Decelerating; then holding (nullspace on) or stopped.
     Stopping { then_stop_nullspace: bool },
     /// At rest, nullspace motion stopped too.
     Stopped,
+}
+
+/// A task state (y, ẏ, ÿ).
+type TaskState = (Vector5<f64>, Vector5<f64>, Vector5<f64>);
+
+/// Deceleration factors of a stop cycle, in the order tried (× `task_a_max`; 0 = coast).
+const STOP_FACTORS: [f64; 7] = [1.0, 0.5, 0.25, 0.125, 0.0, 2.0, 4.0];
+/// Slowest retry of a target approach (fraction of the configured task velocity).
+const MIN_TARGET_SCALE: f64 = 1.0 / 16.0;
+/// A target approach whose joints reach this fraction of a velocity limit is stopped and
+/// retried slower.
+const TARGET_VELOCITY_FRACTION: f64 = 0.9;
+/// The stopping point of a moving task is computed braking at this fraction of `task_a_max`
+/// (twice the nominal distance: slack for the nullspace motion during the stop).
+const STOPPING_POINT_DECEL: f64 = 0.5;
+/// φz samples of the workspace check.
+const PHI_Z_SAMPLES: usize = 72;
+/// Largest |Φ(q, x)|∞ the gate accepts.
+const MANIFOLD_TOL: f64 = 1e-9;
+/// Relative slack of the q̇ and q̈ limits in the gate (rounding).
+const LIMIT_SLACK: f64 = 1e-9;
+/// Fraction of the q̇ limits the gate allows for q̇ + q̈·dt (the velocity the command leads to
+/// one sample later; the manifold velocity there differs by O(dt²)).
+const NEXT_VELOCITY_MARGIN: f64 = 0.995;
+/// Largest velocity step between consecutive commands, × q̈_max·dt (a command consistent with
+/// the acceleration limits steps by at most 1×; the rest admits stream jitter).
+const VELOCITY_STEP_FACTOR: f64 = 3.0;
+/// Largest position step of a revolute joint beyond the previous command's motion, rad.
+const STEP_TOL_REVOLUTE: f64 = 0.05;
+/// Largest position step of a prismatic joint (leg) beyond the previous command's motion, m.
+const STEP_TOL_PRISMATIC: f64 = 0.005;
+
+fn wrap_pi(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    a - t * (a / t).round()
 }
 
 /// The hexapod motion layer: owns the controller, the task state and every buffer.
 pub struct MotionController {
     ctrl: NullspaceController,
     backup: NullspaceController,
+    model: HexapodModel,
     limits: JointLimitArrays<NQ>,
     p: MotionParams,
+    /// Task of the last command written.
     y: Vector5<f64>,
     yd: Vector5<f64>,
     ydd: Vector5<f64>,
     mode: TaskMode,
     gen: OnlineSCurve<5>,
+    gen_params: SCurveParams<5>,
+    /// Goal of the running (or pending) approach.
+    target_goal: Option<Vector5<f64>>,
+    /// Velocity scale of the running approach (1 = configured).
+    target_scale: f64,
+    /// The last goal that passed the goal checks.
+    checked_goal: Option<Vector5<f64>>,
+    /// The last refused goal and why.
+    refused_goal: Option<(Vector5<f64>, u32)>,
     pending_target: Option<Vector5<f64>>,
+    /// The last command written (gate-checked).
     out: CtrlCommand,
+    /// `out` is a command that was written (continuity is checked against it).
+    have_out: bool,
     status: Option<StepStatus>,
-    last_code: u32,
     /// Counters of rejections by code (read from outside through [`Self::rejections`]).
     rejections: [u64; 16],
+    events: MotionEvents,
 }
-
-/// A task state (y, ẏ, ÿ).
-type TaskState = (Vector5<f64>, Vector5<f64>, Vector5<f64>);
 
 fn y_of(x: &Vector6<f64>) -> Vector5<f64> {
     Vector5::new(x[0], x[1], x[2], x[3], x[4])
+}
+
+fn head5(v: &Vector6<f64>) -> Vector5<f64> {
+    y_of(v)
 }
 
 impl MotionController {
@@ -136,6 +243,7 @@ impl MotionController {
         let mut me = Self {
             backup: ctrl.clone(),
             ctrl,
+            model: *model,
             limits: model.joint_limits(),
             p: *p,
             y: y0,
@@ -143,24 +251,35 @@ impl MotionController {
             ydd: Vector5::zeros(),
             mode: TaskMode::Holding,
             gen,
+            gen_params,
+            target_goal: None,
+            target_scale: 1.0,
+            checked_goal: None,
+            refused_goal: None,
             pending_target: None,
             out: CtrlCommand::default(),
+            have_out: false,
             status: None,
-            last_code: codes::OK,
             rejections: [0; 16],
+            events: MotionEvents::default(),
         };
-        // The initial pose must be commandable.
-        let sp = CtrlSetpoint::at_rest(y0);
-        let mut out = CtrlCommand::default();
-        let mut probe = me.ctrl.clone();
-        probe
-            .hold_step(&sp, &mut out)
-            .map_err(|e| format!("initial pose: {}", e.describe()))?;
-        if !me.safe(&out) {
-            return Err("initial pose violates a joint limit".into());
-        }
-        me.out = out;
+        me.out = me
+            .rest_command(y0)
+            .map_err(|e| format!("initial pose: {e}"))?;
         Ok(me)
+    }
+
+    /// The command holding `y` at rest at the controller's φz (on a copy), gate-checked.
+    fn rest_command(&self, y: Vector5<f64>) -> Result<CtrlCommand, String> {
+        let mut out = CtrlCommand::default();
+        let mut probe = self.ctrl.clone();
+        probe
+            .hold_step(&CtrlSetpoint::at_rest(y), &mut out)
+            .map_err(|e| e.describe().to_string())?;
+        if !self.safe(&out, true) {
+            return Err("a joint limit is violated there".into());
+        }
+        Ok(out)
     }
 
     /// Start from measured actuator positions θ (hexapod forward kinematics from the
@@ -173,14 +292,32 @@ impl MotionController {
         let (x, _) = model
             .forward(theta_m, &self.p.initial_x, 100, 1e-12)
             .map_err(|e| format!("forward kinematics from measured actuators: {e}"))?;
-        self.y = y_of(&x);
+        let y = y_of(&x);
+        let saved = self.ctrl.clone();
         self.ctrl.reset(x[5], 0.0);
-        Ok(())
+        match self.rest_command(y) {
+            Ok(out) => {
+                self.out = out;
+                self.have_out = false;
+                (self.y, self.yd, self.ydd) = (y, Vector5::zeros(), Vector5::zeros());
+                self.mode = TaskMode::Holding;
+                Ok(())
+            }
+            Err(e) => {
+                self.ctrl = saved;
+                Err(format!("measured start pose: {e}"))
+            }
+        }
     }
 
     /// Rejections counted per status code (index = code, codes ≥ 16 in the last slot).
     pub fn rejections(&self) -> &[u64; 16] {
         &self.rejections
+    }
+
+    /// Counts of drift corrections, stop fallbacks, freezes, slowed retries, gate refusals.
+    pub fn events(&self) -> &MotionEvents {
+        &self.events
     }
 
     /// The last controller status.
@@ -200,57 +337,200 @@ impl MotionController {
 
     fn reject(&mut self, code: u32) {
         self.rejections[(code as usize).min(15)] += 1;
-        self.last_code = code;
     }
 
-    /// Safety gate: finite, inside every limit (with 1e-9 relative slack).
-    fn safe(&self, c: &CtrlCommand) -> bool {
+    fn q_inside(&self, q: &Vector36) -> bool {
         let l = &self.limits;
+        (0..NQ).all(|i| q[i] >= l.q_min[i] && q[i] <= l.q_max[i])
+    }
+
+    /// Safety gate: finite, inside every limit (with [`LIMIT_SLACK`]), on the manifold; the
+    /// state it leads to one sample later (q + q̇dt + ½q̈dt², q̇ + q̈dt) inside the position
+    /// limits and [`NEXT_VELOCITY_MARGIN`] of the velocity limits (so that the next cycle can
+    /// still produce a command inside them); and, after the first command, continuous with the
+    /// previous command: no joint more than [`STEP_TOL_REVOLUTE`] / [`STEP_TOL_PRISMATIC`]
+    /// away from where the previous command's motion (trapezoidal in q̇) puts it — an IK branch
+    /// flip of a passive joint, a gross jump. `strict` (every attempt except the second pass of
+    /// a stop) also requires that offset ≤ 2·q̇_max·dt + ½q̈_max·dt² (a stream sample one period
+    /// late steps back by one sample of motion: 2·q̇·dt off the prediction) and the velocity
+    /// step ≤
+    /// [`VELOCITY_STEP_FACTOR`]·q̈_max·dt (e.g. the Euler rates of a spherical joint flipping
+    /// sign near its own singularity), and uses [`NEXT_VELOCITY_MARGIN`] for q̇ + q̈·dt (the
+    /// relaxed pass: the limit itself).
+    fn safe(&self, c: &CtrlCommand, strict: bool) -> bool {
+        let l = &self.limits;
+        let dt = self.p.controller.dt_s;
+        let prev = self.have_out.then_some(&self.out);
+        let next_margin = if strict {
+            NEXT_VELOCITY_MARGIN
+        } else {
+            1.0 + LIMIT_SLACK
+        };
         for i in 0..NQ {
+            let q_next = c.q[i] + c.qd[i] * dt + 0.5 * c.qdd[i] * dt * dt;
+            let qd_next = c.qd[i] + c.qdd[i] * dt;
             let ok = c.q[i].is_finite()
                 && c.qd[i].is_finite()
                 && c.qdd[i].is_finite()
                 && c.q[i] >= l.q_min[i]
                 && c.q[i] <= l.q_max[i]
-                && c.qd[i].abs() <= l.qd_max[i] * (1.0 + 1e-9)
-                && c.qdd[i].abs() <= l.qdd_max[i] * (1.0 + 1e-9);
+                && c.qd[i].abs() <= l.qd_max[i] * (1.0 + LIMIT_SLACK)
+                && c.qdd[i].abs() <= l.qdd_max[i] * (1.0 + LIMIT_SLACK)
+                && q_next >= l.q_min[i]
+                && q_next <= l.q_max[i]
+                && qd_next.abs() <= l.qd_max[i] * next_margin;
             if !ok {
                 return false;
             }
+            if let Some(p) = prev {
+                let (tol, d) = if i % 6 == 2 {
+                    (STEP_TOL_PRISMATIC, c.q[i] - p.q[i])
+                } else {
+                    (STEP_TOL_REVOLUTE, wrap_pi(c.q[i] - p.q[i]))
+                };
+                let off = (d - 0.5 * (c.qd[i] + p.qd[i]) * dt).abs();
+                if off > tol
+                    || strict
+                        && (off > 2.0 * l.qd_max[i] * dt + 0.5 * l.qdd_max[i] * dt * dt
+                            || (c.qd[i] - p.qd[i]).abs() > VELOCITY_STEP_FACTOR * l.qdd_max[i] * dt)
+                {
+                    return false;
+                }
+            }
         }
-        c.x.iter().all(|v| v.is_finite())
+        if !(c.x.iter().chain(c.xd.iter()).chain(c.xdd.iter())).all(|v| v.is_finite()) {
+            return false;
+        }
+        let res = self.model.phi(&c.q, &c.x).amax();
+        res <= MANIFOLD_TOL
     }
 
-    /// Advance the task state by one sample with constant acceleration.
-    fn advance_task(&mut self) {
-        let dt = self.p.controller.dt_s;
-        self.y += self.yd * dt + self.ydd * (0.5 * dt * dt);
-        self.yd += self.ydd * dt;
+    /// Whether some φz puts every joint inside its position limits at task pose `y`.
+    fn reachable_any_phi_z(&self, y: &Vector5<f64>) -> bool {
+        let lim = &self.model.limits;
+        let passive_free =
+            lim.universal_q_max_rad.is_infinite() && lim.spherical_q_max_rad.is_infinite();
+        let ok = |phi_z: f64| {
+            let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], phi_z);
+            let l = self.model.leg_lengths_m(&x);
+            if !l
+                .iter()
+                .all(|v| *v >= lim.stroke_min_m && *v <= lim.stroke_max_m)
+            {
+                return false;
+            }
+            passive_free
+                || self
+                    .model
+                    .ik(&x)
+                    .map(|pose| self.q_inside(&pose.q))
+                    .unwrap_or(false)
+        };
+        if ok(self.ctrl.phi_z_rad()) {
+            return true;
+        }
+        let step = std::f64::consts::TAU / PHI_Z_SAMPLES as f64;
+        (0..PHI_Z_SAMPLES).any(|k| ok(-std::f64::consts::PI + k as f64 * step))
     }
 
-    /// One sample of task deceleration to rest (per axis, within task_a_max, no overshoot).
-    fn decelerate_task(&mut self) {
-        let dt = self.p.controller.dt_s;
-        for i in 0..5 {
-            let a = self.p.task_a_max[i];
-            let v = self.yd[i];
-            let dv = (-v).clamp(-a * dt, a * dt);
-            self.ydd[i] = dv / dt;
+    /// Whether the stopping point of a task moving at ẏ from y (each axis braking at
+    /// [`STOPPING_POINT_DECEL`]·`task_a_max`) is inside the joint position limits, on the same IK
+    /// branch, at the current φz.
+    fn stopping_point_inside(&self, y: &Vector5<f64>, yd: &Vector5<f64>) -> bool {
+        if yd.iter().all(|v| *v == 0.0) {
+            return true;
         }
+        let a = &self.p.task_a_max;
+        let yb = Vector5::from_fn(|i, _| {
+            y[i] + yd[i] * yd[i].abs() / (2.0 * STOPPING_POINT_DECEL * a[i])
+        });
+        let x = Vector6::new(yb[0], yb[1], yb[2], yb[3], yb[4], self.ctrl.phi_z_rad());
+        match self.model.ik(&x) {
+            // Inside the limits, and on the same IK branch (no passive joint flips by ~π on
+            // the way: the spherical joints' own singularity).
+            Ok(pose) => {
+                self.q_inside(&pose.q)
+                    && (0..NQ).all(|i| i % 6 == 2 || wrap_pi(pose.q[i] - self.out.q[i]).abs() < 1.0)
+            }
+            Err(_) => false,
+        }
+    }
+
+    /// The task of the last command advanced by one sample with constant acceleration.
+    fn predicted(&self) -> (Vector5<f64>, Vector5<f64>) {
+        let dt = self.p.controller.dt_s;
+        (
+            self.y + self.yd * dt + self.ydd * (0.5 * dt * dt),
+            self.yd + self.ydd * dt,
+        )
+    }
+
+    /// max_i |q̇_i| / q̇_max,i of the last command.
+    fn velocity_fraction(&self) -> f64 {
+        (0..NQ)
+            .map(|i| self.out.qd[i].abs() / self.limits.qd_max[i])
+            .fold(0.0, f64::max)
     }
 
     fn at_rest_task(&self) -> bool {
         self.yd.iter().all(|v| *v == 0.0) && self.ydd.iter().all(|v| *v == 0.0)
     }
 
-    /// Run one controller step for the current task state (y, ẏ, ÿ). Restores the controller
-    /// and returns false if the step failed or its output is unsafe.
-    fn control(&mut self, nullspace: bool) -> Result<(), u32> {
-        let sp = CtrlSetpoint {
-            y: self.y,
-            yd: self.yd,
-            ydd: self.ydd,
-        };
+    fn joints_at_rest(&self) -> bool {
+        self.out.qd.iter().all(|v| *v == 0.0) && self.out.qdd.iter().all(|v| *v == 0.0)
+    }
+
+    /// Check the state against the last command; correct it from there if it differs.
+    /// Returns true if a correction was needed.
+    fn sync_state(&mut self) -> bool {
+        let dt = self.p.controller.dt_s;
+        let o = &self.out;
+        let (ty, tyd, tydd) = (head5(&o.x), head5(&o.xd), head5(&o.xdd));
+        let mut drift = false;
+        if self.y != ty || self.yd != tyd || self.ydd != tydd {
+            (self.y, self.yd, self.ydd) = (ty, tyd, tydd);
+            drift = true;
+        }
+        let pz = o.x[5] + o.xd[5] * dt + 0.5 * o.xdd[5] * dt * dt;
+        let mut pr = o.xd[5] + o.xdd[5] * dt;
+        let (cz, cr) = (self.ctrl.phi_z_rad(), self.ctrl.phi_z_rate_rad_s());
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * (1.0 + b.abs());
+        if !(close(cz, pz) && close(cr, pr)) {
+            self.ctrl.reset(pz, pr);
+            drift = true;
+        }
+        // A stop of the nullspace motion ends exactly at rest.
+        let stopping_ns = matches!(
+            self.mode,
+            TaskMode::Stopping {
+                then_stop_nullspace: true
+            } | TaskMode::Stopped
+        );
+        if stopping_ns && pr != 0.0 && pr.abs() < 1e-9 && self.at_rest_task() {
+            pr = 0.0;
+            self.ctrl.reset(pz, pr);
+        }
+        if drift {
+            self.events.drift_corrections += 1;
+        }
+        drift
+    }
+
+    /// One controller step for `task`; on success (the output passes the gate and, if
+    /// `check_stop_point`, the stopping point is inside the limits) it becomes the command.
+    /// On failure the controller state is restored and the reason returned.
+    fn attempt(
+        &mut self,
+        task: TaskState,
+        nullspace: bool,
+        check_stop_point: bool,
+        strict: bool,
+    ) -> Result<(), u32> {
+        let (y, yd, ydd) = task;
+        if check_stop_point && !self.stopping_point_inside(&y, &yd) {
+            return Err(codes::REJECT_STOPPING_POINT);
+        }
+        let sp = CtrlSetpoint { y, yd, ydd };
         self.backup.clone_from(&self.ctrl);
         let mut out = CtrlCommand::default();
         let r = if nullspace {
@@ -259,13 +539,16 @@ impl MotionController {
             self.ctrl.hold_step(&sp, &mut out)
         };
         match r {
-            Ok(st) if self.safe(&out) => {
+            Ok(st) if self.safe(&out, strict) => {
                 self.out = out;
+                self.have_out = true;
                 self.status = Some(st);
+                (self.y, self.yd, self.ydd) = task;
                 Ok(())
             }
             Ok(_) => {
                 self.ctrl.clone_from(&self.backup);
+                self.events.gate_refusals += 1;
                 Err(codes::REJECT_UNSAFE)
             }
             Err(e) => {
@@ -275,53 +558,104 @@ impl MotionController {
         }
     }
 
-    /// Fallback when even the stop step fails the gate: repeat the last safe pose at rest.
-    /// (The last command was safe; holding it with zero rates is inside every limit.)
-    fn freeze(&mut self) {
+    /// Last fallback: repeat the last pose at rest.
+    fn freeze(&mut self) -> u32 {
         self.out.qd = Vector36::zeros();
         self.out.qdd = Vector36::zeros();
         self.out.xd = Vector6::zeros();
         self.out.xdd = Vector6::zeros();
-        self.yd = Vector5::zeros();
-        self.ydd = Vector5::zeros();
         let x = self.out.x;
-        self.y = y_of(&x);
+        (self.y, self.yd, self.ydd) = (y_of(&x), Vector5::zeros(), Vector5::zeros());
         self.ctrl.reset(x[5], 0.0);
+        self.mode = TaskMode::Stopped;
+        self.events.frozen += 1;
+        codes::FROZEN
     }
 
-    /// A stop cycle: task decelerates, nullspace stops (or keeps optimising when holding).
-    fn stop_cycle(&mut self, stop_nullspace: bool) -> bool {
-        self.decelerate_task();
-        let saved = (self.y, self.yd, self.ydd);
-        match self.control(!stop_nullspace) {
-            Ok(()) => {}
-            Err(_) => {
-                // Retry without nullspace motion, then freeze.
-                (self.y, self.yd, self.ydd) = saved;
-                if self.control(false).is_err() {
-                    self.freeze();
-                    return true;
+    /// One cycle of a controlled stop (see the module docs). Returns the cycle's code.
+    fn stop_cycle(&mut self, stop_nullspace: bool) -> u32 {
+        let dt = self.p.controller.dt_s;
+        let (y0, mut v0) = self.predicted();
+        for v in v0.iter_mut() {
+            if v.abs() < 1e-12 {
+                *v = 0.0;
+            }
+        }
+        // Pass 1: strict gate, every factor, nullspace motion as the mode wants, then braked.
+        // Pass 2: continuity relaxed to the gross-jump bound (a velocity step beats freezing).
+        let mut done = None;
+        'search: for strict in [true, false] {
+            for (k, s) in STOP_FACTORS.iter().enumerate() {
+                let ydd = Vector5::from_fn(|i, _| {
+                    let a = s * self.p.task_a_max[i];
+                    (-v0[i] / dt).clamp(-a, a)
+                });
+                for ns in [!stop_nullspace, false] {
+                    if self.attempt((y0, v0, ydd), ns, false, strict).is_ok() {
+                        done = Some(k + if strict { 0 } else { STOP_FACTORS.len() });
+                        break 'search;
+                    }
+                    if stop_nullspace || !strict {
+                        break;
+                    }
                 }
             }
         }
-        self.advance_task();
-        if self.yd.norm() < 1e-12 {
-            self.yd = Vector5::zeros();
+        match done {
+            None => self.freeze(),
+            Some(k) => {
+                if k > 0 {
+                    self.events.stop_fallbacks += 1;
+                }
+                if self.at_rest_task() && (!stop_nullspace || self.joints_at_rest()) {
+                    self.mode = if stop_nullspace {
+                        TaskMode::Stopped
+                    } else {
+                        TaskMode::Holding
+                    };
+                    if let Some(goal) = self.pending_target.take() {
+                        self.start_target(goal);
+                    }
+                }
+                codes::STOPPING
+            }
         }
-        let rest_ns = !stop_nullspace || self.ctrl.phi_z_rate_rad_s().abs() < 1e-9;
-        if self.yd == Vector5::zeros() {
-            self.ydd = Vector5::zeros();
+    }
+
+    /// Begin a stop after a refusal in this cycle and run its first cycle now. Near a position
+    /// limit (the refusal is about one) the nullspace motion is braked too: it could otherwise
+    /// carry a joint into the limit while the task stops.
+    fn refuse_and_stop(&mut self, code: u32) -> u32 {
+        self.reject(code);
+        let ns = matches!(
+            code,
+            codes::REJECT_WORKSPACE | codes::REJECT_WORKSPACE_PHI_Z | codes::REJECT_STOPPING_POINT
+        );
+        self.mode = TaskMode::Stopping {
+            then_stop_nullspace: ns,
+        };
+        let c = self.stop_cycle(ns);
+        if c == codes::FROZEN {
+            c
+        } else {
+            code
         }
-        self.at_rest_task() && (rest_ns || !stop_nullspace)
     }
 
     fn start_target(&mut self, goal: Vector5<f64>) {
-        let mut params = *self.gen.params();
-        let _ = &mut params;
+        let v = *self.gen_params.limits().v_max() * self.target_scale;
+        let params = SCurveParams::new(
+            v,
+            (self.p.task_v_max.component_div(&self.p.task_a_max)).max(),
+            self.p.task_t_jerk_s,
+            self.p.controller.dt_s,
+        )
+        .unwrap_or(self.gen_params);
         if let Ok(g) = OnlineSCurve::new(self.y, &params) {
             self.gen = g;
             if self.gen.set_target(goal).is_ok() {
                 self.mode = TaskMode::Target;
+                self.target_goal = Some(goal);
             }
         }
     }
@@ -337,11 +671,14 @@ impl MotionController {
             return Err(codes::REJECT_GIMBAL_LOCK);
         }
         let dt = self.p.controller.dt_s;
-        let y_pred = self.y + self.yd * dt + self.ydd * (0.5 * dt * dt);
+        let (y_pred, yd_pred) = self.predicted();
+        let s = 1.0 + 1e-9;
         for i in 0..5 {
-            if (y[i] - y_pred[i]).abs() > self.p.jump_tolerance[i]
-                || yd[i].abs() > self.p.task_v_max[i] * (1.0 + 1e-9)
-                || ydd[i].abs() > self.p.task_a_max[i] * (1.0 + 1e-9)
+            let (v, a) = (self.p.task_v_max[i], self.p.task_a_max[i]);
+            if !((y[i] - y_pred[i]).abs() <= self.p.jump_tolerance[i]
+                && (yd[i] - yd_pred[i]).abs() <= 2.0 * a * dt * s
+                && yd[i].abs() <= v * s
+                && ydd[i].abs() <= a * s)
             {
                 return Err(codes::REJECT_JUMP);
             }
@@ -349,104 +686,182 @@ impl MotionController {
         Ok((y, yd, ydd))
     }
 
-    fn track(&mut self, sp: &TaskSetpoint) -> u32 {
-        match self.check_track(sp) {
-            Ok((y, yd, ydd)) => {
-                let saved = (self.y, self.yd, self.ydd);
-                (self.y, self.yd, self.ydd) = (y, yd, ydd);
-                match self.control(true) {
-                    Ok(()) => {
-                        self.mode = TaskMode::Tracking;
-                        codes::OK
-                    }
-                    Err(code) => {
-                        (self.y, self.yd, self.ydd) = saved;
-                        self.reject(code);
-                        self.mode = TaskMode::Stopping {
-                            then_stop_nullspace: false,
-                        };
-                        self.stop_cycle(false);
-                        code
-                    }
+    fn on_track(&mut self, sp: &TaskSetpoint) -> u32 {
+        if matches!(self.mode, TaskMode::Stopping { .. }) && !self.at_rest_task() {
+            // A stop in progress finishes before the stream may take over again; malformed
+            // setpoints are still counted.
+            let c = self.run_mode();
+            let bad = match self.check_track(sp) {
+                Err(code @ (codes::REJECT_NON_FINITE | codes::REJECT_GIMBAL_LOCK)) => Some(code),
+                _ => None,
+            };
+            return match bad {
+                Some(code) if c != codes::FROZEN => {
+                    self.reject(code);
+                    code
                 }
-            }
-            Err(code) => {
-                self.reject(code);
-                self.mode = TaskMode::Stopping {
-                    then_stop_nullspace: false,
-                };
-                self.stop_cycle(false);
-                code
-            }
+                _ => c,
+            };
+        }
+        match self.check_track(sp) {
+            Err(code) => self.refuse_and_stop(code),
+            Ok(task) => match self.attempt(task, true, true, true) {
+                Ok(()) => {
+                    self.mode = TaskMode::Tracking;
+                    self.pending_target = None;
+                    codes::OK
+                }
+                Err(codes::REJECT_WORKSPACE) => {
+                    let c = if self.reachable_any_phi_z(&task.0) {
+                        codes::REJECT_WORKSPACE_PHI_Z
+                    } else {
+                        codes::REJECT_WORKSPACE
+                    };
+                    self.refuse_and_stop(c)
+                }
+                Err(code) => self.refuse_and_stop(code),
+            },
         }
     }
 
-    fn continue_mode(&mut self) -> u32 {
+    /// Goal checks of a target (cold: at most once per new goal).
+    fn check_goal(&self, goal: &Vector5<f64>) -> Result<(), u32> {
+        if !goal.iter().all(|v| v.is_finite()) {
+            return Err(codes::REJECT_NON_FINITE);
+        }
+        if goal[4].abs() > core::f64::consts::FRAC_PI_2 - self.p.gimbal_margin_rad {
+            return Err(codes::REJECT_GIMBAL_LOCK);
+        }
+        if !self.reachable_any_phi_z(goal) {
+            return Err(codes::REJECT_WORKSPACE);
+        }
+        Ok(())
+    }
+
+    fn on_target(&mut self, sp: &TaskSetpoint) -> u32 {
+        let goal = Vector5::from_column_slice(&sp.y);
+        if let Some((g, code)) = self.refused_goal {
+            if g == goal {
+                // Still refused: keep doing what we do, report why.
+                let c = self.run_mode();
+                return if c == codes::FROZEN { c } else { code };
+            }
+        }
+        if self.checked_goal != Some(goal) {
+            if let Err(code) = self.check_goal(&goal) {
+                self.reject(code);
+                if goal.iter().all(|v| !v.is_nan()) {
+                    self.refused_goal = Some((goal, code));
+                }
+                let c = self.run_mode();
+                return if c == codes::FROZEN { c } else { code };
+            }
+            self.checked_goal = Some(goal);
+            self.target_scale = 1.0;
+        }
+        match self.mode {
+            TaskMode::Target if self.target_goal == Some(goal) => {}
+            TaskMode::Target => {
+                // Retarget while moving: the generator brakes, then goes.
+                if self.gen.set_target(goal).is_ok() {
+                    self.target_goal = Some(goal);
+                }
+            }
+            _ if self.at_rest_task() => self.start_target(goal),
+            TaskMode::Stopping { .. } => self.pending_target = Some(goal),
+            _ => {
+                self.pending_target = Some(goal);
+                self.mode = TaskMode::Stopping {
+                    then_stop_nullspace: false,
+                };
+            }
+        }
+        self.run_mode()
+    }
+
+    /// The cycle of the current mode without a new setpoint.
+    fn run_mode(&mut self) -> u32 {
         match self.mode {
             TaskMode::Tracking => {
                 // No new setpoint this period: extrapolate the stream.
-                self.advance_task();
-                match self.control(true) {
+                let (y, yd) = self.predicted();
+                let task = (y, yd, self.ydd);
+                match self.attempt(task, true, true, true) {
                     Ok(()) => codes::OK,
-                    Err(code) => {
-                        self.reject(code);
-                        self.mode = TaskMode::Stopping {
-                            then_stop_nullspace: false,
-                        };
-                        code
-                    }
+                    Err(code) => self.refuse_and_stop(code),
                 }
             }
             TaskMode::Target => {
-                let (p, v, a) = self.gen.step(self.p.controller.dt_s);
-                let (sy, syd, sydd) = (self.y, self.yd, self.ydd);
-                (self.y, self.yd, self.ydd) = (p, v, a);
-                match self.control(true) {
+                let saved = self.gen.clone();
+                let task = self.gen.step(self.p.controller.dt_s);
+                match self.attempt(task, true, true, true) {
                     Ok(()) => {
-                        if self.gen.target().is_none()
-                            || self.at_rest_task() && self.gen.state().0 == self.y
+                        if self.gen.target().is_none() && self.at_rest_task() {
+                            // Arrived: hold there.
+                            self.mode = TaskMode::Holding;
+                        } else if self.target_scale > MIN_TARGET_SCALE
+                            && self.velocity_fraction() > TARGET_VELOCITY_FRACTION
                         {
-                            // Arrived (the generator is at rest at its target).
+                            // The joints near their velocity limits: stop while there is room
+                            // and retry slower, before the gate has to refuse the approach.
+                            self.target_scale *= 0.5;
+                            self.events.slowed_retries += 1;
+                            self.pending_target = self.target_goal;
+                            self.mode = TaskMode::Stopping {
+                                then_stop_nullspace: false,
+                            };
+                            return codes::SLOWED;
                         }
-                        codes::OK
+                        if self.target_scale < 1.0 {
+                            codes::SLOWED
+                        } else {
+                            codes::OK
+                        }
                     }
                     Err(code) => {
-                        (self.y, self.yd, self.ydd) = (sy, syd, sydd);
-                        self.reject(code);
-                        self.mode = TaskMode::Stopping {
-                            then_stop_nullspace: false,
+                        self.gen = saved;
+                        let goal = self.target_goal.unwrap_or(self.y);
+                        // The goal passed the any-φz check: a limit hit on the way is one at
+                        // the current φz.
+                        let code = if code == codes::REJECT_WORKSPACE {
+                            codes::REJECT_WORKSPACE_PHI_Z
+                        } else {
+                            code
                         };
-                        code
+                        if code == codes::REJECT_UNSAFE && self.target_scale > MIN_TARGET_SCALE {
+                            // The joints cannot follow at this velocity: stop, retry slower.
+                            self.target_scale *= 0.5;
+                            self.events.slowed_retries += 1;
+                            self.pending_target = Some(goal);
+                        } else {
+                            self.refused_goal = Some((goal, code));
+                            self.pending_target = None;
+                        }
+                        self.refuse_and_stop(code)
                     }
                 }
             }
             TaskMode::Holding => {
-                if self.control(true).is_err() && self.control(false).is_err() {
-                    self.freeze();
+                let task = (self.y, Vector5::zeros(), Vector5::zeros());
+                if self.attempt(task, true, false, true).is_ok()
+                    || self.attempt(task, false, false, true).is_ok()
+                {
+                    codes::HOLDING
+                } else {
+                    self.freeze()
                 }
-                codes::HOLDING
             }
             TaskMode::Stopped => {
-                if self.control(false).is_err() {
-                    self.freeze();
+                let task = (self.y, Vector5::zeros(), Vector5::zeros());
+                if self.attempt(task, false, false, true).is_ok() {
+                    codes::HOLDING
+                } else {
+                    self.freeze()
                 }
-                codes::HOLDING
             }
             TaskMode::Stopping {
                 then_stop_nullspace,
-            } => {
-                if self.stop_cycle(then_stop_nullspace) {
-                    self.mode = if then_stop_nullspace {
-                        TaskMode::Stopped
-                    } else {
-                        TaskMode::Holding
-                    };
-                    if let Some(goal) = self.pending_target.take() {
-                        self.start_target(goal);
-                    }
-                }
-                codes::STOPPING
-            }
+            } => self.stop_cycle(then_stop_nullspace),
         }
     }
 
@@ -490,6 +905,47 @@ impl MotionController {
             code
         };
     }
+
+    fn finish(&self, drift: bool, code: u32, cmd: &mut JointCommand) -> u32 {
+        let code = if drift && (code == codes::OK || code == codes::HOLDING) {
+            codes::DRIFT_CORRECTED
+        } else {
+            code
+        };
+        self.write(cmd, code);
+        cmd.status
+    }
+}
+
+/// A perturbation of the motion layer's internal state, injected by the fault tests
+/// (`tests/faults_*.rs`, `motiongen soak`). Not for production use.
+#[doc(hidden)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum InjectedFault {
+    /// Add to the controller's φz, rad.
+    PhiZOffset(f64),
+    /// Set the controller's φ̇z, rad/s.
+    PhiZRate(f64),
+    /// Overwrite the task state's x coordinate, m.
+    TaskState(f64),
+}
+
+impl MotionController {
+    /// Inject a state perturbation (tests only).
+    #[doc(hidden)]
+    pub fn inject_fault(&mut self, f: InjectedFault) {
+        match f {
+            InjectedFault::PhiZOffset(d) => {
+                let (p, r) = (self.ctrl.phi_z_rad(), self.ctrl.phi_z_rate_rad_s());
+                self.ctrl.reset(p + d, r);
+            }
+            InjectedFault::PhiZRate(r) => {
+                let p = self.ctrl.phi_z_rad();
+                self.ctrl.reset(p, r);
+            }
+            InjectedFault::TaskState(v) => self.y[0] = v,
+        }
+    }
 }
 
 impl CycleController for MotionController {
@@ -502,6 +958,8 @@ impl CycleController for MotionController {
             let _ = probe.step(&sp, &mut out);
             let _ = probe.hold_step(&sp, &mut out);
         }
+        let _ = self.reachable_any_phi_z(&self.y);
+        let _ = self.safe(&self.out, true);
     }
 
     fn step(
@@ -510,67 +968,60 @@ impl CycleController for MotionController {
         _info: &CycleInfo,
         cmd: &mut JointCommand,
     ) -> StatusCode {
+        let drift = self.sync_state();
         let code = match setpoint {
             Some(sp) => match SetpointMode::from_u32(sp.mode) {
-                Some(SetpointMode::Track) => match self.mode {
-                    TaskMode::Stopping { .. } if !self.at_rest_task() => {
-                        // A stop in progress finishes before the stream may take over again.
-                        self.continue_mode()
-                    }
-                    _ => self.track(sp),
-                },
-                Some(SetpointMode::Target) => {
-                    let goal = Vector5::from_column_slice(&sp.y);
-                    if goal[4].abs() > core::f64::consts::FRAC_PI_2 - self.p.gimbal_margin_rad {
-                        self.reject(codes::REJECT_GIMBAL_LOCK);
-                        self.continue_mode()
-                    } else if self.at_rest_task() {
-                        self.start_target(goal);
-                        self.continue_mode()
-                    } else if self.mode == TaskMode::Target {
-                        // Retarget while moving: the generator brakes, then goes.
-                        let _ = self.gen.set_target(goal);
-                        self.continue_mode()
-                    } else {
-                        self.pending_target = Some(goal);
-                        self.mode = TaskMode::Stopping {
-                            then_stop_nullspace: false,
-                        };
-                        self.continue_mode()
-                    }
-                }
+                Some(SetpointMode::Track) => self.on_track(sp),
+                Some(SetpointMode::Target) => self.on_target(sp),
                 Some(SetpointMode::Hold) => {
                     if !matches!(self.mode, TaskMode::Holding | TaskMode::Stopping { .. }) {
                         self.mode = TaskMode::Stopping {
                             then_stop_nullspace: false,
                         };
                     }
-                    self.continue_mode()
+                    self.pending_target = None;
+                    self.run_mode()
                 }
                 Some(SetpointMode::Stop) | None => {
-                    if self.mode != TaskMode::Stopped {
+                    if !matches!(
+                        self.mode,
+                        TaskMode::Stopped
+                            | TaskMode::Stopping {
+                                then_stop_nullspace: true
+                            }
+                    ) {
                         self.mode = TaskMode::Stopping {
                             then_stop_nullspace: true,
                         };
                     }
-                    self.continue_mode()
+                    self.pending_target = None;
+                    self.run_mode()
                 }
             },
-            None => self.continue_mode(),
+            None => self.run_mode(),
         };
-        self.write(cmd, code);
-        code
+        self.finish(drift, code, cmd)
     }
 
     fn controlled_stop(&mut self, _info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
-        if !matches!(self.mode, TaskMode::Stopped) {
+        let drift = self.sync_state();
+        if !matches!(
+            self.mode,
+            TaskMode::Stopped
+                | TaskMode::Stopping {
+                    then_stop_nullspace: true
+                }
+        ) {
             self.mode = TaskMode::Stopping {
                 then_stop_nullspace: true,
             };
         }
-        let code = self.continue_mode();
-        let at_rest = self.mode == TaskMode::Stopped;
-        self.write(cmd, code);
-        StopStatus { at_rest, code }
+        self.pending_target = None;
+        let code = self.run_mode();
+        let code = self.finish(drift, code, cmd);
+        StopStatus {
+            at_rest: self.mode == TaskMode::Stopped && self.joints_at_rest(),
+            code,
+        }
     }
 }

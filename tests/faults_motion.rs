@@ -1,0 +1,624 @@
+//! Issue 6, the fault-model rows handled by the motion layer, each driven directly (no IPC)
+//! through `cli_soak::FakeLoop` (the daemon loop's intake rules) or straight into
+//! `MotionController` where a row is about what gets past the loop. Every command of every test
+//! goes through the output invariant check (`cli_soak::Invariant`: finite, q/q̇/q̈ limits,
+//! Φ(q, x) = 0, increasing sequence). Table: docs/faults.md.
+
+use motiongen::app_config::AppConfig;
+use motiongen::cli_soak::{FakeLoop, Invariant, World};
+use motiongen::motion::{codes, InjectedFault, MotionController};
+use motiongen_daemon::{CycleController, CycleInfo};
+use motiongen_ipc::messages::{DaemonState, JointCommand, SetpointMode, TaskSetpoint, ABI_VERSION};
+use motiongen_kinematics::hexapod::JointLimitArrays;
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+struct Rig {
+    cfg: AppConfig,
+    lim: JointLimitArrays<36>,
+    ctl: MotionController,
+    lp: FakeLoop,
+    inv: Invariant,
+    cmd: JointCommand,
+    seq: u64,
+    n: u64,
+    log: Vec<JointCommand>,
+}
+
+impl Rig {
+    fn new(world: World) -> Self {
+        let cfg = world.config().expect("config");
+        let ctl = MotionController::new(&cfg.model, &cfg.motion).expect("controller");
+        let period = cfg.daemon.loop_.period_ns;
+        Self {
+            lim: cfg.model.joint_limits(),
+            lp: FakeLoop::new(cfg.daemon.loop_.setpoint_timeout_ns / period, period),
+            inv: Invariant::new(&cfg.model, cfg.motion.controller.dt_s),
+            ctl,
+            cfg,
+            cmd: JointCommand::EMPTY,
+            seq: 0,
+            n: 0,
+            log: Vec::new(),
+        }
+    }
+
+    fn dt(&self) -> f64 {
+        self.cfg.motion.controller.dt_s
+    }
+
+    fn y0(&self) -> [f64; 5] {
+        let x = self.cfg.motion.initial_x;
+        [x[0], x[1], x[2], x[3], x[4]]
+    }
+
+    fn sp(&mut self, mode: SetpointMode, y: [f64; 5], yd: [f64; 5], ydd: [f64; 5]) -> TaskSetpoint {
+        self.seq += 1;
+        TaskSetpoint::new(self.seq, 0, mode, y, yd, ydd)
+    }
+
+    fn check(&mut self) -> JointCommand {
+        // One command sequence over loop cycles and direct calls.
+        self.n += 1;
+        self.cmd.sequence = self.n;
+        let c = self.cmd;
+        assert!(
+            self.inv.check(&c),
+            "invariant: {:?}",
+            self.inv.s.first_violation
+        );
+        self.log.push(c);
+        c
+    }
+
+    /// One loop cycle with `msgs` arriving.
+    fn cycle(&mut self, msgs: &[TaskSetpoint]) -> JointCommand {
+        self.lp
+            .cycle(&mut self.ctl, msgs, None, false, &mut self.cmd);
+        self.check()
+    }
+
+    /// One cycle that hands `sp` straight to the controller (past the loop's checks).
+    fn direct(&mut self, sp: &TaskSetpoint) -> JointCommand {
+        let info = CycleInfo {
+            cycle: 0,
+            release_ns: 0,
+            period_ns: 1_000_000,
+        };
+        let code = self.ctl.step(Some(sp), &info, &mut self.cmd);
+        self.cmd.status = code;
+        self.check()
+    }
+
+    fn controlled_stop(&mut self) -> (JointCommand, bool) {
+        let (_, at_rest) = self.lp.cycle(&mut self.ctl, &[], None, true, &mut self.cmd);
+        (self.check(), at_rest)
+    }
+
+    /// Approach `goal` with target setpoints (re-sent every cycle) until at rest on it.
+    fn approach(&mut self, goal: [f64; 5]) -> usize {
+        let mut at = 0;
+        for k in 0..20_000 {
+            let m = self.sp(SetpointMode::Target, goal, [0.0; 5], [0.0; 5]);
+            let c = self.cycle(&[m]);
+            if (0..5).all(|i| c.x[i] == goal[i]) {
+                at += 1;
+                if at > 5 {
+                    return k;
+                }
+            }
+        }
+        panic!("did not arrive at {goal:?}");
+    }
+
+    /// Track y0 + A(1 − cos ωt)/2 for `n` samples from rest at the current pose.
+    fn track_cosine(&mut self, amp: [f64; 5], omega: f64, n: usize) -> Vec<u32> {
+        let y0 = self.log.last().map(|c| c.x).unwrap();
+        let mut codes = Vec::new();
+        for k in 0..n {
+            let t = k as f64 * self.dt();
+            let f = |i: usize| y0[i] + amp[i] * 0.5 * (1.0 - (omega * t).cos());
+            let y = [f(0), f(1), f(2), f(3), f(4)];
+            let yd = amp.map(|a| a * 0.5 * omega * (omega * t).sin());
+            let ydd = amp.map(|a| a * 0.5 * omega * omega * (omega * t).cos());
+            let m = self.sp(SetpointMode::Track, y, yd, ydd);
+            codes.push(self.cycle(&[m]).status);
+        }
+        codes
+    }
+
+    fn hold(&mut self, n: usize) {
+        for _ in 0..n {
+            let m = self.sp(SetpointMode::Hold, [0.0; 5], [0.0; 5], [0.0; 5]);
+            self.cycle(&[m]);
+        }
+    }
+
+    /// Consecutive commands: no joint moved farther than its velocity limit allows in a sample.
+    fn assert_no_jump_in_q(&self, from: usize) {
+        let dt = self.dt();
+        for w in self.log[from..].windows(2) {
+            for i in 0..36 {
+                let d = if i % 6 == 2 {
+                    w[1].q[i] - w[0].q[i]
+                } else {
+                    let t = std::f64::consts::TAU;
+                    let a = w[1].q[i] - w[0].q[i];
+                    a - t * (a / t).round()
+                };
+                let bound =
+                    (self.lim.qd_max[i] * dt + 0.5 * self.lim.qdd_max[i] * dt * dt) * (1.0 + 1e-6);
+                assert!(
+                    d.abs() <= bound,
+                    "joint {i} jumps {d} (bound {bound}) from command {} to {} (status {} -> {})",
+                    w[0].sequence,
+                    w[1].sequence,
+                    w[0].status,
+                    w[1].status
+                );
+            }
+        }
+    }
+}
+
+fn max_abs(a: &[f64]) -> f64 {
+    a.iter().fold(0.0, |m, v| m.max(v.abs()))
+}
+
+#[test]
+fn nan_or_inf_in_a_setpoint_is_rejected_counted_and_the_motion_stops() {
+    let mut r = Rig::new(World::Milling);
+    r.hold(20);
+    let codes_seen = r.track_cosine([0.02, 0.0, 0.0, 0.0, 0.0], 5.0, 200);
+    assert!(codes_seen.iter().all(|c| *c == codes::OK), "{codes_seen:?}");
+    // Through the loop: refused and counted there, the stream is extrapolated meanwhile.
+    let mut bad = r.sp(SetpointMode::Track, [f64::NAN; 5], [0.0; 5], [0.0; 5]);
+    let c = r.cycle(&[bad]);
+    assert_eq!(r.lp.c.rejected_non_finite, 1);
+    assert_eq!(c.status, codes::OK, "extrapolated");
+    bad.sequence += 1;
+    bad.y = r.log.last().unwrap().x[..5].try_into().unwrap();
+    bad.ydd[3] = f64::INFINITY;
+    r.cycle(&[bad]);
+    assert_eq!(r.lp.c.rejected_non_finite, 2);
+    // Past the loop (defence in depth): rejected by the motion layer, counted, controlled stop.
+    let from = r.log.len() - 1;
+    for (field, v) in [
+        (0usize, f64::NAN),
+        (7, f64::INFINITY),
+        (12, f64::NEG_INFINITY),
+    ] {
+        let mut sp = r.sp(SetpointMode::Track, [0.0; 5], [0.0; 5], [0.0; 5]);
+        sp.y = r.log.last().unwrap().x[..5].try_into().unwrap();
+        match field / 5 {
+            0 => sp.y[field % 5] = v,
+            1 => sp.yd[field % 5] = v,
+            _ => sp.ydd[field % 5] = v,
+        }
+        let c = r.direct(&sp);
+        assert_eq!(c.status, codes::REJECT_NON_FINITE);
+    }
+    assert_eq!(r.ctl.rejections()[codes::REJECT_NON_FINITE as usize], 3);
+    // A NaN target goal too.
+    let sp = r.sp(SetpointMode::Target, [f64::NAN; 5], [0.0; 5], [0.0; 5]);
+    assert_eq!(r.direct(&sp).status, codes::REJECT_NON_FINITE);
+    // The stop that follows decelerates to rest.
+    let mut rest = false;
+    for _ in 0..2000 {
+        let (c, at_rest) = r.controlled_stop();
+        assert!(c.x.iter().all(|v| v.is_finite()));
+        if at_rest {
+            rest = true;
+            break;
+        }
+    }
+    assert!(rest, "controlled stop reached rest");
+    r.assert_no_jump_in_q(from);
+}
+
+#[test]
+fn target_outside_the_workspace_is_refused_with_the_reason() {
+    let mut r = Rig::new(World::Milling);
+    r.hold(20);
+    let before = *r.log.last().unwrap();
+    let y0 = r.y0();
+    for goal in [
+        [y0[0], y0[1], y0[2] + 0.6, y0[3], y0[4]], // every leg far beyond its stroke
+        [1.5, y0[1], y0[2], y0[3], y0[4]],
+        [y0[0], y0[1], 1e300, y0[3], y0[4]], // huge
+    ] {
+        let n0 = r.ctl.rejections()[codes::REJECT_WORKSPACE as usize];
+        for _ in 0..50 {
+            let m = r.sp(SetpointMode::Target, goal, [0.0; 5], [0.0; 5]);
+            let c = r.cycle(&[m]);
+            assert_eq!(c.status, codes::REJECT_WORKSPACE, "goal {goal:?}");
+        }
+        // Counted once while the same goal is re-sent; the robot did not move its task.
+        assert_eq!(r.ctl.rejections()[codes::REJECT_WORKSPACE as usize], n0 + 1);
+        assert_eq!(r.log.last().unwrap().x[..5], before.x[..5]);
+    }
+    // A reachable goal afterwards is approached normally.
+    let goal = [y0[0] + 0.02, y0[1], y0[2], y0[3], y0[4]];
+    r.approach(goal);
+    r.assert_no_jump_in_q(0);
+}
+
+fn wall_stream(r: &mut Rig, continue_after_refusal: bool) -> (usize, u32, f64) {
+    r.hold(20);
+    let lim = r.cfg.model.limits;
+    let y0 = r.log.last().unwrap().x;
+    // Straight up (+z) at 80 mm/s after a ramp at the task acceleration limit, for 5 s: the
+    // longest leg reaches the 1.2 m stroke limit after ~ 0.3 m.
+    let (v, a) = (0.08, r.cfg.motion.task_a_max[2]);
+    let tr = v / a;
+    let mut refused_at = None;
+    for k in 0..5000 {
+        let t = k as f64 * r.dt();
+        let (s, sd, sdd) = if t < tr {
+            (0.5 * a * t * t, a * t, a)
+        } else {
+            (0.5 * a * tr * tr + v * (t - tr), v, 0.0)
+        };
+        let m = r.sp(
+            SetpointMode::Track,
+            [y0[0], y0[1], y0[2] + s, y0[3], y0[4]],
+            [0.0, 0.0, sd, 0.0, 0.0],
+            [0.0, 0.0, sdd, 0.0, 0.0],
+        );
+        let msgs = if refused_at.is_some() && !continue_after_refusal {
+            vec![]
+        } else {
+            vec![m]
+        };
+        let c = r.cycle(&msgs);
+        let longest = (0..6).map(|i| c.theta[i]).fold(0.0, f64::max);
+        assert!(longest <= lim.stroke_max_m, "stroke {longest}");
+        if refused_at.is_none() && c.status != codes::OK {
+            refused_at = Some((k, c.status, longest));
+        }
+    }
+    refused_at.expect("the stream was refused")
+}
+
+#[test]
+fn tracked_stream_into_a_stroke_limit_stops_before_it() {
+    // The client goes silent after the refusal: stale, controlled stop, stopped.
+    let mut r = Rig::new(World::Milling);
+    let (k, code, longest) = wall_stream(&mut r, false);
+    println!(
+        "refused after {k} samples with status {code}, longest leg {longest:.4} m; {:?}",
+        r.ctl.events()
+    );
+    assert_eq!(code, codes::REJECT_STOPPING_POINT);
+    let last = r.log.last().unwrap();
+    assert!(
+        last.qd.iter().chain(&last.qdd).all(|v| *v == 0.0),
+        "at rest"
+    );
+    assert_eq!(r.ctl.events().frozen, 0);
+    r.assert_no_jump_in_q(0);
+    // The client keeps streaming into the wall: every further sample is refused (jump from the
+    // stopped pose), the robot holds with the nullspace optimisation on — still inside every
+    // limit (what the motion layer's gate guarantees; see docs/faults.md on FROZEN here).
+    let mut r = Rig::new(World::Milling);
+    let (k, code, _) = wall_stream(&mut r, true);
+    println!(
+        "continuing stream: refused after {k} samples with status {code}; {:?}, rejections {:?}",
+        r.ctl.events(),
+        r.ctl.rejections()
+    );
+    assert_eq!(code, codes::REJECT_STOPPING_POINT);
+    assert!(r.ctl.rejections()[codes::REJECT_JUMP as usize] > 1000);
+}
+
+#[test]
+fn jumps_are_rejected_and_never_become_a_jump_in_q() {
+    let mut r = Rig::new(World::Milling);
+    r.hold(20);
+    let (v, a, tol) = (
+        r.cfg.motion.task_v_max,
+        r.cfg.motion.task_a_max,
+        r.cfg.motion.jump_tolerance,
+    );
+    let dt = r.dt();
+    let y = r.log.last().unwrap().x;
+    let y5: [f64; 5] = y[..5].try_into().unwrap();
+    type Case<'a> = (&'a str, [f64; 5], [f64; 5], [f64; 5]);
+    let cases: [Case; 5] = [
+        (
+            "position beyond the jump tolerance",
+            [y5[0] + 1.5 * tol[0], y5[1], y5[2], y5[3], y5[4]],
+            [0.0; 5],
+            [0.0; 5],
+        ),
+        (
+            "angle beyond the jump tolerance",
+            [y5[0], y5[1], y5[2], y5[3] + 1.5 * tol[3], y5[4]],
+            [0.0; 5],
+            [0.0; 5],
+        ),
+        (
+            "velocity step beyond 2 a_max dt",
+            y5,
+            [0.0, 2.5 * a[1] * dt, 0.0, 0.0, 0.0],
+            [0.0; 5],
+        ),
+        (
+            "velocity over v_max",
+            y5,
+            [0.0, 0.0, 1.01 * v[2], 0.0, 0.0],
+            [0.0; 5],
+        ),
+        (
+            "acceleration over a_max",
+            y5,
+            [0.0; 5],
+            [0.0, 0.0, 0.0, 1.01 * a[3], 0.0],
+        ),
+    ];
+    for (what, yy, yd, ydd) in cases {
+        let n0 = r.ctl.rejections()[codes::REJECT_JUMP as usize];
+        let m = r.sp(SetpointMode::Track, yy, yd, ydd);
+        let c = r.cycle(&[m]);
+        assert_eq!(c.status, codes::REJECT_JUMP, "{what}");
+        assert_eq!(
+            r.ctl.rejections()[codes::REJECT_JUMP as usize],
+            n0 + 1,
+            "{what}"
+        );
+        r.hold(30);
+    }
+    // A jump in the middle of a moving stream: rejected, controlled stop, no jump in q.
+    let from = r.log.len();
+    r.track_cosine([0.0, 0.03, 0.0, 0.0, 0.0], 4.0, 300);
+    let last = *r.log.last().unwrap();
+    let mut m = r.sp(
+        SetpointMode::Track,
+        last.x[..5].try_into().unwrap(),
+        [0.0; 5],
+        [0.0; 5],
+    );
+    m.y[0] += 5e-3;
+    assert_eq!(r.cycle(&[m]).status, codes::REJECT_JUMP);
+    for _ in 0..200 {
+        let c = r.cycle(&[]);
+        assert!(c.status == codes::STOPPING || c.status == codes::HOLDING || c.status == codes::OK);
+    }
+    r.assert_no_jump_in_q(from);
+}
+
+#[test]
+fn phi_y_within_the_gimbal_margin_is_rejected() {
+    let mut r = Rig::new(World::Milling);
+    r.hold(20);
+    let m_deg = r.cfg.motion.gimbal_margin_rad / DEG;
+    let y0 = r.y0();
+    for phi_y_deg in [90.0 - m_deg + 0.01, -(90.0 - m_deg + 0.5), 90.0] {
+        let goal = [y0[0], y0[1], y0[2], y0[3], phi_y_deg * DEG];
+        let m = r.sp(SetpointMode::Target, goal, [0.0; 5], [0.0; 5]);
+        assert_eq!(
+            r.cycle(&[m]).status,
+            codes::REJECT_GIMBAL_LOCK,
+            "{phi_y_deg}"
+        );
+        let m = r.sp(SetpointMode::Track, goal, [0.0; 5], [0.0; 5]);
+        assert_eq!(
+            r.cycle(&[m]).status,
+            codes::REJECT_GIMBAL_LOCK,
+            "{phi_y_deg}"
+        );
+        r.hold(20);
+    }
+    assert!(r.ctl.rejections()[codes::REJECT_GIMBAL_LOCK as usize] >= 6);
+}
+
+#[test]
+fn stale_stream_controlled_stop_within_the_acceleration_limits_then_hold() {
+    let mut r = Rig::new(World::Milling);
+    r.hold(20);
+    r.track_cosine([0.03, -0.02, 0.0, 0.0, 0.0], 4.0, 350);
+    let moving = *r.log.last().unwrap();
+    assert!(max_abs(&moving.qd) > 0.01, "moving when the stream stops");
+    let from = r.log.len() - 1;
+    let timeout = r.cfg.daemon.loop_.setpoint_timeout_ns / r.cfg.daemon.loop_.period_ns;
+    let mut stale_at = None;
+    let mut rest_at = None;
+    for k in 0..3000 {
+        let c = r.cycle(&[]);
+        if stale_at.is_none() && c.daemon_state == DaemonState::Stale as u32 {
+            stale_at = Some(k);
+        }
+        if rest_at.is_none() && stale_at.is_some() && c.qd.iter().chain(&c.qdd).all(|v| *v == 0.0) {
+            rest_at = Some(k);
+        }
+    }
+    let stale_at = stale_at.expect("went stale");
+    let rest_at = rest_at.expect("reached rest");
+    println!(
+        "stale after {stale_at} silent cycles (timeout {timeout}), at rest {} cycles later",
+        rest_at - stale_at
+    );
+    assert_eq!(stale_at as u64, timeout);
+    // The task decelerated within task_a_max: second differences of x ≤ a_max·dt².
+    let dt = r.dt();
+    let a = r.cfg.motion.task_a_max;
+    for w in r.log[from..].windows(3) {
+        for i in 0..5 {
+            let d2 = w[2].x[i] - 2.0 * w[1].x[i] + w[0].x[i];
+            assert!(
+                d2.abs() <= a[i] * dt * dt * (1.0 + 1e-6) + 1e-15,
+                "axis {i}: {d2}"
+            );
+        }
+    }
+    // Then it holds: q constant, rates zero.
+    let rest = r.log[from + rest_at + 1];
+    for c in &r.log[from + rest_at + 1..] {
+        assert_eq!(c.q, rest.q);
+        assert!(c.qd.iter().all(|v| *v == 0.0));
+    }
+    assert_eq!(r.lp.c.stale_events, 1);
+    r.assert_no_jump_in_q(from);
+}
+
+#[test]
+fn repeated_or_backward_sequences_unknown_modes_and_wrong_abi_are_ignored_and_counted() {
+    let mut r = Rig::new(World::Milling);
+    r.hold(20);
+    r.track_cosine([0.02, 0.0, 0.0, 0.0, 0.0], 5.0, 100);
+    r.hold(200);
+    let last = *r.log.last().unwrap();
+    let y: [f64; 5] = last.x[..5].try_into().unwrap();
+    let good = r.sp(SetpointMode::Track, y, [0.0; 5], [0.0; 5]);
+    r.cycle(&[good]);
+    let mut repeated = good;
+    repeated.y[0] += 0.1; // would be a jump if it got through
+    let mut back = repeated;
+    back.sequence -= 50;
+    let mut mode = repeated;
+    mode.sequence += 1;
+    mode.mode = 9;
+    let mut abi = repeated;
+    abi.sequence += 2;
+    abi.abi_version = ABI_VERSION + 1;
+    let before = r.lp.c.clone();
+    for m in [repeated, back, mode, abi] {
+        let c = r.cycle(&[m]);
+        assert_eq!(c.status, codes::OK, "ignored: the stream is extrapolated");
+    }
+    assert_eq!(r.lp.c.rejected_sequence, before.rejected_sequence + 2);
+    assert_eq!(r.lp.c.rejected_mode, before.rejected_mode + 1);
+    assert_eq!(r.lp.c.rejected_abi, before.rejected_abi + 1);
+    assert_eq!(r.ctl.rejections()[codes::REJECT_JUMP as usize], 0);
+    // An unknown mode that reaches the controller anyway is a stop.
+    let mut m = r.sp(SetpointMode::Track, y, [0.0; 5], [0.0; 5]);
+    m.mode = 77;
+    assert_eq!(r.direct(&m).status, codes::STOPPING);
+}
+
+#[test]
+fn start_in_a_type_ii_singularity_outputs_finite_limited_and_degraded() {
+    for world in [World::Singular, World::SingularFixedPhiZ] {
+        let mut r = Rig::new(world);
+        let y = r.y0();
+        let mut h = Vec::new();
+        for _ in 0..3000 {
+            let m = r.sp(SetpointMode::Track, y, [0.0; 5], [0.0; 5]);
+            let c = r.cycle(&[m]);
+            h.push((c.h, c.status));
+        }
+        println!(
+            "{}: cond at start {:.3e}, after 3 s {:.3e}; statuses {:?}",
+            world.name(),
+            h[0].0,
+            h.last().unwrap().0,
+            {
+                let mut s: Vec<u32> = h.iter().map(|x| x.1).collect();
+                s.dedup();
+                s
+            }
+        );
+        assert!(h[0].0 > 1e4, "starts singular");
+        assert_eq!(h[0].1, codes::DEGRADED_SINGULAR);
+        assert!(h
+            .iter()
+            .all(|x| x.1 == codes::OK || x.1 == codes::DEGRADED_SINGULAR));
+        match world {
+            World::Singular => assert!(h.last().unwrap().0 < 1e3, "leaves the singularity"),
+            _ => assert!(
+                h.iter().all(|x| x.1 == codes::DEGRADED_SINGULAR),
+                "stays singular"
+            ),
+        }
+    }
+}
+
+#[test]
+fn trajectory_through_a_type_ii_singularity_stays_finite_and_limited() {
+    // φz fixed at the singular value; the task moves back and forth through the singular pose.
+    let mut r = Rig::new(World::SingularFixedPhiZ);
+    let y = r.y0();
+    let m = r.sp(SetpointMode::Track, y, [0.0; 5], [0.0; 5]);
+    r.cycle(&[m]);
+    let from = r.log.len();
+    let amp = [0.0, 0.0, 0.0, 0.0, 4.0 * DEG];
+    // 1 − cos: the path leaves the singular start pose and comes back through it.
+    let codes_seen = r.track_cosine(amp, 3.0, 4000);
+    let mut s = codes_seen.clone();
+    s.sort();
+    s.dedup();
+    let hmax = r.log[from..].iter().map(|c| c.h).fold(0.0, f64::max);
+    println!(
+        "statuses {s:?}, max cond {hmax:.3e}, motion events {:?}",
+        r.ctl.events()
+    );
+    assert!(hmax > 1e4, "went through the singular region");
+    assert!(codes_seen.contains(&codes::DEGRADED_SINGULAR));
+}
+
+#[test]
+fn injected_constraint_drift_is_corrected_within_one_cycle() {
+    let mut r = Rig::new(World::Milling);
+    r.hold(20);
+    r.track_cosine([0.02, 0.0, 0.0, 0.0, 0.0], 5.0, 150);
+    for f in [
+        InjectedFault::PhiZOffset(0.3),
+        InjectedFault::PhiZOffset(f64::NAN),
+        InjectedFault::PhiZRate(40.0),
+        InjectedFault::TaskState(f64::NAN),
+        InjectedFault::TaskState(0.5),
+    ] {
+        let before = *r.log.last().unwrap();
+        let n0 = r.ctl.events().drift_corrections;
+        r.ctl.inject_fault(f);
+        let c = r.cycle(&[]); // extrapolating the stream
+        assert_eq!(c.status, codes::DRIFT_CORRECTED, "{f:?}");
+        assert_eq!(r.ctl.events().drift_corrections, n0 + 1);
+        // φz continues from the last command (one sample of its motion), q without a jump.
+        assert!(
+            (c.x[5] - before.x[5]).abs() < 1e-3,
+            "{f:?}: {} -> {}",
+            before.x[5],
+            c.x[5]
+        );
+        let c = r.cycle(&[]);
+        assert_eq!(c.status, codes::OK, "{f:?}: back to normal");
+    }
+    r.assert_no_jump_in_q(0);
+}
+
+#[test]
+fn shutdown_brings_the_motion_to_rest_then_holds() {
+    let mut r = Rig::new(World::Milling);
+    r.hold(20);
+    let y0 = r.y0();
+    // Moving along a target approach when the shutdown (SIGTERM) arrives.
+    for _ in 0..300 {
+        let m = r.sp(
+            SetpointMode::Target,
+            [y0[0] + 0.1, y0[1] - 0.05, y0[2], y0[3], y0[4]],
+            [0.0; 5],
+            [0.0; 5],
+        );
+        r.cycle(&[m]);
+    }
+    assert!(max_abs(&r.log.last().unwrap().qd) > 0.01);
+    let from = r.log.len() - 1;
+    let mut n = 0;
+    loop {
+        let (c, at_rest) = r.controlled_stop();
+        n += 1;
+        assert_eq!(c.daemon_state, DaemonState::ShuttingDown as u32);
+        if at_rest {
+            assert!(c.qd.iter().chain(&c.qdd).all(|v| *v == 0.0));
+            break;
+        }
+        assert!(n < r.cfg.daemon.loop_.max_stop_cycles as usize);
+    }
+    println!("at rest after {n} stop cycles");
+    r.assert_no_jump_in_q(from);
+    for _ in 0..50 {
+        let (c, at_rest) = r.controlled_stop();
+        assert!(at_rest && c.qd.iter().all(|v| *v == 0.0));
+    }
+}

@@ -1,0 +1,80 @@
+//! Issue 6, soak through the real daemon: `motiongen run` as a process, soak clients (this test
+//! binary re-run as a child, streaming `cli_soak`'s generator — valid, borderline and malformed
+//! setpoints — through iceoryx2) killed with SIGKILL and restarted at random; an observer checks
+//! every command it receives (finite, limits, manifold, sequence), that the daemon never stops,
+//! and at the end (SIGTERM) that it exits 0 with a final status whose counters account for
+//! every cycle.
+//!
+//! CI size: 12 000 cycles, a kill on average every 1000 (≈ 12 kills). The long run (≥ 100
+//! kills): `MOTIONGEN_SOAK_CYCLES=300000 MOTIONGEN_SOAK_KILL_EVERY=2000 cargo test --release
+//! --test faults_soak_daemon -- --nocapture`, or `motiongen soak --cycles 300000
+//! --kill-clients 2000` (docs/faults.md).
+
+use motiongen::cli_soak::{daemon_json, daemon_ok, soak_client, soak_daemon, CLIENT_ENV};
+
+fn env_u64(k: &str, d: u64) -> u64 {
+    std::env::var(k)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(d)
+}
+
+/// Entry point of the client processes; does nothing when run directly.
+#[test]
+#[ignore]
+fn child_entry() {
+    if let Ok(v) = std::env::var(CLIENT_ENV) {
+        let (prefix, seed) = v.rsplit_once(',').unwrap();
+        soak_client(prefix, seed.parse().unwrap()).unwrap();
+    }
+}
+
+#[test]
+fn the_daemon_survives_client_kills_and_its_counters_account_for_every_cycle() {
+    let cycles = env_u64("MOTIONGEN_SOAK_CYCLES", 12_000);
+    let kill_every = env_u64("MOTIONGEN_SOAK_KILL_EVERY", 1_000);
+    let seed = env_u64("MOTIONGEN_SOAK_SEED", 7);
+    let me = std::env::current_exe().unwrap();
+    let r = soak_daemon(
+        std::path::Path::new(env!("CARGO_BIN_EXE_motiongen")),
+        cycles,
+        seed,
+        kill_every,
+        &|prefix, s| {
+            let mut c = std::process::Command::new(&me);
+            c.args(["--exact", "child_entry", "--ignored", "--nocapture"])
+                .env(CLIENT_ENV, format!("{prefix},{s}"));
+            c
+        },
+        false,
+    )
+    .expect("soak ran");
+    println!("{:#}", daemon_json(&r));
+    println!("daemon stdout: {}", r.daemon_stdout);
+    let i = &r.inv;
+    assert_eq!(
+        i.non_finite + i.outside_limits + i.off_manifold + i.sequence_errors,
+        0,
+        "{:?}",
+        i.first_violation
+    );
+    assert!(
+        r.clients_killed >= (cycles / kill_every) / 3,
+        "{} kills",
+        r.clients_killed
+    );
+    assert_eq!(r.exit_code, Some(0), "daemon exit after SIGTERM");
+    let s = r.final_status.expect("final status");
+    assert!(r.counters_consistent, "{s:?}");
+    assert!(s.cycles >= cycles);
+    assert!(
+        s.stale_events >= r.clients_killed / 2,
+        "stale stops after kills: {s:?}"
+    );
+    assert!(
+        r.max_gap_ms < 2000.0,
+        "command stream paused {} ms",
+        r.max_gap_ms
+    );
+    assert!(daemon_ok(&r));
+}
