@@ -1277,6 +1277,8 @@ pub struct FuzzReport {
     pub max_shutdown_cycles: u64,
     /// Motion-layer fault handling (all blocks).
     pub events: MotionEvents,
+    /// Blocks with FROZEN cycles: (block, world, count).
+    pub frozen_blocks: Vec<(u64, String, u64)>,
 }
 
 impl FuzzReport {
@@ -1477,6 +1479,11 @@ pub fn fuzz(cycles: u64, seed: u64) -> Result<FuzzReport, String> {
             n,
             &mut |_| {},
         )?;
+        if r.events.frozen > 0 {
+            total
+                .frozen_blocks
+                .push((b as u64, world.name().to_string(), r.events.frozen));
+        }
         for w in r.inv.worst_steps.iter_mut() {
             *w = format!("block {b} ({}): {w}", world.name());
         }
@@ -1557,6 +1564,7 @@ pub fn fuzz_json(r: &FuzzReport) -> serde_json::Value {
         },
         "shutdowns_incomplete": r.shutdowns_incomplete,
         "max_shutdown_cycles": r.max_shutdown_cycles,
+        "frozen_blocks": r.frozen_blocks.iter().map(|(b, w, n)| json!({"block": b, "world": w, "frozen": n})).collect::<Vec<_>>(),
         "motion_events": {
             "drift_corrections": r.events.drift_corrections, "stop_fallbacks": r.events.stop_fallbacks,
             "frozen": r.events.frozen, "slowed_retries": r.events.slowed_retries,

@@ -172,6 +172,9 @@ const NEXT_VELOCITY_MARGIN: f64 = 0.995;
 /// Largest velocity step between consecutive commands, × q̈_max·dt (a command consistent with
 /// the acceleration limits steps by at most 1×; the rest admits stream jitter).
 const VELOCITY_STEP_FACTOR: f64 = 3.0;
+/// |sin| of a passive joint's middle angle (universal q2, spherical q5) below which the outer
+/// angles are at their representation singularity (see [`MotionController::safe`]).
+const PASSIVE_SINGULAR_SIN: f64 = 0.1;
 /// Largest position step of a revolute joint beyond the previous command's motion, rad.
 const STEP_TOL_REVOLUTE: f64 = 0.05;
 /// Largest position step of a prismatic joint (leg) beyond the previous command's motion, m.
@@ -383,16 +386,37 @@ impl MotionController {
                 return false;
             }
             if let Some(p) = prev {
+                // At a passive joint's own representation singularity (the universal joint's
+                // q2, the spherical joint's q5 at 0 or π) the outer angles (q1; q4 and q6) are
+                // defined only up to π and their rates are ill-conditioned: the IK's branch
+                // (q2, q5 ∈ (0, π)) can flip them by π with the same physical joint rotation.
+                // There they are compared modulo π and without the velocity-step bound.
+                let leg = 6 * (i / 6);
+                let middle = match i % 6 {
+                    0 => Some(leg + 1),
+                    3 | 5 => Some(leg + 4),
+                    _ => None,
+                };
+                let degenerate = middle.is_some_and(|m| {
+                    c.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
+                        && p.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
+                });
                 let (tol, d) = if i % 6 == 2 {
                     (STEP_TOL_PRISMATIC, c.q[i] - p.q[i])
+                } else if degenerate {
+                    let a = c.q[i] - p.q[i];
+                    let pi = std::f64::consts::PI;
+                    (STEP_TOL_REVOLUTE, a - pi * (a / pi).round())
                 } else {
                     (STEP_TOL_REVOLUTE, wrap_pi(c.q[i] - p.q[i]))
                 };
                 let off = (d - 0.5 * (c.qd[i] + p.qd[i]) * dt).abs();
-                if off > tol
-                    || strict
-                        && (off > 2.0 * l.qd_max[i] * dt + 0.5 * l.qdd_max[i] * dt * dt
-                            || (c.qd[i] - p.qd[i]).abs() > VELOCITY_STEP_FACTOR * l.qdd_max[i] * dt)
+                if !degenerate
+                    && (off > tol
+                        || strict
+                            && (off > 2.0 * l.qd_max[i] * dt + 0.5 * l.qdd_max[i] * dt * dt
+                                || (c.qd[i] - p.qd[i]).abs()
+                                    > VELOCITY_STEP_FACTOR * l.qdd_max[i] * dt))
                 {
                     return false;
                 }
@@ -449,8 +473,20 @@ impl MotionController {
             // Inside the limits, and on the same IK branch (no passive joint flips by ~π on
             // the way: the spherical joints' own singularity).
             Ok(pose) => {
+                let deg = |m: usize| {
+                    pose.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
+                        || self.out.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
+                };
                 self.q_inside(&pose.q)
-                    && (0..NQ).all(|i| i % 6 == 2 || wrap_pi(pose.q[i] - self.out.q[i]).abs() < 1.0)
+                    && (0..NQ).all(|i| {
+                        let leg = 6 * (i / 6);
+                        match i % 6 {
+                            2 => true,
+                            0 if deg(leg + 1) => true,
+                            3 | 5 if deg(leg + 4) => true,
+                            _ => wrap_pi(pose.q[i] - self.out.q[i]).abs() < 1.0,
+                        }
+                    })
             }
             Err(_) => false,
         }
