@@ -348,6 +348,13 @@ pub fn summary_json(r: &SimResult) -> serde_json::Value {
         "limit_violations": r.limit_violations,
         "task_infeasible_violations": r.task_infeasible_violations,
         "error": r.error.map(|(t, e)| format!("at t = {t:.3} s: {}", e.describe())),
+        "time_scaling": r.time_scaling.as_ref().map(|ts| json!({
+            "planned_duration_s": ts.planned_duration_s,
+            "iterations": ts.iterations,
+            "planned_violations": ts.planned_violations,
+            "planned_infeasible_violations": ts.planned_infeasible_violations,
+            "stretch": ts.stretch,
+        })),
         "compute_us": {"median": percentile(&c, 0.5), "p99": percentile(&c, 0.99), "max": percentile(&c, 1.0)},
     })
 }
@@ -412,8 +419,7 @@ pub fn run_settings(
         if only.is_some_and(|n| n != st.name) {
             continue;
         }
-        let p = st.params(s.dt_s)?;
-        let r = scenario::simulate(m, traj, &p, st.phi_z0_deg * DEG).map_err(|e| e.to_string())?;
+        let r = scenario::simulate_setting(s, m, traj, st).map_err(|e| e.to_string())?;
         out.push((st.name.clone(), r));
     }
     if out.is_empty() {

@@ -3,7 +3,7 @@
 //! else is done by motiongen-kinematics / motiongen-control (and the daemon crate for `run`).
 
 use clap::{Parser, Subcommand};
-use motiongen::{cli_bench, cli_daemon, cli_offline};
+use motiongen::{cli_bench, cli_daemon, cli_offline, cli_soak};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -160,6 +160,22 @@ enum Cmd {
         #[command(subcommand)]
         what: BenchCmd,
     },
+    /// Fault soak (docs/faults.md): the seeded random-setpoint fuzz of the motion layer for N
+    /// cycles, or with --kill-clients the real daemon with its client killed and restarted.
+    Soak {
+        /// Number of 1 ms cycles.
+        #[arg(long, default_value_t = 1_000_000)]
+        cycles: u64,
+        /// Seed of the setpoint generator.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Run the real daemon and SIGKILL its client on average every K cycles.
+        #[arg(long, value_name = "K")]
+        kill_clients: Option<u64>,
+        /// Machine-readable report.
+        #[arg(long)]
+        json: bool,
+    },
     /// The performance map of Fig. 5a over a trajectory scenario.
     Map {
         /// Scenario file with a multipoint task.
@@ -295,6 +311,12 @@ fn main() -> ExitCode {
                 cli_bench::bench_deadline_with(&opts, json, Some(&cli_daemon::deadline_daemon_side))
             }
         },
+        Cmd::Soak {
+            cycles,
+            seed,
+            kill_clients,
+            json,
+        } => cli_soak::soak(cycles, seed, kill_clients, json),
         Cmd::Map {
             scenario,
             phi_step,

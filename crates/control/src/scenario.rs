@@ -61,7 +61,16 @@ pub enum TaskSpec {
         t_acc_s: f64,
         /// Jerk time, s.
         t_jerk_s: f64,
+        /// "none": the segments as planned; "joint_limits": segments whose samples the joints
+        /// cannot follow get their acceleration and jerk phases stretched until every sample
+        /// is inside the q, q̇, q̈ limits ([`simulate_time_scaled`]).
+        #[serde(default = "default_time_scaling")]
+        time_scaling: String,
     },
+}
+
+fn default_time_scaling() -> String {
+    "none".into()
 }
 
 /// One controller setting of a scenario.
@@ -166,6 +175,13 @@ pub fn parse_scenario(text: &str, file: &str) -> Result<ScenarioFile, ScenarioEr
             )));
         }
     }
+    if let TaskSpec::Multipoint { time_scaling, .. } = &s.task {
+        if !matches!(time_scaling.as_str(), "none" | "joint_limits") {
+            return Err(ScenarioError(format!(
+                "{file}: field 'task.time_scaling' must be none|joint_limits, got '{time_scaling}'"
+            )));
+        }
+    }
     Ok(s)
 }
 
@@ -240,6 +256,7 @@ impl TaskTrajectory {
                 v_max_deg_s,
                 t_acc_s,
                 t_jerk_s,
+                ..
             } => {
                 let pts: Vec<SVector<f64, 6>> = waypoints_mm_deg
                     .iter()
@@ -259,6 +276,21 @@ impl TaskTrajectory {
                     .map_err(|e| ScenarioError(format!("trajectory: {e:?}")))?;
                 Ok(Self::Multipoint(c))
             }
+        }
+    }
+
+    /// The same trajectory with per-segment stretch factors (multipoint only; see
+    /// [`MultipointSCurve::with_stretch`]). A static task is returned unchanged.
+    pub fn restretched(&self, stretch: &[f64]) -> Result<Self, ScenarioError> {
+        match self {
+            Self::Static { y, duration_s } => Ok(Self::Static {
+                y: *y,
+                duration_s: *duration_s,
+            }),
+            Self::Multipoint(c) => c
+                .restretched(stretch)
+                .map(Self::Multipoint)
+                .map_err(|e| ScenarioError(format!("trajectory: {e:?}"))),
         }
     }
 
@@ -339,6 +371,8 @@ pub struct SimResult {
     pub task_infeasible_violations: usize,
     /// The first step error, if any (the run stops there).
     pub error: Option<(f64, StepError)>,
+    /// Set by [`simulate_time_scaled`]: the per-segment stretch that was applied.
+    pub time_scaling: Option<TimeScaling>,
 }
 
 /// Run `setting` of a scenario on `model`, sample by sample, with the real controller.
@@ -407,7 +441,132 @@ pub fn simulate(
         limit_violations: violations,
         task_infeasible_violations: infeasible_violations,
         error,
+        time_scaling: None,
     })
+}
+
+/// The outcome of [`simulate_time_scaled`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimeScaling {
+    /// Final stretch factor of every segment (1 = as planned).
+    pub stretch: Vec<f64>,
+    /// Simulations run (1 = the plan was feasible).
+    pub iterations: usize,
+    /// Duration of the plan as given, s.
+    pub planned_duration_s: f64,
+    /// Samples outside a limit in the run of the plan as given (the first iteration).
+    pub planned_violations: usize,
+    /// Of those, the samples flagged "task alone infeasible".
+    pub planned_infeasible_violations: usize,
+}
+
+/// Most simulations [`simulate_time_scaled`] runs.
+pub const TIME_SCALING_MAX_ITERATIONS: usize = 20;
+/// Largest stretch factor of a segment.
+pub const TIME_SCALING_MAX_STRETCH: f64 = 8.0;
+
+/// `simulate`, with the task slowed where the joints cannot follow it: a feed override per
+/// segment, decided offline. After each run, every segment with a sample outside a q̇ or q̈
+/// limit gets its acceleration and jerk phases stretched by the worst ratio |q̈|/q̈_max
+/// (or |q̇|/q̇_max) seen in it (× 1.02, at least 1.05, at most 2 per iteration) — the demanded
+/// accelerations of a rest-to-rest segment scale with 1/stretch — and the run is repeated
+/// from the start (the nullspace motion depends on the whole history). Stops when a run has no
+/// violation, after [`TIME_SCALING_MAX_ITERATIONS`] runs, or when a segment would exceed
+/// [`TIME_SCALING_MAX_STRETCH`]; the last run is returned (its `limit_violations` say whether
+/// it succeeded). Samples are attributed to segments by `segment_at` (a dwell belongs to the
+/// segment before it). The velocity limits of the task are not changed.
+pub fn simulate_time_scaled(
+    model: &HexapodModel,
+    traj: &TaskTrajectory,
+    params: &ControllerParams,
+    phi_z0_rad: f64,
+) -> Result<(SimResult, TaskTrajectory), ScenarioError> {
+    let n_seg = match traj {
+        TaskTrajectory::Multipoint(c) => c.num_segments(),
+        TaskTrajectory::Static { .. } => 0,
+    };
+    let mut stretch = vec![1.0; n_seg];
+    let mut cur = traj.restretched(&stretch)?;
+    let lim = model.joint_limits();
+    let mut iterations = 0;
+    let mut planned = (0, 0);
+    loop {
+        let mut r = simulate(model, &cur, params, phi_z0_rad)?;
+        iterations += 1;
+        if iterations == 1 {
+            planned = (r.limit_violations, r.task_infeasible_violations);
+        }
+        let seg_of = |t: f64| match &cur {
+            TaskTrajectory::Multipoint(c) => Some(c.segment_at(t).0),
+            TaskTrajectory::Static { .. } => None,
+        };
+        let mut worst = vec![1.0_f64; n_seg];
+        for smp in r.samples.iter().filter(|s| s.violation) {
+            let Some(k) = seg_of(smp.t_s) else { continue };
+            let mut ratio = 1.0_f64;
+            for i in 0..smp.cmd.q.len() {
+                ratio = ratio
+                    .max(smp.cmd.qd[i].abs() / lim.qd_max[i])
+                    .max(smp.cmd.qdd[i].abs() / lim.qdd_max[i]);
+            }
+            worst[k] = worst[k].max(ratio);
+        }
+        let done = r.limit_violations == 0
+            || n_seg == 0
+            || r.error.is_some()
+            || iterations >= TIME_SCALING_MAX_ITERATIONS;
+        let mut next = stretch.clone();
+        let mut changed = false;
+        for k in 0..n_seg {
+            if worst[k] > 1.0
+                || r.samples
+                    .iter()
+                    .any(|s| s.violation && seg_of(s.t_s) == Some(k))
+            {
+                next[k] *= (1.0 + 0.6 * (worst[k] - 1.0)).clamp(1.02, 1.5);
+                changed = true;
+            }
+        }
+        let too_far = next.iter().any(|&f| f > TIME_SCALING_MAX_STRETCH);
+        if done || !changed || too_far {
+            r.time_scaling = Some(TimeScaling {
+                stretch,
+                iterations,
+                planned_duration_s: traj.duration_s(),
+                planned_violations: planned.0,
+                planned_infeasible_violations: planned.1,
+            });
+            return Ok((r, cur));
+        }
+        stretch = next;
+        cur = traj.restretched(&stretch)?;
+    }
+}
+
+impl ScenarioFile {
+    /// `task.time_scaling = "joint_limits"`.
+    pub fn time_scaled(&self) -> bool {
+        matches!(&self.task, TaskSpec::Multipoint { time_scaling, .. } if time_scaling == "joint_limits")
+    }
+}
+
+/// Run one setting as its scenario says: [`simulate_time_scaled`] when the task asks for time
+/// scaling, [`simulate`] otherwise.
+pub fn simulate_setting(
+    scenario: &ScenarioFile,
+    model: &HexapodModel,
+    traj: &TaskTrajectory,
+    setting: &SettingSpec,
+) -> Result<SimResult, ScenarioError> {
+    let p = setting
+        .params(scenario.dt_s)
+        .map_err(|m| ScenarioError(format!("setting '{}': {m}", setting.name)))?;
+    let phi = setting.phi_z0_deg * DEG;
+    if scenario.time_scaled() {
+        simulate_time_scaled(model, traj, &p, phi).map(|(r, _)| r)
+    } else {
+        simulate(model, traj, &p, phi)
+    }
 }
 
 /// Full pose from a setpoint and φz.

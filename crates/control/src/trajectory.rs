@@ -362,14 +362,24 @@ struct Segment<const N: usize> {
 impl<const N: usize> Segment<N> {
     /// Plans the synchronised segment; `start` and `end` must be finite.
     fn plan(start: SVector<f64, N>, end: SVector<f64, N>, params: &SCurveParams<N>) -> Self {
+        Self::plan_stretched(start, end, params, 1.0)
+    }
+
+    /// Plans with the acceleration limits divided by `f` and the jerk limits by `f²`.
+    fn plan_stretched(
+        start: SVector<f64, N>,
+        end: SVector<f64, N>,
+        params: &SCurveParams<N>,
+        f: f64,
+    ) -> Self {
         let delta = end - start;
         let lim = &params.limits;
         let (mut inv_v, mut inv_a, mut inv_j) = (0.0_f64, 0.0_f64, 0.0_f64);
         for k in 0..N {
             let d = delta[k].abs();
             inv_v = inv_v.max(d / lim.v_max[k]);
-            inv_a = inv_a.max(d / lim.a_max[k]);
-            inv_j = inv_j.max(d / lim.j_max[k]);
+            inv_a = inv_a.max(d * f / lim.a_max[k]);
+            inv_j = inv_j.max(d * f * f / lim.j_max[k]);
         }
         Self {
             start,
@@ -406,6 +416,10 @@ pub struct MultipointSCurve<const N: usize> {
     /// Start time of each segment (s).
     start_s: Vec<f64>,
     duration_s: f64,
+    waypoints: Vec<SVector<f64, N>>,
+    params: SCurveParams<N>,
+    /// Time stretch of each segment's acceleration and jerk phases (1 = as planned).
+    stretch: Vec<f64>,
 }
 
 impl<const N: usize> MultipointSCurve<N> {
@@ -414,6 +428,20 @@ impl<const N: usize> MultipointSCurve<N> {
         waypoints: &[SVector<f64, N>],
         params: &SCurveParams<N>,
     ) -> Result<Self, TrajectoryError> {
+        let ones = vec![1.0; waypoints.len().saturating_sub(1)];
+        Self::with_stretch(waypoints, params, &ones)
+    }
+
+    /// As [`new`](Self::new), with the acceleration and jerk phases of segment `i` stretched by
+    /// `stretch[i]` ≥ 1 (its acceleration limits divided by `stretch[i]`, its jerk limits by
+    /// `stretch[i]²`: the authors' t_acc and t_jerk times `stretch[i]`; the velocity limits
+    /// stay). This is the time scaling of a segment the joints cannot follow
+    /// (`scenario::simulate_time_scaled`). `stretch` has one entry per segment.
+    pub fn with_stretch(
+        waypoints: &[SVector<f64, N>],
+        params: &SCurveParams<N>,
+        stretch: &[f64],
+    ) -> Result<Self, TrajectoryError> {
         if waypoints.len() < 2 {
             return Err(TrajectoryError::TooFewWaypoints);
         }
@@ -421,6 +449,9 @@ impl<const N: usize> MultipointSCurve<N> {
             return Err(TrajectoryError::NonFiniteWaypoint);
         }
         let n = waypoints.len() - 1;
+        if stretch.len() != n || !stretch.iter().all(|f| f.is_finite() && *f >= 1.0) {
+            return Err(TrajectoryError::InvalidTime);
+        }
         let mut segments = Vec::with_capacity(n);
         let mut start_s = Vec::with_capacity(n);
         let mut t = 0.0;
@@ -428,7 +459,7 @@ impl<const N: usize> MultipointSCurve<N> {
             if i > 0 {
                 t += params.dwell_s;
             }
-            let seg = Segment::plan(pair[0], pair[1], params);
+            let seg = Segment::plan_stretched(pair[0], pair[1], params, stretch[i]);
             start_s.push(t);
             t += seg.duration_s();
             segments.push(seg);
@@ -437,7 +468,21 @@ impl<const N: usize> MultipointSCurve<N> {
             segments,
             start_s,
             duration_s: t,
+            waypoints: waypoints.to_vec(),
+            params: *params,
+            stretch: stretch.to_vec(),
         })
+    }
+
+    /// The same waypoints and parameters with other per-segment stretch factors
+    /// (see [`with_stretch`](Self::with_stretch)).
+    pub fn restretched(&self, stretch: &[f64]) -> Result<Self, TrajectoryError> {
+        Self::with_stretch(&self.waypoints, &self.params, stretch)
+    }
+
+    /// Stretch factor of each segment (1 = as planned).
+    pub fn stretch(&self) -> &[f64] {
+        &self.stretch
     }
 
     /// Total duration (s), from rest at the first waypoint to rest at the last.
