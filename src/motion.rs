@@ -39,6 +39,16 @@
 //! - `hold`: the task decelerates to rest and stays; the nullspace optimisation goes on.
 //! - `stop` (and an unknown mode, which the loop filters anyway): task and nullspace motion
 //!   decelerate to rest and stay.
+//! - Stream clock: a tracked stream is sampled on the daemon's own sample clock. While tracking,
+//!   each cycle is one stream sample further (`sequence` + 1); a setpoint whose `sequence` is
+//!   ahead of or behind the cycle's (the client early, late, or two samples in one period: the
+//!   loop hands over only the newest) is extrapolated with constant acceleration to the cycle's
+//!   sample before the checks. So jitter never makes the commanded task step by two samples or
+//!   step back; an offset is a latency, dropped wherever the setpoint as sent continues the
+//!   commanded task (at rest, for example: after each rest-to-rest segment). An offset beyond
+//!   [`MAX_ALIGN_SAMPLES`] re-synchronises the clock to the setpoint (the jump checks decide).
+//!   A skipped period (daemon overrun) is not caught up: the stream then runs that much ahead
+//!   of the commands until its next rest.
 //! - No new setpoint in a period: `track` extrapolates with constant acceleration; the loop calls
 //!   [`CycleController::controlled_stop`] once the stream is stale.
 //! - A controlled stop decelerates every task axis at `task_a_max` (the gate permitting;
@@ -151,6 +161,12 @@ enum TaskMode {
 type TaskState = (Vector5<f64>, Vector5<f64>, Vector5<f64>);
 
 /// Deceleration factors of a stop cycle, in the order tried (× `task_a_max`; 0 = coast).
+/// Largest |stream sample − cycle sample| (samples) absorbed by re-timing a tracked setpoint.
+/// (The stale timeout, 50 ms by default, ends a stream that stops longer than this anyway.)
+pub const MAX_ALIGN_SAMPLES: i64 = 50;
+/// A stream offset is dropped where the setpoint as sent continues the commanded task within
+/// this (m, rad; per s, per s² for the rates): at rest, for example.
+const RESYNC_TOL: f64 = 1e-12;
 const STOP_FACTORS: [f64; 7] = [1.0, 0.5, 0.25, 0.125, 0.0, 2.0, 4.0];
 /// Slowest retry of a target approach (fraction of the configured task velocity).
 const MIN_TARGET_SCALE: f64 = 1.0 / 16.0;
@@ -213,6 +229,8 @@ pub struct MotionController {
     /// `out` is a command that was written (continuity is checked against it).
     have_out: bool,
     status: Option<StepStatus>,
+    /// Stream sequence of this cycle's sample while tracking (the stream clock).
+    track_seq: u64,
     /// Counters of rejections by code (read from outside through [`Self::rejections`]).
     rejections: [u64; 16],
     events: MotionEvents,
@@ -263,6 +281,7 @@ impl MotionController {
             out: CtrlCommand::default(),
             have_out: false,
             status: None,
+            track_seq: 0,
             rejections: [0; 16],
             events: MotionEvents::default(),
         };
@@ -696,6 +715,38 @@ impl MotionController {
         }
     }
 
+    /// The setpoint re-timed to this cycle's stream sample, and that sample's sequence (see
+    /// "Stream clock" in the module docs). Outside tracking, or beyond [`MAX_ALIGN_SAMPLES`],
+    /// the setpoint itself (the clock starts or re-synchronises there).
+    fn aligned(&self, sp: &TaskSetpoint) -> (TaskSetpoint, u64) {
+        if !matches!(self.mode, TaskMode::Tracking) {
+            return (*sp, sp.sequence);
+        }
+        let tau = self.track_seq.wrapping_add(1);
+        let d = (tau as i64).wrapping_sub(sp.sequence as i64);
+        if d == 0 || !(-MAX_ALIGN_SAMPLES..=MAX_ALIGN_SAMPLES).contains(&d) {
+            return (*sp, sp.sequence);
+        }
+        // Where the setpoint as sent continues the commanded task anyway (in practice: the
+        // stream at rest), the offset costs nothing to drop: re-synchronise there.
+        let (y_pred, yd_pred) = self.predicted();
+        let continues = (0..5).all(|i| {
+            (sp.y[i] - y_pred[i]).abs() <= RESYNC_TOL
+                && (sp.yd[i] - yd_pred[i]).abs() <= RESYNC_TOL
+                && (sp.ydd[i] - self.ydd[i]).abs() <= RESYNC_TOL
+        });
+        if continues {
+            return (*sp, sp.sequence);
+        }
+        let t = d as f64 * self.p.controller.dt_s;
+        let mut a = *sp;
+        for i in 0..5 {
+            a.y[i] = sp.y[i] + sp.yd[i] * t + 0.5 * sp.ydd[i] * t * t;
+            a.yd[i] = sp.yd[i] + sp.ydd[i] * t;
+        }
+        (a, tau)
+    }
+
     fn check_track(&self, sp: &TaskSetpoint) -> Result<TaskState, u32> {
         let y = Vector5::from_column_slice(&sp.y);
         let yd = Vector5::from_column_slice(&sp.yd);
@@ -739,11 +790,15 @@ impl MotionController {
                 _ => c,
             };
         }
+        // The stream clock: re-time the sample to this cycle's sequence.
+        let (sp, seq) = self.aligned(sp);
+        let sp = &sp;
         match self.check_track(sp) {
             Err(code) => self.refuse_and_stop(code),
             Ok(task) => match self.attempt(task, true, true, true) {
                 Ok(()) => {
                     self.mode = TaskMode::Tracking;
+                    self.track_seq = seq;
                     self.pending_target = None;
                     codes::OK
                 }
@@ -823,7 +878,10 @@ impl MotionController {
                 let (y, yd) = self.predicted();
                 let task = (y, yd, self.ydd);
                 match self.attempt(task, true, true, true) {
-                    Ok(()) => codes::OK,
+                    Ok(()) => {
+                        self.track_seq = self.track_seq.wrapping_add(1);
+                        codes::OK
+                    }
                     Err(code) => self.refuse_and_stop(code),
                 }
             }

@@ -64,8 +64,8 @@ fn milling_full_path_through_the_rust_client() {
     let last_seen = chk.last.map(|c| c.sequence).unwrap_or(0);
 
     report(format!(
-        "full path: approach {:.3} s, {} track setpoints over {:.1} s wall ({} sent >1 period late), {} fresh answers, max |x - y| {:.1e}",
-        run.approach_s, run.track_samples, stream_s, run.late_sends, run.fresh_answers, run.max_track_error
+        "full path: approach {:.3} s, {} track setpoints over {:.1} s wall ({} sent >1 period late), {} fresh answers, max |x - y(retimed)| {:.1e}, max retime {} samples",
+        run.approach_s, run.track_samples, stream_s, run.late_sends, run.fresh_answers, run.max_track_error, run.max_retime_samples
     ));
     report(format!("full path: checker: {}", chk.stats.summary()));
     report(format!(
@@ -506,11 +506,9 @@ fn daemon_sigkill_then_restart_on_the_same_prefix() {
 /// The stale stop from a moving task where the path rotates the platform (t = 12 s into the
 /// milling path: φx/φy at 10 deg/s, passive joints near their q̈ limit): "decelerate to rest
 /// within the acceleration limits, never a jump" (crates/daemon/README.md, issue 4).
-/// Ignored: it fails on the current motion layer — the stop step fails the safety gate and
-/// `MotionController::freeze` (src/motion.rs) sets every joint rate to zero in one period
-/// (|Δq̇|/(q̈_max·dt) ≈ 25 seen). Run with `-- --ignored` after a fix.
+/// (Session 1 found a velocity jump here — the stop step failed the gate and the motion layer
+/// froze; the stop fallbacks of src/motion.rs fixed it: max |Δq̇|/(q̈_max·dt) 0.98.)
 #[test]
-#[ignore = "known bug: src/motion.rs stale stop mid-rotation falls back to freeze(): velocities jump to 0 in one period"]
 fn stale_stop_mid_rotation_decelerates_without_a_velocity_jump() {
     let dir = TestDir::new("stop-rot");
     let prefix = unique_prefix("stop-rot");

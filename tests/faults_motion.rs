@@ -622,3 +622,93 @@ fn shutdown_brings_the_motion_to_rest_then_holds() {
         assert!(at_rest && c.qd.iter().all(|v| *v == 0.0));
     }
 }
+
+/// Stream jitter (issue 4): the loop hands over only the newest setpoint of a period, so a
+/// client two samples ahead in one period, or one late, used to make the commanded task step
+/// by two samples or step back (session 1, bug 2). With the stream clock (src/motion.rs) every
+/// command is the stream re-timed to the cycle's sample: each command's pose is exactly the
+/// constant-acceleration extrapolation of the setpoint it answers by an integer number of
+/// samples, no joint moves farther than its velocity limit allows, and the offset is dropped
+/// at the next rest.
+#[test]
+fn stream_jitter_never_steps_the_task_by_two_samples_or_back() {
+    let mut r = Rig::new(World::Milling);
+    r.hold(20);
+    let y0 = r.log.last().unwrap().x;
+    let dt = r.dt();
+    // A rest-to-rest cycloid over 1.5 s, then rest: y = y0 + A(τ − sin(2πτ)/2π), τ = t/T.
+    let (amp, period_s) = ([0.0, 0.03, 0.0, 0.0, 0.05], 1.5);
+    let w = 2.0 * std::f64::consts::PI / period_s;
+    let moving = (period_s / dt).round() as usize;
+    let sample = |k: usize| {
+        let t = if k >= moving { period_s } else { k as f64 * dt };
+        let f = |i: usize| y0[i] + amp[i] * (t / period_s - (w * t).sin() / (w * period_s));
+        let y = [f(0), f(1), f(2), f(3), f(4)];
+        let (c, sn) = if k >= moving {
+            (1.0, 0.0)
+        } else {
+            ((w * t).cos(), (w * t).sin())
+        };
+        let yd = amp.map(|a| a / period_s * (1.0 - c));
+        let ydd = amp.map(|a| a / period_s * w * sn);
+        (y, yd, ydd)
+    };
+    // Delivery pattern per period, repeating (13 samples in 13 periods): in time ×5, nothing
+    // (late) then two at once, two at once (early) then nothing, in time, a burst of 3, then
+    // nothing twice.
+    let n = moving + 200;
+    let first = r.seq + 1;
+    let msgs: Vec<TaskSetpoint> = (0..n)
+        .map(|k| {
+            let (y, yd, ydd) = sample(k);
+            r.sp(SetpointMode::Track, y, yd, ydd)
+        })
+        .collect();
+    let pattern: [usize; 13] = [1, 1, 1, 1, 1, 0, 2, 2, 0, 1, 3, 0, 0];
+    let from = r.log.len();
+    let (mut next, mut p, mut offsets) = (0usize, 0usize, std::collections::BTreeMap::new());
+    let mut max_err = 0.0_f64;
+    while next < n {
+        let take = pattern[p % pattern.len()].min(n - next);
+        p += 1;
+        let c = r.cycle(&msgs[next..next + take]);
+        next += take;
+        assert_eq!(c.status, codes::OK, "command {}", c.sequence);
+        // The answered setpoint, re-timed by the best integer offset.
+        let m = &msgs[(c.setpoint_sequence - first) as usize];
+        let (e, d) = (0i64..=10)
+            .flat_map(|k| [k, -k])
+            .map(|d| {
+                let t = d as f64 * dt;
+                let e = (0..5)
+                    .map(|i| (c.x[i] - (m.y[i] + m.yd[i] * t + 0.5 * m.ydd[i] * t * t)).abs())
+                    .fold(0.0, f64::max);
+                (e, d)
+            })
+            .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a });
+        max_err = max_err.max(e);
+        *offsets.entry(d).or_insert(0usize) += 1;
+    }
+    println!("stream jitter: offsets (samples: commands) {offsets:?}, max error {max_err:.1e}");
+    assert!(max_err < 1e-12, "{max_err}");
+    assert!(
+        offsets.keys().any(|&d| d != 0),
+        "the pattern must shift the stream"
+    );
+    // Smooth: consecutive commands integrate (q̇, q̈) — no two-sample step, no step back.
+    r.assert_no_jump_in_q(from);
+    for w in r.log[from..].windows(2) {
+        for i in 0..36 {
+            let d = w[1].q[i] - w[0].q[i] - 0.5 * (w[0].qd[i] + w[1].qd[i]) * dt;
+            assert!(
+                d.abs() < 1e-6,
+                "joint {i}: {d} at command {}",
+                w[1].sequence
+            );
+        }
+    }
+    // At rest again the offset is dropped: the last command answers the last setpoint as sent.
+    let last = *r.log.last().unwrap();
+    assert_eq!(last.setpoint_sequence, msgs[n - 1].sequence);
+    assert!((0..5).all(|i| (last.x[i] - msgs[n - 1].y[i]).abs() < 1e-15));
+}

@@ -674,8 +674,12 @@ pub struct StreamRun {
     pub track_samples: u64,
     pub late_sends: u64,
     pub fresh_answers: u64,
-    /// max |x[..5] − y| of commands that answer a new track setpoint.
+    /// max |x[..5] − y| of commands that answer a new track setpoint, y re-timed to the
+    /// command's stream sample (the daemon's stream clock, src/motion.rs: the answered
+    /// setpoint extrapolated by d samples with constant acceleration, the best |d| ≤ 50).
     pub max_track_error: f64,
+    /// Largest |d| of those answers (samples).
+    pub max_retime_samples: i64,
     pub max_cond: f64,
     pub final_phi_z_deg: f64,
     pub final_cond: f64,
@@ -699,7 +703,7 @@ pub fn approach_and_track(
     let mut r = StreamRun::default();
     let period = (dt * 1e9).round() as u64;
     let mut seq = first_sequence;
-    let mut sent_y: Vec<(u64, [f64; 5])> = Vec::new();
+    let mut sent_y: Vec<(u64, [f64; 5], [f64; 5], [f64; 5])> = Vec::new();
     let (start, _) = traj.sample(0.0);
     let goal: [f64; 5] = start.y.into();
     let t_ap = Instant::now();
@@ -753,7 +757,7 @@ pub fn approach_and_track(
                 ..msg
             })
             .expect("send track");
-        sent_y.push((seq, y));
+        sent_y.push((seq, y, sp.yd.into(), sp.ydd.into()));
         seq += 1;
         r.setpoints_sent += 1;
         r.track_samples += 1;
@@ -763,10 +767,24 @@ pub fn approach_and_track(
                 && c.setpoint_sequence != last_answer
             {
                 let i = (c.setpoint_sequence - first_track) as usize;
-                let (s, y) = sent_y[i];
+                let (s, y, yd, ydd) = sent_y[i];
                 assert_eq!(s, c.setpoint_sequence);
-                let e = (0..5).map(|j| (c.x[j] - y[j]).abs()).fold(0.0, f64::max);
+                // Ties (the task at rest) go to the smallest |d|.
+                let (e, d) = (0i64..=50)
+                    .flat_map(|k| [k, -k])
+                    .map(|d| {
+                        let t = d as f64 * dt;
+                        let e = (0..5)
+                            .map(|j| (c.x[j] - (y[j] + yd[j] * t + 0.5 * ydd[j] * t * t)).abs())
+                            .fold(0.0, f64::max);
+                        (e, d)
+                    })
+                    .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a });
+                if e > 1e-9 && std::env::var("E2EDBG").is_ok() {
+                    eprintln!("retime mismatch: cmd seq {} cycle {} answers {} (k {k}) status {} state {} e {e:.3e} x {:?} y {:?} yd {:?}", c.sequence, c.cycle, c.setpoint_sequence, c.status, c.daemon_state, &c.x[..5], y, yd);
+                }
                 r.max_track_error = r.max_track_error.max(e);
+                r.max_retime_samples = r.max_retime_samples.max(d.abs());
                 r.fresh_answers += 1;
             }
             last_answer = c.setpoint_sequence;
