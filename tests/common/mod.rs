@@ -703,7 +703,9 @@ pub fn approach_and_track(
     let mut r = StreamRun::default();
     let period = (dt * 1e9).round() as u64;
     let mut seq = first_sequence;
-    let mut sent_y: Vec<(u64, [f64; 5], [f64; 5], [f64; 5])> = Vec::new();
+    // (sequence, y, ẏ, ÿ) of every track setpoint sent.
+    type Sent = (u64, [f64; 5], [f64; 5], [f64; 5]);
+    let mut sent_y: Vec<Sent> = Vec::new();
     let (start, _) = traj.sample(0.0);
     let goal: [f64; 5] = start.y.into();
     let t_ap = Instant::now();

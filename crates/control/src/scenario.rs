@@ -238,7 +238,7 @@ pub enum TaskTrajectory {
         duration_s: f64,
     },
     /// The multipoint S-curve over (y, φz); only y is the task.
-    Multipoint(MultipointSCurve<6>),
+    Multipoint(Box<MultipointSCurve<6>>),
 }
 
 impl TaskTrajectory {
@@ -274,7 +274,7 @@ impl TaskTrajectory {
                     .map_err(|e| ScenarioError(format!("trajectory parameters: {e:?}")))?;
                 let c = MultipointSCurve::new(&pts, &params)
                     .map_err(|e| ScenarioError(format!("trajectory: {e:?}")))?;
-                Ok(Self::Multipoint(c))
+                Ok(Self::Multipoint(Box::new(c)))
             }
         }
     }
@@ -289,7 +289,7 @@ impl TaskTrajectory {
             }),
             Self::Multipoint(c) => c
                 .restretched(stretch)
-                .map(Self::Multipoint)
+                .map(|c| Self::Multipoint(Box::new(c)))
                 .map_err(|e| ScenarioError(format!("trajectory: {e:?}"))),
         }
     }
