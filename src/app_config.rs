@@ -206,7 +206,13 @@ pub fn parse(
     let file = path.display().to_string();
     let raw: RawApp = toml::from_str(text).map_err(|e| {
         let (l, c) = e.span().map_or((0, 0), |s| line_col(text, s.start));
-        format!("{file}:{l}:{c}: {}", e.message().trim())
+        match e
+            .span()
+            .and_then(|s| motiongen_kinematics::config::toml_field_at(text, s.start))
+        {
+            Some(f) => format!("{file}:{l}:{c}: field '{f}': {}", e.message().trim()),
+            None => format!("{file}:{l}:{c}: {}", e.message().trim()),
+        }
     })?;
     let err = |table: &str, key: &str, msg: String| {
         format!(

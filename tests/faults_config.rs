@@ -144,7 +144,7 @@ fn cases(d: &Dir) -> Vec<Case> {
         PathBuf::new(),
         line_of(&t, "setpoint_timeout_ms"),
         "setpoint_timeout_ms",
-        false,
+        true,
     );
     let t = edit(CONFIG, "k_p =", "k_p = -0.01");
     put(
@@ -207,11 +207,7 @@ fn invalid_configs_are_refused_with_file_line_and_field() {
             gaps.push(format!("{} ({}): {}", c.name, args[0], err.trim()));
         }
     }
-    // Known gap (docs/faults.md): a type error names file:line:column and the expected type but
-    // not the key.
-    for g in &gaps {
-        println!("field not named: {g}");
-    }
+    assert!(gaps.is_empty(), "fields not named: {gaps:?}");
 }
 
 #[test]

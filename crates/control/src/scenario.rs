@@ -147,7 +147,13 @@ pub fn parse_scenario(text: &str, file: &str) -> Result<ScenarioFile, ScenarioEr
             .span()
             .map(|sp| text[..sp.start.min(text.len())].lines().count().max(1))
             .unwrap_or(0);
-        ScenarioError(format!("{file}:{line}: {}", e.message()))
+        match e
+            .span()
+            .and_then(|sp| motiongen_kinematics::config::toml_field_at(text, sp.start))
+        {
+            Some(f) => ScenarioError(format!("{file}:{line}: field '{f}': {}", e.message())),
+            None => ScenarioError(format!("{file}:{line}: {}", e.message())),
+        }
     })?;
     if !(s.dt_s > 0.0 && s.dt_s < 1.0) {
         return Err(ScenarioError(format!(

@@ -702,3 +702,22 @@ fn unreadable_file_is_an_io_error_without_position() {
         .to_string()
         .starts_with(&format!("{}: cannot read robot file", path.display())));
 }
+
+#[test]
+fn toml_field_at_names_table_and_key_of_the_error_line() {
+    use motiongen_kinematics::config::toml_field_at;
+    let text = "name = \"x\"\n[loop]\nperiod_ns = 1\n# c\nsetpoint_timeout_ms = \"50 ms\"\n[a.b]\n\"k\" = 2\n";
+    let at = |needle: &str| text.find(needle).unwrap();
+    assert_eq!(
+        toml_field_at(text, at("\"50 ms\"")).as_deref(),
+        Some("loop.setpoint_timeout_ms")
+    );
+    assert_eq!(
+        toml_field_at(text, at("period_ns")).as_deref(),
+        Some("loop.period_ns")
+    );
+    assert_eq!(toml_field_at(text, at("\"x\"")).as_deref(), Some("name"));
+    assert_eq!(toml_field_at(text, at("\"k\"")).as_deref(), Some("a.b.k"));
+    assert_eq!(toml_field_at(text, at("[loop]")), None);
+    assert_eq!(toml_field_at(text, at("# c")), None);
+}
