@@ -8,8 +8,9 @@
 //!   the milling path (samples from `TaskTrajectory::sample`, as CSV) to `motiongen run`; its
 //!   own checks and summary, plus every command it received (dumped raw) through the Rust
 //!   checker (manifold, limits, jumps, sequences), plus the daemon's final status;
-//! - `abi_mismatch_is_refused_by_both_clients`: Python creates motiongen services with ABI
-//!   version 2; the Python and the Rust client both refuse them with an ABI mismatch.
+//! - `abi_mismatch_is_refused_by_both_clients`: Python creates motiongen services with the next
+//!   ABI version (`ABI_VERSION + 1`); the Python and the Rust client both refuse them with an
+//!   ABI mismatch.
 
 mod common;
 
@@ -376,7 +377,7 @@ fn python_client_streams_the_milling_path() {
 }
 
 /// Python side of the refusal test: create the three services under PREFIX with ABI version
-/// 2, check that the Python client refuses them, tell the Rust side, wait for stdin to close.
+/// `ABI_VERSION + 1`, check that the Python client refuses them, tell the Rust side, wait for stdin to close.
 const FAKE_DAEMON: &str = r#"
 import sys
 sys.path.insert(0, sys.argv[1])
@@ -385,7 +386,7 @@ iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
 prefix = sys.argv[2]
 node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
 attrs = iox2.AttributeSpecifier.new().define(
-    iox2.AttributeKey.new(mg.ABI_ATTRIBUTE_KEY), iox2.AttributeValue.new("2"))
+    iox2.AttributeKey.new(mg.ABI_ATTRIBUTE_KEY), iox2.AttributeValue.new(str(mg.ABI_VERSION + 1)))
 keep = []
 for kind, t in (("setpoint", mg.TaskSetpoint), ("command", mg.JointCommand), ("status", mg.DaemonStatus)):
     s = node.service_builder(iox2.ServiceName.new(f"{prefix}/{kind}")).publish_subscribe(t).create_with_attributes(attrs)
@@ -424,15 +425,16 @@ fn abi_mismatch_is_refused_by_both_clients() {
         first.trim(),
         rust.as_ref().map_err(|e| e.to_string())
     ));
+    let other = motiongen_ipc::ABI_VERSION + 1;
     assert!(
-        first.starts_with("PY-REFUSED") && first.contains("ABI version 2"),
+        first.starts_with("PY-REFUSED") && first.contains(&format!("ABI version {other}")),
         "Python client: {first:?}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
     match rust {
         Err(ConnectError::AbiMismatch {
-            daemon: Some(2), ..
-        }) => {}
+            daemon: Some(v), ..
+        }) if v == other => {}
         other => panic!("Rust client: {other:?}"),
     }
 }

@@ -50,6 +50,8 @@ pub struct Counters {
     pub rejected_mode: AtomicU64,
     /// Setpoints rejected: non-finite values.
     pub rejected_non_finite: AtomicU64,
+    /// Setpoints ignored: from another publisher than the live stream's.
+    pub rejected_publisher: AtomicU64,
     /// Valid setpoints superseded within one cycle.
     pub setpoints_superseded: AtomicU64,
     /// Subscriber receive errors.
@@ -132,6 +134,7 @@ impl Counters {
             handoff_p50_ns: h.p50,
             handoff_p99_ns: h.p99,
             handoff_max_ns: h.max,
+            rejected_publisher: l(&self.rejected_publisher),
         }
     }
 }

@@ -78,24 +78,47 @@ pub enum LogEvent {
         /// Sequence of the setpoint.
         sequence: u64,
     },
-    /// No new setpoint within the timeout: controlled stop.
+    /// No new setpoint within the timeout: controlled stop. Also ends the lock onto the
+    /// stream's publisher.
     StreamStale {
         /// Period index.
         cycle: u64,
         /// Last accepted sequence.
         last_sequence: u64,
+        /// Setpoints of other publishers ignored while this stream was live.
+        foreign_ignored: u64,
+    },
+    /// A setpoint from another publisher than the live stream's arrived: it and every further
+    /// one from a publisher other than the stream's are ignored and counted
+    /// (`rejected_publisher`) until the stream goes stale. Once per foreign publisher and
+    /// locked stream; the total ignored is reported by the stream's [`LogEvent::StreamStale`].
+    ForeignPublisher {
+        /// Period index.
+        cycle: u64,
+        /// iceoryx2 port id of the ignored publisher.
+        publisher: u128,
+        /// iceoryx2 port id of the live stream's publisher.
+        owner: u128,
+        /// Sequence of the first ignored setpoint.
+        sequence: u64,
+        /// Foreign setpoints whose event was held back by the rate limit since the previous
+        /// event of this kind.
+        suppressed: u64,
     },
     /// The controller reported rest after a controlled stop.
     AtRest {
         /// Period index.
         cycle: u64,
     },
-    /// The controller's status code changed.
+    /// The controller's status code changed (rate-limited by [`ChangeLimiter`]: the newest
+    /// code, at most once per interval).
     ControllerStatus {
         /// Period index.
         cycle: u64,
         /// New code (0 = ok).
         code: u32,
+        /// Status changes not logged since the previous event of this kind.
+        suppressed: u64,
     },
     /// A termination request reached the loop: controlled stop, then exit.
     ShutdownRequested {
@@ -182,6 +205,56 @@ impl RateLimiter {
     }
 }
 
+/// Reports changes of a code (the controller status) at most once per `interval_ns`, always
+/// ending on the newest value: a change inside the interval is held back and counted; once the
+/// interval has passed, the code in force then is reported (if it differs from the last one
+/// reported) with the number of changes held back. A code that flips and flips back inside the
+/// interval produces no line, only counts.
+#[derive(Clone, Copy, Debug)]
+pub struct ChangeLimiter {
+    interval_ns: u64,
+    last_ns: Option<u64>,
+    logged: u32,
+    current: u32,
+    changes: u64,
+}
+
+impl ChangeLimiter {
+    /// Nothing reported yet; `initial` is the code that needs no report.
+    pub const fn new(interval_ns: u64, initial: u32) -> Self {
+        Self {
+            interval_ns,
+            last_ns: None,
+            logged: initial,
+            current: initial,
+            changes: 0,
+        }
+    }
+
+    /// Feed the code of this cycle; `Some(suppressed)` if the change to `code` is to be
+    /// reported now (`suppressed`: changes held back since the previous report).
+    #[inline]
+    pub fn update(&mut self, code: u32, now_ns: u64) -> Option<u64> {
+        if code != self.current {
+            self.current = code;
+            self.changes += 1;
+        }
+        if self.current == self.logged {
+            return None;
+        }
+        match self.last_ns {
+            Some(t) if now_ns.saturating_sub(t) < self.interval_ns => None,
+            _ => {
+                self.last_ns = Some(now_ns);
+                self.logged = self.current;
+                let s = self.changes.saturating_sub(1);
+                self.changes = 0;
+                Some(s)
+            }
+        }
+    }
+}
+
 /// Turn one event into a `tracing` line (telemetry thread only).
 pub fn emit(ev: &LogEvent) {
     match *ev {
@@ -223,17 +296,37 @@ pub fn emit(ev: &LogEvent) {
         LogEvent::StreamStale {
             cycle,
             last_sequence,
+            foreign_ignored,
         } => tracing::warn!(
             cycle,
             last_sequence,
+            foreign_ignored,
             "setpoint stream stale: controlled stop"
         ),
+        LogEvent::ForeignPublisher {
+            cycle,
+            publisher,
+            owner,
+            sequence,
+            suppressed,
+        } => tracing::warn!(
+            cycle,
+            publisher = %format_args!("{publisher:x}"),
+            owner = %format_args!("{owner:x}"),
+            sequence,
+            suppressed,
+            "second setpoint publisher ignored while another one streams (counted in rejected_publisher until the stream goes stale)"
+        ),
         LogEvent::AtRest { cycle } => tracing::info!(cycle, "at rest, holding"),
-        LogEvent::ControllerStatus { cycle, code } => {
+        LogEvent::ControllerStatus {
+            cycle,
+            code,
+            suppressed,
+        } => {
             if code == 0 {
-                tracing::info!(cycle, code, "controller status ok")
+                tracing::info!(cycle, code, suppressed, "controller status ok")
             } else {
-                tracing::warn!(cycle, code, "controller status changed")
+                tracing::warn!(cycle, code, suppressed, "controller status changed")
             }
         }
         LogEvent::ShutdownRequested { cycle } => {
@@ -249,5 +342,65 @@ pub fn emit(ev: &LogEvent) {
         LogEvent::ReceiveError { cycle } => {
             tracing::warn!(cycle, "setpoint subscriber receive error")
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn status_changes_alternating_every_few_cycles_give_one_line_per_second_ending_on_the_newest()
+    {
+        // A client streaming rejected setpoints: the code alternates 0 / 6 every 3 cycles for
+        // 3 s at 1 kHz, then stays 6.
+        let mut lim = ChangeLimiter::new(1_000 * MS, 0);
+        let mut lines = Vec::new();
+        let (mut changes, mut since_line, mut prev) = (0u64, 0u64, 0u32);
+        for k in 0..4_000u64 {
+            let code = if k < 3_000 && (k / 3) % 2 == 0 { 0 } else { 6 };
+            if code != prev {
+                changes += 1;
+                since_line += 1;
+                prev = code;
+            }
+            if let Some(suppressed) = lim.update(code, k * MS) {
+                // Every change since the previous line is this line or in its count.
+                assert_eq!(suppressed + 1, since_line, "cycle {k}");
+                since_line = 0;
+                lines.push((k, code, suppressed));
+            }
+        }
+        assert_eq!(changes, 999);
+        // Without the limiter: 999 lines; with it: one per second, the first one at once.
+        assert_eq!(lines.len(), 3, "{lines:?}");
+        assert_eq!(lines[0], (3, 6, 0));
+        for w in lines.windows(2) {
+            assert!(w[1].0 - w[0].0 >= 1_000, "{lines:?}");
+        }
+        // The log ends on the code in force (6); what came after its line netted to no change.
+        assert_eq!(lines.last().unwrap().1, 6);
+        assert_eq!(since_line % 2, 0);
+    }
+
+    #[test]
+    fn a_single_status_change_is_logged_at_once_and_a_flip_back_inside_the_interval_only_counts()
+    {
+        let mut lim = ChangeLimiter::new(1_000 * MS, 0);
+        assert_eq!(lim.update(0, 0), None);
+        assert_eq!(lim.update(4, MS), Some(0));
+        assert_eq!(lim.update(4, 2 * MS), None);
+        // 4 → 0 → 4 inside the interval: nothing to report (the log already says 4).
+        assert_eq!(lim.update(0, 3 * MS), None);
+        assert_eq!(lim.update(4, 4 * MS), None);
+        assert_eq!(lim.update(4, 2_000 * MS), None);
+        // The next real change reports the two held back.
+        assert_eq!(lim.update(0, 2_001 * MS), Some(2));
+        // A change inside the interval waits for it, then reports the code in force.
+        assert_eq!(lim.update(5, 2_002 * MS), None);
+        assert_eq!(lim.update(5, 3_000 * MS), None);
+        assert_eq!(lim.update(5, 3_001 * MS), Some(0));
     }
 }

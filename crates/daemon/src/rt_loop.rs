@@ -11,7 +11,7 @@ use crate::clock::{monotonic_ns, sleep_until_ns};
 use crate::config::LoopConfig;
 use crate::controller::{CycleController, CycleInfo};
 use crate::counters::{add, bump};
-use crate::events::{LogEvent, OverrunCause, RateLimiter, RejectReason};
+use crate::events::{ChangeLimiter, LogEvent, OverrunCause, RateLimiter, RejectReason};
 use crate::schedule::Schedule;
 use crate::Shared;
 use core::sync::atomic::Ordering::{Relaxed, Release};
@@ -32,21 +32,30 @@ pub struct Stamped {
     pub enqueued_ns: u64,
 }
 
-/// Where setpoints come from: non-blocking, newest-last. Implemented for the iceoryx2
-/// subscriber; tests may substitute their own.
+/// Who sent a setpoint: the raw value of the iceoryx2 publisher port id (`UniquePublisherId`,
+/// system-wide unique, from the sample header). `Copy`, compared by value, no allocation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct PublisherKey(pub u128);
+
+/// Where setpoints come from: non-blocking, newest-last, each with its publisher. Implemented
+/// for the iceoryx2 subscriber; tests may substitute their own.
 pub trait SetpointSource {
-    /// The next buffered setpoint, `Ok(None)` if there is none, `Err(())` on a receive error.
+    /// The next buffered setpoint and its publisher, `Ok(None)` if there is none, `Err(())` on
+    /// a receive error.
     #[allow(clippy::result_unit_err)]
-    fn try_next(&mut self) -> Result<Option<TaskSetpoint>, ()>;
+    fn try_next(&mut self) -> Result<Option<(PublisherKey, TaskSetpoint)>, ()>;
 }
 
 impl SetpointSource
     for iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, TaskSetpoint, ()>
 {
     #[inline]
-    fn try_next(&mut self) -> Result<Option<TaskSetpoint>, ()> {
+    fn try_next(&mut self) -> Result<Option<(PublisherKey, TaskSetpoint)>, ()> {
         match self.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(Some(sample)) => Ok(Some((
+                PublisherKey(sample.header().publisher_id().value()),
+                *sample.payload(),
+            ))),
             Ok(None) => Ok(None),
             Err(_) => Err(()),
         }
@@ -79,6 +88,8 @@ struct Limiters {
     reject: [RateLimiter; 4],
     drop: RateLimiter,
     receive: RateLimiter,
+    foreign: RateLimiter,
+    status: ChangeLimiter,
 }
 
 impl Limiters {
@@ -90,6 +101,8 @@ impl Limiters {
             reject: [r; 4],
             drop: r,
             receive: r,
+            foreign: r,
+            status: ChangeLimiter::new(LOG_INTERVAL_NS, 0),
         }
     }
 }
@@ -100,13 +113,19 @@ pub struct LoopState {
     state: DaemonState,
     /// Highest sequence of the live stream (0 after the stream went stale: a new one may start).
     floor: u64,
+    /// Publisher of the live stream: set by its first accepted setpoint, cleared together with
+    /// `floor` when the stream goes stale. Setpoints of any other publisher are ignored.
+    owner: Option<PublisherKey>,
+    /// The foreign publisher last logged during this lock (one log line per foreign publisher).
+    foreign: Option<PublisherKey>,
+    /// Setpoints of other publishers ignored during this lock (reported when it ends).
+    foreign_ignored: u64,
     /// Last accepted sequence (reported in commands, never reset).
     last_accepted: u64,
     last_accept_ns: u64,
     cmd_sequence: u64,
     stop_cycles: u64,
     at_rest: bool,
-    last_status: u32,
     limits: Limiters,
 }
 
@@ -123,29 +142,38 @@ impl LoopState {
             cmd: JointCommand::EMPTY,
             state: DaemonState::Idle,
             floor: 0,
+            owner: None,
+            foreign: None,
+            foreign_ignored: 0,
             last_accepted: 0,
             last_accept_ns: 0,
             cmd_sequence: 0,
             stop_cycles: 0,
             at_rest: false,
-            last_status: 0,
             limits: Limiters::new(),
         }
     }
 }
 
-/// Take every buffered setpoint (bounded by [`MAX_DRAIN`]) and return the newest valid one.
+/// Take every buffered setpoint (bounded by [`MAX_DRAIN`]) and return the newest valid one
+/// with its publisher.
+///
+/// Publisher lock: while a stream is live (`st.owner` set), a setpoint from any other publisher
+/// is ignored before any other check and counted in `rejected_publisher`; the first one of each
+/// foreign publisher per lock is logged (rate-limited). Without a live stream, the first valid
+/// setpoint of this drain picks the publisher: later ones from others are ignored the same way,
+/// so one cycle never mixes two streams.
 fn drain<S: SetpointSource>(
     src: &mut S,
     st: &mut LoopState,
     shared: &Shared,
     now_ns: u64,
-) -> Option<TaskSetpoint> {
+) -> Option<(PublisherKey, TaskSetpoint)> {
     let c = &shared.counters;
-    let mut newest: Option<TaskSetpoint> = None;
+    let mut newest: Option<(PublisherKey, TaskSetpoint)> = None;
     for _ in 0..MAX_DRAIN {
-        let sp = match src.try_next() {
-            Ok(Some(sp)) => sp,
+        let (key, sp) = match src.try_next() {
+            Ok(Some(next)) => next,
             Ok(None) => break,
             Err(()) => {
                 bump(&c.receive_errors);
@@ -160,13 +188,37 @@ fn drain<S: SetpointSource>(
                 break;
             }
         };
-        let floor = newest.map_or(st.floor, |n| n.sequence);
+        if let Some(owner) = st.owner.or(newest.map(|n| n.0)) {
+            if key != owner {
+                bump(&c.rejected_publisher);
+                st.foreign_ignored += 1;
+                if st.foreign != Some(key) {
+                    // Logged once per foreign publisher and lock; a second episode within the
+                    // rate limit's interval is logged when the interval has passed.
+                    if let Some(suppressed) = st.limits.foreign.allow(now_ns) {
+                        st.foreign = Some(key);
+                        shared.events.push(
+                            LogEvent::ForeignPublisher {
+                                cycle: c.heartbeat.load(Relaxed),
+                                publisher: key.0,
+                                owner: owner.0,
+                                sequence: sp.sequence,
+                                suppressed,
+                            },
+                            &c.log_drops,
+                        );
+                    }
+                }
+                continue;
+            }
+        }
+        let floor = newest.map_or(st.floor, |n| n.1.sequence);
         match validate(&sp, floor) {
             Ok(()) => {
                 if newest.is_some() {
                     bump(&c.setpoints_superseded);
                 }
-                newest = Some(sp);
+                newest = Some((key, sp));
             }
             Err(reason) => {
                 let (counter, i) = match reason {
@@ -190,6 +242,61 @@ fn drain<S: SetpointSource>(
         }
     }
     newest
+}
+
+/// Accept this cycle's newest valid setpoint (locking onto its publisher if no stream is
+/// live), or detect the stale timeout (which also releases the lock). Not while shutting down.
+fn accept_or_stale(
+    st: &mut LoopState,
+    shared: &Shared,
+    newest: Option<(PublisherKey, TaskSetpoint)>,
+    cycle: u64,
+    now_ns: u64,
+    timeout_ns: u64,
+) -> Option<TaskSetpoint> {
+    let c = &shared.counters;
+    if st.state == DaemonState::ShuttingDown {
+        return None;
+    }
+    if let Some((key, sp)) = newest {
+        st.owner = Some(key);
+        st.floor = sp.sequence;
+        st.last_accepted = sp.sequence;
+        st.last_accept_ns = now_ns;
+        bump(&c.setpoints_accepted);
+        c.last_setpoint_sequence.store(sp.sequence, Relaxed);
+        if st.state != DaemonState::Tracking {
+            st.state = DaemonState::Tracking;
+            shared.events.push(
+                LogEvent::StreamActive {
+                    cycle,
+                    sequence: sp.sequence,
+                },
+                &c.log_drops,
+            );
+        }
+        Some(sp)
+    } else {
+        if st.state == DaemonState::Tracking
+            && now_ns.saturating_sub(st.last_accept_ns) > timeout_ns
+        {
+            st.state = DaemonState::Stale;
+            st.floor = 0;
+            st.owner = None;
+            st.foreign = None;
+            bump(&c.stale_events);
+            shared.events.push(
+                LogEvent::StreamStale {
+                    cycle,
+                    last_sequence: st.last_accepted,
+                    foreign_ignored: st.foreign_ignored,
+                },
+                &c.log_drops,
+            );
+            st.foreign_ignored = 0;
+        }
+        None
+    }
 }
 
 /// Run periods until a requested shutdown has brought the controller to rest (or
@@ -247,40 +354,14 @@ pub fn run<C: CycleController, S: SetpointSource>(
                 .events
                 .push(LogEvent::ShutdownRequested { cycle: w.cycle }, &c.log_drops);
         }
-        let mut accepted = None;
-        if st.state != DaemonState::ShuttingDown {
-            if let Some(sp) = newest {
-                st.floor = sp.sequence;
-                st.last_accepted = sp.sequence;
-                st.last_accept_ns = wake_ns;
-                bump(&c.setpoints_accepted);
-                c.last_setpoint_sequence.store(sp.sequence, Relaxed);
-                if st.state != DaemonState::Tracking {
-                    st.state = DaemonState::Tracking;
-                    shared.events.push(
-                        LogEvent::StreamActive {
-                            cycle: w.cycle,
-                            sequence: sp.sequence,
-                        },
-                        &c.log_drops,
-                    );
-                }
-                accepted = Some(sp);
-            } else if st.state == DaemonState::Tracking
-                && wake_ns.saturating_sub(st.last_accept_ns) > cfg.setpoint_timeout_ns
-            {
-                st.state = DaemonState::Stale;
-                st.floor = 0;
-                bump(&c.stale_events);
-                shared.events.push(
-                    LogEvent::StreamStale {
-                        cycle: w.cycle,
-                        last_sequence: st.last_accepted,
-                    },
-                    &c.log_drops,
-                );
-            }
-        }
+        let accepted = accept_or_stale(
+            &mut st,
+            shared,
+            newest,
+            w.cycle,
+            wake_ns,
+            cfg.setpoint_timeout_ns,
+        );
 
         // One bounded controller call.
         let info = CycleInfo {
@@ -365,12 +446,12 @@ pub fn run<C: CycleController, S: SetpointSource>(
         c.last_command_sequence.store(st.cmd_sequence, Relaxed);
         c.controller_status.store(code, Relaxed);
         c.state.store(st.state as u32, Relaxed);
-        if code != st.last_status {
-            st.last_status = code;
+        if let Some(suppressed) = st.limits.status.update(code, end_ns) {
             shared.events.push(
                 LogEvent::ControllerStatus {
                     cycle: w.cycle,
                     code,
+                    suppressed,
                 },
                 &c.log_drops,
             );
@@ -391,4 +472,150 @@ pub fn run<C: CycleController, S: SetpointSource>(
         }
     }
     c.state.store(DaemonState::Stopped as u32, Release);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::counters::Counters;
+    use crate::events::EventQueue;
+    use core::sync::atomic::AtomicBool;
+    use crossbeam::queue::ArrayQueue;
+    use motiongen_ipc::SetpointMode;
+
+    const MS: u64 = 1_000_000;
+    const TIMEOUT: u64 = 50 * MS;
+    const A: PublisherKey = PublisherKey(0xa);
+    const B: PublisherKey = PublisherKey(0xb);
+
+    /// The setpoints buffered for one cycle, oldest first.
+    struct Fake(Vec<(PublisherKey, TaskSetpoint)>);
+
+    impl SetpointSource for Fake {
+        fn try_next(&mut self) -> Result<Option<(PublisherKey, TaskSetpoint)>, ()> {
+            Ok((!self.0.is_empty()).then(|| self.0.remove(0)))
+        }
+    }
+
+    fn shared() -> Shared {
+        Shared {
+            counters: Counters::default(),
+            events: EventQueue::new(1024),
+            commands: ArrayQueue::new(4),
+            stop: AtomicBool::new(false),
+            telemetry_stop: AtomicBool::new(false),
+        }
+    }
+
+    fn sp(seq: u64) -> TaskSetpoint {
+        TaskSetpoint::new(seq, 0, SetpointMode::Hold, [0.0; 5], [0.0; 5], [0.0; 5])
+    }
+
+    /// One cycle's intake at `ms`: the sequence of the accepted setpoint, if any.
+    fn cycle(
+        st: &mut LoopState,
+        sh: &Shared,
+        ms: u64,
+        msgs: &[(PublisherKey, u64)],
+    ) -> Option<u64> {
+        sh.counters.heartbeat.store(ms, Relaxed);
+        let mut src = Fake(msgs.iter().map(|&(k, s)| (k, sp(s))).collect());
+        let newest = drain(&mut src, st, sh, ms * MS);
+        accept_or_stale(st, sh, newest, ms, ms * MS, TIMEOUT).map(|s| s.sequence)
+    }
+
+    fn events(sh: &Shared) -> Vec<LogEvent> {
+        core::iter::from_fn(|| sh.events.pop()).collect()
+    }
+
+    #[test]
+    fn a_second_publisher_is_ignored_while_the_first_streams_then_takes_over_after_stale() {
+        let sh = shared();
+        let mut st = LoopState::new();
+        // A streams 1.., B 1_000_000.. in the same cycles: A's first setpoint locks the loop.
+        for k in 0..100 {
+            let got = cycle(&mut st, &sh, k, &[(A, 1 + k), (B, 1_000_000 + k)]);
+            assert_eq!(got, Some(1 + k), "cycle {k}");
+        }
+        // B alone, with higher sequences, while A is live: still ignored.
+        for k in 100..120 {
+            assert_eq!(cycle(&mut st, &sh, k, &[(B, 1_000_000 + k)]), None);
+            assert_eq!(st.state, DaemonState::Tracking);
+        }
+        let c = &sh.counters;
+        assert_eq!(c.rejected_publisher.load(Relaxed), 120);
+        assert_eq!(c.rejected_sequence.load(Relaxed), 0);
+        assert_eq!(c.setpoints_accepted.load(Relaxed), 100);
+        // Exactly one foreign-publisher event for the episode.
+        let ev = events(&sh);
+        let foreign: Vec<_> = ev
+            .iter()
+            .filter(|e| matches!(e, LogEvent::ForeignPublisher { .. }))
+            .collect();
+        assert_eq!(
+            foreign,
+            [&LogEvent::ForeignPublisher {
+                cycle: 0,
+                publisher: B.0,
+                owner: A.0,
+                sequence: 1_000_000,
+                suppressed: 0,
+            }]
+        );
+        // A's last accept was at 99 ms: stale once more than 50 ms passed (150 ms), which
+        // releases the lock...
+        let mut k = 120;
+        while st.state == DaemonState::Tracking {
+            assert_eq!(cycle(&mut st, &sh, k, &[(B, 1_000_000 + k)]), None);
+            k += 1;
+        }
+        assert_eq!(k, 151);
+        assert_eq!(st.state, DaemonState::Stale);
+        let ev = events(&sh);
+        assert!(ev.contains(&LogEvent::StreamStale {
+            cycle: 150,
+            last_sequence: 100,
+            foreign_ignored: 151,
+        }));
+        // ... and B's next setpoint takes over; now A is the foreign one.
+        assert_eq!(cycle(&mut st, &sh, 151, &[(B, 2_000_000)]), Some(2_000_000));
+        assert_eq!(st.owner, Some(B));
+        // A's episode starts 152 ms after B's was logged: held back by the 1 s rate limit,
+        // then logged once, with the held-back count.
+        for k in 152..1_500 {
+            let got = cycle(&mut st, &sh, k, &[(B, 2_000_000 + k), (A, 101 + k)]);
+            assert_eq!(got, Some(2_000_000 + k));
+        }
+        assert_eq!(c.rejected_publisher.load(Relaxed), 151 + 1_348);
+        let foreign: Vec<_> = events(&sh)
+            .into_iter()
+            .filter(|e| matches!(e, LogEvent::ForeignPublisher { .. }))
+            .collect();
+        assert_eq!(
+            foreign,
+            [LogEvent::ForeignPublisher {
+                cycle: 1_000,
+                publisher: A.0,
+                owner: B.0,
+                sequence: 1_101,
+                suppressed: 848,
+            }]
+        );
+    }
+
+    #[test]
+    fn without_a_live_stream_the_first_valid_setpoint_of_a_drain_picks_the_publisher() {
+        let sh = shared();
+        let mut st = LoopState::new();
+        // B's invalid setpoint does not lock; A's valid one does; B's later one is foreign.
+        let mut bad = sp(5);
+        bad.mode = 0;
+        let mut src = Fake(vec![(B, bad), (A, sp(3)), (B, sp(9)), (A, sp(4))]);
+        let newest = drain(&mut src, &mut st, &sh, 0);
+        assert_eq!(newest.map(|n| (n.0, n.1.sequence)), Some((A, 4)));
+        let c = &sh.counters;
+        assert_eq!(c.rejected_mode.load(Relaxed), 1);
+        assert_eq!(c.rejected_publisher.load(Relaxed), 1);
+        assert_eq!(c.setpoints_superseded.load(Relaxed), 1);
+    }
 }

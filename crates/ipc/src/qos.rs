@@ -28,9 +28,18 @@ pub struct ServiceQos {
     pub safe_overflow: bool,
 }
 
-/// `{prefix}/setpoint`: clients publish, the daemon's loop subscribes. Two publishers so that a
-/// new client can connect while a crashed one is still being cleaned up; the loop drains its
+/// `{prefix}/setpoint`: clients publish, the daemon's loop subscribes; the loop drains its
 /// buffer every cycle and keeps the newest valid setpoint.
+///
+/// One stream is served at a time: the loop locks onto the publisher (iceoryx2 port id from
+/// the sample header) of the first setpoint it accepts and ignores every other publisher's
+/// setpoints (counted as `rejected_publisher`, logged once) until that stream goes stale
+/// (`setpoint_timeout_ms`); then the next publisher to send a valid setpoint takes over.
+/// `max_publishers` is 2, not 1, for that hand-over: a crashed client's port stays registered
+/// until iceoryx2's dead-node cleanup, and the second slot lets its replacement connect and
+/// take over after the stale timeout. A second live client is admitted but ignored; a third
+/// is refused at connection. More slots would only admit more ignored clients (and raise
+/// the loop's per-cycle drain bound, `subscriber_buffer_size × max_publishers`).
 pub const SETPOINT: ServiceQos = ServiceQos {
     history_size: 0,
     subscriber_max_buffer_size: 16,
