@@ -150,7 +150,9 @@ fn a_second_setpoint_publisher_is_ignored_counted_logged_once_and_takes_over_aft
     // stale line of A's stream reports how many were ignored.
     assert_eq!(foreign.len(), 1, "{log}");
     assert!(
-        stale.iter().any(|l| l.contains("foreign_ignored=") && !l.contains("foreign_ignored=0")),
+        stale
+            .iter()
+            .any(|l| l.contains("foreign_ignored=") && !l.contains("foreign_ignored=0")),
         "{log}"
     );
 }

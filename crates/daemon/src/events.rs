@@ -352,8 +352,7 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     #[test]
-    fn status_changes_alternating_every_few_cycles_give_one_line_per_second_ending_on_the_newest()
-    {
+    fn status_changes_alternating_every_few_cycles_give_one_line_per_second_ending_on_the_newest() {
         // A client streaming rejected setpoints: the code alternates 0 / 6 every 3 cycles for
         // 3 s at 1 kHz, then stays 6.
         let mut lim = ChangeLimiter::new(1_000 * MS, 0);
@@ -386,8 +385,7 @@ mod tests {
     }
 
     #[test]
-    fn a_single_status_change_is_logged_at_once_and_a_flip_back_inside_the_interval_only_counts()
-    {
+    fn a_single_status_change_is_logged_at_once_and_a_flip_back_inside_the_interval_only_counts() {
         let mut lim = ChangeLimiter::new(1_000 * MS, 0);
         assert_eq!(lim.update(0, 0), None);
         assert_eq!(lim.update(4, MS), Some(0));
