@@ -250,7 +250,7 @@ fn status_json(s: &DaemonStatus) -> serde_json::Value {
         "skipped_periods": s.skipped_periods, "command_drops": s.command_drops, "publish_errors": s.publish_errors,
         "overruns_wakeup": s.overruns_wakeup, "overruns_compute": s.overruns_compute, "catch_up_cycles": s.catch_up_cycles,
         "setpoints_accepted": s.setpoints_accepted, "rejected_abi": s.rejected_abi, "rejected_sequence": s.rejected_sequence,
-        "rejected_mode": s.rejected_mode, "rejected_non_finite": s.rejected_non_finite,
+        "rejected_mode": s.rejected_mode, "rejected_publisher": s.rejected_publisher, "rejected_non_finite": s.rejected_non_finite,
         "setpoints_superseded": s.setpoints_superseded, "stale_events": s.stale_events, "log_drops": s.log_drops,
         "wakeup_ns": {"p50": s.wakeup_p50_ns, "p99": s.wakeup_p99_ns, "max": s.wakeup_max_ns},
         "compute_ns": {"p50": s.compute_p50_ns, "p99": s.compute_p99_ns, "max": s.compute_max_ns},
@@ -264,7 +264,7 @@ fn print_status(s: &DaemonStatus, json_out: bool) {
         return;
     }
     println!(
-        "state {}  cycles {}  published {}  skipped {}  drops {}  overruns (wake-up/compute) {}/{}  setpoints {} (rejected: abi {}, seq {}, mode {}, non-finite {})  stale {}  controller status {}",
+        "state {}  cycles {}  published {}  skipped {}  drops {}  overruns (wake-up/compute) {}/{}  setpoints {} (rejected: abi {}, seq {}, mode {}, non-finite {}, other publisher {})  stale {}  controller status {}",
         state_name(s.state),
         s.cycles,
         s.commands_published,
@@ -277,6 +277,7 @@ fn print_status(s: &DaemonStatus, json_out: bool) {
         s.rejected_sequence,
         s.rejected_mode,
         s.rejected_non_finite,
+        s.rejected_publisher,
         s.stale_events,
         s.controller_status
     );

@@ -305,7 +305,7 @@ pub fn check_counters(s: &DaemonStatus) {
 
 pub fn status_line(s: &DaemonStatus) -> String {
     format!(
-        "cycles {} = published {} + skipped {} + drops {} + publish errors {}; overruns wake-up/compute {}/{}; setpoints accepted {} superseded {} rejected abi/seq/mode/nonfinite {}/{}/{}/{}; stale {}; wake-up p50/p99/max {:.0}/{:.0}/{:.0} us, compute {:.0}/{:.0}/{:.0} us, hand-off {:.0}/{:.0}/{:.0} us",
+        "cycles {} = published {} + skipped {} + drops {} + publish errors {}; overruns wake-up/compute {}/{}; setpoints accepted {} superseded {} rejected abi/seq/mode/nonfinite/publisher {}/{}/{}/{}/{}; stale {}; wake-up p50/p99/max {:.0}/{:.0}/{:.0} us, compute {:.0}/{:.0}/{:.0} us, hand-off {:.0}/{:.0}/{:.0} us",
         s.cycles,
         s.commands_published,
         s.skipped_periods,
@@ -319,6 +319,7 @@ pub fn status_line(s: &DaemonStatus) -> String {
         s.rejected_sequence,
         s.rejected_mode,
         s.rejected_non_finite,
+        s.rejected_publisher,
         s.stale_events,
         s.wakeup_p50_ns as f64 * 1e-3,
         s.wakeup_p99_ns as f64 * 1e-3,
