@@ -118,6 +118,13 @@ struct RawMotion {
     jump_tolerance_mm: f64,
     jump_tolerance_deg: f64,
     gimbal_margin_deg: f64,
+    /// "reject" (default) or "blend" (`motion::JumpPolicy`).
+    #[serde(default = "d_on_jump")]
+    on_jump: String,
+}
+
+fn d_on_jump() -> String {
+    "reject".into()
 }
 
 #[derive(Debug, Deserialize)]
@@ -440,6 +447,17 @@ pub fn parse(
             })
         }
     };
+    let on_jump = match m.on_jump.as_str() {
+        "reject" => crate::motion::JumpPolicy::Reject,
+        "blend" => crate::motion::JumpPolicy::Blend,
+        other => {
+            return Err(err(
+                "motion",
+                "on_jump",
+                format!("must be \"reject\" or \"blend\" (got \"{other}\")"),
+            ))
+        }
+    };
     let motion = MotionParams {
         controller,
         task_v_max: Vector5::new(v, v, v, w, w),
@@ -447,6 +465,7 @@ pub fn parse(
         task_t_jerk_s: m.t_jerk_s,
         jump_tolerance: Vector5::new(jt, jt, jt, jr, jr),
         gimbal_margin_rad: m.gimbal_margin_deg * DEG,
+        on_jump,
         initial_x,
     };
     Ok(AppConfig {

@@ -155,6 +155,7 @@ impl World {
                 set("controller", "space", "\"auto\"");
                 set("controller", "d_term_start", "\"zero\"");
                 set("initial", "phi_z_deg", "-30.0");
+                set("motion", "on_jump", "\"blend\"");
             }
             World::Singular | World::SingularFixedPhiZ => {
                 set("initial", "pose_mm_deg", "[50.0, 30.0, 600.0, 30.0, -30.0]");

@@ -28,7 +28,8 @@
 //!   the last task state advanced by one sample with constant acceleration; the factor 2 admits
 //!   one sample of stream jitter), |ẏ| ≤ v_max, |ÿ| ≤ a_max; its stopping point (braking at
 //!   ½·a_max) must be inside the joint position limits at the current φz; otherwise it is rejected
-//!   (counted, status = reason) and a controlled stop follows. Rejections are not blended.
+//!   (counted, status = reason) and a controlled stop follows — or, with `on_jump = "blend"`,
+//!   a jump is approached with the generator instead ([`JumpPolicy::Blend`]).
 //! - `target`: y is a goal pose. It is refused if not finite, within the gimbal margin, or if no
 //!   φz (72 samples + the current one) puts every joint inside its position limits. Otherwise a
 //!   jerk-limited rest-to-rest approach with the configured task limits is generated here
@@ -106,6 +107,27 @@ pub mod codes {
     /// A target approach runs at reduced task velocity (the joints could not follow the
     /// configured one).
     pub const SLOWED: u32 = 31;
+    /// `on_jump = "blend"`: a tracked setpoint that jumped is being approached with the
+    /// jerk-limited generator instead of being tracked.
+    pub const BLENDING: u32 = 32;
+}
+
+/// What a tracked setpoint that does not continue the commanded task ([`codes::REJECT_JUMP`])
+/// leads to (`[motion] on_jump`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum JumpPolicy {
+    /// Rejected (counted, status 10) and a controlled stop (the default).
+    #[default]
+    Reject,
+    /// Blended: the task stops (from motion) and approaches the jumped setpoint's pose with the
+    /// jerk-limited target generator at the `[motion]` limits; while that approach runs,
+    /// further tracked setpoints are not tracked (status [`codes::BLENDING`]); once it has
+    /// arrived, the newest tracked setpoint is tracked if it continues from there (a stream at
+    /// rest does), or approached in turn. So a stream that keeps moving after a jump is
+    /// followed stop-and-go, and tracking resumes where it comes to rest. Never a jump in q.
+    /// Samples that are not finite, within the gimbal margin, or outside the workspace are
+    /// rejected as under `Reject`.
+    Blend,
 }
 
 /// Validated parameters of the motion layer.
@@ -123,6 +145,8 @@ pub struct MotionParams {
     pub jump_tolerance: Vector5<f64>,
     /// Setpoints with |φy| > 90° − margin are rejected, rad.
     pub gimbal_margin_rad: f64,
+    /// What a jump in a tracked stream leads to.
+    pub on_jump: JumpPolicy,
     /// Start pose of the platform (y, φz) when no joint state is measured.
     pub initial_x: Vector6<f64>,
 }
@@ -140,6 +164,8 @@ pub struct MotionEvents {
     pub slowed_retries: u64,
     /// Cycles whose output the safety gate refused (each followed by a fallback).
     pub gate_refusals: u64,
+    /// Jumps in a tracked stream turned into a generated approach (`on_jump = "blend"`).
+    pub jumps_blended: u64,
 }
 
 /// What the task is doing.
@@ -161,6 +187,9 @@ enum TaskMode {
 type TaskState = (Vector5<f64>, Vector5<f64>, Vector5<f64>);
 
 /// Deceleration factors of a stop cycle, in the order tried (× `task_a_max`; 0 = coast).
+/// `on_jump = "blend"`: |y − y_pred| (m, rad) below which a tracked setpoint continues a
+/// finished approach.
+const BLEND_RESUME_TOL: f64 = 1e-9;
 /// Largest |stream sample − cycle sample| (samples) absorbed by re-timing a tracked setpoint.
 /// (The stale timeout, 50 ms by default, ends a stream that stops longer than this anyway.)
 pub const MAX_ALIGN_SAMPLES: i64 = 50;
@@ -231,6 +260,8 @@ pub struct MotionController {
     status: Option<StepStatus>,
     /// Stream sequence of this cycle's sample while tracking (the stream clock).
     track_seq: u64,
+    /// The running approach (or the stop before it) was started by a blended jump.
+    blending: bool,
     /// Counters of rejections by code (read from outside through [`Self::rejections`]).
     rejections: [u64; 16],
     events: MotionEvents,
@@ -282,6 +313,7 @@ impl MotionController {
             have_out: false,
             status: None,
             track_seq: 0,
+            blending: false,
             rejections: [0; 16],
             events: MotionEvents::default(),
         };
@@ -762,7 +794,14 @@ impl MotionController {
         let s = 1.0 + 1e-9;
         for i in 0..5 {
             let (v, a) = (self.p.task_v_max[i], self.p.task_a_max[i]);
-            if !((y[i] - y_pred[i]).abs() <= self.p.jump_tolerance[i]
+            // After a blended jump the stream is tracked again only where it continues the
+            // generated approach exactly (at rest there, in practice).
+            let tol = if self.blending {
+                BLEND_RESUME_TOL
+            } else {
+                self.p.jump_tolerance[i]
+            };
+            if !((y[i] - y_pred[i]).abs() <= tol
                 && (yd[i] - yd_pred[i]).abs() <= 2.0 * a * dt * s
                 && yd[i].abs() <= v * s
                 && ydd[i].abs() <= a * s)
@@ -790,14 +829,33 @@ impl MotionController {
                 _ => c,
             };
         }
+        if self.p.on_jump == JumpPolicy::Blend
+            && self.blending
+            && matches!(self.mode, TaskMode::Target)
+        {
+            // An approach to a jumped setpoint runs: finish it first (a retarget would brake).
+            if let Err(code @ (codes::REJECT_NON_FINITE | codes::REJECT_GIMBAL_LOCK)) =
+                self.check_track(sp)
+            {
+                self.reject(code);
+            }
+            let c = self.run_mode();
+            return if c == codes::OK || c == codes::SLOWED {
+                codes::BLENDING
+            } else {
+                c
+            };
+        }
         // The stream clock: re-time the sample to this cycle's sequence.
         let (sp, seq) = self.aligned(sp);
         let sp = &sp;
         match self.check_track(sp) {
+            Err(codes::REJECT_JUMP) if self.p.on_jump == JumpPolicy::Blend => self.blend(sp),
             Err(code) => self.refuse_and_stop(code),
             Ok(task) => match self.attempt(task, true, true, true) {
                 Ok(()) => {
                     self.mode = TaskMode::Tracking;
+                    self.blending = false;
                     self.track_seq = seq;
                     self.pending_target = None;
                     codes::OK
@@ -812,6 +870,29 @@ impl MotionController {
                 }
                 Err(code) => self.refuse_and_stop(code),
             },
+        }
+    }
+
+    /// `on_jump = "blend"`: approach the jumped setpoint's pose as a target (see
+    /// [`JumpPolicy::Blend`]).
+    fn blend(&mut self, sp: &TaskSetpoint) -> u32 {
+        let goal = Vector5::from_column_slice(&sp.y);
+        if self.checked_goal != Some(goal) {
+            if let Err(code) = self.check_goal(&goal) {
+                return self.refuse_and_stop(code);
+            }
+            self.checked_goal = Some(goal);
+            self.target_scale = 1.0;
+        }
+        self.events.jumps_blended += 1;
+        self.blending = true;
+        let mut t = *sp;
+        t.mode = SetpointMode::Target as u32;
+        let c = self.on_target(&t);
+        if c == codes::OK || c == codes::SLOWED || c == codes::STOPPING {
+            codes::BLENDING
+        } else {
+            c
         }
     }
 
@@ -1066,7 +1147,10 @@ impl CycleController for MotionController {
         let code = match setpoint {
             Some(sp) => match SetpointMode::from_u32(sp.mode) {
                 Some(SetpointMode::Track) => self.on_track(sp),
-                Some(SetpointMode::Target) => self.on_target(sp),
+                Some(SetpointMode::Target) => {
+                    self.blending = false;
+                    self.on_target(sp)
+                }
                 Some(SetpointMode::Hold) => {
                     if !matches!(self.mode, TaskMode::Holding | TaskMode::Stopping { .. }) {
                         self.mode = TaskMode::Stopping {
@@ -1074,6 +1158,7 @@ impl CycleController for MotionController {
                         };
                     }
                     self.pending_target = None;
+                    self.blending = false;
                     self.run_mode()
                 }
                 Some(SetpointMode::Stop) | None => {
@@ -1089,6 +1174,7 @@ impl CycleController for MotionController {
                         };
                     }
                     self.pending_target = None;
+                    self.blending = false;
                     self.run_mode()
                 }
             },
@@ -1111,6 +1197,7 @@ impl CycleController for MotionController {
             };
         }
         self.pending_target = None;
+        self.blending = false;
         let code = self.run_mode();
         let code = self.finish(drift, code, cmd);
         StopStatus {

@@ -6,7 +6,7 @@
 
 use motiongen::app_config::AppConfig;
 use motiongen::cli_soak::{FakeLoop, Invariant, World};
-use motiongen::motion::{codes, InjectedFault, MotionController};
+use motiongen::motion::{codes, InjectedFault, JumpPolicy, MotionController};
 use motiongen_daemon::{CycleController, CycleInfo};
 use motiongen_ipc::messages::{DaemonState, JointCommand, SetpointMode, TaskSetpoint, ABI_VERSION};
 use motiongen_kinematics::hexapod::JointLimitArrays;
@@ -27,7 +27,13 @@ struct Rig {
 
 impl Rig {
     fn new(world: World) -> Self {
-        let cfg = world.config().expect("config");
+        Self::with(world, |_| {})
+    }
+
+    /// As `new`, with the config changed by `f` first.
+    fn with(world: World, f: impl FnOnce(&mut AppConfig)) -> Self {
+        let mut cfg = world.config().expect("config");
+        f(&mut cfg);
         let ctl = MotionController::new(&cfg.model, &cfg.motion).expect("controller");
         let period = cfg.daemon.loop_.period_ns;
         Self {
@@ -711,4 +717,81 @@ fn stream_jitter_never_steps_the_task_by_two_samples_or_back() {
     let last = *r.log.last().unwrap();
     assert_eq!(last.setpoint_sequence, msgs[n - 1].sequence);
     assert!((0..5).all(|i| (last.x[i] - msgs[n - 1].y[i]).abs() < 1e-15));
+}
+
+/// `[motion] on_jump = "blend"`: a jump in a tracked stream is not rejected but approached with
+/// the jerk-limited generator (status 32 while it runs); a stream that keeps moving is followed
+/// stop-and-go, and tracking resumes where it rests. Never a jump in q, and no REJECT_JUMP.
+#[test]
+fn with_on_jump_blend_jumps_are_approached_by_the_generator_never_a_jump_in_q() {
+    let mut r = Rig::with(World::Milling, |c| c.motion.on_jump = JumpPolicy::Blend);
+    r.hold(20);
+    let from = r.log.len();
+    let y0 = r.log.last().unwrap().x;
+    let dt = r.dt();
+    let jumps0 = r.ctl.rejections()[codes::REJECT_JUMP as usize];
+    // 1. At rest, the stream re-based 5 mm away and holding there.
+    let goal = [y0[0] + 5e-3, y0[1], y0[2], y0[3], y0[4]];
+    let mut seen = std::collections::BTreeSet::new();
+    let mut arrived = None;
+    for k in 0..5000 {
+        let m = r.sp(SetpointMode::Track, goal, [0.0; 5], [0.0; 5]);
+        let c = r.cycle(&[m]);
+        seen.insert(c.status);
+        if c.status == codes::OK && (0..5).all(|i| c.x[i] == goal[i]) {
+            arrived = Some(k);
+            break;
+        }
+    }
+    println!("blend at rest: statuses {seen:?}, tracking again after {arrived:?} cycles");
+    assert!(seen.contains(&codes::BLENDING), "{seen:?}");
+    assert!(
+        arrived.is_some(),
+        "tracking did not resume at the jumped pose"
+    );
+    // 2. A moving stream (rest-to-rest cycloid, 1.5 s) that jumps by 5 mm at 0.5 s and goes on,
+    // then rests: followed stop-and-go, tracked again at its final pose.
+    let y1 = r.log.last().unwrap().x;
+    let (amp, period_s) = ([0.0, 0.03, 0.0, 0.0, 0.05], 1.5);
+    let w = 2.0 * std::f64::consts::PI / period_s;
+    let moving = (period_s / dt).round() as usize;
+    let mut seen = std::collections::BTreeSet::new();
+    let mut last = JointCommand::EMPTY;
+    for k in 0..moving + 6000 {
+        let t = if k >= moving { period_s } else { k as f64 * dt };
+        let (c, sn) = if k >= moving {
+            (1.0, 0.0)
+        } else {
+            ((w * t).cos(), (w * t).sin())
+        };
+        let off = if k >= 500 { 5e-3 } else { 0.0 };
+        let f = |i: usize| y1[i] + amp[i] * (t / period_s - (w * t).sin() / (w * period_s));
+        let y = [f(0) + off, f(1), f(2), f(3), f(4)];
+        let yd = amp.map(|a| a / period_s * (1.0 - c));
+        let ydd = amp.map(|a| a / period_s * w * sn);
+        let m = r.sp(SetpointMode::Track, y, yd, ydd);
+        last = r.cycle(&[m]);
+        seen.insert(last.status);
+    }
+    let end = [y1[0] + 5e-3, y1[1] + amp[1], y1[2], y1[3], y1[4] + amp[4]];
+    println!(
+        "blend in motion: statuses {seen:?}; {} jumps blended; last status {} at {:?}",
+        r.ctl.events().jumps_blended,
+        last.status,
+        &last.x[..5]
+    );
+    assert!(seen.contains(&codes::BLENDING), "{seen:?}");
+    assert_eq!(last.status, codes::OK, "tracking resumed at rest");
+    assert!(
+        (0..5).all(|i| (last.x[i] - end[i]).abs() < 1e-12),
+        "{:?}",
+        &last.x[..5]
+    );
+    assert_eq!(
+        r.ctl.rejections()[codes::REJECT_JUMP as usize],
+        jumps0,
+        "blended, not rejected"
+    );
+    assert!(!seen.contains(&codes::REJECT_JUMP));
+    r.assert_no_jump_in_q(from);
 }
