@@ -222,6 +222,8 @@ const VELOCITY_STEP_FACTOR: f64 = 3.0;
 const PASSIVE_SINGULAR_SIN: f64 = 0.1;
 /// Largest position step of a revolute joint beyond the previous command's motion, rad.
 const STEP_TOL_REVOLUTE: f64 = 0.05;
+/// Relative slack of the strict one-sample step bound q̇_max·dt + ½q̈_max·dt².
+const STEP_SLACK: f64 = 1.0 + 1e-6;
 /// Largest position step of a prismatic joint (leg) beyond the previous command's motion, m.
 const STEP_TOL_PRISMATIC: f64 = 0.005;
 
@@ -405,9 +407,9 @@ impl MotionController {
     /// previous command: no joint more than [`STEP_TOL_REVOLUTE`] / [`STEP_TOL_PRISMATIC`]
     /// away from where the previous command's motion (trapezoidal in q̇) puts it — an IK branch
     /// flip of a passive joint, a gross jump. `strict` (every attempt except the second pass of
-    /// a stop) also requires that offset ≤ 2·q̇_max·dt + ½q̈_max·dt² (a stream sample one period
-    /// late steps back by one sample of motion: 2·q̇·dt off the prediction) and the velocity
-    /// step ≤
+    /// a stop) also requires that no joint moves more than q̇_max·dt + ½q̈_max·dt² in the sample
+    /// (`STEP_SLACK`; session 1 allowed 2× here for a late stream sample's step back, which the
+    /// stream clock removed) and the velocity step ≤
     /// [`VELOCITY_STEP_FACTOR`]·q̈_max·dt (e.g. the Euler rates of a spherical joint flipping
     /// sign near its own singularity), and uses [`NEXT_VELOCITY_MARGIN`] for q̇ + q̈·dt (the
     /// relaxed pass: the limit itself).
@@ -462,10 +464,13 @@ impl MotionController {
                     (STEP_TOL_REVOLUTE, wrap_pi(c.q[i] - p.q[i]))
                 };
                 let off = (d - 0.5 * (c.qd[i] + p.qd[i]) * dt).abs();
+                // Strict: no joint moves farther in one sample than its velocity limit allows
+                // (the stream clock removed the step back of a late sample that once needed 2×).
+                let step_max = (l.qd_max[i] * dt + 0.5 * l.qdd_max[i] * dt * dt) * STEP_SLACK;
                 if !degenerate
                     && (off > tol
                         || strict
-                            && (off > 2.0 * l.qd_max[i] * dt + 0.5 * l.qdd_max[i] * dt * dt
+                            && (d.abs() > step_max
                                 || (c.qd[i] - p.qd[i]).abs()
                                     > VELOCITY_STEP_FACTOR * l.qdd_max[i] * dt))
                 {
