@@ -407,20 +407,68 @@ fn suffixed(p: &Path, name: &str, many: bool) -> PathBuf {
     p.with_file_name(format!("{stem}_{name}.{ext}"))
 }
 
-/// Run all (or one) settings of a scenario.
+/// Run all (or one) settings of a scenario, as the scenario says (time-scaled or not), the
+/// settings in parallel on two threads.
 pub fn run_settings(
     s: &ScenarioFile,
     m: &HexapodModel,
     traj: &TaskTrajectory,
     only: Option<&str>,
 ) -> Result<Vec<(String, SimResult)>, String> {
-    let mut out = Vec::new();
-    for st in &s.settings {
-        if only.is_some_and(|n| n != st.name) {
-            continue;
+    run_settings_with(s, m, traj, only, s.time_scaled())
+}
+
+/// As [`run_settings`]; `time_scaled = false` runs the plan as given (one run per setting).
+pub fn run_settings_with(
+    s: &ScenarioFile,
+    m: &HexapodModel,
+    traj: &TaskTrajectory,
+    only: Option<&str>,
+    time_scaled: bool,
+) -> Result<Vec<(String, SimResult)>, String> {
+    let chosen: Vec<&scenario::SettingSpec> = s
+        .settings
+        .iter()
+        .filter(|st| only.is_none_or(|n| n == st.name))
+        .collect();
+    let run = |st: &scenario::SettingSpec| -> Result<(String, SimResult), String> {
+        let r = if time_scaled {
+            scenario::simulate_setting(s, m, traj, st)
+        } else {
+            let p = st.params(s.dt_s)?;
+            scenario::simulate(m, traj, &p, st.phi_z0_deg * DEG)
+        };
+        r.map(|r| (st.name.clone(), r)).map_err(|e| e.to_string())
+    };
+    // Two workers take the settings in turn (the machines here have two cores).
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut results: Vec<Option<Result<(String, SimResult), String>>> =
+        (0..chosen.len()).map(|_| None).collect();
+    std::thread::scope(|sc| {
+        let workers: Vec<_> = (0..2)
+            .map(|_| {
+                sc.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(st) = chosen.get(i) else { break };
+                        mine.push((i, run(st)));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        for w in workers {
+            if let Ok(mine) = w.join() {
+                for (i, r) in mine {
+                    results[i] = Some(r);
+                }
+            }
         }
-        let r = scenario::simulate_setting(s, m, traj, st).map_err(|e| e.to_string())?;
-        out.push((st.name.clone(), r));
+    });
+    let mut out = Vec::new();
+    for r in results {
+        out.push(r.ok_or("a simulation thread panicked")??);
     }
     if out.is_empty() {
         let names: Vec<&str> = s.settings.iter().map(|x| x.name.as_str()).collect();
@@ -558,7 +606,9 @@ pub fn map(
         write_file(p, &txt)?;
     }
     if let Some(p) = png {
-        let runs = run_settings(&s, &m, &traj, None)?;
+        // The overlay: φz(s) of the plan as given (the time-scaled runs differ only where a
+        // segment was stretched, not visibly here, and take 4–13 runs each).
+        let runs = run_settings_with(&s, &m, &traj, None, false)?;
         let overlays: Vec<(String, Vec<(f64, f64)>)> = runs
             .iter()
             .map(|(name, r)| {
