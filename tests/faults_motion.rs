@@ -4,6 +4,8 @@
 //! goes through the output invariant check (`cli_soak::Invariant`: finite, q/q̇/q̈ limits,
 //! Φ(q, x) = 0, increasing sequence). Table: docs/faults.md.
 
+mod common;
+
 use motiongen::app_config::AppConfig;
 use motiongen::cli_soak::{FakeLoop, Invariant, World};
 use motiongen::motion::{codes, InjectedFault, JumpPolicy, MotionController};
@@ -682,16 +684,7 @@ fn stream_jitter_never_steps_the_task_by_two_samples_or_back() {
         assert_eq!(c.status, codes::OK, "command {}", c.sequence);
         // The answered setpoint, re-timed by the best integer offset.
         let m = &msgs[(c.setpoint_sequence - first) as usize];
-        let (e, d) = (0i64..=10)
-            .flat_map(|k| [k, -k])
-            .map(|d| {
-                let t = d as f64 * dt;
-                let e = (0..5)
-                    .map(|i| (c.x[i] - (m.y[i] + m.yd[i] * t + 0.5 * m.ydd[i] * t * t)).abs())
-                    .fold(0.0, f64::max);
-                (e, d)
-            })
-            .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a });
+        let (e, d) = common::best_retime(&c.x[..5], &m.y, &m.yd, &m.ydd, dt, 10);
         max_err = max_err.max(e);
         *offsets.entry(d).or_insert(0usize) += 1;
     }

@@ -688,6 +688,30 @@ pub struct StreamRun {
     pub next_sequence: u64,
 }
 
+/// The offset d (|d| ≤ `max_d` samples) that best explains a commanded task pose `x` as the
+/// setpoint (y, ẏ, ÿ) extrapolated by d samples with constant acceleration — the daemon's
+/// stream clock (src/motion.rs). Ties (the task at rest) go to the smallest |d|. Returns
+/// (max-norm error, d).
+pub fn best_retime(
+    x: &[f64],
+    y: &[f64; 5],
+    yd: &[f64; 5],
+    ydd: &[f64; 5],
+    dt: f64,
+    max_d: i64,
+) -> (f64, i64) {
+    (0..=max_d)
+        .flat_map(|k| [k, -k])
+        .map(|d| {
+            let t = d as f64 * dt;
+            let e = (0..5)
+                .map(|j| (x[j] - (y[j] + yd[j] * t + 0.5 * ydd[j] * t * t)).abs())
+                .fold(0.0, f64::max);
+            (e, d)
+        })
+        .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a })
+}
+
 /// Stream `traj` over [0, t_end] through `client`, the protocol of `motiongen stream`: a
 /// `target` to the start re-sent every period until the command's x equals it (for 5
 /// periods), then one `track` setpoint per period to absolute deadlines. Every received
@@ -772,20 +796,7 @@ pub fn approach_and_track(
                 let i = (c.setpoint_sequence - first_track) as usize;
                 let (s, y, yd, ydd) = sent_y[i];
                 assert_eq!(s, c.setpoint_sequence);
-                // Ties (the task at rest) go to the smallest |d|.
-                let (e, d) = (0i64..=50)
-                    .flat_map(|k| [k, -k])
-                    .map(|d| {
-                        let t = d as f64 * dt;
-                        let e = (0..5)
-                            .map(|j| (c.x[j] - (y[j] + yd[j] * t + 0.5 * ydd[j] * t * t)).abs())
-                            .fold(0.0, f64::max);
-                        (e, d)
-                    })
-                    .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a });
-                if e > 1e-9 && std::env::var("E2EDBG").is_ok() {
-                    eprintln!("retime mismatch: cmd seq {} cycle {} answers {} (k {k}) status {} state {} e {e:.3e} x {:?} y {:?} yd {:?}", c.sequence, c.cycle, c.setpoint_sequence, c.status, c.daemon_state, &c.x[..5], y, yd);
-                }
+                let (e, d) = best_retime(&c.x[..5], &y, &yd, &ydd, dt, 50);
                 r.max_track_error = r.max_track_error.max(e);
                 r.max_retime_samples = r.max_retime_samples.max(d.abs());
                 r.fresh_answers += 1;

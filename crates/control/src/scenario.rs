@@ -506,7 +506,8 @@ pub fn simulate_time_scaled(
             TaskTrajectory::Multipoint(c) => Some(c.segment_at(t).0),
             TaskTrajectory::Static { .. } => None,
         };
-        let mut worst = vec![1.0_f64; n_seg];
+        // Per segment: None without a violation, else the worst limit ratio (≥ 1) seen in it.
+        let mut worst: Vec<Option<f64>> = vec![None; n_seg];
         for smp in r.samples.iter().filter(|s| s.violation) {
             let Some(k) = seg_of(smp.t_s) else { continue };
             let mut ratio = 1.0_f64;
@@ -515,7 +516,7 @@ pub fn simulate_time_scaled(
                     .max(smp.cmd.qd[i].abs() / lim.qd_max[i])
                     .max(smp.cmd.qdd[i].abs() / lim.qdd_max[i]);
             }
-            worst[k] = worst[k].max(ratio);
+            worst[k] = Some(worst[k].map_or(ratio, |w| w.max(ratio)));
         }
         let done = r.limit_violations == 0
             || n_seg == 0
@@ -523,13 +524,9 @@ pub fn simulate_time_scaled(
             || iterations >= TIME_SCALING_MAX_ITERATIONS;
         let mut next = stretch.clone();
         let mut changed = false;
-        for k in 0..n_seg {
-            if worst[k] > 1.0
-                || r.samples
-                    .iter()
-                    .any(|s| s.violation && seg_of(s.t_s) == Some(k))
-            {
-                next[k] *= (1.0 + 0.6 * (worst[k] - 1.0)).clamp(1.02, 1.5);
+        for (f, w) in next.iter_mut().zip(&worst) {
+            if let Some(w) = w {
+                *f *= (1.0 + 0.6 * (w - 1.0)).clamp(1.02, 1.5);
                 changed = true;
             }
         }
