@@ -142,9 +142,17 @@ fn run(policy: OverrunPolicy, slot: usize, tag: &str) {
         OverrunPolicy::Skip => {
             assert!(s.skipped_periods >= 3 * bursts, "{s:?}");
             assert_eq!(s.catch_up_cycles, 0);
-            // The skipped periods are visible as jumps of the cycle index.
+            // The skipped periods are visible as jumps of the cycle index. Periods skipped
+            // before the client's first command (a VM stall while it connects) show in that
+            // command's cycle + 1 − sequence (cycles count from 0, sequences from 1; a skip
+            // advances only the cycle).
             let jumps: u64 = cmds.windows(2).map(|w| w[1].cycle - w[0].cycle - 1).sum();
-            assert_eq!(jumps, s.skipped_periods, "cycle jumps = skipped periods");
+            let before = cmds[0].cycle + 1 - cmds[0].sequence;
+            assert_eq!(
+                before + jumps,
+                s.skipped_periods,
+                "cycle jumps (+ {before} before the first command seen) = skipped periods"
+            );
         }
         OverrunPolicy::CatchUp { .. } => {
             assert!(s.catch_up_cycles >= 3 * bursts, "{s:?}");
