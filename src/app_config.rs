@@ -4,7 +4,7 @@
 //! `deny_unknown_fields`, units in every field name) and the validated [`AppConfig`]. Every
 //! error names the file, the line and the field. Cold path only.
 
-use crate::motion::MotionParams;
+use motiongen_motion::MotionParams;
 use motiongen_control::nullspace::{ControllerParams, DTermStart, GradientScale, NullspaceSpace};
 use motiongen_daemon::config::{RawDaemonConfig, RawLoop, RawRt, RawService, RawTelemetry};
 use motiongen_daemon::DaemonConfig;
@@ -448,8 +448,8 @@ pub fn parse(
         }
     };
     let on_jump = match m.on_jump.as_str() {
-        "reject" => crate::motion::JumpPolicy::Reject,
-        "blend" => crate::motion::JumpPolicy::Blend,
+        "reject" => motiongen_motion::JumpPolicy::Reject,
+        "blend" => motiongen_motion::JumpPolicy::Blend,
         other => {
             return Err(err(
                 "motion",

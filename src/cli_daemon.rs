@@ -4,7 +4,7 @@
 
 use crate::app_config::{self, AppConfig, DEFAULT_CONFIG, DEFAULT_ROBOT};
 use crate::cli_offline::{load_scenario, CliResult};
-use crate::motion::MotionController;
+use motiongen_motion::MotionController;
 use motiongen_client::Client;
 use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
 use motiongen_daemon::clock::{monotonic_ns, sleep_until_ns};

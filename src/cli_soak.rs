@@ -23,7 +23,7 @@
 
 use crate::app_config::{self, AppConfig, DEFAULT_CONFIG, DEFAULT_ROBOT};
 use crate::cli_daemon::DEMO_SCENARIO;
-use crate::motion::{codes, InjectedFault, MotionController, MotionEvents};
+use motiongen_motion::{codes, InjectedFault, MotionController, MotionEvents};
 use motiongen_client::Client;
 use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
 use motiongen_daemon::clock::{monotonic_ns, sleep_until_ns};

@@ -2,7 +2,7 @@
 //! in `tests/` and the benchmarks can drive them. The robot math lives in the crates below
 //! (`motiongen-kinematics`, `motiongen-control`); the loop in `motiongen-daemon`.
 //!
-//! - [`motion`]: the daemon's motion layer (setpoint semantics, controlled stops, safety gate).
+//! - The motion layer (setpoint semantics, controlled stops, output gate) is `motiongen-motion`.
 //! - [`app_config`]: the daemon configuration file, `motiongen.toml`.
 //! - [`cli_offline`], [`cli_ik`], [`cli_daemon`]: the subcommands (I/O at the edge).
 //! - [`plot`]: PNG plots.
@@ -13,5 +13,4 @@ pub mod cli_daemon;
 pub mod cli_ik;
 pub mod cli_offline;
 pub mod cli_soak;
-pub mod motion;
 pub mod plot;

@@ -20,7 +20,7 @@ use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime};
 
-fn start(tag: &str) -> (Daemon<motiongen::motion::MotionController>, String) {
+fn start(tag: &str) -> (Daemon<motiongen_motion::MotionController>, String) {
     let mut cfg = World::Milling.config().unwrap();
     cfg.daemon.service_prefix = format!("motiongen-test/faults-{tag}-{}", std::process::id());
     cfg.daemon.telemetry.status_rate_hz = 50.0;

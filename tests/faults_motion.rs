@@ -8,7 +8,7 @@ mod common;
 
 use motiongen::app_config::AppConfig;
 use motiongen::cli_soak::{FakeLoop, Invariant, World};
-use motiongen::motion::{codes, InjectedFault, JumpPolicy, MotionController};
+use motiongen_motion::{codes, InjectedFault, JumpPolicy, MotionController};
 use motiongen_daemon::{CycleController, CycleInfo};
 use motiongen_ipc::messages::{DaemonState, JointCommand, SetpointMode, TaskSetpoint, ABI_VERSION};
 use motiongen_kinematics::hexapod::JointLimitArrays;

@@ -9,7 +9,7 @@
 
 use motiongen::cli_daemon::build_controller;
 use motiongen::cli_soak::{Invariant, World};
-use motiongen::motion::MotionController;
+use motiongen_motion::MotionController;
 use motiongen_client::Client;
 use motiongen_daemon::config::OverrunPolicy;
 use motiongen_daemon::{CycleController, CycleInfo, Daemon, StatusCode, StopStatus};

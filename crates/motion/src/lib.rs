@@ -67,6 +67,12 @@ use motiongen_ipc::messages::{ActiveLimits, JointCommand, SetpointMode, TaskSetp
 use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, Vector36, NQ};
 use nalgebra::{SVector, Vector5, Vector6};
 
+mod clock;
+mod gate;
+mod stop;
+mod target;
+mod track;
+
 /// Status codes the motion layer reports in [`JointCommand::status`] (0 = ok). 1..=4 are the
 /// controller's [`motiongen_control::nullspace::StepError`] codes for a rejected setpoint.
 pub mod codes {
@@ -326,7 +332,7 @@ impl MotionController {
     }
 
     /// The command holding `y` at rest at the controller's φz (on a copy), gate-checked.
-    fn rest_command(&self, y: Vector5<f64>) -> Result<CtrlCommand, String> {
+    pub(crate) fn rest_command(&self, y: Vector5<f64>) -> Result<CtrlCommand, String> {
         let mut out = CtrlCommand::default();
         let mut probe = self.ctrl.clone();
         probe
@@ -391,190 +397,28 @@ impl MotionController {
         self.ctrl.phi_z_rad()
     }
 
-    fn reject(&mut self, code: u32) {
+    pub(crate) fn reject(&mut self, code: u32) {
         self.rejections[(code as usize).min(15)] += 1;
     }
 
-    fn q_inside(&self, q: &Vector36) -> bool {
-        let l = &self.limits;
-        (0..NQ).all(|i| q[i] >= l.q_min[i] && q[i] <= l.q_max[i])
-    }
-
-    /// Safety gate: finite, inside every limit (with [`LIMIT_SLACK`]), on the manifold; the
-    /// state it leads to one sample later (q + q̇dt + ½q̈dt², q̇ + q̈dt) inside the position
-    /// limits and [`NEXT_VELOCITY_MARGIN`] of the velocity limits (so that the next cycle can
-    /// still produce a command inside them); and, after the first command, continuous with the
-    /// previous command: no joint more than [`STEP_TOL_REVOLUTE`] / [`STEP_TOL_PRISMATIC`]
-    /// away from where the previous command's motion (trapezoidal in q̇) puts it — an IK branch
-    /// flip of a passive joint, a gross jump. `strict` (every attempt except the second pass of
-    /// a stop) also requires that no joint moves more than q̇_max·dt + ½q̈_max·dt² in the sample
-    /// (`STEP_SLACK`; session 1 allowed 2× here for a late stream sample's step back, which the
-    /// stream clock removed) and the velocity step ≤
-    /// [`VELOCITY_STEP_FACTOR`]·q̈_max·dt (e.g. the Euler rates of a spherical joint flipping
-    /// sign near its own singularity), and uses [`NEXT_VELOCITY_MARGIN`] for q̇ + q̈·dt (the
-    /// relaxed pass: the limit itself).
-    fn safe(&self, c: &CtrlCommand, strict: bool) -> bool {
-        let l = &self.limits;
-        let dt = self.p.controller.dt_s;
-        let prev = self.have_out.then_some(&self.out);
-        let next_margin = if strict {
-            NEXT_VELOCITY_MARGIN
-        } else {
-            1.0 + LIMIT_SLACK
-        };
-        for i in 0..NQ {
-            let q_next = c.q[i] + c.qd[i] * dt + 0.5 * c.qdd[i] * dt * dt;
-            let qd_next = c.qd[i] + c.qdd[i] * dt;
-            let ok = c.q[i].is_finite()
-                && c.qd[i].is_finite()
-                && c.qdd[i].is_finite()
-                && c.q[i] >= l.q_min[i]
-                && c.q[i] <= l.q_max[i]
-                && c.qd[i].abs() <= l.qd_max[i] * (1.0 + LIMIT_SLACK)
-                && c.qdd[i].abs() <= l.qdd_max[i] * (1.0 + LIMIT_SLACK)
-                && q_next >= l.q_min[i]
-                && q_next <= l.q_max[i]
-                && qd_next.abs() <= l.qd_max[i] * next_margin;
-            if !ok {
-                return false;
-            }
-            if let Some(p) = prev {
-                // At a passive joint's own representation singularity (the universal joint's
-                // q2, the spherical joint's q5 at 0 or π) the outer angles (q1; q4 and q6) are
-                // defined only up to π and their rates are ill-conditioned: the IK's branch
-                // (q2, q5 ∈ (0, π)) can flip them by π with the same physical joint rotation.
-                // There they are compared modulo π and without the velocity-step bound.
-                let leg = 6 * (i / 6);
-                let middle = match i % 6 {
-                    0 => Some(leg + 1),
-                    3 | 5 => Some(leg + 4),
-                    _ => None,
-                };
-                let degenerate = middle.is_some_and(|m| {
-                    c.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
-                        && p.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
-                });
-                let (tol, d) = if i % 6 == 2 {
-                    (STEP_TOL_PRISMATIC, c.q[i] - p.q[i])
-                } else if degenerate {
-                    let a = c.q[i] - p.q[i];
-                    let pi = std::f64::consts::PI;
-                    (STEP_TOL_REVOLUTE, a - pi * (a / pi).round())
-                } else {
-                    (STEP_TOL_REVOLUTE, wrap_pi(c.q[i] - p.q[i]))
-                };
-                let off = (d - 0.5 * (c.qd[i] + p.qd[i]) * dt).abs();
-                // Strict: no joint moves farther in one sample than its velocity limit allows
-                // (the stream clock removed the step back of a late sample that once needed 2×).
-                let step_max = (l.qd_max[i] * dt + 0.5 * l.qdd_max[i] * dt * dt) * STEP_SLACK;
-                if !degenerate
-                    && (off > tol
-                        || strict
-                            && (d.abs() > step_max
-                                || (c.qd[i] - p.qd[i]).abs()
-                                    > VELOCITY_STEP_FACTOR * l.qdd_max[i] * dt))
-                {
-                    return false;
-                }
-            }
-        }
-        if !(c.x.iter().chain(c.xd.iter()).chain(c.xdd.iter())).all(|v| v.is_finite()) {
-            return false;
-        }
-        let res = self.model.phi(&c.q, &c.x).amax();
-        res <= MANIFOLD_TOL
-    }
-
-    /// Whether some φz puts every joint inside its position limits at task pose `y`.
-    fn reachable_any_phi_z(&self, y: &Vector5<f64>) -> bool {
-        let lim = &self.model.limits;
-        let passive_free =
-            lim.universal_q_max_rad.is_infinite() && lim.spherical_q_max_rad.is_infinite();
-        let ok = |phi_z: f64| {
-            let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], phi_z);
-            let l = self.model.leg_lengths_m(&x);
-            if !l
-                .iter()
-                .all(|v| *v >= lim.stroke_min_m && *v <= lim.stroke_max_m)
-            {
-                return false;
-            }
-            passive_free
-                || self
-                    .model
-                    .ik(&x)
-                    .map(|pose| self.q_inside(&pose.q))
-                    .unwrap_or(false)
-        };
-        if ok(self.ctrl.phi_z_rad()) {
-            return true;
-        }
-        let step = std::f64::consts::TAU / PHI_Z_SAMPLES as f64;
-        (0..PHI_Z_SAMPLES).any(|k| ok(-std::f64::consts::PI + k as f64 * step))
-    }
-
-    /// Whether the stopping point of a task moving at ẏ from y (each axis braking at
-    /// [`STOPPING_POINT_DECEL`]·`task_a_max`) is inside the joint position limits, on the same IK
-    /// branch, at the current φz.
-    fn stopping_point_inside(&self, y: &Vector5<f64>, yd: &Vector5<f64>) -> bool {
-        if yd.iter().all(|v| *v == 0.0) {
-            return true;
-        }
-        let a = &self.p.task_a_max;
-        let yb = Vector5::from_fn(|i, _| {
-            y[i] + yd[i] * yd[i].abs() / (2.0 * STOPPING_POINT_DECEL * a[i])
-        });
-        let x = Vector6::new(yb[0], yb[1], yb[2], yb[3], yb[4], self.ctrl.phi_z_rad());
-        match self.model.ik(&x) {
-            // Inside the limits, and on the same IK branch (no passive joint flips by ~π on
-            // the way: the spherical joints' own singularity).
-            Ok(pose) => {
-                let deg = |m: usize| {
-                    pose.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
-                        || self.out.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
-                };
-                self.q_inside(&pose.q)
-                    && (0..NQ).all(|i| {
-                        let leg = 6 * (i / 6);
-                        match i % 6 {
-                            2 => true,
-                            0 if deg(leg + 1) => true,
-                            3 | 5 if deg(leg + 4) => true,
-                            _ => wrap_pi(pose.q[i] - self.out.q[i]).abs() < 1.0,
-                        }
-                    })
-            }
-            Err(_) => false,
-        }
-    }
-
-    /// The task of the last command advanced by one sample with constant acceleration.
-    fn predicted(&self) -> (Vector5<f64>, Vector5<f64>) {
-        let dt = self.p.controller.dt_s;
-        (
-            self.y + self.yd * dt + self.ydd * (0.5 * dt * dt),
-            self.yd + self.ydd * dt,
-        )
-    }
-
     /// max_i |q̇_i| / q̇_max,i of the last command.
-    fn velocity_fraction(&self) -> f64 {
+    pub(crate) fn velocity_fraction(&self) -> f64 {
         (0..NQ)
             .map(|i| self.out.qd[i].abs() / self.limits.qd_max[i])
             .fold(0.0, f64::max)
     }
 
-    fn at_rest_task(&self) -> bool {
+    pub(crate) fn at_rest_task(&self) -> bool {
         self.yd.iter().all(|v| *v == 0.0) && self.ydd.iter().all(|v| *v == 0.0)
     }
 
-    fn joints_at_rest(&self) -> bool {
+    pub(crate) fn joints_at_rest(&self) -> bool {
         self.out.qd.iter().all(|v| *v == 0.0) && self.out.qdd.iter().all(|v| *v == 0.0)
     }
 
     /// Check the state against the last command; correct it from there if it differs.
     /// Returns true if a correction was needed.
-    fn sync_state(&mut self) -> bool {
+    pub(crate) fn sync_state(&mut self) -> bool {
         let dt = self.p.controller.dt_s;
         let o = &self.out;
         let (ty, tyd, tydd) = (head5(&o.x), head5(&o.xd), head5(&o.xdd));
@@ -611,7 +455,7 @@ impl MotionController {
     /// One controller step for `task`; on success (the output passes the gate and, if
     /// `check_stop_point`, the stopping point is inside the limits) it becomes the command.
     /// On failure the controller state is restored and the reason returned.
-    fn attempt(
+    pub(crate) fn attempt(
         &mut self,
         task: TaskState,
         nullspace: bool,
@@ -650,314 +494,8 @@ impl MotionController {
         }
     }
 
-    /// Last fallback: repeat the last pose at rest.
-    fn freeze(&mut self) -> u32 {
-        self.out.qd = Vector36::zeros();
-        self.out.qdd = Vector36::zeros();
-        self.out.xd = Vector6::zeros();
-        self.out.xdd = Vector6::zeros();
-        let x = self.out.x;
-        (self.y, self.yd, self.ydd) = (y_of(&x), Vector5::zeros(), Vector5::zeros());
-        self.ctrl.reset(x[5], 0.0);
-        self.mode = TaskMode::Stopped;
-        self.events.frozen += 1;
-        codes::FROZEN
-    }
-
-    /// One cycle of a controlled stop (see the module docs). Returns the cycle's code.
-    fn stop_cycle(&mut self, stop_nullspace: bool) -> u32 {
-        let dt = self.p.controller.dt_s;
-        let (y0, mut v0) = self.predicted();
-        for v in v0.iter_mut() {
-            if v.abs() < 1e-12 {
-                *v = 0.0;
-            }
-        }
-        // Pass 1: strict gate, every factor, nullspace motion as the mode wants, then braked.
-        // Pass 2: continuity relaxed to the gross-jump bound (a velocity step beats freezing).
-        let mut done = None;
-        'search: for strict in [true, false] {
-            for (k, s) in STOP_FACTORS.iter().enumerate() {
-                let ydd = Vector5::from_fn(|i, _| {
-                    let a = s * self.p.task_a_max[i];
-                    (-v0[i] / dt).clamp(-a, a)
-                });
-                for ns in [!stop_nullspace, false] {
-                    if self.attempt((y0, v0, ydd), ns, false, strict).is_ok() {
-                        done = Some(k + if strict { 0 } else { STOP_FACTORS.len() });
-                        break 'search;
-                    }
-                    if stop_nullspace || !strict {
-                        break;
-                    }
-                }
-            }
-        }
-        match done {
-            None => self.freeze(),
-            Some(k) => {
-                if k > 0 {
-                    self.events.stop_fallbacks += 1;
-                }
-                if self.at_rest_task() && (!stop_nullspace || self.joints_at_rest()) {
-                    self.mode = if stop_nullspace {
-                        TaskMode::Stopped
-                    } else {
-                        TaskMode::Holding
-                    };
-                    if let Some(goal) = self.pending_target.take() {
-                        self.start_target(goal);
-                    }
-                }
-                codes::STOPPING
-            }
-        }
-    }
-
-    /// Begin a stop after a refusal in this cycle and run its first cycle now. Near a position
-    /// limit (the refusal is about one) the nullspace motion is braked too: it could otherwise
-    /// carry a joint into the limit while the task stops.
-    fn refuse_and_stop(&mut self, code: u32) -> u32 {
-        self.reject(code);
-        let ns = matches!(
-            code,
-            codes::REJECT_WORKSPACE | codes::REJECT_WORKSPACE_PHI_Z | codes::REJECT_STOPPING_POINT
-        );
-        self.mode = TaskMode::Stopping {
-            then_stop_nullspace: ns,
-        };
-        let c = self.stop_cycle(ns);
-        if c == codes::FROZEN {
-            c
-        } else {
-            code
-        }
-    }
-
-    fn start_target(&mut self, goal: Vector5<f64>) {
-        let v = *self.gen_params.limits().v_max() * self.target_scale;
-        let params = SCurveParams::new(
-            v,
-            (self.p.task_v_max.component_div(&self.p.task_a_max)).max(),
-            self.p.task_t_jerk_s,
-            self.p.controller.dt_s,
-        )
-        .unwrap_or(self.gen_params);
-        if let Ok(g) = OnlineSCurve::new(self.y, &params) {
-            self.gen = g;
-            if self.gen.set_target(goal).is_ok() {
-                self.mode = TaskMode::Target;
-                self.target_goal = Some(goal);
-            }
-        }
-    }
-
-    /// The setpoint re-timed to this cycle's stream sample, and that sample's sequence (see
-    /// "Stream clock" in the module docs). Outside tracking, or beyond [`MAX_ALIGN_SAMPLES`],
-    /// the setpoint itself (the clock starts or re-synchronises there).
-    fn aligned(&self, sp: &TaskSetpoint) -> (TaskSetpoint, u64) {
-        if !matches!(self.mode, TaskMode::Tracking) {
-            return (*sp, sp.sequence);
-        }
-        let tau = self.track_seq.wrapping_add(1);
-        let d = (tau as i64).wrapping_sub(sp.sequence as i64);
-        if d == 0 || !(-MAX_ALIGN_SAMPLES..=MAX_ALIGN_SAMPLES).contains(&d) {
-            return (*sp, sp.sequence);
-        }
-        // Where the setpoint as sent continues the commanded task anyway (in practice: the
-        // stream at rest), the offset costs nothing to drop: re-synchronise there.
-        let (y_pred, yd_pred) = self.predicted();
-        let continues = (0..5).all(|i| {
-            (sp.y[i] - y_pred[i]).abs() <= RESYNC_TOL
-                && (sp.yd[i] - yd_pred[i]).abs() <= RESYNC_TOL
-                && (sp.ydd[i] - self.ydd[i]).abs() <= RESYNC_TOL
-        });
-        if continues {
-            return (*sp, sp.sequence);
-        }
-        let t = d as f64 * self.p.controller.dt_s;
-        let mut a = *sp;
-        for i in 0..5 {
-            a.y[i] = sp.y[i] + sp.yd[i] * t + 0.5 * sp.ydd[i] * t * t;
-            a.yd[i] = sp.yd[i] + sp.ydd[i] * t;
-        }
-        (a, tau)
-    }
-
-    fn check_track(&self, sp: &TaskSetpoint) -> Result<TaskState, u32> {
-        let y = Vector5::from_column_slice(&sp.y);
-        let yd = Vector5::from_column_slice(&sp.yd);
-        let ydd = Vector5::from_column_slice(&sp.ydd);
-        if !(y.iter().chain(yd.iter()).chain(ydd.iter())).all(|v| v.is_finite()) {
-            return Err(codes::REJECT_NON_FINITE);
-        }
-        if y[4].abs() > core::f64::consts::FRAC_PI_2 - self.p.gimbal_margin_rad {
-            return Err(codes::REJECT_GIMBAL_LOCK);
-        }
-        let dt = self.p.controller.dt_s;
-        let (y_pred, yd_pred) = self.predicted();
-        let s = 1.0 + 1e-9;
-        for i in 0..5 {
-            let (v, a) = (self.p.task_v_max[i], self.p.task_a_max[i]);
-            // After a blended jump the stream is tracked again only where it continues the
-            // generated approach exactly (at rest there, in practice).
-            let tol = if self.blending {
-                BLEND_RESUME_TOL
-            } else {
-                self.p.jump_tolerance[i]
-            };
-            if !((y[i] - y_pred[i]).abs() <= tol
-                && (yd[i] - yd_pred[i]).abs() <= 2.0 * a * dt * s
-                && yd[i].abs() <= v * s
-                && ydd[i].abs() <= a * s)
-            {
-                return Err(codes::REJECT_JUMP);
-            }
-        }
-        Ok((y, yd, ydd))
-    }
-
-    fn on_track(&mut self, sp: &TaskSetpoint) -> u32 {
-        if matches!(self.mode, TaskMode::Stopping { .. }) && !self.at_rest_task() {
-            // A stop in progress finishes before the stream may take over again; malformed
-            // setpoints are still counted.
-            let c = self.run_mode();
-            let bad = match self.check_track(sp) {
-                Err(code @ (codes::REJECT_NON_FINITE | codes::REJECT_GIMBAL_LOCK)) => Some(code),
-                _ => None,
-            };
-            return match bad {
-                Some(code) if c != codes::FROZEN => {
-                    self.reject(code);
-                    code
-                }
-                _ => c,
-            };
-        }
-        if self.p.on_jump == JumpPolicy::Blend
-            && self.blending
-            && matches!(self.mode, TaskMode::Target)
-        {
-            // An approach to a jumped setpoint runs: finish it first (a retarget would brake).
-            if let Err(code @ (codes::REJECT_NON_FINITE | codes::REJECT_GIMBAL_LOCK)) =
-                self.check_track(sp)
-            {
-                self.reject(code);
-            }
-            let c = self.run_mode();
-            return if c == codes::OK || c == codes::SLOWED {
-                codes::BLENDING
-            } else {
-                c
-            };
-        }
-        // The stream clock: re-time the sample to this cycle's sequence.
-        let (sp, seq) = self.aligned(sp);
-        let sp = &sp;
-        match self.check_track(sp) {
-            Err(codes::REJECT_JUMP) if self.p.on_jump == JumpPolicy::Blend => self.blend(sp),
-            Err(code) => self.refuse_and_stop(code),
-            Ok(task) => match self.attempt(task, true, true, true) {
-                Ok(()) => {
-                    self.mode = TaskMode::Tracking;
-                    self.blending = false;
-                    self.track_seq = seq;
-                    self.pending_target = None;
-                    codes::OK
-                }
-                Err(codes::REJECT_WORKSPACE) => {
-                    let c = if self.reachable_any_phi_z(&task.0) {
-                        codes::REJECT_WORKSPACE_PHI_Z
-                    } else {
-                        codes::REJECT_WORKSPACE
-                    };
-                    self.refuse_and_stop(c)
-                }
-                Err(code) => self.refuse_and_stop(code),
-            },
-        }
-    }
-
-    /// `on_jump = "blend"`: approach the jumped setpoint's pose as a target (see
-    /// [`JumpPolicy::Blend`]).
-    fn blend(&mut self, sp: &TaskSetpoint) -> u32 {
-        let goal = Vector5::from_column_slice(&sp.y);
-        if self.checked_goal != Some(goal) {
-            if let Err(code) = self.check_goal(&goal) {
-                return self.refuse_and_stop(code);
-            }
-            self.checked_goal = Some(goal);
-            self.target_scale = 1.0;
-        }
-        self.events.jumps_blended += 1;
-        self.blending = true;
-        let mut t = *sp;
-        t.mode = SetpointMode::Target as u32;
-        let c = self.on_target(&t);
-        if c == codes::OK || c == codes::SLOWED || c == codes::STOPPING {
-            codes::BLENDING
-        } else {
-            c
-        }
-    }
-
-    /// Goal checks of a target (cold: at most once per new goal).
-    fn check_goal(&self, goal: &Vector5<f64>) -> Result<(), u32> {
-        if !goal.iter().all(|v| v.is_finite()) {
-            return Err(codes::REJECT_NON_FINITE);
-        }
-        if goal[4].abs() > core::f64::consts::FRAC_PI_2 - self.p.gimbal_margin_rad {
-            return Err(codes::REJECT_GIMBAL_LOCK);
-        }
-        if !self.reachable_any_phi_z(goal) {
-            return Err(codes::REJECT_WORKSPACE);
-        }
-        Ok(())
-    }
-
-    fn on_target(&mut self, sp: &TaskSetpoint) -> u32 {
-        let goal = Vector5::from_column_slice(&sp.y);
-        if let Some((g, code)) = self.refused_goal {
-            if g == goal {
-                // Still refused: keep doing what we do, report why.
-                let c = self.run_mode();
-                return if c == codes::FROZEN { c } else { code };
-            }
-        }
-        if self.checked_goal != Some(goal) {
-            if let Err(code) = self.check_goal(&goal) {
-                self.reject(code);
-                if goal.iter().all(|v| !v.is_nan()) {
-                    self.refused_goal = Some((goal, code));
-                }
-                let c = self.run_mode();
-                return if c == codes::FROZEN { c } else { code };
-            }
-            self.checked_goal = Some(goal);
-            self.target_scale = 1.0;
-        }
-        match self.mode {
-            TaskMode::Target if self.target_goal == Some(goal) => {}
-            TaskMode::Target => {
-                // Retarget while moving: the generator brakes, then goes.
-                if self.gen.set_target(goal).is_ok() {
-                    self.target_goal = Some(goal);
-                }
-            }
-            _ if self.at_rest_task() => self.start_target(goal),
-            TaskMode::Stopping { .. } => self.pending_target = Some(goal),
-            _ => {
-                self.pending_target = Some(goal);
-                self.mode = TaskMode::Stopping {
-                    then_stop_nullspace: false,
-                };
-            }
-        }
-        self.run_mode()
-    }
-
     /// The cycle of the current mode without a new setpoint.
-    fn run_mode(&mut self) -> u32 {
+    pub(crate) fn run_mode(&mut self) -> u32 {
         match self.mode {
             TaskMode::Tracking => {
                 // No new setpoint this period: extrapolate the stream.
@@ -1045,7 +583,7 @@ impl MotionController {
         }
     }
 
-    fn write(&self, cmd: &mut JointCommand, code: u32) {
+    pub(crate) fn write(&self, cmd: &mut JointCommand, code: u32) {
         let o = &self.out;
         cmd.n_joints = NQ as u32;
         cmd.n_actuated = 6;
@@ -1086,7 +624,7 @@ impl MotionController {
         };
     }
 
-    fn finish(&self, drift: bool, code: u32, cmd: &mut JointCommand) -> u32 {
+    pub(crate) fn finish(&self, drift: bool, code: u32, cmd: &mut JointCommand) -> u32 {
         let code = if drift && (code == codes::OK || code == codes::HOLDING) {
             codes::DRIFT_CORRECTED
         } else {

@@ -1,0 +1,124 @@
+//! `track` mode: checks a streamed setpoint against the commanded task (jump, velocity,
+//! acceleration, stopping point) and tracks it; `on_jump = "blend"` turns a jump into a generated
+//! approach.
+
+use super::*;
+
+impl MotionController {
+    pub(crate) fn check_track(&self, sp: &TaskSetpoint) -> Result<TaskState, u32> {
+        let y = Vector5::from_column_slice(&sp.y);
+        let yd = Vector5::from_column_slice(&sp.yd);
+        let ydd = Vector5::from_column_slice(&sp.ydd);
+        if !(y.iter().chain(yd.iter()).chain(ydd.iter())).all(|v| v.is_finite()) {
+            return Err(codes::REJECT_NON_FINITE);
+        }
+        if y[4].abs() > core::f64::consts::FRAC_PI_2 - self.p.gimbal_margin_rad {
+            return Err(codes::REJECT_GIMBAL_LOCK);
+        }
+        let dt = self.p.controller.dt_s;
+        let (y_pred, yd_pred) = self.predicted();
+        let s = 1.0 + 1e-9;
+        for i in 0..5 {
+            let (v, a) = (self.p.task_v_max[i], self.p.task_a_max[i]);
+            // After a blended jump the stream is tracked again only where it continues the
+            // generated approach exactly (at rest there, in practice).
+            let tol = if self.blending {
+                BLEND_RESUME_TOL
+            } else {
+                self.p.jump_tolerance[i]
+            };
+            if !((y[i] - y_pred[i]).abs() <= tol
+                && (yd[i] - yd_pred[i]).abs() <= 2.0 * a * dt * s
+                && yd[i].abs() <= v * s
+                && ydd[i].abs() <= a * s)
+            {
+                return Err(codes::REJECT_JUMP);
+            }
+        }
+        Ok((y, yd, ydd))
+    }
+
+    pub(crate) fn on_track(&mut self, sp: &TaskSetpoint) -> u32 {
+        if matches!(self.mode, TaskMode::Stopping { .. }) && !self.at_rest_task() {
+            // A stop in progress finishes before the stream may take over again; malformed
+            // setpoints are still counted.
+            let c = self.run_mode();
+            let bad = match self.check_track(sp) {
+                Err(code @ (codes::REJECT_NON_FINITE | codes::REJECT_GIMBAL_LOCK)) => Some(code),
+                _ => None,
+            };
+            return match bad {
+                Some(code) if c != codes::FROZEN => {
+                    self.reject(code);
+                    code
+                }
+                _ => c,
+            };
+        }
+        if self.p.on_jump == JumpPolicy::Blend
+            && self.blending
+            && matches!(self.mode, TaskMode::Target)
+        {
+            // An approach to a jumped setpoint runs: finish it first (a retarget would brake).
+            if let Err(code @ (codes::REJECT_NON_FINITE | codes::REJECT_GIMBAL_LOCK)) =
+                self.check_track(sp)
+            {
+                self.reject(code);
+            }
+            let c = self.run_mode();
+            return if c == codes::OK || c == codes::SLOWED {
+                codes::BLENDING
+            } else {
+                c
+            };
+        }
+        // The stream clock: re-time the sample to this cycle's sequence.
+        let (sp, seq) = self.aligned(sp);
+        let sp = &sp;
+        match self.check_track(sp) {
+            Err(codes::REJECT_JUMP) if self.p.on_jump == JumpPolicy::Blend => self.blend(sp),
+            Err(code) => self.refuse_and_stop(code),
+            Ok(task) => match self.attempt(task, true, true, true) {
+                Ok(()) => {
+                    self.mode = TaskMode::Tracking;
+                    self.blending = false;
+                    self.track_seq = seq;
+                    self.pending_target = None;
+                    codes::OK
+                }
+                Err(codes::REJECT_WORKSPACE) => {
+                    let c = if self.reachable_any_phi_z(&task.0) {
+                        codes::REJECT_WORKSPACE_PHI_Z
+                    } else {
+                        codes::REJECT_WORKSPACE
+                    };
+                    self.refuse_and_stop(c)
+                }
+                Err(code) => self.refuse_and_stop(code),
+            },
+        }
+    }
+
+    /// `on_jump = "blend"`: approach the jumped setpoint's pose as a target (see
+    /// [`JumpPolicy::Blend`]).
+    pub(crate) fn blend(&mut self, sp: &TaskSetpoint) -> u32 {
+        let goal = Vector5::from_column_slice(&sp.y);
+        if self.checked_goal != Some(goal) {
+            if let Err(code) = self.check_goal(&goal) {
+                return self.refuse_and_stop(code);
+            }
+            self.checked_goal = Some(goal);
+            self.target_scale = 1.0;
+        }
+        self.events.jumps_blended += 1;
+        self.blending = true;
+        let mut t = *sp;
+        t.mode = SetpointMode::Target as u32;
+        let c = self.on_target(&t);
+        if c == codes::OK || c == codes::SLOWED || c == codes::STOPPING {
+            codes::BLENDING
+        } else {
+            c
+        }
+    }
+}
