@@ -31,7 +31,7 @@ except ImportError as _e:  # the layout part works without it
     iox2 = None
     _IMPORT_ERROR = _e
 
-ABI_VERSION = 2
+ABI_VERSION = 3
 ABI_ATTRIBUTE_KEY = "motiongen.abi_version"
 IOX2_VERSION = "0.10.0"
 
@@ -107,12 +107,12 @@ _STATUS_COUNTERS = [
     "rejected_non_finite", "setpoints_superseded", "receive_errors", "stale_events", "log_drops",
     "last_setpoint_sequence", "last_command_sequence", "wakeup_p50_ns", "wakeup_p99_ns",
     "wakeup_max_ns", "compute_p50_ns", "compute_p99_ns", "compute_max_ns", "handoff_p50_ns",
-    "handoff_p99_ns", "handoff_max_ns", "rejected_publisher",
+    "handoff_p99_ns", "handoff_max_ns", "rejected_publisher", "deadline_misses",
 ]
 
 
 class DaemonStatus(ctypes.Structure):
-    """Daemon -> clients, service ``{prefix}/status`` (10 Hz default + a final one); 280 bytes."""
+    """Daemon -> clients, service ``{prefix}/status`` (10 Hz default + a final one); 288 bytes."""
 
     _fields_ = [
         ("abi_version", _u32),
@@ -131,7 +131,7 @@ class DaemonStatus(ctypes.Structure):
         return {n: getattr(self, n) for n, _ in self._fields_}
 
 
-MESSAGES = [(TaskSetpoint, 144), (JointCommand, 1128), (DaemonStatus, 280)]
+MESSAGES = [(TaskSetpoint, 144), (JointCommand, 1128), (DaemonStatus, 288)]
 
 for _t, _size in MESSAGES:
     assert ctypes.sizeof(_t) == _size, (_t.__name__, ctypes.sizeof(_t))

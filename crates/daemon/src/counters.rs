@@ -38,6 +38,8 @@ pub struct Counters {
     pub overruns_wakeup: AtomicU64,
     /// Overruns caused by compute time.
     pub overruns_compute: AtomicU64,
+    /// Deadline misses: late periods (`overruns_wakeup + overruns_compute`) + skipped periods.
+    pub deadline_misses: AtomicU64,
     /// Late periods executed back-to-back.
     pub catch_up_cycles: AtomicU64,
     /// Setpoints accepted.
@@ -135,6 +137,7 @@ impl Counters {
             handoff_p99_ns: h.p99,
             handoff_max_ns: h.max,
             rejected_publisher: l(&self.rejected_publisher),
+            deadline_misses: l(&self.deadline_misses),
         }
     }
 }

@@ -7,6 +7,7 @@
 //! [`Daemon::shutdown`] requests the controlled stop and joins everything, releasing all iceoryx2
 //! resources. [`run`] adds what the binary needs: signals, sd_notify READY/WATCHDOG/STOPPING.
 
+use crate::clock::Monotonic;
 use crate::config::DaemonConfig;
 use crate::controller::CycleController;
 use crate::counters::Counters;
@@ -355,7 +356,14 @@ fn loop_thread<C: CycleController>(
             controller.warm_up();
             rt::prefault_stack(LOOP_STACK_PREFAULT);
             if ready.send(Ok(refusals)).is_ok() {
-                rt_loop::run(&mut controller, &mut subscriber, shared, cfg, &publisher);
+                rt_loop::run(
+                    &mut controller,
+                    &mut subscriber,
+                    &mut Monotonic,
+                    shared,
+                    cfg,
+                    &publisher,
+                );
             }
         }
         Err(e) => {

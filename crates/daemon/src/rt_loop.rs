@@ -7,7 +7,7 @@
 //! ([`crate::counters`]), two bounded lock-free queues (commands out, log events out) and one
 //! `Thread::unpark` per cycle to wake the publisher. Every loop inside is bounded.
 
-use crate::clock::{monotonic_ns, sleep_until_ns};
+use crate::clock::Clock;
 use crate::config::LoopConfig;
 use crate::controller::{CycleController, CycleInfo};
 use crate::counters::{add, bump};
@@ -300,10 +300,19 @@ fn accept_or_stale(
 }
 
 /// Run periods until a requested shutdown has brought the controller to rest (or
-/// `max_stop_cycles` have passed). `publisher` is woken after every enqueued command.
-pub fn run<C: CycleController, S: SetpointSource>(
+/// `max_stop_cycles` have passed). `publisher` is woken after every enqueued command. Time is
+/// read and slept on only through `clock` (the daemon: [`crate::clock::Monotonic`]; the fuzz
+/// and tests: a [`crate::clock::SimClock`]).
+///
+/// Deadline accounting, per period: a period executed after its deadline (its command
+/// enqueued after the end of the period) is an overrun, attributed to the wake-up
+/// (`overruns_wakeup`, wake-up latency over `wakeup_budget_ns`) or to compute
+/// (`overruns_compute`); a period not executed at all is skipped (`skipped_periods`); every
+/// such period is one `deadline_misses` (= overruns + skipped).
+pub fn run<C: CycleController, S: SetpointSource, K: Clock>(
     ctl: &mut C,
     src: &mut S,
+    clock: &mut K,
     shared: &Shared,
     cfg: &LoopConfig,
     publisher: &std::thread::Thread,
@@ -311,7 +320,7 @@ pub fn run<C: CycleController, S: SetpointSource>(
     let c = &shared.counters;
     let mut st = LoopState::new();
     let mut sched = Schedule::new(
-        monotonic_ns() + cfg.period_ns,
+        clock.now_ns() + cfg.period_ns,
         cfg.period_ns,
         cfg.overrun_policy,
     );
@@ -323,11 +332,12 @@ pub fn run<C: CycleController, S: SetpointSource>(
         &c.log_drops,
     );
     loop {
-        sleep_until_ns(sched.next_release_ns());
-        let wake_ns = monotonic_ns();
+        clock.sleep_until_ns(sched.next_release_ns());
+        let wake_ns = clock.now_ns();
         let w = sched.on_wake(wake_ns);
         if w.skipped > 0 {
             add(&c.skipped_periods, w.skipped);
+            add(&c.deadline_misses, w.skipped);
             if let Some(suppressed) = st.limits.skip.allow(wake_ns) {
                 shared.events.push(
                     LogEvent::PeriodsSkipped {
@@ -385,7 +395,7 @@ pub fn run<C: CycleController, S: SetpointSource>(
         if st.state == DaemonState::ShuttingDown {
             st.stop_cycles += 1;
         }
-        let end_ns = monotonic_ns();
+        let end_ns = clock.now_ns();
         let compute_ns = end_ns.saturating_sub(wake_ns);
 
         // Header, hand-off, wake the publisher.
@@ -419,6 +429,7 @@ pub fn run<C: CycleController, S: SetpointSource>(
 
         // Deadline accounting.
         if end_ns > w.deadline_ns {
+            bump(&c.deadline_misses);
             let cause = if w.wakeup_latency_ns > cfg.wakeup_budget_ns {
                 bump(&c.overruns_wakeup);
                 OverrunCause::WakeUp
@@ -617,5 +628,138 @@ mod tests {
         assert_eq!(c.rejected_mode.load(Relaxed), 1);
         assert_eq!(c.rejected_publisher.load(Relaxed), 1);
         assert_eq!(c.setpoints_superseded.load(Relaxed), 1);
+    }
+
+    /// A world for the real [`run`] on a [`crate::clock::SimClock`]: one setpoint per period,
+    /// wake-up delays per cycle, shutdown after `until` cycles; records the commands.
+    struct World<'a> {
+        sh: &'a Shared,
+        inbox: &'a core::cell::RefCell<Vec<(PublisherKey, TaskSetpoint)>>,
+        sleeps: u64,
+        late_ns: fn(u64) -> u64,
+        until: u64,
+        cmds: Vec<JointCommand>,
+    }
+
+    impl crate::clock::SimWorld for World<'_> {
+        fn sleep(&mut self, _now: u64, deadline: u64) -> u64 {
+            while let Some(s) = self.sh.commands.pop() {
+                self.cmds.push(s.cmd);
+            }
+            self.sleeps += 1;
+            self.inbox.borrow_mut().push((A, sp(self.sleeps)));
+            if self.sleeps == self.until {
+                self.sh.stop.store(true, Relaxed);
+            }
+            deadline + (self.late_ns)(self.sleeps)
+        }
+    }
+
+    struct Inbox<'a>(&'a core::cell::RefCell<Vec<(PublisherKey, TaskSetpoint)>>);
+
+    impl SetpointSource for Inbox<'_> {
+        fn try_next(&mut self) -> Result<Option<(PublisherKey, TaskSetpoint)>, ()> {
+            let mut v = self.0.borrow_mut();
+            Ok((!v.is_empty()).then(|| v.remove(0)))
+        }
+    }
+
+    /// Steps; a compute stall of 1.5 periods (simulated time) in step 20.
+    struct Ctl<'a> {
+        time: &'a core::cell::Cell<u64>,
+        steps: u64,
+    }
+
+    impl CycleController for Ctl<'_> {
+        fn step(&mut self, _: Option<&TaskSetpoint>, _: &CycleInfo, _: &mut JointCommand) -> u32 {
+            self.steps += 1;
+            if self.steps == 20 {
+                self.time.set(self.time.get() + 3 * MS / 2);
+            }
+            0
+        }
+        fn controlled_stop(&mut self, _: &CycleInfo, _: &mut JointCommand) -> crate::StopStatus {
+            crate::StopStatus {
+                at_rest: true,
+                code: 0,
+            }
+        }
+    }
+
+    #[test]
+    fn skipped_and_late_periods_are_deadline_misses_in_the_real_loop_on_a_simulated_clock() {
+        for policy in [
+            crate::config::OverrunPolicy::Skip,
+            crate::config::OverrunPolicy::CatchUp { max_cycles: 2 },
+        ] {
+            let mut sh = shared();
+            sh.commands = ArrayQueue::new(16);
+            let inbox = core::cell::RefCell::new(Vec::new());
+            let time = core::cell::Cell::new(5_000 * MS);
+            // Wake-ups: on time, except 3.5 periods late for period 9 and 0.3 late for
+            // period 39 (late, but done inside its period: no miss); step 20 computes 1.5
+            // periods (a compute overrun).
+            let world = World {
+                sh: &sh,
+                inbox: &inbox,
+                sleeps: 0,
+                late_ns: |k| match k {
+                    10 => 7 * MS / 2,
+                    40 => 3 * MS / 10,
+                    _ => 0,
+                },
+                until: 100,
+                cmds: Vec::new(),
+            };
+            let mut clock = crate::clock::SimClock::new(&time, world);
+            let mut ctl = Ctl {
+                time: &time,
+                steps: 0,
+            };
+            let cfg = LoopConfig {
+                period_ns: MS,
+                setpoint_timeout_ns: TIMEOUT,
+                wakeup_budget_ns: MS / 2,
+                overrun_policy: policy,
+                ..crate::DaemonConfig::default().loop_
+            };
+            run(
+                &mut ctl,
+                &mut Inbox(&inbox),
+                &mut clock,
+                &sh,
+                &cfg,
+                &std::thread::current(),
+            );
+            let s = sh.counters.snapshot(0);
+            println!("{policy:?}: {s:?}");
+            assert_eq!(
+                s.deadline_misses,
+                s.overruns_wakeup + s.overruns_compute + s.skipped_periods
+            );
+            assert_eq!(s.cycles, s.steps + s.skipped_periods);
+            assert_eq!(s.overruns_compute, 1, "the stalled step");
+            match policy {
+                crate::config::OverrunPolicy::Skip => {
+                    // Periods 10..=12 skipped; period 13 runs 0.5 late, inside its period.
+                    assert_eq!(s.skipped_periods, 3);
+                    assert_eq!(s.overruns_wakeup, 0);
+                    assert_eq!(s.catch_up_cycles, 0);
+                }
+                crate::config::OverrunPolicy::CatchUp { .. } => {
+                    // One skipped beyond the cap, two late periods back-to-back.
+                    assert_eq!(s.skipped_periods, 1);
+                    assert_eq!(s.catch_up_cycles, 2);
+                    assert_eq!(s.overruns_wakeup, 2);
+                }
+            }
+            assert_eq!(s.deadline_misses, 4, "3 + 1 and 1 + 2 + 1");
+            // Every command was enqueued and popped by the world, in sequence; the cycle index
+            // jumps by the skipped periods.
+            let cmds = &clock.world.cmds;
+            assert!(cmds.windows(2).all(|w| w[1].sequence == w[0].sequence + 1));
+            let jumps: u64 = cmds.windows(2).map(|w| w[1].cycle - w[0].cycle - 1).sum();
+            assert!(jumps <= s.skipped_periods);
+        }
     }
 }

@@ -99,6 +99,11 @@ fn loop_thread_does_not_allocate_in_steady_state() {
         "{status:?}"
     );
     assert_eq!(
+        status.deadline_misses,
+        status.overruns_wakeup + status.overruns_compute + status.skipped_periods,
+        "{status:?}"
+    );
+    assert_eq!(
         status.last_setpoint_sequence, 1_099,
         "the second client was heard"
     );

@@ -70,7 +70,7 @@ macro_rules! message {
 /// The three messages of the daemon's services.
 pub const MESSAGES: [Message; 3] = [
     message!(TaskSetpoint, "motiongen.TaskSetpoint", {
-        abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (2)";
+        abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (3)";
         mode: u32 => "uint32_t", "enum", "1 track, 2 target, 3 hold, 4 stop";
         sequence: u64 => "uint64_t", "count", "strictly increasing per stream, never 0";
         timestamp_ns: u64 => "uint64_t", "ns", "client send time, CLOCK_MONOTONIC (informational)";
@@ -79,7 +79,7 @@ pub const MESSAGES: [Message; 3] = [
         ydd: [f64; 5] => "double[5]", "m/s^2, rad/s^2", "task acceleration";
     }),
     message!(JointCommand, "motiongen.JointCommand", {
-        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (2)";
+        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (3)";
         status: u32 => "uint32_t", "code", "controller status/fault code of this step, 0 = ok";
         sequence: u64 => "uint64_t", "count", "+1 per command produced; a gap = a dropped command";
         cycle: u64 => "uint64_t", "count", "period index the command was computed in";
@@ -101,7 +101,7 @@ pub const MESSAGES: [Message; 3] = [
         h: f64 => "double", "1", "criterion: condition number of the manipulator Jacobian";
     }),
     message!(DaemonStatus, "motiongen.DaemonStatus", {
-        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (2)";
+        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (3)";
         state: u32 => "uint32_t", "enum", "DaemonState (see JointCommand.daemon_state)";
         rt_flags: u32 => "uint32_t", "bits", "granted: 1 SCHED_FIFO, 2 CPU affinity, 4 mlockall";
         controller_status: u32 => "uint32_t", "code", "status code of the most recent step";
@@ -138,12 +138,13 @@ pub const MESSAGES: [Message; 3] = [
         handoff_p99_ns: u64 => "uint64_t", "ns", "loop enqueue to command sent, 99th percentile";
         handoff_max_ns: u64 => "uint64_t", "ns", "loop enqueue to command sent, maximum";
         rejected_publisher: u64 => "uint64_t", "count", "setpoints ignored: another publisher than the live stream's (ABI 2)";
+        deadline_misses: u64 => "uint64_t", "count", "periods late (overruns_wakeup + overruns_compute) + periods skipped (ABI 3)";
     }),
 ];
 
 /// The joint-state message (robot → daemon, read once at start-up).
 pub const ACTUATOR_STATE: Message = message!(ActuatorState, "motiongen.ActuatorState", {
-    abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (2)";
+    abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (3)";
     n_actuated: u32 => "uint32_t", "count", "valid entries in theta; must be 6 (the hexapod's legs)";
     sequence: u64 => "uint64_t", "count", "+1 per sample (informational)";
     timestamp_ns: u64 => "uint64_t", "ns", "measurement time, publisher's CLOCK_MONOTONIC (informational)";

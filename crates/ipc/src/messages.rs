@@ -14,10 +14,11 @@ use core::mem::{align_of, offset_of, size_of};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the message layout. Bumped whenever any message changes size, order or meaning
-/// (2: `DaemonStatus.rejected_publisher` appended, 272 → 280 bytes).
+/// (2: `DaemonStatus.rejected_publisher` appended, 272 → 280 bytes; 3:
+/// `DaemonStatus.deadline_misses` appended, 280 → 288 bytes).
 /// The daemon stamps it into every message and into the `motiongen.abi_version` attribute of
 /// every service; clients refuse a daemon with another version.
-pub const ABI_VERSION: u32 = 2;
+pub const ABI_VERSION: u32 = 3;
 
 /// Capacity of the all-joints arrays (`q`, `qd`, `qdd`): 36 = 6 legs × 6 joints of a 6-UPS
 /// hexapod. Only the first `n_joints` entries are valid; the rest are zero.
@@ -267,11 +268,12 @@ impl Default for JointCommand {
 /// Health and counters of the daemon, service `{prefix}/status`, published by a non-real-time
 /// thread at the configured rate and once more, with `state = Stopped`, at exit.
 ///
-/// 280 bytes, 8-byte aligned. Counters are totals since start. Identities that hold in the
+/// 288 bytes, 8-byte aligned. Counters are totals since start. Identities that hold in the
 /// final status (and, up to the commands in flight, in every status):
-/// `cycles = steps + skipped_periods` and `steps = commands_published + command_drops +
+/// `cycles = steps + skipped_periods`, `steps = commands_published + command_drops +
 /// publish_errors`, hence `cycles = commands_published + (skipped_periods + command_drops +
-/// publish_errors)`. Latency figures are p50/p99/max since start with ≤ 3.2 % bucket error
+/// publish_errors)`, and `deadline_misses = overruns_wakeup + overruns_compute +
+/// skipped_periods`. Latency figures are p50/p99/max since start with ≤ 3.2 % bucket error
 /// (max is exact).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
 #[type_name("motiongen.DaemonStatus")]
@@ -352,6 +354,10 @@ pub struct DaemonStatus {
     /// Setpoints ignored: sent by another publisher while the loop is locked onto the live
     /// stream's publisher (ABI 2; appended, so every earlier offset is unchanged).
     pub rejected_publisher: u64,
+    /// Deadline misses: periods executed late (`overruns_wakeup + overruns_compute`) plus
+    /// periods skipped (`skipped_periods`) — every period whose command was not out by the end
+    /// of its own period (ABI 3; appended).
+    pub deadline_misses: u64,
 }
 
 /// Measured actuator positions, robot controller → daemon, on the joint-state service
@@ -415,13 +421,14 @@ const _: () = assert!(offset_of!(JointCommand, theta) == 928);
 const _: () = assert!(offset_of!(JointCommand, x) == 1072);
 const _: () = assert!(offset_of!(JointCommand, h) == 1120);
 
-const _: () = assert!(size_of::<DaemonStatus>() == 280);
+const _: () = assert!(size_of::<DaemonStatus>() == 288);
 const _: () = assert!(align_of::<DaemonStatus>() == 8);
 const _: () = assert!(offset_of!(DaemonStatus, sequence) == 16);
 const _: () = assert!(offset_of!(DaemonStatus, cycles) == 40);
 const _: () = assert!(offset_of!(DaemonStatus, wakeup_p50_ns) == 200);
 const _: () = assert!(offset_of!(DaemonStatus, handoff_max_ns) == 264);
 const _: () = assert!(offset_of!(DaemonStatus, rejected_publisher) == 272);
+const _: () = assert!(offset_of!(DaemonStatus, deadline_misses) == 280);
 
 const _: () = assert!(size_of::<ActuatorState>() == 72);
 const _: () = assert!(align_of::<ActuatorState>() == 8);
