@@ -317,28 +317,68 @@ pub fn run<C: CycleController, S: SetpointSource, K: Clock>(
     cfg: &LoopConfig,
     publisher: &std::thread::Thread,
 ) {
-    let c = &shared.counters;
-    let mut st = LoopState::new();
-    let mut sched = Schedule::new(
-        clock.now_ns() + cfg.period_ns,
-        cfg.period_ns,
-        cfg.overrun_policy,
-    );
-    c.state.store(st.state as u32, Relaxed);
-    shared.events.push(
-        LogEvent::LoopStarted {
-            period_ns: cfg.period_ns,
-        },
-        &c.log_drops,
-    );
-    loop {
-        clock.sleep_until_ns(sched.next_release_ns());
+    let mut l = Loop::start(clock, shared, cfg);
+    while l.period(ctl, src, clock, shared, cfg, publisher) {}
+    l.finish(shared);
+}
+
+/// The loop as a value: [`run`] is `start`, `period` until it returns false, `finish`. Public
+/// so that a test harness can execute the loop's periods one at a time (between them it may
+/// look at the command and the counters and choose what arrives next); the daemon and the fuzz
+/// call [`run`]. Pass the same `shared`, `cfg` and clock to every call.
+pub struct Loop {
+    st: LoopState,
+    sched: Schedule,
+}
+
+impl Loop {
+    /// State `Idle`, the first release one period from now.
+    pub fn start<K: Clock>(clock: &mut K, shared: &Shared, cfg: &LoopConfig) -> Self {
+        let c = &shared.counters;
+        let st = LoopState::new();
+        let sched = Schedule::new(
+            clock.now_ns() + cfg.period_ns,
+            cfg.period_ns,
+            cfg.overrun_policy,
+        );
+        c.state.store(st.state as u32, Relaxed);
+        shared.events.push(
+            LogEvent::LoopStarted {
+                period_ns: cfg.period_ns,
+            },
+            &c.log_drops,
+        );
+        Self { st, sched }
+    }
+
+    /// The state after the loop has left (`Stopped`).
+    pub fn finish(self, shared: &Shared) {
+        shared
+            .counters
+            .state
+            .store(DaemonState::Stopped as u32, Release);
+    }
+
+    /// One period: sleep to its release, drain, one controller call, hand-off, count. Returns
+    /// false when a requested shutdown has completed (at rest, or `max_stop_cycles` passed).
+    #[inline]
+    pub fn period<C: CycleController, S: SetpointSource, K: Clock>(
+        &mut self,
+        ctl: &mut C,
+        src: &mut S,
+        clock: &mut K,
+        shared: &Shared,
+        cfg: &LoopConfig,
+        publisher: &std::thread::Thread,
+    ) -> bool {
+        let c = &shared.counters;
+        clock.sleep_until_ns(self.sched.next_release_ns());
         let wake_ns = clock.now_ns();
-        let w = sched.on_wake(wake_ns);
+        let w = self.sched.on_wake(wake_ns);
         if w.skipped > 0 {
             add(&c.skipped_periods, w.skipped);
             add(&c.deadline_misses, w.skipped);
-            if let Some(suppressed) = st.limits.skip.allow(wake_ns) {
+            if let Some(suppressed) = self.st.limits.skip.allow(wake_ns) {
                 shared.events.push(
                     LogEvent::PeriodsSkipped {
                         cycle: w.cycle,
@@ -354,18 +394,18 @@ pub fn run<C: CycleController, S: SetpointSource, K: Clock>(
         }
         c.heartbeat.store(w.cycle, Relaxed);
 
-        let newest = drain(src, &mut st, shared, wake_ns);
+        let newest = drain(src, &mut self.st, shared, wake_ns);
 
         // State transitions.
-        if st.state != DaemonState::ShuttingDown && shared.stop.load(Relaxed) {
-            st.state = DaemonState::ShuttingDown;
-            st.stop_cycles = 0;
+        if self.st.state != DaemonState::ShuttingDown && shared.stop.load(Relaxed) {
+            self.st.state = DaemonState::ShuttingDown;
+            self.st.stop_cycles = 0;
             shared
                 .events
                 .push(LogEvent::ShutdownRequested { cycle: w.cycle }, &c.log_drops);
         }
         let accepted = accept_or_stale(
-            &mut st,
+            &mut self.st,
             shared,
             newest,
             w.cycle,
@@ -379,35 +419,35 @@ pub fn run<C: CycleController, S: SetpointSource, K: Clock>(
             release_ns: w.release_ns,
             period_ns: cfg.period_ns,
         };
-        let code = if st.state == DaemonState::Tracking {
-            st.at_rest = false;
-            ctl.step(accepted.as_ref(), &info, &mut st.cmd)
+        let code = if self.st.state == DaemonState::Tracking {
+            self.st.at_rest = false;
+            ctl.step(accepted.as_ref(), &info, &mut self.st.cmd)
         } else {
-            let s = ctl.controlled_stop(&info, &mut st.cmd);
-            if s.at_rest && !st.at_rest {
+            let s = ctl.controlled_stop(&info, &mut self.st.cmd);
+            if s.at_rest && !self.st.at_rest {
                 shared
                     .events
                     .push(LogEvent::AtRest { cycle: w.cycle }, &c.log_drops);
             }
-            st.at_rest = s.at_rest;
+            self.st.at_rest = s.at_rest;
             s.code
         };
-        if st.state == DaemonState::ShuttingDown {
-            st.stop_cycles += 1;
+        if self.st.state == DaemonState::ShuttingDown {
+            self.st.stop_cycles += 1;
         }
         let end_ns = clock.now_ns();
         let compute_ns = end_ns.saturating_sub(wake_ns);
 
         // Header, hand-off, wake the publisher.
-        st.cmd_sequence += 1;
-        let cmd = &mut st.cmd;
+        self.st.cmd_sequence += 1;
+        let cmd = &mut self.st.cmd;
         cmd.abi_version = ABI_VERSION;
         cmd.status = code;
-        cmd.sequence = st.cmd_sequence;
+        cmd.sequence = self.st.cmd_sequence;
         cmd.cycle = w.cycle;
-        cmd.setpoint_sequence = st.last_accepted;
+        cmd.setpoint_sequence = self.st.last_accepted;
         cmd.timestamp_ns = w.release_ns;
-        cmd.daemon_state = st.state as u32;
+        cmd.daemon_state = self.st.state as u32;
         cmd.compute_ns = compute_ns.min(u32::MAX as u64) as u32;
         cmd.wakeup_ns = w.wakeup_latency_ns.min(u32::MAX as u64) as u32;
         let stamped = Stamped {
@@ -416,10 +456,10 @@ pub fn run<C: CycleController, S: SetpointSource, K: Clock>(
         };
         if shared.commands.push(stamped).is_err() {
             bump(&c.command_drops);
-            if st.limits.drop.allow(end_ns).is_some() {
+            if self.st.limits.drop.allow(end_ns).is_some() {
                 shared.events.push(
                     LogEvent::CommandDropped {
-                        sequence: st.cmd_sequence,
+                        sequence: self.st.cmd_sequence,
                     },
                     &c.log_drops,
                 );
@@ -437,7 +477,7 @@ pub fn run<C: CycleController, S: SetpointSource, K: Clock>(
                 bump(&c.overruns_compute);
                 OverrunCause::Compute
             };
-            if let Some(suppressed) = st.limits.overrun.allow(end_ns) {
+            if let Some(suppressed) = self.st.limits.overrun.allow(end_ns) {
                 shared.events.push(
                     LogEvent::Overrun {
                         cycle: w.cycle,
@@ -454,10 +494,10 @@ pub fn run<C: CycleController, S: SetpointSource, K: Clock>(
         c.compute.record(compute_ns);
         add(&c.cycles, 1 + w.skipped);
         bump(&c.steps);
-        c.last_command_sequence.store(st.cmd_sequence, Relaxed);
+        c.last_command_sequence.store(self.st.cmd_sequence, Relaxed);
         c.controller_status.store(code, Relaxed);
-        c.state.store(st.state as u32, Relaxed);
-        if let Some(suppressed) = st.limits.status.update(code, end_ns) {
+        c.state.store(self.st.state as u32, Relaxed);
+        if let Some(suppressed) = self.st.limits.status.update(code, end_ns) {
             shared.events.push(
                 LogEvent::ControllerStatus {
                     cycle: w.cycle,
@@ -468,21 +508,21 @@ pub fn run<C: CycleController, S: SetpointSource, K: Clock>(
             );
         }
 
-        if st.state == DaemonState::ShuttingDown
-            && (st.at_rest || st.stop_cycles >= cfg.max_stop_cycles)
+        if self.st.state == DaemonState::ShuttingDown
+            && (self.st.at_rest || self.st.stop_cycles >= cfg.max_stop_cycles)
         {
-            if !st.at_rest {
+            if !self.st.at_rest {
                 shared.events.push(
                     LogEvent::StopIncomplete {
-                        cycles: st.stop_cycles,
+                        cycles: self.st.stop_cycles,
                     },
                     &c.log_drops,
                 );
             }
-            break;
+            return false;
         }
+        true
     }
-    c.state.store(DaemonState::Stopped as u32, Release);
 }
 
 #[cfg(test)]
