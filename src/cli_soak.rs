@@ -5,37 +5,49 @@
 //! gimbal-lock margin of φy, at a type-II singularity, task velocity/acceleration just over the
 //! limits) and malformed (NaN/Inf anywhere, huge values, unknown modes, wrong ABI, repeated or
 //! backward sequences, jumps), mixed with stream jitter, stalls and silences — and one checker
-//! of the output invariant: every command is finite, inside the q, q̇ and q̈ limits, on the
-//! constraint manifold (Φ(q, x) = 0, φz included) and carries a strictly increasing sequence.
+//! of the output invariant ([`Invariant`]): every command is finite, inside the q, q̇ and q̈
+//! limits, on the constraint manifold (Φ(q, x) = 0, φz included), carries a strictly increasing
+//! sequence, and follows the previous command by one sample within what q̈_max allows (position
+//! step and velocity step).
 //!
 //! Two drivers share them:
-//! - [`fuzz`] drives [`MotionController`] directly, without IPC, through [`FakeLoop`], a copy of
-//!   the daemon loop's intake rules (ABI/mode/finiteness/sequence check via
-//!   [`motiongen_daemon::rt_loop::validate`], stale timeout → `controlled_stop`, shutdown stop).
-//!   It also feeds malformed setpoints straight to `step` (past the loop's checks) and injects
-//!   perturbations of the controller state. `tests/faults_fuzz.rs` runs it at CI size.
+//! - [`fuzz`] runs the **real daemon loop** ([`motiongen_daemon::rt_loop::run`]) on a simulated
+//!   clock ([`SimClock`]) with a simulated setpoint subscriber ([`Inbox`]) and no IPC, driving
+//!   [`MotionController`] through [`Scripted`], which also feeds malformed setpoints straight to
+//!   `step` (past the loop's checks) and injects perturbations of the controller state. The
+//!   world runs while the loop sleeps: it checks every command the loop enqueued, and the
+//!   client publishes at 1×, 2×, 10× or 0.5× the loop rate, in bursts or with stalls, while the
+//!   loop itself wakes late now and then (skipped periods) or overruns ([`ClientTiming`],
+//!   [`ROTATION`]). [`SimLoop`] runs the same loop one period at a time for the fault tests.
+//!   `tests/faults_fuzz.rs` runs the fuzz at CI size and proves its cycles allocation-free.
 //! - [`soak_daemon`] runs the real daemon (`motiongen run`) and client processes that stream the
 //!   same generator through iceoryx2; the clients are killed (SIGKILL) and restarted at random.
 //!   A monitor checks every command it receives, that the daemon never stops and that its
 //!   counters account for every cycle; the run ends with SIGTERM (controlled stop, exit 0).
 //!
-//! Cold code: this is a test tool, it allocates freely.
+//! Cold code: this is a test tool, it allocates freely — except in what runs during the
+//! simulated loop's periods ([`Scripted`], [`SimSource`]), which the allocation test counts.
 
 use crate::app_config::{self, AppConfig, DEFAULT_CONFIG, DEFAULT_ROBOT};
 use crate::cli_daemon::DEMO_SCENARIO;
 use motiongen_motion::{codes, InjectedFault, MotionController, MotionEvents};
 use motiongen_client::Client;
 use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
-use motiongen_daemon::clock::{monotonic_ns, sleep_until_ns};
-use motiongen_daemon::events::RejectReason;
-use motiongen_daemon::rt_loop::{validate, MAX_DRAIN};
-use motiongen_daemon::{CycleController, CycleInfo};
+use core::sync::atomic::Ordering::Relaxed;
+use motiongen_daemon::clock::{monotonic_ns, sleep_until_ns, SimClock, SimWorld};
+use motiongen_daemon::config::{LoopConfig, OverrunPolicy};
+use motiongen_daemon::events::LogEvent;
+use motiongen_daemon::rt_loop::{self, PublisherKey, SetpointSource};
+use motiongen_daemon::{CycleController, CycleInfo, Shared, StatusCode, StopStatus};
 use motiongen_ipc::messages::{
     DaemonState, DaemonStatus, JointCommand, SetpointMode, TaskSetpoint, ABI_VERSION,
 };
+use motiongen_ipc::qos;
 use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, Vector36, NQ};
 use nalgebra::{Vector5, Vector6};
 use serde_json::json;
+use std::cell::{Cell, RefCell};
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -119,16 +131,6 @@ pub enum World {
 }
 
 impl World {
-    /// The order blocks of the fuzz cycle through.
-    pub const ROTATION: [World; 6] = [
-        World::Milling,
-        World::MillingAltGains,
-        World::Singular,
-        World::SingularFixedPhiZ,
-        World::Milling,
-        World::Milling,
-    ];
-
     /// Short name.
     pub fn name(self) -> &'static str {
         match self {
@@ -238,6 +240,19 @@ pub struct InvariantStats {
     pub off_manifold: u64,
     /// Sequence numbers not strictly increasing.
     pub sequence_errors: u64,
+    /// Consecutive commands (sequence k−1, k) whose position step is not what the previous
+    /// velocity and an acceleration within the limit give over one sample, for some joint:
+    /// |q_k − q_{k−1} − q̇_{k−1}·dt| > ½·q̈_max·dt²·(1 + 1e-9) (revolute Δq wrapped to (−π, π]).
+    pub position_steps: u64,
+    /// Consecutive commands whose velocity step exceeds what the acceleration limit allows over
+    /// one sample, for some joint: |q̇_k − q̇_{k−1}| > q̈_max·dt·(1 + 1e-9).
+    pub velocity_jumps: u64,
+    /// Of `velocity_jumps`: a command with q̇ = 0 after a moving one (a stop published as a
+    /// velocity step).
+    pub velocity_steps: u64,
+    /// Consecutive pairs not checked against each other (a command missing between them: the
+    /// daemon soak's monitor missed one).
+    pub unpaired: u64,
     /// Largest |Φ(q, x)|∞ seen.
     pub max_residual: f64,
     /// Largest max_i |q̇_i|/q̇_max,i and |q̈_i|/q̈_max,i seen.
@@ -247,8 +262,11 @@ pub struct InvariantStats {
     /// Between consecutive commands: largest max_i |Δq_i|/(q̇_max,i·dt) (finite-difference
     /// velocity over its limit).
     pub max_step_velocity_ratio: f64,
-    /// Largest max_i |Δq̇_i|/(q̈_max,i·dt) (finite-difference acceleration over its limit).
+    /// Largest max_i |Δq̇_i|/(q̈_max,i·dt) (finite-difference acceleration over its limit; a
+    /// violation above 1 + 1e-9).
     pub max_step_acceleration_ratio: f64,
+    /// Largest max_i |q_k − q_{k−1} − q̇_{k−1}·dt| / (½·q̈_max,i·dt²) (a violation above 1 + 1e-9).
+    pub max_position_step_ratio: f64,
     /// Consecutive pairs whose finite-difference velocity exceeds the q̇ limit.
     pub step_velocity_over: u64,
     /// Consecutive pairs whose finite-difference acceleration exceeds the q̈ limit by > 1 %.
@@ -257,11 +275,27 @@ pub struct InvariantStats {
     pub status: Vec<u64>,
     /// The first violation, described.
     pub first_violation: Option<String>,
-    /// The largest finite-difference velocity and acceleration steps, described.
+    /// The largest consecutive-command steps, described (the newest 8 records).
     pub worst_steps: Vec<String>,
 }
 
-/// Checks every command of one controller's output stream.
+impl InvariantStats {
+    /// Violations of the invariant (must be 0): every kind counted once per command.
+    pub fn violations(&self) -> u64 {
+        self.non_finite
+            + self.outside_limits
+            + self.off_manifold
+            + self.sequence_errors
+            + self.position_steps
+            + self.velocity_jumps
+    }
+}
+
+/// Checks every command of one controller's output stream: each command finite, inside the q,
+/// q̇, q̈ limits, on the constraint manifold, with an increasing sequence; and each against the
+/// previous one (when their sequences are consecutive): the position step within what q̇_{k−1}
+/// and q̈_max allow over one sample, the velocity step within q̈_max·dt (tolerance 1e-9
+/// relative, no exception). The one checker of the fuzz, the daemon soak and the fault tests.
 pub struct Invariant {
     model: HexapodModel,
     lim: JointLimitArrays<NQ>,
@@ -275,6 +309,9 @@ fn wrap_pi(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
     a - t * (a / t).round()
 }
+
+/// Relative tolerance of the sample-to-sample bounds.
+const STEP_TOL: f64 = 1.0 + 1e-9;
 
 impl Invariant {
     /// For `model` at sample time `dt_s`.
@@ -335,7 +372,7 @@ impl Invariant {
         if !finite {
             s.non_finite += 1;
             self.violation(c, "not finite (or wrong joint count)".into());
-            self.prev = Some(*c);
+            self.prev = None; // nothing to compare the next one with
             return false;
         }
         let l = self.lim;
@@ -375,54 +412,99 @@ impl Invariant {
                 format!("constraint residual {res:.3e}, theta consistent {theta_ok}"),
             );
         }
-        if let Some(p) = self.prev {
-            let s = &mut self.s;
-            let dt = self.dt_s;
-            let (mut rv, mut ra) = (0.0f64, 0.0f64);
-            for i in 0..NQ {
-                let dq = if i % 6 == 2 {
-                    c.q[i] - p.q[i]
-                } else {
-                    wrap_pi(c.q[i] - p.q[i])
-                };
-                rv = rv.max(dq.abs() / (l.qd_max[i] * dt));
-                ra = ra.max((c.qd[i] - p.qd[i]).abs() / (l.qdd_max[i] * dt));
-            }
-            if rv > 1.0 && rv > s.max_step_velocity_ratio
-                || ra > 1.01 && ra > s.max_step_acceleration_ratio
-            {
-                if s.worst_steps.len() >= 8 {
-                    s.worst_steps.remove(0);
-                }
-                s.worst_steps.push(format!(
-                    "cycle {} status {} (previous {}) state {}: |dq|/(qd_max dt) {rv:.3}, |dqd|/(qdd_max dt) {ra:.3}",
-                    c.cycle, c.status, p.status, c.daemon_state
-                ));
-            }
-            s.max_step_velocity_ratio = s.max_step_velocity_ratio.max(rv);
-            s.max_step_acceleration_ratio = s.max_step_acceleration_ratio.max(ra);
-            s.step_velocity_over += (rv > 1.0) as u64;
-            s.step_acceleration_over += (ra > 1.01) as u64;
+        match self.prev {
+            Some(p) if c.sequence == p.sequence + 1 => ok &= self.check_pair(&p, c),
+            Some(_) => self.s.unpaired += 1,
+            None => {}
         }
         self.prev = Some(*c);
         ok
     }
 
+    /// The sample-to-sample part of [`Self::check`]: `c` follows `p` by one sample.
+    fn check_pair(&mut self, p: &JointCommand, c: &JointCommand) -> bool {
+        let s = &mut self.s;
+        let l = self.lim;
+        let dt = self.dt_s;
+        // Per joint: finite-difference velocity ratio (statistics), velocity-step and
+        // position-step ratios (violations above 1 + 1e-9), and the worst joint of each.
+        let (mut rv, mut ra, mut rp) = (0.0f64, 0.0f64, 0.0f64);
+        let (mut ja, mut jp) = (0usize, 0usize);
+        for i in 0..NQ {
+            let dq = if i % 6 == 2 {
+                c.q[i] - p.q[i]
+            } else {
+                wrap_pi(c.q[i] - p.q[i])
+            };
+            rv = rv.max(dq.abs() / (l.qd_max[i] * dt));
+            let a = (c.qd[i] - p.qd[i]).abs() / (l.qdd_max[i] * dt);
+            if a > ra {
+                (ra, ja) = (a, i);
+            }
+            let d = (dq - p.qd[i] * dt).abs() / (0.5 * l.qdd_max[i] * dt * dt);
+            if d > rp {
+                (rp, jp) = (d, i);
+            }
+        }
+        let mut ok = true;
+        if rp > STEP_TOL {
+            s.position_steps += 1;
+            ok = false;
+        }
+        if ra > STEP_TOL {
+            s.velocity_jumps += 1;
+            ok = false;
+            let stopped = c.qd.iter().all(|v| *v == 0.0);
+            if stopped && p.qd.iter().any(|v| *v != 0.0) {
+                s.velocity_steps += 1;
+            }
+        }
+        if (rv > 1.0 && rv > s.max_step_velocity_ratio)
+            || (ra > STEP_TOL && ra > s.max_step_acceleration_ratio)
+            || (rp > STEP_TOL && rp > s.max_position_step_ratio)
+        {
+            if s.worst_steps.len() >= 8 {
+                s.worst_steps.remove(0);
+            }
+            s.worst_steps.push(format!(
+                "cycle {} status {} (previous {}) state {}: |dq|/(qd_max dt) {rv:.3}, |dqd|/(qdd_max dt) {ra:.3} (joint {ja}), |dq - qd dt|/(qdd_max dt^2/2) {rp:.3} (joint {jp})",
+                c.cycle, c.status, p.status, c.daemon_state
+            ));
+        }
+        s.max_step_velocity_ratio = s.max_step_velocity_ratio.max(rv);
+        s.max_step_acceleration_ratio = s.max_step_acceleration_ratio.max(ra);
+        s.max_position_step_ratio = s.max_position_step_ratio.max(rp);
+        s.step_velocity_over += (rv > 1.0) as u64;
+        s.step_acceleration_over += (ra > 1.01) as u64;
+        if !ok {
+            let m = format!(
+                "step from command {}: joint {ja} qd {} -> {} (|dqd|/(qdd_max dt) {ra:.3}), joint {jp} q {} -> {} with qd {} (|dq - qd dt|/(qdd_max dt^2/2) {rp:.3}); status {} -> {}",
+                p.sequence, p.qd[ja], c.qd[ja], p.q[jp], c.q[jp], p.qd[jp], p.status, c.status
+            );
+            self.violation(c, m);
+        }
+        ok
+    }
+
     /// Number of violations of the invariant.
     pub fn violations(&self) -> u64 {
-        self.s.non_finite + self.s.outside_limits + self.s.off_manifold + self.s.sequence_errors
+        self.s.violations()
     }
 }
 
 // ---------------------------------------------------------------------------------------------
-// The loop's intake rules, without IPC
+// The real loop on a simulated clock
 // ---------------------------------------------------------------------------------------------
 
-/// Counters of [`FakeLoop`] (the same identities as the daemon's).
+/// Counters of the loop as the fuzz reports them: the daemon's own counters
+/// ([`motiongen_daemon::counters::Counters`], read after the block) plus the controller calls
+/// the fuzz's wrapper saw.
 #[derive(Clone, Debug, Default)]
 pub struct LoopCounters {
-    /// Cycles run.
+    /// Periods elapsed (executed or skipped).
     pub cycles: u64,
+    /// Periods executed (= commands produced).
+    pub executed: u64,
     /// `step` calls.
     pub steps: u64,
     /// `controlled_stop` calls.
@@ -439,122 +521,582 @@ pub struct LoopCounters {
     pub rejected_mode: u64,
     /// Rejected: not finite.
     pub rejected_non_finite: u64,
+    /// Ignored: another publisher than the live stream's.
+    pub rejected_publisher: u64,
     /// Stale-stream events.
     pub stale_events: u64,
+    /// Periods skipped.
+    pub skipped_periods: u64,
+    /// Overruns (late periods), wake-up / compute.
+    pub overruns_wakeup: u64,
+    /// See `overruns_wakeup`.
+    pub overruns_compute: u64,
+    /// Late periods executed back-to-back (catch-up policy).
+    pub catch_up_cycles: u64,
+    /// Deadline misses (late + skipped periods).
+    pub deadline_misses: u64,
     /// Malformed setpoints handed straight to `step`, past the loop's checks.
     pub bypassed: u64,
 }
 
-/// The daemon loop's per-cycle logic (`crates/daemon/src/rt_loop.rs`) without clock and IPC:
-/// drain and validate, state machine (idle/tracking/stale/shutting down), one controller call,
-/// header. Kept in step with `rt_loop::run` by hand; the intake check itself is the loop's
-/// own [`validate`].
-pub struct FakeLoop {
-    /// Loop state.
-    pub state: DaemonState,
-    floor: u64,
-    last_accepted: u64,
-    last_accept_cycle: u64,
-    timeout_cycles: u64,
-    period_ns: u64,
-    cmd_sequence: u64,
-    /// Counters.
-    pub c: LoopCounters,
+impl LoopCounters {
+    fn from_status(s: &DaemonStatus) -> Self {
+        Self {
+            cycles: s.cycles,
+            executed: s.steps,
+            accepted: s.setpoints_accepted,
+            superseded: s.setpoints_superseded,
+            rejected_abi: s.rejected_abi,
+            rejected_sequence: s.rejected_sequence,
+            rejected_mode: s.rejected_mode,
+            rejected_non_finite: s.rejected_non_finite,
+            rejected_publisher: s.rejected_publisher,
+            stale_events: s.stale_events,
+            skipped_periods: s.skipped_periods,
+            overruns_wakeup: s.overruns_wakeup,
+            overruns_compute: s.overruns_compute,
+            catch_up_cycles: s.catch_up_cycles,
+            deadline_misses: s.deadline_misses,
+            ..Default::default()
+        }
+    }
 }
 
-impl FakeLoop {
-    /// With the setpoint timeout in cycles and the period.
-    pub fn new(timeout_cycles: u64, period_ns: u64) -> Self {
+/// A fresh [`Shared`] for a simulated loop (nobody else reads it).
+pub fn sim_shared(cfg: &LoopConfig) -> Shared {
+    let mut c = cfg.clone();
+    c.log_queue_capacity = c.log_queue_capacity.max(16);
+    c.command_queue_capacity = c.command_queue_capacity.max(4);
+    Shared::new(&c)
+}
+
+/// Per-publisher buffer of the setpoint subscriber (iceoryx2 keeps the newest this many per
+/// connection; safe overflow drops the oldest).
+const SUB_BUFFER: usize = qos::SETPOINT.subscriber_buffer_size;
+
+/// What the simulated clients published since the loop last drained: the iceoryx2 subscriber's
+/// buffers in one preallocated queue, with the same overflow rule (newest
+/// [`qos::SETPOINT`]`.subscriber_buffer_size` per publisher kept). Publishing within capacity
+/// does not allocate.
+pub struct Inbox {
+    q: VecDeque<(PublisherKey, TaskSetpoint)>,
+    /// Setpoints lost to a full subscriber buffer (oldest dropped).
+    pub overflow: u64,
+}
+
+impl Default for Inbox {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Inbox {
+    /// Empty, room for every publisher's buffer.
+    pub fn new() -> Self {
         Self {
-            state: DaemonState::Idle,
-            floor: 0,
-            last_accepted: 0,
-            last_accept_cycle: 0,
-            timeout_cycles,
-            period_ns,
-            cmd_sequence: 0,
-            c: LoopCounters::default(),
+            q: VecDeque::with_capacity(SUB_BUFFER * qos::SETPOINT.max_publishers + 1),
+            overflow: 0,
         }
     }
 
-    /// One cycle: `msgs` arrived since the last one (oldest first); `bypass`, if the loop is
-    /// tracking, is handed to `step` instead of the accepted setpoint. Returns
-    /// (status code, at rest) — `at_rest` only meaningful for stop cycles.
+    /// `key` publishes `sp`.
+    pub fn publish(&mut self, key: PublisherKey, sp: TaskSetpoint) {
+        if self.q.iter().filter(|(k, _)| *k == key).count() >= SUB_BUFFER {
+            if let Some(i) = self.q.iter().position(|(k, _)| *k == key) {
+                self.q.remove(i);
+                self.overflow += 1;
+            }
+        }
+        if self.q.len() == self.q.capacity() {
+            // More publishers than the service allows: the oldest is lost.
+            self.q.pop_front();
+            self.overflow += 1;
+        }
+        self.q.push_back((key, sp));
+    }
+
+    /// Buffered setpoints.
+    pub fn len(&self) -> usize {
+        self.q.len()
+    }
+
+    /// Nothing buffered.
+    pub fn is_empty(&self) -> bool {
+        self.q.is_empty()
+    }
+}
+
+/// The loop's [`SetpointSource`] over an [`Inbox`].
+pub struct SimSource<'a>(pub &'a RefCell<Inbox>);
+
+impl SetpointSource for SimSource<'_> {
+    fn try_next(&mut self) -> Result<Option<(PublisherKey, TaskSetpoint)>, ()> {
+        Ok(self.0.borrow_mut().q.pop_front())
+    }
+}
+
+/// What the fuzz world scripts for the next controller call (set during the loop's sleep,
+/// taken by [`Scripted`] in the next period).
+#[derive(Default)]
+pub struct Script {
+    /// A malformed setpoint to hand straight to `step` instead of the loop's (if tracking).
+    pub bypass: Cell<Option<TaskSetpoint>>,
+    /// A perturbation of the controller state, applied before the next call.
+    pub inject: Cell<Option<InjectedFault>>,
+    /// Simulated compute time of the next call, ns (added to the simulated clock).
+    pub compute_ns: Cell<u64>,
+    /// `step` calls.
+    pub steps: Cell<u64>,
+    /// `controlled_stop` calls.
+    pub stops: Cell<u64>,
+    /// Setpoints handed past the loop's checks.
+    pub bypassed: Cell<u64>,
+    /// `at_rest` of the most recent `controlled_stop`.
+    pub at_rest: Cell<bool>,
+}
+
+/// The fuzz's [`CycleController`]: the real [`MotionController`] plus what the world scripts
+/// per cycle (malformed setpoints past the loop's checks, state perturbations, compute time).
+/// Allocation-free: everything it adds is `Cell`s.
+pub struct Scripted<'a> {
+    /// The motion controller.
+    pub ctl: MotionController,
+    /// The script.
+    pub script: &'a Script,
+    /// The simulated clock's time (advanced by the scripted compute time).
+    pub time: &'a Cell<u64>,
+}
+
+impl Scripted<'_> {
+    #[inline]
+    fn before(&mut self) {
+        if let Some(f) = self.script.inject.take() {
+            self.ctl.inject_fault(f);
+        }
+    }
+    #[inline]
+    fn after(&self) {
+        let dt = self.script.compute_ns.take();
+        self.time.set(self.time.get() + dt);
+    }
+}
+
+impl CycleController for Scripted<'_> {
+    fn warm_up(&mut self) {
+        self.ctl.warm_up();
+    }
+
+    fn step(
+        &mut self,
+        setpoint: Option<&TaskSetpoint>,
+        info: &CycleInfo,
+        cmd: &mut JointCommand,
+    ) -> StatusCode {
+        self.before();
+        let s = self.script;
+        s.steps.set(s.steps.get() + 1);
+        let code = match s.bypass.take() {
+            Some(b) => {
+                s.bypassed.set(s.bypassed.get() + 1);
+                self.ctl.step(Some(&b), info, cmd)
+            }
+            None => self.ctl.step(setpoint, info, cmd),
+        };
+        self.after();
+        code
+    }
+
+    fn controlled_stop(&mut self, info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
+        self.before();
+        let s = self.script;
+        s.stops.set(s.stops.get() + 1);
+        s.bypass.set(None); // only meaningful while tracking
+        let r = self.ctl.controlled_stop(info, cmd);
+        s.at_rest.set(r.at_rest);
+        self.after();
+        r
+    }
+}
+
+/// Simulated time at which every simulated loop starts (any value; far from 0).
+pub const SIM_T0_NS: u64 = 1_000_000_000_000;
+
+/// The real daemon loop ([`rt_loop::Loop`], the code of [`rt_loop::run`]) executed one period at
+/// a time on a simulated clock, for tests that choose each period's input after looking at the
+/// previous command: what arrives per period, from which publisher, how late the loop wakes.
+pub struct SimLoop {
+    /// The loop's shared state (counters, command queue).
+    pub shared: Shared,
+    /// The loop's configuration.
+    pub cfg: LoopConfig,
+    lp: Option<rt_loop::Loop>,
+    clock: StepClock,
+    inbox: RefCell<Inbox>,
+    /// The publisher of [`Self::cycle`]'s messages.
+    pub key: PublisherKey,
+    thread: std::thread::Thread,
+}
+
+/// The clock of [`SimLoop`]: on time, or late by what the harness asked for the next wake-up.
+struct StepClock {
+    now: u64,
+    late_ns: u64,
+}
+
+impl motiongen_daemon::clock::Clock for StepClock {
+    fn now_ns(&mut self) -> u64 {
+        self.now
+    }
+    fn sleep_until_ns(&mut self, deadline_ns: u64) {
+        self.now = self.now.max(deadline_ns) + std::mem::take(&mut self.late_ns);
+    }
+}
+
+/// Records the `at_rest` of the controller's stop calls for [`SimLoop::cycle`].
+struct Observed<'c, C> {
+    inner: &'c mut C,
+    at_rest: bool,
+}
+
+impl<C: CycleController> CycleController for Observed<'_, C> {
+    fn warm_up(&mut self) {
+        self.inner.warm_up()
+    }
+    fn step(
+        &mut self,
+        sp: Option<&TaskSetpoint>,
+        info: &CycleInfo,
+        cmd: &mut JointCommand,
+    ) -> StatusCode {
+        self.at_rest = false;
+        self.inner.step(sp, info, cmd)
+    }
+    fn controlled_stop(&mut self, info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
+        let r = self.inner.controlled_stop(info, cmd);
+        self.at_rest = r.at_rest;
+        r
+    }
+}
+
+impl SimLoop {
+    /// A loop with `cfg` (of the world's daemon config), not started yet.
+    pub fn new(cfg: &LoopConfig) -> Self {
+        Self {
+            shared: sim_shared(cfg),
+            cfg: cfg.clone(),
+            lp: None,
+            clock: StepClock {
+                now: SIM_T0_NS,
+                late_ns: 0,
+            },
+            inbox: RefCell::new(Inbox::new()),
+            key: PublisherKey(1),
+            thread: std::thread::current(),
+        }
+    }
+
+    /// The next wake-up comes `ns` late (≥ one period: the loop skips or catches up periods).
+    pub fn wake_late(&mut self, ns: u64) {
+        self.clock.late_ns = ns;
+    }
+
+    /// Ask for the shutdown (SIGTERM): the next periods are a controlled stop, and the loop ends
+    /// at rest.
+    pub fn shutdown(&self) {
+        self.shared.stop.store(true, Relaxed);
+    }
+
+    /// `msgs` (oldest first) are published by `key` before the next period.
+    pub fn publish(&mut self, key: PublisherKey, msgs: &[TaskSetpoint]) {
+        let mut b = self.inbox.borrow_mut();
+        for m in msgs {
+            b.publish(key, *m);
+        }
+    }
+
+    /// Whether the loop has ended (a shutdown completed).
+    pub fn finished(&self) -> bool {
+        self.lp.is_none() && self.shared.counters.loop_done.load(Relaxed)
+    }
+
+    /// One period of the real loop with `msgs` (oldest first) arriving from [`Self::key`]:
+    /// returns the period's command and, for a controlled-stop period, whether the controller
+    /// reported rest. `None` once the loop has ended (a shutdown completed).
     pub fn cycle<C: CycleController>(
         &mut self,
         ctl: &mut C,
         msgs: &[TaskSetpoint],
-        bypass: Option<&TaskSetpoint>,
-        shutdown: bool,
-        cmd: &mut JointCommand,
-    ) -> (u32, bool) {
-        let mut newest: Option<TaskSetpoint> = None;
-        for sp in msgs.iter().take(MAX_DRAIN) {
-            let floor = newest.map_or(self.floor, |n| n.sequence);
-            match validate(sp, floor) {
-                Ok(()) => {
-                    if newest.is_some() {
-                        self.c.superseded += 1;
-                    }
-                    newest = Some(*sp);
-                }
-                Err(RejectReason::AbiVersion) => self.c.rejected_abi += 1,
-                Err(RejectReason::Sequence) => self.c.rejected_sequence += 1,
-                Err(RejectReason::Mode) => self.c.rejected_mode += 1,
-                Err(RejectReason::NonFinite) => self.c.rejected_non_finite += 1,
-            }
+    ) -> Option<(JointCommand, bool)> {
+        if self.finished() {
+            return None;
         }
-        let cycle = self.c.cycles;
-        if shutdown {
-            self.state = DaemonState::ShuttingDown;
-        }
-        let mut accepted = None;
-        if self.state != DaemonState::ShuttingDown {
-            if let Some(sp) = newest {
-                self.floor = sp.sequence;
-                self.last_accepted = sp.sequence;
-                self.last_accept_cycle = cycle;
-                self.c.accepted += 1;
-                self.state = DaemonState::Tracking;
-                accepted = Some(sp);
-            } else if self.state == DaemonState::Tracking
-                && cycle - self.last_accept_cycle > self.timeout_cycles
-            {
-                self.state = DaemonState::Stale;
-                self.floor = 0;
-                self.c.stale_events += 1;
-            }
-        }
-        let info = CycleInfo {
-            cycle,
-            release_ns: cycle * self.period_ns,
-            period_ns: self.period_ns,
+        self.publish(self.key, msgs);
+        let lp = self
+            .lp
+            .get_or_insert_with(|| rt_loop::Loop::start(&mut self.clock, &self.shared, &self.cfg));
+        let mut obs = Observed {
+            inner: ctl,
+            at_rest: false,
         };
-        let (code, at_rest) = if self.state == DaemonState::Tracking {
-            self.c.steps += 1;
-            let sp = match bypass {
-                Some(b) => {
-                    self.c.bypassed += 1;
-                    Some(b)
+        let go_on = lp.period(
+            &mut obs,
+            &mut SimSource(&self.inbox),
+            &mut self.clock,
+            &self.shared,
+            &self.cfg,
+            &self.thread,
+        );
+        if !go_on {
+            if let Some(l) = self.lp.take() {
+                l.finish(&self.shared);
+            }
+            self.shared.counters.loop_done.store(true, Relaxed);
+        }
+        let mut cmd = None;
+        while let Some(s) = self.shared.commands.pop() {
+            cmd = Some(s.cmd);
+        }
+        while self.shared.events.pop().is_some() {}
+        cmd.map(|c| (c, obs.at_rest))
+    }
+
+    /// The loop's counters as a status record.
+    pub fn status(&self) -> DaemonStatus {
+        self.shared.counters.snapshot(self.clock.now)
+    }
+}
+
+/// How the simulated client publishes, relative to the loop's period (plus the generator's own
+/// stream jitter: lost, late, stalled samples, phase slips, two in one period).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClientTiming {
+    /// One setpoint per period.
+    Nominal,
+    /// Twice the loop rate: two setpoints per period, consecutive sequences, samples dt/2 apart.
+    Double,
+    /// Ten times the loop rate (10 kHz).
+    Tenfold,
+    /// Half the loop rate: one setpoint every other period, samples 2·dt apart.
+    Half,
+    /// Bursts: the client's setpoints are held back 1–8 periods, then arrive together (the
+    /// subscriber keeps the newest 16 per publisher); 2× the loop rate.
+    Bursty,
+    /// Client stalls of 5–40 ms, then resumes either continuing the stream where it stopped
+    /// (late from then on) or jumping ahead to the wall-clock sample; more late wake-ups of the
+    /// loop (skipped periods) and compute overruns; catch-up policy in odd blocks.
+    Stalling,
+}
+
+impl ClientTiming {
+    /// Client ticks per `den` loop periods: (num, den).
+    pub fn rate(self) -> (u64, u64) {
+        match self {
+            ClientTiming::Nominal | ClientTiming::Stalling => (1, 1),
+            ClientTiming::Double | ClientTiming::Bursty => (2, 1),
+            ClientTiming::Tenfold => (10, 1),
+            ClientTiming::Half => (1, 2),
+        }
+    }
+
+    /// Short name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ClientTiming::Nominal => "1x",
+            ClientTiming::Double => "2x",
+            ClientTiming::Tenfold => "10x",
+            ClientTiming::Half => "0.5x",
+            ClientTiming::Bursty => "bursts",
+            ClientTiming::Stalling => "stalls",
+        }
+    }
+
+    /// Every mode.
+    pub const ALL: [ClientTiming; 6] = [
+        ClientTiming::Nominal,
+        ClientTiming::Double,
+        ClientTiming::Tenfold,
+        ClientTiming::Half,
+        ClientTiming::Bursty,
+        ClientTiming::Stalling,
+    ];
+}
+
+/// Timing events the fuzz world produced (per kind), for the report.
+#[derive(Clone, Debug, Default)]
+pub struct TimingCounts {
+    /// Late wake-ups of the loop injected (0.3–4 periods).
+    pub late_wakeups: u64,
+    /// Compute stalls injected (0.5–2 periods).
+    pub compute_stalls: u64,
+    /// Client stalls resumed continuing the stream, and jumping ahead to the wall clock.
+    pub client_stalls: [u64; 2],
+    /// Bursts.
+    pub bursts: u64,
+    /// Setpoints lost to a full subscriber buffer.
+    pub overflow: u64,
+    /// Setpoints sent by a second (foreign) publisher.
+    pub foreign: u64,
+}
+
+/// The foreign publisher of the fuzz (a second client).
+const FOREIGN: PublisherKey = PublisherKey(0xF0E1_0000);
+
+/// The simulated world of one fuzz block, run by the [`SimClock`] while the real loop sleeps:
+/// checks every command the loop enqueued, then runs the client(s) up to the next wake-up.
+struct FuzzWorld<'a, 'f> {
+    shared: &'a Shared,
+    inbox: &'a RefCell<Inbox>,
+    script: &'a Script,
+    gen: Generator,
+    inv: Invariant,
+    rng: Rng,
+    timing: ClientTiming,
+    period_ns: u64,
+    tick_ns: u64,
+    next_tick_ns: u64,
+    stall_until_ns: u64,
+    stall_continue: bool,
+    burst_until_ns: u64,
+    held: Vec<TaskSetpoint>,
+    msgs: Vec<TaskSetpoint>,
+    stream: u64,
+    last: Option<JointCommand>,
+    sleeps: u64,
+    cycles: u64,
+    counts: TimingCounts,
+    incomplete: bool,
+    on_command: &'f mut dyn FnMut(&JointCommand),
+    window: Option<&'f dyn Fn(bool)>,
+    trace: bool,
+}
+
+impl FuzzWorld<'_, '_> {
+    fn key(&self) -> PublisherKey {
+        PublisherKey(0x100 + self.stream as u128)
+    }
+
+    /// Check and record every command the loop enqueued since the last sleep.
+    fn collect(&mut self) {
+        while let Some(s) = self.shared.commands.pop() {
+            let c = s.cmd;
+            let ok = self.inv.check(&c);
+            if self.trace && (self.last.is_none_or(|l| l.status != c.status) || !ok) {
+                eprintln!(
+                    "cycle {} status {} state {} ok {ok} ep {:?} x {:?}",
+                    c.cycle, c.status, c.daemon_state, self.gen.ep, c.x
+                );
+            }
+            (self.on_command)(&c);
+            self.last = Some(c);
+        }
+        while let Some(e) = self.shared.events.pop() {
+            if matches!(e, LogEvent::StopIncomplete { .. }) {
+                self.incomplete = true;
+            }
+        }
+    }
+
+    /// Run the client(s) for every client tick before `wake_ns`.
+    fn clients(&mut self, wake_ns: u64) {
+        let direct_scale = self.gen.g.rate;
+        while self.next_tick_ns < wake_ns {
+            let t = self.next_tick_ns;
+            self.next_tick_ns += self.tick_ns;
+            if t < self.stall_until_ns {
+                if !self.stall_continue {
+                    // Jumping ahead: the stream's samples pass, nothing is sent.
+                    self.gen.now_ns = t;
+                    self.gen.tick(self.last.as_ref(), &mut self.msgs);
                 }
-                None => accepted.as_ref(),
-            };
-            (ctl.step(sp, &info, cmd), false)
+                continue;
+            }
+            match self.timing {
+                ClientTiming::Stalling if self.rng.chance(1.0 / 1500.0) => {
+                    self.stall_until_ns = t + self.rng.between(5, 40) * 1_000_000;
+                    self.stall_continue = self.rng.chance(0.5);
+                    self.counts.client_stalls[!self.stall_continue as usize] += 1;
+                    continue;
+                }
+                ClientTiming::Bursty if t >= self.burst_until_ns && self.rng.chance(1.0 / 400.0) => {
+                    self.burst_until_ns = t + self.rng.between(1, 8) * self.period_ns;
+                    self.counts.bursts += 1;
+                }
+                _ => {}
+            }
+            if self.rng.chance(0.0002 / direct_scale) {
+                // A second client publishes (ignored while the stream is live; may take the
+                // lock when none is).
+                self.counts.foreign += 1;
+                let sp = TaskSetpoint::new(
+                    1 + self.rng.below(1000),
+                    t,
+                    SetpointMode::Hold,
+                    [0.0; 5],
+                    [0.0; 5],
+                    [0.0; 5],
+                );
+                self.inbox.borrow_mut().publish(FOREIGN, sp);
+            }
+            self.gen.now_ns = t;
+            let new_streams = self.gen.counts.new_streams;
+            let (bypass, inject) = self.gen.tick(self.last.as_ref(), &mut self.msgs);
+            if self.gen.counts.new_streams != new_streams {
+                self.stream += 1; // a restarted client is a new publisher
+            }
+            if bypass.is_some() {
+                self.script.bypass.set(bypass);
+            }
+            if inject.is_some() {
+                self.script.inject.set(inject);
+            }
+            let key = self.key();
+            if t < self.burst_until_ns {
+                self.held.extend_from_slice(&self.msgs);
+            } else {
+                let mut inbox = self.inbox.borrow_mut();
+                for m in self.held.drain(..).chain(self.msgs.iter().copied()) {
+                    inbox.publish(key, m);
+                }
+            }
+        }
+        if self.next_tick_ns >= self.burst_until_ns && !self.held.is_empty() {
+            let key = self.key();
+            let mut inbox = self.inbox.borrow_mut();
+            for m in self.held.drain(..) {
+                inbox.publish(key, m);
+            }
+        }
+    }
+}
+
+impl SimWorld for FuzzWorld<'_, '_> {
+    fn sleep(&mut self, _now_ns: u64, deadline_ns: u64) -> u64 {
+        if let Some(w) = self.window {
+            w(false);
+        }
+        self.collect();
+        self.sleeps += 1;
+        let mut wake = deadline_ns;
+        if self.sleeps > self.cycles {
+            self.shared.stop.store(true, Relaxed);
         } else {
-            self.c.stops += 1;
-            let s = ctl.controlled_stop(&info, cmd);
-            (s.code, s.at_rest)
-        };
-        self.cmd_sequence += 1;
-        cmd.abi_version = ABI_VERSION;
-        cmd.status = code;
-        cmd.sequence = self.cmd_sequence;
-        cmd.cycle = cycle;
-        cmd.setpoint_sequence = self.last_accepted;
-        cmd.timestamp_ns = info.release_ns;
-        cmd.daemon_state = self.state as u32;
-        self.c.cycles += 1;
-        (code, at_rest)
+            let stalling = self.timing == ClientTiming::Stalling;
+            let f = if stalling { 10.0 } else { 1.0 };
+            if self.rng.chance(0.0005 * f) {
+                self.counts.late_wakeups += 1;
+                wake += (self.rng.range(0.3, 4.0) * self.period_ns as f64) as u64;
+            }
+            if self.rng.chance(0.0003 * f) {
+                self.counts.compute_stalls += 1;
+                let c = (self.rng.range(0.5, 2.0) * self.period_ns as f64) as u64;
+                self.script.compute_ns.set(c);
+            }
+            self.clients(wake);
+        }
+        if let Some(w) = self.window {
+            w(true);
+        }
+        wake
     }
 }
 
@@ -641,6 +1183,9 @@ pub struct GenSetup {
     milling: Option<(TaskTrajectory, Vec<f64>)>,
     /// Straight-to-controller malformed setpoints and state perturbations (direct drive only).
     direct: bool,
+    /// Generator ticks (client samples) per loop period: episode lengths scale with it, so an
+    /// episode lasts as long in time at any client rate.
+    rate: f64,
 }
 
 impl GenSetup {
@@ -673,7 +1218,15 @@ impl GenSetup {
             half,
             milling,
             direct,
+            rate: 1.0,
         })
+    }
+
+    /// The client publishes `num` samples per `den` loop periods (sample time dt·den/num).
+    pub fn with_rate(mut self, num: u64, den: u64) -> Self {
+        self.rate = num as f64 / den as f64;
+        self.dt_s /= self.rate;
+        self
     }
 }
 
@@ -688,6 +1241,9 @@ pub struct Generator {
     still: u32,
     backlog: Option<TaskSetpoint>,
     target_picks: u64,
+    last_fb_sequence: u64,
+    /// Publication time of this tick's setpoints (their `timestamp_ns`), set by the driver.
+    pub now_ns: u64,
     /// What was generated.
     pub counts: GenCounts,
 }
@@ -708,8 +1264,21 @@ impl Generator {
             still: 0,
             backlog: None,
             target_picks: 0,
+            last_fb_sequence: 0,
+            now_ns: 0,
             counts: GenCounts::default(),
         }
+    }
+
+    /// A duration of between `a` and `b` loop periods, in ticks.
+    fn dur(&mut self, a: u64, b: u64) -> u32 {
+        let n = self.rng.between(a, b) as f64 * self.g.rate;
+        (n.round() as u32).max(1)
+    }
+
+    /// `n` loop periods in ticks.
+    fn periods(&self, n: u64) -> u32 {
+        ((n as f64 * self.g.rate).round() as u32).max(1)
     }
 
     fn next_seq(&mut self) -> u64 {
@@ -725,7 +1294,7 @@ impl Generator {
         ydd: [f64; 5],
     ) -> TaskSetpoint {
         let s = self.next_seq();
-        TaskSetpoint::new(s, monotonic_ns(), mode, y, yd, ydd)
+        TaskSetpoint::new(s, self.now_ns, mode, y, yd, ydd)
     }
 
     fn random_pose(&mut self) -> Vector5<f64> {
@@ -828,7 +1397,7 @@ impl Generator {
                 let goal = self.pick_target(phi_z);
                 Episode::Target {
                     goal,
-                    left: self.rng.between(200, 3000) as u32,
+                    left: self.dur(200, 3000),
                     at_goal: 0,
                     then: None,
                 }
@@ -840,7 +1409,7 @@ impl Generator {
                 let (sp, _) = traj.sample(t0_s);
                 Episode::Target {
                     goal: arr(&sp.y),
-                    left: 10_000,
+                    left: self.periods(10_000),
                     at_goal: 0,
                     then: Some(TrackKind::Milling { t0_s }),
                 }
@@ -856,7 +1425,7 @@ impl Generator {
                     a * self.rng.range(-1.0, 1.0)
                 });
                 Episode::WaitRest {
-                    left: 3000,
+                    left: self.periods(3000),
                     then: TrackKind::Cosine { amp, omega },
                 }
             }
@@ -869,34 +1438,34 @@ impl Generator {
                     .map(|i| v[i].abs() / (self.g.a_max[i] * self.rng.range(0.5, 1.05)))
                     .fold(self.g.dt_s, f64::max);
                 Episode::WaitRest {
-                    left: 3000,
+                    left: self.periods(3000),
                     then: TrackKind::Wall { v, t_ramp_s },
                 }
             }
             75..=79 => {
                 self.counts.episodes[4] += 1;
                 Episode::Hold {
-                    left: self.rng.between(10, 600) as u32,
+                    left: self.dur(10, 600),
                     stop: false,
                 }
             }
             80..=84 => {
                 self.counts.episodes[5] += 1;
                 Episode::Hold {
-                    left: self.rng.between(10, 600) as u32,
+                    left: self.dur(10, 600),
                     stop: true,
                 }
             }
             85..=94 => {
                 self.counts.episodes[6] += 1;
                 Episode::Silence {
-                    left: self.rng.between(1, 150) as u32,
+                    left: self.dur(1, 150),
                 }
             }
             _ => {
                 self.counts.episodes[7] += 1;
                 Episode::Garbage {
-                    left: self.rng.between(1, 50) as u32,
+                    left: self.dur(1, 50),
                 }
             }
         };
@@ -1002,7 +1571,7 @@ impl Generator {
         };
         TaskSetpoint::new(
             0,
-            monotonic_ns(),
+            self.now_ns,
             SetpointMode::Track,
             arr(&y),
             arr(&yd),
@@ -1026,21 +1595,29 @@ impl Generator {
     ) -> (Option<TaskSetpoint>, Option<InjectedFault>) {
         out.clear();
         let (x, status) = fb.map_or(([f64::NAN; 6], 0), |c| (c.x, c.status));
-        if x[..5] == self.last_x[..5] {
-            self.still += 1;
-        } else {
-            self.still = 0;
+        // Counters of feedback (still, at goal) advance once per new command, whatever the
+        // client's rate.
+        let seq = fb.map_or(0, |c| c.sequence);
+        let fresh = seq != self.last_fb_sequence;
+        self.last_fb_sequence = seq;
+        if fresh {
+            if x[..5] == self.last_x[..5] {
+                self.still += 1;
+            } else {
+                self.still = 0;
+            }
         }
         self.last_x = x;
         let phi_z = if x[5].is_finite() { x[5] } else { 0.0 };
         let mut bypass = None;
         let mut inject = None;
         if self.g.direct {
-            if self.rng.chance(0.002) {
+            let r = self.g.rate;
+            if self.rng.chance(0.002 / r) {
                 self.counts.bypass += 1;
                 bypass = Some(self.garbage());
             }
-            if self.rng.chance(0.0005) {
+            if self.rng.chance(0.0005 / r) {
                 self.counts.injections += 1;
                 inject = Some(match self.rng.below(4) {
                     0 => InjectedFault::PhiZOffset(self.rng.range(-0.5, 0.5)),
@@ -1065,10 +1642,17 @@ impl Generator {
                 then,
             } => {
                 let at = (0..5).all(|i| (x[i] - goal[i]).abs() < 1e-9);
-                let at_goal = if at { at_goal + 1 } else { 0 };
+                let at_goal = match (at, fresh) {
+                    (false, _) => 0,
+                    (true, true) => at_goal + 1,
+                    (true, false) => at_goal,
+                };
                 if left == 0 || at_goal > 20 {
                     self.ep = match then {
-                        Some(t) if at_goal > 20 => Episode::WaitRest { left: 100, then: t },
+                        Some(t) if at_goal > 20 => Episode::WaitRest {
+                            left: self.periods(100),
+                            then: t,
+                        },
                         _ => Episode::Idle,
                     };
                 } else {
@@ -1077,7 +1661,7 @@ impl Generator {
                         out.push(m);
                     }
                     // Retarget mid-way now and then.
-                    let goal = if then.is_none() && self.rng.chance(0.0005) {
+                    let goal = if then.is_none() && self.rng.chance(0.0005 / self.g.rate) {
                         self.counts.targets[0] += 1;
                         arr(&self.random_pose())
                     } else {
@@ -1107,7 +1691,7 @@ impl Generator {
                         kind: then,
                         y0,
                         k: 0,
-                        n: self.rng.between(100, 4000),
+                        n: self.dur(100, 4000) as u64,
                         corrupt,
                         jitter,
                         stall: 0,
@@ -1156,12 +1740,12 @@ impl Generator {
                         }
                         2 => {
                             self.counts.jitter[2] += 1;
-                            stall = self.rng.between(2, 80) as u32;
+                            stall = self.dur(2, 80);
                             send = false;
                         }
                         _ => {
                             self.counts.jitter[3] += 1;
-                            slip = self.rng.between(1, 200) as u32;
+                            slip = self.dur(1, 200);
                         }
                     }
                 }
@@ -1250,19 +1834,70 @@ impl Generator {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Direct drive
+// Direct drive: the real loop, a simulated clock, no IPC
 // ---------------------------------------------------------------------------------------------
+
+/// One block of the fuzz: a robot world, a client timing, an overrun policy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Block {
+    /// Robot, start pose, gains.
+    pub world: World,
+    /// How the client publishes.
+    pub timing: ClientTiming,
+    /// The loop's overrun policy is catch-up (else skip).
+    pub catch_up: bool,
+}
+
+impl Block {
+    /// "world/timing[/catch-up]".
+    pub fn name(&self) -> String {
+        format!(
+            "{}/{}{}",
+            self.world.name(),
+            self.timing.name(),
+            if self.catch_up { "/catch-up" } else { "" }
+        )
+    }
+}
+
+/// The order blocks of the fuzz cycle through: every robot world at 1×, then the client
+/// timings (2×, 10×, 0.5×, bursts, stalls with both policies) in the milling and singular
+/// worlds.
+pub const ROTATION: [Block; 12] = {
+    const fn b(world: World, timing: ClientTiming, catch_up: bool) -> Block {
+        Block {
+            world,
+            timing,
+            catch_up,
+        }
+    }
+    use ClientTiming::*;
+    [
+        b(World::Milling, Nominal, false),
+        b(World::Milling, Tenfold, false),
+        b(World::MillingAltGains, Nominal, false),
+        b(World::Milling, Double, false),
+        b(World::Singular, Nominal, false),
+        b(World::Milling, Half, false),
+        b(World::SingularFixedPhiZ, Nominal, false),
+        b(World::Milling, Bursty, false),
+        b(World::Milling, Stalling, true),
+        b(World::MillingAltGains, Tenfold, false),
+        b(World::Singular, Stalling, false),
+        b(World::MillingAltGains, Bursty, true),
+    ]
+};
 
 /// Result of [`fuzz`].
 #[derive(Clone, Debug, Default)]
 pub struct FuzzReport {
     /// Seed.
     pub seed: u64,
-    /// Cycles run (all blocks, shutdown stops included).
+    /// Periods elapsed (all blocks, shutdown stops and skipped periods included).
     pub cycles: u64,
     /// Wall time, s.
     pub seconds: f64,
-    /// Blocks run per world.
+    /// Blocks run per kind ([`Block::name`]).
     pub blocks: Vec<(String, u64)>,
     /// Output checks (all blocks).
     pub inv: InvariantStats,
@@ -1270,25 +1905,25 @@ pub struct FuzzReport {
     pub lp: LoopCounters,
     /// Generator counts (all blocks).
     pub gen: GenCounts,
+    /// Client and loop timing events (all blocks).
+    pub timing: TimingCounts,
     /// Motion-layer rejections by code (all blocks).
     pub rejections: Vec<u64>,
     /// Shutdowns that did not reach rest within the loop's bound.
     pub shutdowns_incomplete: u64,
-    /// Cycles a shutdown stop took, maximum.
+    /// Periods a shutdown stop took, maximum.
     pub max_shutdown_cycles: u64,
     /// Motion-layer fault handling (all blocks).
     pub events: MotionEvents,
-    /// Blocks with FROZEN cycles: (block, world, count).
-    pub frozen_blocks: Vec<(u64, String, u64)>,
+    /// Blocks whose motion layer published a brake that breaks the invariant:
+    /// (block, kind, count).
+    pub breach_blocks: Vec<(u64, String, u64)>,
 }
 
 impl FuzzReport {
     /// Violations of the invariant (must be 0).
     pub fn violations(&self) -> u64 {
-        self.inv.non_finite
-            + self.inv.outside_limits
-            + self.inv.off_manifold
-            + self.inv.sequence_errors
+        self.inv.violations()
     }
 }
 
@@ -1298,6 +1933,10 @@ fn add_stats(a: &mut InvariantStats, b: &InvariantStats) {
     a.outside_limits += b.outside_limits;
     a.off_manifold += b.off_manifold;
     a.sequence_errors += b.sequence_errors;
+    a.position_steps += b.position_steps;
+    a.velocity_jumps += b.velocity_jumps;
+    a.velocity_steps += b.velocity_steps;
+    a.unpaired += b.unpaired;
     a.max_residual = a.max_residual.max(b.max_residual);
     a.max_qd_ratio = a.max_qd_ratio.max(b.max_qd_ratio);
     a.max_qdd_ratio = a.max_qdd_ratio.max(b.max_qdd_ratio);
@@ -1305,6 +1944,7 @@ fn add_stats(a: &mut InvariantStats, b: &InvariantStats) {
     a.max_step_acceleration_ratio = a
         .max_step_acceleration_ratio
         .max(b.max_step_acceleration_ratio);
+    a.max_position_step_ratio = a.max_position_step_ratio.max(b.max_position_step_ratio);
     a.step_velocity_over += b.step_velocity_over;
     a.step_acceleration_over += b.step_acceleration_over;
     if a.status.len() < b.status.len() {
@@ -1321,6 +1961,7 @@ fn add_stats(a: &mut InvariantStats, b: &InvariantStats) {
 
 fn add_loop(a: &mut LoopCounters, b: &LoopCounters) {
     a.cycles += b.cycles;
+    a.executed += b.executed;
     a.steps += b.steps;
     a.stops += b.stops;
     a.accepted += b.accepted;
@@ -1329,7 +1970,13 @@ fn add_loop(a: &mut LoopCounters, b: &LoopCounters) {
     a.rejected_sequence += b.rejected_sequence;
     a.rejected_mode += b.rejected_mode;
     a.rejected_non_finite += b.rejected_non_finite;
+    a.rejected_publisher += b.rejected_publisher;
     a.stale_events += b.stale_events;
+    a.skipped_periods += b.skipped_periods;
+    a.overruns_wakeup += b.overruns_wakeup;
+    a.overruns_compute += b.overruns_compute;
+    a.catch_up_cycles += b.catch_up_cycles;
+    a.deadline_misses += b.deadline_misses;
     a.bypassed += b.bypassed;
 }
 
@@ -1352,104 +1999,176 @@ fn add_gen(a: &mut GenCounts, b: &GenCounts) {
     a.new_streams += b.new_streams;
 }
 
-/// Cycles per block of [`fuzz`] (each block: a fresh controller in the next [`World`]).
-pub const BLOCK_CYCLES: u64 = 20_000;
+fn add_timing(a: &mut TimingCounts, b: &TimingCounts) {
+    a.late_wakeups += b.late_wakeups;
+    a.compute_stalls += b.compute_stalls;
+    a.client_stalls[0] += b.client_stalls[0];
+    a.client_stalls[1] += b.client_stalls[1];
+    a.bursts += b.bursts;
+    a.overflow += b.overflow;
+    a.foreign += b.foreign;
+}
 
-/// Run one block: `cycles` cycles of the generator through [`FakeLoop`] into a fresh
-/// [`MotionController`] of `world`, then a shutdown stop. `on_command` sees every command.
+fn add_events(e: &mut MotionEvents, f: &MotionEvents) {
+    e.drift_corrections += f.drift_corrections;
+    e.stop_fallbacks += f.stop_fallbacks;
+    e.lookahead_fallbacks += f.lookahead_fallbacks;
+    e.invariant_breaches += f.invariant_breaches;
+    e.slowed_retries += f.slowed_retries;
+    e.gate_refusals += f.gate_refusals;
+    e.jumps_blended += f.jumps_blended;
+    e.track_partial += f.track_partial;
+}
+
+/// Cycles per block of [`fuzz`] (each block: a fresh controller and loop, the next [`Block`]).
+pub const BLOCK_CYCLES: u64 = 10_000;
+
+/// Run one block: the real daemon loop ([`rt_loop::run`]) on a simulated clock, driving a fresh
+/// [`MotionController`] of `block.world` (wrapped in [`Scripted`]) for `cycles` executed
+/// periods of the generator's streams at the block's client timing, then a shutdown stop.
+/// `on_command` sees every command (after the invariant checked it). `window`, if given, is
+/// called with `true` when the loop's code starts running (world code done) and `false` when
+/// the world's code starts (the allocation test counts in between).
 pub fn fuzz_block(
-    world: World,
+    block: Block,
     seed: u64,
     cycles: u64,
     on_command: &mut dyn FnMut(&JointCommand),
+    window: Option<&dyn Fn(bool)>,
 ) -> Result<FuzzReport, String> {
-    let cfg = world.config()?;
-    let mut ctl = MotionController::new(&cfg.model, &cfg.motion)?;
+    let mut cfg = block.world.config()?;
+    if block.catch_up {
+        cfg.daemon.loop_.overrun_policy = OverrunPolicy::CatchUp { max_cycles: 4 };
+    }
+    let lc = cfg.daemon.loop_.clone();
+    let time = Cell::new(SIM_T0_NS);
+    let script = Script::default();
+    let mut ctl = Scripted {
+        ctl: MotionController::new(&cfg.model, &cfg.motion)?,
+        script: &script,
+        time: &time,
+    };
     ctl.warm_up();
-    let period_ns = cfg.daemon.loop_.period_ns;
-    let timeout = cfg.daemon.loop_.setpoint_timeout_ns / period_ns;
-    let mut lp = FakeLoop::new(timeout, period_ns);
-    let mut gen = Generator::new(seed, GenSetup::new(world, &cfg, true)?);
-    let mut inv = Invariant::new(&cfg.model, cfg.motion.controller.dt_s);
-    let mut cmd = JointCommand::EMPTY;
-    let mut last: Option<JointCommand> = None;
-    let mut msgs = Vec::with_capacity(8);
-    let trace = std::env::var_os("MOTIONGEN_FUZZ_TRACE").is_some();
-    for _ in 0..cycles {
-        let (bypass, inject) = gen.tick(last.as_ref(), &mut msgs);
-        if let Some(f) = inject {
-            ctl.inject_fault(f);
-        }
-        lp.cycle(&mut ctl, &msgs, bypass.as_ref(), false, &mut cmd);
-        let ok = inv.check(&cmd);
-        if trace {
-            if let Some(l) = &last {
-                let lim = cfg.model.joint_limits();
-                let (mut wi, mut wr) = (0, 0.0);
-                for i in 0..36 {
-                    let r = (cmd.qd[i] - l.qd[i]).abs() / (lim.qdd_max[i] * 1e-3);
-                    if r > wr {
-                        (wi, wr) = (i, r);
-                    }
-                }
-                if wr > 1.01 {
-                    eprintln!(
-                        "STEP cycle {} joint {wi} ratio {wr:.2}: qd {} -> {}, qdd {} -> {}, q {} -> {}, h {} -> {}, status {} -> {}, phi_z {} -> {}",
-                        cmd.cycle, l.qd[wi], cmd.qd[wi], l.qdd[wi], cmd.qdd[wi], l.q[wi], cmd.q[wi], l.h, cmd.h, l.status, cmd.status, l.x[5], cmd.x[5]
-                    );
-                }
-            }
-        }
-        if trace && (last.is_none_or(|l| l.status != cmd.status) || !ok) {
-            eprintln!(
-                "cycle {} status {} state {} ok {ok} ep {:?} msgs {:?} bypass {:?} inject {:?} x {:?}",
-                cmd.cycle, cmd.status, cmd.daemon_state, gen.ep,
-                msgs.iter().map(|m| (m.mode, m.sequence, m.y)).collect::<Vec<_>>(),
-                bypass.map(|b| (b.mode, b.y)), inject, cmd.x
-            );
-        }
-        on_command(&cmd);
-        last = Some(cmd);
+    let shared = sim_shared(&lc);
+    let inbox = RefCell::new(Inbox::new());
+    let (num, den) = block.timing.rate();
+    let gen = Generator::new(
+        seed,
+        GenSetup::new(block.world, &cfg, true)?.with_rate(num, den),
+    );
+    let tick_ns = lc.period_ns * den / num;
+    let world = FuzzWorld {
+        shared: &shared,
+        inbox: &inbox,
+        script: &script,
+        gen,
+        inv: Invariant::new(&cfg.model, cfg.motion.controller.dt_s),
+        rng: Rng::new(seed ^ 0x7157_11AE),
+        timing: block.timing,
+        period_ns: lc.period_ns,
+        tick_ns,
+        // The client's ticks fall half a tick before the loop's releases.
+        next_tick_ns: SIM_T0_NS + lc.period_ns - tick_ns / 2,
+        stall_until_ns: 0,
+        stall_continue: false,
+        burst_until_ns: 0,
+        held: Vec::with_capacity(4096),
+        msgs: Vec::with_capacity(64),
+        stream: 0,
+        last: None,
+        sleeps: 0,
+        cycles,
+        counts: TimingCounts::default(),
+        incomplete: false,
+        on_command,
+        window,
+        trace: std::env::var_os("MOTIONGEN_FUZZ_TRACE").is_some(),
+    };
+    let mut clock = SimClock::new(&time, world);
+    let me = std::thread::current();
+    if let Some(w) = window {
+        w(true);
     }
-    // Shutdown (SIGTERM): controlled stop until at rest, bounded as the daemon's.
-    let max_stop = cfg.daemon.loop_.max_stop_cycles;
-    let mut n = 0;
-    let mut rest = false;
-    while n < max_stop && !rest {
-        let (_, at_rest) = lp.cycle(&mut ctl, &[], None, true, &mut cmd);
-        inv.check(&cmd);
-        on_command(&cmd);
-        rest = at_rest;
-        n += 1;
+    rt_loop::run(
+        &mut ctl,
+        &mut SimSource(&inbox),
+        &mut clock,
+        &shared,
+        &lc,
+        &me,
+    );
+    if let Some(w) = window {
+        w(false);
     }
-    if rest {
+    let mut world = clock.world;
+    world.collect(); // the last period's command
+    let mut inv = world.inv;
+    let rest = script.at_rest.get() && !world.incomplete;
+    if let Some(c) = &world.last {
         // At rest means q̇ = q̈ = 0.
-        if cmd.qd.iter().chain(&cmd.qdd).any(|v| *v != 0.0) {
+        if rest && c.qd.iter().chain(&c.qdd).any(|v| *v != 0.0) {
             inv.s.outside_limits += 1;
             inv.s
                 .first_violation
                 .get_or_insert("at_rest reported while moving".into());
         }
     }
-    let mut rep = FuzzReport {
+    let status = shared.counters.snapshot(time.get());
+    let mut lp = LoopCounters::from_status(&status);
+    lp.steps = script.steps.get();
+    lp.stops = script.stops.get();
+    lp.bypassed = script.bypassed.get();
+    let mut timing = world.counts;
+    timing.overflow = inbox.borrow().overflow;
+    Ok(FuzzReport {
         seed,
-        cycles: lp.c.cycles,
-        blocks: vec![(world.name().to_string(), 1)],
+        cycles: status.cycles,
+        blocks: vec![(block.name(), 1)],
         inv: inv.s,
-        lp: lp.c,
-        gen: gen.counts,
-        rejections: ctl.rejections().to_vec(),
+        lp,
+        gen: world.gen.counts,
+        timing,
+        rejections: ctl.ctl.rejections().to_vec(),
         shutdowns_incomplete: (!rest) as u64,
-        max_shutdown_cycles: n,
-        events: *ctl.events(),
+        max_shutdown_cycles: status.steps.saturating_sub(cycles),
+        events: *ctl.ctl.events(),
         ..Default::default()
-    };
-    rep.lp.cycles = rep.cycles;
-    Ok(rep)
+    })
 }
 
-/// The direct-drive fuzz: `cycles` cycles in blocks of [`BLOCK_CYCLES`] rotating through
-/// [`World::ROTATION`], seeds derived from `seed`.
+/// Add block `b`'s report `r` (block kind `name`) into `total`.
+fn add_block(total: &mut FuzzReport, b: u64, name: &str, mut r: FuzzReport) {
+    if r.events.invariant_breaches > 0 {
+        total
+            .breach_blocks
+            .push((b, name.to_string(), r.events.invariant_breaches));
+    }
+    for w in r.inv.worst_steps.iter_mut() {
+        *w = format!("block {b} ({name}): {w}");
+    }
+    if let Some(v) = r.inv.first_violation.as_mut() {
+        *v = format!("block {b} ({name}): {v}");
+    }
+    total.cycles += r.cycles;
+    add_stats(&mut total.inv, &r.inv);
+    add_loop(&mut total.lp, &r.lp);
+    add_gen(&mut total.gen, &r.gen);
+    add_timing(&mut total.timing, &r.timing);
+    for (x, y) in total.rejections.iter_mut().zip(&r.rejections) {
+        *x += y;
+    }
+    total.shutdowns_incomplete += r.shutdowns_incomplete;
+    add_events(&mut total.events, &r.events);
+    total.max_shutdown_cycles = total.max_shutdown_cycles.max(r.max_shutdown_cycles);
+    match total.blocks.iter_mut().find(|(w, _)| w == name) {
+        Some(e) => e.1 += 1,
+        None => total.blocks.push((name.to_string(), 1)),
+    }
+}
+
+/// The direct-drive fuzz: `cycles` executed periods in blocks of [`BLOCK_CYCLES`] rotating
+/// through [`ROTATION`], seeds derived from `seed`. `MOTIONGEN_FUZZ_ONLY_BLOCK=b` runs block b
+/// only (to replay a report's block).
 pub fn fuzz(cycles: u64, seed: u64) -> Result<FuzzReport, String> {
     let t0 = Instant::now();
     let mut total = FuzzReport {
@@ -1461,59 +2180,27 @@ pub fn fuzz(cycles: u64, seed: u64) -> Result<FuzzReport, String> {
         rejections: vec![0; 16],
         ..Default::default()
     };
+    let only = std::env::var("MOTIONGEN_FUZZ_ONLY_BLOCK")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok());
     let mut done = 0;
-    let mut b = 0usize;
+    let mut b = 0u64;
     while done < cycles {
         let n = BLOCK_CYCLES.min(cycles - done);
-        let world = World::ROTATION[b % World::ROTATION.len()];
-        let only = std::env::var("MOTIONGEN_FUZZ_ONLY_BLOCK")
-            .ok()
-            .and_then(|v| v.parse::<usize>().ok());
-        if only.is_some_and(|o| o != b) {
-            done += n;
-            b += 1;
-            continue;
-        }
-        let mut r = fuzz_block(
-            world,
-            seed.wrapping_mul(1_000_003).wrapping_add(b as u64),
-            n,
-            &mut |_| {},
-        )?;
-        if r.events.frozen > 0 {
-            total
-                .frozen_blocks
-                .push((b as u64, world.name().to_string(), r.events.frozen));
-        }
-        for w in r.inv.worst_steps.iter_mut() {
-            *w = format!("block {b} ({}): {w}", world.name());
-        }
-        if let Some(v) = r.inv.first_violation.as_mut() {
-            *v = format!("block {b} ({}): {v}", world.name());
-        }
-        total.cycles += r.cycles;
-        add_stats(&mut total.inv, &r.inv);
-        add_loop(&mut total.lp, &r.lp);
-        add_gen(&mut total.gen, &r.gen);
-        for (x, y) in total.rejections.iter_mut().zip(&r.rejections) {
-            *x += y;
-        }
-        total.shutdowns_incomplete += r.shutdowns_incomplete;
-        let (e, f) = (&mut total.events, &r.events);
-        e.drift_corrections += f.drift_corrections;
-        e.stop_fallbacks += f.stop_fallbacks;
-        e.frozen += f.frozen;
-        e.slowed_retries += f.slowed_retries;
-        e.gate_refusals += f.gate_refusals;
-        total.max_shutdown_cycles = total.max_shutdown_cycles.max(r.max_shutdown_cycles);
-        match total.blocks.iter_mut().find(|(w, _)| w == world.name()) {
-            Some(e) => e.1 += 1,
-            None => total.blocks.push((world.name().to_string(), 1)),
+        let block = ROTATION[b as usize % ROTATION.len()];
+        if only.is_none_or(|o| o == b) {
+            let r = fuzz_block(
+                block,
+                seed.wrapping_mul(1_000_003).wrapping_add(b),
+                n,
+                &mut |_| {},
+                None,
+            )?;
+            add_block(&mut total, b, &block.name(), r);
         }
         done += n;
         b += 1;
     }
-    total.lp.cycles = total.cycles;
     total.seconds = t0.elapsed().as_secs_f64();
     Ok(total)
 }
@@ -1528,48 +2215,73 @@ fn nonzero(v: &[u64]) -> serde_json::Value {
     serde_json::Value::Object(m)
 }
 
+/// The invariant part of a report as JSON (fuzz and daemon soak).
+fn invariant_json(i: &InvariantStats) -> serde_json::Value {
+    json!({
+        "commands": i.commands, "violations": i.violations(), "non_finite": i.non_finite,
+        "outside_limits": i.outside_limits, "off_manifold": i.off_manifold,
+        "sequence_errors": i.sequence_errors, "position_steps": i.position_steps,
+        "velocity_jumps": i.velocity_jumps, "velocity_steps": i.velocity_steps,
+        "unpaired": i.unpaired, "max_residual": i.max_residual,
+        "max_qd_ratio": i.max_qd_ratio, "max_qdd_ratio": i.max_qdd_ratio,
+        "first_violation": i.first_violation,
+    })
+}
+
+/// The sample-to-sample ratios of a report as JSON.
+fn continuity_json(i: &InvariantStats) -> serde_json::Value {
+    json!({
+        "max_step_velocity_ratio": i.max_step_velocity_ratio,
+        "max_step_acceleration_ratio": i.max_step_acceleration_ratio,
+        "max_position_step_ratio": i.max_position_step_ratio,
+        "step_velocity_over": i.step_velocity_over,
+        "step_acceleration_over": i.step_acceleration_over,
+        "worst": i.worst_steps,
+    })
+}
+
 /// The report as JSON.
 pub fn fuzz_json(r: &FuzzReport) -> serde_json::Value {
-    let i = &r.inv;
     let l = &r.lp;
     let g = &r.gen;
+    let t = &r.timing;
+    let e = &r.events;
     json!({
         "mode": "direct", "seed": r.seed, "cycles": r.cycles, "seconds": r.seconds,
-        "blocks": r.blocks.iter().map(|(w, n)| json!({"world": w, "count": n})).collect::<Vec<_>>(),
-        "invariant": {
-            "commands": i.commands, "violations": r.violations(), "non_finite": i.non_finite,
-            "outside_limits": i.outside_limits, "off_manifold": i.off_manifold,
-            "sequence_errors": i.sequence_errors, "max_residual": i.max_residual,
-            "max_qd_ratio": i.max_qd_ratio, "max_qdd_ratio": i.max_qdd_ratio,
-            "first_violation": i.first_violation,
-        },
-        "continuity": {
-            "max_step_velocity_ratio": i.max_step_velocity_ratio,
-            "max_step_acceleration_ratio": i.max_step_acceleration_ratio,
-            "step_velocity_over": i.step_velocity_over,
-            "step_acceleration_over": i.step_acceleration_over,
-            "worst": i.worst_steps,
-        },
-        "status_counts": nonzero(&i.status),
+        "blocks": r.blocks.iter().map(|(w, n)| json!({"block": w, "count": n})).collect::<Vec<_>>(),
+        "invariant": invariant_json(&r.inv),
+        "continuity": continuity_json(&r.inv),
+        "status_counts": nonzero(&r.inv.status),
         "motion_rejections": nonzero(&r.rejections),
         "loop": {
-            "steps": l.steps, "stops": l.stops, "accepted": l.accepted, "superseded": l.superseded,
+            "cycles": l.cycles, "executed": l.executed, "steps": l.steps, "stops": l.stops,
+            "accepted": l.accepted, "superseded": l.superseded,
             "rejected_abi": l.rejected_abi, "rejected_sequence": l.rejected_sequence,
             "rejected_mode": l.rejected_mode, "rejected_non_finite": l.rejected_non_finite,
-            "stale_events": l.stale_events, "bypassed": l.bypassed,
+            "rejected_publisher": l.rejected_publisher, "stale_events": l.stale_events,
+            "skipped_periods": l.skipped_periods, "overruns_wakeup": l.overruns_wakeup,
+            "overruns_compute": l.overruns_compute, "catch_up_cycles": l.catch_up_cycles,
+            "deadline_misses": l.deadline_misses, "bypassed": l.bypassed,
         },
         "generator": {
             "messages": g.messages, "episodes": g.episodes, "targets": g.targets,
             "corruptions": g.corruptions, "jitter": g.jitter, "bypass": g.bypass,
             "injections": g.injections, "new_streams": g.new_streams,
         },
+        "timing": {
+            "late_wakeups": t.late_wakeups, "compute_stalls": t.compute_stalls,
+            "client_stalls_continue_wallclock": t.client_stalls, "bursts": t.bursts,
+            "subscriber_overflow": t.overflow, "foreign_setpoints": t.foreign,
+        },
         "shutdowns_incomplete": r.shutdowns_incomplete,
         "max_shutdown_cycles": r.max_shutdown_cycles,
-        "frozen_blocks": r.frozen_blocks.iter().map(|(b, w, n)| json!({"block": b, "world": w, "frozen": n})).collect::<Vec<_>>(),
+        "breach_blocks": r.breach_blocks.iter().map(|(b, w, n)| json!({"block": b, "kind": w, "invariant_breaches": n})).collect::<Vec<_>>(),
         "motion_events": {
-            "drift_corrections": r.events.drift_corrections, "stop_fallbacks": r.events.stop_fallbacks,
-            "frozen": r.events.frozen, "slowed_retries": r.events.slowed_retries,
-            "gate_refusals": r.events.gate_refusals,
+            "drift_corrections": e.drift_corrections, "stop_fallbacks": e.stop_fallbacks,
+            "lookahead_fallbacks": e.lookahead_fallbacks,
+            "invariant_breaches": e.invariant_breaches, "slowed_retries": e.slowed_retries,
+            "gate_refusals": e.gate_refusals, "jumps_blended": e.jumps_blended,
+            "track_partial": e.track_partial,
         },
     })
 }
@@ -1578,22 +2290,29 @@ fn print_fuzz(r: &FuzzReport) {
     let i = &r.inv;
     let l = &r.lp;
     println!(
-        "soak (direct, seed {}): {} cycles in {:.1} s over {:?}",
-        r.seed, r.cycles, r.seconds, r.blocks
+        "soak (direct: the real loop on a simulated clock, seed {}): {} periods ({} executed) in {:.1} s over {:?}",
+        r.seed, r.cycles, l.executed, r.seconds, r.blocks
     );
     println!(
-        "  invariant: {} commands, {} violations (non-finite {}, outside limits {}, off manifold {}, sequence {}); max residual {:.1e}, max |qd|/limit {:.3}, max |qdd|/limit {:.3}",
+        "  invariant: {} commands, {} violations (non-finite {}, outside limits {}, off manifold {}, sequence {}, position steps {}, velocity jumps {} of which velocity steps to rest {}); max residual {:.1e}, max |qd|/limit {:.3}, max |qdd|/limit {:.3}",
         i.commands, r.violations(), i.non_finite, i.outside_limits, i.off_manifold,
-        i.sequence_errors, i.max_residual, i.max_qd_ratio, i.max_qdd_ratio
+        i.sequence_errors, i.position_steps, i.velocity_jumps, i.velocity_steps,
+        i.max_residual, i.max_qd_ratio, i.max_qdd_ratio
     );
     println!(
-        "  between commands: max |dq|/(qd_max dt) {:.3} ({} over), max |dqd|/(qdd_max dt) {:.3} ({} over 1.01)",
-        i.max_step_velocity_ratio, i.step_velocity_over, i.max_step_acceleration_ratio, i.step_acceleration_over
+        "  between commands: max |dq|/(qd_max dt) {:.3} ({} over), max |dqd|/(qdd_max dt) {:.3} ({} over 1.01), max |dq - qd dt|/(qdd_max dt^2/2) {:.3}",
+        i.max_step_velocity_ratio, i.step_velocity_over, i.max_step_acceleration_ratio,
+        i.step_acceleration_over, i.max_position_step_ratio
     );
     println!(
-        "  loop: {} steps, {} stop cycles, accepted {}, superseded {}, rejected abi/seq/mode/non-finite {}/{}/{}/{}, stale {}, bypassed to the controller {}",
+        "  loop: {} steps, {} stop cycles, accepted {}, superseded {}, rejected abi/seq/mode/non-finite/publisher {}/{}/{}/{}/{}, stale {}, bypassed to the controller {}",
         l.steps, l.stops, l.accepted, l.superseded, l.rejected_abi, l.rejected_sequence,
-        l.rejected_mode, l.rejected_non_finite, l.stale_events, l.bypassed
+        l.rejected_mode, l.rejected_non_finite, l.rejected_publisher, l.stale_events, l.bypassed
+    );
+    println!(
+        "  deadlines: {} misses = late {} (wake-up) + {} (compute) + skipped {}; catch-up {}; timing {:?}",
+        l.deadline_misses, l.overruns_wakeup, l.overruns_compute, l.skipped_periods,
+        l.catch_up_cycles, r.timing
     );
     println!("  status codes: {}", nonzero(&i.status));
     println!(
@@ -1698,6 +2417,7 @@ pub fn soak_client(prefix: &str, seed: u64) -> Result<(), String> {
         if let Some(c) = client.latest_command() {
             last = Some(c);
         }
+        gen.now_ns = monotonic_ns();
         gen.tick(last.as_ref(), &mut msgs);
         for m in &msgs {
             let mut m = *m;
@@ -1890,13 +2610,8 @@ pub fn daemon_json(r: &DaemonSoakReport) -> serde_json::Value {
     json!({
         "mode": "daemon", "seed": r.seed, "seconds": r.seconds,
         "clients_started": r.clients_started, "clients_killed": r.clients_killed,
-        "invariant": {
-            "commands": i.commands,
-            "violations": i.non_finite + i.outside_limits + i.off_manifold + i.sequence_errors,
-            "non_finite": i.non_finite, "outside_limits": i.outside_limits,
-            "off_manifold": i.off_manifold, "sequence_errors": i.sequence_errors,
-            "max_residual": i.max_residual, "first_violation": i.first_violation,
-        },
+        "invariant": invariant_json(i),
+        "continuity": continuity_json(i),
         "status_counts": nonzero(&i.status),
         "monitor_gaps": r.monitor_gaps, "max_gap_ms": r.max_gap_ms,
         "exit_code": r.exit_code, "counters_consistent": r.counters_consistent,
@@ -1910,6 +2625,7 @@ pub fn daemon_json(r: &DaemonSoakReport) -> serde_json::Value {
             "rejected_sequence": s.rejected_sequence, "rejected_mode": s.rejected_mode,
             "rejected_non_finite": s.rejected_non_finite, "stale_events": s.stale_events,
             "overruns_wakeup": s.overruns_wakeup, "overruns_compute": s.overruns_compute,
+            "deadline_misses": s.deadline_misses,
         },
     })
 }
@@ -1917,7 +2633,7 @@ pub fn daemon_json(r: &DaemonSoakReport) -> serde_json::Value {
 /// Whether the daemon soak passed.
 pub fn daemon_ok(r: &DaemonSoakReport) -> bool {
     let i = &r.inv;
-    i.non_finite + i.outside_limits + i.off_manifold + i.sequence_errors == 0
+    i.violations() == 0
         && r.final_status.is_some()
         && r.counters_consistent
         && r.exit_code == Some(0)

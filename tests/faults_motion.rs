@@ -303,7 +303,7 @@ fn tracked_stream_into_a_stroke_limit_stops_before_it() {
         last.qd.iter().chain(&last.qdd).all(|v| *v == 0.0),
         "at rest"
     );
-    assert_eq!(r.ctl.events().frozen, 0);
+    assert_eq!(r.ctl.events().invariant_breaches, 0);
     r.assert_no_jump_in_q(0);
     // The client keeps streaming into the wall: every further sample is refused (jump from the
     // stopped pose), the robot holds with the nullspace optimisation on — still inside every

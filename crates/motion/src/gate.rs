@@ -1,8 +1,54 @@
-//! The output gate: the one place that decides whether a controller output may be published
-//! (finite, inside the q, q̇, q̈ limits, on the constraint manifold, consistent with the previous
-//! command), and the stopping-point check of a moving task. May not change any state.
+//! The output gate: the one place that decides whether a controller output may be published,
+//! and the stopping-point check of a moving task. May not change any state.
+//!
+//! # The rule (DESIGN.md §6, the output invariant)
+//! A candidate command c is **admissible** after the last published command p when
+//! - every value is finite; every q inside [q_min, q_max], |q̇| ≤ q̇_max, |q̈| ≤ q̈_max;
+//! - it is on the constraint manifold: |Φ(q, x)|∞ ≤ 1e-9 (φz included);
+//! - it is **consistent with p** joint by joint: |Δq − q̇_p·dt| ≤ ½·q̈_max·dt² and
+//!   |q̇_c − q̇_p| ≤ q̈_max·dt (Δq of a revolute joint wrapped to (−π, π]; no exception, not even
+//!   at a passive joint's representation singularity): the position step is what p's velocity
+//!   and an acceleration within q̈_max give over one sample, the velocity step what q̈_max
+//!   allows. A candidate that is not admissible is never published ([`Verdict::Fail`]).
+//!
+//! A candidate is **safe** when it is admissible and its one-sample look-ahead is inside the
+//! limits too: q + q̇·dt + ½q̈·dt² inside [q_min, q_max] and |q̇ + q̈·dt| within
+//! [`NEXT_VELOCITY_MARGIN`] of q̇_max — so that the next sample's continuation of it is
+//! admissible. Normal operation publishes only safe candidates; the brake's last rungs may
+//! publish an admissible one that is not ([`Verdict::Lookahead`], counted).
+//!
+//! The gate and the checkers of the fuzz, the soak and the e2e tests are separate code that
+//! state the same rule; this one is the one that acts.
 
 use super::*;
+
+/// Largest |Φ(q, x)|∞ the gate accepts.
+pub(crate) const MANIFOLD_TOL: f64 = 1e-9;
+/// Relative slack of the q̇ and q̈ limits (rounding only).
+pub(crate) const LIMIT_SLACK: f64 = 1e-12;
+/// Fraction of the q̇ limits the look-ahead allows for q̇ + q̈·dt (the manifold velocity one
+/// sample later differs from it by O(dt²)).
+pub(crate) const NEXT_VELOCITY_MARGIN: f64 = 0.995;
+/// Fraction of the q̈ limits a safe command may use: the next sample's velocity step is q̈·dt
+/// plus O(dt²) manifold curvature, which must stay within q̈_max·dt.
+pub(crate) const ACCEL_MARGIN: f64 = 0.99;
+/// |sin| of a passive joint's middle angle (universal q2, spherical q5) below which the
+/// stopping-point check does not compare the outer angles (their branch is ill-defined there).
+pub(crate) const PASSIVE_SINGULAR_SIN: f64 = 0.1;
+/// The stopping point of a moving task is computed braking at this fraction of `task_a_max`
+/// (twice the nominal distance: slack for the nullspace motion during the stop).
+pub(crate) const STOPPING_POINT_DECEL: f64 = 0.5;
+
+/// What the gate says of a candidate command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Verdict {
+    /// Admissible and its look-ahead inside the limits: publish.
+    Pass,
+    /// Admissible, but its one-sample look-ahead leaves a limit.
+    Lookahead,
+    /// Not admissible: never published.
+    Fail,
+}
 
 impl MotionController {
     pub(crate) fn q_inside(&self, q: &Vector36) -> bool {
@@ -10,89 +56,81 @@ impl MotionController {
         (0..NQ).all(|i| q[i] >= l.q_min[i] && q[i] <= l.q_max[i])
     }
 
-    /// Safety gate: finite, inside every limit (with [`LIMIT_SLACK`]), on the manifold; the
-    /// state it leads to one sample later (q + q̇dt + ½q̈dt², q̇ + q̈dt) inside the position
-    /// limits and [`NEXT_VELOCITY_MARGIN`] of the velocity limits (so that the next cycle can
-    /// still produce a command inside them); and, after the first command, continuous with the
-    /// previous command: no joint more than [`STEP_TOL_REVOLUTE`] / [`STEP_TOL_PRISMATIC`]
-    /// away from where the previous command's motion (trapezoidal in q̇) puts it — an IK branch
-    /// flip of a passive joint, a gross jump. `strict` (every attempt except the second pass of
-    /// a stop) also requires that no joint moves more than q̇_max·dt + ½q̈_max·dt² in the sample
-    /// (`STEP_SLACK`; session 1 allowed 2× here for a late stream sample's step back, which the
-    /// stream clock removed) and the velocity step ≤
-    /// [`VELOCITY_STEP_FACTOR`]·q̈_max·dt (e.g. the Euler rates of a spherical joint flipping
-    /// sign near its own singularity), and uses [`NEXT_VELOCITY_MARGIN`] for q̇ + q̈·dt (the
-    /// relaxed pass: the limit itself).
-    pub(crate) fn safe(&self, c: &CtrlCommand, strict: bool) -> bool {
+    /// The gate (see the module docs).
+    pub(crate) fn verdict(&self, c: &CtrlCommand) -> Verdict {
         let l = &self.limits;
         let dt = self.p.controller.dt_s;
         let prev = self.have_out.then_some(&self.out);
-        let next_margin = if strict {
-            NEXT_VELOCITY_MARGIN
-        } else {
-            1.0 + LIMIT_SLACK
-        };
+        let mut lookahead_ok = true;
+        let s = 1.0 + LIMIT_SLACK;
         for i in 0..NQ {
-            let q_next = c.q[i] + c.qd[i] * dt + 0.5 * c.qdd[i] * dt * dt;
-            let qd_next = c.qd[i] + c.qdd[i] * dt;
-            let ok = c.q[i].is_finite()
-                && c.qd[i].is_finite()
-                && c.qdd[i].is_finite()
-                && c.q[i] >= l.q_min[i]
-                && c.q[i] <= l.q_max[i]
-                && c.qd[i].abs() <= l.qd_max[i] * (1.0 + LIMIT_SLACK)
-                && c.qdd[i].abs() <= l.qdd_max[i] * (1.0 + LIMIT_SLACK)
-                && q_next >= l.q_min[i]
-                && q_next <= l.q_max[i]
-                && qd_next.abs() <= l.qd_max[i] * next_margin;
-            if !ok {
-                return false;
+            let (q, qd, qdd) = (c.q[i], c.qd[i], c.qdd[i]);
+            if !(q.is_finite() && qd.is_finite() && qdd.is_finite())
+                || q < l.q_min[i]
+                || q > l.q_max[i]
+                || qd.abs() > l.qd_max[i] * s
+                || qdd.abs() > l.qdd_max[i] * s
+            {
+                return Verdict::Fail;
             }
             if let Some(p) = prev {
-                // At a passive joint's own representation singularity (the universal joint's
-                // q2, the spherical joint's q5 at 0 or π) the outer angles (q1; q4 and q6) are
-                // defined only up to π and their rates are ill-conditioned: the IK's branch
-                // (q2, q5 ∈ (0, π)) can flip them by π with the same physical joint rotation.
-                // There they are compared modulo π and without the velocity-step bound.
-                let leg = 6 * (i / 6);
-                let middle = match i % 6 {
-                    0 => Some(leg + 1),
-                    3 | 5 => Some(leg + 4),
-                    _ => None,
-                };
-                let degenerate = middle.is_some_and(|m| {
-                    c.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
-                        && p.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
-                });
-                let (tol, d) = if i % 6 == 2 {
-                    (STEP_TOL_PRISMATIC, c.q[i] - p.q[i])
-                } else if degenerate {
-                    let a = c.q[i] - p.q[i];
-                    let pi = std::f64::consts::PI;
-                    (STEP_TOL_REVOLUTE, a - pi * (a / pi).round())
+                let d = if i % 6 == 2 {
+                    q - p.q[i]
                 } else {
-                    (STEP_TOL_REVOLUTE, wrap_pi(c.q[i] - p.q[i]))
+                    wrap_pi(q - p.q[i])
                 };
-                let off = (d - 0.5 * (c.qd[i] + p.qd[i]) * dt).abs();
-                // Strict: no joint moves farther in one sample than its velocity limit allows
-                // (the stream clock removed the step back of a late sample that once needed 2×).
-                let step_max = (l.qd_max[i] * dt + 0.5 * l.qdd_max[i] * dt * dt) * STEP_SLACK;
-                if !degenerate
-                    && (off > tol
-                        || strict
-                            && (d.abs() > step_max
-                                || (c.qd[i] - p.qd[i]).abs()
-                                    > VELOCITY_STEP_FACTOR * l.qdd_max[i] * dt))
+                if (d - p.qd[i] * dt).abs() > 0.5 * l.qdd_max[i] * dt * dt
+                    || (qd - p.qd[i]).abs() > l.qdd_max[i] * dt
                 {
-                    return false;
+                    return Verdict::Fail;
                 }
             }
+            lookahead_ok &= qdd.abs() <= l.qdd_max[i] * ACCEL_MARGIN;
         }
         if !(c.x.iter().chain(c.xd.iter()).chain(c.xdd.iter())).all(|v| v.is_finite()) {
-            return false;
+            return Verdict::Fail;
         }
-        let res = self.model.phi(&c.q, &c.x).amax();
-        res <= MANIFOLD_TOL
+        if self.model.phi(&c.q, &c.x).amax() > MANIFOLD_TOL {
+            return Verdict::Fail;
+        }
+        if lookahead_ok && self.continuation_admissible(c) {
+            Verdict::Pass
+        } else {
+            Verdict::Lookahead
+        }
+    }
+
+    /// The exact look-ahead: the state this command leads to one sample later — the platform
+    /// pose x + ẋ·dt + ½ẍ·dt² and rate ẋ + ẍ·dt (constant acceleration, as the controller
+    /// integrates), its joints by IK and J̃x⁻¹ — is inside the position limits, within
+    /// [`NEXT_VELOCITY_MARGIN`] of the velocity limits and consistent with this command (the
+    /// rule of the module docs). That state is what the next cycle's continuation publishes,
+    /// whatever it then chooses for the acceleration.
+    fn continuation_admissible(&self, c: &CtrlCommand) -> bool {
+        let l = &self.limits;
+        let dt = self.p.controller.dt_s;
+        let x = c.x + c.xd * dt + c.xdd * (0.5 * dt * dt);
+        let xd = c.xd + c.xdd * dt;
+        let Ok(pose) = self.model.ik(&x) else {
+            return false;
+        };
+        let Ok(jt) = self.model.jtilde_inv(&pose) else {
+            return false;
+        };
+        let qd_next = jt * xd;
+        (0..NQ).all(|i| {
+            let q = pose.q[i];
+            let d = if i % 6 == 2 {
+                q - c.q[i]
+            } else {
+                wrap_pi(q - c.q[i])
+            };
+            q >= l.q_min[i]
+                && q <= l.q_max[i]
+                && qd_next[i].abs() <= l.qd_max[i] * NEXT_VELOCITY_MARGIN
+                && (d - c.qd[i] * dt).abs() <= 0.5 * l.qdd_max[i] * dt * dt
+                && (qd_next[i] - c.qd[i]).abs() <= l.qdd_max[i] * dt
+        })
     }
 
     /// Whether the stopping point of a task moving at ẏ from y (each axis braking at

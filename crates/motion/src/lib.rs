@@ -67,6 +67,8 @@ use motiongen_ipc::messages::{ActiveLimits, JointCommand, SetpointMode, TaskSetp
 use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, Vector36, NQ};
 use nalgebra::{SVector, Vector5, Vector6};
 
+use gate::Verdict;
+
 mod clock;
 mod gate;
 mod stop;
@@ -105,9 +107,11 @@ pub mod codes {
     pub const STOPPING: u32 = 20;
     /// Holding at rest.
     pub const HOLDING: u32 = 21;
-    /// No stop step passed the safety gate: the last pose is held with zero rates (inside every
-    /// limit, but a velocity step).
-    pub const FROZEN: u32 = 22;
+    /// Retired (was FROZEN: the last pose held with zero rates, a velocity step). Never sent.
+    pub const RETIRED_22: u32 = 22;
+    /// No candidate met the output invariant: the brake along the current motion was published
+    /// anyway (counted in `MotionEvents::invariant_breaches`; never seen in the fuzz).
+    pub const BRAKE_BEYOND_LIMITS: u32 = 23;
     /// Near a type-II singularity: outputs finite and limited, quality degraded.
     pub const DEGRADED_SINGULAR: u32 = 30;
     /// A target approach runs at reduced task velocity (the joints could not follow the
@@ -116,6 +120,10 @@ pub mod codes {
     /// `on_jump = "blend"`: a tracked setpoint that jumped is being approached with the
     /// jerk-limited generator instead of being tracked.
     pub const BLENDING: u32 = 32;
+    /// A tracked setpoint was not consistent with the last command within the joint limits
+    /// (jitter or a step inside the jump tolerance, a corner the joints cannot take at this
+    /// speed): the command moved part of the way towards it this sample.
+    pub const TRACK_PARTIAL: u32 = 33;
 }
 
 /// What a tracked setpoint that does not continue the commanded task ([`codes::REJECT_JUMP`])
@@ -164,14 +172,20 @@ pub struct MotionEvents {
     pub drift_corrections: u64,
     /// Stop cycles that needed a deceleration other than the nominal one.
     pub stop_fallbacks: u64,
-    /// Cycles that ended in [`codes::FROZEN`].
-    pub frozen: u64,
+    /// Cycles in which no candidate was safe and an admissible one whose one-sample
+    /// look-ahead leaves a limit was published (the brake's last rung; see `gate`).
+    pub lookahead_fallbacks: u64,
+    /// Cycles in which no candidate was admissible: the brake along the current motion was
+    /// published although it breaks the output invariant. Must stay 0 (the fuzz counts it).
+    pub invariant_breaches: u64,
     /// Target approaches restarted at reduced velocity.
     pub slowed_retries: u64,
     /// Cycles whose output the safety gate refused (each followed by a fallback).
     pub gate_refusals: u64,
     /// Jumps in a tracked stream turned into a generated approach (`on_jump = "blend"`).
     pub jumps_blended: u64,
+    /// Tracked samples approached only partially ([`codes::TRACK_PARTIAL`]).
+    pub track_partial: u64,
 }
 
 /// What the task is doing.
@@ -192,46 +206,16 @@ enum TaskMode {
 /// A task state (y, ẏ, ÿ).
 type TaskState = (Vector5<f64>, Vector5<f64>, Vector5<f64>);
 
-/// Deceleration factors of a stop cycle, in the order tried (× `task_a_max`; 0 = coast).
 /// `on_jump = "blend"`: |y − y_pred| (m, rad) below which a tracked setpoint continues a
 /// finished approach.
 const BLEND_RESUME_TOL: f64 = 1e-9;
-/// Largest |stream sample − cycle sample| (samples) absorbed by re-timing a tracked setpoint.
-/// (The stale timeout, 50 ms by default, ends a stream that stops longer than this anyway.)
-pub const MAX_ALIGN_SAMPLES: i64 = 50;
-/// A stream offset is dropped where the setpoint as sent continues the commanded task within
-/// this (m, rad; per s, per s² for the rates): at rest, for example.
-const RESYNC_TOL: f64 = 1e-12;
-const STOP_FACTORS: [f64; 7] = [1.0, 0.5, 0.25, 0.125, 0.0, 2.0, 4.0];
 /// Slowest retry of a target approach (fraction of the configured task velocity).
 const MIN_TARGET_SCALE: f64 = 1.0 / 16.0;
 /// A target approach whose joints reach this fraction of a velocity limit is stopped and
 /// retried slower.
 const TARGET_VELOCITY_FRACTION: f64 = 0.9;
-/// The stopping point of a moving task is computed braking at this fraction of `task_a_max`
-/// (twice the nominal distance: slack for the nullspace motion during the stop).
-const STOPPING_POINT_DECEL: f64 = 0.5;
 /// φz samples of the workspace check.
 const PHI_Z_SAMPLES: usize = 72;
-/// Largest |Φ(q, x)|∞ the gate accepts.
-const MANIFOLD_TOL: f64 = 1e-9;
-/// Relative slack of the q̇ and q̈ limits in the gate (rounding).
-const LIMIT_SLACK: f64 = 1e-9;
-/// Fraction of the q̇ limits the gate allows for q̇ + q̈·dt (the velocity the command leads to
-/// one sample later; the manifold velocity there differs by O(dt²)).
-const NEXT_VELOCITY_MARGIN: f64 = 0.995;
-/// Largest velocity step between consecutive commands, × q̈_max·dt (a command consistent with
-/// the acceleration limits steps by at most 1×; the rest admits stream jitter).
-const VELOCITY_STEP_FACTOR: f64 = 3.0;
-/// |sin| of a passive joint's middle angle (universal q2, spherical q5) below which the outer
-/// angles are at their representation singularity (see [`MotionController::safe`]).
-const PASSIVE_SINGULAR_SIN: f64 = 0.1;
-/// Largest position step of a revolute joint beyond the previous command's motion, rad.
-const STEP_TOL_REVOLUTE: f64 = 0.05;
-/// Relative slack of the strict one-sample step bound q̇_max·dt + ½q̈_max·dt².
-const STEP_SLACK: f64 = 1.0 + 1e-6;
-/// Largest position step of a prismatic joint (leg) beyond the previous command's motion, m.
-const STEP_TOL_PRISMATIC: f64 = 0.005;
 
 fn wrap_pi(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
@@ -266,8 +250,8 @@ pub struct MotionController {
     /// `out` is a command that was written (continuity is checked against it).
     have_out: bool,
     status: Option<StepStatus>,
-    /// Stream sequence of this cycle's sample while tracking (the stream clock).
-    track_seq: u64,
+    /// The stream clock (sample and rate of the tracked stream).
+    clock: clock::StreamClock,
     /// The running approach (or the stop before it) was started by a blended jump.
     blending: bool,
     /// Counters of rejections by code (read from outside through [`Self::rejections`]).
@@ -320,7 +304,7 @@ impl MotionController {
             out: CtrlCommand::default(),
             have_out: false,
             status: None,
-            track_seq: 0,
+            clock: clock::StreamClock::START,
             blending: false,
             rejections: [0; 16],
             events: MotionEvents::default(),
@@ -338,7 +322,7 @@ impl MotionController {
         probe
             .hold_step(&CtrlSetpoint::at_rest(y), &mut out)
             .map_err(|e| e.describe().to_string())?;
-        if !self.safe(&out, true) {
+        if self.verdict(&out) != Verdict::Pass {
             return Err("a joint limit is violated there".into());
         }
         Ok(out)
@@ -452,15 +436,16 @@ impl MotionController {
         drift
     }
 
-    /// One controller step for `task`; on success (the output passes the gate and, if
-    /// `check_stop_point`, the stopping point is inside the limits) it becomes the command.
-    /// On failure the controller state is restored and the reason returned.
+    /// One controller step for `task`; on success (the gate passes the output — or, with
+    /// `accept_lookahead`, finds it admissible — and, if `check_stop_point`, the stopping point
+    /// is inside the limits) it becomes the command. On failure the controller state is
+    /// restored and the reason returned.
     pub(crate) fn attempt(
         &mut self,
         task: TaskState,
         nullspace: bool,
         check_stop_point: bool,
-        strict: bool,
+        accept_lookahead: bool,
     ) -> Result<(), u32> {
         let (y, yd, ydd) = task;
         if check_stop_point && !self.stopping_point_inside(&y, &yd) {
@@ -474,8 +459,18 @@ impl MotionController {
         } else {
             self.ctrl.hold_step(&sp, &mut out)
         };
+        let verdict = match r {
+            Ok(_) => self.verdict(&out),
+            Err(_) => Verdict::Fail,
+        };
         match r {
-            Ok(st) if self.safe(&out, strict) => {
+            Ok(st)
+                if verdict == Verdict::Pass
+                    || accept_lookahead && verdict == Verdict::Lookahead =>
+            {
+                if verdict == Verdict::Lookahead {
+                    self.events.lookahead_fallbacks += 1;
+                }
                 self.out = out;
                 self.have_out = true;
                 self.status = Some(st);
@@ -485,7 +480,11 @@ impl MotionController {
             Ok(_) => {
                 self.ctrl.clone_from(&self.backup);
                 self.events.gate_refusals += 1;
-                Err(codes::REJECT_UNSAFE)
+                Err(if verdict == Verdict::Lookahead {
+                    stop::LOOKAHEAD_ONLY
+                } else {
+                    codes::REJECT_UNSAFE
+                })
             }
             Err(e) => {
                 self.ctrl.clone_from(&self.backup);
@@ -501,9 +500,9 @@ impl MotionController {
                 // No new setpoint this period: extrapolate the stream.
                 let (y, yd) = self.predicted();
                 let task = (y, yd, self.ydd);
-                match self.attempt(task, true, true, true) {
+                match self.attempt(task, true, true, false) {
                     Ok(()) => {
-                        self.track_seq = self.track_seq.wrapping_add(1);
+                        self.clock.tau += self.clock.rate;
                         codes::OK
                     }
                     Err(code) => self.refuse_and_stop(code),
@@ -512,7 +511,7 @@ impl MotionController {
             TaskMode::Target => {
                 let saved = self.gen.clone();
                 let task = self.gen.step(self.p.controller.dt_s);
-                match self.attempt(task, true, true, true) {
+                match self.attempt(task, true, true, false) {
                     Ok(()) => {
                         if self.gen.target().is_none() && self.at_rest_task() {
                             // Arrived: hold there.
@@ -561,20 +560,23 @@ impl MotionController {
             }
             TaskMode::Holding => {
                 let task = (self.y, Vector5::zeros(), Vector5::zeros());
-                if self.attempt(task, true, false, true).is_ok()
-                    || self.attempt(task, false, false, true).is_ok()
-                {
+                if self.attempt(task, true, false, false).is_ok() {
                     codes::HOLDING
                 } else {
-                    self.freeze()
+                    // The nullspace motion cannot go on: brake it (the task is at rest).
+                    self.mode = TaskMode::Stopping {
+                        then_stop_nullspace: true,
+                    };
+                    self.stop_cycle(true)
                 }
             }
             TaskMode::Stopped => {
-                let task = (self.y, Vector5::zeros(), Vector5::zeros());
-                if self.attempt(task, false, false, true).is_ok() {
+                if self.joints_at_rest() && self.at_rest_task() {
+                    // Exactly at rest: the same command again (the controller's state is
+                    // that pose with φ̇z = 0; nothing to compute).
                     codes::HOLDING
                 } else {
-                    self.freeze()
+                    self.stop_cycle(true)
                 }
             }
             TaskMode::Stopping {
@@ -677,7 +679,7 @@ impl CycleController for MotionController {
             let _ = probe.hold_step(&sp, &mut out);
         }
         let _ = self.reachable_any_phi_z(&self.y);
-        let _ = self.safe(&self.out, true);
+        let _ = self.verdict(&self.out);
     }
 
     fn step(

@@ -1,70 +1,142 @@
-//! Controlled stops: the stop cycle and the refusal that starts one.
+//! Controlled stops: the brake along the current motion, and the refusal that starts one.
+//!
+//! # The brake
+//! A stop cycle never chooses where the joints are in this sample: the task state is the last
+//! command's continuation (y + ẏ·dt + ½ÿ·dt², ẏ + ÿ·dt) and φz is the controller's own
+//! integration — the one state the previous command already promised, so its position and
+//! velocity are consistent with it by construction. What a stop cycle chooses is the
+//! acceleration of the coming sample, on the **tangent** of the current motion: ÿ = −f·λ·ẏ
+//! with λ = min(1/dt, min_i a_max,i/|ẏ_i|) — every task axis decelerates together, the pose
+//! stays on the line it was moving along (a paused path stays on the path), never above the
+//! task limits `task_a_max`. Rungs, in order, each through the gate ([`super::gate`]):
+//! 1. f = 1 with the nullspace optimisation on (holds only), 2. f = 1 with φz braked,
+//! 3. f = 1/4, 4. f = 1/16, 5. f = 1/64 (stopping within 64 samples where λ = 1/dt), 6. f = 0
+//! (coast), 7. the previous task acceleration kept (ÿ unchanged: the joint accelerations change
+//! by O(dt) from the last safe command) — φz braked from 2 on.
+//!
+//! The first rung whose output is safe is published; if none is safe, the first admissible
+//! one is re-run and published (its look-ahead leaves a limit: counted in
+//! [`MotionEvents::lookahead_fallbacks`]); if none is even admissible the coast is published
+//! anyway and counted as an invariant breach ([`codes::BRAKE_BEYOND_LIMITS`],
+//! [`MotionEvents::invariant_breaches`]) — the fuzz asserts that this never happens. There is
+//! no relaxed pass and no rung above the task limits; at rest the command has exactly
+//! q̇ = q̈ = 0.
+//!
+//! Bound: at most 8 controller steps per stop cycle (7 rungs + the re-run).
 
 use super::*;
 
+/// Internal: the attempt's output was admissible but not safe (look-ahead).
+pub(crate) const LOOKAHEAD_ONLY: u32 = u32::MAX - 1;
+
 impl MotionController {
-    /// Last fallback: repeat the last pose at rest.
-    pub(crate) fn freeze(&mut self) -> u32 {
-        self.out.qd = Vector36::zeros();
-        self.out.qdd = Vector36::zeros();
-        self.out.xd = Vector6::zeros();
-        self.out.xdd = Vector6::zeros();
-        let x = self.out.x;
-        (self.y, self.yd, self.ydd) = (y_of(&x), Vector5::zeros(), Vector5::zeros());
-        self.ctrl.reset(x[5], 0.0);
-        self.mode = TaskMode::Stopped;
-        self.events.frozen += 1;
-        codes::FROZEN
+    /// The task acceleration of brake rung `rung` from task velocity `v0` (see the module docs).
+    fn brake_accel(&self, rung: usize, v0: &Vector5<f64>) -> Vector5<f64> {
+        let dt = self.p.controller.dt_s;
+        let mut lambda = 1.0 / dt;
+        for i in 0..5 {
+            if v0[i] != 0.0 {
+                lambda = lambda.min(self.p.task_a_max[i] / v0[i].abs());
+            }
+        }
+        let f = match rung {
+            0 | 1 => 1.0,
+            2 => 1.0 / 4.0,
+            3 => 1.0 / 16.0,
+            4 => 1.0 / 64.0,
+            5 => 0.0,
+            _ => return self.ydd,
+        };
+        -v0 * (f * lambda)
     }
 
     /// One cycle of a controlled stop (see the module docs). Returns the cycle's code.
     pub(crate) fn stop_cycle(&mut self, stop_nullspace: bool) -> u32 {
-        let dt = self.p.controller.dt_s;
         let (y0, mut v0) = self.predicted();
         for v in v0.iter_mut() {
             if v.abs() < 1e-12 {
                 *v = 0.0;
             }
         }
-        // Pass 1: strict gate, every factor, nullspace motion as the mode wants, then braked.
-        // Pass 2: continuity relaxed to the gross-jump bound (a velocity step beats freezing).
+        const RUNGS: usize = 7;
         let mut done = None;
-        'search: for strict in [true, false] {
-            for (k, s) in STOP_FACTORS.iter().enumerate() {
-                let ydd = Vector5::from_fn(|i, _| {
-                    let a = s * self.p.task_a_max[i];
-                    (-v0[i] / dt).clamp(-a, a)
-                });
-                for ns in [!stop_nullspace, false] {
-                    if self.attempt((y0, v0, ydd), ns, false, strict).is_ok() {
-                        done = Some(k + if strict { 0 } else { STOP_FACTORS.len() });
-                        break 'search;
-                    }
-                    if stop_nullspace || !strict {
-                        break;
-                    }
+        let mut admissible = None;
+        for rung in 0..RUNGS {
+            let nullspace = rung == 0;
+            if nullspace && stop_nullspace {
+                continue;
+            }
+            let ydd = self.brake_accel(rung, &v0);
+            match self.attempt((y0, v0, ydd), nullspace, false, false) {
+                Ok(()) => {
+                    done = Some(rung);
+                    break;
+                }
+                Err(LOOKAHEAD_ONLY) if admissible.is_none() => admissible = Some(rung),
+                Err(_) => {}
+            }
+        }
+        if done.is_none() {
+            if let Some(rung) = admissible {
+                let ydd = self.brake_accel(rung, &v0);
+                if self.attempt((y0, v0, ydd), rung == 0, false, true).is_ok() {
+                    done = Some(rung);
                 }
             }
         }
-        match done {
-            None => self.freeze(),
-            Some(k) => {
-                if k > 0 {
-                    self.events.stop_fallbacks += 1;
-                }
-                if self.at_rest_task() && (!stop_nullspace || self.joints_at_rest()) {
-                    self.mode = if stop_nullspace {
-                        TaskMode::Stopped
-                    } else {
-                        TaskMode::Holding
-                    };
-                    if let Some(goal) = self.pending_target.take() {
-                        self.start_target(goal);
-                    }
-                }
-                codes::STOPPING
+        let Some(rung) = done else {
+            return self.brake_beyond_limits(y0, v0);
+        };
+        if rung > usize::from(!stop_nullspace) {
+            self.events.stop_fallbacks += 1;
+        }
+        if self.at_rest_task() && (!stop_nullspace || self.joints_at_rest()) {
+            self.mode = if stop_nullspace {
+                TaskMode::Stopped
+            } else {
+                TaskMode::Holding
+            };
+            if let Some(goal) = self.pending_target.take() {
+                self.start_target(goal);
             }
         }
+        codes::STOPPING
+    }
+
+    /// No rung was admissible: publish the coast (the previous command's continuation with
+    /// ÿ = 0, φz braked) without the gate — finite and on the manifold if the controller
+    /// produced it, else the previous command's pose again — and count the breach.
+    fn brake_beyond_limits(&mut self, y0: Vector5<f64>, v0: Vector5<f64>) -> u32 {
+        self.events.invariant_breaches += 1;
+        let sp = CtrlSetpoint {
+            y: y0,
+            yd: v0,
+            ydd: Vector5::zeros(),
+        };
+        self.backup.clone_from(&self.ctrl);
+        let mut out = CtrlCommand::default();
+        match self.ctrl.hold_step(&sp, &mut out) {
+            Ok(st)
+                if out.q.iter().chain(out.qd.iter()).all(|v| v.is_finite())
+                    && self.q_inside(&out.q) =>
+            {
+                self.out = out;
+                self.have_out = true;
+                self.status = Some(st);
+                (self.y, self.yd, self.ydd) = (y0, v0, Vector5::zeros());
+            }
+            _ => {
+                self.ctrl.clone_from(&self.backup);
+                let x = self.out.x;
+                self.out.qd = Vector36::zeros();
+                self.out.qdd = Vector36::zeros();
+                self.out.xd = Vector6::zeros();
+                self.out.xdd = Vector6::zeros();
+                (self.y, self.yd, self.ydd) = (y_of(&x), Vector5::zeros(), Vector5::zeros());
+                self.ctrl.reset(x[5], 0.0);
+            }
+        }
+        codes::BRAKE_BEYOND_LIMITS
     }
 
     /// Begin a stop after a refusal in this cycle and run its first cycle now. Near a position
@@ -80,7 +152,7 @@ impl MotionController {
             then_stop_nullspace: ns,
         };
         let c = self.stop_cycle(ns);
-        if c == codes::FROZEN {
+        if c == codes::BRAKE_BEYOND_LIMITS {
             c
         } else {
             code

@@ -70,7 +70,11 @@ impl MotionController {
             if g == goal {
                 // Still refused: keep doing what we do, report why.
                 let c = self.run_mode();
-                return if c == codes::FROZEN { c } else { code };
+                return if c == codes::BRAKE_BEYOND_LIMITS {
+                    c
+                } else {
+                    code
+                };
             }
         }
         if self.checked_goal != Some(goal) {
@@ -80,7 +84,11 @@ impl MotionController {
                     self.refused_goal = Some((goal, code));
                 }
                 let c = self.run_mode();
-                return if c == codes::FROZEN { c } else { code };
+                return if c == codes::BRAKE_BEYOND_LIMITS {
+                    c
+                } else {
+                    code
+                };
             }
             self.checked_goal = Some(goal);
             self.target_scale = 1.0;
@@ -92,6 +100,10 @@ impl MotionController {
                 if self.gen.set_target(goal).is_ok() {
                     self.target_goal = Some(goal);
                 }
+            }
+            // Arrived (the approach ended there): the goal is reached, hold it.
+            TaskMode::Holding if self.y == goal && self.at_rest_task() => {
+                self.target_scale = 1.0;
             }
             _ if self.at_rest_task() => self.start_target(goal),
             TaskMode::Stopping { .. } => self.pending_target = Some(goal),

@@ -4,6 +4,10 @@
 
 use super::*;
 
+/// Fractions of the way from the commanded task's continuation to a tracked setpoint tried when
+/// the setpoint itself is not admissible (0 = the continuation with the setpoint's ÿ).
+const TRACK_APPROACH: [f64; 2] = [0.5, 0.0];
+
 impl MotionController {
     pub(crate) fn check_track(&self, sp: &TaskSetpoint) -> Result<TaskState, u32> {
         let y = Vector5::from_column_slice(&sp.y);
@@ -48,7 +52,7 @@ impl MotionController {
                 _ => None,
             };
             return match bad {
-                Some(code) if c != codes::FROZEN => {
+                Some(code) if c != codes::BRAKE_BEYOND_LIMITS => {
                     self.reject(code);
                     code
                 }
@@ -72,30 +76,54 @@ impl MotionController {
                 c
             };
         }
-        // The stream clock: re-time the sample to this cycle's sequence.
-        let (sp, seq) = self.aligned(sp);
+        // The stream clock: re-time the sample to this cycle's sample.
+        let (sp, clock) = self.aligned(sp);
         let sp = &sp;
         match self.check_track(sp) {
             Err(codes::REJECT_JUMP) if self.p.on_jump == JumpPolicy::Blend => self.blend(sp),
             Err(code) => self.refuse_and_stop(code),
-            Ok(task) => match self.attempt(task, true, true, true) {
-                Ok(()) => {
-                    self.mode = TaskMode::Tracking;
-                    self.blending = false;
-                    self.track_seq = seq;
-                    self.pending_target = None;
-                    codes::OK
+            Ok(task) => {
+                let mut r = self.attempt(task, true, true, false);
+                let mut code = codes::OK;
+                if matches!(r, Err(codes::REJECT_UNSAFE | stop::LOOKAHEAD_ONLY)) {
+                    // The sample as sent is not consistent with the last command within the
+                    // joint limits (stream jitter, a step inside the jump tolerance, a corner
+                    // the joints cannot take): approach it partially this sample.
+                    let (y_pred, yd_pred) = self.predicted();
+                    for alpha in TRACK_APPROACH {
+                        let t = (
+                            y_pred + (task.0 - y_pred) * alpha,
+                            yd_pred + (task.1 - yd_pred) * alpha,
+                            task.2,
+                        );
+                        r = self.attempt(t, true, true, false);
+                        if r.is_ok() {
+                            self.events.track_partial += 1;
+                            code = codes::TRACK_PARTIAL;
+                            break;
+                        }
+                    }
                 }
-                Err(codes::REJECT_WORKSPACE) => {
-                    let c = if self.reachable_any_phi_z(&task.0) {
-                        codes::REJECT_WORKSPACE_PHI_Z
-                    } else {
-                        codes::REJECT_WORKSPACE
-                    };
-                    self.refuse_and_stop(c)
+                match r {
+                    Ok(()) => {
+                        self.mode = TaskMode::Tracking;
+                        self.blending = false;
+                        self.clock = clock;
+                        self.pending_target = None;
+                        code
+                    }
+                    Err(codes::REJECT_WORKSPACE) => {
+                        let c = if self.reachable_any_phi_z(&task.0) {
+                            codes::REJECT_WORKSPACE_PHI_Z
+                        } else {
+                            codes::REJECT_WORKSPACE
+                        };
+                        self.refuse_and_stop(c)
+                    }
+                    Err(stop::LOOKAHEAD_ONLY) => self.refuse_and_stop(codes::REJECT_UNSAFE),
+                    Err(code) => self.refuse_and_stop(code),
                 }
-                Err(code) => self.refuse_and_stop(code),
-            },
+            }
         }
     }
 
