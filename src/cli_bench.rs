@@ -501,6 +501,10 @@ pub struct DaemonLoopStats {
     pub overruns_wakeup: u64,
     /// Overruns caused by compute (wake-up in budget, cycle still late).
     pub overruns_compute: u64,
+    /// Periods the loop did not execute (it woke after their end).
+    pub skipped_periods: u64,
+    /// Deadline misses: late periods (both overrun kinds) + skipped periods.
+    pub deadline_misses: u64,
 }
 
 /// The daemon-loop side: runs the real loop (with the milling trajectory streamed by a client
@@ -745,8 +749,10 @@ pub fn bench_deadline_with(
             "daemon": daemon.map(|d| json!({
                 "wakeup": latency_json(&d.wakeup),
                 "compute": latency_json(&d.compute),
+                "deadline_misses": d.deadline_misses,
                 "overruns_wakeup": d.overruns_wakeup,
                 "overruns_compute": d.overruns_compute,
+                "skipped_periods": d.skipped_periods,
             })),
             "difference_us": daemon.map(|d| json!({
                 "p50": d.wakeup.p50_us - ct.latency.p50_us,
@@ -801,8 +807,8 @@ pub fn bench_deadline_with(
                 d.wakeup.max_us - ct.latency.max_us
             );
             println!(
-                "overruns: {} caused by wake-up latency, {} caused by compute",
-                d.overruns_wakeup, d.overruns_compute
+                "deadline misses: {} = late periods {} (wake-up latency) + {} (compute) + skipped periods {}",
+                d.deadline_misses, d.overruns_wakeup, d.overruns_compute, d.skipped_periods
             );
         }
         None => println!("daemon loop: not measured (no daemon-loop runner given)"),

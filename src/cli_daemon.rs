@@ -4,7 +4,6 @@
 
 use crate::app_config::{self, AppConfig, DEFAULT_CONFIG, DEFAULT_ROBOT};
 use crate::cli_offline::{load_scenario, CliResult};
-use motiongen_motion::MotionController;
 use motiongen_client::Client;
 use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
 use motiongen_daemon::clock::{monotonic_ns, sleep_until_ns};
@@ -13,6 +12,7 @@ use motiongen_ipc::messages::{
 };
 use motiongen_kinematics::config::parse_robot;
 use motiongen_kinematics::hexapod::HexapodModel;
+use motiongen_motion::MotionController;
 use nalgebra::Vector5;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -248,7 +248,7 @@ fn status_json(s: &DaemonStatus) -> serde_json::Value {
         "state": state_name(s.state), "controller_status": s.controller_status, "rt_flags": s.rt_flags,
         "cycles": s.cycles, "steps": s.steps, "commands_published": s.commands_published,
         "skipped_periods": s.skipped_periods, "command_drops": s.command_drops, "publish_errors": s.publish_errors,
-        "overruns_wakeup": s.overruns_wakeup, "overruns_compute": s.overruns_compute, "catch_up_cycles": s.catch_up_cycles,
+        "deadline_misses": s.deadline_misses, "overruns_wakeup": s.overruns_wakeup, "overruns_compute": s.overruns_compute, "catch_up_cycles": s.catch_up_cycles,
         "setpoints_accepted": s.setpoints_accepted, "rejected_abi": s.rejected_abi, "rejected_sequence": s.rejected_sequence,
         "rejected_mode": s.rejected_mode, "rejected_publisher": s.rejected_publisher, "rejected_non_finite": s.rejected_non_finite,
         "setpoints_superseded": s.setpoints_superseded, "stale_events": s.stale_events, "log_drops": s.log_drops,
@@ -264,14 +264,16 @@ fn print_status(s: &DaemonStatus, json_out: bool) {
         return;
     }
     println!(
-        "state {}  cycles {}  published {}  skipped {}  drops {}  overruns (wake-up/compute) {}/{}  setpoints {} (rejected: abi {}, seq {}, mode {}, non-finite {}, other publisher {})  stale {}  controller status {}",
+        "state {}  cycles {}  published {}  skipped {}  drops {}  deadline-misses {} (late: wake-up/compute {}/{}, skipped {})  setpoints {} (rejected: abi {}, seq {}, mode {}, non-finite {}, other publisher {})  stale {}  controller status {}",
         state_name(s.state),
         s.cycles,
         s.commands_published,
         s.skipped_periods,
         s.command_drops,
+        s.deadline_misses,
         s.overruns_wakeup,
         s.overruns_compute,
+        s.skipped_periods,
         s.setpoints_accepted,
         s.rejected_abi,
         s.rejected_sequence,
@@ -586,10 +588,10 @@ fn print_report(r: &StreamReport) {
 
 fn live_line(t: f64, c: &JointCommand, s: Option<DaemonStatus>) {
     let (ov, cyc) = s
-        .map(|s| (s.overruns_wakeup + s.overruns_compute, s.cycles))
+        .map(|s| (s.deadline_misses, s.cycles))
         .unwrap_or((0, c.cycle));
     eprint!(
-        "\r  t {t:6.2} s  cycle {cyc:7}  overruns {ov:4}  phi_z {:8.2} deg  cond {:8.1}   ",
+        "\r  t {t:6.2} s  cycle {cyc:7}  deadline misses {ov:4}  phi_z {:8.2} deg  cond {:8.1}   ",
         c.x[5] / DEG,
         c.h
     );
@@ -834,6 +836,8 @@ pub fn deadline_daemon_side(
             compute: l(s.compute_p50_ns, s.compute_p99_ns, s.compute_max_ns),
             overruns_wakeup: s.overruns_wakeup,
             overruns_compute: s.overruns_compute,
+            skipped_periods: s.skipped_periods,
+            deadline_misses: s.deadline_misses,
         })
     })();
     unsafe {

@@ -30,10 +30,9 @@
 
 use crate::app_config::{self, AppConfig, DEFAULT_CONFIG, DEFAULT_ROBOT};
 use crate::cli_daemon::DEMO_SCENARIO;
-use motiongen_motion::{codes, InjectedFault, MotionController, MotionEvents};
+use core::sync::atomic::Ordering::Relaxed;
 use motiongen_client::Client;
 use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
-use core::sync::atomic::Ordering::Relaxed;
 use motiongen_daemon::clock::{monotonic_ns, sleep_until_ns, SimClock, SimWorld};
 use motiongen_daemon::config::{LoopConfig, OverrunPolicy};
 use motiongen_daemon::events::LogEvent;
@@ -44,6 +43,7 @@ use motiongen_ipc::messages::{
 };
 use motiongen_ipc::qos;
 use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, Vector36, NQ};
+use motiongen_motion::{codes, InjectedFault, MotionController, MotionEvents};
 use nalgebra::{Vector5, Vector6};
 use serde_json::json;
 use std::cell::{Cell, RefCell};
@@ -1017,7 +1017,9 @@ impl FuzzWorld<'_, '_> {
                     self.counts.client_stalls[!self.stall_continue as usize] += 1;
                     continue;
                 }
-                ClientTiming::Bursty if t >= self.burst_until_ns && self.rng.chance(1.0 / 400.0) => {
+                ClientTiming::Bursty
+                    if t >= self.burst_until_ns && self.rng.chance(1.0 / 400.0) =>
+                {
                     self.burst_until_ns = t + self.rng.between(1, 8) * self.period_ns;
                     self.counts.bursts += 1;
                 }
@@ -2021,7 +2023,7 @@ fn add_events(e: &mut MotionEvents, f: &MotionEvents) {
 }
 
 /// Cycles per block of [`fuzz`] (each block: a fresh controller and loop, the next [`Block`]).
-pub const BLOCK_CYCLES: u64 = 10_000;
+pub const BLOCK_CYCLES: u64 = 20_000;
 
 /// Run one block: the real daemon loop ([`rt_loop::run`]) on a simulated clock, driving a fresh
 /// [`MotionController`] of `block.world` (wrapped in [`Scripted`]) for `cycles` executed

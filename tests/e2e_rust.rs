@@ -35,6 +35,7 @@ fn assert_final_status_ok(
         ("published", s.commands_published),
         ("skipped", s.skipped_periods),
         ("drops", s.command_drops),
+        ("deadline-misses", s.deadline_misses),
     ] {
         assert_eq!(m.get(k), Some(&v), "'{k}' in the exit line: {stdout}");
     }

@@ -1,14 +1,29 @@
-//! Issue 6, the output invariant under random setpoint streams: a seeded property test that
-//! drives `MotionController` directly (no IPC) through `cli_soak::FakeLoop` — the daemon loop's
-//! intake rules — with valid, borderline and malformed setpoints mixed, malformed setpoints
-//! handed straight to the controller past the loop's checks, and injected perturbations of the
-//! controller state. Every command must be finite, inside the q, q̇ and q̈ limits, on the
-//! constraint manifold and carry a strictly increasing sequence number.
+//! Issue 6 / 13, the output invariant under random setpoint streams: a seeded property test that
+//! runs the **real daemon loop** (`rt_loop::run`) on a simulated clock, without IPC, driving
+//! `MotionController` (`cli_soak::fuzz`): valid, borderline and malformed setpoints mixed, a
+//! client at 1×, 2×, 10× and 0.5× the loop rate, in bursts, with stalls and resumes, a second
+//! publisher now and then, late wake-ups of the loop (skipped periods) and compute overruns,
+//! malformed setpoints handed straight to the controller past the loop's checks, and injected
+//! perturbations of the controller state. Every command must be finite, inside the q, q̇ and q̈
+//! limits, on the constraint manifold, carry a strictly increasing sequence number and follow
+//! the previous one within what q̈_max allows over one sample.
 //!
-//! Size: `MOTIONGEN_FUZZ_CYCLES` (default 100 000), seed `MOTIONGEN_FUZZ_SEED` (default 1).
-//! The long run is `motiongen soak --cycles 1000000` (docs/faults.md).
+//! Size: `MOTIONGEN_FUZZ_CYCLES` (default 240 000: one pass of the rotation), seed `MOTIONGEN_FUZZ_SEED` (default 1).
+//! The long run is `motiongen soak --cycles 10000000` (docs/faults.md).
+//!
+//! Also here (one test binary less to link): the allocation proof of the fuzz's cycles — a
+//! counting global allocator counts every allocation on the test thread while the loop's code
+//! runs (the loop, `Scripted` + `MotionController`: every step, stop, fallback and target
+//! check), in every block kind of the rotation; the simulated world's own code (generator,
+//! checker, report) runs outside the counted window.
 
-use motiongen::cli_soak::{fuzz, fuzz_json};
+#[path = "../crates/daemon/tests/common/counting.rs"]
+mod counting;
+
+use motiongen::cli_soak::{fuzz, fuzz_block, fuzz_json, FuzzReport, ROTATION};
+
+#[global_allocator]
+static ALLOC: counting::Counting = counting::Counting;
 
 fn env_u64(k: &str, d: u64) -> u64 {
     std::env::var(k)
@@ -18,34 +33,102 @@ fn env_u64(k: &str, d: u64) -> u64 {
 }
 
 #[test]
-fn every_command_is_finite_limited_on_the_manifold_and_sequenced() {
-    let cycles = env_u64("MOTIONGEN_FUZZ_CYCLES", 100_000);
+fn every_command_is_finite_limited_on_the_manifold_sequenced_and_continuous() {
+    let cycles = env_u64("MOTIONGEN_FUZZ_CYCLES", 240_000);
     let seed = env_u64("MOTIONGEN_FUZZ_SEED", 1);
     let r = fuzz(cycles, seed).expect("fuzz runs");
     println!("{:#}", fuzz_json(&r));
-    assert_eq!(
-        r.violations(),
-        0,
-        "first violation: {:?}",
-        r.inv.first_violation
+    let i = &r.inv;
+    println!(
+        "violations {} (non-finite {}, outside limits {}, off manifold {}, sequence {}, position steps {}, velocity jumps {}, velocity steps {}); motion events {:?}",
+        r.violations(), i.non_finite, i.outside_limits, i.off_manifold, i.sequence_errors,
+        i.position_steps, i.velocity_jumps, i.velocity_steps, r.events
     );
+    // Every executed period produced a command, and every one was checked.
+    assert_eq!(r.inv.commands, r.lp.executed);
+    assert!(r.lp.executed >= cycles);
+    assert_eq!(r.lp.cycles, r.lp.executed + r.lp.skipped_periods);
     assert_eq!(
-        r.shutdowns_incomplete, 0,
-        "a shutdown stop did not reach rest"
+        r.lp.deadline_misses,
+        r.lp.overruns_wakeup + r.lp.overruns_compute + r.lp.skipped_periods
     );
-    assert!(r.inv.commands >= cycles);
     assert!(r.inv.max_residual <= 1e-9);
     // The mix was exercised: every corruption and jitter kind, every target class, malformed
-    // setpoints past the loop, state perturbations, stale streams and client restarts.
+    // setpoints past the loop, state perturbations, stale streams and client restarts, every
+    // client timing, late and skipped periods.
     let g = &r.gen;
     assert!(g.corruptions.iter().all(|n| *n > 0), "{:?}", g.corruptions);
     assert!(g.jitter.iter().all(|n| *n > 0), "{:?}", g.jitter);
     assert!(g.targets.iter().all(|n| *n > 0), "{:?}", g.targets);
     assert!(g.bypass > 0 && g.injections > 0 && g.new_streams > 0);
     assert!(r.lp.stale_events > 0 && r.lp.rejected_abi > 0 && r.lp.rejected_sequence > 0);
-    assert!(r.events.drift_corrections >= g.injections / 2);
-    println!(
-        "motion events: {:?} (frozen = last-resort stops with a velocity step, see docs/faults.md)",
-        r.events
+    assert!(r.lp.rejected_publisher > 0 && r.lp.superseded > 0);
+    assert!(r.lp.skipped_periods > 0 && r.lp.overruns_compute > 0);
+    let t = &r.timing;
+    assert!(
+        t.late_wakeups > 0 && t.compute_stalls > 0 && t.bursts > 0,
+        "{t:?}"
     );
+    assert!(t.client_stalls.iter().all(|n| *n > 0), "{t:?}");
+    assert!(r.blocks.len() >= 10, "{:?}", r.blocks);
+    assert!(r.events.drift_corrections >= g.injections / 2);
+    assert_eq!(
+        r.violations(),
+        0,
+        "first violation: {:?}",
+        r.inv.first_violation
+    );
+    assert_eq!(r.inv.velocity_steps, 0, "a velocity step to rest");
+    assert_eq!(
+        r.shutdowns_incomplete, 0,
+        "a shutdown stop did not reach rest"
+    );
+}
+
+#[test]
+fn the_fuzz_cycles_do_not_allocate_in_any_block_kind() {
+    let n = env_u64("MOTIONGEN_FUZZ_ALLOC_CYCLES", 10_000);
+    let window = |on: bool| counting::set_counting(on);
+    let mut failures = Vec::new();
+    let mut all = FuzzReport::default();
+    for (b, block) in ROTATION.iter().enumerate() {
+        counting::reset();
+        let r =
+            fuzz_block(*block, 77 + b as u64, n, &mut |_| {}, Some(&window)).expect("block runs");
+        counting::set_counting(false);
+        let count = counting::count();
+        println!(
+            "{}: {} periods, {count} allocations; events {:?}",
+            block.name(),
+            r.cycles,
+            r.events
+        );
+        if count > 0 {
+            failures.push(format!("{}: {}", block.name(), counting::report()));
+        }
+        all.lp.stops += r.lp.stops;
+        all.lp.bypassed += r.lp.bypassed;
+        all.lp.skipped_periods += r.lp.skipped_periods;
+        all.lp.catch_up_cycles += r.lp.catch_up_cycles;
+        all.events.stop_fallbacks += r.events.stop_fallbacks;
+        all.events.gate_refusals += r.events.gate_refusals;
+        all.events.drift_corrections += r.events.drift_corrections;
+        for (x, y) in all.gen.targets.iter_mut().zip(&r.gen.targets) {
+            *x += y;
+        }
+    }
+    // The counted window covered the interesting paths.
+    println!(
+        "covered: {:?} {:?} {:?}",
+        all.lp, all.events, all.gen.targets
+    );
+    assert!(
+        all.gen.targets.iter().all(|n| *n > 0),
+        "{:?}",
+        all.gen.targets
+    );
+    assert!(all.lp.stops > 0 && all.lp.bypassed > 0 && all.lp.skipped_periods > 0);
+    assert!(all.lp.catch_up_cycles > 0);
+    assert!(all.events.gate_refusals > 0 && all.events.drift_corrections > 0);
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
 }

@@ -1,17 +1,21 @@
 //! Issue 6, the fault-model rows handled by the motion layer, each driven directly (no IPC)
-//! through `cli_soak::FakeLoop` (the daemon loop's intake rules) or straight into
-//! `MotionController` where a row is about what gets past the loop. Every command of every test
-//! goes through the output invariant check (`cli_soak::Invariant`: finite, q/q̇/q̈ limits,
-//! Φ(q, x) = 0, increasing sequence). Table: docs/faults.md.
+//! through the real daemon loop on a simulated clock (`cli_soak::SimLoop`: `rt_loop::Loop`, the
+//! code of `rt_loop::run`, one period at a time) or straight into `MotionController` where a
+//! row is about what gets past the loop. Every command of every test goes through the output
+//! invariant check (`cli_soak::Invariant`: finite, q/q̇/q̈ limits, Φ(q, x) = 0, increasing
+//! sequence, position and velocity steps within what q̈_max allows over one sample). Table:
+//! docs/faults.md.
 
 mod common;
 
 use motiongen::app_config::AppConfig;
-use motiongen::cli_soak::{FakeLoop, Invariant, World};
-use motiongen_motion::{codes, InjectedFault, JumpPolicy, MotionController};
+use motiongen::cli_soak::{Invariant, SimLoop, World};
 use motiongen_daemon::{CycleController, CycleInfo};
-use motiongen_ipc::messages::{DaemonState, JointCommand, SetpointMode, TaskSetpoint, ABI_VERSION};
+use motiongen_ipc::messages::{
+    DaemonState, DaemonStatus, JointCommand, SetpointMode, TaskSetpoint, ABI_VERSION,
+};
 use motiongen_kinematics::hexapod::JointLimitArrays;
+use motiongen_motion::{codes, InjectedFault, JumpPolicy, MotionController};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 
@@ -19,8 +23,10 @@ struct Rig {
     cfg: AppConfig,
     lim: JointLimitArrays<36>,
     ctl: MotionController,
-    lp: FakeLoop,
+    lp: SimLoop,
     inv: Invariant,
+    /// Assert every command at once (else count, and assert at the end).
+    strict: bool,
     cmd: JointCommand,
     seq: u64,
     n: u64,
@@ -36,12 +42,13 @@ impl Rig {
     fn with(world: World, f: impl FnOnce(&mut AppConfig)) -> Self {
         let mut cfg = world.config().expect("config");
         f(&mut cfg);
-        let ctl = MotionController::new(&cfg.model, &cfg.motion).expect("controller");
-        let period = cfg.daemon.loop_.period_ns;
+        let mut ctl = MotionController::new(&cfg.model, &cfg.motion).expect("controller");
+        ctl.warm_up();
         Self {
             lim: cfg.model.joint_limits(),
-            lp: FakeLoop::new(cfg.daemon.loop_.setpoint_timeout_ns / period, period),
+            lp: SimLoop::new(&cfg.daemon.loop_),
             inv: Invariant::new(&cfg.model, cfg.motion.controller.dt_s),
+            strict: true,
             ctl,
             cfg,
             cmd: JointCommand::EMPTY,
@@ -70,8 +77,9 @@ impl Rig {
         self.n += 1;
         self.cmd.sequence = self.n;
         let c = self.cmd;
+        let ok = self.inv.check(&c);
         assert!(
-            self.inv.check(&c),
+            ok || !self.strict,
             "invariant: {:?}",
             self.inv.s.first_violation
         );
@@ -79,11 +87,16 @@ impl Rig {
         c
     }
 
-    /// One loop cycle with `msgs` arriving.
+    /// One period of the real loop with `msgs` arriving.
     fn cycle(&mut self, msgs: &[TaskSetpoint]) -> JointCommand {
-        self.lp
-            .cycle(&mut self.ctl, msgs, None, false, &mut self.cmd);
+        let (c, _) = self.lp.cycle(&mut self.ctl, msgs).expect("the loop runs");
+        self.cmd = c;
         self.check()
+    }
+
+    /// The loop's counters.
+    fn counters(&self) -> DaemonStatus {
+        self.lp.status()
     }
 
     /// One cycle that hands `sp` straight to the controller (past the loop's checks).
@@ -98,8 +111,26 @@ impl Rig {
         self.check()
     }
 
+    /// One shutdown (SIGTERM) period of the loop: a controlled stop. The loop ends once at
+    /// rest; further calls go to the controller directly (holding at rest).
     fn controlled_stop(&mut self) -> (JointCommand, bool) {
-        let (_, at_rest) = self.lp.cycle(&mut self.ctl, &[], None, true, &mut self.cmd);
+        self.lp.shutdown();
+        let at_rest = match self.lp.cycle(&mut self.ctl, &[]) {
+            Some((c, at_rest)) => {
+                self.cmd = c;
+                at_rest
+            }
+            None => {
+                let info = CycleInfo {
+                    cycle: 0,
+                    release_ns: 0,
+                    period_ns: 1_000_000,
+                };
+                let s = self.ctl.controlled_stop(&info, &mut self.cmd);
+                self.cmd.status = s.code;
+                s.at_rest
+            }
+        };
         (self.check(), at_rest)
     }
 
@@ -182,13 +213,13 @@ fn nan_or_inf_in_a_setpoint_is_rejected_counted_and_the_motion_stops() {
     // Through the loop: refused and counted there, the stream is extrapolated meanwhile.
     let mut bad = r.sp(SetpointMode::Track, [f64::NAN; 5], [0.0; 5], [0.0; 5]);
     let c = r.cycle(&[bad]);
-    assert_eq!(r.lp.c.rejected_non_finite, 1);
+    assert_eq!(r.counters().rejected_non_finite, 1);
     assert_eq!(c.status, codes::OK, "extrapolated");
     bad.sequence += 1;
     bad.y = r.log.last().unwrap().x[..5].try_into().unwrap();
     bad.ydd[3] = f64::INFINITY;
     r.cycle(&[bad]);
-    assert_eq!(r.lp.c.rejected_non_finite, 2);
+    assert_eq!(r.counters().rejected_non_finite, 2);
     // Past the loop (defence in depth): rejected by the motion layer, counted, controlled stop.
     let from = r.log.len() - 1;
     for (field, v) in [
@@ -465,7 +496,7 @@ fn stale_stream_controlled_stop_within_the_acceleration_limits_then_hold() {
         assert_eq!(c.q, rest.q);
         assert!(c.qd.iter().all(|v| *v == 0.0));
     }
-    assert_eq!(r.lp.c.stale_events, 1);
+    assert_eq!(r.counters().stale_events, 1);
     r.assert_no_jump_in_q(from);
 }
 
@@ -489,14 +520,14 @@ fn repeated_or_backward_sequences_unknown_modes_and_wrong_abi_are_ignored_and_co
     let mut abi = repeated;
     abi.sequence += 2;
     abi.abi_version = ABI_VERSION + 1;
-    let before = r.lp.c.clone();
+    let before = r.counters();
     for m in [repeated, back, mode, abi] {
         let c = r.cycle(&[m]);
         assert_eq!(c.status, codes::OK, "ignored: the stream is extrapolated");
     }
-    assert_eq!(r.lp.c.rejected_sequence, before.rejected_sequence + 2);
-    assert_eq!(r.lp.c.rejected_mode, before.rejected_mode + 1);
-    assert_eq!(r.lp.c.rejected_abi, before.rejected_abi + 1);
+    assert_eq!(r.counters().rejected_sequence, before.rejected_sequence + 2);
+    assert_eq!(r.counters().rejected_mode, before.rejected_mode + 1);
+    assert_eq!(r.counters().rejected_abi, before.rejected_abi + 1);
     assert_eq!(r.ctl.rejections()[codes::REJECT_JUMP as usize], 0);
     // An unknown mode that reaches the controller anyway is a stop.
     let mut m = r.sp(SetpointMode::Track, y, [0.0; 5], [0.0; 5]);
@@ -787,4 +818,96 @@ fn with_on_jump_blend_jumps_are_approached_by_the_generator_never_a_jump_in_q() 
     );
     assert!(!seen.contains(&codes::REJECT_JUMP));
     r.assert_no_jump_in_q(from);
+}
+
+/// Issue 13: a client publishing at 10× the loop rate (10 kHz: ten setpoints per period with
+/// consecutive sequences, samples dt/10 apart) streams the whole milling path through the real
+/// loop (approach of the path start, then tracking, then rest). The loop takes the newest of
+/// each period's ten (nine superseded); every command is checked by the invariant, sample to
+/// sample.
+#[test]
+fn a_10_khz_client_streaming_the_milling_path_gets_only_commands_inside_the_invariant() {
+    let mut r = Rig::new(World::Milling);
+    r.strict = false;
+    let (_, traj, dt) = common::milling();
+    const RATE: u64 = 10;
+    let sub = dt / RATE as f64;
+    r.hold(20);
+    // 1. Approach the path start with target setpoints at 10 kHz.
+    let goal: [f64; 5] = traj.sample(0.0).0.y.into();
+    let mut at = 0;
+    for _ in 0..20_000 {
+        let msgs: Vec<TaskSetpoint> = (0..RATE)
+            .map(|_| r.sp(SetpointMode::Target, goal, [0.0; 5], [0.0; 5]))
+            .collect();
+        let c = r.cycle(&msgs);
+        at = if (0..5).all(|i| c.x[i] == goal[i]) {
+            at + 1
+        } else {
+            0
+        };
+        if at > 5 {
+            break;
+        }
+    }
+    assert!(at > 5, "did not arrive at the path start");
+    // 2. Track: per period the next ten samples of the path.
+    let from = r.log.len();
+    let n = (traj.duration_s() / sub).round() as u64 + 1;
+    let mut statuses = std::collections::BTreeMap::new();
+    let mut k = 0;
+    while k < n {
+        let msgs: Vec<TaskSetpoint> = (k..(k + RATE).min(n))
+            .map(|j| {
+                let (sp, _) = traj.sample(j as f64 * sub);
+                r.sp(
+                    SetpointMode::Track,
+                    sp.y.into(),
+                    sp.yd.into(),
+                    sp.ydd.into(),
+                )
+            })
+            .collect();
+        k += RATE;
+        let c = r.cycle(&msgs);
+        *statuses.entry(c.status).or_insert(0u64) += 1;
+    }
+    // 3. The last sample again until at rest.
+    let (end, _) = traj.sample(traj.duration_s());
+    for _ in 0..200 {
+        let m = r.sp(SetpointMode::Track, end.y.into(), [0.0; 5], [0.0; 5]);
+        r.cycle(&[m]);
+    }
+    let last = *r.log.last().unwrap();
+    let s = r.counters();
+    let i = &r.inv.s;
+    println!(
+        "10 kHz milling: {} commands while tracking, statuses {statuses:?}; superseded {}, accepted {}; invariant: {} violations (outside limits {}, position steps {}, velocity jumps {}, velocity steps {}), max |dqd|/(qdd_max dt) {:.3}, max |dq - qd dt|/(qdd_max dt^2/2) {:.3}, first {:?}; worst {:#?}; motion events {:?}",
+        r.log.len() - from,
+        s.setpoints_superseded,
+        s.setpoints_accepted,
+        r.inv.violations(),
+        i.outside_limits,
+        i.position_steps,
+        i.velocity_jumps,
+        i.velocity_steps,
+        i.max_step_acceleration_ratio,
+        i.max_position_step_ratio,
+        i.first_violation,
+        i.worst_steps,
+        r.ctl.events()
+    );
+    assert!(s.setpoints_superseded >= 9 * (n / RATE) - 10, "{s:?}");
+    assert_eq!(
+        r.inv.violations(),
+        0,
+        "first violation: {:?}",
+        r.inv.s.first_violation
+    );
+    assert!(
+        (0..5).all(|i| (last.x[i] - end.y[i]).abs() < 1e-9),
+        "ends at the path's end: {:?} vs {:?}",
+        &last.x[..5],
+        end.y
+    );
 }

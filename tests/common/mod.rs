@@ -301,16 +301,22 @@ pub fn check_counters(s: &DaemonStatus) {
         s.last_command_sequence, s.steps,
         "one command sequence per step"
     );
+    assert_eq!(
+        s.deadline_misses,
+        s.overruns_wakeup + s.overruns_compute + s.skipped_periods,
+        "deadline misses = late + skipped periods"
+    );
 }
 
 pub fn status_line(s: &DaemonStatus) -> String {
     format!(
-        "cycles {} = published {} + skipped {} + drops {} + publish errors {}; overruns wake-up/compute {}/{}; setpoints accepted {} superseded {} rejected abi/seq/mode/nonfinite/publisher {}/{}/{}/{}/{}; stale {}; wake-up p50/p99/max {:.0}/{:.0}/{:.0} us, compute {:.0}/{:.0}/{:.0} us, hand-off {:.0}/{:.0}/{:.0} us",
+        "cycles {} = published {} + skipped {} + drops {} + publish errors {}; deadline misses {} (late wake-up/compute {}/{} + skipped); setpoints accepted {} superseded {} rejected abi/seq/mode/nonfinite/publisher {}/{}/{}/{}/{}; stale {}; wake-up p50/p99/max {:.0}/{:.0}/{:.0} us, compute {:.0}/{:.0}/{:.0} us, hand-off {:.0}/{:.0}/{:.0} us",
         s.cycles,
         s.commands_published,
         s.skipped_periods,
         s.command_drops,
         s.publish_errors,
+        s.deadline_misses,
         s.overruns_wakeup,
         s.overruns_compute,
         s.setpoints_accepted,

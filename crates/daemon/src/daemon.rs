@@ -51,6 +51,19 @@ pub struct Shared {
     pub telemetry_stop: AtomicBool,
 }
 
+impl Shared {
+    /// Fresh counters, empty queues of the loop config's capacities, no stop requested.
+    pub fn new(cfg: &crate::config::LoopConfig) -> Self {
+        Self {
+            counters: Counters::default(),
+            events: EventQueue::new(cfg.log_queue_capacity),
+            commands: ArrayQueue::new(cfg.command_queue_capacity),
+            stop: AtomicBool::new(false),
+            telemetry_stop: AtomicBool::new(false),
+        }
+    }
+}
+
 /// Sets `loop_done` and wakes the publisher when the loop thread leaves, even by panic.
 struct LoopExit<'a> {
     shared: &'a Shared,
@@ -90,13 +103,7 @@ impl<C: CycleController + Send + 'static> Daemon<C> {
     /// Start the daemon with `cfg`, driving `controller` on the loop thread.
     pub fn start(cfg: &DaemonConfig, controller: C) -> Result<Self, StartError> {
         let names = ServiceNames::new(&cfg.service_prefix).map_err(StartError::Prefix)?;
-        let shared = Arc::new(Shared {
-            counters: Counters::default(),
-            events: EventQueue::new(cfg.loop_.log_queue_capacity),
-            commands: ArrayQueue::new(cfg.loop_.command_queue_capacity),
-            stop: AtomicBool::new(false),
-            telemetry_stop: AtomicBool::new(false),
-        });
+        let shared = Arc::new(Shared::new(&cfg.loop_));
         let c = &shared.counters;
         c.period_ns.store(cfg.loop_.period_ns, Relaxed);
         c.state
