@@ -52,6 +52,9 @@
 //! passive_qd_max_deg_s = 45.0        # or passive_qd_max_rad_s
 //! passive_qdd_max_rad_s2 = 20.0      # or passive_qdd_max_deg_s2
 //! # universal_q_max_deg, spherical_q_max_deg (or _rad): optional, none if absent
+//! # universal_deflection_max_deg, spherical_deflection_max_deg (or _rad): optional tilt limits
+//! #   of the middle angles q2, q5 from 90° (the joints' centre): q in [90 - d, 90 + d] deg; the
+//! #   joint models are singular at 0 and 180 deg (see HexapodLimits)
 //!
 //! # --- kind = "serial_6r" ---------------------------------------------------------------
 //! [dh]
@@ -360,6 +363,10 @@ struct RawHexLimits {
     universal_q_max_rad: Option<SF>,
     spherical_q_max_deg: Option<SF>,
     spherical_q_max_rad: Option<SF>,
+    universal_deflection_max_deg: Option<SF>,
+    universal_deflection_max_rad: Option<SF>,
+    spherical_deflection_max_deg: Option<SF>,
+    spherical_deflection_max_rad: Option<SF>,
 }
 
 #[derive(Deserialize)]
@@ -681,6 +688,31 @@ fn optional_positive_angle(
         .transpose()
 }
 
+/// An optional deflection limit of a passive joint's middle angle (rad, infinite if absent):
+/// positive and below 90° (at 90° the limit would include the joint model's singularity).
+fn deflection(
+    ctx: &Ctx<'_>,
+    deg: (&Option<SF>, &str),
+    rad: (&Option<SF>, &str),
+) -> Result<f64, ConfigError> {
+    match pick_angle(ctx, "limits", deg, rad, |v| v.span())? {
+        None => Ok(f64::INFINITY),
+        Some((v, k, path)) => {
+            let d = positive(ctx, v, &path)? * k;
+            if d < core::f64::consts::FRAC_PI_2 {
+                Ok(d)
+            } else {
+                Err(ctx.invalid(
+                    v.span(),
+                    &path,
+                    "must be below 90 deg (the joint model is singular at 90 deg deflection)"
+                        .to_string(),
+                ))
+            }
+        }
+    }
+}
+
 /// An angle array read from a `_deg` or `_rad` field, converted to rad.
 struct AngleArr<const N: usize> {
     rad: [f64; N],
@@ -888,6 +920,28 @@ fn validate_hex_limits(
             (&l.spherical_q_max_rad, "spherical_q_max_rad"),
         )?
         .unwrap_or(f64::INFINITY),
+        universal_deflection_max_rad: deflection(
+            ctx,
+            (
+                &l.universal_deflection_max_deg,
+                "universal_deflection_max_deg",
+            ),
+            (
+                &l.universal_deflection_max_rad,
+                "universal_deflection_max_rad",
+            ),
+        )?,
+        spherical_deflection_max_rad: deflection(
+            ctx,
+            (
+                &l.spherical_deflection_max_deg,
+                "spherical_deflection_max_deg",
+            ),
+            (
+                &l.spherical_deflection_max_rad,
+                "spherical_deflection_max_rad",
+            ),
+        )?,
     })
 }
 

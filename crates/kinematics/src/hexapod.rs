@@ -64,6 +64,16 @@ pub struct HexapodLimits {
     pub universal_q_max_rad: f64,
     /// Optional symmetric position limit of the spherical joints, rad (infinite = not set).
     pub spherical_q_max_rad: f64,
+    /// Optional deflection limit of the universal joints, rad (infinite = not set): the middle
+    /// angle q2 stays in [90° − d, 90° + d]. The two-axis model is singular at q2 = 0 and π
+    /// (the leg along the first, base-fixed axis: q1 undefined, its rate unbounded); a real
+    /// joint's yoke stops it well before (the manufacturer's maximum tilt from its centre).
+    pub universal_deflection_max_rad: f64,
+    /// Optional deflection limit of the spherical joints, rad (infinite = not set): the middle
+    /// angle q5 stays in [90° − d, 90° + d]. The three-axis model is singular at q5 = 0 and π
+    /// (the leg along the platform normal: q4 and q6 defined only up to their sum or difference,
+    /// their Euler rates unbounded); a real joint's housing cone stops it before that.
+    pub spherical_deflection_max_rad: f64,
 }
 
 impl HexapodLimits {
@@ -77,6 +87,8 @@ impl HexapodLimits {
         passive_qdd_max_rad_s2: 20.0,
         universal_q_max_rad: f64::INFINITY,
         spherical_q_max_rad: f64::INFINITY,
+        universal_deflection_max_rad: f64::INFINITY,
+        spherical_deflection_max_rad: f64::INFINITY,
     };
 }
 
@@ -230,8 +242,7 @@ impl HexapodModel {
                         out.qdd_max[k] = l.stroke_qdd_max_m_s2;
                     }
                     0 | 1 if l.universal_q_max_rad.is_finite() => {
-                        // Deflection limits are around the joints' neutral angles; see
-                        // `neutral_joint_angles`. Offsets are applied by the caller.
+                        // Symmetric limits around 0 (the joint coordinate itself).
                         out.q_min[k] = -l.universal_q_max_rad;
                         out.q_max[k] = l.universal_q_max_rad;
                     }
@@ -240,6 +251,16 @@ impl HexapodModel {
                         out.q_max[k] = l.spherical_q_max_rad;
                     }
                     _ => {}
+                }
+                let half_pi = core::f64::consts::FRAC_PI_2;
+                let deflection = match j {
+                    1 => l.universal_deflection_max_rad,
+                    4 => l.spherical_deflection_max_rad,
+                    _ => f64::INFINITY,
+                };
+                if deflection.is_finite() {
+                    out.q_min[k] = out.q_min[k].max(half_pi - deflection);
+                    out.q_max[k] = out.q_max[k].min(half_pi + deflection);
                 }
             }
         }

@@ -29,6 +29,11 @@ pub(crate) const LIMIT_SLACK: f64 = 1e-12;
 /// Fraction of the q̇ limits the look-ahead allows for q̇ + q̈·dt (the manifold velocity one
 /// sample later differs from it by O(dt²)).
 pub(crate) const NEXT_VELOCITY_MARGIN: f64 = 0.995;
+/// Fraction of the one-sample step bounds the exact look-ahead allows: the step after the next
+/// one, with the acceleration kept, differs from it by the change of the manifold's curvature
+/// over a sample (large near a passive joint's representation singularity). Above the
+/// controller's `limit_margin` (0.98 by default), which its planned accelerations stay within.
+pub(crate) const LOOKAHEAD_STEP_MARGIN: f64 = 0.99;
 /// Fraction of the q̈ limits a safe command may use: the next sample's velocity step is q̈·dt
 /// plus O(dt²) manifold curvature, which must stay within q̈_max·dt.
 pub(crate) const ACCEL_MARGIN: f64 = 0.99;
@@ -128,8 +133,8 @@ impl MotionController {
             q >= l.q_min[i]
                 && q <= l.q_max[i]
                 && qd_next[i].abs() <= l.qd_max[i] * NEXT_VELOCITY_MARGIN
-                && (d - c.qd[i] * dt).abs() <= 0.5 * l.qdd_max[i] * dt * dt
-                && (qd_next[i] - c.qd[i]).abs() <= l.qdd_max[i] * dt
+                && (d - c.qd[i] * dt).abs() <= LOOKAHEAD_STEP_MARGIN * 0.5 * l.qdd_max[i] * dt * dt
+                && (qd_next[i] - c.qd[i]).abs() <= LOOKAHEAD_STEP_MARGIN * l.qdd_max[i] * dt
         })
     }
 

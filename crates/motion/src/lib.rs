@@ -211,9 +211,9 @@ type TaskState = (Vector5<f64>, Vector5<f64>, Vector5<f64>);
 const BLEND_RESUME_TOL: f64 = 1e-9;
 /// Slowest retry of a target approach (fraction of the configured task velocity).
 const MIN_TARGET_SCALE: f64 = 1.0 / 16.0;
-/// A target approach whose joints reach this fraction of a velocity limit is stopped and
-/// retried slower.
-const TARGET_VELOCITY_FRACTION: f64 = 0.9;
+/// A target approach whose joints reach this fraction of a velocity limit despite the feed is
+/// stopped and retried slower.
+const TARGET_VELOCITY_FRACTION: f64 = 0.97;
 /// φz samples of the workspace check.
 const PHI_Z_SAMPLES: usize = 72;
 
@@ -238,8 +238,14 @@ pub struct MotionController {
     gen_params: SCurveParams<5>,
     /// Goal of the running (or pending) approach.
     target_goal: Option<Vector5<f64>>,
-    /// Velocity scale of the running approach (1 = configured).
+    /// Feed of a restarted approach (its first rate; 1 = configured).
     target_scale: f64,
+    /// Feed of the running approach: generator seconds per second (see `target`).
+    feed: f64,
+    /// The running approach brakes the nullspace motion (it crawled with it).
+    target_ns_paused: bool,
+    /// The running approach is the gentlest retry (slowest feed, nullspace braked).
+    target_gentlest: bool,
     /// The last goal that passed the goal checks.
     checked_goal: Option<Vector5<f64>>,
     /// The last refused goal and why.
@@ -298,6 +304,9 @@ impl MotionController {
             gen_params,
             target_goal: None,
             target_scale: 1.0,
+            feed: 1.0,
+            target_ns_paused: false,
+            target_gentlest: false,
             checked_goal: None,
             refused_goal: None,
             pending_target: None,
@@ -508,56 +517,7 @@ impl MotionController {
                     Err(code) => self.refuse_and_stop(code),
                 }
             }
-            TaskMode::Target => {
-                let saved = self.gen.clone();
-                let task = self.gen.step(self.p.controller.dt_s);
-                match self.attempt(task, true, true, false) {
-                    Ok(()) => {
-                        if self.gen.target().is_none() && self.at_rest_task() {
-                            // Arrived: hold there.
-                            self.mode = TaskMode::Holding;
-                        } else if self.target_scale > MIN_TARGET_SCALE
-                            && self.velocity_fraction() > TARGET_VELOCITY_FRACTION
-                        {
-                            // The joints near their velocity limits: stop while there is room
-                            // and retry slower, before the gate has to refuse the approach.
-                            self.target_scale *= 0.5;
-                            self.events.slowed_retries += 1;
-                            self.pending_target = self.target_goal;
-                            self.mode = TaskMode::Stopping {
-                                then_stop_nullspace: false,
-                            };
-                            return codes::SLOWED;
-                        }
-                        if self.target_scale < 1.0 {
-                            codes::SLOWED
-                        } else {
-                            codes::OK
-                        }
-                    }
-                    Err(code) => {
-                        self.gen = saved;
-                        let goal = self.target_goal.unwrap_or(self.y);
-                        // The goal passed the any-φz check: a limit hit on the way is one at
-                        // the current φz.
-                        let code = if code == codes::REJECT_WORKSPACE {
-                            codes::REJECT_WORKSPACE_PHI_Z
-                        } else {
-                            code
-                        };
-                        if code == codes::REJECT_UNSAFE && self.target_scale > MIN_TARGET_SCALE {
-                            // The joints cannot follow at this velocity: stop, retry slower.
-                            self.target_scale *= 0.5;
-                            self.events.slowed_retries += 1;
-                            self.pending_target = Some(goal);
-                        } else {
-                            self.refused_goal = Some((goal, code));
-                            self.pending_target = None;
-                        }
-                        self.refuse_and_stop(code)
-                    }
-                }
-            }
+            TaskMode::Target => self.target_cycle(),
             TaskMode::Holding => {
                 let task = (self.y, Vector5::zeros(), Vector5::zeros());
                 if self.attempt(task, true, false, false).is_ok() {

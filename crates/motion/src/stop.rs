@@ -9,10 +9,12 @@
 //! with λ = min(1/dt, min_i a_max,i/|ẏ_i|) — every task axis decelerates together, the pose
 //! stays on the line it was moving along (a paused path stays on the path), never above the
 //! task limits `task_a_max`. Rungs, in order, each through the gate ([`super::gate`]):
-//! 1. f = 1 with the nullspace optimisation on (holds only), 2. f = 1 with φz braked,
-//! 3. f = 1/4, 4. f = 1/16, 5. f = 1/64 (stopping within 64 samples where λ = 1/dt), 6. f = 0
-//! (coast), 7. the previous task acceleration kept (ÿ unchanged: the joint accelerations change
-//! by O(dt) from the last safe command) — φz braked from 2 on.
+//! 1. f = 1 with the nullspace optimisation on (holds only);
+//! 2. f = 1 with φz braked;
+//! 3. f = 1/4; 4. f = 1/16; 5. f = 1/64 (stopping within 64 samples where λ = 1/dt);
+//! 6. f = 0 (coast);
+//! 7. the previous task acceleration kept (ÿ unchanged: the joint accelerations change by
+//!    O(dt) from the last safe command) — φz braked from rung 2 on.
 //!
 //! The first rung whose output is safe is published; if none is safe, the first admissible
 //! one is re-run and published (its look-ahead leaves a limit: counted in
@@ -143,6 +145,11 @@ impl MotionController {
     /// limit (the refusal is about one) the nullspace motion is braked too: it could otherwise
     /// carry a joint into the limit while the task stops.
     pub(crate) fn refuse_and_stop(&mut self, code: u32) -> u32 {
+        let code = if code == LOOKAHEAD_ONLY {
+            codes::REJECT_UNSAFE
+        } else {
+            code
+        };
         self.reject(code);
         let ns = matches!(
             code,

@@ -137,6 +137,8 @@ impl MotionController {
             }
             self.checked_goal = Some(goal);
             self.target_scale = 1.0;
+            self.target_ns_paused = false;
+            self.target_gentlest = false;
         }
         self.events.jumps_blended += 1;
         self.blending = true;

@@ -1,0 +1,6 @@
+//! The motion crate's integration tests (one binary): the layer driven cycle by cycle as the
+//! loop drives it, every command checked by an independent statement of the output invariant.
+
+mod common;
+mod target;
+mod track;

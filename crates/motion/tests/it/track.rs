@@ -1,0 +1,85 @@
+//! `track` mode: a stream that starts where the task is, at rest, is tracked sample by sample.
+
+use crate::common::*;
+use motiongen_ipc::messages::{SetpointMode, TaskSetpoint};
+use motiongen_motion::codes;
+
+#[test]
+fn a_stream_from_rest_at_the_task_pose_is_tracked_exactly() {
+    let mut rig = Rig::new();
+    let y0 = y_mm_deg([-50.0, 40.0, 700.0, 45.0, 0.0]);
+    // 0.2 s at rest, then accelerate in x at 0.5 m/s² for 0.1 s, cruise.
+    let (mut y, mut yd, mut ydd) = (y0, [0.0; 5], [0.0; 5]);
+    for k in 0..600u64 {
+        ydd[0] = if (200..300).contains(&k) { 0.5 } else { 0.0 };
+        let sp = TaskSetpoint::new(k + 1, 0, SetpointMode::Track, y, yd, ydd);
+        let code = rig.step(Some(&sp));
+        assert!(
+            code == codes::OK || code == codes::DEGRADED_SINGULAR,
+            "cycle {k}: status {code}"
+        );
+        let ty = rig.ctl.task_y();
+        assert!(
+            (0..5).all(|i| (ty[i] - y[i]).abs() < 1e-12),
+            "cycle {k}: {ty:?} vs {y:?}"
+        );
+        for i in 0..5 {
+            y[i] += yd[i] * DT + 0.5 * ydd[i] * DT * DT;
+            yd[i] += ydd[i] * DT;
+        }
+    }
+    assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
+}
+
+/// The 30 ms milling path (`config/scenarios/milling_bezel_30ms.toml`), streamed at 1 kHz after a
+/// target approach to its start from a controlled stop, as `motiongen stream` does.
+#[test]
+fn the_milling_path_streamed_after_a_target_approach_is_tracked() {
+    use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/scenarios/milling_bezel_30ms.toml"
+    );
+    let sc = parse_scenario(&std::fs::read_to_string(path).unwrap(), path).unwrap();
+    let traj = TaskTrajectory::from_scenario(&sc).unwrap();
+    let mut rig = Rig::new();
+    for _ in 0..100 {
+        rig.stop();
+    }
+    let (start, _) = traj.sample(0.0);
+    let goal: [f64; 5] = start.y.into();
+    let mut seq = 0;
+    let mut arrived = 0;
+    while arrived < 5 {
+        seq += 1;
+        rig.step(Some(&setpoint(seq, SetpointMode::Target, goal)));
+        let d = (0..5)
+            .map(|i| (rig.cmd.x[i] - goal[i]).abs())
+            .fold(0.0, f64::max);
+        arrived = if d < 1e-9 { arrived + 1 } else { 0 };
+        assert!(seq < 60_000);
+    }
+    let n = (traj.duration_s() / DT).round() as u64 + 1;
+    let mut bad = 0;
+    for k in 0..n {
+        let (sp, _) = traj.sample(k as f64 * DT);
+        seq += 1;
+        let msg = TaskSetpoint::new(
+            seq,
+            0,
+            SetpointMode::Track,
+            sp.y.into(),
+            sp.yd.into(),
+            sp.ydd.into(),
+        );
+        let code = rig.step(Some(&msg));
+        if !(code == codes::OK || code == codes::DEGRADED_SINGULAR) {
+            if bad < 5 {
+                eprintln!("sample {k}: status {code}");
+            }
+            bad += 1;
+        }
+    }
+    assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
+    assert_eq!(bad, 0, "{bad} samples not tracked");
+}
