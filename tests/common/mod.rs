@@ -706,16 +706,27 @@ pub fn best_retime(
     dt: f64,
     max_d: i64,
 ) -> (f64, i64) {
-    (0..=max_d)
+    // The daemon's stream clock re-times by a fractional number of samples while its time warp
+    // works off an offset: the best whole offset, then refined continuously around it.
+    let err = |t: f64| {
+        (0..5)
+            .map(|j| (x[j] - (y[j] + yd[j] * t + 0.5 * ydd[j] * t * t)).abs())
+            .fold(0.0, f64::max)
+    };
+    let (e0, d) = (0..=max_d)
         .flat_map(|k| [k, -k])
-        .map(|d| {
-            let t = d as f64 * dt;
-            let e = (0..5)
-                .map(|j| (x[j] - (y[j] + yd[j] * t + 0.5 * ydd[j] * t * t)).abs())
-                .fold(0.0, f64::max);
-            (e, d)
-        })
-        .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a })
+        .map(|d| (err(d as f64 * dt), d))
+        .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a });
+    let (mut lo, mut hi) = ((d as f64 - 1.0) * dt, (d as f64 + 1.0) * dt);
+    for _ in 0..100 {
+        let (a, b) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+        if err(a) <= err(b) {
+            hi = b;
+        } else {
+            lo = a;
+        }
+    }
+    (e0.min(err(0.5 * (lo + hi))), d)
 }
 
 /// Stream `traj` over [0, t_end] through `client`, the protocol of `motiongen stream`: a

@@ -1,18 +1,30 @@
-//! The motion layer the loop drives: setpoint semantics (track, target, hold, stop), controlled
-//! stops, jump rejection and the output safety gate around the hexapod
-//! [`NullspaceController`]. Implements [`CycleController`]. The fault model it implements is
-//! documented, row by row with its tests, in `docs/faults.md`.
+//! The setpoint path of the daemon: setpoint semantics (track, target, hold, stop), the stream
+//! clock, controlled stops and the output gate around the hexapod [`NullspaceController`].
+//! Implements [`CycleController`]; the daemon's loop (`motiongen_daemon::rt_loop`) drives it.
+//! The fault model it implements is documented, row by row with its tests, in `docs/faults.md`.
 //!
-//! Rules (DESIGN.md §6): after construction nothing here allocates, locks, logs or does I/O;
-//! every step is bounded (at most 23 controller steps per cycle, on the worst fallback path).
+//! One file per concern: `clock.rs` (stream clock and time warp), `track.rs`,
+//! `target.rs` (approaches and their feed), `stop.rs` (the brake), `gate.rs` (the output
+//! invariant). This file holds the state, the per-cycle dispatch and the command writer.
+//!
+//! Rules (DESIGN.md §6): after construction nothing here allocates, locks, logs or does I/O
+//! (proven by the counting-allocator test over every fuzz world, `tests/faults_fuzz.rs`), and
+//! the work per cycle is bounded: at most 12 controller steps, each followed by one gate
+//! verdict (Φ, plus the look-ahead's IK and J̃x⁻¹), 3 stopping-point IKs and one workspace
+//! check of 73 φz samples (a failed tracking attempt and its two partial approaches, then the
+//! whole brake ladder of `stop.rs` with its re-run). `motiongen bench worst` forces that path
+//! and reports its time.
 //!
 //! # The output invariant
-//! Every command written is finite, inside the q, q̇ and q̈ limits and on the constraint manifold
-//! (|Φ(q, x)|∞ ≤ 1e-9, φz included): the **safety gate** checks each controller output before
-//! it is taken; an output that fails it is discarded (the controller state is restored from a
-//! copy) and a fallback is tried. The last fallback, [`codes::FROZEN`], repeats the last
-//! (gate-checked) pose with zero rates: inside every limit, but a velocity step — counted in
-//! [`MotionEvents::frozen`]; the fuzz (`tests/faults_fuzz.rs`) measures how often it happens.
+//! Every command written is finite, inside the q, q̇ and q̈ limits, on the constraint manifold
+//! (|Φ(q, x)|∞ ≤ 1e-9, φz included) and consistent with the previous command
+//! (|Δq − q̇·dt| ≤ ½q̈_max·dt², |Δq̇| ≤ q̈_max·dt): the gate (`gate.rs`) checks each controller
+//! output before it is taken, and checks that its exact one-sample continuation is admissible
+//! too; an output that fails is discarded (the controller state is restored from a copy) and
+//! the next fallback is tried. There is no relaxed pass and no freeze: the last resort is the
+//! brake along the current motion (`stop.rs`), whose position and velocity the previous command
+//! already promised. Should no brake rung be admissible, the coast is published and counted
+//! ([`codes::BRAKE_BEYOND_LIMITS`], [`MotionEvents::invariant_breaches`]; 0 in the fuzz).
 //!
 //! # State
 //! The task state (y, ẏ, ÿ) is always that of the last command written, and the controller's
@@ -23,39 +35,38 @@
 //! the manifold.
 //!
 //! # Semantics
-//! - `track`: the setpoint's (y, ẏ, ÿ) is the task of this sample. It must continue the
-//!   commanded task: |y − y_pred| ≤ `jump_tolerance`, |ẏ − ẏ_pred| ≤ 2·a_max·dt (y_pred, ẏ_pred:
-//!   the last task state advanced by one sample with constant acceleration; the factor 2 admits
-//!   one sample of stream jitter), |ẏ| ≤ v_max, |ÿ| ≤ a_max; its stopping point (braking at
-//!   ½·a_max) must be inside the joint position limits at the current φz; otherwise it is rejected
+//! - `track`: the setpoint, re-timed to the cycle's sample by the stream clock, is the task of
+//!   this sample. It must continue the commanded task: |y − y_pred| ≤ `jump_tolerance`,
+//!   |ẏ − ẏ_pred| ≤ 2·a_max·dt (y_pred, ẏ_pred: the last task state advanced by one sample with
+//!   constant acceleration), |ẏ| ≤ v_max, |ÿ| ≤ a_max; its stopping point (braking at ½·a_max)
+//!   must be inside the joint position limits at the current φz; otherwise it is rejected
 //!   (counted, status = reason) and a controlled stop follows — or, with `on_jump = "blend"`,
-//!   a jump is approached with the generator instead ([`JumpPolicy::Blend`]).
+//!   a jump is approached with the generator instead ([`JumpPolicy::Blend`]). A sample that
+//!   passes those checks but whose command the gate refuses (a step inside the jump tolerance
+//!   that the joints cannot take within one sample) is approached half-way, then by the bare
+//!   continuation with its ÿ ([`codes::TRACK_PARTIAL`]); only if that fails too, it is refused.
 //! - `target`: y is a goal pose. It is refused if not finite, within the gimbal margin, or if no
 //!   φz (72 samples + the current one) puts every joint inside its position limits. Otherwise a
 //!   jerk-limited rest-to-rest approach with the configured task limits is generated here
-//!   ([`OnlineSCurve`]); from motion the task first stops. An approach the joints cannot follow
-//!   (the gate refuses it) is stopped and retried at half the task velocity, down to 1/16
-//!   ([`codes::SLOWED`]); an approach whose stopping point leaves the position limits is
-//!   stopped and the goal refused. A refused goal stays refused while it is re-sent.
+//!   ([`OnlineSCurve`]) and run at a feed that drops where the joints near their velocity limits
+//!   and recovers where they are free ([`codes::SLOWED`] while below 1; `target.rs`); from
+//!   motion the task first stops. An approach the gate refuses is stopped and restarted at a
+//!   lower feed, last with the nullspace motion braked; only that one's refusal refuses the
+//!   goal, which then stays refused while it is re-sent. A goal reached is held: re-sending it
+//!   reports [`codes::HOLDING`].
 //! - `hold`: the task decelerates to rest and stays; the nullspace optimisation goes on.
 //! - `stop` (and an unknown mode, which the loop filters anyway): task and nullspace motion
 //!   decelerate to rest and stay.
-//! - Stream clock: a tracked stream is sampled on the daemon's own sample clock. While tracking,
-//!   each cycle is one stream sample further (`sequence` + 1); a setpoint whose `sequence` is
-//!   ahead of or behind the cycle's (the client early, late, or two samples in one period: the
-//!   loop hands over only the newest) is extrapolated with constant acceleration to the cycle's
-//!   sample before the checks. So jitter never makes the commanded task step by two samples or
-//!   step back; an offset is a latency, dropped wherever the setpoint as sent continues the
-//!   commanded task (at rest, for example: after each rest-to-rest segment). An offset beyond
-//!   [`MAX_ALIGN_SAMPLES`] re-synchronises the clock to the setpoint (the jump checks decide).
-//!   A skipped period (daemon overrun) is not caught up: the stream then runs that much ahead
-//!   of the commands until its next rest.
+//! - Stream clock (`clock.rs`): a tracked stream is sampled on the daemon's own sample clock,
+//!   one `sequence` per period; early, late and bunched setpoints are re-timed to the cycle's
+//!   sample. An offset (skipped periods, a client that fell behind) persists until the stream's
+//!   next rest, where it is dropped at once; the bounded time warp that would work it off
+//!   while moving is built but off (see `clock.rs`, `RATE_MIN`).
 //! - No new setpoint in a period: `track` extrapolates with constant acceleration; the loop calls
 //!   [`CycleController::controlled_stop`] once the stream is stale.
-//! - A controlled stop decelerates every task axis at `task_a_max` (the gate permitting;
-//!   otherwise at ½, ¼, ⅛ of it, coasting, or 2× and 4× it, in that order — counted in
-//!   [`MotionEvents::stop_fallbacks`]) and brakes φ̇z within the joint limits. At rest the
-//!   command has exactly q̇ = q̈ = 0 and `controlled_stop` reports `at_rest`.
+//! - A controlled stop brakes along the tangent of the current motion within `task_a_max`
+//!   (`stop.rs`) and brakes φ̇z within the joint limits. At rest the command has exactly
+//!   q̇ = q̈ = 0 and `controlled_stop` reports `at_rest`.
 
 use motiongen_control::nullspace::{
     flags, ControllerParams, JointCommand as CtrlCommand, NullspaceController, StepStatus,

@@ -156,7 +156,7 @@ impl Checker {
         let q = Vector36::from_column_slice(&c.q);
         let x = Vector6::from_column_slice(&c.x);
         let res = self.model.phi(&q, &x).amax();
-        if !(res <= 1e-9) {
+        if res.is_nan() || res > 1e-9 {
             self.bad(format!("status {}: residual {res:e}", c.status));
         }
         if let Some(p) = self.prev {

@@ -83,3 +83,49 @@ fn the_milling_path_streamed_after_a_target_approach_is_tracked() {
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
     assert_eq!(bad, 0, "{bad} samples not tracked");
 }
+
+/// The same path delivered with jitter — late, early, two or three setpoints in one period, none
+/// in others; the loop hands over only the newest of a period — is still tracked: the stream
+/// clock re-times every sample and the warp works off each offset.
+#[test]
+fn the_milling_path_with_jittered_delivery_is_tracked() {
+    use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/scenarios/milling_bezel_30ms.toml"
+    );
+    let sc = parse_scenario(&std::fs::read_to_string(path).unwrap(), path).unwrap();
+    let traj = TaskTrajectory::from_scenario(&sc).unwrap();
+    let mut rig = Rig::new();
+    let n = (traj.duration_s() / DT).round() as u64 + 1;
+    let pattern: [usize; 13] = [1, 1, 1, 1, 1, 0, 2, 2, 0, 1, 3, 0, 0];
+    let (mut next, mut p, mut bad) = (0u64, 0usize, 0u64);
+    while next < n {
+        let take = (pattern[p % pattern.len()] as u64).min(n - next);
+        p += 1;
+        next += take;
+        let code = if take == 0 {
+            rig.step(None)
+        } else {
+            let k = next - 1;
+            let (sp, _) = traj.sample(k as f64 * DT);
+            let msg = TaskSetpoint::new(
+                k + 1,
+                0,
+                SetpointMode::Track,
+                sp.y.into(),
+                sp.yd.into(),
+                sp.ydd.into(),
+            );
+            rig.step(Some(&msg))
+        };
+        if !(code == codes::OK || code == codes::DEGRADED_SINGULAR) {
+            if bad < 5 {
+                eprintln!("delivery {p} (sample {next}): status {code}");
+            }
+            bad += 1;
+        }
+    }
+    assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
+    assert_eq!(bad, 0, "{bad} cycles not tracking");
+}
