@@ -4,12 +4,12 @@
 //! `deny_unknown_fields`, units in every field name) and the validated [`AppConfig`]. Every
 //! error names the file, the line and the field. Cold path only.
 
-use motiongen_motion::MotionParams;
 use motiongen_control::nullspace::{ControllerParams, DTermStart, GradientScale, NullspaceSpace};
 use motiongen_daemon::config::{RawDaemonConfig, RawLoop, RawRt, RawService, RawTelemetry};
 use motiongen_daemon::DaemonConfig;
 use motiongen_kinematics::config::{parse_robot, RobotModel, RobotSpec};
 use motiongen_kinematics::hexapod::HexapodModel;
+use motiongen_motion::MotionParams;
 use nalgebra::{Vector5, Vector6};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};

@@ -9,11 +9,11 @@
 
 use motiongen::cli_daemon::build_controller;
 use motiongen::cli_soak::{Invariant, World};
-use motiongen_motion::MotionController;
 use motiongen_client::Client;
 use motiongen_daemon::config::OverrunPolicy;
 use motiongen_daemon::{CycleController, CycleInfo, Daemon, StatusCode, StopStatus};
 use motiongen_ipc::messages::{DaemonState, JointCommand, SetpointMode, TaskSetpoint};
+use motiongen_motion::MotionController;
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 use std::time::{Duration, Instant};
 
