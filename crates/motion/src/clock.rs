@@ -100,21 +100,20 @@ impl MotionController {
         let dt = self.p.controller.dt_s;
         let target = (1.0 - WARP_GAIN * d_now).clamp(RATE_MIN, RATE_MAX);
         let mut rate = c.rate + (target - c.rate).clamp(-RATE_STEP, RATE_STEP);
-        let d = c.tau + rate - seq;
-        let t = d * dt;
-        let yd_s = Vector5::from_fn(|i, _| sp.yd[i] + sp.ydd[i] * t);
         if rate > 1.0 {
             // Catching up never exceeds the task velocity limits.
+            let t = (c.tau + rate - seq) * dt;
             for i in 0..5 {
-                if yd_s[i] != 0.0 {
-                    rate = rate.min((self.p.task_v_max[i] / yd_s[i].abs()).max(1.0));
+                let v = (sp.yd[i] + sp.ydd[i] * t).abs();
+                if v != 0.0 {
+                    rate = rate.min((self.p.task_v_max[i] / v).max(1.0));
                 }
             }
         }
+        let d = c.tau + rate - seq;
         if d == 0.0 && rate == 1.0 && c.rate == 1.0 {
             return (*sp, resync);
         }
-        let d = c.tau + rate - seq;
         let t = d * dt;
         let rate_dot = (rate - c.rate) / dt;
         let mut a = *sp;

@@ -622,6 +622,24 @@ pub enum InjectedFault {
 }
 
 impl MotionController {
+    /// Task and nullspace motion to rest (a `stop` setpoint, or the loop's controlled stop); a
+    /// stop of that kind already running goes on. Pending and blended targets are dropped.
+    fn begin_full_stop(&mut self) {
+        if !matches!(
+            self.mode,
+            TaskMode::Stopped
+                | TaskMode::Stopping {
+                    then_stop_nullspace: true
+                }
+        ) {
+            self.mode = TaskMode::Stopping {
+                then_stop_nullspace: true,
+            };
+        }
+        self.pending_target = None;
+        self.blending = false;
+    }
+
     /// Inject a state perturbation (tests only).
     #[doc(hidden)]
     pub fn inject_fault(&mut self, f: InjectedFault) {
@@ -678,19 +696,7 @@ impl CycleController for MotionController {
                     self.run_mode()
                 }
                 Some(SetpointMode::Stop) | None => {
-                    if !matches!(
-                        self.mode,
-                        TaskMode::Stopped
-                            | TaskMode::Stopping {
-                                then_stop_nullspace: true
-                            }
-                    ) {
-                        self.mode = TaskMode::Stopping {
-                            then_stop_nullspace: true,
-                        };
-                    }
-                    self.pending_target = None;
-                    self.blending = false;
+                    self.begin_full_stop();
                     self.run_mode()
                 }
             },
@@ -701,19 +707,7 @@ impl CycleController for MotionController {
 
     fn controlled_stop(&mut self, _info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
         let drift = self.sync_state();
-        if !matches!(
-            self.mode,
-            TaskMode::Stopped
-                | TaskMode::Stopping {
-                    then_stop_nullspace: true
-                }
-        ) {
-            self.mode = TaskMode::Stopping {
-                then_stop_nullspace: true,
-            };
-        }
-        self.pending_target = None;
-        self.blending = false;
+        self.begin_full_stop();
         let code = self.run_mode();
         let code = self.finish(drift, code, cmd);
         StopStatus {

@@ -56,12 +56,20 @@ impl MotionController {
         }
     }
 
-    /// The feed of this cycle: lowered in proportion where the joints come within
+    /// A new goal, or a goal reached: the next approach starts at the configured feed with the
+    /// nullspace motion on.
+    pub(crate) fn reset_approach_retries(&mut self) {
+        self.target_scale = 1.0;
+        self.target_ns_paused = false;
+        self.target_gentlest = false;
+    }
+
+    /// The feed of this cycle (`vf`: the last command's largest |q̇|/q̇_max): lowered in
+    /// proportion where the joints come within
     /// [`FEED_VELOCITY_FRACTION`] of a velocity limit, back towards 1 where they are below
     /// [`FEED_RECOVER_FRACTION`]; its change per second is bounded so that the extra task
     /// acceleration ẏ_gen·ḟ stays within [`FEED_ACCEL_SHARE`] of `task_a_max` on every axis.
-    fn next_feed(&self) -> f64 {
-        let vf = self.velocity_fraction();
+    fn next_feed(&self, vf: f64) -> f64 {
         let goal = if vf > FEED_VELOCITY_FRACTION {
             self.feed * FEED_VELOCITY_FRACTION / vf
         } else if vf < FEED_RECOVER_FRACTION {
@@ -86,11 +94,11 @@ impl MotionController {
     pub(crate) fn target_cycle(&mut self) -> u32 {
         let dt = self.p.controller.dt_s;
         let saved = self.gen.clone();
-        let feed = self.next_feed();
+        let vf = self.velocity_fraction();
+        let feed = self.next_feed(vf);
         let g = self.gen.step(feed * dt);
         let feed_dot = (feed - self.feed) / dt;
         let task = (g.0, g.1 * feed, g.2 * (feed * feed) + g.1 * feed_dot);
-        let vf = self.velocity_fraction();
         if feed <= 2.0 * MIN_TARGET_SCALE && vf > FEED_VELOCITY_FRACTION {
             // The approach crawls although the feed is down: the nullspace motion takes the
             // joints' velocity budget (e.g. a passive joint near its representation
@@ -103,9 +111,7 @@ impl MotionController {
                 if self.gen.target().is_none() && self.at_rest_task() {
                     // Arrived: hold there.
                     self.mode = TaskMode::Holding;
-                    self.target_scale = 1.0;
-                    self.target_ns_paused = false;
-                    self.target_gentlest = false;
+                    self.reset_approach_retries();
                 } else if feed <= MIN_TARGET_SCALE
                     && self.target_scale > MIN_TARGET_SCALE
                     && self.velocity_fraction() > TARGET_VELOCITY_FRACTION
@@ -197,9 +203,7 @@ impl MotionController {
                 };
             }
             self.checked_goal = Some(goal);
-            self.target_scale = 1.0;
-            self.target_ns_paused = false;
-            self.target_gentlest = false;
+            self.reset_approach_retries();
         }
         match self.mode {
             TaskMode::Target if self.target_goal == Some(goal) => {}
@@ -211,7 +215,7 @@ impl MotionController {
             }
             // Arrived (the approach ended there): the goal is reached, hold it.
             TaskMode::Holding if self.y == goal && self.at_rest_task() => {
-                self.target_scale = 1.0;
+                self.reset_approach_retries();
             }
             _ if self.at_rest_task() => self.start_target(goal),
             TaskMode::Stopping { .. } => self.pending_target = Some(goal),

@@ -136,9 +136,7 @@ impl MotionController {
                 return self.refuse_and_stop(code);
             }
             self.checked_goal = Some(goal);
-            self.target_scale = 1.0;
-            self.target_ns_paused = false;
-            self.target_gentlest = false;
+            self.reset_approach_retries();
         }
         self.events.jumps_blended += 1;
         self.blending = true;

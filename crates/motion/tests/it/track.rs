@@ -1,6 +1,7 @@
 //! `track` mode: a stream that starts where the task is, at rest, is tracked sample by sample.
 
 use crate::common::*;
+use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
 use motiongen_ipc::messages::{SetpointMode, TaskSetpoint};
 use motiongen_motion::codes;
 
@@ -31,17 +32,33 @@ fn a_stream_from_rest_at_the_task_pose_is_tracked_exactly() {
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
 }
 
-/// The 30 ms milling path (`config/scenarios/milling_bezel_30ms.toml`), streamed at 1 kHz after a
-/// target approach to its start from a controlled stop, as `motiongen stream` does.
-#[test]
-fn the_milling_path_streamed_after_a_target_approach_is_tracked() {
-    use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
+/// The 30 ms milling path of the demo (`config/scenarios/milling_bezel_30ms.toml`).
+fn milling_30ms() -> TaskTrajectory {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../config/scenarios/milling_bezel_30ms.toml"
     );
     let sc = parse_scenario(&std::fs::read_to_string(path).unwrap(), path).unwrap();
-    let traj = TaskTrajectory::from_scenario(&sc).unwrap();
+    TaskTrajectory::from_scenario(&sc).unwrap()
+}
+
+/// The `track` setpoint `seq` carrying the path's sample at t.
+fn track_sample(traj: &TaskTrajectory, seq: u64, t_s: f64) -> TaskSetpoint {
+    let (sp, _) = traj.sample(t_s);
+    TaskSetpoint::new(
+        seq,
+        0,
+        SetpointMode::Track,
+        sp.y.into(),
+        sp.yd.into(),
+        sp.ydd.into(),
+    )
+}
+
+/// The 30 ms milling path streamed at 1 kHz after a target approach to its start from a controlled stop, as `motiongen stream` does.
+#[test]
+fn the_milling_path_streamed_after_a_target_approach_is_tracked() {
+    let traj = milling_30ms();
     let mut rig = Rig::new();
     for _ in 0..100 {
         rig.stop();
@@ -62,17 +79,8 @@ fn the_milling_path_streamed_after_a_target_approach_is_tracked() {
     let n = (traj.duration_s() / DT).round() as u64 + 1;
     let mut bad = 0;
     for k in 0..n {
-        let (sp, _) = traj.sample(k as f64 * DT);
         seq += 1;
-        let msg = TaskSetpoint::new(
-            seq,
-            0,
-            SetpointMode::Track,
-            sp.y.into(),
-            sp.yd.into(),
-            sp.ydd.into(),
-        );
-        let code = rig.step(Some(&msg));
+        let code = rig.step(Some(&track_sample(&traj, seq, k as f64 * DT)));
         if !(code == codes::OK || code == codes::DEGRADED_SINGULAR) {
             if bad < 5 {
                 eprintln!("sample {k}: status {code}");
@@ -89,13 +97,7 @@ fn the_milling_path_streamed_after_a_target_approach_is_tracked() {
 /// clock re-times every sample and the warp works off each offset.
 #[test]
 fn the_milling_path_with_jittered_delivery_is_tracked() {
-    use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../config/scenarios/milling_bezel_30ms.toml"
-    );
-    let sc = parse_scenario(&std::fs::read_to_string(path).unwrap(), path).unwrap();
-    let traj = TaskTrajectory::from_scenario(&sc).unwrap();
+    let traj = milling_30ms();
     let mut rig = Rig::new();
     let n = (traj.duration_s() / DT).round() as u64 + 1;
     let pattern: [usize; 13] = [1, 1, 1, 1, 1, 0, 2, 2, 0, 1, 3, 0, 0];
@@ -108,16 +110,7 @@ fn the_milling_path_with_jittered_delivery_is_tracked() {
             rig.step(None)
         } else {
             let k = next - 1;
-            let (sp, _) = traj.sample(k as f64 * DT);
-            let msg = TaskSetpoint::new(
-                k + 1,
-                0,
-                SetpointMode::Track,
-                sp.y.into(),
-                sp.yd.into(),
-                sp.ydd.into(),
-            );
-            rig.step(Some(&msg))
+            rig.step(Some(&track_sample(&traj, k + 1, k as f64 * DT)))
         };
         if !(code == codes::OK || code == codes::DEGRADED_SINGULAR) {
             if bad < 5 {
