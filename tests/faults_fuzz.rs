@@ -87,7 +87,7 @@ fn every_command_is_finite_limited_on_the_manifold_sequenced_and_continuous() {
 
 #[test]
 fn the_fuzz_cycles_do_not_allocate_in_any_block_kind() {
-    let n = env_u64("MOTIONGEN_FUZZ_ALLOC_CYCLES", 10_000);
+    let n = env_u64("MOTIONGEN_FUZZ_ALLOC_CYCLES", 20_000);
     let window = |on: bool| counting::set_counting(on);
     let mut failures = Vec::new();
     let mut all = FuzzReport::default();

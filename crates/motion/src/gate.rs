@@ -40,6 +40,13 @@ pub(crate) const ACCEL_MARGIN: f64 = 0.99;
 /// |sin| of a passive joint's middle angle (universal q2, spherical q5) below which the
 /// stopping-point check does not compare the outer angles (their branch is ill-defined there).
 pub(crate) const PASSIVE_SINGULAR_SIN: f64 = 0.1;
+/// A safe command's continuation does not move a passive joint's middle angle (universal q2,
+/// spherical q5) closer to 0 or π once |sin| is below this (≈ 1.1°). There the IK's branch
+/// (q2, q5 ∈ (0, π)) re-labels the outer angles by π as the joint passes through, which the
+/// invariant refuses like any other step, and their Euler rates grow as 1/|sin|: the motion is
+/// braked before, moving out of the band is always allowed. A stopgap: IK branch continuity
+/// from the previous command would let the joint pass (open, session-3 note).
+pub(crate) const PASSIVE_GUARD_SIN: f64 = 0.02;
 /// The stopping point of a moving task is computed braking at this fraction of `task_a_max`
 /// (twice the nominal distance: slack for the nullspace motion during the stop).
 pub(crate) const STOPPING_POINT_DECEL: f64 = 0.5;
@@ -123,6 +130,16 @@ impl MotionController {
             return false;
         };
         let qd_next = jt * xd;
+        // Not deeper into a passive joint's representation singularity (see
+        // [`PASSIVE_GUARD_SIN`]); moving out of the band is always allowed.
+        let toward_singular = (0..NQ).any(|i| {
+            let m = i % 6 == 1 || i % 6 == 4;
+            let s_next = pose.q[i].sin().abs();
+            m && s_next < PASSIVE_GUARD_SIN && s_next < c.q[i].sin().abs()
+        });
+        if toward_singular {
+            return false;
+        }
         (0..NQ).all(|i| {
             let q = pose.q[i];
             let d = if i % 6 == 2 {
