@@ -706,6 +706,10 @@ impl CycleController for Scripted<'_> {
         code
     }
 
+    fn superseded(&mut self, setpoint: &TaskSetpoint) {
+        self.ctl.superseded(setpoint)
+    }
+
     fn controlled_stop(&mut self, info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
         self.before();
         let s = self.script;
@@ -770,6 +774,9 @@ impl<C: CycleController> CycleController for Observed<'_, C> {
     ) -> StatusCode {
         self.at_rest = false;
         self.inner.step(sp, info, cmd)
+    }
+    fn superseded(&mut self, sp: &TaskSetpoint) {
+        self.inner.superseded(sp)
     }
     fn controlled_stop(&mut self, info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
         let r = self.inner.controlled_stop(info, cmd);

@@ -55,6 +55,12 @@ pub trait CycleController {
         cmd: &mut JointCommand,
     ) -> StatusCode;
 
+    /// A valid setpoint of the live stream that a newer one of the same period superseded
+    /// (called in arrival order, before this period's [`Self::step`], only while the loop is not
+    /// shutting down). A controller that buffers the stream (the motion layer's stream ring)
+    /// keeps it; the default ignores it. Same real-time contract as `step`.
+    fn superseded(&mut self, _setpoint: &TaskSetpoint) {}
+
     /// One cycle of a controlled stop: decelerate task and nullspace motion to rest within the
     /// limits, then hold. Called before the first setpoint, after the stream went stale and on
     /// shutdown.

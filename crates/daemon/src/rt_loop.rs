@@ -156,7 +156,7 @@ impl LoopState {
 }
 
 /// Take every buffered setpoint (bounded by [`MAX_DRAIN`]) and return the newest valid one
-/// with its publisher.
+/// with its publisher; every valid one it supersedes goes to `superseded` (in arrival order).
 ///
 /// Publisher lock: while a stream is live (`st.owner` set), a setpoint from any other publisher
 /// is ignored before any other check and counted in `rejected_publisher`; the first one of each
@@ -168,6 +168,7 @@ fn drain<S: SetpointSource>(
     st: &mut LoopState,
     shared: &Shared,
     now_ns: u64,
+    mut superseded: impl FnMut(&TaskSetpoint),
 ) -> Option<(PublisherKey, TaskSetpoint)> {
     let c = &shared.counters;
     let mut newest: Option<(PublisherKey, TaskSetpoint)> = None;
@@ -215,8 +216,9 @@ fn drain<S: SetpointSource>(
         let floor = newest.map_or(st.floor, |n| n.1.sequence);
         match validate(&sp, floor) {
             Ok(()) => {
-                if newest.is_some() {
+                if let Some((_, old)) = &newest {
                     bump(&c.setpoints_superseded);
+                    superseded(old);
                 }
                 newest = Some((key, sp));
             }
@@ -394,7 +396,12 @@ impl Loop {
         }
         c.heartbeat.store(w.cycle, Relaxed);
 
-        let newest = drain(src, &mut self.st, shared, wake_ns);
+        let live = self.st.state != DaemonState::ShuttingDown && !shared.stop.load(Relaxed);
+        let newest = drain(src, &mut self.st, shared, wake_ns, |sp| {
+            if live {
+                ctl.superseded(sp)
+            }
+        });
 
         // State transitions.
         if self.st.state != DaemonState::ShuttingDown && shared.stop.load(Relaxed) {
@@ -571,7 +578,7 @@ mod tests {
     ) -> Option<u64> {
         sh.counters.heartbeat.store(ms, Relaxed);
         let mut src = Fake(msgs.iter().map(|&(k, s)| (k, sp(s))).collect());
-        let newest = drain(&mut src, st, sh, ms * MS);
+        let newest = drain(&mut src, st, sh, ms * MS, |_| {});
         accept_or_stale(st, sh, newest, ms, ms * MS, TIMEOUT).map(|s| s.sequence)
     }
 
@@ -662,7 +669,7 @@ mod tests {
         let mut bad = sp(5);
         bad.mode = 0;
         let mut src = Fake(vec![(B, bad), (A, sp(3)), (B, sp(9)), (A, sp(4))]);
-        let newest = drain(&mut src, &mut st, &sh, 0);
+        let newest = drain(&mut src, &mut st, &sh, 0, |_| {});
         assert_eq!(newest.map(|n| (n.0, n.1.sequence)), Some((A, 4)));
         let c = &sh.counters;
         assert_eq!(c.rejected_mode.load(Relaxed), 1);

@@ -57,13 +57,14 @@
 //! - `hold`: the task decelerates to rest and stays; the nullspace optimisation goes on.
 //! - `stop` (and an unknown mode, which the loop filters anyway): task and nullspace motion
 //!   decelerate to rest and stay.
-//! - Stream clock (`clock.rs`): a tracked stream is sampled on the daemon's own sample clock,
-//!   one `sequence` per period; early, late and bunched setpoints are re-timed to the cycle's
-//!   sample. An offset (skipped periods, a client that fell behind) persists until the stream's
-//!   next rest, where it is dropped at once; the bounded time warp that would work it off
-//!   while moving is built but off (see `clock.rs`, `RATE_MIN`).
-//! - No new setpoint in a period: `track` extrapolates with constant acceleration; the loop calls
-//!   [`CycleController::controlled_stop`] once the stream is stale.
+//! - Stream clock (`clock.rs`): a tracked stream is kept in a ring of its samples (every valid
+//!   setpoint, superseded ones included) and sampled on the daemon's own sample clock, one
+//!   `sequence` per period: samples ahead of the command are played as sent, a late client is
+//!   extrapolated with constant acceleration, and a lag after skipped periods is worked off by a
+//!   bounded time warp (at most 5 % faster, inside the task limits); at the stream's rest an
+//!   offset is dropped at once.
+//! - No new setpoint in a period: `track` plays the ring's next sample (or extrapolates); the
+//!   loop calls [`CycleController::controlled_stop`] once the stream is stale.
 //! - A controlled stop brakes along the tangent of the current motion within `task_a_max`
 //!   (`stop.rs`) and brakes φ̇z within the joint limits. At rest the command has exactly
 //!   q̇ = q̈ = 0 and `controlled_stop` reports `at_rest`.
@@ -269,6 +270,8 @@ pub struct MotionController {
     status: Option<StepStatus>,
     /// The stream clock (sample and rate of the tracked stream).
     clock: clock::StreamClock,
+    /// The live stream's samples (`clock.rs`).
+    ring: clock::StreamRing,
     /// The running approach (or the stop before it) was started by a blended jump.
     blending: bool,
     /// Counters of rejections by code (read from outside through [`Self::rejections`]).
@@ -325,6 +328,7 @@ impl MotionController {
             have_out: false,
             status: None,
             clock: clock::StreamClock::START,
+            ring: clock::StreamRing::new(),
             blending: false,
             rejections: [0; 16],
             events: MotionEvents::default(),
@@ -409,6 +413,13 @@ impl MotionController {
     pub(crate) fn velocity_fraction(&self) -> f64 {
         (0..NQ)
             .map(|i| self.out.qd[i].abs() / self.limits.qd_max[i])
+            .fold(0.0, f64::max)
+    }
+
+    /// max_i |q̈_i| / q̈_max,i of the last command.
+    pub(crate) fn accel_fraction(&self) -> f64 {
+        (0..NQ)
+            .map(|i| self.out.qdd[i].abs() / self.limits.qdd_max[i])
             .fold(0.0, f64::max)
     }
 
@@ -516,18 +527,8 @@ impl MotionController {
     /// The cycle of the current mode without a new setpoint.
     pub(crate) fn run_mode(&mut self) -> u32 {
         match self.mode {
-            TaskMode::Tracking => {
-                // No new setpoint this period: extrapolate the stream.
-                let (y, yd) = self.predicted();
-                let task = (y, yd, self.ydd);
-                match self.attempt(task, true, true, false) {
-                    Ok(()) => {
-                        self.clock.tau += self.clock.rate;
-                        codes::OK
-                    }
-                    Err(code) => self.refuse_and_stop(code),
-                }
-            }
+            // No new setpoint this period: the ring's next sample, or the stream extrapolated.
+            TaskMode::Tracking => self.track_cycle(),
             TaskMode::Target => self.target_cycle(),
             TaskMode::Holding => {
                 let task = (self.y, Vector5::zeros(), Vector5::zeros());
@@ -683,7 +684,7 @@ impl CycleController for MotionController {
                 Some(SetpointMode::Track) => self.on_track(sp),
                 Some(SetpointMode::Target) => {
                     self.blending = false;
-                    self.on_target(sp)
+                    self.on_target(Vector5::from_column_slice(&sp.y))
                 }
                 Some(SetpointMode::Hold) => {
                     if !matches!(self.mode, TaskMode::Holding | TaskMode::Stopping { .. }) {
@@ -703,6 +704,13 @@ impl CycleController for MotionController {
             None => self.run_mode(),
         };
         self.finish(drift, code, cmd)
+    }
+
+    fn superseded(&mut self, sp: &TaskSetpoint) {
+        // Kept for the stream clock while tracking (a stream that starts afresh clears the ring).
+        if sp.mode == SetpointMode::Track as u32 && matches!(self.mode, TaskMode::Tracking) {
+            self.ring.push(sp);
+        }
     }
 
     fn controlled_stop(&mut self, _info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {

@@ -176,8 +176,7 @@ impl MotionController {
         Ok(())
     }
 
-    pub(crate) fn on_target(&mut self, sp: &TaskSetpoint) -> u32 {
-        let goal = Vector5::from_column_slice(&sp.y);
+    pub(crate) fn on_target(&mut self, goal: Vector5<f64>) -> u32 {
         if let Some((g, code)) = self.refused_goal {
             if g == goal {
                 // Still refused: keep doing what we do, report why.

@@ -9,10 +9,18 @@ use super::*;
 const TRACK_APPROACH: [f64; 2] = [0.5, 0.0];
 
 impl MotionController {
-    pub(crate) fn check_track(&self, sp: &TaskSetpoint) -> Result<TaskState, u32> {
-        let y = Vector5::from_column_slice(&sp.y);
-        let yd = Vector5::from_column_slice(&sp.yd);
-        let ydd = Vector5::from_column_slice(&sp.ydd);
+    /// A setpoint's task state as sent.
+    pub(crate) fn task_of(sp: &TaskSetpoint) -> TaskState {
+        (
+            Vector5::from_column_slice(&sp.y),
+            Vector5::from_column_slice(&sp.yd),
+            Vector5::from_column_slice(&sp.ydd),
+        )
+    }
+
+    /// Checks a tracked sample (as played by the stream clock) against the commanded task.
+    pub(crate) fn check_track(&self, task: &TaskState) -> Result<TaskState, u32> {
+        let (y, yd, ydd) = *task;
         if !(y.iter().chain(yd.iter()).chain(ydd.iter())).all(|v| v.is_finite()) {
             return Err(codes::REJECT_NON_FINITE);
         }
@@ -42,16 +50,20 @@ impl MotionController {
         Ok((y, yd, ydd))
     }
 
+    /// A malformed setpoint (not finite, within the gimbal margin) while it is not tracked.
+    fn malformed(&self, sp: &TaskSetpoint) -> Option<u32> {
+        match self.check_track(&Self::task_of(sp)) {
+            Err(code @ (codes::REJECT_NON_FINITE | codes::REJECT_GIMBAL_LOCK)) => Some(code),
+            _ => None,
+        }
+    }
+
     pub(crate) fn on_track(&mut self, sp: &TaskSetpoint) -> u32 {
         if matches!(self.mode, TaskMode::Stopping { .. }) && !self.at_rest_task() {
             // A stop in progress finishes before the stream may take over again; malformed
             // setpoints are still counted.
             let c = self.run_mode();
-            let bad = match self.check_track(sp) {
-                Err(code @ (codes::REJECT_NON_FINITE | codes::REJECT_GIMBAL_LOCK)) => Some(code),
-                _ => None,
-            };
-            return match bad {
+            return match self.malformed(sp) {
                 Some(code) if c != codes::BRAKE_BEYOND_LIMITS => {
                     self.reject(code);
                     code
@@ -64,9 +76,7 @@ impl MotionController {
             && matches!(self.mode, TaskMode::Target)
         {
             // An approach to a jumped setpoint runs: finish it first (a retarget would brake).
-            if let Err(code @ (codes::REJECT_NON_FINITE | codes::REJECT_GIMBAL_LOCK)) =
-                self.check_track(sp)
-            {
+            if let Some(code) = self.malformed(sp) {
                 self.reject(code);
             }
             let c = self.run_mode();
@@ -76,19 +86,35 @@ impl MotionController {
                 c
             };
         }
-        // The stream clock: re-time the sample to this cycle's sample.
-        let (sp, clock) = self.aligned(sp);
-        let sp = &sp;
-        match self.check_track(sp) {
-            Err(codes::REJECT_JUMP) if self.p.on_jump == JumpPolicy::Blend => self.blend(sp),
+        if !matches!(self.mode, TaskMode::Tracking) {
+            // A stream (re)starts here: the clock re-synchronises to this setpoint.
+            self.ring.clear();
+        }
+        self.ring.push(sp);
+        self.track_cycle()
+    }
+
+    /// One tracking cycle: the stream at this cycle's sample (`clock.rs`), checked and tracked,
+    /// approached partially, or refused.
+    pub(crate) fn track_cycle(&mut self) -> u32 {
+        let Some((task, clock)) = self.aligned() else {
+            // No sample at all (cannot happen while tracking): the commanded task continued.
+            let (y, yd) = self.predicted();
+            return match self.attempt((y, yd, self.ydd), true, true, false) {
+                Ok(()) => codes::OK,
+                Err(code) => self.refuse_and_stop(code),
+            };
+        };
+        match self.check_track(&task) {
+            Err(codes::REJECT_JUMP) if self.p.on_jump == JumpPolicy::Blend => self.blend(task.0),
             Err(code) => self.refuse_and_stop(code),
             Ok(task) => {
                 let mut r = self.attempt(task, true, true, false);
                 let mut code = codes::OK;
                 if matches!(r, Err(codes::REJECT_UNSAFE | stop::LOOKAHEAD_ONLY)) {
-                    // The sample as sent is not consistent with the last command within the
-                    // joint limits (stream jitter, a step inside the jump tolerance, a corner
-                    // the joints cannot take): approach it partially this sample.
+                    // The sample is not consistent with the last command within the joint
+                    // limits (stream jitter, a step inside the jump tolerance, a corner the
+                    // joints cannot take): approach it partially this sample.
                     let (y_pred, yd_pred) = self.predicted();
                     for alpha in TRACK_APPROACH {
                         let t = (
@@ -129,8 +155,7 @@ impl MotionController {
 
     /// `on_jump = "blend"`: approach the jumped setpoint's pose as a target (see
     /// [`JumpPolicy::Blend`]).
-    pub(crate) fn blend(&mut self, sp: &TaskSetpoint) -> u32 {
-        let goal = Vector5::from_column_slice(&sp.y);
+    pub(crate) fn blend(&mut self, goal: Vector5<f64>) -> u32 {
         if self.checked_goal != Some(goal) {
             if let Err(code) = self.check_goal(&goal) {
                 return self.refuse_and_stop(code);
@@ -140,9 +165,7 @@ impl MotionController {
         }
         self.events.jumps_blended += 1;
         self.blending = true;
-        let mut t = *sp;
-        t.mode = SetpointMode::Target as u32;
-        let c = self.on_target(&t);
+        let c = self.on_target(goal);
         if c == codes::OK || c == codes::SLOWED || c == codes::STOPPING {
             codes::BLENDING
         } else {

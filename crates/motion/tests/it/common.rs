@@ -94,6 +94,12 @@ impl Rig {
         s.code
     }
 
+    /// A setpoint the loop took in this period but a newer one superseded (handed over before
+    /// [`Self::step`], as the loop does).
+    pub fn superseded(&mut self, sp: &TaskSetpoint) {
+        self.ctl.superseded(sp);
+    }
+
     /// One cycle with this setpoint (or none); returns the status.
     pub fn step(&mut self, sp: Option<&TaskSetpoint>) -> u32 {
         let info = CycleInfo {

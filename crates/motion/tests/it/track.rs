@@ -93,8 +93,9 @@ fn the_milling_path_streamed_after_a_target_approach_is_tracked() {
 }
 
 /// The same path delivered with jitter — late, early, two or three setpoints in one period, none
-/// in others; the loop hands over only the newest of a period — is still tracked: the stream
-/// clock re-times every sample and the warp works off each offset.
+/// in others; the loop hands over the newest of a period and, before it, every one it
+/// superseded — is tracked sample for sample: the ring plays what arrived early, the late
+/// ones are extrapolated, and the command runs through the path's end exactly.
 #[test]
 fn the_milling_path_with_jittered_delivery_is_tracked() {
     let traj = milling_30ms();
@@ -105,10 +106,13 @@ fn the_milling_path_with_jittered_delivery_is_tracked() {
     while next < n {
         let take = (pattern[p % pattern.len()] as u64).min(n - next);
         p += 1;
-        next += take;
         let code = if take == 0 {
             rig.step(None)
         } else {
+            for k in next..next + take - 1 {
+                rig.superseded(&track_sample(&traj, k + 1, k as f64 * DT));
+            }
+            next += take;
             let k = next - 1;
             rig.step(Some(&track_sample(&traj, k + 1, k as f64 * DT)))
         };
@@ -119,6 +123,95 @@ fn the_milling_path_with_jittered_delivery_is_tracked() {
             bad += 1;
         }
     }
+    for _ in 0..10 {
+        rig.step(None);
+    }
+    let (end, _) = traj.sample(traj.duration_s());
+    let ty = rig.ctl.task_y();
+    assert!(
+        (0..5).all(|i| (ty[i] - end.y[i]).abs() < 1e-9),
+        "end of the path: {ty:?} vs {:?}",
+        end.y
+    );
+    assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
+    assert_eq!(bad, 0, "{bad} cycles not tracking");
+}
+
+/// Skipped periods: the loop wakes up `skip` periods late, the client went on, and the period's
+/// drain holds all the samples it sent meanwhile. The command does not jump ahead (it would
+/// break the sample-to-sample bound); the time warp works the lag off while moving: measured
+/// here in stream samples, right after each skip and 1.5 s later (skips in the first segment,
+/// x from −50 to 200 mm at 50 mm/s, and in a rotation), and the path still ends exactly where it
+/// ends.
+#[test]
+fn the_lag_after_skipped_periods_is_worked_off_while_moving() {
+    let traj = milling_30ms();
+    let mut rig = Rig::new();
+    let n = (traj.duration_s() / DT).round() as u64 + 1;
+    let skips: [(u64, u64); 4] = [(300, 25), (2200, 40), (4000, 5), (20_000, 60)];
+    // Lag of the command behind the stream's newest sample, in samples, on the axis that moves
+    // fastest relative to its velocity limit.
+    let v_max = params().task_v_max;
+    let lag = |rig: &Rig, newest: u64| {
+        let (s, _) = traj.sample((newest - 1) as f64 * DT);
+        let i = (0..5)
+            .max_by(|&a, &b| (s.yd[a].abs() / v_max[a]).total_cmp(&(s.yd[b].abs() / v_max[b])))
+            .unwrap();
+        (s.y[i] - rig.ctl.task_y()[i]) / s.yd[i].abs().max(1e-12) * s.yd[i].signum() / DT
+    };
+    let (mut next, mut bad) = (0u64, 0u64);
+    let mut report = Vec::new();
+    let mut after_skip: Option<(u64, u64)> = None;
+    while next < n {
+        let take = skips
+            .iter()
+            .find(|(at, _)| *at == next)
+            .map_or(1, |(_, k)| k + 1)
+            .min(n - next);
+        for k in next..next + take - 1 {
+            rig.superseded(&track_sample(&traj, k + 1, k as f64 * DT));
+        }
+        next += take;
+        let k = next - 1;
+        let code = rig.step(Some(&track_sample(&traj, k + 1, k as f64 * DT)));
+        if !(code == codes::OK || code == codes::DEGRADED_SINGULAR) {
+            if bad < 5 {
+                eprintln!("sample {next}: status {code}");
+            }
+            bad += 1;
+        }
+        if take > 1 {
+            after_skip = Some((next, take - 1));
+            report.push(format!(
+                "skip {} at sample {}: lag {:.1}",
+                take - 1,
+                next,
+                lag(&rig, next)
+            ));
+        }
+        if let Some((at, k)) = after_skip {
+            if next == at + 1500 {
+                let l = lag(&rig, next);
+                report.push(format!("  1.5 s later: lag {l:.2}"));
+                assert!(
+                    l.abs() <= 0.5,
+                    "{k} skipped periods: lag {l:.2} samples 1.5 s later ({report:?})"
+                );
+                after_skip = None;
+            }
+        }
+    }
+    eprintln!("{report:?}");
+    for _ in 0..100 {
+        rig.step(None);
+    }
+    let (end, _) = traj.sample(traj.duration_s());
+    let ty = rig.ctl.task_y();
+    assert!(
+        (0..5).all(|i| (ty[i] - end.y[i]).abs() < 1e-9),
+        "end of the path: {ty:?} vs {:?}",
+        end.y
+    );
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
     assert_eq!(bad, 0, "{bad} cycles not tracking");
 }
