@@ -710,6 +710,10 @@ impl CycleController for Scripted<'_> {
         self.ctl.superseded(setpoint)
     }
 
+    fn pending_samples(&self) -> u64 {
+        self.ctl.pending_samples()
+    }
+
     fn controlled_stop(&mut self, info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
         self.before();
         let s = self.script;
@@ -777,6 +781,9 @@ impl<C: CycleController> CycleController for Observed<'_, C> {
     }
     fn superseded(&mut self, sp: &TaskSetpoint) {
         self.inner.superseded(sp)
+    }
+    fn pending_samples(&self) -> u64 {
+        self.inner.pending_samples()
     }
     fn controlled_stop(&mut self, info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
         let r = self.inner.controlled_stop(info, cmd);

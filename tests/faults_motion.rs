@@ -320,7 +320,6 @@ fn wall_stream(r: &mut Rig, continue_after_refusal: bool) -> (usize, u32, f64) {
 }
 
 #[test]
-#[ignore = "issue 13 open: braking before a stroke limit finds no admissible rung and publishes status 23 (a velocity step to rest, joint 29); see the session-3 note"]
 fn tracked_stream_into_a_stroke_limit_stops_before_it() {
     // The client goes silent after the refusal: stale, controlled stop, stopped.
     let mut r = Rig::new(World::Milling);
@@ -338,8 +337,8 @@ fn tracked_stream_into_a_stroke_limit_stops_before_it() {
     assert_eq!(r.ctl.events().invariant_breaches, 0);
     r.assert_no_jump_in_q(0);
     // The client keeps streaming into the wall: every further sample is refused (jump from the
-    // stopped pose), the robot holds with the nullspace optimisation on — still inside every
-    // limit (what the motion layer's gate guarantees; see docs/faults.md on FROZEN here).
+    // stopped pose) and the robot stays stopped, nullspace motion included (a refusal does not
+    // restart the nullspace motion beside the limit it stopped for) — inside every limit.
     let mut r = Rig::new(World::Milling);
     let (k, code, _) = wall_stream(&mut r, true);
     println!(

@@ -61,6 +61,13 @@ pub trait CycleController {
     /// keeps it; the default ignores it. Same real-time contract as `step`.
     fn superseded(&mut self, _setpoint: &TaskSetpoint) {}
 
+    /// Samples of the stream the controller holds but has not played yet (a command that lags
+    /// its stream). The loop's stale timeout starts only after them: a stream is stale when no
+    /// setpoint arrived for `setpoint_timeout` plus this many periods. Default 0.
+    fn pending_samples(&self) -> u64 {
+        0
+    }
+
     /// One cycle of a controlled stop: decelerate task and nullspace motion to rest within the
     /// limits, then hold. Called before the first setpoint, after the stream went stale and on
     /// shutdown.

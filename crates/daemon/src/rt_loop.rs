@@ -411,13 +411,15 @@ impl Loop {
                 .events
                 .push(LogEvent::ShutdownRequested { cycle: w.cycle }, &c.log_drops);
         }
+        // Samples the controller still has to play extend the timeout (a lagging command).
+        let backlog_ns = ctl.pending_samples().saturating_mul(cfg.period_ns);
         let accepted = accept_or_stale(
             &mut self.st,
             shared,
             newest,
             w.cycle,
             wake_ns,
-            cfg.setpoint_timeout_ns,
+            cfg.setpoint_timeout_ns.saturating_add(backlog_ns),
         );
 
         // One bounded controller call.

@@ -22,16 +22,25 @@
 //! those of the warped time: ẏ = ρ·ẏ_s, ÿ = ρ²·ÿ_s + ρ̇·ẏ_s.
 //!
 //! ρ is 1 unless the command lags the newest sample by more than [`WARP_DEADBAND_SAMPLES`]
-//! (skipped periods: the client went on, the daemon did not): then ρ rises by at most
-//! [`RATE_STEP`] per cycle towards 1 + min([`RATE_MAX`] − 1, [`RATE_STEP`]·lag), so the excess
-//! can always be ramped down again within the samples already in the ring. A speed-up is taken
-//! only if, along that ramp-down over the ring's samples ahead, the warped task stays within
-//! [`WARP_LIMIT_SHARE`] of `task_v_max` / `task_a_max` (the ramp's ρ̇·ẏ_s included) and the last
-//! command's joints are below [`WARP_JOINT_VELOCITY_FRACTION`] of their velocity limits;
-//! otherwise ρ holds, or ramps down. The gate judges the warped command like any other. The lag
-//! decays with time constant 1/[`RATE_STEP`] cycles (0.5 s at 1 kHz) at up to 5 % extra speed. ρ
-//! never drops below 1: a client that is late is extrapolated, not waited for (slowing down and
-//! ramping back up would add ρ̇·ẏ_s on top of a stream that may already use `task_a_max`).
+//! after a normal advance (skipped periods: the client went on, the daemon did not), or sits
+//! between two samples. Then the excess ρ − 1 goes (by at most [`RATE_STEP`] per cycle) to
+//! max([`RATE_STEP`]·L, [`WARP_MIN_EXCESS`]) ≤ [`RATE_MAX`] − 1 for a lag of L samples: the lag
+//! decays with a time constant of 1/[`RATE_STEP`] cycles, then linearly, and the last cycle
+//! absorbs exactly the rest, so the clock lands on a whole sample and the command plays the
+//! samples as sent again. Because the excess never exceeds [`RATE_STEP`]·L, ramping it down at
+//! [`RATE_STEP`] per cycle ends within the L samples already in the ring — so the warp can
+//! check all of the ramp-down it may need: a speed-up (or holding the excess) is taken only if,
+//! at this sample and along that ramp-down, the stream **cruises** — |ρ²·ÿ_s| + |ρ̇·ẏ_s| within
+//! [`WARP_CRUISE_ACCEL_SHARE`] of `task_a_max` and ρ·|ẏ_s| within [`WARP_LIMIT_SHARE`] of
+//! `task_v_max` on every axis — and the last command's joint velocities, scaled to the new rate,
+//! stay below [`WARP_JOINT_VELOCITY_FRACTION`] of their limits (while it speeds up, its joint
+//! accelerations below [`WARP_JOINT_ACCEL_FRACTION`] too). Otherwise ρ ramps down. So corners, accelerations and rests are played
+//! at ρ = 1; the warp only stretches cruising stretches, where the joints' accelerations are
+//! small. The gate judges the warped command like any other. A lag of 25 samples is gone in
+//! about 1.3 s, one of 60 in about 2 s; a daemon that keeps skipping r periods per second runs a
+//! steady lag of about r/([`RATE_STEP`]·1000) samples (`tests/it/track.rs`). ρ never drops below
+//! 1: a client that is late is extrapolated, not waited for (slowing down and ramping back up
+//! would add ρ̇·ẏ_s on top of a stream that may already use `task_a_max`).
 //!
 //! Where the newest setpoint as sent continues the commanded task (in practice: the stream at
 //! rest, reached), the offset is dropped at once (τ = n, ρ = 1). Beyond [`MAX_ALIGN_SAMPLES`] the
@@ -40,10 +49,10 @@
 use super::*;
 
 /// Stream samples kept (the ring; a power of two).
-pub const RING_SAMPLES: usize = 256;
+pub const RING_SAMPLES: usize = 1024;
 /// Largest |stream sample − newest setpoint| (samples) the clock plays through; beyond it the
 /// clock re-synchronises to the newest setpoint.
-pub const MAX_ALIGN_SAMPLES: f64 = 200.0;
+pub const MAX_ALIGN_SAMPLES: f64 = 1000.0;
 /// A stream offset is dropped where the setpoint as sent continues the commanded task within
 /// this (m, rad; per s, per s² for the rates): at rest, for example.
 const RESYNC_TOL: f64 = 1e-12;
@@ -51,10 +60,15 @@ const RESYNC_TOL: f64 = 1e-12;
 /// a sample or two.
 pub const WARP_DEADBAND_SAMPLES: f64 = 3.0;
 /// Fastest stream clock rate (stream samples per cycle) while catching up.
-pub const RATE_MAX: f64 = 1.05;
+pub const RATE_MAX: f64 = 1.1;
+/// Smallest excess ρ − 1 while a lag is worked off (the linear end of the decay).
+pub const WARP_MIN_EXCESS: f64 = 0.01;
+/// Share of `task_a_max` the stream's (warped) acceleration may use where the warp runs: it
+/// runs where the stream cruises.
+pub const WARP_CRUISE_ACCEL_SHARE: f64 = 0.1;
 /// Largest change of the rate per cycle.
 pub const RATE_STEP: f64 = 0.002;
-/// Share of the task velocity / acceleration limits a warped command may use.
+/// Share of the task velocity limits a warped command may use.
 pub const WARP_LIMIT_SHARE: f64 = 0.98;
 /// The warp does not speed up while a joint is above this fraction of its velocity limit.
 pub const WARP_JOINT_VELOCITY_FRACTION: f64 = 0.85;
@@ -68,61 +82,13 @@ pub(crate) struct StreamClock {
     pub tau: f64,
     /// Stream samples per cycle.
     pub rate: f64,
-    /// The warp under way, if any.
-    pub plan: Option<WarpPlan>,
 }
 
 impl StreamClock {
     pub(crate) const START: Self = Self {
         tau: 0.0,
         rate: 1.0,
-        plan: None,
     };
-}
-
-/// A planned warp: the rate excess ρ − 1 rises by δ per cycle for m cycles, holds m·δ for p
-/// cycles and falls by δ per cycle to 0, adding exactly δ·m·(m + p) samples to τ — the lag it
-/// was planned for, so the clock lands on a whole sample of the stream again.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct WarpPlan {
-    /// Cycles of the plan done.
-    k: u32,
-    m: u32,
-    p: u32,
-    delta: f64,
-}
-
-impl WarpPlan {
-    /// The plan that absorbs `extra` samples (> 0) with an excess ≤ [`RATE_MAX`] − 1 that
-    /// changes by ≤ [`RATE_STEP`] per cycle.
-    fn new(extra: f64) -> Self {
-        let peak = (RATE_MAX - 1.0).min((extra * RATE_STEP).sqrt());
-        let m = (peak / RATE_STEP).ceil().max(1.0);
-        let p = (extra / peak - m).ceil().max(0.0);
-        Self {
-            k: 0,
-            m: m as u32,
-            p: p as u32,
-            delta: extra / (m * (m + p)),
-        }
-    }
-
-    /// The excess of cycle `k` (1-based; 0 after the plan).
-    fn excess(&self, k: u32) -> f64 {
-        let (m, p) = (self.m, self.p);
-        let j = if k <= m {
-            k
-        } else if k <= m + p {
-            m
-        } else {
-            (2 * m + p).saturating_sub(k)
-        };
-        j as f64 * self.delta
-    }
-
-    fn cycles(&self) -> u32 {
-        2 * self.m + self.p - 1
-    }
 }
 
 /// One stream sample (sequence 0 = empty slot).
@@ -213,6 +179,11 @@ impl StreamRing {
         (seq != 0 && e.seq == seq).then_some(e)
     }
 
+    /// Samples in the ring ahead of stream sample `tau` (0 if none).
+    pub(crate) fn ahead_of(&self, tau: f64) -> u64 {
+        (self.newest as f64 - tau).max(0.0).ceil() as u64
+    }
+
     /// The newest sample: its sequence and state.
     pub(crate) fn newest(&self) -> Option<(u64, TaskState)> {
         self.get(self.newest).map(|e| (e.seq, state_of(e)))
@@ -246,26 +217,27 @@ impl MotionController {
         )
     }
 
-    /// Whether the warped stream stays within [`WARP_LIMIT_SHARE`] of the task limits at this
-    /// sample (rate `rate` after `prev`) and along the ramp-down from `rate` to 1 over the
-    /// ring's samples ahead of `tau`.
+    /// Whether the stream cruises (see the module docs) at `s`, the sample at `tau` played at
+    /// `rate` after `prev`, and along the ramp-down from `rate` to 1 at [`RATE_STEP`] per cycle
+    /// over the ring's samples ahead of `tau`.
     fn warp_admissible(&self, tau: f64, rate: f64, prev: f64, s: &TaskState) -> bool {
         let dt = self.p.controller.dt_s;
         let (v, a) = (self.p.task_v_max, self.p.task_a_max);
         let ok = |s: &TaskState, r: f64, rd_abs: f64| {
             (0..5).all(|i| {
                 r * s.1[i].abs() <= WARP_LIMIT_SHARE * v[i]
-                    && (r * r * s.2[i]).abs() + rd_abs * s.1[i].abs() <= WARP_LIMIT_SHARE * a[i]
+                    && (r * r * s.2[i]).abs() + rd_abs * s.1[i].abs()
+                        <= WARP_CRUISE_ACCEL_SHARE * a[i]
             })
         };
         if !ok(s, rate, ((rate - prev) / dt).abs()) {
             return false;
         }
-        // The ramp-down, sample by sample (at most (RATE_MAX − 1)/RATE_STEP of them).
-        let (n, _) = match self.ring.newest() {
-            Some(x) => x,
-            None => return false,
+        let Some((n, _)) = self.ring.newest() else {
+            return false;
         };
+        // The ramp-down, sample by sample (at most (RATE_MAX − 1)/RATE_STEP of them); both ring
+        // samples around each fractional position.
         let (mut t, mut r) = (tau, rate);
         while r > 1.0 {
             r = (r - RATE_STEP).max(1.0);
@@ -273,13 +245,62 @@ impl MotionController {
             if t > n as f64 {
                 break;
             }
-            if let Some(e) = self.ring.get(t.floor() as u64) {
-                if !ok(&state_of(e), r, RATE_STEP / dt) {
-                    return false;
+            for k in [t.floor() as u64, t.ceil() as u64] {
+                if let Some(e) = self.ring.get(k) {
+                    if !ok(&state_of(e), r, RATE_STEP / dt) {
+                        return false;
+                    }
                 }
             }
         }
         true
+    }
+
+    /// The rate of this cycle (see the module docs): `lag` samples behind the newest after a
+    /// normal advance.
+    fn warp_rate(&self, lag: f64) -> f64 {
+        let c = self.clock;
+        let dt = self.p.controller.dt_s;
+        let e_prev = c.rate - 1.0;
+        let fractional = c.tau != c.tau.round();
+        let down = (e_prev - RATE_STEP).max(0.0);
+        if lag <= 0.0 || (e_prev == 0.0 && lag <= WARP_DEADBAND_SAMPLES && !fractional) {
+            return 1.0 + down;
+        }
+        let want = if lag <= e_prev + RATE_STEP {
+            // The last cycle of the warp: absorb exactly the rest, land on a whole sample.
+            lag
+        } else {
+            (RATE_STEP * lag)
+                .max(WARP_MIN_EXCESS)
+                .min(RATE_MAX - 1.0)
+                .min(lag)
+        };
+        let e = if want == lag && lag <= e_prev + RATE_STEP {
+            want
+        } else {
+            e_prev + (want - e_prev).clamp(-RATE_STEP, RATE_STEP)
+        };
+        if e <= down {
+            return 1.0 + e;
+        }
+        // The joints' velocities scale with ρ: the last command's, scaled to this rate, stay
+        // below the fraction (holding the excess included); a speed-up also needs free
+        // accelerations.
+        let rate = 1.0 + e;
+        let vf = self.velocity_fraction() * rate / c.rate;
+        let joints_free = vf <= WARP_JOINT_VELOCITY_FRACTION
+            && (e <= e_prev || self.accel_fraction() <= WARP_JOINT_ACCEL_FRACTION);
+        let admissible = joints_free
+            && self
+                .ring
+                .at(c.tau + rate, dt)
+                .is_some_and(|s| self.warp_admissible(c.tau + rate, rate, c.rate, &s));
+        if admissible {
+            rate
+        } else {
+            1.0 + down
+        }
     }
 
     /// The stream at this cycle's sample (after `self.ring` got this period's setpoints), and
@@ -291,7 +312,6 @@ impl MotionController {
         let resync = StreamClock {
             tau: n as f64,
             rate: 1.0,
-            plan: None,
         };
         if !matches!(self.mode, TaskMode::Tracking) {
             return Some((newest, resync));
@@ -313,47 +333,15 @@ impl MotionController {
             return Some((newest, resync));
         }
         let dt = self.p.controller.dt_s;
-        // Samples the command lags the newest one after a normal advance.
-        let lag = n as f64 - (c.tau + 1.0);
-        let mut plan = c.plan;
-        if plan.is_none() && c.rate == 1.0 {
-            let fractional = c.tau != c.tau.round();
-            if lag > WARP_DEADBAND_SAMPLES || (fractional && lag > 0.0) {
-                plan = Some(WarpPlan::new(lag));
-            }
+        let rate = self.warp_rate(n as f64 - (c.tau + 1.0));
+        // A warp that landed is on a whole sample (not a rounding error away from it).
+        let mut tau = c.tau + rate;
+        if (tau - tau.round()).abs() < 1e-9 {
+            tau = tau.round();
         }
-        let down = (c.rate - RATE_STEP).max(1.0);
-        let (rate, plan) = match plan {
-            Some(pl) => {
-                let rate = 1.0 + pl.excess(pl.k + 1);
-                let s = self.ring.at(c.tau + rate, dt)?;
-                let joints_free = self.velocity_fraction() <= WARP_JOINT_VELOCITY_FRACTION
-                    && self.accel_fraction() <= WARP_JOINT_ACCEL_FRACTION;
-                let speeds_up = rate > c.rate;
-                if (!speeds_up || joints_free)
-                    && self.warp_admissible(c.tau + rate, rate, c.rate, &s)
-                {
-                    let next = WarpPlan { k: pl.k + 1, ..pl };
-                    (rate, (next.k < next.cycles()).then_some(next))
-                } else {
-                    // Abandoned: ramp down; the rest of the lag is planned afresh at ρ = 1.
-                    (down, None)
-                }
-            }
-            None => (down, None),
-        };
-        let s = self.ring.at(c.tau + rate, dt)?;
-        let chosen = Some((rate, s));
-        let (rate, s) = chosen?;
+        let s = self.ring.at(tau, dt)?;
         let rate_dot = (rate - c.rate) / dt;
         let task = (s.0, s.1 * rate, s.2 * (rate * rate) + s.1 * rate_dot);
-        Some((
-            task,
-            StreamClock {
-                tau: c.tau + rate,
-                rate,
-                plan,
-            },
-        ))
+        Some((task, StreamClock { tau, rate }))
     }
 }

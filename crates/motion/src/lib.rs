@@ -713,6 +713,14 @@ impl CycleController for MotionController {
         }
     }
 
+    fn pending_samples(&self) -> u64 {
+        if matches!(self.mode, TaskMode::Tracking) {
+            self.ring.ahead_of(self.clock.tau)
+        } else {
+            0
+        }
+    }
+
     fn controlled_stop(&mut self, _info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
         let drift = self.sync_state();
         self.begin_full_stop();

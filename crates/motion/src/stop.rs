@@ -143,7 +143,9 @@ impl MotionController {
 
     /// Begin a stop after a refusal in this cycle and run its first cycle now. Near a position
     /// limit (the refusal is about one) the nullspace motion is braked too: it could otherwise
-    /// carry a joint into the limit while the task stops.
+    /// carry a joint into the limit while the task stops. A stop of the nullspace motion already
+    /// under way (or done) stays one: a later refusal — a client streaming on into the limit,
+    /// each sample a jump from the stopped pose — does not restart the nullspace motion there.
     pub(crate) fn refuse_and_stop(&mut self, code: u32) -> u32 {
         let code = if code == LOOKAHEAD_ONLY {
             codes::REJECT_UNSAFE
@@ -154,6 +156,12 @@ impl MotionController {
         let ns = matches!(
             code,
             codes::REJECT_WORKSPACE | codes::REJECT_WORKSPACE_PHI_Z | codes::REJECT_STOPPING_POINT
+        ) || matches!(
+            self.mode,
+            TaskMode::Stopped
+                | TaskMode::Stopping {
+                    then_stop_nullspace: true
+                }
         );
         self.mode = TaskMode::Stopping {
             then_stop_nullspace: ns,

@@ -140,7 +140,7 @@ fn the_milling_path_with_jittered_delivery_is_tracked() {
 /// Skipped periods: the loop wakes up `skip` periods late, the client went on, and the period's
 /// drain holds all the samples it sent meanwhile. The command does not jump ahead (it would
 /// break the sample-to-sample bound); the time warp works the lag off while moving: measured
-/// here in stream samples, right after each skip and 1.5 s later (skips in the first segment,
+/// here in stream samples, right after each skip and 2.5 s later (skips in the first segment,
 /// x from −50 to 200 mm at 50 mm/s, and in a rotation), and the path still ends exactly where it
 /// ends.
 #[test]
@@ -190,12 +190,12 @@ fn the_lag_after_skipped_periods_is_worked_off_while_moving() {
             ));
         }
         if let Some((at, k)) = after_skip {
-            if next == at + 1500 {
+            if next == at + 2500 {
                 let l = lag(&rig, next);
-                report.push(format!("  1.5 s later: lag {l:.2}"));
+                report.push(format!("  2.5 s later: lag {l:.2}"));
                 assert!(
                     l.abs() <= 0.5,
-                    "{k} skipped periods: lag {l:.2} samples 1.5 s later ({report:?})"
+                    "{k} skipped periods: lag {l:.2} samples 2.5 s later ({report:?})"
                 );
                 after_skip = None;
             }
@@ -205,6 +205,60 @@ fn the_lag_after_skipped_periods_is_worked_off_while_moving() {
     for _ in 0..100 {
         rig.step(None);
     }
+    let (end, _) = traj.sample(traj.duration_s());
+    let ty = rig.ctl.task_y();
+    assert!(
+        (0..5).all(|i| (ty[i] - end.y[i]).abs() < 1e-9),
+        "end of the path: {ty:?} vs {:?}",
+        end.y
+    );
+    assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
+    assert_eq!(bad, 0, "{bad} cycles not tracking");
+}
+
+/// A daemon that keeps skipping — one period in every 30 (33 per second, more than the loaded
+/// CI VMs showed: 25) over the whole 63 s milling path: every sample is tracked, the lag stays
+/// bounded (the warp works it off in the cruising stretches) and the path ends where it ends.
+#[test]
+fn a_daemon_that_keeps_skipping_periods_still_runs_the_whole_path() {
+    let traj = milling_30ms();
+    let mut rig = Rig::new();
+    let n = (traj.duration_s() / DT).round() as u64 + 1;
+    let (mut next, mut cycle, mut bad, mut max_lag) = (0u64, 0u64, 0u64, 0u64);
+    let mut by_status = std::collections::BTreeMap::new();
+    while next < n {
+        let take = if cycle % 30 == 29 { 2 } else { 1 }.min(n - next);
+        cycle += 1;
+        for k in next..next + take - 1 {
+            rig.superseded(&track_sample(&traj, k + 1, k as f64 * DT));
+        }
+        next += take;
+        let k = next - 1;
+        let code = rig.step(Some(&track_sample(&traj, k + 1, k as f64 * DT)));
+        *by_status.entry(code).or_insert(0u64) += 1;
+        // Partial tracking (33) is allowed here: the path's corners use the passive joints'
+        // acceleration limits to 98 %, and a lag of a fraction of a sample may tip one over.
+        if !(code == codes::OK || code == codes::DEGRADED_SINGULAR || code == codes::TRACK_PARTIAL)
+        {
+            if bad < 5 {
+                eprintln!("sample {next}: status {code}");
+            }
+            bad += 1;
+        }
+        // The lag in whole samples: the newest sample minus the last one the command passed.
+        let ty = rig.ctl.task_y();
+        let behind = (0..200u64.min(next))
+            .find(|j| {
+                let (s, _) = traj.sample((next - 1 - j) as f64 * DT);
+                (0..5).all(|i| (s.y[i] - ty[i]).abs() < 1e-9)
+            })
+            .unwrap_or(0);
+        max_lag = max_lag.max(behind);
+    }
+    for _ in 0..200 {
+        rig.step(None);
+    }
+    eprintln!("skipping every 30th period: max lag {max_lag} samples (where a whole sample), status {by_status:?}");
     let (end, _) = traj.sample(traj.duration_s());
     let ty = rig.ctl.task_y();
     assert!(
