@@ -545,11 +545,20 @@ pub fn stream_trajectory(
             }
         }
     }
-    // 3. Let the last answers arrive.
+    // 3. Let the last answers arrive: a daemon that lags the stream (after skipped periods)
+    // plays the rest of its stream ring first; wait until it stops tracking (up to 10 s),
+    // then 100 ms.
     let t_end = Instant::now();
-    while t_end.elapsed() < Duration::from_millis(100) {
+    let mut t_done: Option<Instant> = None;
+    while t_done.is_none_or(|t| t.elapsed() < Duration::from_millis(100)) {
         std::thread::sleep(Duration::from_millis(5));
         drain(client, &mut chk, &mut r, &mut last);
+        let tracking = last
+            .as_ref()
+            .is_some_and(|c| c.daemon_state == DaemonState::Tracking as u32);
+        if t_done.is_none() && (!tracking || t_end.elapsed() > Duration::from_secs(10)) {
+            t_done = Some(Instant::now());
+        }
     }
     if let Some(c) = &last {
         r.final_phi_z_deg = c.x[5] / DEG;

@@ -42,7 +42,6 @@ fn assert_final_status_ok(
 }
 
 #[test]
-#[ignore = "issue 13 open: on a loaded VM (1592 skipped periods) the stream offset ends in a partial approach (33) then jump rejections (10) at a segment end; see the session-3 note"]
 fn milling_full_path_through_the_rust_client() {
     let t_test = Instant::now();
     let dir = TestDir::new("full");
@@ -66,8 +65,8 @@ fn milling_full_path_through_the_rust_client() {
     let last_seen = chk.last.map(|c| c.sequence).unwrap_or(0);
 
     report(format!(
-        "full path: approach {:.3} s, {} track setpoints over {:.1} s wall ({} sent >1 period late), {} fresh answers, max |x - y(retimed)| {:.1e}, max retime {} samples",
-        run.approach_s, run.track_samples, stream_s, run.late_sends, run.fresh_answers, run.max_track_error, run.max_retime_samples
+        "full path: approach {:.3} s, {} track setpoints over {:.1} s wall ({} sent >1 period late), {} fresh answers, max |x - stream(tau)| {:.1e}, max lag {} samples, {} commands played the ring after the last setpoint (tail {:.2} s)",
+        run.approach_s, run.track_samples, stream_s, run.late_sends, run.fresh_answers, run.max_track_error, run.max_retime_samples, run.backlog_commands, run.tail_s
     ));
     report(format!("full path: checker: {}", chk.stats.summary()));
     report(format!(
@@ -233,6 +232,19 @@ fn client_sigkill_mid_stream_then_a_new_client_resumes() {
         &mut log,
         Duration::from_secs_f64(timeout_s + 0.6),
     );
+    // A daemon that lags the stream plays its ring first: wait for the stale stop's end.
+    let t_wait = Instant::now();
+    while !log
+        .last()
+        .is_some_and(|c| c.daemon_state == DaemonState::Stale as u32 && max_abs_qd(c) == 0.0)
+    {
+        observe(&obs, &mut chk, &mut log, Duration::from_millis(20));
+        assert!(
+            t_wait.elapsed() < Duration::from_secs(10),
+            "no stale stop to rest"
+        );
+    }
+    observe(&obs, &mut chk, &mut log, Duration::from_millis(200));
     assert!(d.alive(), "daemon died: {}", d.stderr_text());
 
     // The last command that answered a new setpoint of the killed client.
@@ -258,12 +270,17 @@ fn client_sigkill_mid_stream_then_a_new_client_resumes() {
         .map(|i| i + i_stale)
         .expect("at rest at the end of the observation");
     let ms = |a: u64, b: u64| (b as f64 - a as f64) * 1e-6;
+    // Commands that still tracked after the last answered setpoint: the daemon playing its
+    // stream ring (it lags the stream after skipped periods); the stale timeout starts after
+    // them.
+    let backlog_ms = ms(last_sp.timestamp_ns, log[i_stale - 1].timestamp_ns);
     let stale_after = ms(last_sp.timestamp_ns, log[i_stale].timestamp_ns);
     let rest_after = ms(last_sp.timestamp_ns, log[i_rest].timestamp_ns);
     let vmax_lin = v[..3].iter().fold(0.0f64, |m, x| m.max(x.abs()));
     report(format!(
-        "kill client: SIGKILL {:.1} ms after the last answered setpoint (task speed {:.1} mm/s); stale {:.1} ms after it (timeout {:.0} ms); at rest (all qd = 0) {:.1} ms after it = timeout + {:.1} ms (task stop time v/a = {:.1} ms); {} commands from stale to rest",
+        "kill client: SIGKILL {:.1} ms after the last answered setpoint (task speed {:.1} mm/s); the daemon played its ring {:.1} ms more; stale {:.1} ms after it (timeout {:.0} ms); at rest (all qd = 0) {:.1} ms after it = timeout + {:.1} ms (task stop time v/a = {:.1} ms); {} commands from stale to rest",
         ms(last_sp.timestamp_ns, t_kill),
+        backlog_ms,
         vmax_lin * 1e3,
         stale_after,
         timeout_s * 1e3,
@@ -273,14 +290,14 @@ fn client_sigkill_mid_stream_then_a_new_client_resumes() {
         i_rest - i_stale
     ));
     assert!(
-        stale_after >= timeout_s * 1e3 - 1.5 && stale_after <= timeout_s * 1e3 + 20.0,
-        "stale {stale_after:.1} ms after the last setpoint"
+        stale_after >= timeout_s * 1e3 - 1.5 && stale_after <= timeout_s * 1e3 + backlog_ms + 20.0,
+        "stale {stale_after:.1} ms after the last setpoint (ring played {backlog_ms:.1} ms)"
     );
     // Within the timeout plus the task's stop time (plus the nullspace's: bounded here by a
     // generous 250 ms, the measured value is printed above).
     assert!(
-        rest_after <= (timeout_s + t_stop_task) * 1e3 + 250.0,
-        "at rest only {rest_after:.1} ms after the last setpoint"
+        rest_after <= (timeout_s + t_stop_task) * 1e3 + backlog_ms + 250.0,
+        "at rest only {rest_after:.1} ms after the last setpoint (ring played {backlog_ms:.1} ms)"
     );
     assert!(log[i_stale..]
         .iter()
@@ -319,6 +336,19 @@ fn client_sigkill_mid_stream_then_a_new_client_resumes() {
             "new client hangs"
         );
     };
+    // The daemon may still play its ring (it lags the stream after skipped periods): observe
+    // until it is no longer tracking, then 100 ms more.
+    let t_tail = Instant::now();
+    while log
+        .last()
+        .is_some_and(|c| c.daemon_state == DaemonState::Tracking as u32)
+    {
+        observe(&obs, &mut chk, &mut log, Duration::from_millis(5));
+        assert!(
+            t_tail.elapsed() < Duration::from_secs(10),
+            "still tracking 10 s after the client ended"
+        );
+    }
     observe(&obs, &mut chk, &mut log, Duration::from_millis(100));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(

@@ -687,6 +687,10 @@ pub struct StreamRun {
     pub max_track_error: f64,
     /// Largest |d| of those answers (samples).
     pub max_retime_samples: i64,
+    /// Commands that played the daemon's ring after the last setpoint (its lag at the end).
+    pub backlog_commands: u64,
+    /// Seconds from the last setpoint until the daemon stopped tracking, plus 100 ms.
+    pub tail_s: f64,
     pub max_cond: f64,
     pub final_phi_z_deg: f64,
     pub final_cond: f64,
@@ -729,6 +733,47 @@ pub fn best_retime(
     (e0.min(err(0.5 * (lo + hi))), d)
 }
 
+/// (sequence, y, ẏ, ÿ) of a track setpoint sent.
+pub type Sent = (u64, [f64; 5], [f64; 5], [f64; 5]);
+
+/// Where in the stream sent so far (`sent[..=newest]`) a commanded task pose `x` lies: the
+/// daemon plays its stream ring at a stream time τ that only moves forward (docs/faults.md,
+/// stream jitter): a sample as sent, between two samples (its warp), or past the newest one
+/// (extrapolated). Searched near the previous match `hint` first, then over the 1000 samples
+/// before the newest. Returns (max-norm error, index of the sample it was re-timed from,
+/// samples the pose lags the newest one).
+pub fn match_stream(
+    sent: &[Sent],
+    newest: usize,
+    hint: usize,
+    x: &[f64],
+    dt: f64,
+) -> (f64, usize, usize) {
+    let err_at = |j: usize| {
+        let (_, y, yd, ydd) = &sent[j];
+        best_retime(x, y, yd, ydd, dt, 1).0
+    };
+    let near = hint.saturating_sub(1)..=(hint + 3).min(newest);
+    let (mut e, mut j) =
+        near.map(|j| (err_at(j), j))
+            .fold((f64::INFINITY, hint.min(newest)), |a, b| {
+                if b.0 < a.0 {
+                    b
+                } else {
+                    a
+                }
+            });
+    if e > 1e-9 {
+        for k in newest.saturating_sub(1000)..=newest {
+            let ek = err_at(k);
+            if ek < e {
+                (e, j) = (ek, k);
+            }
+        }
+    }
+    (e, j, newest - j.min(newest))
+}
+
 /// Stream `traj` over [0, t_end] through `client`, the protocol of `motiongen stream`: a
 /// `target` to the start re-sent every period until the command's x equals it (for 5
 /// periods), then one `track` setpoint per period to absolute deadlines. Every received
@@ -746,8 +791,8 @@ pub fn approach_and_track(
     let period = (dt * 1e9).round() as u64;
     let mut seq = first_sequence;
     // (sequence, y, ẏ, ÿ) of every track setpoint sent.
-    type Sent = (u64, [f64; 5], [f64; 5], [f64; 5]);
     let mut sent_y: Vec<Sent> = Vec::new();
+    let mut hint = 0usize;
     let (start, _) = traj.sample(0.0);
     let goal: [f64; 5] = start.y.into();
     let t_ap = Instant::now();
@@ -811,11 +856,11 @@ pub fn approach_and_track(
                 && c.setpoint_sequence != last_answer
             {
                 let i = (c.setpoint_sequence - first_track) as usize;
-                let (s, y, yd, ydd) = sent_y[i];
-                assert_eq!(s, c.setpoint_sequence);
-                let (e, d) = best_retime(&c.x[..5], &y, &yd, &ydd, dt, 50);
+                assert_eq!(sent_y[i].0, c.setpoint_sequence);
+                let (e, j, lag) = match_stream(&sent_y, i, hint, &c.x[..5], dt);
+                hint = j;
                 r.max_track_error = r.max_track_error.max(e);
-                r.max_retime_samples = r.max_retime_samples.max(d.abs());
+                r.max_retime_samples = r.max_retime_samples.max(lag as i64);
                 r.fresh_answers += 1;
             }
             last_answer = c.setpoint_sequence;
@@ -834,11 +879,35 @@ pub fn approach_and_track(
             last_print = t;
         }
     }
+    // A daemon that lags its stream (after skipped periods) plays the rest of its ring after
+    // the last setpoint: drain until it is no longer tracking (stale, 50 ms after the last
+    // sample it played), then 100 ms more; every command that plays the ring is matched too.
     let t_end = Instant::now();
-    while t_end.elapsed() < Duration::from_millis(100) {
+    let newest = sent_y.len().saturating_sub(1);
+    let mut tracking = true;
+    let mut t_done = None;
+    while t_done.is_none_or(|t: Instant| t.elapsed() < Duration::from_millis(100)) {
         std::thread::sleep(Duration::from_millis(2));
-        chk.drain(client, |c| last = Some(*c));
+        chk.drain(client, |c| {
+            tracking = c.daemon_state == DaemonState::Tracking as u32;
+            if tracking && !sent_y.is_empty() && c.setpoint_sequence >= first_track {
+                let (e, j, lag) = match_stream(&sent_y, newest, hint, &c.x[..5], dt);
+                hint = j;
+                r.max_track_error = r.max_track_error.max(e);
+                r.max_retime_samples = r.max_retime_samples.max(lag as i64);
+                r.backlog_commands += 1;
+            }
+            last = Some(*c);
+        });
+        if !tracking && t_done.is_none() {
+            t_done = Some(Instant::now());
+        }
+        assert!(
+            t_end.elapsed() < Duration::from_secs(10),
+            "the daemon still tracks 10 s after the last setpoint"
+        );
     }
+    r.tail_s = t_end.elapsed().as_secs_f64();
     if let Some(c) = &last {
         r.final_phi_z_deg = c.x[5] / DEG;
         r.final_cond = c.h;

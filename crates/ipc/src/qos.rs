@@ -39,11 +39,14 @@ pub struct ServiceQos {
 /// until iceoryx2's dead-node cleanup, and the second slot lets its replacement connect and
 /// take over after the stale timeout. A second live client is admitted but ignored; a third
 /// is refused at connection. More slots would only admit more ignored clients (and raise
-/// the loop's per-cycle drain bound, `subscriber_buffer_size × max_publishers`).
+/// the loop's per-cycle drain bound, `subscriber_buffer_size × max_publishers`). The buffer
+/// holds 64 samples: a loop that wakes up to 64 ms late still finds every setpoint the client
+/// sent meanwhile (the motion layer keeps them all in its stream ring); on the loaded 2-core VMs
+/// wake-ups of 26 ms were seen, and 16 lost samples there.
 pub const SETPOINT: ServiceQos = ServiceQos {
     history_size: 0,
-    subscriber_max_buffer_size: 16,
-    subscriber_buffer_size: 16,
+    subscriber_max_buffer_size: 64,
+    subscriber_buffer_size: 64,
     subscriber_max_borrowed_samples: 2,
     max_publishers: 2,
     max_subscribers: 2,

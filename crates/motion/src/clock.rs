@@ -50,6 +50,9 @@ use super::*;
 
 /// Stream samples kept (the ring; a power of two).
 pub const RING_SAMPLES: usize = 1024;
+/// Largest gap (samples the subscriber lost) interpolated across; beyond it the stream is
+/// extrapolated from the nearer side.
+pub const GAP_SCAN: u64 = 256;
 /// Largest |stream sample − newest setpoint| (samples) the clock plays through; beyond it the
 /// clock re-synchronises to the newest setpoint.
 pub const MAX_ALIGN_SAMPLES: f64 = 1000.0;
@@ -189,7 +192,25 @@ impl StreamRing {
         self.get(self.newest).map(|e| (e.seq, state_of(e)))
     }
 
-    /// The stream at sample `tau` (rates per stream second; see the module docs).
+    /// The nearest sample at or below `seq` (at or above with `up`), within [`GAP_SCAN`] samples
+    /// and not beyond the newest.
+    fn nearest(&self, seq: u64, up: bool) -> Option<(u64, &Entry)> {
+        (0..GAP_SCAN).find_map(|k| {
+            let s = if up {
+                seq.checked_add(k)?
+            } else {
+                seq.checked_sub(k)?
+            };
+            if s > self.newest {
+                return None;
+            }
+            self.get(s).map(|e| (s, e))
+        })
+    }
+
+    /// The stream at sample `tau` (rates per stream second; see the module docs). Between two
+    /// samples — neighbours, or the two around a gap (setpoints the subscriber lost) — by
+    /// quintic Hermite interpolation; past the newest by extrapolation from it.
     fn at(&self, tau: f64, dt: f64) -> Option<TaskState> {
         let (n, newest) = self.newest()?;
         if tau >= n as f64 {
@@ -197,13 +218,22 @@ impl StreamRing {
         }
         let n0 = tau.floor().max(0.0) as u64;
         let f = tau - n0 as f64;
-        Some(match (self.get(n0), self.get(n0 + 1)) {
-            (Some(a), _) if f == 0.0 => state_of(a),
-            (Some(a), Some(b)) => hermite(&state_of(a), &state_of(b), dt, f),
-            (Some(a), None) => extrapolate(&state_of(a), f * dt),
-            (None, Some(b)) => extrapolate(&state_of(b), (f - 1.0) * dt),
-            (None, None) => extrapolate(&newest, (tau - n as f64) * dt),
-        })
+        if let Some(a) = self.get(n0) {
+            if f == 0.0 {
+                return Some(state_of(a));
+            }
+        }
+        Some(
+            match (self.nearest(n0, false), self.nearest(n0 + 1, true)) {
+                (Some((sa, a)), Some((sb, b))) => {
+                    let h = (sb - sa) as f64;
+                    hermite(&state_of(a), &state_of(b), h * dt, (tau - sa as f64) / h)
+                }
+                (Some((sa, a)), None) => extrapolate(&state_of(a), (tau - sa as f64) * dt),
+                (None, Some((sb, b))) => extrapolate(&state_of(b), (tau - sb as f64) * dt),
+                (None, None) => extrapolate(&newest, (tau - n as f64) * dt),
+            },
+        )
     }
 }
 

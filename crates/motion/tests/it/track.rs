@@ -269,3 +269,97 @@ fn a_daemon_that_keeps_skipping_periods_still_runs_the_whole_path() {
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
     assert_eq!(bad, 0, "{bad} cycles not tracking");
 }
+
+/// A client that stalls for `stall` periods (sends nothing), then sends what it owes in one
+/// burst, every 997 ms (so the stalls fall on every phase of the path, corners included): the daemon extrapolates the stream meanwhile and
+/// re-joins it from the ring. Returns the statuses that are not ok / partial.
+fn stalls_of(stall: u64) -> (std::collections::BTreeMap<u32, u64>, Vec<u64>) {
+    let traj = milling_30ms();
+    let mut rig = Rig::new();
+    let n = (traj.duration_s() / DT).round() as u64 + 1;
+    let (mut sent, mut cycle) = (0u64, 0u64);
+    let mut by_status = std::collections::BTreeMap::new();
+    let mut first_bad = Vec::new();
+    while sent < n {
+        cycle += 1;
+        let stalled = cycle % 997 >= 997 - stall;
+        let due = cycle.min(n);
+        let code = if stalled || due <= sent {
+            rig.step(None)
+        } else {
+            for k in sent..due - 1 {
+                rig.superseded(&track_sample(&traj, k + 1, k as f64 * DT));
+            }
+            sent = due;
+            let k = sent - 1;
+            rig.step(Some(&track_sample(&traj, k + 1, k as f64 * DT)))
+        };
+        if !(code == codes::OK || code == codes::DEGRADED_SINGULAR || code == codes::TRACK_PARTIAL)
+            && first_bad.len() < 3
+        {
+            first_bad.push(sent);
+        }
+        *by_status.entry(code).or_insert(0u64) += 1;
+    }
+    assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
+    (by_status, first_bad)
+}
+
+#[test]
+fn client_stalls_are_extrapolated_and_rejoined() {
+    for stall in [5, 10, 20, 30, 45] {
+        let (st, bad) = stalls_of(stall);
+        eprintln!("client stalls of {stall} ms every 997 ms: status {st:?}, first bad at {bad:?}");
+        assert!(
+            bad.is_empty(),
+            "stalls of {stall} ms: refused at samples {bad:?}"
+        );
+    }
+}
+
+/// Setpoints lost on the way (a full subscriber buffer drops the oldest: a loop that woke up
+/// very late): every 997 ms (every phase of the path, corners included) the loop wakes 60
+/// periods late and the buffer kept only the newest 5 of the setpoints sent meanwhile. The
+/// command, now lagging 60 samples, has to cross the gap of 55: the ring interpolates across it
+/// from the samples on both sides (extrapolating the newest sample back over 60 samples would
+/// miss a corner by millimetres); no sample is refused and the path ends where it ends.
+#[test]
+fn lost_setpoints_are_interpolated_across_the_gap() {
+    let traj = milling_30ms();
+    let mut rig = Rig::new();
+    let n = (traj.duration_s() / DT).round() as u64 + 1;
+    let (mut bad, mut partial) = (0u64, 0u64);
+    let mut k = 0u64;
+    while k < n {
+        if k % 997 == 700 && k + 60 < n {
+            for j in k + 55..k + 60 {
+                rig.superseded(&track_sample(&traj, j + 1, j as f64 * DT));
+            }
+            k += 60;
+        }
+        let code = rig.step(Some(&track_sample(&traj, k + 1, k as f64 * DT)));
+        partial += u64::from(code == codes::TRACK_PARTIAL);
+        if !(code == codes::OK || code == codes::DEGRADED_SINGULAR || code == codes::TRACK_PARTIAL)
+        {
+            if bad < 5 {
+                eprintln!("sample {k}: status {code}");
+            }
+            bad += 1;
+        }
+        k += 1;
+    }
+    // The command lags (60 samples per event, worked off where the path cruises): play the rest.
+    for _ in 0..3000 {
+        rig.step(None);
+    }
+    let (end, _) = traj.sample(traj.duration_s());
+    let ty = rig.ctl.task_y();
+    assert!(
+        (0..5).all(|i| (ty[i] - end.y[i]).abs() < 1e-9),
+        "end of the path: {ty:?} vs {:?}",
+        end.y
+    );
+    assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
+    eprintln!("lost setpoints: {partial} cycles partially tracked");
+    assert_eq!(bad, 0, "{bad} cycles not tracking");
+}
