@@ -196,7 +196,6 @@ fn write_limits_csv(path: &Path) {
 }
 
 #[test]
-#[ignore = "issue 13 open: every command passes the checker, but the final phi_z differs from the offline run (13.3 vs 11.0 deg alone, 29.6 under load) since the strict gate; see the session-3 note"]
 fn python_client_streams_the_milling_path() {
     // The first segments up to the rest point at or after 10 s (the full path is e2e_rust's).
     const T_MIN: f64 = 10.0;

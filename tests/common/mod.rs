@@ -792,7 +792,8 @@ pub fn approach_and_track(
     let mut seq = first_sequence;
     // (sequence, y, ẏ, ÿ) of every track setpoint sent.
     let mut sent_y: Vec<Sent> = Vec::new();
-    let mut hint = 0usize;
+    // (index of the newest sample sent it answers, commanded y) of every tracking command.
+    let mut answers: Vec<(usize, [f64; 5])> = Vec::new();
     let (start, _) = traj.sample(0.0);
     let goal: [f64; 5] = start.y.into();
     let t_ap = Instant::now();
@@ -857,10 +858,8 @@ pub fn approach_and_track(
             {
                 let i = (c.setpoint_sequence - first_track) as usize;
                 assert_eq!(sent_y[i].0, c.setpoint_sequence);
-                let (e, j, lag) = match_stream(&sent_y, i, hint, &c.x[..5], dt);
-                hint = j;
-                r.max_track_error = r.max_track_error.max(e);
-                r.max_retime_samples = r.max_retime_samples.max(lag as i64);
+                // Matched against the stream after it (the client must not fall behind).
+                answers.push((i, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
                 r.fresh_answers += 1;
             }
             last_answer = c.setpoint_sequence;
@@ -891,10 +890,7 @@ pub fn approach_and_track(
         chk.drain(client, |c| {
             tracking = c.daemon_state == DaemonState::Tracking as u32;
             if tracking && !sent_y.is_empty() && c.setpoint_sequence >= first_track {
-                let (e, j, lag) = match_stream(&sent_y, newest, hint, &c.x[..5], dt);
-                hint = j;
-                r.max_track_error = r.max_track_error.max(e);
-                r.max_retime_samples = r.max_retime_samples.max(lag as i64);
+                answers.push((newest, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
                 r.backlog_commands += 1;
             }
             last = Some(*c);
@@ -908,6 +904,13 @@ pub fn approach_and_track(
         );
     }
     r.tail_s = t_end.elapsed().as_secs_f64();
+    let mut hint = 0usize;
+    for (i, x) in &answers {
+        let (e, j, lag) = match_stream(&sent_y, *i, hint, x, dt);
+        hint = j;
+        r.max_track_error = r.max_track_error.max(e);
+        r.max_retime_samples = r.max_retime_samples.max(lag as i64);
+    }
     if let Some(c) = &last {
         r.final_phi_z_deg = c.x[5] / DEG;
         r.final_cond = c.h;
