@@ -10,14 +10,16 @@
 //! sequence than the newest starts it afresh). So nothing a client sent is lost when several
 //! setpoints arrive in one period, and samples that arrived ahead of the command are played as
 //! sent, not extrapolated: a lagging command reaches the end of a path exactly, and keeps
-//! playing the ring after the client fell silent until the ring is played out (or the stale
-//! timeout ends the stream).
+//! playing the ring after the client fell silent until the ring is played out (the loop's stale
+//! timeout starts after the samples still to play: `CycleController::pending_samples`). Samples
+//! lost on the way (a full subscriber buffer drops the oldest) leave a gap that is interpolated
+//! from the samples on both sides (up to [`GAP_SCAN`] samples).
 //!
 //! # Clock and warp
 //! While tracking, the clock holds τ, the stream sample (fractional) the last command played,
 //! and ρ, stream samples per cycle. Each cycle τ advances by ρ and the stream is read at τ:
 //! between two ring samples by quintic Hermite interpolation on their (y, ẏ, ÿ) (exact for the
-//! piecewise-cubic jerk-limited paths a client streams), past the newest sample by
+//! piecewise-cubic jerk-limited paths a client streams; it is only used while τ is fractional), past the newest sample by
 //! constant-acceleration extrapolation from it (a client that is late). The commanded rates are
 //! those of the warped time: ẏ = ρ·ẏ_s, ÿ = ρ²·ÿ_s + ρ̇·ẏ_s.
 //!

@@ -61,7 +61,7 @@
 //!   setpoint, superseded ones included) and sampled on the daemon's own sample clock, one
 //!   `sequence` per period: samples ahead of the command are played as sent, a late client is
 //!   extrapolated with constant acceleration, and a lag after skipped periods is worked off by a
-//!   bounded time warp (at most 5 % faster, inside the task limits); at the stream's rest an
+//!   bounded time warp (at most 10 % faster, where the stream cruises); at the stream's rest an
 //!   offset is dropped at once.
 //! - No new setpoint in a period: `track` plays the ring's next sample (or extrapolates); the
 //!   loop calls [`CycleController::controlled_stop`] once the stream is stale.
