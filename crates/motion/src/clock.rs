@@ -304,8 +304,7 @@ impl MotionController {
             lag
         } else {
             (RATE_STEP * lag)
-                .max(WARP_MIN_EXCESS)
-                .min(RATE_MAX - 1.0)
+                .clamp(WARP_MIN_EXCESS, RATE_MAX - 1.0)
                 .min(lag)
         };
         let e = if want == lag && lag <= e_prev + RATE_STEP {
