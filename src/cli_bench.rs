@@ -32,6 +32,19 @@
 //! passes one, runs the daemon-loop side through a [`DaemonLoopFn`] closure with the same
 //! [`DeadlineOptions`], then prints both side by side with their difference. `--load` puts
 //! `stress-ng --cpu 1` on the other core for the whole measurement.
+//!
+//! # `bench worst`
+//! `cli_daemon::bench_worst` prices the motion layer's worst cycle (`crates/motion/src/lib.rs`, "the work
+//! per cycle is bounded"): the daemon's default config, the demo's 30 ms milling path tracked
+//! from its start; at 30 states along the path (every 2 s) the state is cloned and one cycle is
+//! timed three ways, each `reps` times: the nominal tracking cycle (next sample); and the worst
+//! cycle — a `target` setpoint outside the workspace (every φz sample of the workspace check
+//! fails) arriving while tracking, with every gate verdict forced to "look-ahead only"
+//! (`InjectedFault::ForceGateLookahead`, the real verdict still computed): the tracking attempt,
+//! both partial approaches and all seven brake rungs are refused and the brake's re-run is
+//! published — 11 controller steps, 11 gate verdicts with their look-ahead IK, 3
+//! stopping-point IKs and the 73-sample workspace check. Reported: median / p99 / max of each,
+//! the controller steps per cycle (counted), and the goal (worst-case median ≤ 250 µs).
 
 use motiongen_control::nullspace::{
     ControllerParams, JointCommand, NullspaceController, NullspaceSpace, TaskSetpoint,
@@ -101,7 +114,8 @@ impl StepStats {
         }
     }
 
-    fn json(&self, paper_us: f64) -> Value {
+    /// The statistics as JSON, with the ratio `paper_us / median`.
+    pub fn json(&self, paper_us: f64) -> Value {
         json!({
             "median_us": self.median_us,
             "p99_us": self.p99_us,
@@ -131,7 +145,7 @@ struct Run {
 
 /// Find the repository's `config/` tree: the working directory first, then the source tree
 /// this binary was built from.
-fn repo_file(rel: &str) -> Result<PathBuf, String> {
+pub fn repo_file(rel: &str) -> Result<PathBuf, String> {
     let here = PathBuf::from(rel);
     if here.is_file() {
         return Ok(here);

@@ -3,6 +3,7 @@
 //! the embedded Sec. 6.2 hexapod). Process, file and terminal I/O live here, never in the loop.
 
 use crate::app_config::{self, AppConfig, DEFAULT_CONFIG, DEFAULT_ROBOT};
+use crate::cli_bench;
 use crate::cli_offline::{load_scenario, CliResult};
 use motiongen_client::Client;
 use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
@@ -855,4 +856,155 @@ pub fn deadline_daemon_side(
     let _ = daemon.wait();
     let _ = std::fs::remove_dir_all(&dir);
     result
+}
+
+// ------------------------------------------------------------------------------------------
+// bench worst
+// ------------------------------------------------------------------------------------------
+
+/// The worst-case goal of the motion layer's cycle (issue 13), µs.
+pub const WORST_CYCLE_GOAL_US: f64 = 250.0;
+
+/// `motiongen bench worst [--reps N] [--json]` (see `src/cli_bench.rs`, module docs).
+pub fn bench_worst(reps: usize, json_out: bool) -> Result<(), String> {
+    use motiongen_daemon::{CycleController, CycleInfo};
+    use motiongen_ipc::messages::{JointCommand as Cmd, SetpointMode, TaskSetpoint as Sp};
+    use motiongen_motion::InjectedFault;
+
+    let cfg = app_config::parse(DEFAULT_CONFIG, Path::new("config/motiongen.toml"), &|_| {
+        Ok(DEFAULT_ROBOT.to_string())
+    })?;
+    let path = cli_bench::repo_file("config/scenarios/milling_bezel_30ms.toml")?;
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let sc = parse_scenario(&text, &path.display().to_string()).map_err(|e| e.to_string())?;
+    let traj = TaskTrajectory::from_scenario(&sc).map_err(|e| e.to_string())?;
+    let dt = cfg.motion.controller.dt_s;
+    let mut ctl = MotionController::new(&cfg.model, &cfg.motion)?;
+    ctl.warm_up();
+    let mut cmd = Cmd::EMPTY;
+    let mut cycle = 0u64;
+    let mut step = |c: &mut MotionController, sp: Option<&Sp>, cmd: &mut Cmd| {
+        let info = CycleInfo {
+            cycle,
+            release_ns: cycle * 1_000_000,
+            period_ns: 1_000_000,
+        };
+        cycle += 1;
+        c.step(sp, &info, cmd)
+    };
+    // To the path's start (target), then track it.
+    let (start, _) = traj.sample(0.0);
+    let goal: [f64; 5] = start.y.into();
+    let mut seq = 0u64;
+    let mut arrived = 0;
+    while arrived < 5 {
+        seq += 1;
+        let sp = Sp::new(seq, 0, SetpointMode::Target, goal, [0.0; 5], [0.0; 5]);
+        step(&mut ctl, Some(&sp), &mut cmd);
+        let d = (0..5)
+            .map(|i| (cmd.x[i] - goal[i]).abs())
+            .fold(0.0, f64::max);
+        arrived = if d < 1e-9 { arrived + 1 } else { 0 };
+        if seq > 60_000 {
+            return Err("bench worst: the path start was not reached".into());
+        }
+    }
+    let sample = |seq: u64, k: u64| {
+        let (s, _) = traj.sample(k as f64 * dt);
+        Sp::new(
+            seq,
+            0,
+            SetpointMode::Track,
+            s.y.into(),
+            s.yd.into(),
+            s.ydd.into(),
+        )
+    };
+    let outside = [0.0, 0.0, 2.0, 0.0, 0.0]; // 2 m up: no φz reaches it
+    let n = (traj.duration_s() / dt).round() as u64;
+    let (mut nominal, mut worst) = (Vec::new(), Vec::new());
+    let (mut steps_min, mut steps_max) = (u64::MAX, 0u64);
+    let mut worst_status = std::collections::BTreeMap::new();
+    let mut states = 0;
+    for k in 0..n {
+        seq += 1;
+        let code = step(&mut ctl, Some(&sample(seq, k)), &mut cmd);
+        if code != motiongen_motion::codes::OK && code != motiongen_motion::codes::DEGRADED_SINGULAR
+        {
+            return Err(format!(
+                "bench worst: the path was not tracked (sample {k}: status {code})"
+            ));
+        }
+        if k % 2000 != 1000 {
+            continue;
+        }
+        states += 1;
+        for _ in 0..reps {
+            let mut c = ctl.clone();
+            let mut out = cmd;
+            let next = sample(seq + 1, k + 1);
+            let t0 = Instant::now();
+            step(&mut c, Some(&next), &mut out);
+            nominal.push(t0.elapsed().as_nanos() as u64);
+
+            let mut c = ctl.clone();
+            let mut out = cmd;
+            c.inject_fault(InjectedFault::ForceGateLookahead(u32::MAX));
+            let target = Sp::new(
+                seq + 1,
+                0,
+                SetpointMode::Target,
+                outside,
+                [0.0; 5],
+                [0.0; 5],
+            );
+            let s0 = c.controller_steps();
+            let t0 = Instant::now();
+            let code = step(&mut c, Some(&target), &mut out);
+            worst.push(t0.elapsed().as_nanos() as u64);
+            let steps = c.controller_steps() - s0;
+            steps_min = steps_min.min(steps);
+            steps_max = steps_max.max(steps);
+            *worst_status.entry(code).or_insert(0u64) += 1;
+        }
+    }
+    let nom = cli_bench::StepStats::from_ns(&mut nominal);
+    let wst = cli_bench::StepStats::from_ns(&mut worst);
+    let met = wst.median_us <= WORST_CYCLE_GOAL_US;
+    if json_out {
+        println!(
+            "{}",
+            json!({
+                "states": states, "reps": reps,
+                "nominal": nom.json(cli_bench::PAPER_STEP_US), "worst": wst.json(cli_bench::PAPER_STEP_US),
+                "worst_controller_steps": {"min": steps_min, "max": steps_max},
+                "worst_status": worst_status,
+                "goal_worst_median_us": WORST_CYCLE_GOAL_US, "goal_met": met,
+            })
+        );
+        return Ok(());
+    }
+    println!(
+        "motion-layer cycle, default config, 30 ms milling path: {states} states x {reps} reps"
+    );
+    println!(
+        "{:<44} {:>7} {:>8} {:>8} {:>8}",
+        "cycle", "samples", "med_us", "p99_us", "max_us"
+    );
+    for (label, st) in [
+        ("nominal tracking (next sample)", nom),
+        ("worst: target outside + every gate refused", wst),
+    ] {
+        println!(
+            "{label:<44} {:>7} {:>8.1} {:>8.1} {:>8.1}",
+            st.samples, st.median_us, st.p99_us, st.max_us
+        );
+    }
+    println!(
+        "worst cycle: {steps_min}..{steps_max} controller steps, status {worst_status:?}; \
+         worst/nominal median {:.1}x; goal worst median <= {WORST_CYCLE_GOAL_US} us: {}",
+        wst.median_us / nom.median_us,
+        if met { "met" } else { "missed" }
+    );
+    Ok(())
 }

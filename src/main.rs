@@ -207,6 +207,15 @@ enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// The motion layer's worst cycle (every fallback forced) beside the nominal one.
+    Worst {
+        /// Repetitions per state (30 states along the milling path).
+        #[arg(long, default_value_t = 20)]
+        reps: usize,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
     /// Wake-up latency and overruns of the real daemon loop (milling trajectory streamed by a
     /// client process) beside cyclictest with the same period, priority and CPU.
     Deadline {
@@ -294,6 +303,7 @@ fn main() -> ExitCode {
         Cmd::Demo { setting, out, rt } => cli_daemon::demo(&setting, &out, rt),
         Cmd::Bench { what } => match what {
             BenchCmd::Step { json } => cli_bench::bench_step(json),
+            BenchCmd::Worst { reps, json } => cli_daemon::bench_worst(reps, json),
             BenchCmd::Deadline {
                 seconds,
                 load,

@@ -107,6 +107,7 @@ struct Entry {
 
 /// The ring of the live stream's samples (see the module docs). Preallocated; `push` and the
 /// reads never allocate.
+#[derive(Clone)]
 pub(crate) struct StreamRing {
     e: Vec<Entry>,
     /// Sequence of the newest sample (0: empty).

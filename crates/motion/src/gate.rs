@@ -106,6 +106,12 @@ impl MotionController {
             return Verdict::Fail;
         }
         if lookahead_ok && self.continuation_admissible(c) {
+            let forced = self.forced_lookahead.get();
+            if forced > 0 {
+                // The benchmark hook (`InjectedFault::ForceGateLookahead`).
+                self.forced_lookahead.set(forced - 1);
+                return Verdict::Lookahead;
+            }
             Verdict::Pass
         } else {
             Verdict::Lookahead

@@ -13,7 +13,8 @@
 //! verdict (Φ, plus the look-ahead's IK and J̃x⁻¹), 3 stopping-point IKs and one workspace
 //! check of 73 φz samples (a failed tracking attempt and its two partial approaches, then the
 //! whole brake ladder of `stop.rs` with its re-run). `motiongen bench worst` forces that path
-//! and reports its time.
+//! (counted: 11 controller steps) and reports its time (BENCHMARKS.md: 0.61 ms median on the
+//! project's VM; the 250 µs goal is not met yet).
 //!
 //! # The output invariant
 //! Every command written is finite, inside the q, q̇ and q̈ limits, on the constraint manifold
@@ -234,7 +235,9 @@ fn wrap_pi(a: f64) -> f64 {
     a - t * (a / t).round()
 }
 
-/// The hexapod motion layer: owns the controller, the task state and every buffer.
+/// The hexapod motion layer: owns the controller, the task state and every buffer. `Clone` for
+/// the benchmarks and tests that replay one state (cold; the clone allocates the ring).
+#[derive(Clone)]
 pub struct MotionController {
     ctrl: NullspaceController,
     backup: NullspaceController,
@@ -277,6 +280,11 @@ pub struct MotionController {
     /// Counters of rejections by code (read from outside through [`Self::rejections`]).
     rejections: [u64; 16],
     events: MotionEvents,
+    /// Benchmark hook ([`InjectedFault::ForceGateLookahead`]): gate verdicts still to turn
+    /// from pass into look-ahead-only.
+    forced_lookahead: core::cell::Cell<u32>,
+    /// Controller steps run (every attempt, kept or discarded).
+    steps_run: u64,
 }
 
 fn y_of(x: &Vector6<f64>) -> Vector5<f64> {
@@ -332,6 +340,8 @@ impl MotionController {
             blending: false,
             rejections: [0; 16],
             events: MotionEvents::default(),
+            forced_lookahead: core::cell::Cell::new(0),
+            steps_run: 0,
         };
         me.out = me
             .rest_command(y0)
@@ -403,6 +413,12 @@ impl MotionController {
     /// The current φz, rad.
     pub fn phi_z_rad(&self) -> f64 {
         self.ctrl.phi_z_rad()
+    }
+
+    /// Controller steps run so far (every attempt, kept or discarded; benchmarks count the
+    /// work of a cycle with it).
+    pub fn controller_steps(&self) -> u64 {
+        self.steps_run
     }
 
     pub(crate) fn reject(&mut self, code: u32) {
@@ -483,6 +499,7 @@ impl MotionController {
             return Err(codes::REJECT_STOPPING_POINT);
         }
         let sp = CtrlSetpoint { y, yd, ydd };
+        self.steps_run += 1;
         self.backup.clone_from(&self.ctrl);
         let mut out = CtrlCommand::default();
         let r = if nullspace {
@@ -620,6 +637,11 @@ pub enum InjectedFault {
     PhiZRate(f64),
     /// Overwrite the task state's x coordinate, m.
     TaskState(f64),
+    /// The next n gate verdicts that would pass report "admissible, look-ahead outside a limit"
+    /// instead (the real verdict is still computed, so the cost is the real one): every
+    /// tracking attempt, partial approach and brake rung is refused and the brake's last
+    /// resort runs — the worst case `motiongen bench worst` times.
+    ForceGateLookahead(u32),
 }
 
 impl MotionController {
@@ -654,6 +676,7 @@ impl MotionController {
                 self.ctrl.reset(p, r);
             }
             InjectedFault::TaskState(v) => self.y[0] = v,
+            InjectedFault::ForceGateLookahead(n) => self.forced_lookahead.set(n),
         }
     }
 }

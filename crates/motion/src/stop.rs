@@ -110,6 +110,7 @@ impl MotionController {
     /// produced it, else the previous command's pose again — and count the breach.
     fn brake_beyond_limits(&mut self, y0: Vector5<f64>, v0: Vector5<f64>) -> u32 {
         self.events.invariant_breaches += 1;
+        self.steps_run += 1;
         let sp = CtrlSetpoint {
             y: y0,
             yd: v0,
