@@ -1,5 +1,6 @@
-//! `motiongen bench step|deadline`: per-step compute time of the real-time controllers over a
-//! whole trajectory, and loop wake-up latency side by side with Debian's `cyclictest`.
+//! `motiongen bench step|deadline` (and the helpers of `bench worst`, whose body lives in
+//! `cli_daemon.rs`): per-step compute time of the real-time controllers over a whole trajectory,
+//! and loop wake-up latency side by side with Debian's `cyclictest`.
 //!
 //! This is a measuring tool at the edge: it allocates, reads the clock, starts processes and
 //! prints. It never asserts a time: it reports medians and worst cases, and ratios that were
