@@ -65,8 +65,8 @@ fn milling_full_path_through_the_rust_client() {
     let last_seen = chk.last.map(|c| c.sequence).unwrap_or(0);
 
     report(format!(
-        "full path: approach {:.3} s, {} track setpoints over {:.1} s wall ({} sent >1 period late), {} fresh answers, max |x - stream(tau)| {:.1e}, max lag {} samples, {} commands played the ring after the last setpoint (tail {:.2} s)",
-        run.approach_s, run.track_samples, stream_s, run.late_sends, run.fresh_answers, run.max_track_error, run.max_retime_samples, run.backlog_commands, run.tail_s
+        "full path: approach {:.3} s, {} track setpoints over {:.1} s wall ({} sent >1 period late), {} fresh answers ({} partially tracked, status 33), max |x - stream(tau)| {:.1e} over the others, max lag {} samples, {} commands played the ring after the last setpoint (tail {:.2} s)",
+        run.approach_s, run.track_samples, stream_s, run.late_sends, run.fresh_answers, run.partial_answers, run.max_track_error, run.max_retime_samples, run.backlog_commands, run.tail_s
     ));
     report(format!("full path: checker: {}", chk.stats.summary()));
     report(format!(
@@ -106,6 +106,14 @@ fn milling_full_path_through_the_rust_client() {
         run.max_track_error < 1e-9,
         "commanded pose vs setpoint {:.2e}",
         run.max_track_error
+    );
+    // Partial tracking (33) happens only where the path's corners use the passive joints'
+    // acceleration limits to 98 % and the stream time sits between two samples (after a warp
+    // on a loaded VM): a handful of cycles, never a refusal (asserted below).
+    assert!(
+        run.partial_answers * 1000 <= run.track_samples,
+        "{} partially tracked samples",
+        run.partial_answers
     );
     assert_eq!(
         s.rejected_abi + s.rejected_mode + s.rejected_non_finite + s.rejected_sequence,

@@ -689,6 +689,8 @@ pub struct StreamRun {
     pub max_retime_samples: i64,
     /// Commands that played the daemon's ring after the last setpoint (its lag at the end).
     pub backlog_commands: u64,
+    /// Tracking commands with status 33 (partially tracked; not matched against the stream).
+    pub partial_answers: u64,
     /// Seconds from the last setpoint until the daemon stopped tracking, plus 100 ms.
     pub tail_s: f64,
     pub max_cond: f64,
@@ -733,29 +735,49 @@ pub fn best_retime(
     (e0.min(err(0.5 * (lo + hi))), d)
 }
 
+/// `JointCommand.status` of a partially tracked sample (docs/faults.md).
+pub const TRACK_PARTIAL: u32 = 33;
+
 /// (sequence, y, ẏ, ÿ) of a track setpoint sent.
 pub type Sent = (u64, [f64; 5], [f64; 5], [f64; 5]);
 
-/// Where in the stream sent so far (`sent[..=newest]`) a commanded task pose `x` lies: the
+/// Where in the stream sent so far (`sent[..=newest]`, sample i of it at `path(i)`, the
+/// client's own continuous trajectory in units of samples) a commanded task pose `x` lies: the
 /// daemon plays its stream ring at a stream time τ that only moves forward (docs/faults.md,
-/// stream jitter): a sample as sent, between two samples (its warp), or past the newest one
-/// (extrapolated). Searched near the previous match `hint` first, then over the 1000 samples
-/// before the newest. Returns (max-norm error, index of the sample it was re-timed from,
-/// samples the pose lags the newest one).
+/// stream jitter) — a sample as sent, a point between two samples (its warp), or the newest
+/// sample extrapolated (a late client). Searched near the previous match `hint` first, then
+/// over the 1000 samples before the newest. Returns (max-norm error, sample index at or below
+/// τ, samples the pose lags the newest one).
 pub fn match_stream(
     sent: &[Sent],
+    path: &dyn Fn(f64) -> [f64; 5],
     newest: usize,
     hint: usize,
     x: &[f64],
     dt: f64,
 ) -> (f64, usize, usize) {
-    let err_at = |j: usize| {
-        let (_, y, yd, ydd) = &sent[j];
-        best_retime(x, y, yd, ydd, dt, 1).0
+    let err = |t: f64| {
+        let y = path(t);
+        (0..5).map(|i| (x[i] - y[i]).abs()).fold(0.0, f64::max)
+    };
+    // Best τ in [j, j + 1] (ternary search on the path between two samples).
+    let between = |j: usize| {
+        let (mut lo, mut hi) = (j as f64, j as f64 + 1.0);
+        for _ in 0..60 {
+            let (a, b) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+            if err(a) <= err(b) {
+                hi = b;
+            } else {
+                lo = a;
+            }
+        }
+        err(j as f64)
+            .min(err(j as f64 + 1.0))
+            .min(err(0.5 * (lo + hi)))
     };
     let near = hint.saturating_sub(1)..=(hint + 3).min(newest);
     let (mut e, mut j) =
-        near.map(|j| (err_at(j), j))
+        near.map(|j| (between(j), j))
             .fold((f64::INFINITY, hint.min(newest)), |a, b| {
                 if b.0 < a.0 {
                     b
@@ -764,8 +786,16 @@ pub fn match_stream(
                 }
             });
     if e > 1e-9 {
-        for k in newest.saturating_sub(1000)..=newest {
-            let ek = err_at(k);
+        // A late client: the newest sample extrapolated with its ÿ.
+        let (_, y, yd, ydd) = &sent[newest];
+        let (ee, d) = best_retime(x, y, yd, ydd, dt, 50);
+        if ee < e && d >= 0 {
+            (e, j) = (ee, newest);
+        }
+    }
+    if e > 1e-9 {
+        for k in newest.saturating_sub(1000)..newest {
+            let ek = between(k);
             if ek < e {
                 (e, j) = (ek, k);
             }
@@ -858,8 +888,15 @@ pub fn approach_and_track(
             {
                 let i = (c.setpoint_sequence - first_track) as usize;
                 assert_eq!(sent_y[i].0, c.setpoint_sequence);
-                // Matched against the stream after it (the client must not fall behind).
-                answers.push((i, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
+                // Matched against the stream after it (the client must not fall behind). A
+                // partially tracked sample (status 33: the joints could not take it within
+                // their limits, the command moved part of the way) is off the stream by design;
+                // counted, not matched.
+                if c.status == TRACK_PARTIAL {
+                    r.partial_answers += 1;
+                } else {
+                    answers.push((i, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
+                }
                 r.fresh_answers += 1;
             }
             last_answer = c.setpoint_sequence;
@@ -890,7 +927,11 @@ pub fn approach_and_track(
         chk.drain(client, |c| {
             tracking = c.daemon_state == DaemonState::Tracking as u32;
             if tracking && !sent_y.is_empty() && c.setpoint_sequence >= first_track {
-                answers.push((newest, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
+                if c.status == TRACK_PARTIAL {
+                    r.partial_answers += 1;
+                } else {
+                    answers.push((newest, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
+                }
                 r.backlog_commands += 1;
             }
             last = Some(*c);
@@ -905,8 +946,9 @@ pub fn approach_and_track(
     }
     r.tail_s = t_end.elapsed().as_secs_f64();
     let mut hint = 0usize;
+    let path = |t: f64| -> [f64; 5] { traj.sample(t * dt).0.y.into() };
     for (i, x) in &answers {
-        let (e, j, lag) = match_stream(&sent_y, *i, hint, x, dt);
+        let (e, j, lag) = match_stream(&sent_y, &path, *i, hint, x, dt);
         hint = j;
         r.max_track_error = r.max_track_error.max(e);
         r.max_retime_samples = r.max_retime_samples.max(lag as i64);
