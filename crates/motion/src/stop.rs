@@ -118,10 +118,25 @@ impl MotionController {
         };
         self.backup.clone_from(&self.ctrl);
         let mut out = CtrlCommand::default();
+        // Published only if finite everywhere and inside every limit (the continuity bounds are
+        // what could not be met); otherwise the previous pose at rest: a velocity step, but
+        // finite and inside the limits.
+        let l = &self.limits;
         match self.ctrl.hold_step(&sp, &mut out) {
             Ok(st)
-                if out.q.iter().chain(out.qd.iter()).all(|v| v.is_finite())
-                    && self.q_inside(&out.q) =>
+                if out
+                    .q
+                    .iter()
+                    .chain(out.qd.iter())
+                    .chain(out.qdd.iter())
+                    .chain(out.x.iter())
+                    .chain(out.xd.iter())
+                    .chain(out.xdd.iter())
+                    .all(|v| v.is_finite())
+                    && self.q_inside(&out.q)
+                    && (0..NQ).all(|i| {
+                        out.qd[i].abs() <= l.qd_max[i] && out.qdd[i].abs() <= l.qdd_max[i]
+                    }) =>
             {
                 self.out = out;
                 self.have_out = true;
