@@ -55,6 +55,28 @@ fn track_sample(traj: &TaskTrajectory, seq: u64, t_s: f64) -> TaskSetpoint {
     )
 }
 
+/// One period of the loop that took the path's samples `from..to` (0-based; sample k has
+/// sequence k + 1): every one but the newest handed over as superseded, then the step with the
+/// newest. Returns the status.
+fn deliver(rig: &mut Rig, traj: &TaskTrajectory, from: u64, to: u64) -> u32 {
+    for k in from..to - 1 {
+        rig.superseded(&track_sample(traj, k + 1, k as f64 * DT));
+    }
+    let k = to - 1;
+    rig.step(Some(&track_sample(traj, k + 1, k as f64 * DT)))
+}
+
+/// The commanded task is the path's last pose.
+fn assert_at_path_end(rig: &Rig, traj: &TaskTrajectory) {
+    let (end, _) = traj.sample(traj.duration_s());
+    let ty = rig.ctl.task_y();
+    assert!(
+        (0..5).all(|i| (ty[i] - end.y[i]).abs() < 1e-9),
+        "end of the path: {ty:?} vs {:?}",
+        end.y
+    );
+}
+
 /// The 30 ms milling path streamed at 1 kHz after a target approach to its start from a controlled stop, as `motiongen stream` does.
 #[test]
 fn the_milling_path_streamed_after_a_target_approach_is_tracked() {
@@ -109,12 +131,8 @@ fn the_milling_path_with_jittered_delivery_is_tracked() {
         let code = if take == 0 {
             rig.step(None)
         } else {
-            for k in next..next + take - 1 {
-                rig.superseded(&track_sample(&traj, k + 1, k as f64 * DT));
-            }
             next += take;
-            let k = next - 1;
-            rig.step(Some(&track_sample(&traj, k + 1, k as f64 * DT)))
+            deliver(&mut rig, &traj, next - take, next)
         };
         if !(code == codes::OK || code == codes::DEGRADED_SINGULAR) {
             if bad < 5 {
@@ -126,13 +144,7 @@ fn the_milling_path_with_jittered_delivery_is_tracked() {
     for _ in 0..10 {
         rig.step(None);
     }
-    let (end, _) = traj.sample(traj.duration_s());
-    let ty = rig.ctl.task_y();
-    assert!(
-        (0..5).all(|i| (ty[i] - end.y[i]).abs() < 1e-9),
-        "end of the path: {ty:?} vs {:?}",
-        end.y
-    );
+    assert_at_path_end(&rig, &traj);
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
     assert_eq!(bad, 0, "{bad} cycles not tracking");
 }
@@ -168,12 +180,8 @@ fn the_lag_after_skipped_periods_is_worked_off_while_moving() {
             .find(|(at, _)| *at == next)
             .map_or(1, |(_, k)| k + 1)
             .min(n - next);
-        for k in next..next + take - 1 {
-            rig.superseded(&track_sample(&traj, k + 1, k as f64 * DT));
-        }
         next += take;
-        let k = next - 1;
-        let code = rig.step(Some(&track_sample(&traj, k + 1, k as f64 * DT)));
+        let code = deliver(&mut rig, &traj, next - take, next);
         if !(code == codes::OK || code == codes::DEGRADED_SINGULAR) {
             if bad < 5 {
                 eprintln!("sample {next}: status {code}");
@@ -205,13 +213,7 @@ fn the_lag_after_skipped_periods_is_worked_off_while_moving() {
     for _ in 0..100 {
         rig.step(None);
     }
-    let (end, _) = traj.sample(traj.duration_s());
-    let ty = rig.ctl.task_y();
-    assert!(
-        (0..5).all(|i| (ty[i] - end.y[i]).abs() < 1e-9),
-        "end of the path: {ty:?} vs {:?}",
-        end.y
-    );
+    assert_at_path_end(&rig, &traj);
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
     assert_eq!(bad, 0, "{bad} cycles not tracking");
 }
@@ -229,12 +231,8 @@ fn a_daemon_that_keeps_skipping_periods_still_runs_the_whole_path() {
     while next < n {
         let take = if cycle % 30 == 29 { 2 } else { 1 }.min(n - next);
         cycle += 1;
-        for k in next..next + take - 1 {
-            rig.superseded(&track_sample(&traj, k + 1, k as f64 * DT));
-        }
         next += take;
-        let k = next - 1;
-        let code = rig.step(Some(&track_sample(&traj, k + 1, k as f64 * DT)));
+        let code = deliver(&mut rig, &traj, next - take, next);
         *by_status.entry(code).or_insert(0u64) += 1;
         // Partial tracking (33) is allowed here: the path's corners use the passive joints'
         // acceleration limits to 98 %, and a lag of a fraction of a sample may tip one over.
@@ -259,13 +257,7 @@ fn a_daemon_that_keeps_skipping_periods_still_runs_the_whole_path() {
         rig.step(None);
     }
     eprintln!("skipping every 30th period: max lag {max_lag} samples (where a whole sample), status {by_status:?}");
-    let (end, _) = traj.sample(traj.duration_s());
-    let ty = rig.ctl.task_y();
-    assert!(
-        (0..5).all(|i| (ty[i] - end.y[i]).abs() < 1e-9),
-        "end of the path: {ty:?} vs {:?}",
-        end.y
-    );
+    assert_at_path_end(&rig, &traj);
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
     assert_eq!(bad, 0, "{bad} cycles not tracking");
 }
@@ -287,12 +279,8 @@ fn stalls_of(stall: u64) -> (std::collections::BTreeMap<u32, u64>, Vec<u64>) {
         let code = if stalled || due <= sent {
             rig.step(None)
         } else {
-            for k in sent..due - 1 {
-                rig.superseded(&track_sample(&traj, k + 1, k as f64 * DT));
-            }
-            sent = due;
-            let k = sent - 1;
-            rig.step(Some(&track_sample(&traj, k + 1, k as f64 * DT)))
+            let from = std::mem::replace(&mut sent, due);
+            deliver(&mut rig, &traj, from, due)
         };
         if !(code == codes::OK || code == codes::DEGRADED_SINGULAR || code == codes::TRACK_PARTIAL)
             && first_bad.len() < 3
@@ -352,13 +340,7 @@ fn lost_setpoints_are_interpolated_across_the_gap() {
     for _ in 0..3000 {
         rig.step(None);
     }
-    let (end, _) = traj.sample(traj.duration_s());
-    let ty = rig.ctl.task_y();
-    assert!(
-        (0..5).all(|i| (ty[i] - end.y[i]).abs() < 1e-9),
-        "end of the path: {ty:?} vs {:?}",
-        end.y
-    );
+    assert_at_path_end(&rig, &traj);
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
     eprintln!("lost setpoints: {partial} cycles partially tracked");
     assert_eq!(bad, 0, "{bad} cycles not tracking");
