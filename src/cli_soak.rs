@@ -2053,9 +2053,12 @@ pub fn fuzz_block(
     window: Option<&dyn Fn(bool)>,
 ) -> Result<FuzzReport, String> {
     let mut cfg = block.world.config()?;
-    if block.catch_up {
-        cfg.daemon.loop_.overrun_policy = OverrunPolicy::CatchUp { max_cycles: 4 };
-    }
+    // Both policies, whatever the configured default: skip in even blocks, catch-up in odd.
+    cfg.daemon.loop_.overrun_policy = if block.catch_up {
+        OverrunPolicy::CatchUp { max_cycles: 4 }
+    } else {
+        OverrunPolicy::Skip
+    };
     let lc = cfg.daemon.loop_.clone();
     let time = Cell::new(SIM_T0_NS);
     let script = Script::default();

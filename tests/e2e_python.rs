@@ -260,7 +260,6 @@ fn python_client_streams_the_milling_path() {
     ));
     // Its own checks.
     assert_eq!(s["track_setpoints"].as_u64(), Some(n as u64));
-    assert!(s["commands_received"].as_u64().unwrap() as f64 > 0.95 * n as f64);
     assert_eq!(s["answered_track"], true);
     assert_eq!(s["limits_checked"], true);
     for k in [
@@ -336,12 +335,33 @@ fn python_client_streams_the_milling_path() {
     chk.stats
         .assert_clean("commands received by the Python client");
     assert_eq!(chk.stats.commands, s["commands_received"].as_u64().unwrap());
+    // The client read (nearly) every command the daemon produced while it was connected: the
+    // span of command sequences it saw, not the number of samples (on a loaded VM the daemon
+    // skips periods — seen: 2 400 of 14 122 in CI — and the stream ring plays them later).
+    let commands: Vec<JointCommand> = bytes
+        .chunks_exact(size)
+        .map(|b| unsafe { std::ptr::read_unaligned::<JointCommand>(b.as_ptr().cast()) })
+        .collect();
+    let (first_c, last_c) = (commands[0], commands[commands.len() - 1]);
+    let produced = last_c.sequence - first_c.sequence + 1;
+    let periods = last_c.cycle - first_c.cycle + 1;
+    report(format!(
+        "python: received {} of the {produced} commands produced in its {periods} periods ({} skipped by the daemon)",
+        commands.len(),
+        periods - produced
+    ));
+    assert!(
+        commands.len() as f64 >= 0.95 * produced as f64,
+        "the client read {} of {produced} commands",
+        commands.len()
+    );
+    assert!(periods >= n as u64, "{periods} periods for {n} samples");
     let last = chk.last.unwrap();
     assert!((last.x[5] / DEG - phi).abs() < 1e-9);
     let sent = s["setpoints_sent"].as_u64().unwrap();
-    let at_end = bytes
-        .chunks_exact(size)
-        .map(|b| unsafe { std::ptr::read_unaligned::<JointCommand>(b.as_ptr().cast()) })
+    let at_end = commands
+        .iter()
+        .copied()
         .find(|c| c.setpoint_sequence == sent)
         .expect("the last track setpoint was answered");
     let (sim_phi, sim_cond) = sim_at_end;

@@ -76,13 +76,13 @@ pub struct DaemonConfig {
 }
 
 impl Default for DaemonConfig {
-    /// 1 ms period, skip policy, 200 µs wake-up budget, 50 ms setpoint timeout, no RT requests.
+    /// 1 ms period, catch-up policy (at most 10 late periods back-to-back), 200 µs wake-up budget, 50 ms setpoint timeout, no RT requests.
     fn default() -> Self {
         Self {
             service_prefix: "motiongen/default".into(),
             loop_: LoopConfig {
                 period_ns: 1_000_000,
-                overrun_policy: OverrunPolicy::Skip,
+                overrun_policy: OverrunPolicy::CatchUp { max_cycles: 10 },
                 wakeup_budget_ns: 200_000,
                 setpoint_timeout_ns: 50_000_000,
                 max_stop_cycles: 10_000,
@@ -116,7 +116,7 @@ pub struct RawService {
 pub struct RawLoop {
     /// Period, µs (default 1000).
     pub period_us: Option<u64>,
-    /// `"skip"` (default) or `"catch-up"`.
+    /// `"catch-up"` (default) or `"skip"`.
     pub overrun_policy: Option<String>,
     /// Cap for `"catch-up"` (default 10).
     pub max_catch_up_cycles: Option<u64>,
@@ -257,8 +257,8 @@ pub fn validate(raw: RawDaemonConfig, path: &Path) -> Result<DaemonConfig, Confi
         }
         let cap = l.max_catch_up_cycles.unwrap_or(10);
         c.overrun_policy = match l.overrun_policy.as_deref() {
-            None | Some("skip") => OverrunPolicy::Skip,
-            Some("catch-up") => OverrunPolicy::CatchUp { max_cycles: cap },
+            Some("skip") => OverrunPolicy::Skip,
+            None | Some("catch-up") => OverrunPolicy::CatchUp { max_cycles: cap },
             Some(other) => {
                 return Err(bad(
                     "loop.overrun_policy",

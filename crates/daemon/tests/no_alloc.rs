@@ -41,7 +41,10 @@ fn settle() {
 
 #[test]
 fn loop_thread_does_not_allocate_in_steady_state() {
-    let cfg = test_config("noalloc");
+    let mut cfg = test_config("noalloc");
+    // Catch-up capped at 1 period: the ~3.5-period stall below runs one late period
+    // back-to-back and skips the rest, so both overrun paths run inside the counting window.
+    cfg.loop_.overrun_policy = motiongen_daemon::config::OverrunPolicy::CatchUp { max_cycles: 1 };
     let daemon = Daemon::start(&cfg, EchoController::new(hook)).expect("daemon starts");
     let client = connect(&cfg.service_prefix);
     let mut cmds = Vec::new();
@@ -94,6 +97,7 @@ fn loop_thread_does_not_allocate_in_steady_state() {
     assert!(status.rejected_mode >= 1 && status.rejected_non_finite >= 1);
     assert!(status.stale_events >= 1, "{status:?}");
     assert!(status.skipped_periods >= 1, "{status:?}");
+    assert!(status.catch_up_cycles >= 1, "{status:?}");
     assert!(
         status.overruns_wakeup + status.overruns_compute >= 1,
         "{status:?}"
