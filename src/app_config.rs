@@ -305,7 +305,7 @@ pub fn parse(
             format!("must be in (0, 1] (got {})", c.limit_margin),
         ));
     }
-    let daemon = motiongen_daemon::config::validate(
+    let mut daemon = motiongen_daemon::config::validate(
         RawDaemonConfig {
             service: raw.service,
             loop_: raw.loop_,
@@ -468,6 +468,13 @@ pub fn parse(
         on_jump,
         initial_x,
     };
+    daemon.robot_info = Some(Box::new(robot_info(
+        &robot.name,
+        &model,
+        rtext.as_bytes(),
+        &motion,
+        daemon.loop_.period_ns,
+    )));
     Ok(AppConfig {
         path: path.to_path_buf(),
         robot,
@@ -486,4 +493,51 @@ pub fn load(path: &Path) -> Result<AppConfig, String> {
     parse(&text, path, &|p| {
         std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))
     })
+}
+
+/// Names of a 6-UPS leg's joints in `q` order (leg-major: `leg{i}_{name}`).
+pub const HEXAPOD_LEG_JOINTS: [&str; 6] = ["u1", "u2", "stroke", "s1", "s2", "s3"];
+
+/// What the daemon's robot-info service publishes for a hexapod: joint order, kinds and the
+/// limits the output gate holds every command to (the model's, not the planner's margin), the
+/// task limits of the motion layer, the robot file's hash and the daemon version.
+pub fn robot_info(
+    name: &str,
+    model: &HexapodModel,
+    robot_file: &[u8],
+    motion: &MotionParams,
+    period_ns: u64,
+) -> motiongen_ipc::RobotInfo {
+    use motiongen_ipc::{JointKind, RobotInfo, RobotKind};
+    let mut info = RobotInfo::EMPTY;
+    info.kind = RobotKind::Hexapod6Ups as u32;
+    info.n_joints = 36;
+    info.n_actuated = 6;
+    info.robot_file_hash = motiongen_ipc::fnv1a64(robot_file);
+    info.period_ns = period_ns;
+    let l = model.joint_limits();
+    for leg in 0..6 {
+        info.actuated_index[leg] = (6 * leg + 2) as u32;
+        for (j, joint) in HEXAPOD_LEG_JOINTS.iter().enumerate() {
+            let k = 6 * leg + j;
+            info.joint_kind[k] = if j == 2 {
+                JointKind::PRISMATIC
+            } else {
+                JointKind::REVOLUTE
+            };
+            RobotInfo::put_name(&mut info.joint_names[k], &format!("leg{leg}_{joint}"));
+        }
+    }
+    info.q_min = l.q_min;
+    info.q_max = l.q_max;
+    info.qd_max = l.qd_max;
+    info.qdd_max = l.qdd_max;
+    for i in 0..5 {
+        info.task_v_max[i] = motion.task_v_max[i];
+        info.task_a_max[i] = motion.task_a_max[i];
+        info.jump_tolerance[i] = motion.jump_tolerance[i];
+    }
+    RobotInfo::put_name(&mut info.robot_name, name);
+    RobotInfo::put_name(&mut info.daemon_version, env!("CARGO_PKG_VERSION"));
+    info
 }

@@ -253,6 +253,7 @@ fn status_json(s: &DaemonStatus) -> serde_json::Value {
         "setpoints_accepted": s.setpoints_accepted, "rejected_abi": s.rejected_abi, "rejected_sequence": s.rejected_sequence,
         "rejected_mode": s.rejected_mode, "rejected_publisher": s.rejected_publisher, "rejected_non_finite": s.rejected_non_finite,
         "setpoints_superseded": s.setpoints_superseded, "stale_events": s.stale_events, "log_drops": s.log_drops,
+        "stream_id": s.stream_id, "stream_ends": s.stream_ends,
         "wakeup_ns": {"p50": s.wakeup_p50_ns, "p99": s.wakeup_p99_ns, "max": s.wakeup_max_ns},
         "compute_ns": {"p50": s.compute_p50_ns, "p99": s.compute_p99_ns, "max": s.compute_max_ns},
         "handoff_ns": {"p50": s.handoff_p50_ns, "p99": s.handoff_p99_ns, "max": s.handoff_max_ns},
@@ -265,7 +266,7 @@ fn print_status(s: &DaemonStatus, json_out: bool) {
         return;
     }
     println!(
-        "state {}  cycles {}  published {}  skipped {}  drops {}  deadline-misses {} (late: wake-up/compute {}/{}, skipped {})  setpoints {} (rejected: abi {}, seq {}, mode {}, non-finite {}, other publisher {})  stale {}  controller status {}",
+        "state {}  cycles {}  published {}  skipped {}  drops {}  deadline-misses {} (late: wake-up/compute {}/{}, skipped {})  setpoints {} (rejected: abi {}, seq {}, mode {}, non-finite {}, other publisher {})  stale {}  streams {} (ended {})  controller status {}",
         state_name(s.state),
         s.cycles,
         s.commands_published,
@@ -282,6 +283,8 @@ fn print_status(s: &DaemonStatus, json_out: bool) {
         s.rejected_non_finite,
         s.rejected_publisher,
         s.stale_events,
+        s.stream_id,
+        s.stream_ends,
         s.controller_status
     );
     println!(
@@ -361,6 +364,133 @@ pub fn status(
         }
         std::thread::sleep(Duration::from_millis(500));
     }
+}
+
+/// `motiongen status --watch`: a live one-screen view from the status record, the newest
+/// command and the robot info (an observer: it takes no setpoint publisher slot).
+pub fn watch(config: Option<&Path>, prefix: Option<&str>, count: Option<u64>) -> CliResult {
+    use std::io::IsTerminal;
+    let prefix = prefix_of(config, prefix)?;
+    let mut c = connect_as(&prefix, Duration::from_secs(2), false)?;
+    let info = c.robot_info(Duration::from_secs(1)).ok();
+    let tty = std::io::stdout().is_terminal();
+    let (mut prev, mut last_cmd): (Option<(Instant, DaemonStatus)>, Option<JointCommand>) =
+        (None, None);
+    let mut screens = 0u64;
+    let t0 = Instant::now();
+    loop {
+        std::thread::sleep(Duration::from_millis(if screens == 0 { 150 } else { 500 }));
+        if let Some(cmd) = c.latest_command() {
+            last_cmd = Some(cmd);
+        }
+        let Some(s) = c.latest_status() else {
+            if t0.elapsed() > Duration::from_secs(3) {
+                return Err("no status record received within 3 s".into());
+            }
+            continue;
+        };
+        let now = Instant::now();
+        let screen = watch_screen(&prefix, &s, prev.as_ref(), last_cmd.as_ref(), info.as_ref(), now);
+        if tty {
+            print!("\x1b[H\x1b[2J");
+        }
+        println!("{screen}");
+        prev = Some((now, s));
+        screens += 1;
+        if count.is_some_and(|n| screens >= n) || s.state == DaemonState::Stopped as u32 {
+            return Ok(());
+        }
+    }
+}
+
+/// One screen of `status --watch` (pure: the caller prints it).
+fn watch_screen(
+    prefix: &str,
+    s: &DaemonStatus,
+    prev: Option<&(Instant, DaemonStatus)>,
+    cmd: Option<&JointCommand>,
+    info: Option<&motiongen_ipc::RobotInfo>,
+    now: Instant,
+) -> String {
+    use motiongen_ipc::RobotInfo;
+    let us = |ns: u64| ns as f64 * 1e-3;
+    let period_s = s.period_ns as f64 * 1e-9;
+    let mut o = String::new();
+    let robot = info
+        .and_then(|i| RobotInfo::name_of(&i.robot_name).map(str::to_string))
+        .unwrap_or_else(|| "?".into());
+    let version = info
+        .and_then(|i| RobotInfo::name_of(&i.daemon_version).map(str::to_string))
+        .unwrap_or_default();
+    o.push_str(&format!(
+        "motiongen {version} at '{prefix}'  robot {robot}  state {}  up {:.1} s  controller status {} ({})\n",
+        state_name(s.state),
+        s.cycles as f64 * period_s,
+        s.controller_status,
+        motiongen_ipc::codes::describe(s.controller_status).map_or("unknown", |c| c.name)
+    ));
+    let (rate, misses_now) = match prev {
+        Some((t, p)) => {
+            let dt = now.duration_since(*t).as_secs_f64().max(1e-3);
+            (
+                (s.commands_published - p.commands_published) as f64 / dt,
+                s.deadline_misses - p.deadline_misses,
+            )
+        }
+        None => (f64::NAN, 0),
+    };
+    o.push_str(&format!(
+        "loop     {:.0} commands/s  deadline misses {} (+{misses_now} since last screen; late wake-up {}, compute {}, skipped {})  catch-up {}  drops {}\n",
+        rate, s.deadline_misses, s.overruns_wakeup, s.overruns_compute, s.skipped_periods,
+        s.catch_up_cycles, s.command_drops
+    ));
+    o.push_str(&format!(
+        "latency  wake-up p50/p99/max {:.0}/{:.0}/{:.0} us   compute {:.0}/{:.0}/{:.0} us   hand-off {:.0}/{:.0}/{:.0} us\n",
+        us(s.wakeup_p50_ns), us(s.wakeup_p99_ns), us(s.wakeup_max_ns),
+        us(s.compute_p50_ns), us(s.compute_p99_ns), us(s.compute_max_ns),
+        us(s.handoff_p50_ns), us(s.handoff_p99_ns), us(s.handoff_max_ns)
+    ));
+    o.push_str(&format!(
+        "stream   id {}  setpoints accepted {}  last {}  ended {}  stale {}  rejected abi/seq/mode/non-finite/publisher {}/{}/{}/{}/{}\n",
+        s.stream_id, s.setpoints_accepted, s.last_setpoint_sequence, s.stream_ends, s.stale_events,
+        s.rejected_abi, s.rejected_sequence, s.rejected_mode, s.rejected_non_finite, s.rejected_publisher
+    ));
+    match cmd {
+        Some(c) => {
+            let lag = if c.played_sequence > 0 {
+                format!("{}", c.setpoint_sequence.saturating_sub(c.played_sequence))
+            } else {
+                "-".into()
+            };
+            o.push_str(&format!(
+                "motion   x {:.2} {:.2} {:.2} mm  phi {:.2} {:.2} {:.2} deg  cond {:.1}  played {} (lag {lag} samples)  status {}\n",
+                c.x[0] * 1e3, c.x[1] * 1e3, c.x[2] * 1e3,
+                c.x[3].to_degrees(), c.x[4].to_degrees(), c.x[5].to_degrees(),
+                c.h, c.played_sequence, c.status
+            ));
+            if let Some(i) = info {
+                let n = (c.n_joints as usize).min(i.n_joints as usize);
+                let (mut v, mut a, mut jv, mut ja) = (0.0f64, 0.0f64, 0, 0);
+                for k in 0..n {
+                    let fv = c.qd[k].abs() / i.qd_max[k];
+                    let fa = c.qdd[k].abs() / i.qdd_max[k];
+                    if fv > v {
+                        (v, jv) = (fv, k);
+                    }
+                    if fa > a {
+                        (a, ja) = (fa, k);
+                    }
+                }
+                let name = |k: usize| RobotInfo::name_of(&i.joint_names[k]).unwrap_or("?").to_string();
+                o.push_str(&format!(
+                    "joints   max |qd|/qd_max {:.2} ({})  max |qdd|/qdd_max {:.2} ({})  active limits {:#x}\n",
+                    v, name(jv), a, name(ja), c.active_limits
+                ));
+            }
+        }
+        None => o.push_str("motion   no command received yet\n"),
+    }
+    o
 }
 
 /// What the client saw while streaming.

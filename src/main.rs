@@ -118,9 +118,13 @@ enum Cmd {
         /// Service prefix (overrides --config).
         #[arg(long)]
         prefix: Option<String>,
-        /// Keep printing twice a second.
+        /// A live one-screen view, refreshed twice a second (state, stream, deadline misses,
+        /// latencies, phi_z, cond, joint-limit usage); Ctrl-C ends it.
         #[arg(long)]
         watch: bool,
+        /// With --watch: stop after this many screens (default: until Ctrl-C).
+        #[arg(long)]
+        count: Option<u64>,
         /// Machine-readable output.
         #[arg(long)]
         json: bool,
@@ -291,8 +295,12 @@ fn main() -> ExitCode {
             config,
             prefix,
             watch,
+            count,
             json,
-        } => cli_daemon::status(config.as_deref(), prefix.as_deref(), watch, json),
+        } => match (watch, json) {
+            (true, false) => cli_daemon::watch(config.as_deref(), prefix.as_deref(), count),
+            _ => cli_daemon::status(config.as_deref(), prefix.as_deref(), watch, json),
+        },
         Cmd::Stream {
             scenario,
             setting: _,

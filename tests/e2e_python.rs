@@ -1,12 +1,15 @@
 //! End-to-end tests of the Python client (`crates/client/python/`) against the real daemon:
 //!
 //! - a venv in the target dir with PyPI's `iceoryx2` at the version of the Rust crate in
-//!   Cargo.lock (created once, reused while it matches); if python3, venv or pip fails, the
-//!   tests fail with the reason — they never pass silently;
+//!   Cargo.lock (created once, reused while it matches) and the client package
+//!   (`crates/client/python`, `pip install`ed fresh every run, used from the venv only); if
+//!   python3, venv or pip fails, the tests fail with the reason — they never pass silently;
 //! - `python_layout_matches_the_rust_abi`: the ctypes structures against `motiongen_ipc::layout`;
-//! - `python_client_streams_the_milling_path`: `stream_milling.py` streams the first 12 s of
-//!   the milling path (samples from `TaskTrajectory::sample`, as CSV) to `motiongen run`; its
-//!   own checks and summary, plus every command it received (dumped raw) through the Rust
+//! - `python_client_streams_the_milling_path`: the installed `motiongen-stream-milling`
+//!   approaches the start (until status 24, target reached), streams the first 12 s of the
+//!   milling path (samples from `TaskTrajectory::sample`, as CSV) to `motiongen run` and ends
+//!   the stream with the end-of-stream flag; its own checks against the limits of the
+//!   robot-info service and its summary, plus every command it received (dumped raw) through the Rust
 //!   checker (manifold, limits, jumps, sequences), plus the daemon's final status;
 //! - `abi_mismatch_is_refused_by_both_clients`: Python creates motiongen services with the next
 //!   ABI version (`ABI_VERSION + 1`); the Python and the Rust client both refuse them with an
@@ -85,6 +88,7 @@ fn python() -> &'static Path {
                     "--disable-pip-version-check",
                     "--quiet",
                     &format!("iceoryx2=={ver}"),
+                    "setuptools>=61",
                 ]),
                 &format!("pip install iceoryx2=={ver} from PyPI (the Python client's dependency; CI needs PyPI access)"),
             );
@@ -93,8 +97,23 @@ fn python() -> &'static Path {
                 "importing the installed iceoryx2",
             );
         }
+        // The client package, installed the way a user does (pip, from the repository), fresh
+        // every run: the scripts below import it from the venv, never from the source tree.
+        run(
+            Command::new(&py).args([
+                "-m",
+                "pip",
+                "install",
+                "--disable-pip-version-check",
+                "--quiet",
+                "--no-deps",
+                "--no-build-isolation",
+                "--force-reinstall",
+            ]).arg(repo("crates/client/python")),
+            "pip install crates/client/python (the motiongen-client package)",
+        );
         report(format!(
-            "python: venv {} with iceoryx2=={ver} {} in {:.1} s",
+            "python: venv {} with iceoryx2=={ver} {}, motiongen-client installed, in {:.1} s",
             venv.display(),
             if ok { "reused" } else { "created" },
             t0.elapsed().as_secs_f64()
@@ -103,17 +122,17 @@ fn python() -> &'static Path {
     })
 }
 
-fn script(name: &str) -> PathBuf {
-    repo("crates/client/python").join(name)
+/// A console script the package installed into the venv.
+fn installed(name: &str) -> PathBuf {
+    python().parent().unwrap().join(name)
 }
 
 #[test]
 fn python_layout_matches_the_rust_abi() {
     let out = run(
         Command::new(python())
-            .arg(script("motiongen_client.py"))
-            .arg("layout"),
-        "motiongen_client.py layout",
+            .args(["-I", "-m", "motiongen_client", "layout"]),
+        "python -I -m motiongen_client layout (the installed package)",
     );
     let py: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let py = py.as_array().unwrap();
@@ -179,22 +198,6 @@ fn write_trajectory_csv(path: &Path, t_min: f64) -> (usize, f64) {
     (n, k_end as f64 * dt)
 }
 
-fn write_limits_csv(path: &Path) {
-    let (model, _, _) = milling();
-    let l = model.joint_limits();
-    let mut s = String::new();
-    for (name, v) in [
-        ("q_min", l.q_min),
-        ("q_max", l.q_max),
-        ("qd_max", l.qd_max),
-        ("qdd_max", l.qdd_max),
-    ] {
-        let v: Vec<String> = v.iter().map(|x| format!("{x:?}")).collect();
-        s.push_str(&format!("{name},{}\n", v.join(",")));
-    }
-    std::fs::write(path, s).unwrap();
-}
-
 #[test]
 fn python_client_streams_the_milling_path() {
     // The first segments up to the rest point at or after 10 s (the full path is e2e_rust's).
@@ -204,8 +207,6 @@ fn python_client_streams_the_milling_path() {
     let dir = TestDir::new("python");
     let csv = dir.path().join("milling.csv");
     let (n, t_end) = write_trajectory_csv(&csv, T_MIN);
-    let limits = dir.path().join("limits.csv");
-    write_limits_csv(&limits);
     let dump = dir.path().join("commands.bin");
     let prefix = unique_prefix("python");
     let cfg = write_config(dir.path(), &prefix, &[]);
@@ -214,13 +215,11 @@ fn python_client_streams_the_milling_path() {
     drop(watcher);
 
     let t_py = Instant::now();
-    let mut child = Command::new(py)
-        .arg(script("stream_milling.py"))
+    let _ = py;
+    let mut child = Command::new(installed("motiongen-stream-milling"))
         .arg("--csv")
         .arg(&csv)
         .args(["--prefix", &prefix])
-        .arg("--limits")
-        .arg(&limits)
         .arg("--dump")
         .arg(&dump)
         .stdout(Stdio::piped())
@@ -294,7 +293,7 @@ fn python_client_streams_the_milling_path() {
     );
     // ... and close to the offline simulation of the same setting at the same path time
     // (compared below at the command answering the last track setpoint; after it the stream
-    // goes stale and the nullspace motion is brought to rest).
+    // ends and the daemon holds there).
     let sim_csv = dir.path().join("sim.csv");
     run(
         Command::new(BIN)
@@ -362,11 +361,11 @@ fn python_client_streams_the_milling_path() {
     let at_end = commands
         .iter()
         .copied()
-        .find(|c| c.setpoint_sequence == sent)
-        .expect("the last track setpoint was answered");
+        .find(|c| c.played_sequence == sent)
+        .expect("the last track sample was played");
     let (sim_phi, sim_cond) = sim_at_end;
     report(format!(
-        "python: at the last track setpoint (t = {t_end:.3} s) phi_z {:.2} deg, cond {:.2}; offline simulation there: {sim_phi:.2} deg, {sim_cond:.2}; after the stale stop: {phi:.2} deg, {cond:.2}",
+        "python: at the last track setpoint (t = {t_end:.3} s) phi_z {:.2} deg, cond {:.2}; offline simulation there: {sim_phi:.2} deg, {sim_cond:.2}; after the end of the stream: {phi:.2} deg, {cond:.2}",
         at_end.x[5] / DEG,
         at_end.h
     ));
@@ -381,6 +380,12 @@ fn python_client_streams_the_milling_path() {
     report(format!("python: daemon final status: {}", status_line(&st)));
     assert!(exit.success(), "{exit}: {stdout}");
     check_counters(&st);
+    // The stream ended by its flag, not by a timeout.
+    assert_eq!(
+        (st.stream_ends, st.stale_events),
+        (1, 0),
+        "stream ends / stale events"
+    );
     assert_eq!(
         st.rejected_abi + st.rejected_mode + st.rejected_non_finite + st.rejected_sequence,
         0
@@ -400,7 +405,7 @@ fn python_client_streams_the_milling_path() {
 /// `ABI_VERSION + 1`, check that the Python client refuses them, tell the Rust side, wait for stdin to close.
 const FAKE_DAEMON: &str = r#"
 import sys
-sys.path.insert(0, sys.argv[1])
+# motiongen_client: the installed package (argv[1] is the source tree, unused)
 import motiongen_client as mg, iceoryx2 as iox2
 iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
 prefix = sys.argv[2]

@@ -11,8 +11,14 @@
 //! - `daemon_sigkill_then_restart_on_the_same_prefix`: SIGKILL the daemon (stale shared memory
 //!   left behind, once with no client attached and once with a client that stays connected);
 //!   a restart on the same prefix comes up and serves a stream.
+//! - `stranger::a_stranger_client_from_the_abi_page_and_the_robot_info`: the integrator's
+//!   contract (docs/ABI.md + robot info only): target to status 24, a stream with a 100 ms
+//!   stall resumed at the current time and ended by its flag (no stale event), two clients
+//!   SIGKILLed and a third connecting at once, a restarted daemon refusing an old stream (7).
 
 mod common;
+#[path = "e2e_rust/stranger.rs"]
+mod stranger;
 
 use common::*;
 use motiongen_client::{Client, DaemonState};

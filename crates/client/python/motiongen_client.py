@@ -31,7 +31,7 @@ except ImportError as _e:  # the layout part works without it
     iox2 = None
     _IMPORT_ERROR = _e
 
-ABI_VERSION = 3
+ABI_VERSION = 4
 ABI_ATTRIBUTE_KEY = "motiongen.abi_version"
 IOX2_VERSION = "0.10.0"
 
@@ -39,6 +39,16 @@ MAX_JOINTS = 36
 N_ACTUATED_MAX = 6
 N_TASK = 5
 N_POSE = 6
+NAME_BYTES = 16
+
+FLAG_END_OF_STREAM = 1
+
+ROBOT_HEXAPOD_6UPS, ROBOT_SERIAL_6R = 1, 2
+JOINT_REVOLUTE, JOINT_PRISMATIC = 1, 2
+
+# Status codes (docs/ABI.md "Status codes"; the ones a client acts on).
+STATUS_OK, STATUS_REJECT_STREAM_START, STATUS_REJECT_JUMP = 0, 7, 10
+STATUS_STOPPING, STATUS_HOLDING, STATUS_TARGET_REACHED = 20, 21, 24
 
 MODE_TRACK, MODE_TARGET, MODE_HOLD, MODE_STOP = 1, 2, 3, 4
 MODE_NAMES = {1: "track", 2: "target", 3: "hold", 4: "stop"}
@@ -52,7 +62,7 @@ _u32, _u64, _f64 = ctypes.c_uint32, ctypes.c_uint64, ctypes.c_double
 
 
 class TaskSetpoint(ctypes.Structure):
-    """Client -> daemon, service ``{prefix}/setpoint``; 144 bytes, alignment 8."""
+    """Client -> daemon, service ``{prefix}/setpoint``; 152 bytes, alignment 8."""
 
     _fields_ = [
         ("abi_version", _u32),      # must equal ABI_VERSION
@@ -62,6 +72,8 @@ class TaskSetpoint(ctypes.Structure):
         ("y", _f64 * N_TASK),       # m, m, m, rad, rad (r_x, r_y, r_z, phi_x, phi_y)
         ("yd", _f64 * N_TASK),      # m/s, rad/s
         ("ydd", _f64 * N_TASK),     # m/s^2, rad/s^2
+        ("flags", _u32),            # FLAG_END_OF_STREAM on the last track sample (ABI 4)
+        ("reserved", _u32),         # must be 0
     ]
 
     @staticmethod
@@ -70,7 +82,7 @@ class TaskSetpoint(ctypes.Structure):
 
 
 class JointCommand(ctypes.Structure):
-    """Daemon -> clients, service ``{prefix}/command``, one per executed period; 1128 bytes."""
+    """Daemon -> clients, service ``{prefix}/command``, one per executed period; 1144 bytes."""
 
     _fields_ = [
         ("abi_version", _u32),
@@ -93,6 +105,8 @@ class JointCommand(ctypes.Structure):
         ("thetadd", _f64 * N_ACTUATED_MAX),
         ("x", _f64 * N_POSE),         # r_x, r_y, r_z, phi_x, phi_y, phi_z (m, rad)
         ("h", _f64),                  # condition number of the manipulator Jacobian
+        ("stream_id", _u64),          # stream setpoint_sequence belongs to (+1 per new stream)
+        ("played_sequence", _u64),    # track sample this command plays, 0 = none
     ]
 
     @staticmethod
@@ -107,12 +121,13 @@ _STATUS_COUNTERS = [
     "rejected_non_finite", "setpoints_superseded", "receive_errors", "stale_events", "log_drops",
     "last_setpoint_sequence", "last_command_sequence", "wakeup_p50_ns", "wakeup_p99_ns",
     "wakeup_max_ns", "compute_p50_ns", "compute_p99_ns", "compute_max_ns", "handoff_p50_ns",
-    "handoff_p99_ns", "handoff_max_ns", "rejected_publisher", "deadline_misses",
+    "handoff_p99_ns", "handoff_max_ns", "rejected_publisher", "deadline_misses", "stream_id",
+    "stream_ends",
 ]
 
 
 class DaemonStatus(ctypes.Structure):
-    """Daemon -> clients, service ``{prefix}/status`` (10 Hz default + a final one); 288 bytes."""
+    """Daemon -> clients, service ``{prefix}/status`` (10 Hz default + a final one); 304 bytes."""
 
     _fields_ = [
         ("abi_version", _u32),
@@ -131,9 +146,63 @@ class DaemonStatus(ctypes.Structure):
         return {n: getattr(self, n) for n, _ in self._fields_}
 
 
-MESSAGES = [(TaskSetpoint, 144), (JointCommand, 1128), (DaemonStatus, 288)]
+class RobotInfo(ctypes.Structure):
+    """Daemon -> clients, service ``{prefix}/robot_info`` (start-up and on change); 2152 bytes.
+    Joint order, kinds and every limit the daemon holds commands to (SI; +-inf = none)."""
 
-for _t, _size in MESSAGES:
+    _fields_ = [
+        ("abi_version", _u32),
+        ("kind", _u32),               # ROBOT_HEXAPOD_6UPS, ROBOT_SERIAL_6R
+        ("n_joints", _u32),
+        ("n_actuated", _u32),
+        ("sequence", _u64),           # +1 per published change
+        ("robot_file_hash", _u64),    # FNV-1a 64 of the robot file
+        ("period_ns", _u64),          # loop period = track sample time
+        ("actuated_index", _u32 * N_ACTUATED_MAX),
+        ("joint_kind", _u32 * MAX_JOINTS),
+        ("q_min", _f64 * MAX_JOINTS),
+        ("q_max", _f64 * MAX_JOINTS),
+        ("qd_max", _f64 * MAX_JOINTS),
+        ("qdd_max", _f64 * MAX_JOINTS),
+        ("task_v_max", _f64 * N_TASK),
+        ("task_a_max", _f64 * N_TASK),
+        ("jump_tolerance", _f64 * N_TASK),
+        ("robot_name", ctypes.c_char * 64),
+        ("daemon_version", ctypes.c_char * 32),
+        ("joint_names", (ctypes.c_char * NAME_BYTES) * MAX_JOINTS),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "motiongen.RobotInfo"
+
+    def names(self) -> list:
+        """Joint names in ``q`` order."""
+        return [bytes(self.joint_names[i]).split(b"\0")[0].decode() for i in range(self.n_joints)]
+
+    def limits(self) -> dict:
+        """``{"q_min", "q_max", "qd_max", "qdd_max"}`` -> lists of MAX_JOINTS values (what
+        :class:`CommandChecker` takes)."""
+        return {k: list(getattr(self, k)) for k in ("q_min", "q_max", "qd_max", "qdd_max")}
+
+    def as_dict(self) -> dict:
+        n = self.n_joints
+        return {
+            "kind": self.kind, "n_joints": n, "n_actuated": self.n_actuated,
+            "sequence": self.sequence, "robot_file_hash": self.robot_file_hash,
+            "period_ns": self.period_ns, "robot_name": self.robot_name.decode(),
+            "daemon_version": self.daemon_version.decode(), "joint_names": self.names(),
+            "actuated_index": list(self.actuated_index)[:self.n_actuated],
+            "joint_kind": list(self.joint_kind)[:n],
+            **{k: v[:n] for k, v in self.limits().items()},
+            "task_v_max": list(self.task_v_max), "task_a_max": list(self.task_a_max),
+            "jump_tolerance": list(self.jump_tolerance),
+        }
+
+
+MESSAGES = [(TaskSetpoint, 152), (JointCommand, 1144), (DaemonStatus, 304)]
+
+for _t, _size in MESSAGES + [(RobotInfo, 2152)]:
     assert ctypes.sizeof(_t) == _size, (_t.__name__, ctypes.sizeof(_t))
     assert ctypes.alignment(_t) == 8, _t.__name__
     _end = 0
@@ -160,11 +229,12 @@ def monotonic_ns() -> int:
 
 
 def setpoint(mode: int, sequence: int, y, yd=(0.0,) * 5, ydd=(0.0,) * 5,
-             timestamp_ns: int = None) -> TaskSetpoint:
-    """A setpoint with the current ABI version."""
+             timestamp_ns: int = None, end_of_stream: bool = False) -> TaskSetpoint:
+    """A setpoint with the current ABI version (``end_of_stream``: the last track sample)."""
     sp = TaskSetpoint()
     sp.abi_version = ABI_VERSION
     sp.mode = mode
+    sp.flags = FLAG_END_OF_STREAM if end_of_stream else 0
     sp.sequence = sequence
     sp.timestamp_ns = monotonic_ns() if timestamp_ns is None else timestamp_ns
     for i in range(N_TASK):
@@ -219,6 +289,11 @@ class Client:
                       .name(iox2.NodeName.new("motiongen-py-client"))
                       .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
                       .create(iox2.ServiceType.Ipc))
+        # A crashed client's ports hold publisher slots until its dead node is cleaned up.
+        try:
+            self._node.try_cleanup_dead_nodes()
+        except Exception:  # another process is cleaning up: fine
+            pass
         self._commands_service = self._open("command", JointCommand)
         self._setpoint_service = self._open("setpoint", TaskSetpoint)
         self._status_service = self._open("status", DaemonStatus)
@@ -287,9 +362,29 @@ class Client:
         """Whether a daemon currently publishes commands."""
         return self._commands_service.dynamic_config.number_of_publishers > 0
 
-    def send(self, mode: int, sequence: int, y, yd=(0.0,) * 5, ydd=(0.0,) * 5) -> None:
-        """Send one setpoint (SI units; ``sequence`` strictly increasing, starting at 1)."""
-        self._publisher.send_copy(setpoint(mode, sequence, y, yd, ydd))
+    def send(self, mode: int, sequence: int, y, yd=(0.0,) * 5, ydd=(0.0,) * 5,
+             end_of_stream: bool = False) -> None:
+        """Send one setpoint (SI units; ``sequence`` strictly increasing, starting at 1;
+        ``end_of_stream`` on the last sample of a track stream ends it without a stale stop)."""
+        self._publisher.send_copy(setpoint(mode, sequence, y, yd, ydd,
+                                           end_of_stream=end_of_stream))
+
+    def robot_info(self, wait_s: float = 2.0) -> "RobotInfo":
+        """The daemon's robot description (``{prefix}/robot_info``), waiting up to ``wait_s``."""
+        service = self._open("robot_info", RobotInfo)
+        sub = service.subscriber_builder().buffer_size(2).create()
+        t0 = time.monotonic()
+        try:
+            while True:
+                got = [r for r in self._take(sub, RobotInfo) if r.abi_version == ABI_VERSION]
+                if got:
+                    return got[-1]
+                if time.monotonic() - t0 >= wait_s:
+                    raise NotRunning(f"no robot info on '{self.prefix}/robot_info' "
+                                     f"within {wait_s} s")
+                time.sleep(0.005)
+        finally:
+            sub.delete()
 
     def send_setpoint(self, sp: TaskSetpoint) -> None:
         self._publisher.send_copy(sp)

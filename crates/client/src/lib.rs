@@ -21,7 +21,8 @@ use iceoryx2::service::port_factory::PortFactory as _;
 pub use iceoryx2::port::{ReceiveError, SendError};
 use motiongen_ipc::{qos, NameError, ServiceNames, ABI_ATTRIBUTE_KEY};
 pub use motiongen_ipc::{
-    DaemonState, DaemonStatus, JointCommand, ServiceKind, SetpointMode, TaskSetpoint, ABI_VERSION,
+    codes, DaemonState, DaemonStatus, JointCommand, RobotInfo, RobotKind, ServiceKind,
+    SetpointFlags, SetpointMode, TaskSetpoint, ABI_VERSION,
 };
 
 /// Why [`Client::connect`] failed.
@@ -210,6 +211,9 @@ impl Client {
                     .ok()
             })
             .ok_or(ConnectError::Node)?;
+        // A crashed client's ports hold the setpoint service's publisher slots until its dead
+        // node is cleaned up: do it before taking one (the daemon also does it every second).
+        let _ = node.try_cleanup_dead_nodes();
         let command_service: Factory<JointCommand> = open(&node, &names, ServiceKind::Command)?;
         let setpoint_service: Factory<TaskSetpoint> = open(&node, &names, ServiceKind::Setpoint)?;
         let status_service: Factory<DaemonStatus> = open(&node, &names, ServiceKind::Status)?;
@@ -282,6 +286,32 @@ impl Client {
         let mut newest = None;
         let _ = self.drain_commands(|c| newest = Some(*c));
         newest
+    }
+
+    /// The daemon's robot description (`{prefix}/robot_info`): joint order, kinds, every limit
+    /// the daemon holds its commands to, task limits, robot-file hash, daemon version. Waits up
+    /// to `wait` for the sample (a late subscriber receives it within one status period).
+    pub fn robot_info(&self, wait: std::time::Duration) -> Result<RobotInfo, ConnectError> {
+        let service: Factory<RobotInfo> = open(&self._node, &self.names, ServiceKind::RobotInfo)?;
+        let sub = service
+            .subscriber_builder()
+            .buffer_size(qos::ROBOT_INFO.subscriber_buffer_size)
+            .create()
+            .map_err(|_| ConnectError::Port(ServiceKind::RobotInfo))?;
+        let t0 = std::time::Instant::now();
+        loop {
+            let mut newest = None;
+            while let Ok(Some(s)) = sub.receive() {
+                newest = Some(*s.payload());
+            }
+            if let Some(info) = newest {
+                return Ok(info);
+            }
+            if t0.elapsed() >= wait {
+                return Err(ConnectError::NotRunning(ServiceKind::RobotInfo));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
     }
 
     /// The newest status record received so far (kept across calls), `None` before the first.

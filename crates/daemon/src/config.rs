@@ -73,6 +73,9 @@ pub struct DaemonConfig {
     pub rt: RtConfig,
     /// Telemetry settings.
     pub telemetry: TelemetryConfig,
+    /// What the `{prefix}/robot_info` service publishes (set by the application from its robot
+    /// file; `None`: the service is not offered). Boxed: 2 KB.
+    pub robot_info: Option<Box<motiongen_ipc::RobotInfo>>,
 }
 
 impl Default for DaemonConfig {
@@ -98,6 +101,7 @@ impl Default for DaemonConfig {
             telemetry: TelemetryConfig {
                 status_rate_hz: 10.0,
             },
+            robot_info: None,
         }
     }
 }

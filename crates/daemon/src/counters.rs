@@ -52,6 +52,10 @@ pub struct Counters {
     pub rejected_mode: AtomicU64,
     /// Setpoints rejected: non-finite values.
     pub rejected_non_finite: AtomicU64,
+    /// Id of the newest stream accepted (+1 per new stream).
+    pub stream_id: AtomicU64,
+    /// Track streams ended by their end-of-stream flag.
+    pub stream_ends: AtomicU64,
     /// Setpoints ignored: from another publisher than the live stream's.
     pub rejected_publisher: AtomicU64,
     /// Valid setpoints superseded within one cycle.
@@ -138,6 +142,8 @@ impl Counters {
             handoff_max_ns: h.max,
             rejected_publisher: l(&self.rejected_publisher),
             deadline_misses: l(&self.deadline_misses),
+            stream_id: l(&self.stream_id),
+            stream_ends: l(&self.stream_ends),
         }
     }
 }

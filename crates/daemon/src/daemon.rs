@@ -25,7 +25,9 @@ use core::sync::atomic::{
 };
 use crossbeam::queue::ArrayQueue;
 use iceoryx2::prelude::*;
-use motiongen_ipc::{DaemonStatus, JointCommand, RtFlags, ServiceKind, ServiceNames, TaskSetpoint};
+use motiongen_ipc::{
+    DaemonStatus, JointCommand, RobotInfo, RtFlags, ServiceKind, ServiceNames, TaskSetpoint,
+};
 use std::sync::mpsc;
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -160,11 +162,11 @@ impl<C: CycleController + Send + 'static> Daemon<C> {
         // Telemetry thread.
         let (tx, rx) = mpsc::sync_channel(1);
         let period = Duration::from_secs_f64(1.0 / cfg.telemetry.status_rate_hz);
-        let (s, n) = (shared.clone(), names.clone());
+        let (s, n, info) = (shared.clone(), names.clone(), cfg.robot_info.clone());
         daemon.telemetry_thread = Some(
             std::thread::Builder::new()
                 .name("mg-telemetry".into())
-                .spawn(move || telemetry_thread(&s, &n, period, tx))
+                .spawn(move || telemetry_thread(&s, &n, period, info, tx))
                 .map_err(|_| StartError::Thread)?,
         );
         wait_ready(&rx)?;
@@ -288,6 +290,7 @@ fn telemetry_thread(
     shared: &Shared,
     names: &ServiceNames,
     period: Duration,
+    info: Option<Box<RobotInfo>>,
     ready: Ready<()>,
 ) -> DaemonStatus {
     let setup = || -> Result<_, StartError> {
@@ -301,12 +304,38 @@ fn telemetry_thread(
                     kind: ServiceKind::Status,
                     error,
                 })?;
-        Ok((node, service, publisher))
+        let robot = match info {
+            Some(mut info) => {
+                let service: Factory<RobotInfo> =
+                    open_or_create(&node, names, ServiceKind::RobotInfo)?;
+                let p = service
+                    .publisher_builder()
+                    .create()
+                    .map_err(|error| StartError::Publisher {
+                        kind: ServiceKind::RobotInfo,
+                        error,
+                    })?;
+                info.abi_version = motiongen_ipc::ABI_VERSION;
+                info.sequence = 1;
+                if p.send_copy(*info).is_err() {
+                    tracing::warn!("robot info publish failed");
+                }
+                Some((service, p))
+            }
+            None => None,
+        };
+        Ok((node, service, publisher, robot))
     };
     match setup() {
-        Ok((_node, _service, p)) => {
+        Ok((node, _service, p, robot)) => {
             if ready.send(Ok(())).is_ok() {
-                return telemetry::run(&p, shared, period);
+                return telemetry::run(
+                    &p,
+                    robot.as_ref().map(|r| &r.1),
+                    &node,
+                    shared,
+                    period,
+                );
             }
         }
         Err(e) => {

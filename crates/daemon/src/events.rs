@@ -88,6 +88,23 @@ pub enum LogEvent {
         /// Setpoints of other publishers ignored while this stream was live.
         foreign_ignored: u64,
     },
+    /// The client ended its track stream (end-of-stream flag) and the controller has played it
+    /// out: no stale event; the lock onto the publisher is released (ABI 4).
+    StreamEnded {
+        /// Period index.
+        cycle: u64,
+        /// Sequence of the last sample.
+        last_sequence: u64,
+    },
+    /// The last accepted setpoint was a `target`, `hold` or `stop` and the timeout passed
+    /// without another: not a fault (those never go stale); the lock onto the publisher is
+    /// released and the daemon finishes the command (ABI 4).
+    ClientSilent {
+        /// Period index.
+        cycle: u64,
+        /// Last accepted sequence.
+        last_sequence: u64,
+    },
     /// A setpoint from another publisher than the live stream's arrived: it and every further
     /// one from a publisher other than the stream's are ignored and counted
     /// (`rejected_publisher`) until the stream goes stale. Once per foreign publisher and
@@ -302,6 +319,18 @@ pub fn emit(ev: &LogEvent) {
             last_sequence,
             foreign_ignored,
             "setpoint stream stale: controlled stop"
+        ),
+        LogEvent::StreamEnded {
+            cycle,
+            last_sequence,
+        } => tracing::info!(cycle, last_sequence, "setpoint stream ended by the client"),
+        LogEvent::ClientSilent {
+            cycle,
+            last_sequence,
+        } => tracing::info!(
+            cycle,
+            last_sequence,
+            "client silent after a target/hold/stop: publisher lock released, command carried on"
         ),
         LogEvent::ForeignPublisher {
             cycle,

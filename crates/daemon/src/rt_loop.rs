@@ -15,7 +15,9 @@ use crate::events::{ChangeLimiter, LogEvent, OverrunCause, RateLimiter, RejectRe
 use crate::schedule::Schedule;
 use crate::Shared;
 use core::sync::atomic::Ordering::{Relaxed, Release};
-use motiongen_ipc::{qos, DaemonState, JointCommand, TaskSetpoint, ABI_VERSION};
+use motiongen_ipc::{
+    qos, DaemonState, JointCommand, SetpointFlags, SetpointMode, TaskSetpoint, ABI_VERSION,
+};
 
 /// Upper bound of setpoints taken from the subscriber in one period: every connection's buffer.
 pub const MAX_DRAIN: usize = qos::SETPOINT.subscriber_buffer_size * qos::SETPOINT.max_publishers;
@@ -69,7 +71,7 @@ pub fn validate(sp: &TaskSetpoint, floor: u64) -> Result<(), RejectReason> {
     if sp.abi_version != ABI_VERSION {
         return Err(RejectReason::AbiVersion);
     }
-    if sp.mode().is_none() {
+    if sp.mode().is_none() || sp.flags & !SetpointFlags::ALL != 0 || sp.reserved != 0 {
         return Err(RejectReason::Mode);
     }
     let finite = |a: &[f64]| a.iter().all(|v| v.is_finite());
@@ -122,6 +124,16 @@ pub struct LoopState {
     foreign_ignored: u64,
     /// Last accepted sequence (reported in commands, never reset).
     last_accepted: u64,
+    /// Mode of the last accepted setpoint (`track` streams go stale; the others never do).
+    last_mode: u32,
+    /// The live track stream's end-of-stream sample was accepted: the state turns idle, without
+    /// a stale event, once the controller has played it out.
+    ending: bool,
+    /// Idle after an ended stream or a silent target/hold/stop client: the controller goes on
+    /// running its own mode (finish an approach, hold) instead of a controlled stop.
+    finishing: bool,
+    /// Id of the live (or last) stream; +1 per new stream.
+    stream_id: u64,
     last_accept_ns: u64,
     cmd_sequence: u64,
     stop_cycles: u64,
@@ -146,6 +158,10 @@ impl LoopState {
             foreign: None,
             foreign_ignored: 0,
             last_accepted: 0,
+            last_mode: 0,
+            ending: false,
+            finishing: false,
+            stream_id: 0,
             last_accept_ns: 0,
             cmd_sequence: 0,
             stop_cycles: 0,
@@ -264,11 +280,16 @@ fn accept_or_stale(
         st.owner = Some(key);
         st.floor = sp.sequence;
         st.last_accepted = sp.sequence;
+        st.last_mode = sp.mode;
+        st.ending = sp.mode == SetpointMode::Track as u32 && sp.is_end_of_stream();
         st.last_accept_ns = now_ns;
         bump(&c.setpoints_accepted);
         c.last_setpoint_sequence.store(sp.sequence, Relaxed);
         if st.state != DaemonState::Tracking {
             st.state = DaemonState::Tracking;
+            st.finishing = false;
+            st.stream_id += 1;
+            c.stream_id.store(st.stream_id, Relaxed);
             shared.events.push(
                 LogEvent::StreamActive {
                     cycle,
@@ -279,9 +300,23 @@ fn accept_or_stale(
         }
         Some(sp)
     } else {
+        let silent = now_ns.saturating_sub(st.last_accept_ns) > timeout_ns;
         if st.state == DaemonState::Tracking
-            && now_ns.saturating_sub(st.last_accept_ns) > timeout_ns
+            && silent
+            && !st.ending
+            && st.last_mode != SetpointMode::Track as u32
         {
+            // A target, hold or stop never goes stale: release the lock, finish the command.
+            release(st, DaemonState::Idle);
+            st.finishing = true;
+            shared.events.push(
+                LogEvent::ClientSilent {
+                    cycle,
+                    last_sequence: st.last_accepted,
+                },
+                &c.log_drops,
+            );
+        } else if st.state == DaemonState::Tracking && silent && !st.ending {
             st.state = DaemonState::Stale;
             st.floor = 0;
             st.owner = None;
@@ -299,6 +334,16 @@ fn accept_or_stale(
         }
         None
     }
+}
+
+/// The end of a stream's lock: no live stream, a new one (any publisher, any sequence) may start.
+fn release(st: &mut LoopState, state: DaemonState) {
+    st.state = state;
+    st.floor = 0;
+    st.owner = None;
+    st.foreign = None;
+    st.foreign_ignored = 0;
+    st.ending = false;
 }
 
 /// Run periods until a requested shutdown has brought the controller to rest (or
@@ -428,9 +473,25 @@ impl Loop {
             release_ns: w.release_ns,
             period_ns: cfg.period_ns,
         };
-        let code = if self.st.state == DaemonState::Tracking {
+        let own_mode = self.st.state == DaemonState::Tracking
+            || (self.st.state == DaemonState::Idle && self.st.finishing);
+        let code = if own_mode {
             self.st.at_rest = false;
-            ctl.step(accepted.as_ref(), &info, &mut self.st.cmd)
+            let code = ctl.step(accepted.as_ref(), &info, &mut self.st.cmd);
+            if self.st.ending && ctl.pending_samples() == 0 {
+                // The client's last sample is played: the stream ends here, not stale.
+                release(&mut self.st, DaemonState::Idle);
+                self.st.finishing = true;
+                bump(&c.stream_ends);
+                shared.events.push(
+                    LogEvent::StreamEnded {
+                        cycle: w.cycle,
+                        last_sequence: self.st.last_accepted,
+                    },
+                    &c.log_drops,
+                );
+            }
+            code
         } else {
             let s = ctl.controlled_stop(&info, &mut self.st.cmd);
             if s.at_rest && !self.st.at_rest {
@@ -455,6 +516,7 @@ impl Loop {
         cmd.sequence = self.st.cmd_sequence;
         cmd.cycle = w.cycle;
         cmd.setpoint_sequence = self.st.last_accepted;
+        cmd.stream_id = self.st.stream_id;
         cmd.timestamp_ns = w.release_ns;
         cmd.daemon_state = self.st.state as u32;
         cmd.compute_ns = compute_ns.min(u32::MAX as u64) as u32;

@@ -10,7 +10,7 @@
 //! service, kept apart so that client-side layout checks over [`MESSAGES`] stay as they are. The
 //! unit tests below check it the way `tests/abi.rs` checks [`MESSAGES`].
 
-use crate::messages::{ActuatorState, DaemonStatus, JointCommand, TaskSetpoint};
+use crate::messages::{ActuatorState, DaemonStatus, JointCommand, RobotInfo, TaskSetpoint};
 use core::mem::{offset_of, size_of};
 
 /// One field of a message.
@@ -70,16 +70,18 @@ macro_rules! message {
 /// The three messages of the daemon's services.
 pub const MESSAGES: [Message; 3] = [
     message!(TaskSetpoint, "motiongen.TaskSetpoint", {
-        abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (3)";
+        abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (4)";
         mode: u32 => "uint32_t", "enum", "1 track, 2 target, 3 hold, 4 stop";
         sequence: u64 => "uint64_t", "count", "strictly increasing per stream, never 0";
         timestamp_ns: u64 => "uint64_t", "ns", "client send time, CLOCK_MONOTONIC (informational)";
         y: [f64; 5] => "double[5]", "m, m, m, rad, rad", "task pose (r_x, r_y, r_z, phi_x, phi_y), Cardan XYZ";
         yd: [f64; 5] => "double[5]", "m/s, rad/s", "task velocity (time derivative of y)";
         ydd: [f64; 5] => "double[5]", "m/s^2, rad/s^2", "task acceleration";
+        flags: u32 => "uint32_t", "bits", "1 end of stream (last track sample); other bits 0 (ABI 4)";
+        reserved: u32 => "uint32_t", "-", "must be 0 (ABI 4)";
     }),
     message!(JointCommand, "motiongen.JointCommand", {
-        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (3)";
+        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (4)";
         status: u32 => "uint32_t", "code", "controller status/fault code of this step, 0 = ok";
         sequence: u64 => "uint64_t", "count", "+1 per command produced; a gap = a dropped command";
         cycle: u64 => "uint64_t", "count", "period index the command was computed in";
@@ -99,9 +101,11 @@ pub const MESSAGES: [Message; 3] = [
         thetadd: [f64; 6] => "double[6]", "rad/s^2 or m/s^2", "actuated joint accelerations";
         x: [f64; 6] => "double[6]", "m, m, m, rad, rad, rad", "full pose (r_x, r_y, r_z, phi_x, phi_y, phi_z) incl. the chosen phi_z";
         h: f64 => "double", "1", "criterion: condition number of the manipulator Jacobian";
+        stream_id: u64 => "uint64_t", "count", "stream setpoint_sequence belongs to: +1 per new stream accepted, 0 = none (ABI 4)";
+        played_sequence: u64 => "uint64_t", "count", "sequence of the track sample this command plays, 0 = none (ABI 4)";
     }),
     message!(DaemonStatus, "motiongen.DaemonStatus", {
-        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (3)";
+        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (4)";
         state: u32 => "uint32_t", "enum", "DaemonState (see JointCommand.daemon_state)";
         rt_flags: u32 => "uint32_t", "bits", "granted: 1 SCHED_FIFO, 2 CPU affinity, 4 mlockall";
         controller_status: u32 => "uint32_t", "code", "status code of the most recent step";
@@ -139,12 +143,37 @@ pub const MESSAGES: [Message; 3] = [
         handoff_max_ns: u64 => "uint64_t", "ns", "loop enqueue to command sent, maximum";
         rejected_publisher: u64 => "uint64_t", "count", "setpoints ignored: another publisher than the live stream's (ABI 2)";
         deadline_misses: u64 => "uint64_t", "count", "periods late (overruns_wakeup + overruns_compute) + periods skipped (ABI 3)";
+        stream_id: u64 => "uint64_t", "count", "id of the newest stream accepted, 0 = none (ABI 4)";
+        stream_ends: u64 => "uint64_t", "count", "track streams ended by their end-of-stream flag (ABI 4)";
     }),
 ];
 
+/// The robot-info message (daemon → clients, once at start and on change; ABI 4).
+pub const ROBOT_INFO: Message = message!(RobotInfo, "motiongen.RobotInfo", {
+    abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (4)";
+    kind: u32 => "uint32_t", "enum", "RobotKind: 1 hexapod 6-UPS (36 joints), 2 serial 6R (6 joints)";
+    n_joints: u32 => "uint32_t", "count", "valid entries of the per-joint arrays (= JointCommand.n_joints)";
+    n_actuated: u32 => "uint32_t", "count", "valid entries of actuated_index (= JointCommand.n_actuated)";
+    sequence: u64 => "uint64_t", "count", "+1 per published change, 1 = first";
+    robot_file_hash: u64 => "uint64_t", "-", "FNV-1a 64 of the robot file's bytes";
+    period_ns: u64 => "uint64_t", "ns", "loop period = sample time of a track stream";
+    actuated_index: [u32; 6] => "uint32_t[6]", "index", "theta[i] = q[actuated_index[i]]";
+    joint_kind: [u32; 36] => "uint32_t[36]", "enum", "per joint: 1 revolute (rad), 2 prismatic (m)";
+    q_min: [f64; 36] => "double[36]", "rad or m", "lower position limit per joint (-inf = none)";
+    q_max: [f64; 36] => "double[36]", "rad or m", "upper position limit per joint (+inf = none)";
+    qd_max: [f64; 36] => "double[36]", "rad/s or m/s", "velocity limit per joint";
+    qdd_max: [f64; 36] => "double[36]", "rad/s^2 or m/s^2", "acceleration limit per joint";
+    task_v_max: [f64; 5] => "double[5]", "m/s, rad/s", "task velocity limit per task axis (r_x, r_y, r_z, phi_x, phi_y)";
+    task_a_max: [f64; 5] => "double[5]", "m/s^2, rad/s^2", "task acceleration limit per task axis";
+    jump_tolerance: [f64; 5] => "double[5]", "m, rad", "largest |y - y_predicted| of a track sample before it is a jump";
+    robot_name: [u8; 64] => "char[64]", "UTF-8", "robot name, NUL-padded";
+    daemon_version: [u8; 32] => "char[32]", "UTF-8", "daemon version, NUL-padded";
+    joint_names: [[u8; 16]; 36] => "char[36][16]", "UTF-8", "joint names in q order, NUL-padded";
+});
+
 /// The joint-state message (robot → daemon, read once at start-up).
 pub const ACTUATOR_STATE: Message = message!(ActuatorState, "motiongen.ActuatorState", {
-    abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (3)";
+    abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (4)";
     n_actuated: u32 => "uint32_t", "count", "valid entries in theta; must be 6 (the hexapod's legs)";
     sequence: u64 => "uint64_t", "count", "+1 per sample (informational)";
     timestamp_ns: u64 => "uint64_t", "ns", "measurement time, publisher's CLOCK_MONOTONIC (informational)";
@@ -170,6 +199,11 @@ pub fn markdown() -> String {
         ),
         (ServiceKind::Command, MESSAGES[1].name, "daemon → clients"),
         (ServiceKind::Status, MESSAGES[2].name, "daemon → clients"),
+        (
+            ServiceKind::RobotInfo,
+            ROBOT_INFO.name,
+            "daemon → clients (start-up and on change)",
+        ),
     ]
     .map(|(kind, payload, flow)| (kind.suffix(), payload, flow, qos::of(kind)))
     .into_iter()
@@ -192,7 +226,7 @@ pub fn markdown() -> String {
         ));
     }
     out.push('\n');
-    for m in MESSAGES.iter().chain([&ACTUATOR_STATE]) {
+    for m in MESSAGES.iter().chain([&ROBOT_INFO, &ACTUATOR_STATE]) {
         out.push_str(&format!(
             "### {}\n\niceoryx2 type name `{}`, size {} bytes, alignment {}.\n\n",
             m.name, m.type_name, m.size, m.align
@@ -207,6 +241,7 @@ pub fn markdown() -> String {
         }
         out.push('\n');
     }
+    out.push_str(&crate::codes::markdown());
     out
 }
 
@@ -214,6 +249,20 @@ pub fn markdown() -> String {
 mod tests {
     use super::*;
     use iceoryx2::prelude::ZeroCopySend;
+
+    #[test]
+    fn robot_info_fields_tile_the_message() {
+        let m = &ROBOT_INFO;
+        let mut next = 0;
+        for f in m.fields {
+            assert_eq!(f.offset, next, "{}.{}: hole or overlap", m.name, f.name);
+            next = f.offset + f.size;
+        }
+        assert_eq!((next, m.size, m.align), (2152, 2152, 8));
+        // SAFETY: reading the derive's type name.
+        let n = unsafe { <RobotInfo as ZeroCopySend>::type_name() };
+        assert_eq!(ROBOT_INFO.type_name, n);
+    }
 
     #[test]
     fn actuator_state_fields_tile_the_message() {

@@ -15,10 +15,13 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the message layout. Bumped whenever any message changes size, order or meaning
 /// (2: `DaemonStatus.rejected_publisher` appended, 272 → 280 bytes; 3:
-/// `DaemonStatus.deadline_misses` appended, 280 → 288 bytes).
+/// `DaemonStatus.deadline_misses` appended, 280 → 288 bytes; 4: `TaskSetpoint.flags` (end of
+/// stream) 144 → 152, `JointCommand.stream_id`/`played_sequence` 1128 → 1144,
+/// `DaemonStatus.stream_id`/`stream_ends` 288 → 304, the [`RobotInfo`] service, status codes
+/// 7 and 24, stale only in track mode).
 /// The daemon stamps it into every message and into the `motiongen.abi_version` attribute of
 /// every service; clients refuse a daemon with another version.
-pub const ABI_VERSION: u32 = 3;
+pub const ABI_VERSION: u32 = 4;
 
 /// Capacity of the all-joints arrays (`q`, `qd`, `qdd`): 36 = 6 legs × 6 joints of a 6-UPS
 /// hexapod. Only the first `n_joints` entries are valid; the rest are zero.
@@ -120,6 +123,38 @@ impl ActiveLimits {
     pub const TASK_CLIPPED: u32 = 1 << 4;
 }
 
+/// Bits of [`TaskSetpoint::flags`]; bits not listed are reserved and must be zero.
+pub struct SetpointFlags;
+impl SetpointFlags {
+    /// The last sample of a `track` stream: the daemon plays it, then holds there (at rest) or
+    /// brakes along the motion (still moving) and goes idle — no stale event, and the stream's
+    /// publisher lock is released so that a new stream (any publisher, `sequence` from 1) may
+    /// start.
+    pub const END_OF_STREAM: u32 = 1 << 0;
+    /// Every defined bit.
+    pub const ALL: u32 = Self::END_OF_STREAM;
+}
+
+/// Kind of robot in [`RobotInfo::kind`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum RobotKind {
+    /// 6-UPS hexapod: `q` holds 36 joints, leg i (0..6) at `6i..6i+6` = (u1, u2, prismatic
+    /// stroke, s1, s2, s3); the actuated stroke of leg i is `q[6i+2]` = `theta[i]`.
+    Hexapod6Ups = 1,
+    /// Serial 6R arm: `q` holds the 6 joints base to tip, all actuated (`theta = q[0..6]`).
+    Serial6R = 2,
+}
+
+/// Kind of one joint in [`RobotInfo::joint_kind`].
+pub struct JointKind;
+impl JointKind {
+    /// Revolute: rad, rad/s, rad/s².
+    pub const REVOLUTE: u32 = 1;
+    /// Prismatic: m, m/s, m/s².
+    pub const PRISMATIC: u32 = 2;
+}
+
 /// Bits of [`DaemonStatus::rt_flags`]: which real-time settings the OS granted.
 pub struct RtFlags;
 impl RtFlags {
@@ -133,7 +168,7 @@ impl RtFlags {
 
 /// A pointing-task setpoint, client → daemon, service `{prefix}/setpoint`.
 ///
-/// 144 bytes, 8-byte aligned. The client fills every field; `sequence` must strictly increase
+/// 152 bytes, 8-byte aligned. The client fills every field; `sequence` must strictly increase
 /// over the life of a stream (the daemon ignores and counts repeats and steps backwards).
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[type_name("motiongen.TaskSetpoint")]
@@ -153,6 +188,10 @@ pub struct TaskSetpoint {
     pub yd: [f64; N_TASK],
     /// ÿ: m/s² and rad/s².
     pub ydd: [f64; N_TASK],
+    /// [`SetpointFlags`] bits (ABI 4).
+    pub flags: u32,
+    /// Must be zero (ABI 4).
+    pub reserved: u32,
 }
 
 impl TaskSetpoint {
@@ -173,7 +212,20 @@ impl TaskSetpoint {
             y,
             yd,
             ydd,
+            flags: 0,
+            reserved: 0,
         }
+    }
+
+    /// The same setpoint marked as the last sample of its stream ([`SetpointFlags::END_OF_STREAM`]).
+    pub const fn end_of_stream(mut self) -> Self {
+        self.flags |= SetpointFlags::END_OF_STREAM;
+        self
+    }
+
+    /// Whether this is the last sample of its stream.
+    pub const fn is_end_of_stream(&self) -> bool {
+        self.flags & SetpointFlags::END_OF_STREAM != 0
     }
 
     /// The mode, `None` for an unknown code.
@@ -185,8 +237,8 @@ impl TaskSetpoint {
 /// One joint command, daemon → clients (robot controller, recorders), service `{prefix}/command`,
 /// one per executed cycle.
 ///
-/// 1128 bytes, 8-byte aligned. The daemon fills the header (`abi_version` … `wakeup_ns`); the
-/// controller fills the rest.
+/// 1144 bytes, 8-byte aligned. The daemon fills the header (`abi_version` … `wakeup_ns`,
+/// `stream_id`); the controller fills the rest.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[type_name("motiongen.JointCommand")]
 #[repr(C)]
@@ -231,6 +283,13 @@ pub struct JointCommand {
     pub x: [f64; N_POSE],
     /// Optimisation criterion h (condition number of the manipulator Jacobian), dimensionless.
     pub h: f64,
+    /// The stream `setpoint_sequence` belongs to: +1 each time the daemon accepts the first
+    /// setpoint of a new stream (after start, a stale stream or an ended one); 0 = none yet
+    /// (ABI 4).
+    pub stream_id: u64,
+    /// `sequence` of the stream sample this command plays (track mode; samples are played one
+    /// per period and may lag `setpoint_sequence`), 0 when no stream sample is played (ABI 4).
+    pub played_sequence: u64,
 }
 
 impl JointCommand {
@@ -256,6 +315,8 @@ impl JointCommand {
         thetadd: [0.0; N_ACTUATED_MAX],
         x: [0.0; N_POSE],
         h: 0.0,
+        stream_id: 0,
+        played_sequence: 0,
     };
 }
 
@@ -268,7 +329,7 @@ impl Default for JointCommand {
 /// Health and counters of the daemon, service `{prefix}/status`, published by a non-real-time
 /// thread at the configured rate and once more, with `state = Stopped`, at exit.
 ///
-/// 288 bytes, 8-byte aligned. Counters are totals since start. Identities that hold in the
+/// 304 bytes, 8-byte aligned. Counters are totals since start. Identities that hold in the
 /// final status (and, up to the commands in flight, in every status):
 /// `cycles = steps + skipped_periods`, `steps = commands_published + command_drops +
 /// publish_errors`, hence `cycles = commands_published + (skipped_periods + command_drops +
@@ -358,6 +419,115 @@ pub struct DaemonStatus {
     /// periods skipped (`skipped_periods`) — every period whose command was not out by the end
     /// of its own period (ABI 3; appended).
     pub deadline_misses: u64,
+    /// Id of the newest stream accepted (as in [`JointCommand::stream_id`]); 0 = none (ABI 4).
+    pub stream_id: u64,
+    /// Track streams ended by their client ([`SetpointFlags::END_OF_STREAM`]), ABI 4.
+    pub stream_ends: u64,
+}
+
+/// Capacity of a name in [`RobotInfo`] (UTF-8, NUL-padded, at most this many bytes).
+pub const NAME_BYTES: usize = 16;
+
+/// What a client needs to check every command without the robot file, daemon → clients,
+/// service `{prefix}/robot_info`: published once at start (history 1: a subscriber that
+/// connects later receives it too) and again whenever it changes (`sequence` + 1).
+///
+/// 2152 bytes, 8-byte aligned. Limits are SI (rad or m per joint kind); `±inf` = no limit.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("motiongen.RobotInfo")]
+#[repr(C)]
+pub struct RobotInfo {
+    /// Equals [`ABI_VERSION`].
+    pub abi_version: u32,
+    /// A [`RobotKind`] code.
+    pub kind: u32,
+    /// Valid entries of the per-joint arrays (= `JointCommand::n_joints`).
+    pub n_joints: u32,
+    /// Valid entries of `actuated_index` (= `JointCommand::n_actuated`).
+    pub n_actuated: u32,
+    /// +1 per published change; 1 = the first.
+    pub sequence: u64,
+    /// FNV-1a 64 of the robot file's bytes as loaded.
+    pub robot_file_hash: u64,
+    /// Loop period = sample time of a track stream, ns.
+    pub period_ns: u64,
+    /// Index in `q` of actuated joint i (`theta[i] = q[actuated_index[i]]`).
+    pub actuated_index: [u32; N_ACTUATED_MAX],
+    /// [`JointKind`] per joint.
+    pub joint_kind: [u32; MAX_JOINTS],
+    /// Lower position limit per joint, rad or m.
+    pub q_min: [f64; MAX_JOINTS],
+    /// Upper position limit per joint, rad or m.
+    pub q_max: [f64; MAX_JOINTS],
+    /// Velocity limit |q̇| per joint, rad/s or m/s.
+    pub qd_max: [f64; MAX_JOINTS],
+    /// Acceleration limit |q̈| per joint, rad/s² or m/s².
+    pub qdd_max: [f64; MAX_JOINTS],
+    /// Task velocity limit per task axis (m/s, rad/s): track samples and generated motions.
+    pub task_v_max: [f64; N_TASK],
+    /// Task acceleration limit per task axis (m/s², rad/s²).
+    pub task_a_max: [f64; N_TASK],
+    /// Largest |y − y_predicted| a track sample may have (m, rad) before it is a jump.
+    pub jump_tolerance: [f64; N_TASK],
+    /// Robot name (the robot file's name), UTF-8, NUL-padded.
+    pub robot_name: [u8; 64],
+    /// Daemon version (`motiongen` crate version), UTF-8, NUL-padded.
+    pub daemon_version: [u8; 32],
+    /// Joint names in `q` order, UTF-8, NUL-padded.
+    pub joint_names: [[u8; NAME_BYTES]; MAX_JOINTS],
+}
+
+impl RobotInfo {
+    /// All zeros (no joints) with the current ABI version.
+    pub const EMPTY: Self = Self {
+        abi_version: ABI_VERSION,
+        kind: 0,
+        n_joints: 0,
+        n_actuated: 0,
+        sequence: 0,
+        robot_file_hash: 0,
+        period_ns: 0,
+        actuated_index: [0; N_ACTUATED_MAX],
+        joint_kind: [0; MAX_JOINTS],
+        q_min: [0.0; MAX_JOINTS],
+        q_max: [0.0; MAX_JOINTS],
+        qd_max: [0.0; MAX_JOINTS],
+        qdd_max: [0.0; MAX_JOINTS],
+        task_v_max: [0.0; N_TASK],
+        task_a_max: [0.0; N_TASK],
+        jump_tolerance: [0.0; N_TASK],
+        robot_name: [0; 64],
+        daemon_version: [0; 32],
+        joint_names: [[0; NAME_BYTES]; MAX_JOINTS],
+    };
+
+    /// Copies `s` into a NUL-padded name field (truncated at a character boundary).
+    pub fn put_name(dst: &mut [u8], s: &str) {
+        dst.fill(0);
+        let mut n = s.len().min(dst.len());
+        while !s.is_char_boundary(n) {
+            n -= 1;
+        }
+        dst[..n].copy_from_slice(&s.as_bytes()[..n]);
+    }
+
+    /// A NUL-padded name field as text (up to the first NUL; invalid UTF-8 → `None`).
+    pub fn name_of(src: &[u8]) -> Option<&str> {
+        let n = src.iter().position(|&b| b == 0).unwrap_or(src.len());
+        core::str::from_utf8(&src[..n]).ok()
+    }
+}
+
+/// FNV-1a, 64 bit: the robot file's content hash in [`RobotInfo::robot_file_hash`].
+pub const fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut i = 0;
+    while i < bytes.len() {
+        h ^= bytes[i] as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        i += 1;
+    }
+    h
 }
 
 /// Measured actuator positions, robot controller → daemon, on the joint-state service
@@ -399,7 +569,8 @@ impl ActuatorState {
 }
 
 // Layout guards: a change here is an ABI change (bump ABI_VERSION, regenerate docs/ABI.md).
-const _: () = assert!(size_of::<TaskSetpoint>() == 144);
+const _: () = assert!(size_of::<TaskSetpoint>() == 152);
+const _: () = assert!(offset_of!(TaskSetpoint, flags) == 144);
 const _: () = assert!(align_of::<TaskSetpoint>() == 8);
 const _: () = assert!(offset_of!(TaskSetpoint, mode) == 4);
 const _: () = assert!(offset_of!(TaskSetpoint, sequence) == 8);
@@ -408,7 +579,8 @@ const _: () = assert!(offset_of!(TaskSetpoint, y) == 24);
 const _: () = assert!(offset_of!(TaskSetpoint, yd) == 64);
 const _: () = assert!(offset_of!(TaskSetpoint, ydd) == 104);
 
-const _: () = assert!(size_of::<JointCommand>() == 1128);
+const _: () = assert!(size_of::<JointCommand>() == 1144);
+const _: () = assert!(offset_of!(JointCommand, stream_id) == 1128);
 const _: () = assert!(align_of::<JointCommand>() == 8);
 const _: () = assert!(offset_of!(JointCommand, sequence) == 8);
 const _: () = assert!(offset_of!(JointCommand, timestamp_ns) == 32);
@@ -421,7 +593,8 @@ const _: () = assert!(offset_of!(JointCommand, theta) == 928);
 const _: () = assert!(offset_of!(JointCommand, x) == 1072);
 const _: () = assert!(offset_of!(JointCommand, h) == 1120);
 
-const _: () = assert!(size_of::<DaemonStatus>() == 288);
+const _: () = assert!(size_of::<DaemonStatus>() == 304);
+const _: () = assert!(offset_of!(DaemonStatus, stream_ends) == 296);
 const _: () = assert!(align_of::<DaemonStatus>() == 8);
 const _: () = assert!(offset_of!(DaemonStatus, sequence) == 16);
 const _: () = assert!(offset_of!(DaemonStatus, cycles) == 40);
@@ -429,6 +602,14 @@ const _: () = assert!(offset_of!(DaemonStatus, wakeup_p50_ns) == 200);
 const _: () = assert!(offset_of!(DaemonStatus, handoff_max_ns) == 264);
 const _: () = assert!(offset_of!(DaemonStatus, rejected_publisher) == 272);
 const _: () = assert!(offset_of!(DaemonStatus, deadline_misses) == 280);
+
+const _: () = assert!(size_of::<RobotInfo>() == 2152);
+const _: () = assert!(align_of::<RobotInfo>() == 8);
+const _: () = assert!(offset_of!(RobotInfo, actuated_index) == 40);
+const _: () = assert!(offset_of!(RobotInfo, q_min) == 208);
+const _: () = assert!(offset_of!(RobotInfo, task_v_max) == 1360);
+const _: () = assert!(offset_of!(RobotInfo, robot_name) == 1480);
+const _: () = assert!(offset_of!(RobotInfo, joint_names) == 1576);
 
 const _: () = assert!(size_of::<ActuatorState>() == 72);
 const _: () = assert!(align_of::<ActuatorState>() == 8);

@@ -25,13 +25,16 @@ pub fn abi_attribute() -> AttributeVerifier {
         .expect("one attribute fits")
 }
 
+/// Suffix of the robot-info service `{prefix}/robot_info` (also [`ServiceKind::RobotInfo`]).
+pub const ROBOT_INFO_SUFFIX: &str = "robot_info";
+
 /// Suffix of the conventional joint-state service name `{prefix}/actuator_state`.
 pub const ACTUATOR_STATE_SUFFIX: &str = "actuator_state";
 
 /// Longest prefix accepted: iceoryx2 allows 255 bytes per service name, minus "/setpoint".
 pub const MAX_PREFIX_LEN: usize = 255 - "/setpoint".len();
 
-/// The three services of a daemon.
+/// The services of a daemon.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ServiceKind {
     /// Client → daemon task setpoints.
@@ -40,6 +43,8 @@ pub enum ServiceKind {
     Command,
     /// Daemon → clients status record.
     Status,
+    /// Daemon → clients robot description (ABI 4).
+    RobotInfo,
 }
 
 impl ServiceKind {
@@ -49,6 +54,7 @@ impl ServiceKind {
             Self::Setpoint => "setpoint",
             Self::Command => "command",
             Self::Status => "status",
+            Self::RobotInfo => ROBOT_INFO_SUFFIX,
         }
     }
 }
@@ -90,6 +96,7 @@ pub struct ServiceNames {
     setpoint: String,
     command: String,
     status: String,
+    robot_info: String,
 }
 
 impl ServiceNames {
@@ -113,6 +120,7 @@ impl ServiceNames {
             setpoint: name(ServiceKind::Setpoint),
             command: name(ServiceKind::Command),
             status: name(ServiceKind::Status),
+            robot_info: name(ServiceKind::RobotInfo),
         })
     }
 
@@ -134,6 +142,7 @@ impl ServiceNames {
             ServiceKind::Setpoint => &self.setpoint,
             ServiceKind::Command => &self.command,
             ServiceKind::Status => &self.status,
+            ServiceKind::RobotInfo => &self.robot_info,
         }
     }
 }
@@ -148,6 +157,7 @@ mod tests {
         assert_eq!(n.get(ServiceKind::Setpoint), "motiongen/hexapod-1/setpoint");
         assert_eq!(n.get(ServiceKind::Command), "motiongen/hexapod-1/command");
         assert_eq!(n.get(ServiceKind::Status), "motiongen/hexapod-1/status");
+        assert_eq!(n.get(ServiceKind::RobotInfo), "motiongen/hexapod-1/robot_info");
         assert_eq!(n.actuator_state(), "motiongen/hexapod-1/actuator_state");
     }
 

@@ -81,6 +81,21 @@ pub const STATUS: ServiceQos = ServiceQos {
     safe_overflow: true,
 };
 
+/// `{prefix}/robot_info`: the daemon publishes [`crate::RobotInfo`] once at start and on
+/// change; history 1 hands it to every subscriber that connects later (the daemon's telemetry
+/// thread refreshes its connections at the status rate, so a late subscriber receives it within
+/// one status period).
+pub const ROBOT_INFO: ServiceQos = ServiceQos {
+    history_size: 1,
+    subscriber_max_buffer_size: 2,
+    subscriber_buffer_size: 2,
+    subscriber_max_borrowed_samples: 2,
+    max_publishers: 1,
+    max_subscribers: 8,
+    max_nodes: 16,
+    safe_overflow: true,
+};
+
 /// Joint-state service (`[initial] joint_state_service`, conventionally
 /// `{prefix}/actuator_state`): the robot controller publishes [`crate::ActuatorState`]
 /// periodically; the daemon subscribes once at start-up, before its loop runs, and takes the
@@ -103,5 +118,6 @@ pub const fn of(kind: crate::ServiceKind) -> ServiceQos {
         crate::ServiceKind::Setpoint => SETPOINT,
         crate::ServiceKind::Command => COMMAND,
         crate::ServiceKind::Status => STATUS,
+        crate::ServiceKind::RobotInfo => ROBOT_INFO,
     }
 }

@@ -69,3 +69,111 @@ fn abi_doc_contains_the_generated_tables() {
         panic!("docs/ABI.md is out of date; rerun with MOTIONGEN_BLESS=1 (table printed above)");
     }
 }
+
+const HEADER: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/include/motiongen_abi.h"
+);
+
+#[test]
+fn c_header_is_the_generated_one() {
+    let generated = motiongen_ipc::cheader::render();
+    let current = std::fs::read_to_string(HEADER).unwrap_or_default();
+    if current != generated {
+        if std::env::var_os("MOTIONGEN_BLESS").is_some() {
+            std::fs::create_dir_all(concat!(env!("CARGO_MANIFEST_DIR"), "/include")).unwrap();
+            std::fs::write(HEADER, &generated).expect("write the header");
+            return;
+        }
+        panic!("{HEADER} is out of date; rerun with MOTIONGEN_BLESS=1");
+    }
+}
+
+/// The header compiles as C11 and as C++17 with every warning an error, so each
+/// `_Static_assert` on a size and an offset holds for the compiler, and a C program built with
+/// it reads the values the Rust side wrote at the offsets the table gives.
+#[test]
+fn c_header_compiles_and_its_asserts_hold() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("cheader");
+    std::fs::create_dir_all(&dir).unwrap();
+    let src = dir.join("check.c");
+    std::fs::write(
+        &src,
+        format!(
+            "#include \"{HEADER}\"\n#include <stdio.h>\n#include <string.h>\n\
+             int main(void) {{\n  unsigned char buf[sizeof(motiongen_JointCommand)];\n\
+             \x20 motiongen_JointCommand c;\n  if (fread(buf, 1, sizeof buf, stdin) != sizeof buf) return 2;\n\
+             \x20 memcpy(&c, buf, sizeof c);\n\
+             \x20 printf(\"%u %u %llu %llu %.17g %.17g %.17g %llu\\n\", c.abi_version, c.status,\n\
+             \x20        (unsigned long long)c.sequence, (unsigned long long)c.cycle, c.q[35], c.x[5], c.h,\n\
+             \x20        (unsigned long long)c.played_sequence);\n  return 0;\n}}\n"
+        ),
+    )
+    .unwrap();
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let exe = dir.join("check");
+    let out = std::process::Command::new(&cc)
+        .args(["-std=c11", "-Wall", "-Wextra", "-Werror", "-o"])
+        .arg(&exe)
+        .arg(&src)
+        .output()
+        .unwrap_or_else(|e| panic!("running the C compiler '{cc}': {e}"));
+    assert!(
+        out.status.success(),
+        "C11 compile failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let cxx = std::env::var("CXX").unwrap_or_else(|_| "c++".into());
+    let cpp = dir.join("check.cpp");
+    std::fs::write(
+        &cpp,
+        format!("#include \"{HEADER}\"\nint main() {{ return sizeof(motiongen_RobotInfo) == 2152 ? 0 : 1; }}\n"),
+    )
+    .unwrap();
+    match std::process::Command::new(&cxx)
+        .args(["-std=c++17", "-Wall", "-Werror", "-fsyntax-only"])
+        .arg(&cpp)
+        .output()
+    {
+        Ok(o) => assert!(
+            o.status.success(),
+            "C++17 compile failed:\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        ),
+        // A C++ compiler is optional on a build machine; the C compile above is not.
+        Err(e) => println!("no C++ compiler '{cxx}' ({e}): C++ check skipped"),
+    }
+    // Values written by Rust, read by C through the header's struct.
+    let mut c = JointCommand::EMPTY;
+    c.status = 24;
+    c.sequence = 123_456_789_012;
+    c.cycle = 42;
+    c.q[35] = -0.125;
+    c.x[5] = 0.785_398_163_397_448_3;
+    c.h = 61.5;
+    c.played_sequence = 7;
+    // SAFETY: JointCommand is repr(C) plain old data without padding.
+    let bytes = unsafe {
+        std::slice::from_raw_parts(
+            (&c as *const JointCommand).cast::<u8>(),
+            std::mem::size_of::<JointCommand>(),
+        )
+    };
+    use std::io::Write;
+    let mut child = std::process::Command::new(&exe)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(bytes).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout).trim(),
+        format!(
+            "{} 24 123456789012 42 -0.125 {:.17} 61.5 7",
+            motiongen_ipc::ABI_VERSION,
+            0.785_398_163_397_448_3
+        )
+    );
+}

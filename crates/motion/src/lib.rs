@@ -88,55 +88,28 @@ mod stop;
 mod target;
 mod track;
 
-/// Status codes the motion layer reports in [`JointCommand::status`] (0 = ok). 1..=4 are the
-/// controller's [`motiongen_control::nullspace::StepError`] codes for a rejected setpoint.
+/// Status codes the motion layer reports in [`JointCommand::status`] (0 = ok): the ABI's table
+/// ([`motiongen_ipc::codes`], rendered into `docs/ABI.md`). 1..=4 are the controller's
+/// [`motiongen_control::nullspace::StepError`] codes for a rejected setpoint (checked below).
 pub mod codes {
-    /// Everything nominal.
-    pub const OK: u32 = 0;
-    /// Setpoint rejected: not finite (the loop rejects these first).
-    pub const REJECT_NON_FINITE: u32 = 1;
-    /// Setpoint rejected: φy within the gimbal-lock margin.
-    pub const REJECT_GIMBAL_LOCK: u32 = 2;
-    /// Setpoint rejected: the kinematics fail there.
-    pub const REJECT_KINEMATICS: u32 = 3;
-    /// Setpoint rejected: outside the workspace — no φz puts every joint (leg stroke) inside
-    /// its position limits there.
-    pub const REJECT_WORKSPACE: u32 = 4;
-    /// Tracked setpoint rejected: a joint position limit is violated at the current φz (another
-    /// φz would meet the limits, but the redundancy cannot get there within a sample).
-    pub const REJECT_WORKSPACE_PHI_Z: u32 = 5;
-    /// Setpoint rejected: its stopping point (braking at the task acceleration limit) is outside
-    /// the joint position limits at the current φz — the motion would run into a stroke limit.
-    pub const REJECT_STOPPING_POINT: u32 = 6;
-    /// Setpoint rejected: it jumps (position, velocity or acceleration beyond the task limits).
-    pub const REJECT_JUMP: u32 = 10;
-    /// The controller's output failed the safety gate (a limit would be exceeded): discarded,
-    /// controlled stop.
-    pub const REJECT_UNSAFE: u32 = 11;
-    /// The controller state did not match the last command (perturbed / corrupted) and was
-    /// corrected from it this cycle.
-    pub const DRIFT_CORRECTED: u32 = 12;
-    /// Controlled stop in progress (task decelerating).
-    pub const STOPPING: u32 = 20;
-    /// Holding at rest.
-    pub const HOLDING: u32 = 21;
-    /// Retired (was FROZEN: the last pose held with zero rates, a velocity step). Never sent.
-    pub const RETIRED_22: u32 = 22;
-    /// No candidate met the output invariant: the brake along the current motion was published
-    /// anyway (counted in `MotionEvents::invariant_breaches`; never seen in the fuzz).
-    pub const BRAKE_BEYOND_LIMITS: u32 = 23;
-    /// Near a type-II singularity: outputs finite and limited, quality degraded.
-    pub const DEGRADED_SINGULAR: u32 = 30;
-    /// A target approach runs at reduced task velocity (the joints could not follow the
-    /// configured one).
-    pub const SLOWED: u32 = 31;
-    /// `on_jump = "blend"`: a tracked setpoint that jumped is being approached with the
-    /// jerk-limited generator instead of being tracked.
-    pub const BLENDING: u32 = 32;
-    /// A tracked setpoint was not consistent with the last command within the joint limits
-    /// (jitter or a step inside the jump tolerance, a corner the joints cannot take at this
-    /// speed): the command moved part of the way towards it this sample.
-    pub const TRACK_PARTIAL: u32 = 33;
+    pub use motiongen_ipc::codes::*;
+}
+
+#[cfg(test)]
+mod code_tests {
+    use motiongen_control::nullspace::StepError;
+
+    #[test]
+    fn the_controller_errors_are_the_abi_codes() {
+        for (e, c) in [
+            (StepError::NonFinite, super::codes::REJECT_NON_FINITE),
+            (StepError::GimbalLock, super::codes::REJECT_GIMBAL_LOCK),
+            (StepError::Kinematics, super::codes::REJECT_KINEMATICS),
+            (StepError::OutsideWorkspace, super::codes::REJECT_WORKSPACE),
+        ] {
+            assert_eq!(e.code() as u32, c, "{e:?}");
+        }
+    }
 }
 
 /// What a tracked setpoint that does not continue the commanded task ([`codes::REJECT_JUMP`])
@@ -253,6 +226,13 @@ pub struct MotionController {
     gen_params: SCurveParams<5>,
     /// Goal of the running (or pending) approach.
     target_goal: Option<Vector5<f64>>,
+    /// The client's newest request is a `target` (a hold at its goal reports
+    /// [`codes::TARGET_REACHED`]).
+    target_requested: bool,
+    /// Sequence of the live stream's end-of-stream sample (0 = none): played, it ends tracking.
+    end_seq: u64,
+    /// Stream sample played by this cycle's command (0 = none), for `played_sequence`.
+    played: u64,
     /// Feed of a restarted approach (its first rate; 1 = configured).
     target_scale: f64,
     /// Feed of the running approach: generator seconds per second (see `target`).
@@ -325,6 +305,9 @@ impl MotionController {
             gen,
             gen_params,
             target_goal: None,
+            target_requested: false,
+            end_seq: 0,
+            played: 0,
             target_scale: 1.0,
             feed: 1.0,
             target_ns_paused: false,
@@ -550,7 +533,11 @@ impl MotionController {
             TaskMode::Holding => {
                 let task = (self.y, Vector5::zeros(), Vector5::zeros());
                 if self.attempt(task, true, false, false).is_ok() {
-                    codes::HOLDING
+                    if self.target_requested && self.target_goal == Some(self.y) {
+                        codes::TARGET_REACHED
+                    } else {
+                        codes::HOLDING
+                    }
                 } else {
                     // The nullspace motion cannot go on: brake it (the task is at rest).
                     self.mode = TaskMode::Stopping {
@@ -576,6 +563,7 @@ impl MotionController {
 
     pub(crate) fn write(&self, cmd: &mut JointCommand, code: u32) {
         let o = &self.out;
+        cmd.played_sequence = self.played;
         cmd.n_joints = NQ as u32;
         cmd.n_actuated = 6;
         for i in 0..NQ {
@@ -702,6 +690,10 @@ impl CycleController for MotionController {
         cmd: &mut JointCommand,
     ) -> StatusCode {
         let drift = self.sync_state();
+        self.played = 0;
+        if let Some(sp) = setpoint {
+            self.target_requested = sp.mode == SetpointMode::Target as u32;
+        }
         let code = match setpoint {
             Some(sp) => match SetpointMode::from_u32(sp.mode) {
                 Some(SetpointMode::Track) => self.on_track(sp),

@@ -91,6 +91,13 @@ impl MotionController {
             self.ring.clear();
         }
         self.ring.push(sp);
+        // The newest sample decides: an end flag ends the stream once played; a later sample
+        // of the same stream cancels it.
+        self.end_seq = if sp.is_end_of_stream() {
+            sp.sequence
+        } else {
+            0
+        };
         self.track_cycle()
     }
 
@@ -105,8 +112,12 @@ impl MotionController {
                 Err(code) => self.refuse_and_stop(code),
             };
         };
+        let start = !matches!(self.mode, TaskMode::Tracking);
         match self.check_track(&task) {
             Err(codes::REJECT_JUMP) if self.p.on_jump == JumpPolicy::Blend => self.blend(task.0),
+            // A stream that does not start where the task is (an old client's stream after a
+            // daemon restart, a client that skipped the approach): refused by name.
+            Err(codes::REJECT_JUMP) if start => self.refuse_and_stop(codes::REJECT_STREAM_START),
             Err(code) => self.refuse_and_stop(code),
             Ok(task) => {
                 let mut r = self.attempt(task, true, true, false);
@@ -136,6 +147,19 @@ impl MotionController {
                         self.blending = false;
                         self.clock = clock;
                         self.pending_target = None;
+                        self.played = clock.tau.floor().max(0.0) as u64;
+                        if self.end_seq != 0 && clock.tau >= self.end_seq as f64 {
+                            // The client's last sample is played: hold there (at rest) or
+                            // brake along the motion (still moving). Never extrapolated.
+                            self.end_seq = 0;
+                            self.mode = if self.at_rest_task() {
+                                TaskMode::Holding
+                            } else {
+                                TaskMode::Stopping {
+                                    then_stop_nullspace: false,
+                                }
+                            };
+                        }
                         code
                     }
                     Err(codes::REJECT_WORKSPACE) => {

@@ -5,28 +5,27 @@ The trajectory comes from a CSV with one row per period: ``t_s, y0..y4, yd0..yd4
 (SI units: m, rad and derivatives), e.g. the samples of the control crate's
 ``TaskTrajectory::sample`` over ``config/scenarios/milling_bezel_30ms.toml`` (tests/e2e_python.rs
 writes one). Protocol (as ``motiongen stream``): a ``target`` setpoint to the first row, re-sent
-every period until the returned pose equals it, then one ``track`` setpoint per period.
+every period until the daemon reports it reached (status 24), then one ``track`` setpoint per
+period, the last one flagged end-of-stream (the daemon holds there; no stale stop).
 Prints the returned phi_z and cond every 0.5 s and at the end, then a one-line JSON summary
 prefixed with ``SUMMARY``.
 
-    python3 stream_milling.py --csv milling.csv --prefix motiongen/hexapod \
+    motiongen-stream-milling --csv milling.csv --prefix motiongen/hexapod \
         [--limits limits.csv] [--dump commands.bin]
 
 ``--limits``: CSV lines ``q_min,v1..v36`` / ``q_max,...`` / ``qd_max,...`` / ``qdd_max,...``
 (``inf`` allowed) to check every command against. ``--dump``: write every received
-JointCommand's raw 1128 bytes, concatenated, for offline checks.
+JointCommand's raw 1144 bytes, concatenated, for offline checks.
 Exit status: 0 ok, 1 a check failed, 2 no connection / ABI or type mismatch.
 """
 
 import argparse
 import json
 import math
-import os
 import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import motiongen_client as mg  # noqa: E402
+import motiongen_client as mg
 
 DEG = math.pi / 180.0
 
@@ -82,8 +81,11 @@ def main():
     try:
         client = mg.Client.connect(a.prefix, wait_s=a.connect_timeout)
     except mg.ConnectError as e:
-        print(f"stream_milling: cannot connect to '{a.prefix}': {e}", file=sys.stderr)
+        print(f"motiongen-stream-milling: cannot connect to '{a.prefix}': {e}", file=sys.stderr)
         return 2
+    if limits is None:
+        # No limits file: the daemon's own (robot-info service).
+        limits = client.robot_info(wait_s=2.0).limits()
     chk = mg.CommandChecker(limits)
     dump = [] if a.dump else None
     period = int(round(a.period_ms * 1e6))
@@ -118,9 +120,10 @@ def main():
         receive()
         if last is not None:
             d = max(abs(last.x[i] - goal[i]) for i in range(5))
-            arrived_for = arrived_for + 1 if d < 1e-9 else 0
+            reached = last.status == mg.STATUS_TARGET_REACHED and d < 1e-9
+            arrived_for = arrived_for + 1 if reached else 0
         if time.monotonic() - t_start > 30.0:
-            print("stream_milling: the daemon did not reach the start within 30 s", file=sys.stderr)
+            print("motiongen-stream-milling: the daemon did not reach the start within 30 s", file=sys.stderr)
             return 1
     approach_s = time.monotonic() - t_start
     print(f"at the start after {approach_s:.3f} s; tracking {len(rows)} samples "
@@ -136,7 +139,7 @@ def main():
         sleep_until(deadline)
         if mg.monotonic_ns() > deadline + period:
             late += 1
-        client.send(mg.MODE_TRACK, seq, y, yd, ydd)
+        client.send(mg.MODE_TRACK, seq, y, yd, ydd, end_of_stream=k == len(rows) - 1)
         seq += 1
         receive()
         if last is not None and t >= next_print:

@@ -1,0 +1,386 @@
+//! The integrator's contract (issue 11), tested as a stranger would: a client that knows only
+//! `docs/ABI.md` and what the robot-info service says — no robot file, no kinematics. It
+//! checks every command against the published limits and against the previous command, and
+//! uses only the documented rules: approach with `target` until status 24, stream from there
+//! one sample per period with `sequence` = time, resume after its own 100 ms stall at the
+//! sequence of the current time, end the stream with the end-of-stream flag (no stale event);
+//! then two clients SIGKILLed and a third that connects at once; then a daemon restarted beside
+//! a client that goes on streaming its old pose refuses that stream by name (status 7) and
+//! holds.
+
+use super::common::*;
+use motiongen_client::{codes, Client, DaemonState, JointCommand, RobotInfo, TaskSetpoint};
+use motiongen_client::{RobotKind, SetpointMode};
+use motiongen_daemon::clock::{monotonic_ns, sleep_until_ns};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// What a stranger checks on every command, from `RobotInfo` alone.
+struct StrangerCheck {
+    info: RobotInfo,
+    dt: f64,
+    last: Option<JointCommand>,
+    commands: u64,
+    problems: Vec<String>,
+    by_status: std::collections::BTreeMap<u32, u64>,
+}
+
+impl StrangerCheck {
+    fn new(info: RobotInfo) -> Self {
+        Self {
+            info,
+            dt: info.period_ns as f64 * 1e-9,
+            last: None,
+            commands: 0,
+            problems: Vec::new(),
+            by_status: Default::default(),
+        }
+    }
+
+    fn problem(&mut self, c: &JointCommand, what: String) {
+        if self.problems.len() < 10 {
+            self.problems.push(format!("command {}: {what}", c.sequence));
+        }
+    }
+
+    fn check(&mut self, c: &JointCommand) {
+        self.commands += 1;
+        *self.by_status.entry(c.status).or_default() += 1;
+        let i = &self.info;
+        let n = i.n_joints as usize;
+        if c.abi_version != motiongen_client::ABI_VERSION || c.n_joints != i.n_joints {
+            self.problem(c, format!("header {} / {} joints", c.abi_version, c.n_joints));
+        }
+        let slack = |lim: f64| lim * (1.0 + 1e-9) + 1e-12;
+        for k in 0..n {
+            let (q, qd, qdd) = (c.q[k], c.qd[k], c.qdd[k]);
+            if !(q.is_finite() && qd.is_finite() && qdd.is_finite()) {
+                self.problem(c, format!("joint {k} not finite"));
+            } else if q < i.q_min[k] - 1e-12
+                || q > i.q_max[k] + 1e-12
+                || qd.abs() > slack(i.qd_max[k])
+                || qdd.abs() > slack(i.qdd_max[k])
+            {
+                self.problem(c, format!("joint {k} outside its limits: {q} {qd} {qdd}"));
+            }
+        }
+        for (a, &k) in i.actuated_index[..i.n_actuated as usize].iter().enumerate() {
+            if c.theta[a] != c.q[k as usize] {
+                self.problem(c, format!("theta[{a}] != q[{k}]"));
+            }
+        }
+        if let Some(p) = self.last {
+            if c.sequence != p.sequence + 1 {
+                self.problem(c, format!("sequence {} after {}", c.sequence, p.sequence));
+            }
+            // Consecutive commands: the velocity changes by what the acceleration limit allows
+            // over the periods between them; the position continues the previous velocity.
+            let h = (c.cycle - p.cycle) as f64 * self.dt;
+            for k in 0..n {
+                let dqd = (c.qd[k] - p.qd[k]).abs();
+                if dqd > slack(i.qdd_max[k] * h) {
+                    self.problem(c, format!("joint {k}: velocity step {dqd:e} in {h} s"));
+                }
+                let mut dq = c.q[k] - p.q[k] - p.qd[k] * h;
+                if i.joint_kind[k] == motiongen_ipc::JointKind::REVOLUTE {
+                    // Passive angles may be re-labelled by pi (docs/ABI.md, "Joint order").
+                    dq -= (dq / std::f64::consts::PI).round() * std::f64::consts::PI;
+                }
+                if dq.abs() > slack(0.5 * i.qdd_max[k] * h * h) + 1e-9 {
+                    self.problem(c, format!("joint {k}: position step {dq:e} in {h} s"));
+                }
+            }
+        }
+        self.last = Some(*c);
+    }
+}
+
+fn drain(obs: &Client, chk: &mut StrangerCheck, log: &mut Vec<JointCommand>) {
+    let _ = obs.drain_commands(|c| {
+        chk.check(c);
+        log.push(*c);
+    });
+}
+
+/// Minimum-jerk motion from `a` to `b` over `t_s`, at `t`: (y, ẏ, ÿ).
+fn min_jerk(a: [f64; 5], b: [f64; 5], t_s: f64, t: f64) -> ([f64; 5], [f64; 5], [f64; 5]) {
+    let s = (t / t_s).clamp(0.0, 1.0);
+    let p = 10.0 * s.powi(3) - 15.0 * s.powi(4) + 6.0 * s.powi(5);
+    let v = (30.0 * s.powi(2) - 60.0 * s.powi(3) + 30.0 * s.powi(4)) / t_s;
+    let acc = (60.0 * s - 180.0 * s.powi(2) + 120.0 * s.powi(3)) / (t_s * t_s);
+    let mut out = ([0.0; 5], [0.0; 5], [0.0; 5]);
+    for i in 0..5 {
+        let d = b[i] - a[i];
+        out.0[i] = a[i] + d * p;
+        out.1[i] = d * v;
+        out.2[i] = d * acc;
+    }
+    out
+}
+
+fn task_of(c: &JointCommand) -> [f64; 5] {
+    [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]
+}
+
+/// Send `target` every period until 5 commands in a row report status 24 at the goal.
+fn reach(
+    client: &Client,
+    chk: &mut StrangerCheck,
+    log: &mut Vec<JointCommand>,
+    seq: &mut u64,
+    goal: [f64; 5],
+) -> Duration {
+    let t0 = Instant::now();
+    let mut next = monotonic_ns();
+    let mut reached_for = 0;
+    while reached_for < 5 {
+        let sp = TaskSetpoint::new(*seq, monotonic_ns(), SetpointMode::Target, goal, [0.0; 5], [0.0; 5]);
+        client.send_setpoint(&sp).unwrap();
+        *seq += 1;
+        next += 1_000_000;
+        sleep_until_ns(next);
+        let before = log.len();
+        drain(client, chk, log);
+        for c in &log[before..] {
+            if c.status == codes::TARGET_REACHED {
+                assert_eq!(task_of(c), goal, "status 24 away from the goal");
+                reached_for += 1;
+            } else {
+                reached_for = 0;
+            }
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "target not reached in 20 s");
+    }
+    t0.elapsed()
+}
+
+#[test]
+fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
+    let t_test = Instant::now();
+    let dir = TestDir::new("stranger");
+    let prefix = unique_prefix("stranger");
+    // A stall of 100 ms is inside this deployment's stale timeout (a documented knob).
+    let cfg = write_config(
+        dir.path(),
+        &prefix,
+        &[("loop", "setpoint_timeout_ms", "250")],
+    );
+    let mut d = DaemonProc::start(dir.path(), &cfg, &prefix, "daemon");
+    drop(d.connect(Duration::from_secs(20)));
+    let mut client = Client::connect(&prefix).unwrap();
+
+    // 1. Robot info: everything needed to check commands, and true to the robot file.
+    let info = client.robot_info(Duration::from_secs(2)).expect("robot info");
+    assert_eq!(info.kind, RobotKind::Hexapod6Ups as u32);
+    assert_eq!((info.n_joints, info.n_actuated), (36, 6));
+    assert_eq!(info.period_ns, 1_000_000);
+    assert_eq!(RobotInfo::name_of(&info.joint_names[2]), Some("leg0_stroke"));
+    assert_eq!(RobotInfo::name_of(&info.daemon_version), Some(env!("CARGO_PKG_VERSION")));
+    let (model, _, _) = milling();
+    let l = model.joint_limits();
+    assert_eq!((info.q_min, info.q_max), (l.q_min, l.q_max));
+    assert_eq!((info.qd_max, info.qdd_max), (l.qd_max, l.qdd_max));
+    let robot_bytes = std::fs::read(repo(ROBOT)).unwrap();
+    assert_eq!(info.robot_file_hash, motiongen_ipc::fnv1a64(&robot_bytes));
+    let mut chk = StrangerCheck::new(info);
+    let mut log = Vec::new();
+
+    // 2. Where the task is (the first command), then a target 10 mm away, until status 24.
+    let t0 = Instant::now();
+    while log.is_empty() {
+        drain(&client, &mut chk, &mut log);
+        assert!(t0.elapsed() < Duration::from_secs(2));
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let y0 = task_of(&log[log.len() - 1]);
+    let mut goal = y0;
+    goal[0] += 0.010;
+    let mut seq = 1u64;
+    let took = reach(&client, &mut chk, &mut log, &mut seq, goal);
+    report(format!("stranger: target reached after {:.3} s", took.as_secs_f64()));
+
+    // 3. A 2 s minimum-jerk stream from there (40 mm in x, 20 mm in y, 5 deg in phi_x), one
+    //    sample per period with sequence = time; a 100 ms stall in the middle, resumed at the
+    //    sequence of the current time; the last sample flagged end of stream.
+    let mut end = goal;
+    end[0] += 0.040;
+    end[1] += 0.020;
+    end[3] += 5f64.to_radians();
+    let (t_s, dt) = (2.0, 1e-3);
+    let n = (t_s / dt) as u64;
+    let s0 = seq; // sample k has sequence s0 + k, time t_start + k·dt
+    let t_start = monotonic_ns() + 1_000_000;
+    let mut k = 0u64;
+    let mut stalled = false;
+    let mut skipped = 0;
+    while k <= n {
+        sleep_until_ns(t_start + k * 1_000_000);
+        let (y, yd, ydd) = min_jerk(goal, end, t_s, k as f64 * dt);
+        let mut sp = TaskSetpoint::new(s0 + k, monotonic_ns(), SetpointMode::Track, y, yd, ydd);
+        if k == n {
+            sp = sp.end_of_stream();
+        }
+        client.send_setpoint(&sp).unwrap();
+        drain(&client, &mut chk, &mut log);
+        if !stalled && k == n / 2 {
+            stalled = true;
+            std::thread::sleep(Duration::from_millis(100));
+            // The documented resume: the sample for now, not the one after the last sent.
+            let now_k = (monotonic_ns().saturating_sub(t_start)) / 1_000_000;
+            skipped = now_k - k;
+            k = now_k.min(n);
+            continue;
+        }
+        k += 1;
+    }
+    seq = s0 + n + 1;
+    // Until the daemon has played the last sample and gone idle.
+    let t_wait = Instant::now();
+    while !log
+        .last()
+        .is_some_and(|c| c.daemon_state == DaemonState::Idle as u32)
+    {
+        drain(&client, &mut chk, &mut log);
+        assert!(t_wait.elapsed() < Duration::from_secs(5), "the stream did not end");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    drain(&client, &mut chk, &mut log);
+    let st = fresh_status(&mut client);
+    let played_end = log
+        .iter()
+        .find(|c| c.played_sequence == s0 + n)
+        .expect("the end sample was played");
+    let last = *log.last().unwrap();
+    report(format!(
+        "stranger: stream of {} samples, stall 100 ms ({skipped} samples not sent), ended: stale events {}, stream ends {}, statuses {:?}",
+        n + 1,
+        st.stale_events,
+        st.stream_ends,
+        chk.by_status
+    ));
+    assert!(skipped >= 90, "the stall skipped {skipped} samples");
+    assert_eq!((st.stale_events, st.stream_ends), (0, 1));
+    assert_eq!(task_of(played_end), end, "the end sample as sent");
+    assert_eq!(task_of(&last), end, "held at the end");
+    assert_eq!(last.status, codes::HOLDING);
+    for code in [codes::REJECT_JUMP, codes::REJECT_UNSAFE, codes::REJECT_STREAM_START] {
+        assert_eq!(chk.by_status.get(&code), None, "status {code} seen");
+    }
+    assert!(chk.problems.is_empty(), "{:#?}", chk.problems);
+
+    // 4. Back to a target after the ended stream: a new stream id, reached again.
+    let id_before = last.stream_id;
+    let took = reach(&client, &mut chk, &mut log, &mut seq, goal);
+    assert!(log.last().unwrap().stream_id > id_before);
+    report(format!("stranger: second target reached after {:.3} s", took.as_secs_f64()));
+    assert!(chk.problems.is_empty(), "{:#?}", chk.problems);
+    drop(client);
+
+    // 5. Two clients SIGKILLed while connected (each holding a setpoint publisher slot), then a
+    //    third connects at once.
+    let mut obs = Client::connect_observer(&prefix).unwrap();
+    for round in 0..2 {
+        let id0 = fresh_status(&mut obs).stream_id;
+        let mut streamer = Command::new(BIN)
+            .args(["stream", "--scenario"])
+            .arg(repo(MILLING))
+            .args(["--prefix", &prefix])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let t0 = Instant::now();
+        while fresh_status(&mut obs).stream_id == id0 {
+            assert!(t0.elapsed() < Duration::from_secs(10), "round {round}: not heard");
+            assert!(streamer.try_wait().unwrap().is_none());
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        streamer.kill().unwrap();
+        streamer.wait().unwrap();
+    }
+    let third = Client::connect(&prefix).expect("a third client connects right after two crashes");
+    // It is heard once the killed stream went stale: a hold, answered with its sequence.
+    let t0 = Instant::now();
+    let mut s = 1u64;
+    let answered = loop {
+        let sp = TaskSetpoint::new(s, monotonic_ns(), SetpointMode::Hold, [0.0; 5], [0.0; 5], [0.0; 5]);
+        third.send_setpoint(&sp).unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+        if let Some(c) = third.latest_command() {
+            if c.setpoint_sequence == s && c.daemon_state == DaemonState::Tracking as u32 {
+                break c;
+            }
+        }
+        s += 1;
+        assert!(t0.elapsed() < Duration::from_secs(5), "the third client is not heard");
+    };
+    report(format!(
+        "stranger: third client heard after {:.3} s (stream id {})",
+        t0.elapsed().as_secs_f64(),
+        answered.stream_id
+    ));
+
+    // 6. The third client moves the robot 15 mm away (target until status 24), then the daemon
+    //    is restarted beside it while it goes on streaming `track` samples at that pose (not
+    //    where a restarted daemon starts): refused by name (status 7), held.
+    let mut chk3 = StrangerCheck::new(info);
+    let mut log3 = Vec::new();
+    let mut away = task_of(&answered);
+    away[1] -= 0.015;
+    s += 1;
+    reach(&third, &mut chk3, &mut log3, &mut s, away);
+    assert!(chk3.problems.is_empty(), "{:#?}", chk3.problems);
+    let held = away;
+    d.kill9();
+    let mut d2 = DaemonProc::start(dir.path(), &cfg, &prefix, "daemon2");
+    let t0 = Instant::now();
+    let mut after = Vec::new();
+    while t0.elapsed() < Duration::from_secs(4) {
+        s += 1;
+        let sp = TaskSetpoint::new(s, monotonic_ns(), SetpointMode::Track, held, [0.0; 5], [0.0; 5]);
+        let _ = third.send_setpoint(&sp);
+        std::thread::sleep(Duration::from_millis(1));
+        let _ = third.drain_commands(|c| after.push(*c));
+        assert!(d2.alive(), "restarted daemon died: {}", d2.stderr_text());
+    }
+    // The restarted daemon's commands (its sequence restarts at 1).
+    let first_new = after
+        .iter()
+        .rposition(|c| c.sequence == 1)
+        .expect("commands of the restarted daemon");
+    let new = &after[first_new..];
+    let chk2 = &mut StrangerCheck::new(info);
+    for c in new {
+        chk2.check(c);
+    }
+    let refused = new
+        .iter()
+        .filter(|c| c.status == codes::REJECT_STREAM_START)
+        .count();
+    let y_init = task_of(&new[0]);
+    report(format!(
+        "stranger: restarted daemon: {} commands, {refused} refused the old stream (status 7), statuses {:?}",
+        new.len(),
+        chk2.by_status
+    ));
+    assert!(refused as f64 > 0.9 * new.len() as f64, "{refused} of {}", new.len());
+    assert!(new.iter().all(|c| task_of(c) == y_init && c.qd.iter().all(|v| *v == 0.0)));
+    assert_ne!(y_init, held);
+    assert!(chk2.problems.is_empty(), "{:#?}", chk2.problems);
+    drop(third);
+    drop(obs);
+    let mut watcher = d2.connect(Duration::from_secs(5));
+    let (_st, exit, _) = terminate(&mut d2, &mut watcher, None);
+    assert!(exit.success());
+    report(format!(
+        "stranger: test took {:.1} s",
+        t_test.elapsed().as_secs_f64()
+    ));
+}
+
+/// A status record at most one status period old (10 Hz default).
+fn fresh_status(c: &mut Client) -> motiongen_client::DaemonStatus {
+    std::thread::sleep(Duration::from_millis(120));
+    c.latest_status().expect("a status record")
+}
