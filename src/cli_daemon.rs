@@ -390,7 +390,14 @@ pub fn watch(config: Option<&Path>, prefix: Option<&str>, count: Option<u64>) ->
             continue;
         };
         let now = Instant::now();
-        let screen = watch_screen(&prefix, &s, prev.as_ref(), last_cmd.as_ref(), info.as_ref(), now);
+        let screen = watch_screen(
+            &prefix,
+            &s,
+            prev.as_ref(),
+            last_cmd.as_ref(),
+            info.as_ref(),
+            now,
+        );
         if tty {
             print!("\x1b[H\x1b[2J");
         }
@@ -481,7 +488,11 @@ fn watch_screen(
                         (a, ja) = (fa, k);
                     }
                 }
-                let name = |k: usize| RobotInfo::name_of(&i.joint_names[k]).unwrap_or("?").to_string();
+                let name = |k: usize| {
+                    RobotInfo::name_of(&i.joint_names[k])
+                        .unwrap_or("?")
+                        .to_string()
+                };
                 o.push_str(&format!(
                     "joints   max |qd|/qd_max {:.2} ({})  max |qdd|/qdd_max {:.2} ({})  active limits {:#x}\n",
                     v, name(jv), a, name(ja), c.active_limits

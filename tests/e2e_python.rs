@@ -130,8 +130,7 @@ fn installed(name: &str) -> PathBuf {
 #[test]
 fn python_layout_matches_the_rust_abi() {
     let out = run(
-        Command::new(python())
-            .args(["-I", "-m", "motiongen_client", "layout"]),
+        Command::new(python()).args(["-I", "-m", "motiongen_client", "layout"]),
         "python -I -m motiongen_client layout (the installed package)",
     );
     let py: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();

@@ -39,17 +39,21 @@ impl StrangerCheck {
 
     fn problem(&mut self, c: &JointCommand, what: String) {
         if self.problems.len() < 10 {
-            self.problems.push(format!("command {}: {what}", c.sequence));
+            self.problems
+                .push(format!("command {}: {what}", c.sequence));
         }
     }
 
     fn check(&mut self, c: &JointCommand) {
         self.commands += 1;
         *self.by_status.entry(c.status).or_default() += 1;
-        let i = &self.info;
+        let i = self.info;
         let n = i.n_joints as usize;
         if c.abi_version != motiongen_client::ABI_VERSION || c.n_joints != i.n_joints {
-            self.problem(c, format!("header {} / {} joints", c.abi_version, c.n_joints));
+            self.problem(
+                c,
+                format!("header {} / {} joints", c.abi_version, c.n_joints),
+            );
         }
         let slack = |lim: f64| lim * (1.0 + 1e-9) + 1e-12;
         for k in 0..n {
@@ -134,7 +138,14 @@ fn reach(
     let mut next = monotonic_ns();
     let mut reached_for = 0;
     while reached_for < 5 {
-        let sp = TaskSetpoint::new(*seq, monotonic_ns(), SetpointMode::Target, goal, [0.0; 5], [0.0; 5]);
+        let sp = TaskSetpoint::new(
+            *seq,
+            monotonic_ns(),
+            SetpointMode::Target,
+            goal,
+            [0.0; 5],
+            [0.0; 5],
+        );
         client.send_setpoint(&sp).unwrap();
         *seq += 1;
         next += 1_000_000;
@@ -149,7 +160,10 @@ fn reach(
                 reached_for = 0;
             }
         }
-        assert!(t0.elapsed() < Duration::from_secs(20), "target not reached in 20 s");
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "target not reached in 20 s"
+        );
     }
     t0.elapsed()
 }
@@ -170,12 +184,20 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     let mut client = Client::connect(&prefix).unwrap();
 
     // 1. Robot info: everything needed to check commands, and true to the robot file.
-    let info = client.robot_info(Duration::from_secs(2)).expect("robot info");
+    let info = client
+        .robot_info(Duration::from_secs(2))
+        .expect("robot info");
     assert_eq!(info.kind, RobotKind::Hexapod6Ups as u32);
     assert_eq!((info.n_joints, info.n_actuated), (36, 6));
     assert_eq!(info.period_ns, 1_000_000);
-    assert_eq!(RobotInfo::name_of(&info.joint_names[2]), Some("leg0_stroke"));
-    assert_eq!(RobotInfo::name_of(&info.daemon_version), Some(env!("CARGO_PKG_VERSION")));
+    assert_eq!(
+        RobotInfo::name_of(&info.joint_names[2]),
+        Some("leg0_stroke")
+    );
+    assert_eq!(
+        RobotInfo::name_of(&info.daemon_version),
+        Some(env!("CARGO_PKG_VERSION"))
+    );
     let (model, _, _) = milling();
     let l = model.joint_limits();
     assert_eq!((info.q_min, info.q_max), (l.q_min, l.q_max));
@@ -197,7 +219,10 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     goal[0] += 0.010;
     let mut seq = 1u64;
     let took = reach(&client, &mut chk, &mut log, &mut seq, goal);
-    report(format!("stranger: target reached after {:.3} s", took.as_secs_f64()));
+    report(format!(
+        "stranger: target reached after {:.3} s",
+        took.as_secs_f64()
+    ));
 
     // 3. A 2 s minimum-jerk stream from there (40 mm in x, 20 mm in y, 5 deg in phi_x), one
     //    sample per period with sequence = time; a 100 ms stall in the middle, resumed at the
@@ -241,7 +266,10 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
         .is_some_and(|c| c.daemon_state == DaemonState::Idle as u32)
     {
         drain(&client, &mut chk, &mut log);
-        assert!(t_wait.elapsed() < Duration::from_secs(5), "the stream did not end");
+        assert!(
+            t_wait.elapsed() < Duration::from_secs(5),
+            "the stream did not end"
+        );
         std::thread::sleep(Duration::from_millis(2));
     }
     std::thread::sleep(Duration::from_millis(300));
@@ -264,7 +292,11 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     assert_eq!(task_of(played_end), end, "the end sample as sent");
     assert_eq!(task_of(&last), end, "held at the end");
     assert_eq!(last.status, codes::HOLDING);
-    for code in [codes::REJECT_JUMP, codes::REJECT_UNSAFE, codes::REJECT_STREAM_START] {
+    for code in [
+        codes::REJECT_JUMP,
+        codes::REJECT_UNSAFE,
+        codes::REJECT_STREAM_START,
+    ] {
         assert_eq!(chk.by_status.get(&code), None, "status {code} seen");
     }
     assert!(chk.problems.is_empty(), "{:#?}", chk.problems);
@@ -273,7 +305,10 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     let id_before = last.stream_id;
     let took = reach(&client, &mut chk, &mut log, &mut seq, goal);
     assert!(log.last().unwrap().stream_id > id_before);
-    report(format!("stranger: second target reached after {:.3} s", took.as_secs_f64()));
+    report(format!(
+        "stranger: second target reached after {:.3} s",
+        took.as_secs_f64()
+    ));
     assert!(chk.problems.is_empty(), "{:#?}", chk.problems);
     drop(client);
 
@@ -292,7 +327,10 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
             .unwrap();
         let t0 = Instant::now();
         while fresh_status(&mut obs).stream_id == id0 {
-            assert!(t0.elapsed() < Duration::from_secs(10), "round {round}: not heard");
+            assert!(
+                t0.elapsed() < Duration::from_secs(10),
+                "round {round}: not heard"
+            );
             assert!(streamer.try_wait().unwrap().is_none());
             std::thread::sleep(Duration::from_millis(10));
         }
@@ -304,7 +342,14 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     let t0 = Instant::now();
     let mut s = 1u64;
     let answered = loop {
-        let sp = TaskSetpoint::new(s, monotonic_ns(), SetpointMode::Hold, [0.0; 5], [0.0; 5], [0.0; 5]);
+        let sp = TaskSetpoint::new(
+            s,
+            monotonic_ns(),
+            SetpointMode::Hold,
+            [0.0; 5],
+            [0.0; 5],
+            [0.0; 5],
+        );
         third.send_setpoint(&sp).unwrap();
         std::thread::sleep(Duration::from_millis(1));
         if let Some(c) = third.latest_command() {
@@ -313,7 +358,10 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
             }
         }
         s += 1;
-        assert!(t0.elapsed() < Duration::from_secs(5), "the third client is not heard");
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "the third client is not heard"
+        );
     };
     report(format!(
         "stranger: third client heard after {:.3} s (stream id {})",
@@ -338,7 +386,14 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     let mut after = Vec::new();
     while t0.elapsed() < Duration::from_secs(4) {
         s += 1;
-        let sp = TaskSetpoint::new(s, monotonic_ns(), SetpointMode::Track, held, [0.0; 5], [0.0; 5]);
+        let sp = TaskSetpoint::new(
+            s,
+            monotonic_ns(),
+            SetpointMode::Track,
+            held,
+            [0.0; 5],
+            [0.0; 5],
+        );
         let _ = third.send_setpoint(&sp);
         std::thread::sleep(Duration::from_millis(1));
         let _ = third.drain_commands(|c| after.push(*c));
@@ -364,8 +419,14 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
         new.len(),
         chk2.by_status
     ));
-    assert!(refused as f64 > 0.9 * new.len() as f64, "{refused} of {}", new.len());
-    assert!(new.iter().all(|c| task_of(c) == y_init && c.qd.iter().all(|v| *v == 0.0)));
+    assert!(
+        refused as f64 > 0.9 * new.len() as f64,
+        "{refused} of {}",
+        new.len()
+    );
+    assert!(new
+        .iter()
+        .all(|c| task_of(c) == y_init && c.qd.iter().all(|v| *v == 0.0)));
     assert_ne!(y_init, held);
     assert!(chk2.problems.is_empty(), "{:#?}", chk2.problems);
     drop(third);

@@ -19,11 +19,11 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use iceoryx2::service::port_factory::PortFactory as _;
 
 pub use iceoryx2::port::{ReceiveError, SendError};
-use motiongen_ipc::{qos, NameError, ServiceNames, ABI_ATTRIBUTE_KEY};
 pub use motiongen_ipc::{
     codes, DaemonState, DaemonStatus, JointCommand, RobotInfo, RobotKind, ServiceKind,
     SetpointFlags, SetpointMode, TaskSetpoint, ABI_VERSION,
 };
+use motiongen_ipc::{qos, NameError, ServiceNames, ABI_ATTRIBUTE_KEY};
 
 /// Why [`Client::connect`] failed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

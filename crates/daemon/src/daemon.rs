@@ -308,13 +308,12 @@ fn telemetry_thread(
             Some(mut info) => {
                 let service: Factory<RobotInfo> =
                     open_or_create(&node, names, ServiceKind::RobotInfo)?;
-                let p = service
-                    .publisher_builder()
-                    .create()
-                    .map_err(|error| StartError::Publisher {
+                let p = service.publisher_builder().create().map_err(|error| {
+                    StartError::Publisher {
                         kind: ServiceKind::RobotInfo,
                         error,
-                    })?;
+                    }
+                })?;
                 info.abi_version = motiongen_ipc::ABI_VERSION;
                 info.sequence = 1;
                 if p.send_copy(*info).is_err() {
@@ -329,13 +328,7 @@ fn telemetry_thread(
     match setup() {
         Ok((node, _service, p, robot)) => {
             if ready.send(Ok(())).is_ok() {
-                return telemetry::run(
-                    &p,
-                    robot.as_ref().map(|r| &r.1),
-                    &node,
-                    shared,
-                    period,
-                );
+                return telemetry::run(&p, robot.as_ref().map(|r| &r.1), &node, shared, period);
             }
         }
         Err(e) => {

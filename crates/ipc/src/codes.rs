@@ -149,7 +149,10 @@ mod tests {
         for w in CODES.windows(2) {
             assert!(w[0].code < w[1].code, "{} then {}", w[0].code, w[1].code);
         }
-        assert_eq!(describe(TARGET_REACHED).map(|c| c.name), Some("TARGET_REACHED"));
+        assert_eq!(
+            describe(TARGET_REACHED).map(|c| c.name),
+            Some("TARGET_REACHED")
+        );
         assert!(describe(99).is_none());
     }
 }

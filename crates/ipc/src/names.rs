@@ -157,7 +157,10 @@ mod tests {
         assert_eq!(n.get(ServiceKind::Setpoint), "motiongen/hexapod-1/setpoint");
         assert_eq!(n.get(ServiceKind::Command), "motiongen/hexapod-1/command");
         assert_eq!(n.get(ServiceKind::Status), "motiongen/hexapod-1/status");
-        assert_eq!(n.get(ServiceKind::RobotInfo), "motiongen/hexapod-1/robot_info");
+        assert_eq!(
+            n.get(ServiceKind::RobotInfo),
+            "motiongen/hexapod-1/robot_info"
+        );
         assert_eq!(n.actuator_state(), "motiongen/hexapod-1/actuator_state");
     }
 

@@ -70,10 +70,7 @@ fn abi_doc_contains_the_generated_tables() {
     }
 }
 
-const HEADER: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/include/motiongen_abi.h"
-);
+const HEADER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/include/motiongen_abi.h");
 
 #[test]
 fn c_header_is_the_generated_one() {
