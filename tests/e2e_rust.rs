@@ -99,15 +99,10 @@ fn milling_full_path_through_the_rust_client() {
         "the last command seen is the daemon's last"
     );
     assert_eq!(s.command_drops + s.publish_errors, 0);
-    // The stream was answered, each answer exactly tracked. (How many periods see a fresh
-    // setpoint depends on the phase between the client's and the daemon's 1 ms clocks: near
-    // zero, setpoints alternate between arriving in time and one period late.)
-    assert!(
-        run.fresh_answers as f64 > 0.5 * run.track_samples as f64,
-        "{} fresh answers of {} setpoints",
-        run.fresh_answers,
-        run.track_samples
-    );
+    // The stream was played to its end, each answer exactly tracked. (How many periods see a
+    // fresh setpoint depends on the phase between the client's and the daemon's 1 ms clocks
+    // and on late periods run back-to-back; every sample is played regardless.)
+    assert_played(&run, "full path");
     assert!(
         run.max_track_error < 1e-9,
         "commanded pose vs setpoint {:.2e}",
@@ -446,7 +441,7 @@ fn daemon_sigkill_then_restart_on_the_same_prefix() {
         let mut chk = Checker::new(&model, dt);
         let r = approach_and_track(&mut c, &mut chk, &traj, dt, 1.0, 1, 0.0);
         chk.stats.assert_clean("daemon A");
-        assert!(r.fresh_answers > 500);
+        assert_played(&r, "daemon A");
     }
     let nodes_a = iceoryx2_daemon_nodes(&prefix);
     let services_a = iceoryx2_service_files(&prefix);
@@ -492,7 +487,7 @@ fn daemon_sigkill_then_restart_on_the_same_prefix() {
     let mut chk = Checker::new(&model, dt);
     let r = approach_and_track(&mut c, &mut chk, &traj, dt, 1.0, 1, 0.0);
     chk.stats.assert_clean("daemon B");
-    assert!(r.fresh_answers > 500, "{} fresh answers", r.fresh_answers);
+    assert_played(&r, "daemon B");
     assert!(
         chk.last.unwrap().sequence < 10_000,
         "commands come from the new daemon"
@@ -529,7 +524,7 @@ fn daemon_sigkill_then_restart_on_the_same_prefix() {
         r.fresh_answers,
         chk.stats.summary()
     ));
-    assert!(r.fresh_answers > 500, "{} fresh answers", r.fresh_answers);
+    assert_played(&r, "old client on daemon C");
     chk.stats.assert_clean("old client on daemon C");
     let (s, exit, stdout) = terminate(&mut cd, &mut c, None);
     report(format!("kill daemon: C final status: {}", status_line(&s)));

@@ -98,8 +98,8 @@ fn a_second_setpoint_publisher_is_ignored_counted_logged_once_and_takes_over_aft
     );
     assert_eq!(during.rejected_sequence, 0, "{during:?}");
 
-    // Phase 2: A stops (as a crashed client would). B streams on: ignored until A's stream is
-    // stale (timeout), then B's next setpoint takes over.
+    // Phase 2: A stops (as a crashed client would). B streams on: ignored until A's lock is
+    // released (timeout; holds never go stale), then B's next setpoint takes over.
     let t1 = Instant::now();
     let mut first_b: Option<Duration> = None;
     let m = 500.max(4 * timeout_ms);
@@ -128,9 +128,10 @@ fn a_second_setpoint_publisher_is_ignored_counted_logged_once_and_takes_over_aft
     assert!(exit.success(), "{exit}");
     let log = d.stderr_text();
     let foreign: Vec<&str> = log.lines().filter(|l| l.contains(FOREIGN_LINE)).collect();
+    // A streamed holds: its silence is not a stale stream but a released lock (ABI 4).
     let stale: Vec<&str> = log
         .lines()
-        .filter(|l| l.contains("setpoint stream stale"))
+        .filter(|l| l.contains("client silent"))
         .collect();
     common::report(format!(
         "second publisher: A answered {answered_a}x (up to {last_a}), B took over {:.0} ms \
@@ -145,7 +146,7 @@ fn a_second_setpoint_publisher_is_ignored_counted_logged_once_and_takes_over_aft
     assert!(s.rejected_publisher >= during.rejected_publisher + timeout_ms * 8 / 10);
     assert!(s.rejected_publisher < n + timeout_ms * 3, "{s:?}");
     assert_eq!(s.rejected_sequence, 0, "{s:?}");
-    assert!(s.stale_events >= 1, "{s:?}");
+    assert_eq!(s.stale_events, 0, "{s:?}");
     // Exactly one log line for the episode (not one per second, not one per setpoint); the
     // stale line of A's stream reports how many were ignored.
     assert_eq!(foreign.len(), 1, "{log}");

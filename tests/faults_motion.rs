@@ -336,8 +336,8 @@ fn tracked_stream_into_a_stroke_limit_stops_before_it() {
     );
     assert_eq!(r.ctl.events().invariant_breaches, 0);
     r.assert_no_jump_in_q(0);
-    // The client keeps streaming into the wall: every further sample is refused (jump from the
-    // stopped pose) and the robot stays stopped, nullspace motion included (a refusal does not
+    // The client keeps streaming into the wall: every further sample is refused (it does not
+    // continue the stopped pose: status 7) and the robot stays stopped, nullspace motion included (a refusal does not
     // restart the nullspace motion beside the limit it stopped for) — inside every limit.
     let mut r = Rig::new(World::Milling);
     let (k, code, _) = wall_stream(&mut r, true);
@@ -347,7 +347,7 @@ fn tracked_stream_into_a_stroke_limit_stops_before_it() {
         r.ctl.rejections()
     );
     assert_eq!(code, codes::REJECT_STOPPING_POINT);
-    assert!(r.ctl.rejections()[codes::REJECT_JUMP as usize] > 1000);
+    assert!(r.ctl.rejections()[codes::REJECT_STREAM_START as usize] > 1000);
 }
 
 #[test]
@@ -362,49 +362,53 @@ fn jumps_are_rejected_and_never_become_a_jump_in_q() {
     let dt = r.dt();
     let y = r.log.last().unwrap().x;
     let y5: [f64; 5] = y[..5].try_into().unwrap();
-    type Case<'a> = (&'a str, [f64; 5], [f64; 5], [f64; 5]);
+    type Case<'a> = (&'a str, [f64; 5], [f64; 5], [f64; 5], u32);
+    // From a hold each sample is a stream start: one that does not continue the task is
+    // refused as such (7); one beyond the task limits is a jump (10).
+    let (start, jump) = (codes::REJECT_STREAM_START, codes::REJECT_JUMP);
     let cases: [Case; 5] = [
         (
             "position beyond the jump tolerance",
             [y5[0] + 1.5 * tol[0], y5[1], y5[2], y5[3], y5[4]],
             [0.0; 5],
             [0.0; 5],
+            start,
         ),
         (
             "angle beyond the jump tolerance",
             [y5[0], y5[1], y5[2], y5[3] + 1.5 * tol[3], y5[4]],
             [0.0; 5],
             [0.0; 5],
+            start,
         ),
         (
             "velocity step beyond 2 a_max dt",
             y5,
             [0.0, 2.5 * a[1] * dt, 0.0, 0.0, 0.0],
             [0.0; 5],
+            start,
         ),
         (
             "velocity over v_max",
             y5,
             [0.0, 0.0, 1.01 * v[2], 0.0, 0.0],
             [0.0; 5],
+            jump,
         ),
         (
             "acceleration over a_max",
             y5,
             [0.0; 5],
             [0.0, 0.0, 0.0, 1.01 * a[3], 0.0],
+            jump,
         ),
     ];
-    for (what, yy, yd, ydd) in cases {
-        let n0 = r.ctl.rejections()[codes::REJECT_JUMP as usize];
+    for (what, yy, yd, ydd, code) in cases {
+        let n0 = r.ctl.rejections()[code as usize];
         let m = r.sp(SetpointMode::Track, yy, yd, ydd);
         let c = r.cycle(&[m]);
-        assert_eq!(c.status, codes::REJECT_JUMP, "{what}");
-        assert_eq!(
-            r.ctl.rejections()[codes::REJECT_JUMP as usize],
-            n0 + 1,
-            "{what}"
-        );
+        assert_eq!(c.status, code, "{what}");
+        assert_eq!(r.ctl.rejections()[code as usize], n0 + 1, "{what}");
         r.hold(30);
     }
     // A jump in the middle of a moving stream: rejected, controlled stop, no jump in q.

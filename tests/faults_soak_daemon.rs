@@ -67,9 +67,12 @@ fn the_daemon_survives_client_kills_and_its_counters_account_for_every_cycle() {
     let s = r.final_status.expect("final status");
     assert!(r.counters_consistent, "{s:?}");
     assert!(s.cycles >= cycles);
+    // After a kill the lock is released (stale if the client was streaming `track`, silent
+    // after a target/hold/stop) and the next client is served as a new stream.
     assert!(
-        s.stale_events >= r.clients_killed / 2,
-        "stale stops after kills: {s:?}"
+        s.stream_id > r.clients_killed / 2 && s.stale_events <= s.stream_id,
+        "{} kills, streams after kills: {s:?}",
+        r.clients_killed
     );
     assert!(
         r.max_gap_ms < 2000.0,

@@ -681,6 +681,11 @@ pub struct StreamRun {
     pub track_samples: u64,
     pub late_sends: u64,
     pub fresh_answers: u64,
+    /// Distinct stream samples the daemon played (`played_sequence`, ABI 4) and the last one:
+    /// what a loaded machine cannot reduce (commands of late periods run back-to-back answer
+    /// the same newest setpoint, so `fresh_answers` drops there, but every sample is played).
+    pub played_samples: u64,
+    pub last_played: u64,
     /// max |x[..5] − y| of commands that answer a new track setpoint, y re-timed to the
     /// command's stream sample (the daemon's stream clock, src/motion.rs: the answered
     /// setpoint extrapolated by d samples with constant acceleration, the best |d| ≤ 50).
@@ -698,6 +703,24 @@ pub struct StreamRun {
     pub final_cond: f64,
     pub last: Option<JointCommand>,
     pub next_sequence: u64,
+}
+
+/// The daemon played the stream to its last sample, (nearly) every sample on the way (a time
+/// warp after missed periods plays fractional samples, so a few integers may be passed over).
+pub fn assert_played(r: &StreamRun, what: &str) {
+    assert_eq!(
+        r.last_played,
+        r.next_sequence - 1,
+        "{what}: the last sample played ({} samples, {} played)",
+        r.track_samples,
+        r.played_samples
+    );
+    assert!(
+        r.played_samples as f64 >= 0.8 * r.track_samples as f64,
+        "{what}: {} of {} samples played",
+        r.played_samples,
+        r.track_samples
+    );
 }
 
 /// The offset d (|d| ≤ `max_d` samples) that best explains a commanded task pose `x` as the
@@ -898,6 +921,10 @@ pub fn approach_and_track(
                     answers.push((i, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
                 }
                 r.fresh_answers += 1;
+            }
+            if c.played_sequence >= first_track && c.played_sequence > r.last_played {
+                r.played_samples += 1;
+                r.last_played = c.played_sequence;
             }
             last_answer = c.setpoint_sequence;
             r.max_cond = r.max_cond.max(c.h);

@@ -77,9 +77,10 @@ impl StrangerCheck {
             if c.sequence != p.sequence + 1 {
                 self.problem(c, format!("sequence {} after {}", c.sequence, p.sequence));
             }
-            // Consecutive commands: the velocity changes by what the acceleration limit allows
-            // over the periods between them; the position continues the previous velocity.
-            let h = (c.cycle - p.cycle) as f64 * self.dt;
+            // Consecutive commands are one sample of motion apart (docs/ABI.md "Commands"),
+            // also across skipped periods: the velocity changes by what the acceleration limit
+            // allows over one sample; the position continues the previous velocity.
+            let h = self.dt;
             for k in 0..n {
                 let dqd = (c.qd[k] - p.qd[k]).abs();
                 if dqd > slack(i.qdd_max[k] * h) {
@@ -261,9 +262,9 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     seq = s0 + n + 1;
     // Until the daemon has played the last sample and gone idle.
     let t_wait = Instant::now();
-    while !log
+    while log
         .last()
-        .is_some_and(|c| c.daemon_state == DaemonState::Idle as u32)
+        .is_none_or(|c| c.daemon_state != DaemonState::Idle as u32)
     {
         drain(&client, &mut chk, &mut log);
         assert!(
@@ -272,13 +273,47 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
         );
         std::thread::sleep(Duration::from_millis(2));
     }
-    std::thread::sleep(Duration::from_millis(300));
-    drain(&client, &mut chk, &mut log);
+    let t_hold = Instant::now();
+    while t_hold.elapsed() < Duration::from_millis(300) {
+        std::thread::sleep(Duration::from_millis(2));
+        drain(&client, &mut chk, &mut log);
+    }
+    let csv: String = log
+        .iter()
+        .map(|c| {
+            format!(
+                "{},{},{},{},{},{},{:.9},{:.9},{:.9},{:.9}\n",
+                c.sequence,
+                c.cycle,
+                c.daemon_state,
+                c.status,
+                c.setpoint_sequence,
+                c.played_sequence,
+                c.x[0],
+                c.x[1],
+                c.x[3],
+                c.x[5]
+            )
+        })
+        .collect();
+    std::fs::write(dir.path().join("stream.csv"), csv).unwrap();
     let st = fresh_status(&mut client);
     let played_end = log
         .iter()
         .find(|c| c.played_sequence == s0 + n)
-        .expect("the end sample was played");
+        .unwrap_or_else(|| {
+            let tail: Vec<_> = log
+                .iter()
+                .filter(|c| c.setpoint_sequence + 5 >= s0 + n)
+                .take(8)
+                .map(|c| (c.daemon_state, c.status, c.setpoint_sequence, c.played_sequence))
+                .collect();
+            panic!(
+                "the end sample {} was not played: statuses {:?}, around the end (state, status, setpoint, played): {tail:?}",
+                s0 + n,
+                chk.by_status
+            )
+        });
     let last = *log.last().unwrap();
     report(format!(
         "stranger: stream of {} samples, stall 100 ms ({skipped} samples not sent), ended: stale events {}, stream ends {}, statuses {:?}",
@@ -409,26 +444,57 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     for c in new {
         chk2.check(c);
     }
-    let refused = new
-        .iter()
-        .filter(|c| c.status == codes::REJECT_STREAM_START)
-        .count();
+    // Every command that answers a new sample of the old stream refuses it by name; the
+    // others (periods without a new sample) hold.
+    let (mut answers, mut refused) = (0, 0);
+    for w in new.windows(2) {
+        if w[1].setpoint_sequence > w[0].setpoint_sequence {
+            answers += 1;
+            refused += usize::from(w[1].status == codes::REJECT_STREAM_START);
+        }
+    }
     let y_init = task_of(&new[0]);
     report(format!(
-        "stranger: restarted daemon: {} commands, {refused} refused the old stream (status 7), statuses {:?}",
+        "stranger: restarted daemon: {} commands, {answers} answered a new sample of the old stream, {refused} of them refused it (status 7), statuses {:?}",
         new.len(),
         chk2.by_status
     ));
+    assert!(answers > 1000, "{answers} answers");
+    assert_eq!(refused, answers);
+    let allowed = [codes::REJECT_STREAM_START, codes::HOLDING, codes::STOPPING];
     assert!(
-        refused as f64 > 0.9 * new.len() as f64,
-        "{refused} of {}",
-        new.len()
+        new.iter().all(|c| allowed.contains(&c.status)),
+        "{:?}",
+        chk2.by_status
     );
-    assert!(new
-        .iter()
-        .all(|c| task_of(c) == y_init && c.qd.iter().all(|v| *v == 0.0)));
+    // The task never moves (the nullspace motion may still turn phi_z while holding).
+    assert!(new.iter().all(|c| task_of(c) == y_init), "the task moved");
     assert_ne!(y_init, held);
     assert!(chk2.problems.is_empty(), "{:#?}", chk2.problems);
+    // `motiongen status --watch` as a person watching the machine sees it (an observer).
+    let out = Command::new(BIN)
+        .args(["status", "--watch", "--count", "2", "--prefix", &prefix])
+        .output()
+        .unwrap();
+    let screen = String::from_utf8_lossy(&out.stdout);
+    report(format!("stranger: status --watch:\n{screen}"));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for key in [
+        "state ",
+        "robot hexapod",
+        "deadline misses",
+        "wake-up p50/p99/max",
+        "stream   id",
+        "cond",
+        "max |qd|/qd_max",
+    ] {
+        assert!(screen.contains(key), "'{key}' missing in:\n{screen}");
+    }
+    assert_eq!(screen.matches("motiongen ").count(), 2, "two screens");
     drop(third);
     drop(obs);
     let mut watcher = d2.connect(Duration::from_secs(5));

@@ -104,6 +104,8 @@ pub enum LogEvent {
         cycle: u64,
         /// Last accepted sequence.
         last_sequence: u64,
+        /// Setpoints of other publishers ignored while this client held the lock.
+        foreign_ignored: u64,
     },
     /// A setpoint from another publisher than the live stream's arrived: it and every further
     /// one from a publisher other than the stream's are ignored and counted
@@ -327,9 +329,11 @@ pub fn emit(ev: &LogEvent) {
         LogEvent::ClientSilent {
             cycle,
             last_sequence,
+            foreign_ignored,
         } => tracing::info!(
             cycle,
             last_sequence,
+            foreign_ignored,
             "client silent after a target/hold/stop: publisher lock released, command carried on"
         ),
         LogEvent::ForeignPublisher {

@@ -307,15 +307,16 @@ fn accept_or_stale(
             && st.last_mode != SetpointMode::Track as u32
         {
             // A target, hold or stop never goes stale: release the lock, finish the command.
-            release(st, DaemonState::Idle);
-            st.finishing = true;
             shared.events.push(
                 LogEvent::ClientSilent {
                     cycle,
                     last_sequence: st.last_accepted,
+                    foreign_ignored: st.foreign_ignored,
                 },
                 &c.log_drops,
             );
+            release(st, DaemonState::Idle);
+            st.finishing = true;
         } else if st.state == DaemonState::Tracking && silent && !st.ending {
             st.state = DaemonState::Stale;
             st.floor = 0;
@@ -630,7 +631,54 @@ mod tests {
     }
 
     fn sp(seq: u64) -> TaskSetpoint {
-        TaskSetpoint::new(seq, 0, SetpointMode::Hold, [0.0; 5], [0.0; 5], [0.0; 5])
+        TaskSetpoint::new(seq, 0, SetpointMode::Track, [0.0; 5], [0.0; 5], [0.0; 5])
+    }
+
+    #[test]
+    fn silence_after_a_hold_is_not_stale_it_releases_the_lock_and_carries_the_command_on() {
+        let sh = shared();
+        let mut st = LoopState::new();
+        let mut src = Fake(vec![(
+            A,
+            TaskSetpoint::new(7, 0, SetpointMode::Hold, [0.0; 5], [0.0; 5], [0.0; 5]),
+        )]);
+        let newest = drain(&mut src, &mut st, &sh, 0, |_| {});
+        assert_eq!(
+            accept_or_stale(&mut st, &sh, newest, 0, 0, TIMEOUT).map(|s| s.sequence),
+            Some(7)
+        );
+        assert_eq!((st.state, st.stream_id), (DaemonState::Tracking, 1));
+        let mut k = 1;
+        while st.state == DaemonState::Tracking {
+            assert_eq!(cycle(&mut st, &sh, k, &[]), None);
+            k += 1;
+        }
+        assert_eq!(k, 52, "released once more than the timeout passed");
+        assert_eq!(st.state, DaemonState::Idle);
+        assert!(st.finishing && st.owner.is_none() && st.floor == 0);
+        assert_eq!(sh.counters.stale_events.load(Relaxed), 0);
+        assert!(events(&sh).contains(&LogEvent::ClientSilent {
+            cycle: 51,
+            last_sequence: 7,
+            foreign_ignored: 0,
+        }));
+        // Another publisher, from sequence 1: a new stream.
+        assert_eq!(cycle(&mut st, &sh, k, &[(B, 1)]), Some(1));
+        assert_eq!(
+            (st.state, st.stream_id, st.finishing),
+            (DaemonState::Tracking, 2, false)
+        );
+    }
+
+    #[test]
+    fn unknown_flags_or_reserved_bits_are_rejected_as_mode_errors() {
+        let mut a = sp(1);
+        a.flags = 2;
+        assert_eq!(validate(&a, 0), Err(RejectReason::Mode));
+        let mut b = sp(1);
+        b.reserved = 1;
+        assert_eq!(validate(&b, 0), Err(RejectReason::Mode));
+        assert_eq!(validate(&sp(1).end_of_stream(), 0), Ok(()));
     }
 
     /// One cycle's intake at `ms`: the sequence of the accepted setpoint, if any.

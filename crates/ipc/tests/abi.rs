@@ -146,7 +146,7 @@ fn c_header_compiles_and_its_asserts_hold() {
     c.sequence = 123_456_789_012;
     c.cycle = 42;
     c.q[35] = -0.125;
-    c.x[5] = 0.785_398_163_397_448_3;
+    c.x[5] = 0.123_456_789_012_345_6;
     c.h = 61.5;
     c.played_sequence = 7;
     // SAFETY: JointCommand is repr(C) plain old data without padding.
@@ -170,7 +170,7 @@ fn c_header_compiles_and_its_asserts_hold() {
         format!(
             "{} 24 123456789012 42 -0.125 {:.17} 61.5 7",
             motiongen_ipc::ABI_VERSION,
-            0.785_398_163_397_448_3
+            0.123_456_789_012_345_6
         )
     );
 }

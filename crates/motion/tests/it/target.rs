@@ -1,5 +1,5 @@
 //! Target approaches: from the default initial pose, at the configured task speed where no
-//! limit binds, ending in the reached state (HOLDING at the goal); every command checked.
+//! limit binds, ending in the reached state (TARGET_REACHED, 24, at the goal); every command checked.
 
 use crate::common::*;
 use motiongen_ipc::messages::SetpointMode;
@@ -39,7 +39,7 @@ fn approach(rig: &mut Rig, goal: [f64; 5], max_cycles: u64) -> Outcome {
         out.slowed_unexplained += (code == codes::SLOWED && k > last_busy + 150) as u64;
         out.last_code = code;
         let ty = rig.ctl.task_y();
-        if code == codes::HOLDING && (0..5).all(|i| ty[i] == y[i]) {
+        if code == codes::TARGET_REACHED && (0..5).all(|i| ty[i] == y[i]) {
             out.reached = Some(rig.cycle - start);
             return out;
         }
@@ -74,12 +74,15 @@ fn a_free_target_is_reached_at_the_configured_speed_and_then_holds() {
         "slowed with every joint below 60 % of its limit"
     );
     assert!((cycles as f64) < 3.0 * expected, "{cycles} cycles");
-    // Re-sending the reached goal keeps holding it (no new approach, status HOLDING).
+    // Re-sending the reached goal keeps holding it (no new approach, status TARGET_REACHED).
     let y = y_mm_deg([10.0, 40.0, 700.0, 35.0, 0.0]);
     for _ in 0..500 {
         let sp = setpoint(rig.cycle + 1, SetpointMode::Target, y);
-        assert_eq!(rig.step(Some(&sp)), codes::HOLDING);
+        assert_eq!(rig.step(Some(&sp)), codes::TARGET_REACHED);
     }
+    // A hold request there: the same pose, but no longer a reached target (21).
+    let sp = setpoint(rig.cycle + 1, SetpointMode::Hold, y);
+    assert_eq!(rig.step(Some(&sp)), codes::HOLDING);
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
 }
 
