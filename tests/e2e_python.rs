@@ -65,7 +65,7 @@ fn python() -> &'static Path {
         let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("py-venv-iceoryx2-{ver}"));
         let py = venv.join("bin/python");
         let check = format!(
-            "import importlib.metadata as m, iceoryx2; assert m.version('iceoryx2') == '{ver}', m.version('iceoryx2')"
+            "import importlib.metadata as m, iceoryx2, setuptools, wheel; assert m.version('iceoryx2') == '{ver}', m.version('iceoryx2')"
         );
         let ok = py.exists()
             && Command::new(&py)
@@ -89,6 +89,7 @@ fn python() -> &'static Path {
                     "--quiet",
                     &format!("iceoryx2=={ver}"),
                     "setuptools>=61",
+                    "wheel",
                 ]),
                 &format!("pip install iceoryx2=={ver} from PyPI (the Python client's dependency; CI needs PyPI access)"),
             );
