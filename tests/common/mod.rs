@@ -708,10 +708,11 @@ pub struct StreamRun {
 /// The daemon played the stream to its last sample, (nearly) every sample on the way (a time
 /// warp after missed periods plays fractional samples, so a few integers may be passed over).
 pub fn assert_played(r: &StreamRun, what: &str) {
-    assert_eq!(
-        r.last_played,
+    // (Past the newest sample the daemon extrapolates until the stale stop: played goes on.)
+    assert!(
+        r.last_played >= r.next_sequence - 1,
+        "{what}: the last sample {} not played ({} samples, {} played)",
         r.next_sequence - 1,
-        "{what}: the last sample played ({} samples, {} played)",
         r.track_samples,
         r.played_samples
     );
@@ -960,6 +961,10 @@ pub fn approach_and_track(
                     answers.push((newest, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
                 }
                 r.backlog_commands += 1;
+            }
+            if c.played_sequence >= first_track && c.played_sequence > r.last_played {
+                r.played_samples += 1;
+                r.last_played = c.played_sequence;
             }
             last = Some(*c);
         });
