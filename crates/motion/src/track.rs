@@ -4,16 +4,9 @@
 
 use super::*;
 
-/// Scalings of the convergence acceleration tried when the tracked sample itself is not
-/// admissible (0 = the continuation with the sample's ÿ). See [`TRACK_OMEGA_RAD_S`].
-const TRACK_APPROACH: [f64; 2] = [1.0, 0.0];
-
-/// Natural frequency of the convergence onto a stream the command does not meet (critically
-/// damped): the sample's position and velocity are not jumped to — the previous command fixes
-/// both — but reached through the acceleration, ÿ = ÿ_s + ω²(y_s − y) + 2ω(ẏ_s − ẏ), clamped to
-/// the task limits; e.g. after the extrapolation over a client's stall (0.04 mm, 0.8 mm/s off)
-/// the command is back on the stream within ~0.2 s, 0.05 m/s² of extra acceleration.
-const TRACK_OMEGA_RAD_S: f64 = 30.0;
+/// Fractions of the way from the commanded task's continuation to a tracked setpoint tried when
+/// the setpoint itself is not admissible (0 = the continuation with the setpoint's ÿ).
+const TRACK_APPROACH: [f64; 2] = [0.5, 0.0];
 
 impl MotionController {
     /// A setpoint's task state as sent.
@@ -144,19 +137,15 @@ impl MotionController {
                 let mut code = codes::OK;
                 if matches!(r, Err(codes::REJECT_UNSAFE | stop::LOOKAHEAD_ONLY)) {
                     // The sample is not consistent with the last command within the joint
-                    // limits (stream jitter, a step inside the jump tolerance, the end of an
-                    // extrapolation, a corner the joints cannot take): continue the command and
-                    // converge onto the stream through the acceleration.
+                    // limits (stream jitter, a step inside the jump tolerance, a corner the
+                    // joints cannot take): approach it partially this sample.
                     let (y_pred, yd_pred) = self.predicted();
-                    let w = TRACK_OMEGA_RAD_S;
-                    let e = (task.0 - y_pred) * (w * w) + (task.1 - yd_pred) * (2.0 * w);
                     for alpha in TRACK_APPROACH {
-                        let mut ydd = task.2 + e * alpha;
-                        for i in 0..5 {
-                            let a = self.p.task_a_max[i];
-                            ydd[i] = ydd[i].clamp(-a, a);
-                        }
-                        let t = (y_pred, yd_pred, ydd);
+                        let t = (
+                            y_pred + (task.0 - y_pred) * alpha,
+                            yd_pred + (task.1 - yd_pred) * alpha,
+                            task.2,
+                        );
                         r = self.attempt(t, true, true, false);
                         if r.is_ok() {
                             self.events.track_partial += 1;
