@@ -38,13 +38,13 @@
 //! `cli_daemon::bench_worst` prices the motion layer's worst cycle (`crates/motion/src/lib.rs`, "the work
 //! per cycle is bounded"): the daemon's default config, the demo's 30 ms milling path tracked
 //! from its start; at 30 states along the path (every 2 s) the state is cloned and one cycle is
-//! timed three ways, each `reps` times: the nominal tracking cycle (next sample); and the worst
+//! timed two ways, each `reps` times: the nominal tracking cycle (next sample); and the worst
 //! cycle — a `target` setpoint outside the workspace (every φz sample of the workspace check
 //! fails) arriving while tracking, with every gate verdict forced to "look-ahead only"
 //! (`InjectedFault::ForceGateLookahead`, the real verdict still computed): the tracking attempt,
-//! both partial approaches and all seven brake rungs are refused and the brake's re-run is
-//! published — 11 controller steps, 11 gate verdicts with their look-ahead IK, 3
-//! stopping-point IKs and the 73-sample workspace check. Reported: median / p99 / max of each,
+//! both partial approaches and all five brake rungs are refused and the first admissible rung
+//! (kept from its attempt) is published — 8 controller steps, 8 gate verdicts with their
+//! look-ahead IK, 3 stopping-point IKs and the 73-sample workspace check. Reported: median / p99 / max of each,
 //! the controller steps per cycle (counted), and the goal (worst-case median ≤ 250 µs).
 
 use motiongen_control::nullspace::{

@@ -2034,6 +2034,9 @@ fn add_events(e: &mut MotionEvents, f: &MotionEvents) {
     e.gate_refusals += f.gate_refusals;
     e.jumps_blended += f.jumps_blended;
     e.track_partial += f.track_partial;
+    for (a, b) in e.brake_rungs.iter_mut().zip(&f.brake_rungs) {
+        *a += b;
+    }
 }
 
 /// Cycles per block of [`fuzz`] (each block: a fresh controller and loop, the next [`Block`]).
@@ -2300,7 +2303,7 @@ pub fn fuzz_json(r: &FuzzReport) -> serde_json::Value {
             "lookahead_fallbacks": e.lookahead_fallbacks,
             "invariant_breaches": e.invariant_breaches, "slowed_retries": e.slowed_retries,
             "gate_refusals": e.gate_refusals, "jumps_blended": e.jumps_blended,
-            "track_partial": e.track_partial,
+            "track_partial": e.track_partial, "brake_rungs": e.brake_rungs,
         },
     })
 }

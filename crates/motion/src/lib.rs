@@ -9,12 +9,13 @@
 //!
 //! Rules (DESIGN.md §6): after construction nothing here allocates, locks, logs or does I/O
 //! (proven by the counting-allocator test over every fuzz world, `tests/faults_fuzz.rs`), and
-//! the work per cycle is bounded: at most 12 controller steps, each followed by one gate
+//! the work per cycle is bounded: at most **8 controller steps**, each followed by one gate
 //! verdict (Φ, plus the look-ahead's IK and J̃x⁻¹), 3 stopping-point IKs and one workspace
 //! check of 73 φz samples (a failed tracking attempt and its two partial approaches, then the
-//! whole brake ladder of `stop.rs` with its re-run). `motiongen bench worst` forces that path
-//! (counted: 11 controller steps) and reports its time (BENCHMARKS.md: 0.61 ms median on the
-//! project's VM; the 250 µs goal is not met yet).
+//! five rungs of the brake in `stop.rs`, whose admissible-only fallback is kept from its attempt,
+//! never re-run). `motiongen bench worst` forces that path (a target outside the workspace
+//! while tracking, every gate verdict forced to look-ahead-only; counted: 8 controller steps)
+//! and reports its time (BENCHMARKS.md: 236 µs median on the project's VM, goal ≤ 250 µs).
 //!
 //! # The output invariant
 //! Every command written is finite, inside the q, q̇ and q̈ limits, on the constraint manifold
@@ -172,6 +173,9 @@ pub struct MotionEvents {
     pub jumps_blended: u64,
     /// Tracked samples approached only partially ([`codes::TRACK_PARTIAL`]).
     pub track_partial: u64,
+    /// Stop cycles by the brake rung that was published (`stop.rs`; index = rung, the last
+    /// entry counts the admissible-only fallback).
+    pub brake_rungs: [u64; stop::RUNG_SLOTS],
 }
 
 /// What the task is doing.
@@ -214,6 +218,9 @@ fn wrap_pi(a: f64) -> f64 {
 pub struct MotionController {
     ctrl: NullspaceController,
     backup: NullspaceController,
+    /// The brake's first admissible-but-not-safe candidate of this stop cycle (controller state
+    /// after its step, its output and task), kept so that publishing it needs no re-run.
+    spare: Spare,
     model: HexapodModel,
     limits: JointLimitArrays<NQ>,
     p: MotionParams,
@@ -267,6 +274,19 @@ pub struct MotionController {
     steps_run: u64,
 }
 
+/// See [`MotionController::spare`].
+#[derive(Clone)]
+struct Spare {
+    /// Collect the next look-ahead-only candidate (set by the brake for its rungs).
+    collect: bool,
+    /// A candidate is held.
+    valid: bool,
+    ctrl: NullspaceController,
+    out: CtrlCommand,
+    status: Option<StepStatus>,
+    task: TaskState,
+}
+
 fn y_of(x: &Vector6<f64>) -> Vector5<f64> {
     Vector5::new(x[0], x[1], x[2], x[3], x[4])
 }
@@ -294,6 +314,14 @@ impl MotionController {
         let gen = OnlineSCurve::new(y0, &gen_params).map_err(|e| format!("task limits: {e:?}"))?;
         let mut me = Self {
             backup: ctrl.clone(),
+            spare: Spare {
+                collect: false,
+                valid: false,
+                ctrl: ctrl.clone(),
+                out: CtrlCommand::default(),
+                status: None,
+                task: (Vector5::zeros(), Vector5::zeros(), Vector5::zeros()),
+            },
             ctrl,
             model: *model,
             limits: model.joint_limits(),
@@ -466,16 +494,16 @@ impl MotionController {
         drift
     }
 
-    /// One controller step for `task`; on success (the gate passes the output — or, with
-    /// `accept_lookahead`, finds it admissible — and, if `check_stop_point`, the stopping point
-    /// is inside the limits) it becomes the command. On failure the controller state is
-    /// restored and the reason returned.
+    /// One controller step for `task`; on success (the gate passes the output and, if
+    /// `check_stop_point`, the stopping point is inside the limits) it becomes the command. On
+    /// failure the controller state is restored and the reason returned; while the brake
+    /// collects one (`spare.collect`), the first admissible-but-not-safe output is kept in the
+    /// spare slot.
     pub(crate) fn attempt(
         &mut self,
         task: TaskState,
         nullspace: bool,
         check_stop_point: bool,
-        accept_lookahead: bool,
     ) -> Result<(), u32> {
         let (y, yd, ydd) = task;
         if check_stop_point && !self.stopping_point_inside(&y, &yd) {
@@ -495,20 +523,23 @@ impl MotionController {
             Err(_) => Verdict::Fail,
         };
         match r {
-            Ok(st)
-                if verdict == Verdict::Pass
-                    || accept_lookahead && verdict == Verdict::Lookahead =>
-            {
-                if verdict == Verdict::Lookahead {
-                    self.events.lookahead_fallbacks += 1;
-                }
+            Ok(st) if verdict == Verdict::Pass => {
                 self.out = out;
                 self.have_out = true;
                 self.status = Some(st);
                 (self.y, self.yd, self.ydd) = task;
                 Ok(())
             }
-            Ok(_) => {
+            Ok(st) => {
+                if verdict == Verdict::Lookahead && self.spare.collect && !self.spare.valid {
+                    // Keep the brake's first admissible candidate (stop.rs): its step's state
+                    // moves to the spare, the pre-step state comes back from the backup.
+                    core::mem::swap(&mut self.spare.ctrl, &mut self.ctrl);
+                    self.spare.out = out;
+                    self.spare.status = Some(st);
+                    self.spare.task = task;
+                    self.spare.valid = true;
+                }
                 self.ctrl.clone_from(&self.backup);
                 self.events.gate_refusals += 1;
                 Err(if verdict == Verdict::Lookahead {
@@ -532,7 +563,7 @@ impl MotionController {
             TaskMode::Target => self.target_cycle(),
             TaskMode::Holding => {
                 let task = (self.y, Vector5::zeros(), Vector5::zeros());
-                if self.attempt(task, true, false, false).is_ok() {
+                if self.attempt(task, true, false).is_ok() {
                     if self.target_requested && self.target_goal == Some(self.y) {
                         codes::TARGET_REACHED
                     } else {

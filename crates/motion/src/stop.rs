@@ -11,22 +11,31 @@
 //! task limits `task_a_max`. Rungs, in order, each through the gate ([`super::gate`]):
 //! 1. f = 1 with the nullspace optimisation on (holds only);
 //! 2. f = 1 with φz braked;
-//! 3. f = 1/4; 4. f = 1/16; 5. f = 1/64 (stopping within 64 samples where λ = 1/dt);
-//! 6. f = 0 (coast);
-//! 7. the previous task acceleration kept (ÿ unchanged: the joint accelerations change by
+//! 3. f = 1/4;
+//! 4. f = 0 (coast);
+//! 5. the previous task acceleration kept (ÿ unchanged: the joint accelerations change by
 //!    O(dt) from the last safe command) — φz braked from rung 2 on.
 //!
-//! The first rung whose output is safe is published; if none is safe, the first admissible
-//! one is re-run and published (its look-ahead leaves a limit: counted in
-//! [`MotionEvents::lookahead_fallbacks`]); if none is even admissible the coast is published
-//! anyway and counted as an invariant breach ([`codes::BRAKE_BEYOND_LIMITS`],
-//! [`MotionEvents::invariant_breaches`]) — the fuzz asserts that this never happens. There is
-//! no relaxed pass and no rung above the task limits; at rest the command has exactly
-//! q̇ = q̈ = 0.
+//! (The fuzz publishes rungs 1-3 only: 240 000 cycles before this ladder was cut from seven
+//! rungs — f = 1/16 and 1/64 between 1/4 and the coast — published rungs 1-3 and, 43 times,
+//! the re-run of an admissible one; [`MotionEvents::brake_rungs`] counts them.)
 //!
-//! Bound: at most 8 controller steps per stop cycle (7 rungs + the re-run).
+//! The first rung whose output is safe is published; if none is safe, the first admissible
+//! one is published (its look-ahead leaves a limit: counted in
+//! [`MotionEvents::lookahead_fallbacks`]) as its attempt left it (kept in the spare slot, not
+//! re-run); if none is even admissible the coast is published anyway and counted as an
+//! invariant breach ([`codes::BRAKE_BEYOND_LIMITS`], [`MotionEvents::invariant_breaches`]) —
+//! the fuzz asserts that this never happens. There is no relaxed pass and no rung above the
+//! task limits; at rest the command has exactly q̇ = q̈ = 0.
+//!
+//! Bound: at most 5 controller steps per stop cycle (one per rung; 4 when φz is braked).
 
 use super::*;
+
+/// Brake rungs (see the module docs).
+const RUNGS: usize = 5;
+/// Entries of [`MotionEvents::brake_rungs`]: one per rung, and the admissible-only fallback.
+pub const RUNG_SLOTS: usize = RUNGS + 1;
 
 /// Internal: the attempt's output was admissible but not safe (look-ahead).
 pub(crate) const LOOKAHEAD_ONLY: u32 = u32::MAX - 1;
@@ -44,9 +53,7 @@ impl MotionController {
         let f = match rung {
             0 | 1 => 1.0,
             2 => 1.0 / 4.0,
-            3 => 1.0 / 16.0,
-            4 => 1.0 / 64.0,
-            5 => 0.0,
+            3 => 0.0,
             _ => return self.ydd,
         };
         -v0 * (f * lambda)
@@ -60,35 +67,43 @@ impl MotionController {
                 *v = 0.0;
             }
         }
-        const RUNGS: usize = 7;
         let mut done = None;
-        let mut admissible = None;
+        let mut spare_rung = 0;
+        self.spare.valid = false;
+        self.spare.collect = true;
         for rung in 0..RUNGS {
             let nullspace = rung == 0;
             if nullspace && stop_nullspace {
                 continue;
             }
             let ydd = self.brake_accel(rung, &v0);
-            match self.attempt((y0, v0, ydd), nullspace, false, false) {
+            let had_spare = self.spare.valid;
+            match self.attempt((y0, v0, ydd), nullspace, false) {
                 Ok(()) => {
                     done = Some(rung);
                     break;
                 }
-                Err(LOOKAHEAD_ONLY) if admissible.is_none() => admissible = Some(rung),
+                Err(LOOKAHEAD_ONLY) if !had_spare && self.spare.valid => spare_rung = rung,
                 Err(_) => {}
             }
         }
-        if done.is_none() {
-            if let Some(rung) = admissible {
-                let ydd = self.brake_accel(rung, &v0);
-                if self.attempt((y0, v0, ydd), rung == 0, false, true).is_ok() {
-                    done = Some(rung);
-                }
-            }
+        self.spare.collect = false;
+        let fallback = done.is_none() && self.spare.valid;
+        if fallback {
+            // No rung was safe: the first admissible one, as its attempt left it.
+            core::mem::swap(&mut self.ctrl, &mut self.spare.ctrl);
+            self.out = self.spare.out;
+            self.have_out = true;
+            self.status = self.spare.status;
+            (self.y, self.yd, self.ydd) = self.spare.task;
+            self.events.lookahead_fallbacks += 1;
+            done = Some(spare_rung);
         }
+        self.spare.valid = false;
         let Some(rung) = done else {
             return self.brake_beyond_limits(y0, v0);
         };
+        self.events.brake_rungs[if fallback { RUNG_SLOTS - 1 } else { rung }] += 1;
         if rung > usize::from(!stop_nullspace) {
             self.events.stop_fallbacks += 1;
         }

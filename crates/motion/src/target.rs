@@ -105,7 +105,7 @@ impl MotionController {
             // singularity). The approach has priority: φz is braked until it arrives.
             self.target_ns_paused = true;
         }
-        match self.attempt(task, !self.target_ns_paused, true, false) {
+        match self.attempt(task, !self.target_ns_paused, true) {
             Ok(()) => {
                 self.feed = feed;
                 if self.gen.target().is_none() && self.at_rest_task() {

@@ -117,7 +117,7 @@ impl MotionController {
         let Some((task, clock)) = self.aligned() else {
             // No sample at all (cannot happen while tracking): the commanded task continued.
             let (y, yd) = self.predicted();
-            return match self.attempt((y, yd, self.ydd), true, true, false) {
+            return match self.attempt((y, yd, self.ydd), true, true) {
                 Ok(()) => codes::OK,
                 Err(code) => self.refuse_and_stop(code),
             };
@@ -133,7 +133,7 @@ impl MotionController {
             }
             Err(code) => self.refuse_and_stop(code),
             Ok(task) => {
-                let mut r = self.attempt(task, true, true, false);
+                let mut r = self.attempt(task, true, true);
                 let mut code = codes::OK;
                 if matches!(r, Err(codes::REJECT_UNSAFE | stop::LOOKAHEAD_ONLY)) {
                     // The sample is not consistent with the last command within the joint
@@ -146,7 +146,7 @@ impl MotionController {
                             yd_pred + (task.1 - yd_pred) * alpha,
                             task.2,
                         );
-                        r = self.attempt(t, true, true, false);
+                        r = self.attempt(t, true, true);
                         if r.is_ok() {
                             self.events.track_partial += 1;
                             code = codes::TRACK_PARTIAL;
