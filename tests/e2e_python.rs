@@ -375,15 +375,37 @@ fn python_client_streams_the_milling_path() {
         at_end.x[5] / DEG
     );
 
+    // The typed helpers of the installed package on the same daemon (idle, holding at the end
+    // of the milling stream): a second stream by `Client.stream`, then `hold`.
+    let out = run(
+        Command::new(py).args(["-I", "-c", HELPERS, &prefix]),
+        "python -I -c HELPERS (typed helpers of the installed package)",
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let j: serde_json::Value = text
+        .lines()
+        .find_map(|l| l.strip_prefix("HELPERS "))
+        .map(|l| serde_json::from_str(l).unwrap())
+        .unwrap_or_else(|| panic!("no HELPERS line in {text}"));
+    report(format!("python: typed helpers: {j}"));
+    assert_eq!(j["problems"].as_u64(), Some(0), "{j}");
+    assert!(j["commands"].as_u64().unwrap() >= 300, "{j}");
+    assert!(
+        (j["moved_x_mm"].as_f64().unwrap() - 2.0).abs() < 1e-6,
+        "{j}"
+    );
+    assert_eq!(j["held"], true, "{j}");
+    assert_eq!(j["rejected"].as_u64(), Some(0), "{j}");
+
     watcher = d.connect(Duration::from_secs(5));
     let (st, exit, stdout) = terminate(&mut d, &mut watcher, None);
     report(format!("python: daemon final status: {}", status_line(&st)));
     assert!(exit.success(), "{exit}: {stdout}");
     check_counters(&st);
-    // The stream ended by its flag, not by a timeout.
+    // Both streams (the script's and the helpers') ended by their flag, not by a timeout.
     assert_eq!(
         (st.stream_ends, st.stale_events),
-        (1, 0),
+        (2, 0),
         "stream ends / stale events"
     );
     assert_eq!(
@@ -400,6 +422,52 @@ fn python_client_streams_the_milling_path() {
         t_test.elapsed().as_secs_f64()
     ));
 }
+
+/// The typed helpers (`robot_info`, `stream`, `hold`) against a daemon at rest: a 0.3 s
+/// minimum-jerk move of +2 mm in x from the current pose, played to its end sample, then a
+/// hold; every command through
+/// the package's `CommandChecker` with the daemon's own limits. Prints one `HELPERS {json}` line.
+const HELPERS: &str = r#"
+import json, sys, time
+import motiongen_client as mg
+c = mg.Client.connect(sys.argv[1], wait_s=5.0)
+chk = mg.CommandChecker(c.robot_info().limits())
+last, t0 = None, time.monotonic()
+while last is None and time.monotonic() - t0 < 2.0:
+    last = c.latest_command()
+    time.sleep(0.002)
+y0 = list(last.x[:5])
+T, n, dx = 0.3, 300, 2e-3
+def sample(k):
+    u = k / n
+    s, sd, sdd = 10*u**3 - 15*u**4 + 6*u**5, (30*u**2 - 60*u**3 + 30*u**4) / T, (60*u - 180*u**2 + 120*u**3) / T**2
+    return ([y0[0] + dx*s] + y0[1:], [dx*sd, 0, 0, 0, 0], [dx*sdd, 0, 0, 0, 0])
+seen = []
+def absorb(cmds):
+    for m in cmds:
+        chk.check(m)
+        seen.append(m)
+seq = c.stream([sample(k) for k in range(n + 1)], 1, on_commands=absorb)
+# The daemon may play a few samples behind the sender: a hold now would stop short of the end.
+t0 = time.monotonic()
+while not (seen and seen[-1].played_sequence >= seq - 1) and time.monotonic() - t0 < 2.0:
+    time.sleep(0.001)
+    absorb(c.receive_commands())
+held = False
+for k in range(300):
+    c.hold(seq + k)
+    time.sleep(0.001)
+    absorb(c.receive_commands())
+    if seen and seen[-1].status in (mg.STATUS_HOLDING, mg.STATUS_TARGET_REACHED):
+        held = True
+        break
+end = seen[-1]
+rejected = sum(1 for m in seen if m.status in (mg.STATUS_REJECT_STREAM_START, mg.STATUS_REJECT_JUMP))
+print("HELPERS " + json.dumps({"problems": chk.problems(), "commands": len(seen), "held": held,
+      "moved_x_mm": (end.x[0] - y0[0]) * 1e3, "rejected": rejected,
+      "last_status": end.status}), flush=True)
+c.close()
+"#;
 
 /// Python side of the refusal test: create the three services under PREFIX with ABI version
 /// `ABI_VERSION + 1`, check that the Python client refuses them, tell the Rust side, wait for stdin to close.

@@ -24,6 +24,9 @@ import json
 import math
 import sys
 import time
+from typing import Callable, Iterable, List, Optional, Sequence, Tuple
+
+Vec5 = Sequence[float]
 
 try:
     import iceoryx2 as iox2
@@ -242,6 +245,16 @@ def setpoint(mode: int, sequence: int, y, yd=(0.0,) * 5, ydd=(0.0,) * 5,
     return sp
 
 
+def _sleep_until_ns(deadline_ns: int) -> None:
+    """Sleep to an absolute CLOCK_MONOTONIC deadline (coarse sleep, then a short spin)."""
+    while True:
+        left = deadline_ns - monotonic_ns()
+        if left <= 0:
+            return
+        if left > 300_000:
+            time.sleep((left - 200_000) * 1e-9)
+
+
 class ConnectError(Exception):
     """Connecting to the daemon failed."""
 
@@ -368,6 +381,78 @@ class Client:
         ``end_of_stream`` on the last sample of a track stream ends it without a stale stop)."""
         self._publisher.send_copy(setpoint(mode, sequence, y, yd, ydd,
                                            end_of_stream=end_of_stream))
+
+    # Typed helpers, one per mode (docs/ABI.md "Modes"). Every helper sends exactly one setpoint
+    # with the given ``sequence``: the sample number in periods (sequence = time, ABI.md
+    # "Streams"), strictly increasing across all modes of one client.
+
+    def track(self, sequence: int, y: Vec5, yd: Vec5 = (0.0,) * 5, ydd: Vec5 = (0.0,) * 5,
+              end_of_stream: bool = False) -> None:
+        """One sample of a track stream: task pose ``y`` (x, y, z m; A, B rad) with its rate and
+        acceleration. The first sample must continue the task (status 7 otherwise); the last one
+        carries ``end_of_stream=True``."""
+        self.send(MODE_TRACK, sequence, y, yd, ydd, end_of_stream=end_of_stream)
+
+    def target(self, sequence: int, goal: Vec5) -> None:
+        """Drive to ``goal`` with the daemon's jerk-limited generator (status 24 once reached);
+        re-send every period while the approach should go on."""
+        self.send(MODE_TARGET, sequence, goal)
+
+    def hold(self, sequence: int) -> None:
+        """Controlled stop, then hold the pose (status 20, then 21)."""
+        self.send(MODE_HOLD, sequence, (0.0,) * 5)
+
+    def stop(self, sequence: int) -> None:
+        """Controlled stop along the current motion (status 20, then 21)."""
+        self.send(MODE_STOP, sequence, (0.0,) * 5)
+
+    def approach(self, goal: Vec5, first_sequence: int, period_s: float = 1e-3,
+                 timeout_s: float = 30.0, settle_periods: int = 5,
+                 on_commands: Optional[Callable[[List["JointCommand"]], None]] = None
+                 ) -> Tuple[int, bool]:
+        """Send ``target(goal)`` once per period until the daemon answers status 24
+        (``TARGET_REACHED``) with the pose at the goal for ``settle_periods`` answers in a row, or
+        ``timeout_s`` passes. Returns (next sequence, reached). ``on_commands`` sees every
+        received command batch (e.g. a ``CommandChecker``)."""
+        seq = first_sequence
+        period_ns = int(round(period_s * 1e9))
+        t0 = time.monotonic()
+        next_ns = monotonic_ns()
+        in_a_row = 0
+        while in_a_row <= settle_periods:
+            self.target(seq, goal)
+            seq += 1
+            next_ns += period_ns
+            _sleep_until_ns(next_ns)
+            cmds = self.receive_commands()
+            if on_commands is not None and cmds:
+                on_commands(cmds)
+            if cmds:
+                c = cmds[-1]
+                d = max(abs(c.x[i] - goal[i]) for i in range(N_TASK))
+                at = c.status == STATUS_TARGET_REACHED and d < 1e-9
+                in_a_row = in_a_row + 1 if at else 0
+            if time.monotonic() - t0 > timeout_s:
+                return seq, False
+        return seq, True
+
+    def stream(self, samples: Iterable[Tuple[Vec5, Vec5, Vec5]], first_sequence: int,
+               period_s: float = 1e-3,
+               on_commands: Optional[Callable[[List["JointCommand"]], None]] = None) -> int:
+        """Stream ``samples`` ((y, yd, ydd) per period) as one track stream at absolute
+        deadlines, one sample per period, the last one flagged end of stream. The sequence
+        advances by one per period; a late sender still numbers by time (ABI.md "Streams").
+        Returns the next free sequence."""
+        items = list(samples)
+        period_ns = int(round(period_s * 1e9))
+        t0 = monotonic_ns() + period_ns
+        for k, (y, yd, ydd) in enumerate(items):
+            _sleep_until_ns(t0 + k * period_ns)
+            self.track(first_sequence + k, y, yd, ydd, end_of_stream=k == len(items) - 1)
+            cmds = self.receive_commands()
+            if on_commands is not None and cmds:
+                on_commands(cmds)
+        return first_sequence + len(items)
 
     def robot_info(self, wait_s: float = 2.0) -> "RobotInfo":
         """The daemon's robot description (``{prefix}/robot_info``), waiting up to ``wait_s``."""

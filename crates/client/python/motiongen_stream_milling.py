@@ -92,9 +92,9 @@ def main():
     last = None
     max_cond = 0.0
 
-    def receive():
+    def absorb(cmds):
         nonlocal last, max_cond
-        for c in client.receive_commands():
+        for c in cmds:
             chk.check(c)
             if dump is not None:
                 dump.append(bytes(c))
@@ -102,29 +102,21 @@ def main():
             if c.daemon_state == mg.STATE_TRACKING and math.isfinite(c.h):
                 max_cond = max(max_cond, c.h)
 
+    def receive():
+        absorb(client.receive_commands())
+
     def line(t, c):
         print(f"t {t:7.2f} s  phi_z {c.x[5] / DEG:8.2f} deg  cond {c.h:8.2f}  "
               f"state {mg.STATE_NAMES.get(c.daemon_state, '?')}  status {c.status}", flush=True)
 
-    # 1. Approach the start with a target setpoint, re-sent every period.
-    seq = 1
-    goal = rows[0][1]
+    # 1. Approach the start with a target setpoint, re-sent every period until status 24.
     t_start = time.monotonic()
-    next_ns = mg.monotonic_ns()
-    arrived_for = 0
-    while arrived_for <= 5:
-        client.send(mg.MODE_TARGET, seq, goal)
-        seq += 1
-        next_ns += period
-        sleep_until(next_ns)
-        receive()
-        if last is not None:
-            d = max(abs(last.x[i] - goal[i]) for i in range(5))
-            reached = last.status == mg.STATUS_TARGET_REACHED and d < 1e-9
-            arrived_for = arrived_for + 1 if reached else 0
-        if time.monotonic() - t_start > 30.0:
-            print("motiongen-stream-milling: the daemon did not reach the start within 30 s", file=sys.stderr)
-            return 1
+    seq, reached = client.approach(rows[0][1], 1, period_s=a.period_ms * 1e-3, timeout_s=30.0,
+                                   on_commands=absorb)
+    if not reached:
+        print("motiongen-stream-milling: the daemon did not reach the start within 30 s",
+              file=sys.stderr)
+        return 1
     approach_s = time.monotonic() - t_start
     print(f"at the start after {approach_s:.3f} s; tracking {len(rows)} samples "
           f"({rows[-1][0] - rows[0][0]:.2f} s)", flush=True)
@@ -139,7 +131,7 @@ def main():
         sleep_until(deadline)
         if mg.monotonic_ns() > deadline + period:
             late += 1
-        client.send(mg.MODE_TRACK, seq, y, yd, ydd, end_of_stream=k == len(rows) - 1)
+        client.track(seq, y, yd, ydd, end_of_stream=k == len(rows) - 1)
         seq += 1
         receive()
         if last is not None and t >= next_print:
