@@ -824,25 +824,12 @@ fn with_on_jump_blend_jumps_are_approached_by_the_generator_never_a_jump_in_q() 
     r.assert_no_jump_in_q(from);
 }
 
-/// Issue 13: a client publishing at 10× the loop rate (10 kHz: ten setpoints per period with
-/// consecutive sequences, samples dt/10 apart) streams the whole milling path through the real
-/// loop (approach of the path start, then tracking, then rest). The loop takes the newest of
-/// each period's ten (nine superseded); every command is checked by the invariant, sample to
-/// sample.
-#[test]
-#[ignore = "issue 13/11 open: a 10 kHz client numbering every 0.1 ms sample is out of the ABI (sequence = 1 ms sample): no command breaks the invariant, but the path is rejected as jumps (status 10) and not completed; see the session-3 note"]
-fn a_10_khz_client_streaming_the_milling_path_gets_only_commands_inside_the_invariant() {
-    let mut r = Rig::new(World::Milling);
-    r.strict = false;
-    let (_, traj, dt) = common::milling();
-    const RATE: u64 = 10;
-    let sub = dt / RATE as f64;
-    r.hold(20);
-    // 1. Approach the path start with target setpoints at 10 kHz.
-    let goal: [f64; 5] = traj.sample(0.0).0.y.into();
+/// Approach the milling path's start with `rate` target setpoints per period (consecutive
+/// sequences from the rig's counter), until 5 commands in a row sit exactly at the goal.
+fn approach_path_start(r: &mut Rig, goal: [f64; 5], rate: u64) {
     let mut at = 0;
     for _ in 0..20_000 {
-        let msgs: Vec<TaskSetpoint> = (0..RATE)
+        let msgs: Vec<TaskSetpoint> = (0..rate)
             .map(|_| r.sp(SetpointMode::Target, goal, [0.0; 5], [0.0; 5]))
             .collect();
         let c = r.cycle(&msgs);
@@ -852,11 +839,143 @@ fn a_10_khz_client_streaming_the_milling_path_gets_only_commands_inside_the_inva
             0
         };
         if at > 5 {
-            break;
+            return;
         }
     }
-    assert!(at > 5, "did not arrive at the path start");
-    // 2. Track: per period the next ten samples of the path.
+    panic!("did not arrive at the path start");
+}
+
+/// Issue 13: a client publishing at 10× the loop rate (10 kHz) that numbers its samples by time,
+/// as docs/ABI.md says (`sequence` = the 1 ms sample its state belongs to: ten messages per
+/// sequence, the first at the sample's own time, the rest 0.1-0.9 ms later, the client's phase
+/// 0.3 ms off the loop's). The daemon takes the first of each sequence and ignores the other
+/// nine (`rejected_sequence`): the whole milling path streams, every command passes the
+/// invariant sample to sample, and the commands are **bit-identical** to those of a 1 kHz
+/// client sending one sample per period.
+#[test]
+fn a_10_khz_client_numbering_by_time_streams_the_milling_path_exactly_as_a_1_khz_client() {
+    let (_, traj, dt) = common::milling();
+    const RATE: u64 = 10;
+    const PHASE: u64 = 3; // the client's 0.1 ms ticks the loop's period starts late by
+    let sub = dt / RATE as f64;
+    let goal: [f64; 5] = traj.sample(0.0).0.y.into();
+    let n = (traj.duration_s() / dt).round() as u64; // samples 0..=n
+    let mut runs = Vec::new();
+    for rate in [1, RATE] {
+        let mut r = Rig::new(World::Milling);
+        r.hold(20);
+        approach_path_start(&mut r, goal, rate);
+        let base = r.seq + 1; // the sequence of path sample 0
+        let from = r.log.len();
+        // Loop period p receives the client's ticks 10p - PHASE ..= 10p + 9 - PHASE (at 1 kHz:
+        // sample p only). Tick j of sample k is the state at k·dt + j·sub, sequence base + k.
+        for p in 0..=n + 1 {
+            let msgs: Vec<TaskSetpoint> = if rate == 1 {
+                (p <= n).then_some(p).into_iter().collect::<Vec<_>>()
+            } else {
+                (0..RATE)
+                    .map(|i| (RATE * p + i).checked_sub(PHASE))
+                    .flatten()
+                    .filter(|tick| tick / RATE <= n)
+                    .collect()
+            }
+            .into_iter()
+            .map(|tick| {
+                let (k, j) = if rate == 1 {
+                    (tick, 0)
+                } else {
+                    (tick / RATE, tick % RATE)
+                };
+                let t = k as f64 * dt + j as f64 * sub;
+                let (sp, _) = traj.sample(t);
+                TaskSetpoint::new(
+                    base + k,
+                    0,
+                    SetpointMode::Track,
+                    sp.y.into(),
+                    sp.yd.into(),
+                    sp.ydd.into(),
+                )
+            })
+            .collect();
+            r.cycle(&msgs);
+        }
+        // The last sample again (one per period, at rest) until the nullspace motion settles.
+        let (end, _) = traj.sample(traj.duration_s());
+        for k in n + 2..n + 200 {
+            let m = TaskSetpoint::new(
+                base + k,
+                0,
+                SetpointMode::Track,
+                end.y.into(),
+                [0.0; 5],
+                [0.0; 5],
+            );
+            r.cycle(&[m]);
+        }
+        let s = r.counters();
+        let last = *r.log.last().unwrap();
+        let statuses: std::collections::BTreeMap<u32, u64> =
+            r.log[from..].iter().fold(Default::default(), |mut m, c| {
+                *m.entry(c.status).or_insert(0) += 1;
+                m
+            });
+        println!(
+            "{rate} kHz client numbering by time: {} commands, statuses {statuses:?}; accepted {}, rejected_sequence {}, superseded {}; invariant violations {}; final x {:?}",
+            r.log.len() - from,
+            s.setpoints_accepted,
+            s.rejected_sequence,
+            s.setpoints_superseded,
+            r.inv.violations(),
+            &last.x
+        );
+        assert_eq!(r.inv.violations(), 0, "{:?}", r.inv.s.first_violation);
+        assert!(
+            (0..5).all(|i| (last.x[i] - end.y[i]).abs() < 1e-12),
+            "ends at the path's end: {:?} vs {:?}",
+            &last.x[..5],
+            end.y
+        );
+        assert!(
+            statuses
+                .keys()
+                .all(|c| [codes::OK, codes::DEGRADED_SINGULAR].contains(c)),
+            "{statuses:?}"
+        );
+        if rate == RATE {
+            // Nine of every ten ignored (the first sequence's earlier ticks are too).
+            assert!(
+                s.rejected_sequence >= (RATE - 1) * n,
+                "rejected_sequence {} for {n} samples",
+                s.rejected_sequence
+            );
+        }
+        runs.push(r.log[from..].to_vec());
+    }
+    let (a, b) = (&runs[0], &runs[1]);
+    assert_eq!(a.len(), b.len());
+    for (k, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!(
+            x.q == y.q && x.qd == y.qd && x.qdd == y.qdd && x.x == y.x && x.status == y.status,
+            "command {k} differs between the 1 kHz and the 10 kHz client"
+        );
+    }
+}
+
+/// Issue 13: a client publishing at 10 kHz that numbers every 0.1 ms sample with `sequence` + 1
+/// (out of the ABI: it runs ahead of its own path ten times) gets a clear refusal — its samples
+/// do not continue the commanded task (status 10, `REJECT_JUMP`, counted) — and never an unsafe
+/// command: every command passes the invariant sample to sample, the task stops inside the
+/// limits and comes to rest. (Superseded: nine of every ten samples arrive in the same period.)
+#[test]
+fn a_10_khz_client_numbering_every_0_1_ms_is_refused_and_only_safe_commands_go_out() {
+    let mut r = Rig::new(World::Milling);
+    let (_, traj, dt) = common::milling();
+    const RATE: u64 = 10;
+    let sub = dt / RATE as f64;
+    r.hold(20);
+    let goal: [f64; 5] = traj.sample(0.0).0.y.into();
+    approach_path_start(&mut r, goal, RATE);
     let from = r.log.len();
     let n = (traj.duration_s() / sub).round() as u64 + 1;
     let mut statuses = std::collections::BTreeMap::new();
@@ -877,42 +996,42 @@ fn a_10_khz_client_streaming_the_milling_path_gets_only_commands_inside_the_inva
         let c = r.cycle(&msgs);
         *statuses.entry(c.status).or_insert(0u64) += 1;
     }
-    // 3. The last sample again until at rest.
-    let (end, _) = traj.sample(traj.duration_s());
-    for _ in 0..200 {
-        let m = r.sp(SetpointMode::Track, end.y.into(), [0.0; 5], [0.0; 5]);
-        r.cycle(&[m]);
+    // The client falls silent: the daemon ends at rest whatever it did before.
+    for _ in 0..2_000 {
+        r.cycle(&[]);
     }
     let last = *r.log.last().unwrap();
     let s = r.counters();
     let i = &r.inv.s;
     println!(
-        "10 kHz milling: {} commands while tracking, statuses {statuses:?}; superseded {}, accepted {}; invariant: {} violations (outside limits {}, position steps {}, velocity jumps {}, velocity steps {}), max |dqd|/(qdd_max dt) {:.3}, max |dq - qd dt|/(qdd_max dt^2/2) {:.3}, first {:?}; worst {:#?}; motion events {:?}",
+        "10 kHz client numbering every 0.1 ms: {} commands, statuses {statuses:?}; superseded {}, accepted {}, jump rejections {}; invariant: {} violations (outside limits {}, position steps {}, velocity jumps {}, velocity steps {}), max |dqd|/(qdd_max dt) {:.3}; motion events {:?}",
         r.log.len() - from,
         s.setpoints_superseded,
         s.setpoints_accepted,
+        r.ctl.rejections()[codes::REJECT_JUMP as usize],
         r.inv.violations(),
         i.outside_limits,
         i.position_steps,
         i.velocity_jumps,
         i.velocity_steps,
         i.max_step_acceleration_ratio,
-        i.max_position_step_ratio,
-        i.first_violation,
-        i.worst_steps,
         r.ctl.events()
     );
-    assert!(s.setpoints_superseded >= 9 * (n / RATE) - 10, "{s:?}");
     assert_eq!(
         r.inv.violations(),
         0,
         "first violation: {:?}",
         r.inv.s.first_violation
     );
+    assert_eq!(r.ctl.events().invariant_breaches, 0);
     assert!(
-        (0..5).all(|i| (last.x[i] - end.y[i]).abs() < 1e-9),
-        "ends at the path's end: {:?} vs {:?}",
-        &last.x[..5],
-        end.y
+        r.ctl.rejections()[codes::REJECT_JUMP as usize] > 0
+            && statuses.contains_key(&codes::REJECT_JUMP),
+        "the client was told: {statuses:?}"
+    );
+    assert!(s.setpoints_superseded >= 9 * (n / RATE) - 10, "{s:?}");
+    assert!(
+        last.qd.iter().all(|v| *v == 0.0) && last.qdd.iter().all(|v| *v == 0.0),
+        "at rest at the end"
     );
 }
