@@ -874,8 +874,7 @@ fn a_10_khz_client_numbering_by_time_streams_the_milling_path_exactly_as_a_1_khz
                 (p <= n).then_some(p).into_iter().collect::<Vec<_>>()
             } else {
                 (0..RATE)
-                    .map(|i| (RATE * p + i).checked_sub(PHASE))
-                    .flatten()
+                    .filter_map(|i| (RATE * p + i).checked_sub(PHASE))
                     .filter(|tick| tick / RATE <= n)
                     .collect()
             }
