@@ -344,6 +344,9 @@ pub struct NullspaceController {
     last: JointCommand,
     has_last: bool,
     steps: u64,
+    /// Fraction of the q̈ limits φ̈z is planned within when below `params.limit_margin`
+    /// (1 outside [`Self::brake_step`]).
+    acc_margin: f64,
 }
 
 /// Result of evaluating the task part at a pose.
@@ -381,6 +384,7 @@ impl NullspaceController {
             last: JointCommand::default(),
             has_last: false,
             steps: 0,
+            acc_margin: 1.0,
         })
     }
 
@@ -572,7 +576,7 @@ impl NullspaceController {
         let mut task_ok = true;
         for i in 0..NQ {
             let d = te.j6[i];
-            let amax = m * self.limits.qdd_max[i];
+            let amax = m.min(self.acc_margin) * self.limits.qdd_max[i];
             task_ok &= acc.constrain(te.a0[i], d, -amax, amax);
             let vmax = m * self.limits.qd_max[i];
             task_ok &= vel.constrain(te.qd[i] + te.a0[i] * dt, d * dt, -vmax, vmax);
@@ -753,6 +757,25 @@ impl NullspaceController {
         let saved = self.params.redundancy_enabled;
         self.params.redundancy_enabled = false;
         let r = self.step(sp, out);
+        self.params.redundancy_enabled = saved;
+        r
+    }
+
+    /// [`Self::hold_step`] with φ̈z planned inside `acc_margin` (if below the configured
+    /// `limit_margin`) of the joint acceleration limits (velocity and position limits keep the
+    /// configured margin): a brake of φz that leaves the joints headroom for the change of the
+    /// manifold's curvature over the next samples (the motion layer's controlled stops).
+    pub fn brake_step(
+        &mut self,
+        sp: &TaskSetpoint,
+        out: &mut JointCommand,
+        acc_margin: f64,
+    ) -> Result<StepStatus, StepError> {
+        let saved = self.params.redundancy_enabled;
+        self.params.redundancy_enabled = false;
+        self.acc_margin = acc_margin;
+        let r = self.step(sp, out);
+        self.acc_margin = 1.0;
         self.params.redundancy_enabled = saved;
         r
     }

@@ -516,7 +516,8 @@ impl MotionController {
         let r = if nullspace {
             self.ctrl.step(&sp, &mut out)
         } else {
-            self.ctrl.hold_step(&sp, &mut out)
+            self.ctrl
+                .brake_step(&sp, &mut out, stop::BRAKE_LIMIT_MARGIN)
         };
         let verdict = match r {
             Ok(_) => self.verdict(&out),

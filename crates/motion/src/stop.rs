@@ -32,6 +32,17 @@
 
 use super::*;
 
+/// Fraction of the joint acceleration limits within which a step with φz braked plans its φ̈z
+/// ([`NullspaceController::brake_step`]; the controller's own `limit_margin`, 0.98 by default,
+/// still holds for the velocity and position limits).
+/// Braking φz "as hard as the joints allow" put the most-limited joint at 98 % of its q̈ limit;
+/// near a passive joint with high curvature the next sample's velocity step then exceeds
+/// q̈_max·dt whatever the next rung does (the look-ahead refuses every rung, and one cycle later
+/// no rung is admissible). Replaying the fuzz blocks of the 10⁷ run that had invariant breaches
+/// (seed 1: blocks 12 and 146, milling worlds) with 0.9: 0 breaches, 0 violations (were 8 and
+/// 27 breaches).
+pub(crate) const BRAKE_LIMIT_MARGIN: f64 = 0.9;
+
 /// Brake rungs (see the module docs).
 const RUNGS: usize = 5;
 /// Entries of [`MotionEvents::brake_rungs`]: one per rung, and the admissible-only fallback.
