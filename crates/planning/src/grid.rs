@@ -1,0 +1,511 @@
+//! The planner's performance map: h = cond(J_x⁻¹) on a grid of path columns s_i × φz values,
+//! with every cell whose pose puts a joint outside its position limit (or where the IK fails)
+//! marked excluded (h = +∞). The same quantity as `motiongen_control::analysis::perf_map`
+//! (Cardan-rate J_x⁻¹, 2-norm condition number), but at given path coordinates s (the path's
+//! geometry, independent of its timing, so the map survives a re-timing) and with a faster
+//! condition number ([`cond6_jacobi`], one-sided Jacobi instead of nalgebra's bidiagonal SVD;
+//! equal to `criteria::cond6` to 1e-9 relative below cond 10⁴, tested).
+//!
+//! Cold code: allocates its result and runs on scoped threads.
+
+use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, NQ};
+use motiongen_kinematics::rotation::{cardan_rate_matrix, cardan_xyz_to_matrix};
+use nalgebra::{Matrix6, Vector3, Vector5, Vector6};
+
+/// 2-norm condition number σ_max/σ_min of a 6 × 6 matrix by one-sided (Hestenes) Jacobi
+/// (see [`WarmCond`]), cold-started.
+pub fn cond6_jacobi(m: &Matrix6<f64>) -> f64 {
+    WarmCond::new().cond(m)
+}
+
+/// One-sided (Hestenes) Jacobi for the 2-norm condition number of 6 × 6 matrices, warm-started
+/// from the right singular vectors V of the previous call: J·V_prev has nearly orthogonal
+/// columns when J is close to the previous matrix (neighbouring map cells, consecutive 1 ms
+/// samples), so one or two sweeps suffice. The columns of J·V are rotated pairwise until
+/// mutually orthogonal (V accumulates the rotations); the singular values are their norms.
+/// Squared column norms are updated with each rotation (α' = α − tγ, β' = β + tγ) and
+/// recomputed at each sweep; the iteration ends after a sweep in which every pair was
+/// orthogonal to 1e-10 relative (the singular values are then accurate to rounding: the error
+/// is quadratic in it). Any orthogonal V gives the same singular values, so the warm start
+/// changes the cost, not the result. At most 30 sweeps; +∞ for a singular, non-finite or
+/// non-converged matrix (V is then reset to I).
+#[derive(Clone, Copy, Debug)]
+pub struct WarmCond {
+    v: [[f64; 6]; 6], // v[col][row]
+}
+
+impl Default for WarmCond {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl WarmCond {
+    /// Start from V = I.
+    pub fn new() -> Self {
+        let mut v = [[0.0; 6]; 6];
+        for (i, c) in v.iter_mut().enumerate() {
+            c[i] = 1.0;
+        }
+        Self { v }
+    }
+
+    /// σ_max/σ_min of `m`.
+    pub fn cond(&mut self, m: &Matrix6<f64>) -> f64 {
+        let r = self.cond_inner(m);
+        if !r.is_finite() {
+            *self = Self::new();
+        }
+        r
+    }
+
+    fn cond_inner(&mut self, m: &Matrix6<f64>) -> f64 {
+        if !m.iter().all(|v| v.is_finite()) {
+            return f64::INFINITY;
+        }
+        // a = J·V, column-major.
+        let mut a = [[0.0f64; 6]; 6];
+        for (c, col) in a.iter_mut().enumerate() {
+            let vc = &self.v[c];
+            for (r, x) in col.iter_mut().enumerate() {
+                let mut s = 0.0;
+                for (k, vk) in vc.iter().enumerate() {
+                    s += m[(r, k)] * vk;
+                }
+                *x = s;
+            }
+        }
+        let v = &mut self.v;
+        let dot = |x: &[f64; 6], y: &[f64; 6]| -> f64 {
+            x[0] * y[0] + x[1] * y[1] + x[2] * y[2] + x[3] * y[3] + x[4] * y[4] + x[5] * y[5]
+        };
+        let mut nrm = [0.0f64; 6];
+        let mut converged = false;
+        for _ in 0..30 {
+            for (n, col) in nrm.iter_mut().zip(&a) {
+                *n = dot(col, col);
+            }
+            let mut rotated = false;
+            for p in 0..5 {
+                for q in p + 1..6 {
+                    let gamma = dot(&a[p], &a[q]);
+                    let (alpha, beta) = (nrm[p], nrm[q]);
+                    if gamma.abs() <= 1e-10 * (alpha * beta).sqrt() {
+                        continue;
+                    }
+                    rotated = true;
+                    let zeta = (beta - alpha) / (2.0 * gamma);
+                    let t = if zeta == 0.0 {
+                        1.0
+                    } else {
+                        zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt())
+                    };
+                    let c = 1.0 / (1.0 + t * t).sqrt();
+                    let s = c * t;
+                    let (ap, aq) = (a[p], a[q]);
+                    let (vp, vq) = (v[p], v[q]);
+                    for r in 0..6 {
+                        a[p][r] = c * ap[r] - s * aq[r];
+                        a[q][r] = s * ap[r] + c * aq[r];
+                        v[p][r] = c * vp[r] - s * vq[r];
+                        v[q][r] = s * vp[r] + c * vq[r];
+                    }
+                    nrm[p] = alpha - t * gamma;
+                    nrm[q] = beta + t * gamma;
+                }
+            }
+            if !rotated {
+                converged = true;
+                break;
+            }
+        }
+        if !converged {
+            return f64::INFINITY;
+        }
+        let mut smax = 0.0f64;
+        let mut smin = f64::INFINITY;
+        for col in &a {
+            let n = dot(col, col);
+            smax = smax.max(n);
+            smin = smin.min(n);
+        }
+        if smin > 0.0 && smax.is_finite() {
+            (smax / smin).sqrt()
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+/// The task pose at path coordinate s (segment k = ⌊s⌋ spans s ∈ [k, k + 1]): the straight line
+/// between waypoints k and k + 1, as the multipoint S-curve moves (its segments are straight
+/// lines with one shared normalised profile). `waypoints` must hold at least two entries.
+pub fn y_at_s(waypoints: &[Vector5<f64>], s: f64) -> Vector5<f64> {
+    let n_seg = waypoints.len() - 1;
+    let s = s.clamp(0.0, n_seg as f64);
+    let k = (s.floor() as usize).min(n_seg - 1);
+    let u = s - k as f64;
+    waypoints[k] + (waypoints[k + 1] - waypoints[k]) * u
+}
+
+/// Evaluates h and the position limits at poses x, the fast way where it is exact.
+#[derive(Clone, Copy, Debug)]
+pub struct CellEvaluator<'a> {
+    model: &'a HexapodModel,
+    limits: JointLimitArrays<NQ>,
+    /// Some passive joint has a finite position limit: the full IK is needed to check it.
+    passive_limited: bool,
+    /// Cells where a universal or spherical joint is closer than this (as sin of the angle) to
+    /// its own singular configuration are excluded (0 = none).
+    min_passive_sin: f64,
+    /// First universal-joint axis of each leg (base frame).
+    base_axes: [Vector3<f64>; 6],
+    /// Coupling-frame z axis of each leg (platform frame): the spherical joint's last axis.
+    platform_axes: [Vector3<f64>; 6],
+}
+
+impl<'a> CellEvaluator<'a> {
+    /// For `model` (its joint limits included), no passive-joint margin.
+    pub fn new(model: &'a HexapodModel) -> Self {
+        Self::with_passive_margin(model, 0.0)
+    }
+
+    /// With a margin `margin_rad` to the singular configurations of the passive joints: the
+    /// universal joint's middle angle q2 and the spherical joint's middle angle q5 within
+    /// `margin_rad` of 0 or π (the leg along the base-fixed first axis, or along the platform
+    /// coupling axis) make the cell excluded. There the passive joints' rates grow as
+    /// 1/sin(q2), 1/sin(q5) and no timing keeps them inside their q̇, q̈ limits. sin(q2) and
+    /// sin(q5) are |u × a| and |u × n| for the leg direction u and those axes.
+    pub fn with_passive_margin(model: &'a HexapodModel, margin_rad: f64) -> Self {
+        let limits = model.joint_limits();
+        let passive_limited = (0..NQ).any(|i| {
+            i % 6 != motiongen_kinematics::hexapod::ACTUATED_IN_LEG
+                && (limits.q_min[i].is_finite() || limits.q_max[i].is_finite())
+        });
+        let ez = Vector3::z();
+        Self {
+            model,
+            limits,
+            passive_limited,
+            min_passive_sin: margin_rad.clamp(0.0, core::f64::consts::FRAC_PI_2).sin(),
+            base_axes: core::array::from_fn(|i| model.base_frames[i] * ez),
+            platform_axes: core::array::from_fn(|i| model.platform_frames[i] * ez),
+        }
+    }
+
+    /// h = cond(J_x⁻¹) at x, +∞ where the IK fails or a joint is outside its position limit.
+    /// Without passive position limits only the leg lengths are needed (as `cond_at`).
+    pub fn h(&self, x: &Vector6<f64>, wc: &mut WarmCond) -> f64 {
+        if !x.iter().all(|v| v.is_finite()) {
+            return f64::INFINITY;
+        }
+        if self.passive_limited {
+            let Ok(pose) = self.model.ik(x) else {
+                return f64::INFINITY;
+            };
+            for i in 0..NQ {
+                if !(pose.q[i] >= self.limits.q_min[i] && pose.q[i] <= self.limits.q_max[i]) {
+                    return f64::INFINITY;
+                }
+                if (i % 6 == 1 || i % 6 == 4) && pose.q[i].sin().abs() < self.min_passive_sin {
+                    return f64::INFINITY;
+                }
+            }
+            return wc.cond(&self.model.jx_inv(&pose));
+        }
+        let phi = Vector3::new(x[3], x[4], x[5]);
+        if phi.y.cos().abs() < 1e-6 {
+            return f64::INFINITY;
+        }
+        let r = Vector3::new(x[0], x[1], x[2]);
+        let rp = cardan_xyz_to_matrix(&phi);
+        let t = cardan_rate_matrix(&phi);
+        let lim = &self.model.limits;
+        let mut j = Matrix6::zeros();
+        for i in 0..6 {
+            let rb = rp * self.model.platform_points_m[i];
+            let l = r + rb - self.model.base_points_m[i];
+            let len = l.norm();
+            if !(len >= lim.stroke_min_m && len <= lim.stroke_max_m) || len < 1e-9 {
+                return f64::INFINITY;
+            }
+            let u = l / len;
+            if self.min_passive_sin > 0.0 {
+                let n = rp * self.platform_axes[i];
+                if u.cross(&self.base_axes[i]).norm() < self.min_passive_sin
+                    || u.cross(&n).norm() < self.min_passive_sin
+                {
+                    return f64::INFINITY;
+                }
+            }
+            let m = t.transpose() * rb.cross(&u);
+            for c in 0..3 {
+                j[(i, c)] = u[c];
+                j[(i, 3 + c)] = m[c];
+            }
+        }
+        wc.cond(&j)
+    }
+}
+
+/// h over path columns × φz values.
+#[derive(Clone, Debug, Default)]
+pub struct CondGrid {
+    /// Path coordinate of each column.
+    pub s: Vec<f64>,
+    /// φz of each row, rad.
+    pub phi_rad: Vec<f64>,
+    /// h, row-major [i_s · n_phi + j_phi]; +∞ = excluded (joint limit, IK failure).
+    pub h: Vec<f64>,
+}
+
+impl CondGrid {
+    /// Number of φz rows.
+    pub fn n_phi(&self) -> usize {
+        self.phi_rad.len()
+    }
+
+    /// h at column i, row j.
+    pub fn at(&self, i: usize, j: usize) -> f64 {
+        self.h[i * self.phi_rad.len() + j]
+    }
+
+    /// Number of cell evaluations.
+    pub fn evaluations(&self) -> usize {
+        self.h.len()
+    }
+}
+
+/// Evaluate the grid on `threads` threads (columns split in contiguous chunks).
+pub fn compute_grid(
+    model: &HexapodModel,
+    waypoints: &[Vector5<f64>],
+    s: &[f64],
+    phi_rad: &[f64],
+    passive_margin_rad: f64,
+    threads: usize,
+) -> CondGrid {
+    let n_phi = phi_rad.len();
+    let mut h = vec![f64::INFINITY; s.len() * n_phi];
+    let ev = CellEvaluator::with_passive_margin(model, passive_margin_rad);
+    let per = s.len().div_ceil(threads.max(1)).max(1);
+    std::thread::scope(|sc| {
+        for (hc, sc_s) in h.chunks_mut(per * n_phi).zip(s.chunks(per)) {
+            let ev = &ev;
+            sc.spawn(move || {
+                let mut wc = WarmCond::new();
+                for (i, &si) in sc_s.iter().enumerate() {
+                    let y = y_at_s(waypoints, si);
+                    for (j, &p) in phi_rad.iter().enumerate() {
+                        let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], p);
+                        hc[i * n_phi + j] = ev.h(&x, &mut wc);
+                    }
+                }
+            });
+        }
+    });
+    CondGrid {
+        s: s.to_vec(),
+        phi_rad: phi_rad.to_vec(),
+        h,
+    }
+}
+
+/// Per cell, the interval of φ̇z (rad/s) in which every joint's |q̇| = |J̃x⁻¹·(ẏ, φ̇z)| stays
+/// within `margin`·q̇_max at the task velocity ẏ of its column: (lo, hi), lo > hi where none.
+/// Evaluated on every `stride`-th column and row (the velocity field is smooth where the cell
+/// is not excluded) and copied to the cells in between from the nearest evaluated one;
+/// excluded cells get an empty interval. Each evaluation is a full IK and J̃x⁻¹.
+#[allow(clippy::too_many_arguments)]
+pub fn rate_bounds(
+    model: &HexapodModel,
+    grid: &CondGrid,
+    waypoints: &[Vector5<f64>],
+    yd: &[Vector5<f64>],
+    margin: f64,
+    stride: usize,
+    threads: usize,
+) -> Vec<(f32, f32)> {
+    let n_phi = grid.n_phi();
+    let n_s = grid.s.len();
+    let stride = stride.max(1);
+    let lim = model.joint_limits();
+    let mut out = vec![(1.0f32, -1.0f32); n_s * n_phi];
+    let coarse_rows: Vec<usize> = (0..n_phi).step_by(stride).collect();
+    let per = n_s.div_ceil(threads.max(1)).max(1);
+    std::thread::scope(|sc| {
+        for (c, oc) in out.chunks_mut(per * n_phi).enumerate() {
+            let (lim, coarse_rows) = (&lim, &coarse_rows);
+            sc.spawn(move || {
+                let i0 = c * per;
+                let n_here = oc.len() / n_phi;
+                // Evaluated columns: the global multiples of `stride` in this chunk (and its
+                // first column).
+                let mut cache: Vec<(f32, f32)> = vec![(1.0, -1.0); coarse_rows.len()];
+                let mut cached_col = usize::MAX;
+                for li in 0..n_here {
+                    let i = i0 + li;
+                    let ci = if i % stride == 0 || li == 0 {
+                        i
+                    } else {
+                        i - i % stride
+                    };
+                    let ci = ci.max(i0);
+                    if ci != cached_col {
+                        cached_col = ci;
+                        let y = y_at_s(waypoints, grid.s[ci]);
+                        for (k, &j) in coarse_rows.iter().enumerate() {
+                            cache[k] = (1.0, -1.0);
+                            if !grid.at(ci, j).is_finite() {
+                                continue;
+                            }
+                            let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], grid.phi_rad[j]);
+                            let Ok(pose) = model.ik(&x) else { continue };
+                            let v = yd[ci];
+                            let xd = Vector6::new(v[0], v[1], v[2], v[3], v[4], 0.0);
+                            let Ok(r) = model.rates(&pose, &xd) else {
+                                continue;
+                            };
+                            let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+                            for q in 0..NQ {
+                                let (a, b) = (r.qd[q], r.jtilde_inv[(q, 5)]);
+                                let m = margin * lim.qd_max[q];
+                                if b.abs() < 1e-12 {
+                                    if a.abs() > m {
+                                        lo = f64::INFINITY;
+                                    }
+                                    continue;
+                                }
+                                let (p1, p2) = ((-m - a) / b, (m - a) / b);
+                                lo = lo.max(p1.min(p2));
+                                hi = hi.min(p1.max(p2));
+                            }
+                            cache[k] = (lo.max(-1e3) as f32, hi.min(1e3) as f32);
+                        }
+                    }
+                    for j in 0..n_phi {
+                        if !grid.at(i, j).is_finite() {
+                            continue;
+                        }
+                        let k = ((j + stride / 2) / stride).min(coarse_rows.len() - 1);
+                        oc[li * n_phi + j] = cache[k];
+                    }
+                }
+            });
+        }
+    });
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use motiongen_kinematics::criteria::cond6;
+
+    #[test]
+    fn jacobi_cond_equals_the_svd_cond() {
+        // Deterministic pseudo-random matrices, and J_x⁻¹ of the Sec. 6.1 robot over φz
+        // (through its type-II singularities).
+        let mut seed: u64 = 7;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for _ in 0..500 {
+            let m = Matrix6::from_fn(|_, _| next());
+            let (a, b) = (cond6_jacobi(&m), cond6(&m));
+            assert!((a - b).abs() <= 1e-9 * b, "{a} vs {b}");
+        }
+        let model = HexapodModel::icinco2021();
+        for k in 0..3600 {
+            let phi = (-180.0 + 0.1 * k as f64).to_radians();
+            let x = Vector6::new(
+                0.05,
+                0.03,
+                0.6,
+                30f64.to_radians(),
+                -30f64.to_radians(),
+                phi,
+            );
+            let pose = model.ik(&x).expect("reachable");
+            let j = model.jx_inv(&pose);
+            let (a, b) = (cond6_jacobi(&j), cond6(&j));
+            if b < 1e4 {
+                assert!((a - b).abs() <= 1e-9 * b, "phi {phi}: {a} vs {b}");
+            } else {
+                assert!(a > 0.5e4, "phi {phi}: {a} vs {b}");
+            }
+            let (hc, ok) = model.cond_at(&x).expect("reachable");
+            let e = CellEvaluator::new(&model).h(&x, &mut WarmCond::new());
+            if ok {
+                assert!(hc >= 1e4 || (e - hc).abs() <= 1e-9 * hc, "{e} vs {hc}");
+            } else {
+                assert!(e.is_infinite());
+            }
+        }
+        // The passive-joint margin: |u × a|, |u × n| are sin(q2), sin(q5) of the IK.
+        for k in 0..360 {
+            let phi = (-180.0 + k as f64).to_radians();
+            let x = Vector6::new(
+                0.05,
+                0.03,
+                0.6,
+                30f64.to_radians(),
+                -30f64.to_radians(),
+                phi,
+            );
+            let pose = model.ik(&x).expect("reachable");
+            let min_sin = (0..6)
+                .flat_map(|l| [pose.q[6 * l + 1].sin(), pose.q[6 * l + 4].sin()])
+                .fold(1.0f64, f64::min);
+            let (h, _) = model.cond_at(&x).expect("reachable");
+            for margin in [0.05f64, 0.3, 0.6] {
+                let e =
+                    CellEvaluator::with_passive_margin(&model, margin).h(&x, &mut WarmCond::new());
+                if min_sin < margin.sin() - 1e-9 {
+                    assert!(e.is_infinite(), "{phi}: {min_sin} < sin {margin}");
+                } else if min_sin > margin.sin() + 1e-9
+                    && h.is_finite()
+                    && model.cond_at(&x).expect("ok").1
+                {
+                    assert!(e.is_finite(), "{phi}: {min_sin} > sin {margin}");
+                }
+            }
+        }
+        // Warm-started along a sweep: the same values.
+        let mut wc = WarmCond::new();
+        for k in 0..3600 {
+            let phi = (-180.0 + 0.1 * k as f64).to_radians();
+            let x = Vector6::new(
+                0.05,
+                0.03,
+                0.6,
+                30f64.to_radians(),
+                -30f64.to_radians(),
+                phi,
+            );
+            let j = model.jx_inv(&model.ik(&x).expect("reachable"));
+            let (a, b) = (wc.cond(&j), cond6(&j));
+            if b < 1e4 {
+                assert!((a - b).abs() <= 1e-9 * b, "warm, phi {phi}: {a} vs {b}");
+            }
+        }
+        assert!(cond6_jacobi(&Matrix6::zeros()).is_infinite());
+        let mut nan = Matrix6::identity();
+        nan[(2, 3)] = f64::NAN;
+        assert!(cond6_jacobi(&nan).is_infinite());
+    }
+
+    #[test]
+    fn y_at_s_is_the_straight_line() {
+        let w = [Vector5::zeros(), Vector5::repeat(1.0), Vector5::repeat(3.0)];
+        assert_eq!(y_at_s(&w, 0.0), w[0]);
+        assert_eq!(y_at_s(&w, 0.5), Vector5::repeat(0.5));
+        assert_eq!(y_at_s(&w, 1.0), w[1]);
+        assert_eq!(y_at_s(&w, 1.5), Vector5::repeat(2.0));
+        assert_eq!(y_at_s(&w, 2.0), w[2]);
+        assert_eq!(y_at_s(&w, 9.0), w[2]);
+    }
+}

@@ -1,0 +1,658 @@
+//! motiongen-planning: the global plan of a path job (DESIGN.md §8, issue 10 item 1) — for a
+//! pointing-task path in the scenario's `multipoint` form, one time-parametrised plan: the task
+//! trajectory y(t) (the scenario's jerk-limited S-curve timing, segments stretched where the
+//! joints cannot follow) and a C² reference φz*(t) found by a global search over the
+//! performance map, checked sample by sample against every joint's q, q̇ and q̈ limit.
+//!
+//! **Cold code.** It allocates (the map, the DP tables, every sample of the plan), starts
+//! scoped threads and reads the clock to report its planning time. It never runs on the
+//! real-time loop thread: a daemon calls it from a non-real-time thread and hands the finished
+//! [`Plan`] to the loop. No I/O.
+//!
+//! # Pipeline ([`plan`])
+//! 1. **Columns.** `columns` path samples, equally spaced in time on the unstretched timing
+//!    (the map of Fig. 5 / `motiongen map`: 1062), plus every waypoint s = k; kept fixed in s
+//!    (the map depends on the geometry only, y(s) is the straight line of segment ⌊s⌋).
+//! 2. **Map** ([`grid`]): h = cond(J_x⁻¹) at every column × φz row (`phi_step_deg`, a full
+//!    turn centred on the fixed start φz, or [−180°, 180°] for a free start); cells with a joint
+//!    (passive joints included, where they have limits) outside its position limit excluded.
+//! 3. **DP** ([`dp`]): minimax-then-integral over the cells, suffix-wise, with the φz rate
+//!    bound |Δφz| ≤ ω_max·Δt between columns under the current timing.
+//! 4. **Smoothing** ([`smooth`]): binomial smoothing inside a tube of cells no worse than the
+//!    DP path nearby, then a C² quintic Hermite φz*(t) through the column times, at rest at
+//!    both ends.
+//! 5. **Check** ([`verify`]): every 1 ms sample, q, q̇, q̈ of all 36 joints against their limits.
+//! 6. **Time scaling.** Segments whose worst sample uses more than `limit_margin` of a q̇ or q̈
+//!    limit get their acceleration and jerk phases stretched (`MultipointSCurve::with_stretch`,
+//!    the scaling `simulate_time_scaled` uses) by that ratio / margin; the column times change,
+//!    so steps 3–5 are redone for the new timing (the map is reused). At most `max_rounds`
+//!    rounds; the plan of the last round is returned with its honest violation count.
+
+pub mod dp;
+pub mod grid;
+pub mod smooth;
+pub mod verify;
+
+use motiongen_control::scenario::{ScenarioFile, TaskSpec};
+use motiongen_control::trajectory::{MultipointSCurve, SCurveParams};
+use motiongen_kinematics::hexapod::HexapodModel;
+use nalgebra::{SVector, Vector5};
+use std::f64::consts::PI;
+
+const DEG: f64 = PI / 180.0;
+
+/// Why a plan could not be made. Small, `Copy`, with a stable numeric code.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u16)]
+pub enum PlanError {
+    /// The path has no waypoints.
+    EmptyPath = 1,
+    /// The path has one waypoint only (at least two are needed).
+    TooFewWaypoints = 2,
+    /// A waypoint (or φz hint) is NaN or infinite.
+    NonFiniteWaypoint = 3,
+    /// The φz hints (segment timing) are not one per waypoint.
+    HintsMismatch = 4,
+    /// A velocity limit, acceleration/jerk time or sample time is not finite and positive.
+    InvalidLimits = 5,
+    /// The fixed start φz is NaN or infinite.
+    NonFiniteStart = 6,
+    /// At some waypoint no φz puts every joint inside its position limits (or the pose is in
+    /// the Cardan gimbal lock).
+    UnreachableWaypoint = 7,
+    /// The fixed start φz puts a joint outside its position limits at the first waypoint.
+    StartInfeasible = 8,
+    /// No φz path through the map avoids every excluded cell under the rate bound.
+    NoFeasiblePath = 9,
+    /// A planner option is out of range.
+    InvalidOptions = 10,
+    /// The scenario's task is not a multipoint path.
+    NotMultipoint = 11,
+}
+
+impl PlanError {
+    /// Stable numeric code.
+    pub const fn code(self) -> u16 {
+        self as u16
+    }
+    /// One-line description.
+    pub const fn describe(self) -> &'static str {
+        match self {
+            Self::EmptyPath => "the path has no waypoints",
+            Self::TooFewWaypoints => "the path needs at least two waypoints",
+            Self::NonFiniteWaypoint => "a waypoint or phi_z hint is not finite",
+            Self::HintsMismatch => "phi_z hints must be one per waypoint",
+            Self::InvalidLimits => "velocity limits, t_acc, t_jerk and dt must be finite and > 0",
+            Self::NonFiniteStart => "the start phi_z is not finite",
+            Self::UnreachableWaypoint => "a waypoint is unreachable at every phi_z",
+            Self::StartInfeasible => {
+                "the start phi_z is outside the joint limits at the first waypoint"
+            }
+            Self::NoFeasiblePath => "no phi_z path avoids the joint limits under the rate bound",
+            Self::InvalidOptions => "a planner option is out of range",
+            Self::NotMultipoint => "the scenario task is not a multipoint path",
+        }
+    }
+}
+
+impl core::fmt::Display for PlanError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.describe())
+    }
+}
+
+impl std::error::Error for PlanError {}
+
+/// A pointing-task path in the scenario's `multipoint` form, SI units.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PathSpec {
+    /// Waypoints y = (r_m, φx_rad, φy_rad).
+    pub waypoints: Vec<Vector5<f64>>,
+    /// φz per waypoint, rad: only the segment durations (the authors' generator synchronises
+    /// all six axes, φz included); the planner's φz is its own.
+    pub phi_z_hints_rad: Vec<f64>,
+    /// Translational velocity limit, m/s.
+    pub v_max_m_s: f64,
+    /// Rotational velocity limit, rad/s.
+    pub v_max_rad_s: f64,
+    /// Acceleration time, s.
+    pub t_acc_s: f64,
+    /// Jerk time, s.
+    pub t_jerk_s: f64,
+    /// Sample time, s (also the rest at every intermediate waypoint).
+    pub dt_s: f64,
+}
+
+impl PathSpec {
+    /// The path of a scenario with a `multipoint` task.
+    pub fn from_scenario(s: &ScenarioFile) -> Result<Self, PlanError> {
+        match &s.task {
+            TaskSpec::Multipoint {
+                waypoints_mm_deg,
+                phi_z_waypoints_deg,
+                v_max_mm_s,
+                v_max_deg_s,
+                t_acc_s,
+                t_jerk_s,
+                ..
+            } => Ok(Self {
+                waypoints: waypoints_mm_deg
+                    .iter()
+                    .map(motiongen_control::scenario::y_from_mm_deg)
+                    .collect(),
+                phi_z_hints_rad: phi_z_waypoints_deg.iter().map(|d| d * DEG).collect(),
+                v_max_m_s: v_max_mm_s * 1e-3,
+                v_max_rad_s: v_max_deg_s * DEG,
+                t_acc_s: *t_acc_s,
+                t_jerk_s: *t_jerk_s,
+                dt_s: s.dt_s,
+            }),
+            TaskSpec::Static { .. } => Err(PlanError::NotMultipoint),
+        }
+    }
+
+    /// Validate the path's numbers (not its reachability).
+    pub fn validate(&self) -> Result<(), PlanError> {
+        match self.waypoints.len() {
+            0 => return Err(PlanError::EmptyPath),
+            1 => return Err(PlanError::TooFewWaypoints),
+            _ => {}
+        }
+        if self.phi_z_hints_rad.len() != self.waypoints.len() {
+            return Err(PlanError::HintsMismatch);
+        }
+        let finite = self
+            .waypoints
+            .iter()
+            .all(|w| w.iter().all(|v| v.is_finite()))
+            && self.phi_z_hints_rad.iter().all(|v| v.is_finite());
+        if !finite {
+            return Err(PlanError::NonFiniteWaypoint);
+        }
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !(pos(self.v_max_m_s)
+            && pos(self.v_max_rad_s)
+            && pos(self.t_acc_s)
+            && pos(self.t_jerk_s)
+            && pos(self.dt_s)
+            && self.dt_s < 1.0)
+        {
+            return Err(PlanError::InvalidLimits);
+        }
+        Ok(())
+    }
+
+    /// The S-curve timing with per-segment stretch factors (≥ 1).
+    pub fn timing(&self, stretch: &[f64]) -> Result<MultipointSCurve<6>, PlanError> {
+        let pts: Vec<SVector<f64, 6>> = self
+            .waypoints
+            .iter()
+            .zip(&self.phi_z_hints_rad)
+            .map(|(y, pz)| SVector::<f64, 6>::new(y[0], y[1], y[2], y[3], y[4], *pz))
+            .collect();
+        let (v, w) = (self.v_max_m_s, self.v_max_rad_s);
+        let vmax = SVector::<f64, 6>::new(v, v, v, w, w, w);
+        let params = SCurveParams::new(vmax, self.t_acc_s, self.t_jerk_s, self.dt_s)
+            .and_then(|p| p.with_dwell_s(self.dt_s))
+            .map_err(|_| PlanError::InvalidLimits)?;
+        MultipointSCurve::with_stretch(&pts, &params, stretch).map_err(|_| PlanError::InvalidLimits)
+    }
+}
+
+/// Planner settings (defaults: [`PlanOptions::default`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanOptions {
+    /// Path columns of the map (plus one per waypoint), equally spaced in time.
+    pub columns: usize,
+    /// φz grid step, deg.
+    pub phi_step_deg: f64,
+    /// φz rate bound of the DP transitions ω_max, deg/s (|Δφz| ≤ ω_max·Δt per column step).
+    pub max_phi_rate_deg_s: f64,
+    /// Standard deviation of the smoothing (time), s.
+    pub smoothing_sigma_s: f64,
+    /// Margin of the passive joints to their singular configurations, deg: cells where a
+    /// universal joint's q2 or a spherical joint's q5 is within it of 0° or 180° are excluded
+    /// (their rates grow as 1/sin; see `grid::CellEvaluator::with_passive_margin`).
+    pub passive_margin_deg: f64,
+    /// Relative slack of the smoothing tube's h cap (0.02: cells up to 2 % above the DP path's
+    /// local values may be used).
+    pub tube_slack: f64,
+    /// Half-width of an acceleration phase window, in units of (t_acc + t_jerk)·stretch from
+    /// each end of a segment: a violation inside it is cured by stretching.
+    pub ramp_window: f64,
+    /// Rows excluded on each side of φz* around a violation the stretch cannot cure.
+    pub exclusion_rows: usize,
+    /// Stride (columns and rows) of the per-cell φz-rate intervals from the joint velocity
+    /// limits (0 = not used: only the constant rate bound).
+    pub rate_stride: usize,
+    /// Fraction of the q̇ limits the rate intervals allow (below `limit_margin`: the smoothed
+    /// φz* and the grid's rate resolution deviate from the DP's rates).
+    pub rate_margin: f64,
+    /// Iterations of the curvature fairing inside the tube (0 = none).
+    pub fairing_iterations: usize,
+    /// Largest distance of the smoothed φz from the DP path, deg.
+    pub max_deviation_deg: f64,
+    /// Fraction of the q̇ and q̈ limits a segment may use before it is stretched.
+    pub limit_margin: f64,
+    /// Most planning rounds (DP, smoothing, check, stretch).
+    pub max_rounds: usize,
+    /// Largest stretch factor of a segment.
+    pub max_stretch: f64,
+    /// Threads for the map and the check.
+    pub threads: usize,
+}
+
+impl Default for PlanOptions {
+    /// 1062 columns × 1° (the map of Fig. 5), ω_max = 34 °/s (2 rows per column on the Sec. 6.2
+    /// path), σ = 0.3 s, 2000 fairing iterations, ≤ 5° from the DP path, 98 % of the joint limits, ≤ 12 rounds, stretch
+    /// ≤ 8, all available cores.
+    fn default() -> Self {
+        Self {
+            columns: 1062,
+            phi_step_deg: 1.0,
+            max_phi_rate_deg_s: 34.0,
+            smoothing_sigma_s: 0.3,
+            passive_margin_deg: 5.0,
+            tube_slack: 0.02,
+            fairing_iterations: 2000,
+            ramp_window: 2.0,
+            rate_stride: 1,
+            rate_margin: 0.9,
+            exclusion_rows: 2,
+            max_deviation_deg: 5.0,
+            limit_margin: 0.98,
+            max_rounds: 12,
+            max_stretch: motiongen_control::scenario::TIME_SCALING_MAX_STRETCH,
+            threads: std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(2),
+        }
+    }
+}
+
+impl PlanOptions {
+    /// Check every option's range.
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let ok = self.columns >= 2
+            && self.columns <= 100_000
+            && self.phi_step_deg.is_finite()
+            && self.phi_step_deg >= 0.01
+            && self.phi_step_deg <= 90.0
+            && self.max_phi_rate_deg_s.is_finite()
+            && self.max_phi_rate_deg_s > 0.0
+            && self.smoothing_sigma_s.is_finite()
+            && self.smoothing_sigma_s >= 0.0
+            && self.max_deviation_deg.is_finite()
+            && self.max_deviation_deg >= 0.0
+            && self.passive_margin_deg.is_finite()
+            && (0.0..90.0).contains(&self.passive_margin_deg)
+            && self.tube_slack.is_finite()
+            && self.tube_slack >= 0.0
+            && self.rate_margin > 0.0
+            && self.rate_margin <= 1.0
+            && self.ramp_window.is_finite()
+            && self.ramp_window >= 0.0
+            && self.limit_margin > 0.0
+            && self.limit_margin <= 1.0
+            && self.max_rounds >= 1
+            && self.max_stretch.is_finite()
+            && self.max_stretch >= 1.0
+            && self.threads >= 1;
+        if ok {
+            Ok(())
+        } else {
+            Err(PlanError::InvalidOptions)
+        }
+    }
+}
+
+/// One 1 ms sample of a plan (SI units).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanSample {
+    /// Time, s.
+    pub t_s: f64,
+    /// Path coordinate: waypoint index + fraction of the segment (as `motiongen simulate`).
+    pub s: f64,
+    /// Task coordinates y (m, rad).
+    pub y: [f64; 5],
+    /// ẏ.
+    pub yd: [f64; 5],
+    /// ÿ.
+    pub ydd: [f64; 5],
+    /// φz*, rad.
+    pub phi_z: f64,
+    /// φ̇z*, rad/s.
+    pub phi_z_d: f64,
+    /// φ̈z*, rad/s².
+    pub phi_z_dd: f64,
+    /// h = cond(J_x⁻¹) at (y, φz*) (+∞ without an IK solution).
+    pub cond: f64,
+    /// Max over all joints of |q̇|/q̇_max and |q̈|/q̈_max (+∞: a position limit or no IK).
+    pub limit_ratio: f64,
+    /// Its velocity part: max of |q̇|/q̇_max and |J̃̇x⁻¹ẋ|/q̈_max (unchanged by stretching the
+    /// acceleration phases).
+    pub vel_ratio: f64,
+}
+
+/// The plan.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    /// Every 1 ms sample, t = 0 … duration.
+    pub samples: Vec<PlanSample>,
+    /// Duration, s.
+    pub duration_s: f64,
+    /// Duration of the path as given (no stretch), s.
+    pub unscaled_duration_s: f64,
+    /// Max of h over all samples.
+    pub max_cond: f64,
+    /// Max of h over the samples of each waypoint segment s ∈ [k, k + 1].
+    pub max_cond_per_segment: Vec<f64>,
+    /// Max of h of the DP path on the grid (the map's estimate).
+    pub grid_max_cond: f64,
+    /// Wall time of the whole planning call, s.
+    pub planning_time_s: f64,
+    /// Wall time of the map alone, s.
+    pub map_time_s: f64,
+    /// Samples outside some q, q̇ or q̈ limit (0 = feasible).
+    pub limit_violations: usize,
+    /// Largest limit ratio over all samples (≤ 1 = feasible).
+    pub max_limit_ratio: f64,
+    /// Stretch factor of each segment (1 = as given).
+    pub stretch: Vec<f64>,
+    /// Planning rounds run.
+    pub rounds: usize,
+    /// φz* at t = 0, rad.
+    pub start_phi_z_rad: f64,
+    /// Grid size (columns, φz rows).
+    pub grid_size: (usize, usize),
+}
+
+impl Plan {
+    /// Max of h over the samples with s ∈ [lo, hi].
+    pub fn max_cond_on(&self, lo: f64, hi: f64) -> f64 {
+        self.samples
+            .iter()
+            .filter(|x| x.s >= lo && x.s <= hi)
+            .fold(0.0, |m, x| m.max(x.cond))
+    }
+}
+
+/// Times of the path coordinates `s` (non-decreasing) on `timing`: the first time each s is
+/// reached (bisection on the monotone progress of its segment).
+fn column_times(timing: &MultipointSCurve<6>, s: &[f64]) -> Vec<f64> {
+    let n_seg = timing.num_segments();
+    s.iter()
+        .map(|&si| {
+            let k = (si.floor().max(0.0) as usize).min(n_seg - 1);
+            let mut lo = timing.waypoint_arrival_s(k).unwrap_or(0.0);
+            let mut hi = timing
+                .waypoint_arrival_s(k + 1)
+                .unwrap_or(timing.duration_s());
+            if si <= k as f64 {
+                return lo;
+            }
+            for _ in 0..64 {
+                let mid = 0.5 * (lo + hi);
+                if timing.segment_at(mid).1 >= si {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            hi
+        })
+        .collect()
+}
+
+/// The planner's φz rows: a full turn centred on `centre`, `step` apart.
+fn phi_rows(centre: f64, step: f64) -> Vec<f64> {
+    let half = (PI / step + 1e-9).floor() as usize;
+    (0..=2 * half)
+        .map(|j| centre + (j as f64 - half as f64) * step)
+        .collect()
+}
+
+/// Plan `path` on `model`: see the crate docs. `start_phi_z_rad` fixes φz at t = 0 (None: the
+/// planner chooses it).
+pub fn plan(
+    model: &HexapodModel,
+    path: &PathSpec,
+    start_phi_z_rad: Option<f64>,
+    opts: &PlanOptions,
+) -> Result<Plan, PlanError> {
+    let t_start = std::time::Instant::now();
+    opts.validate()?;
+    path.validate()?;
+    if start_phi_z_rad.is_some_and(|p| !p.is_finite()) {
+        return Err(PlanError::NonFiniteStart);
+    }
+    let n_seg = path.waypoints.len() - 1;
+    let mut stretch = vec![1.0; n_seg];
+    let timing0 = path.timing(&stretch)?;
+    let unscaled = timing0.duration_s();
+
+    // 1. Columns: equal time on the unstretched timing; the column nearest each waypoint is
+    //    moved onto it (s = k exactly), so that the knots stay about equally spaced.
+    let mut s_cols: Vec<f64> = (0..opts.columns)
+        .map(|i| {
+            timing0
+                .segment_at(unscaled * i as f64 / (opts.columns - 1) as f64)
+                .1
+        })
+        .collect();
+    for k in 0..=n_seg {
+        let kf = k as f64;
+        let i = s_cols.partition_point(|&s| s < kf);
+        let near = match (i.checked_sub(1), s_cols.get(i)) {
+            (Some(a), Some(&sb)) if kf - s_cols[a] < sb - kf => a,
+            (Some(a), None) => a,
+            _ => i,
+        };
+        s_cols[near] = kf;
+    }
+    s_cols.sort_by(f64::total_cmp);
+    s_cols.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+
+    // 2. The map.
+    let step = opts.phi_step_deg * DEG;
+    let rows = phi_rows(start_phi_z_rad.unwrap_or(0.0), step);
+    let start_row = start_phi_z_rad.map(|_| rows.len() / 2);
+    let t_map = std::time::Instant::now();
+    let grid = grid::compute_grid(
+        model,
+        &path.waypoints,
+        &s_cols,
+        &rows,
+        opts.passive_margin_deg * DEG,
+        opts.threads,
+    );
+    let map_time_s = t_map.elapsed().as_secs_f64();
+    let n_phi = rows.len();
+    for (i, &si) in s_cols.iter().enumerate() {
+        if si.fract() == 0.0 && (0..n_phi).all(|j| !grid.at(i, j).is_finite()) {
+            return Err(PlanError::UnreachableWaypoint);
+        }
+    }
+    if let Some(j) = start_row {
+        if !grid.at(0, j).is_finite() {
+            return Err(PlanError::StartInfeasible);
+        }
+    }
+    let n_s = s_cols.len();
+    let weights: Vec<f64> = (0..n_s)
+        .map(|i| {
+            let a = s_cols[i.saturating_sub(1)];
+            let b = s_cols[(i + 1).min(n_s - 1)];
+            0.5 * (b - a)
+        })
+        .collect();
+
+    // Per-cell φz-rate intervals from the joint velocity limits at the task velocity of each
+    // column (unstretched timing: the stretch changes only the acceleration phases).
+    let t_cols0 = column_times(&timing0, &s_cols);
+    let yd_cols: Vec<Vector5<f64>> = t_cols0
+        .iter()
+        .map(|&t| {
+            let v = timing0.sample(t).1;
+            Vector5::new(v[0], v[1], v[2], v[3], v[4])
+        })
+        .collect();
+    let rate_bounds = if opts.rate_stride > 0 {
+        grid::rate_bounds(
+            model,
+            &grid,
+            &path.waypoints,
+            &yd_cols,
+            opts.rate_margin,
+            opts.rate_stride,
+            opts.threads,
+        )
+    } else {
+        Vec::new()
+    };
+    let mut h_work = grid.h.clone();
+    let mut rounds = 0;
+    let mut last: Option<Plan> = None;
+    loop {
+        rounds += 1;
+        let timing = path.timing(&stretch)?;
+        let t_cols = column_times(&timing, &s_cols);
+        // 3. DP with the rate bound under this timing.
+        let omega = opts.max_phi_rate_deg_s * DEG;
+        let dts: Vec<f64> = t_cols.windows(2).map(|w| w[1] - w[0]).collect();
+        let reach: Vec<usize> = t_cols
+            .windows(2)
+            .map(|w| ((omega * (w[1] - w[0])) / step + 1e-9).floor() as usize)
+            .collect();
+        let Some(sol) = dp::solve(&dp::DpProblem {
+            h: &h_work,
+            n_phi,
+            weights: &weights,
+            reach: &reach,
+            start: start_row,
+            rates: (!rate_bounds.is_empty()).then_some(dp::RateModel {
+                bounds: &rate_bounds,
+                step_rad: step,
+                dt_s: &dts,
+            }),
+        }) else {
+            // The exclusions of a previous round closed every path: that round's plan stands.
+            return last.ok_or(PlanError::NoFeasiblePath);
+        };
+        // 4. Smoothing and the C² reference.
+        let work = grid::CondGrid {
+            s: Vec::new(),
+            phi_rad: rows.clone(),
+            h: std::mem::take(&mut h_work),
+        };
+        let mean_dt = timing.duration_s() / (n_s - 1) as f64;
+        let sigma_cols = opts.smoothing_sigma_s / mean_dt;
+        let passes = (2.0 * sigma_cols * sigma_cols).ceil() as usize;
+        let max_dev = (opts.max_deviation_deg / opts.phi_step_deg + 1e-9).floor() as usize;
+        let bounds = smooth::tube(
+            &work,
+            &sol,
+            (2.0 * sigma_cols).ceil() as usize,
+            max_dev,
+            opts.tube_slack,
+        );
+        h_work = work.h;
+        let x0: Vec<f64> = sol.rows.iter().map(|&j| rows[j]).collect();
+        let x = smooth::smooth_in_tube(&x0, &bounds, passes, start_row.is_some());
+        let x = smooth::fair_in_tube(&x, &bounds, opts.fairing_iterations, start_row.is_some());
+        let phi = smooth::QuinticHermite::through(&t_cols, &x);
+        // 5. Sample-by-sample check.
+        let chk = verify::check_all(model, &timing, &phi, path.dt_s, opts.threads);
+        // 6. Joint decision per sample above the margin: inside an acceleration phase of its
+        //    segment and not velocity-bound → stretch that segment; otherwise (a cruise, or
+        //    q̇ / the velocity-product term too large: no stretch of the ramps helps) → exclude
+        //    the grid cells around (s, φz*) there, so that the next DP routes around them.
+        let mut worst = vec![0.0f64; n_seg];
+        let mut excluded = 0usize;
+        let ramp = opts.ramp_window * (path.t_acc_s + path.t_jerk_s);
+        for smp in &chk.samples {
+            let vel = smp.vel_ratio;
+            if smp.limit_ratio <= opts.limit_margin {
+                continue;
+            }
+            let (k, _) = timing.segment_at(smp.t_s);
+            let t0 = timing.waypoint_arrival_s(k).unwrap_or(0.0);
+            let t1 = timing.waypoint_arrival_s(k + 1).unwrap_or(t0);
+            let w = ramp * stretch[k];
+            let in_ramp = smp.t_s - t0 <= w || t1 - smp.t_s <= w;
+            if in_ramp && vel <= opts.limit_margin && smp.limit_ratio.is_finite() {
+                worst[k] = worst[k].max(smp.limit_ratio);
+            } else {
+                let i = s_cols.partition_point(|&s| s < smp.s).min(n_s - 1);
+                let j = ((smp.phi_z - rows[0]) / step).round();
+                if !(j.is_finite() && j >= 0.0) {
+                    continue;
+                }
+                let j = (j as usize).min(n_phi - 1);
+                let r = opts.exclusion_rows;
+                for ii in i.saturating_sub(1)..=(i + 1).min(n_s - 1) {
+                    for jj in j.saturating_sub(r)..=(j + r).min(n_phi - 1) {
+                        let c = &mut h_work[ii * n_phi + jj];
+                        if c.is_finite() && !(ii == 0 && Some(jj) == start_row) {
+                            *c = f64::INFINITY;
+                            excluded += 1;
+                        }
+                    }
+                }
+            }
+        }
+        let mut next = stretch.clone();
+        let mut changed = excluded > 0;
+        for (f, &w) in next.iter_mut().zip(&worst) {
+            if w > opts.limit_margin {
+                let g = (w / opts.limit_margin * 1.005).clamp(1.01, 2.0);
+                let nf = (*f * g).min(opts.max_stretch);
+                changed |= nf > *f;
+                *f = nf;
+            }
+        }
+        let samples = chk.samples;
+        let mut per_seg = vec![0.0f64; n_seg];
+        for smp in &samples {
+            let k = (smp.s.floor().max(0.0) as usize).min(n_seg - 1);
+            per_seg[k] = per_seg[k].max(smp.cond);
+            if smp.s.fract() == 0.0 && k > 0 && smp.s as usize == k {
+                per_seg[k - 1] = per_seg[k - 1].max(smp.cond);
+            }
+        }
+        let this = Plan {
+            duration_s: timing.duration_s(),
+            unscaled_duration_s: unscaled,
+            max_cond: samples.iter().fold(0.0, |m, x| m.max(x.cond)),
+            max_cond_per_segment: per_seg,
+            grid_max_cond: sol.max_h,
+            planning_time_s: 0.0,
+            map_time_s,
+            limit_violations: chk.violations,
+            max_limit_ratio: samples.iter().fold(0.0, |m, x| m.max(x.limit_ratio)),
+            stretch: stretch.clone(),
+            rounds,
+            start_phi_z_rad: samples.first().map_or(0.0, |x| x.phi_z),
+            grid_size: (n_s, n_phi),
+            samples,
+        };
+        // Keep the better of this round and the last (fewer violations, then lower max h).
+        let better = match &last {
+            None => true,
+            Some(l) => (this.limit_violations, this.max_cond) < (l.limit_violations, l.max_cond),
+        };
+        if better || this.limit_violations == 0 {
+            last = Some(this);
+        }
+        if !changed
+            || rounds >= opts.max_rounds
+            || last.as_ref().is_some_and(|l| l.limit_violations == 0)
+        {
+            let mut p = last.ok_or(PlanError::NoFeasiblePath)?;
+            p.rounds = rounds;
+            p.planning_time_s = t_start.elapsed().as_secs_f64();
+            return Ok(p);
+        }
+        stretch = next;
+    }
+}
