@@ -7,6 +7,8 @@ use motiongen::{cli_bench, cli_daemon, cli_offline, cli_soak};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod cli_plan;
+
 #[derive(Parser)]
 #[command(
     name = "motiongen",
@@ -201,6 +203,22 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// The global phi_z plan of a multipoint scenario: DP over the performance map, C2 phi_z*(t),
+    /// time scaling, every 1 ms sample checked against the joint limits (motiongen-planning).
+    Plan {
+        /// Scenario file with a multipoint task.
+        #[arg(long)]
+        scenario: PathBuf,
+        /// Fixed phi_z at the start, deg (default: the planner chooses it).
+        #[arg(long, allow_hyphen_values = true)]
+        start_phi_z: Option<f64>,
+        /// CSV output, one row per 1 ms sample (t_s, s, phi_z_deg, cond, ...).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Machine-readable summary.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Subcommand)]
@@ -350,6 +368,12 @@ fn main() -> ExitCode {
             png.as_deref(),
             json,
         ),
+        Cmd::Plan {
+            scenario,
+            start_phi_z,
+            out,
+            json,
+        } => cli_plan::plan(&scenario, start_phi_z, out.as_deref(), json),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

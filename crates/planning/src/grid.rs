@@ -313,8 +313,8 @@ pub fn compute_grid(
 
 /// Per cell, the interval of φ̇z (rad/s) in which every joint's |q̇| = |J̃x⁻¹·(ẏ, φ̇z)| stays
 /// within `margin`·q̇_max at the task velocity ẏ of its column: (lo, hi), lo > hi where none.
-/// Evaluated on every `stride`-th column and row (the velocity field is smooth where the cell
-/// is not excluded) and copied to the cells in between from the nearest evaluated one;
+/// Evaluated on every column and every `stride`-th row (the velocity field is smooth in φz
+/// where the cell is not excluded) and copied to the rows in between from the nearest one;
 /// excluded cells get an empty interval. Each evaluation is a full IK and J̃x⁻¹.
 #[allow(clippy::too_many_arguments)]
 pub fn rate_bounds(
@@ -339,20 +339,11 @@ pub fn rate_bounds(
             sc.spawn(move || {
                 let i0 = c * per;
                 let n_here = oc.len() / n_phi;
-                // Evaluated columns: the global multiples of `stride` in this chunk (and its
-                // first column).
                 let mut cache: Vec<(f32, f32)> = vec![(1.0, -1.0); coarse_rows.len()];
-                let mut cached_col = usize::MAX;
                 for li in 0..n_here {
                     let i = i0 + li;
-                    let ci = if i % stride == 0 || li == 0 {
-                        i
-                    } else {
-                        i - i % stride
-                    };
-                    let ci = ci.max(i0);
-                    if ci != cached_col {
-                        cached_col = ci;
+                    let ci = i;
+                    {
                         let y = y_at_s(waypoints, grid.s[ci]);
                         for (k, &j) in coarse_rows.iter().enumerate() {
                             cache[k] = (1.0, -1.0);

@@ -244,8 +244,11 @@ pub struct PlanOptions {
 
 impl Default for PlanOptions {
     /// 1062 columns × 1° (the map of Fig. 5), ω_max = 34 °/s (2 rows per column on the Sec. 6.2
-    /// path), σ = 0.3 s, 2000 fairing iterations, ≤ 5° from the DP path, 98 % of the joint limits, ≤ 12 rounds, stretch
-    /// ≤ 8, all available cores.
+    /// path), per-cell rate intervals at 90 % of the q̇ limits on every 3rd row, passive-joint
+    /// margin 5°, σ = 0.3 s, 2000 fairing iterations, ≤ 5° from the DP path, tube slack 2 %,
+    /// 98 % of the joint limits, ramp window 2·(t_acc + t_jerk), ±2 rows excluded around an
+    /// incurable violation, ≤ 12 rounds, stretch ≤ 8, all available cores. (Measured on the
+    /// Sec. 6.2 path: see the crate README figures in the integration test output.)
     fn default() -> Self {
         Self {
             columns: 1062,
@@ -256,7 +259,7 @@ impl Default for PlanOptions {
             tube_slack: 0.02,
             fairing_iterations: 2000,
             ramp_window: 2.0,
-            rate_stride: 1,
+            rate_stride: 3,
             rate_margin: 0.9,
             exclusion_rows: 2,
             max_deviation_deg: 5.0,

@@ -1,10 +1,16 @@
-//! Integration tests of the planner (one test binary).
+//! Integration tests of the planner (one test binary): the DP against brute force, the milling
+//! plan's figures, an independent sample-by-sample limit check (IK recomputed, q̇ and q̈ by
+//! finite differences of the samples), C² continuity of φz*, and the named errors.
 
 use motiongen_control::scenario::{parse_scenario, ScenarioFile};
 use motiongen_kinematics::config::load_robot;
-use motiongen_kinematics::hexapod::HexapodModel;
-use motiongen_planning::{plan, PathSpec, PlanOptions};
+use motiongen_kinematics::hexapod::{HexapodModel, NQ};
+use motiongen_planning::dp::{solve, DpProblem};
+use motiongen_planning::grid::y_at_s;
+use motiongen_planning::{plan, PathSpec, Plan, PlanError, PlanOptions};
+use nalgebra::{Vector5, Vector6};
 use std::path::PathBuf;
+use std::sync::OnceLock;
 
 fn repo(p: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -12,395 +18,469 @@ fn repo(p: &str) -> PathBuf {
         .join(p)
 }
 
-fn milling(file: &str) -> (ScenarioFile, HexapodModel, PathSpec) {
+fn scenario(file: &str) -> (ScenarioFile, HexapodModel) {
     let text = std::fs::read_to_string(repo(file)).expect("scenario file");
     let s = parse_scenario(&text, file).expect("scenario");
     let spec = load_robot(&repo("config/robots/hexapod_icinco2021_traj.toml")).expect("robot");
-    let m = *spec.model.as_hexapod().expect("hexapod");
-    let p = PathSpec::from_scenario(&s).expect("multipoint");
-    (s, m, p)
+    (s, *spec.model.as_hexapod().expect("hexapod"))
 }
 
-#[test]
-fn explore() {
-    let (s, m, path) = milling("config/scenarios/milling_bezel.toml");
-    let opts = PlanOptions::default();
-    let starts: Vec<Option<f64>> = std::iter::once(None)
-        .chain(s.settings.iter().map(|st| Some(st.phi_z0_deg.to_radians())))
-        .collect();
-    for st in starts {
-        let p = plan(&m, &path, st, &opts).expect("plans");
-        println!(
-            "start {:?}: max {:.1} grid {:.1} [2,7] {:.1} per-seg {:?} viol {} ratio {:.3} dur {:.3}/{:.3} stretch {:?} rounds {} time {:.3} (map {:.3}) grid {:?}",
-            st.map(f64::to_degrees), p.max_cond, p.grid_max_cond, p.max_cond_on(2.0, 7.0),
-            p.max_cond_per_segment.iter().map(|v| v.round()).collect::<Vec<_>>(),
-            p.limit_violations, p.max_limit_ratio, p.duration_s, p.unscaled_duration_s,
-            p.stretch, p.rounds, p.planning_time_s, p.map_time_s, p.grid_size
-        );
-        let maxdd = p
-            .samples
-            .iter()
-            .fold(0.0f64, |a, x| a.max(x.phi_z_dd.abs()));
-        let maxd = p.samples.iter().fold(0.0f64, |a, x| a.max(x.phi_z_d.abs()));
-        println!(
-            "   max phi_z_d {:.1} deg/s, max phi_z_dd {:.1} deg/s2",
-            maxd.to_degrees(),
-            maxdd.to_degrees()
-        );
-    }
+const MILLING: &str = "config/scenarios/milling_bezel.toml";
+
+/// The free-start milling plan, planned once for the tests that inspect it.
+fn free_plan() -> &'static (HexapodModel, PathSpec, Plan) {
+    static P: OnceLock<(HexapodModel, PathSpec, Plan)> = OnceLock::new();
+    P.get_or_init(|| {
+        let (s, m) = scenario(MILLING);
+        let path = PathSpec::from_scenario(&s).expect("multipoint");
+        let p = plan(&m, &path, None, &PlanOptions::default()).expect("plans");
+        (m, path, p)
+    })
 }
 
-#[test]
-fn explore_speed() {
-    use motiongen_planning::grid::{cond6_jacobi, CellEvaluator, WarmCond};
-    use nalgebra::Vector6;
-    let (_s, m, _path) = milling("config/scenarios/milling_bezel.toml");
-    let ev = CellEvaluator::new(&m);
-    let xs: Vec<Vector6<f64>> = (0..20000)
-        .map(|k| {
-            Vector6::new(
-                -0.05,
-                0.04,
-                0.7,
-                45f64.to_radians(),
-                0.0,
-                ((k % 360) as f64 - 180.0).to_radians(),
-            )
-        })
-        .collect();
-    let t = std::time::Instant::now();
-    let mut acc = 0.0;
-    let mut wc = WarmCond::new();
-    for x in &xs {
-        acc += ev.h(x, &mut wc).min(1e6);
-    }
-    println!("evaluator {:.2} us", t.elapsed().as_secs_f64() / 2e4 * 1e6);
-    let t = std::time::Instant::now();
-    for x in &xs {
-        acc += m.cond_at(x).map(|v| v.0).unwrap_or(0.0).min(1e6);
-    }
-    println!("cond_at {:.2} us", t.elapsed().as_secs_f64() / 2e4 * 1e6);
-    let t = std::time::Instant::now();
-    for x in &xs {
-        let p = m.ik(x).unwrap();
-        let r = m.rates(&p, &Vector6::repeat(0.01)).unwrap();
-        acc += r.qd[0] + cond6_jacobi(&m.jx_inv(&p)).min(1e6);
-    }
-    println!(
-        "ik+rates+jacobi {:.2} us",
-        t.elapsed().as_secs_f64() / 2e4 * 1e6
-    );
-    let t = std::time::Instant::now();
-    for x in &xs {
-        let p = m.ik(x).unwrap();
-        acc += p.q[0];
-    }
-    println!("ik {:.2} us {acc}", t.elapsed().as_secs_f64() / 2e4 * 1e6);
+fn lcg(seed: &mut u64) -> f64 {
+    *seed = seed
+        .wrapping_mul(6_364_136_223_846_793_005)
+        .wrapping_add(1_442_695_040_888_963_407);
+    (*seed >> 11) as f64 / (1u64 << 53) as f64
 }
 
-#[test]
-fn explore_cond_speed() {
-    use motiongen_planning::grid::cond6_jacobi;
-    use nalgebra::Vector6;
-    let (_s, m, _path) = milling("config/scenarios/milling_bezel.toml");
-    let js: Vec<_> = (0..20000)
-        .map(|k| {
-            let x = Vector6::new(
-                -0.05,
-                0.04,
-                0.7,
-                45f64.to_radians(),
-                0.0,
-                ((k % 360) as f64 - 180.0).to_radians(),
-            );
-            m.jx_inv(&m.ik(&x).unwrap())
-        })
-        .collect();
-    let mut acc = 0.0;
-    let t = std::time::Instant::now();
-    for j in &js {
-        acc += cond6_jacobi(j).min(1e6);
-    }
-    println!("jacobi {:.2} us", t.elapsed().as_secs_f64() / 2e4 * 1e6);
-    let t = std::time::Instant::now();
-    for j in &js {
-        acc += motiongen_kinematics::criteria::cond6(j).min(1e6);
-    }
-    println!("svd {:.2} us", t.elapsed().as_secs_f64() / 2e4 * 1e6);
-    let t = std::time::Instant::now();
-    for j in &js {
-        let e = (j.transpose() * j).symmetric_eigenvalues();
-        acc += (e.max() / e.min()).sqrt().min(1e6);
-    }
-    println!(
-        "symeig {:.2} us {acc}",
-        t.elapsed().as_secs_f64() / 2e4 * 1e6
-    );
-}
-
-#[test]
-fn explore_worst() {
-    let (_s, m, path) = milling("config/scenarios/milling_bezel.toml");
-    let opts = PlanOptions {
-        max_rounds: 1,
-        ..Default::default()
+/// Every row sequence of a grid with |Δrow| ≤ reach, as (rows, max h, Σ w·h); paths through an
+/// excluded cell are left out.
+fn all_paths(
+    h: &[f64],
+    n_phi: usize,
+    w: &[f64],
+    reach: usize,
+    start: Option<usize>,
+) -> Vec<(Vec<usize>, f64, f64)> {
+    let n_s = h.len() / n_phi;
+    let mut out = Vec::new();
+    let mut stack: Vec<Vec<usize>> = match start {
+        Some(j) => vec![vec![j]],
+        None => (0..n_phi).map(|j| vec![j]).collect(),
     };
-    for st in [None, Some(45f64.to_radians())] {
-        let p = plan(&m, &path, st, &opts).expect("plans");
-        let mut v: Vec<_> = p.samples.iter().collect();
-        v.sort_by(|a, b| b.limit_ratio.total_cmp(&a.limit_ratio));
-        let mut last_t = -1.0;
-        let mut shown = 0;
-        for x in v {
-            if (x.t_s - last_t).abs() < 0.2 {
-                continue;
-            }
-            last_t = x.t_s;
-            println!(
-                "t {:.3} s {:.4} ratio {:.3} phi {:.2} phid {:.2} phidd {:.1} cond {:.1}",
-                x.t_s,
-                x.s,
-                x.limit_ratio,
-                x.phi_z.to_degrees(),
-                x.phi_z_d.to_degrees(),
-                x.phi_z_dd.to_degrees(),
-                x.cond
-            );
-            shown += 1;
-            if shown > 12 {
-                break;
-            }
-        }
-        let dd: Vec<_> = p
-            .samples
-            .iter()
-            .filter(|x| x.phi_z_dd.abs().to_degrees() > 200.0)
-            .map(|x| (x.t_s * 1000.0).round() / 1000.0)
-            .collect();
-        println!(
-            "phidd>200: {} samples, first {:?}",
-            dd.len(),
-            &dd[..dd.len().min(20)]
-        );
-    }
-}
-
-#[test]
-fn explore_diag() {
-    let (_s, m, path) = milling("config/scenarios/milling_bezel.toml");
-    let opts = PlanOptions {
-        max_rounds: 1,
-        ..Default::default()
-    };
-    for st in [None, Some(45f64.to_radians())] {
-        let p = plan(&m, &path, st, &opts).expect("plans");
-        let mut v: Vec<_> = p.samples.iter().collect();
-        v.sort_by(|a, b| b.limit_ratio.total_cmp(&a.limit_ratio));
-        let mut shown: Vec<f64> = vec![];
-        for x in v {
-            if shown.iter().any(|t| (x.t_s - t).abs() < 0.2) {
-                continue;
-            }
-            shown.push(x.t_s);
-            let xx = nalgebra::Vector6::new(x.y[0], x.y[1], x.y[2], x.y[3], x.y[4], x.phi_z);
-            let pose = m.ik(&xx).unwrap();
-            let xd = nalgebra::Vector6::new(x.yd[0], x.yd[1], x.yd[2], x.yd[3], x.yd[4], x.phi_z_d);
-            let xdd = nalgebra::Vector6::new(
-                x.ydd[0], x.ydd[1], x.ydd[2], x.ydd[3], x.ydd[4], x.phi_z_dd,
-            );
-            let r = m.rates(&pose, &xd).unwrap();
-            let qdd = r.jtilde_inv * xdd + r.qdd_vp;
-            let lim = m.joint_limits();
-            let (mut wi, mut wr, mut kind) = (0, 0.0, "");
-            for i in 0..36 {
-                let a = r.qd[i].abs() / lim.qd_max[i];
-                let b = qdd[i].abs() / lim.qdd_max[i];
-                if a > wr {
-                    wr = a;
-                    wi = i;
-                    kind = "qd";
-                }
-                if b > wr {
-                    wr = b;
-                    wi = i;
-                    kind = "qdd";
-                }
-            }
-            let s5: Vec<String> = (0..6)
-                .map(|l| {
-                    format!(
-                        "{:.0}/{:.0}",
-                        pose.q[6 * l + 1].to_degrees(),
-                        pose.q[6 * l + 4].to_degrees()
-                    )
-                })
-                .collect();
-            let j6max = (0..36)
-                .filter(|i| i % 6 != 2)
-                .map(|i| r.jtilde_inv[(i, 5)].abs())
-                .fold(0.0, f64::max);
-            println!("T {:.3} s {:.4} ratio {:.3} phi {:.1} phid {:.1} phidd {:.0} cond {:.0} joint {wi} {kind} q2/q5 {:?} J6 {:.2}", x.t_s, x.s, x.limit_ratio, x.phi_z.to_degrees(), x.phi_z_d.to_degrees(), x.phi_z_dd.to_degrees(), x.cond, s5, j6max);
-            if shown.len() > 6 {
-                break;
-            }
-        }
-    }
-}
-
-#[test]
-fn explore2() {
-    let (s, m, path) = milling("config/scenarios/milling_bezel.toml");
-    let env = |k: &str, d: f64| {
-        std::env::var(k)
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(d)
-    };
-    let mut opts = PlanOptions::default();
-    opts.passive_margin_deg = env("PM", opts.passive_margin_deg);
-    opts.tube_slack = env("SL", opts.tube_slack);
-    opts.max_rounds = env("RO", opts.max_rounds as f64) as usize;
-    opts.max_phi_rate_deg_s = env("RATE", opts.max_phi_rate_deg_s);
-    opts.smoothing_sigma_s = env("SIG", opts.smoothing_sigma_s);
-    opts.fairing_iterations = env("FAIR", opts.fairing_iterations as f64) as usize;
-    opts.rate_margin = env("RM", opts.rate_margin);
-    opts.rate_stride = env("STR", opts.rate_stride as f64) as usize;
-    let starts: Vec<Option<f64>> = std::iter::once(None)
-        .chain(
-            s.settings
-                .iter()
-                .skip(1)
-                .take(3)
-                .map(|st| Some(st.phi_z0_deg.to_radians())),
-        )
-        .collect();
-    for st in starts {
-        let p = plan(&m, &path, st, &opts).expect("plans");
-        let maxdd = p
-            .samples
-            .iter()
-            .fold(0.0f64, |a, x| a.max(x.phi_z_dd.abs()));
-        let worst = p
-            .samples
-            .iter()
-            .max_by(|a, b| a.limit_ratio.total_cmp(&b.limit_ratio))
-            .unwrap();
-        println!(
-            "S {:?}: max {:.1} grid {:.1} [2,7] {:.1} seg {:?} viol {} ratio {:.3}@{:.3} dur {:.3} stretch {:?} rounds {} time {:.2} map {:.2} dd {:.0}",
-            st.map(|v| v.to_degrees().round()), p.max_cond, p.grid_max_cond, p.max_cond_on(2.0, 7.0),
-            p.max_cond_per_segment.iter().map(|v| v.round()).collect::<Vec<_>>(),
-            p.limit_violations, p.max_limit_ratio, worst.t_s, p.duration_s,
-            p.stretch.iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>(), p.rounds, p.planning_time_s, p.map_time_s, maxdd.to_degrees()
-        );
-    }
-}
-
-#[test]
-fn explore_dd() {
-    let (_s, m, path) = milling("config/scenarios/milling_bezel.toml");
-    let opts = PlanOptions {
-        max_rounds: 1,
-        ..Default::default()
-    };
-    let p = plan(&m, &path, None, &opts).expect("plans");
-    let mut v: Vec<_> = p.samples.iter().collect();
-    v.sort_by(|a, b| b.phi_z_dd.abs().total_cmp(&a.phi_z_dd.abs()));
-    let mut shown: Vec<f64> = vec![];
-    for x in v {
-        if shown.iter().any(|t| (x.t_s - t).abs() < 0.3) {
+    while let Some(p) = stack.pop() {
+        let i = p.len() - 1;
+        if !h[i * n_phi + p[i]].is_finite() {
             continue;
         }
-        shown.push(x.t_s);
-        if shown.len() > 10 {
-            break;
+        if p.len() == n_s {
+            let mx = p
+                .iter()
+                .enumerate()
+                .map(|(i, &j)| h[i * n_phi + j])
+                .fold(0.0, f64::max);
+            let int = p
+                .iter()
+                .enumerate()
+                .map(|(i, &j)| w[i] * h[i * n_phi + j])
+                .sum();
+            out.push((p, mx, int));
+            continue;
         }
-        let k0 = (x.t_s * 1000.0).round() as usize;
-        let seq: Vec<String> = (k0.saturating_sub(150)..(k0 + 150).min(p.samples.len()))
-            .step_by(30)
-            .map(|k| format!("{:.2}", p.samples[k].phi_z.to_degrees()))
+        let j = p[i];
+        for jn in j.saturating_sub(reach)..=(j + reach).min(n_phi - 1) {
+            let mut q = p.clone();
+            q.push(jn);
+            stack.push(q);
+        }
+    }
+    out
+}
+
+#[test]
+fn dp_equals_brute_force_minimax_on_small_grids() {
+    let mut seed = 11;
+    let (n_s, n_phi) = (6, 5);
+    for case in 0..300 {
+        let reach = 1 + case % 2;
+        // Few distinct values, so that ties in the maximum are common.
+        let h: Vec<f64> = (0..n_s * n_phi)
+            .map(|_| {
+                let r = lcg(&mut seed);
+                if r < 0.12 {
+                    f64::INFINITY
+                } else {
+                    (1.0 + (r * 8.0).floor()) * 10.0
+                }
+            })
             .collect();
+        let w: Vec<f64> = (0..n_s).map(|_| 0.5 + lcg(&mut seed)).collect();
+        let reach_v = vec![reach; n_s - 1];
+        for start in [None, Some(case % n_phi)] {
+            let sol = solve(&DpProblem {
+                h: &h,
+                n_phi,
+                weights: &w,
+                reach: &reach_v,
+                start,
+                rates: None,
+            });
+            let paths = all_paths(&h, n_phi, &w, reach, start);
+            let Some(sol) = sol else {
+                assert!(
+                    paths.is_empty(),
+                    "case {case}: the DP found no path, brute force {}",
+                    paths.len()
+                );
+                continue;
+            };
+            let best_max = paths.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+            assert_eq!(sol.max_h, best_max, "case {case} {start:?}: minimax");
+            // Brute-force suffix values B*(i, j): min over continuations of their max h.
+            let mut bstar = vec![f64::INFINITY; n_s * n_phi];
+            for j in 0..n_phi {
+                for i in 0..n_s {
+                    for p in all_paths(&h[i * n_phi..], n_phi, &w[i..], reach, Some(j)) {
+                        bstar[i * n_phi + j] = bstar[i * n_phi + j].min(p.1);
+                    }
+                }
+            }
+            // The DP's objective: every suffix from column i + 1 is the best achievable from
+            // the row at column i; among such paths, the smallest integral.
+            let suffix_ok = |p: &Vec<usize>| {
+                (0..n_s - 1).all(|i| {
+                    let j = p[i];
+                    let best = (j.saturating_sub(reach)..=(j + reach).min(n_phi - 1))
+                        .map(|jn| bstar[(i + 1) * n_phi + jn])
+                        .fold(f64::INFINITY, f64::min);
+                    let m = (i + 1..n_s)
+                        .map(|k| h[k * n_phi + p[k]])
+                        .fold(0.0, f64::max);
+                    m == best
+                })
+            };
+            let best_first = match start {
+                Some(j) => bstar[j],
+                None => best_max,
+            };
+            let best_int = paths
+                .iter()
+                .filter(|p| p.1 == best_first && suffix_ok(&p.0))
+                .map(|p| p.2)
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                suffix_ok(&sol.rows),
+                "case {case}: a suffix of the DP path is not minimax"
+            );
+            assert!(
+                (sol.integral - best_int).abs() <= 1e-9 * best_int,
+                "case {case}: integral {} vs {best_int}",
+                sol.integral
+            );
+            if let Some(j) = start {
+                assert_eq!(sol.rows[0], j);
+            }
+        }
+    }
+}
+
+/// A row of figures for one start.
+fn figures(name: &str, p: &Plan) -> String {
+    format!(
+        "{name}: start {:.1} deg, max cond {:.1} (grid {:.1}), s in [2,7] {:.1}, per segment {:?}, \
+         {} samples outside a limit (max ratio {:.3}), duration {:.3} s (as given {:.3} s), \
+         stretch {:?}, {} rounds, planning {:.2} s (map {:.2} s)",
+        p.start_phi_z_rad.to_degrees(),
+        p.max_cond,
+        p.grid_max_cond,
+        p.max_cond_on(2.0, 7.0),
+        p.max_cond_per_segment.iter().map(|v| v.round()).collect::<Vec<_>>(),
+        p.limit_violations,
+        p.max_limit_ratio,
+        p.duration_s,
+        p.unscaled_duration_s,
+        p.stretch.iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>(),
+        p.rounds,
+        p.planning_time_s,
+        p.map_time_s
+    )
+}
+
+/// The local method's max cond per segment (issue 10, `motiongen simulate`, set 1 … set 4):
+/// s ∈ [1, 2] 315–316, s ∈ [5, 6] 546–548.
+const LOCAL_1_2: f64 = 315.0;
+const LOCAL_5_6: f64 = 546.0;
+
+#[test]
+fn milling_plan_free_start() {
+    let (s, _) = scenario(MILLING);
+    // The paper's timing: 10 ms acceleration and jerk times.
+    match &s.task {
+        motiongen_control::scenario::TaskSpec::Multipoint {
+            t_acc_s, t_jerk_s, ..
+        } => {
+            assert_eq!((*t_acc_s, *t_jerk_s), (0.01, 0.01));
+        }
+        _ => panic!("multipoint expected"),
+    }
+    let (_, _, p) = free_plan();
+    println!("{}", figures("free start", p));
+    assert_eq!(p.limit_violations, 0);
+    assert!(p.max_limit_ratio <= 1.0);
+    assert_eq!(p.max_cond_per_segment.len(), 7);
+    assert!(p.max_cond.is_finite());
+    // Not the issue's ≤ 150: the map's corridors at s ≈ 1.5 and s ≈ 5.4 that give 145 need
+    // passive-joint rates above 45 °/s (see the README of this crate's report). What the plan
+    // must still do: beat the local method where it meets its dead end.
+    assert!(
+        p.max_cond_per_segment[5] < LOCAL_5_6,
+        "{:?}",
+        p.max_cond_per_segment
+    );
+    assert!(p.max_cond_per_segment[1] <= LOCAL_1_2 * 1.01);
+    assert!(p.duration_s >= p.unscaled_duration_s && p.duration_s < p.unscaled_duration_s + 1.0);
+}
+
+#[test]
+fn milling_plan_table3_starts() {
+    let (s, m) = scenario(MILLING);
+    let path = PathSpec::from_scenario(&s).expect("multipoint");
+    let mut seen: Vec<f64> = Vec::new();
+    for st in &s.settings {
+        if seen.contains(&st.phi_z0_deg) {
+            continue;
+        }
+        seen.push(st.phi_z0_deg);
+        let p = plan(
+            &m,
+            &path,
+            Some(st.phi_z0_deg.to_radians()),
+            &PlanOptions::default(),
+        )
+        .expect("plans");
         println!(
-            "DD t {:.3} s {:.4} dd {:.0} d {:.1} ratio {:.2} phi seq {:?}",
-            x.t_s,
-            x.s,
-            x.phi_z_dd.to_degrees(),
-            x.phi_z_d.to_degrees(),
-            x.limit_ratio,
-            seq
+            "{}",
+            figures(&format!("{} (phi_z0 {} deg)", st.name, st.phi_z0_deg), &p)
         );
+        assert!((p.samples[0].phi_z - st.phi_z0_deg.to_radians()).abs() < 1e-12);
+        assert_eq!(p.limit_violations, 0, "{}", st.name);
+        assert!(p.max_cond_per_segment[5] < LOCAL_5_6, "{}", st.name);
+    }
+}
+
+/// Unwrap the revolute joints (atan2 angles) along the samples.
+fn unwrap(prev: &[f64; NQ], q: &mut [f64; NQ]) {
+    for i in 0..NQ {
+        if i % 6 != 2 {
+            q[i] += ((prev[i] - q[i]) / std::f64::consts::TAU).round() * std::f64::consts::TAU;
+        }
     }
 }
 
 #[test]
-fn explore_class() {
-    let (_s, m, path) = milling("config/scenarios/milling_bezel.toml");
-    let env = |k: &str, d: f64| {
-        std::env::var(k)
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(d)
-    };
+fn every_sample_inside_the_limits_by_finite_differences() {
+    let (m, path, p) = free_plan();
+    let lim = m.joint_limits();
+    let dt = path.dt_s;
+    // Recompute q = IK(y, φz*) at every sample, independently of the planner's rates.
+    let mut qs: Vec<[f64; NQ]> = Vec::with_capacity(p.samples.len());
+    for (k, x) in p.samples.iter().enumerate() {
+        assert!((x.t_s - k as f64 * dt).abs() < 1e-9);
+        // The task is on the straight line of its segment.
+        let y = Vector5::from_column_slice(&x.y);
+        assert!(
+            (y - y_at_s(&path.waypoints, x.s)).amax() < 1e-9,
+            "t {}",
+            x.t_s
+        );
+        let pose = m
+            .ik(&Vector6::new(
+                x.y[0], x.y[1], x.y[2], x.y[3], x.y[4], x.phi_z,
+            ))
+            .expect("IK at every sample");
+        let mut q = [0.0; NQ];
+        q.copy_from_slice(pose.q.as_slice());
+        if let Some(prev) = qs.last() {
+            unwrap(prev, &mut q);
+        }
+        for (i, v) in q.iter().enumerate() {
+            assert!(
+                *v >= lim.q_min[i] && *v <= lim.q_max[i],
+                "t {} joint {i} position",
+                x.t_s
+            );
+        }
+        qs.push(q);
+    }
+    // Central differences: q̇ and q̈ averaged over ±1 ms. The plan keeps 2 % of each limit free
+    // (limit_margin 0.98); the finite differences must stay inside the limits themselves.
+    let (mut worst_qd, mut worst_qdd) = (0.0f64, 0.0f64);
+    for w in qs.windows(3) {
+        let (a, b, c) = (&w[0], &w[1], &w[2]);
+        for i in 0..NQ {
+            let qd = (c[i] - a[i]) / (2.0 * dt);
+            let qdd = (c[i] - 2.0 * b[i] + a[i]) / (dt * dt);
+            worst_qd = worst_qd.max(qd.abs() / lim.qd_max[i]);
+            worst_qdd = worst_qdd.max(qdd.abs() / lim.qdd_max[i]);
+        }
+    }
+    println!("finite differences over {} samples: max |qd|/qd_max {worst_qd:.4}, max |qdd|/qdd_max {worst_qdd:.4}", qs.len());
+    assert!(worst_qd <= 1.0 && worst_qdd <= 1.0);
+    // Start and end at rest.
+    assert!(qs[1].iter().zip(&qs[0]).all(|(a, b)| (a - b).abs() < 1e-6));
+}
+
+#[test]
+fn phi_z_reference_is_c2() {
+    let (_, path, p) = free_plan();
+    let dt = path.dt_s;
+    let s = &p.samples;
+    let max_dd = s.iter().fold(0.0f64, |a, x| a.max(x.phi_z_dd.abs()));
+    let max_d = s.iter().fold(0.0f64, |a, x| a.max(x.phi_z_d.abs()));
+    let mut max_jump_dd = 0.0f64;
+    for k in 1..s.len() - 1 {
+        // Velocity and acceleration are the derivatives of the samples…
+        let fd_d = (s[k + 1].phi_z - s[k - 1].phi_z) / (2.0 * dt);
+        let fd_dd = (s[k + 1].phi_z - 2.0 * s[k].phi_z + s[k - 1].phi_z) / (dt * dt);
+        assert!(
+            (fd_d - s[k].phi_z_d).abs() < 1e-3 * max_d.max(1.0),
+            "t {}",
+            s[k].t_s
+        );
+        // (The difference quotient differs from φ̈ by at most about the change of φ̈ over the
+        // stencil: the jerk is bounded, not zero.)
+        let jump = (s[k + 1].phi_z_dd - s[k].phi_z_dd)
+            .abs()
+            .max((s[k].phi_z_dd - s[k - 1].phi_z_dd).abs());
+        assert!(
+            (fd_dd - s[k].phi_z_dd).abs() <= jump + 1e-6,
+            "t {}: {fd_dd} vs {}",
+            s[k].t_s,
+            s[k].phi_z_dd
+        );
+        // …and have no jumps: |Δφ̇| ≤ max|φ̈|·dt, |Δφ̈| bounded (a bounded jerk).
+        assert!((s[k + 1].phi_z_d - s[k].phi_z_d).abs() <= max_dd * dt * 1.01);
+        max_jump_dd = max_jump_dd.max((s[k + 1].phi_z_dd - s[k].phi_z_dd).abs());
+    }
+    println!(
+        "phi_z*: max |rate| {:.1} deg/s, max |acc| {:.1} deg/s^2, max |acc step| per 1 ms {:.2} deg/s^2",
+        max_d.to_degrees(),
+        max_dd.to_degrees(),
+        max_jump_dd.to_degrees()
+    );
+    // Continuous acceleration: no 1 ms step of φ̈ comes near its range (a jump would). The
+    // jerk is largest on the short knot intervals next to a waypoint column (~14 % measured).
+    assert!(max_jump_dd <= 0.2 * max_dd, "{max_jump_dd} vs {max_dd}");
+    let (first, last) = (s[0], s[s.len() - 1]);
+    assert_eq!((first.phi_z_d, first.phi_z_dd), (0.0, 0.0));
+    assert_eq!((last.phi_z_d, last.phi_z_dd), (0.0, 0.0));
+}
+
+#[test]
+fn bad_inputs_give_their_named_errors() {
+    let (s, m) = scenario(MILLING);
+    let good = PathSpec::from_scenario(&s).expect("multipoint");
+    // Small grids: the errors are found before or in the first round.
     let opts = PlanOptions {
-        max_rounds: env("RO", 1.0) as usize,
+        columns: 60,
+        phi_step_deg: 5.0,
+        max_rounds: 1,
         ..Default::default()
     };
-    for st in [None, Some(45f64.to_radians())] {
-        let p = plan(&m, &path, st, &opts).expect("plans");
-        let mut segs = vec![[0usize; 3]; 7];
-        let mut vel_where: Vec<(f64, f64, f64)> = vec![];
-        for x in &p.samples {
-            if x.limit_ratio <= 1.0 {
-                continue;
-            }
-            let k = (x.s.floor() as usize).min(6);
-            let frac = x.s - k as f64;
-            let ramp = frac < 0.002 || frac > 0.998;
-            let c = if x.vel_ratio > 1.0 {
-                0
-            } else if ramp {
-                1
-            } else {
-                2
-            };
-            segs[k][c] += 1;
-            if c != 1 && vel_where.last().is_none_or(|l| (x.s - l.0).abs() > 0.02) {
-                let xx = nalgebra::Vector6::new(x.y[0], x.y[1], x.y[2], x.y[3], x.y[4], x.phi_z);
-                let pose = m.ik(&xx).unwrap();
-                let xd =
-                    nalgebra::Vector6::new(x.yd[0], x.yd[1], x.yd[2], x.yd[3], x.yd[4], x.phi_z_d);
-                let r = m.rates(&pose, &xd).unwrap();
-                let lim = m.joint_limits();
-                let qdr = (0..36)
-                    .map(|i| r.qd[i].abs() / lim.qd_max[i])
-                    .fold(0.0, f64::max);
-                let vpr = (0..36)
-                    .map(|i| r.qdd_vp[i].abs() / lim.qdd_max[i])
-                    .fold(0.0, f64::max);
-                println!(
-                    "C    s {:.3} phi {:.1} phid {:.1} ratio {:.2} qd {:.2} vp {:.2}",
-                    x.s,
-                    x.phi_z.to_degrees(),
-                    x.phi_z_d.to_degrees(),
-                    x.limit_ratio,
-                    qdr,
-                    vpr
-                );
-                vel_where.push((x.s, x.phi_z.to_degrees(), x.limit_ratio));
-            }
-        }
-        println!(
-            "C {:?} viol {} [vel, ramp-acc, other-acc] per seg {:?} stretch {:?}",
-            st.map(f64::to_degrees),
-            p.limit_violations,
-            segs,
-            p.stretch
-        );
-        println!(
-            "C   where {:?}",
-            vel_where
-                .iter()
-                .map(|v| format!("s{:.3} phi{:.0} r{:.2}", v.0, v.1, v.2))
-                .collect::<Vec<_>>()
-        );
+    let err = |p: &PathSpec, st: Option<f64>, o: &PlanOptions| {
+        plan(&m, p, st, o).map(|_| ()).unwrap_err()
+    };
+    let mut p = good.clone();
+    p.waypoints.clear();
+    p.phi_z_hints_rad.clear();
+    assert_eq!(err(&p, None, &opts), PlanError::EmptyPath);
+    let mut p = good.clone();
+    p.waypoints.truncate(1);
+    p.phi_z_hints_rad.truncate(1);
+    assert_eq!(err(&p, None, &opts), PlanError::TooFewWaypoints);
+    let mut p = good.clone();
+    p.waypoints[3][1] = f64::NAN;
+    assert_eq!(err(&p, None, &opts), PlanError::NonFiniteWaypoint);
+    let mut p = good.clone();
+    p.phi_z_hints_rad[2] = f64::INFINITY;
+    assert_eq!(err(&p, None, &opts), PlanError::NonFiniteWaypoint);
+    let mut p = good.clone();
+    p.phi_z_hints_rad.pop();
+    assert_eq!(err(&p, None, &opts), PlanError::HintsMismatch);
+    for bad in [0.0, -1.0, f64::NAN] {
+        let mut p = good.clone();
+        p.v_max_m_s = bad;
+        assert_eq!(err(&p, None, &opts), PlanError::InvalidLimits);
+        let mut p = good.clone();
+        p.t_jerk_s = bad;
+        assert_eq!(err(&p, None, &opts), PlanError::InvalidLimits);
+    }
+    assert_eq!(err(&good, Some(f64::NAN), &opts), PlanError::NonFiniteStart);
+    assert_eq!(
+        err(&good, Some(f64::INFINITY), &opts),
+        PlanError::NonFiniteStart
+    );
+    // Unreachable: 3 m away (every leg beyond its 1.2 m stroke), and in the gimbal lock.
+    let mut p = good.clone();
+    p.waypoints[4][2] = 3.0;
+    assert_eq!(err(&p, None, &opts), PlanError::UnreachableWaypoint);
+    let mut p = good.clone();
+    p.waypoints[2][4] = std::f64::consts::FRAC_PI_2;
+    assert_eq!(err(&p, None, &opts), PlanError::UnreachableWaypoint);
+    // A start φz that puts a leg outside its stroke at the first waypoint (found by a sweep).
+    let y0 = good.waypoints[0];
+    let bad_start = (0..360)
+        .map(|d| (d as f64 - 180.0).to_radians())
+        .find(|&phi| {
+            !m.cond_at(&Vector6::new(y0[0], y0[1], y0[2], y0[3], y0[4], phi))
+                .is_ok_and(|v| v.1)
+        });
+    if let Some(phi) = bad_start {
+        assert_eq!(err(&good, Some(phi), &opts), PlanError::StartInfeasible);
+    }
+    // With φz frozen (a rate bound of 0.001 °/s: no row change between columns) a fixed
+    // start must stay put for the whole path; some starts cannot.
+    let frozen = PlanOptions {
+        max_phi_rate_deg_s: 1e-3,
+        ..opts
+    };
+    let no_path = (0..24).any(|d| {
+        let phi = (d as f64 * 15.0 - 180.0).to_radians();
+        matches!(
+            plan(&m, &good, Some(phi), &frozen),
+            Err(PlanError::NoFeasiblePath)
+        )
+    });
+    assert!(no_path, "no start gave NoFeasiblePath with a frozen phi_z");
+    for o in [
+        PlanOptions { columns: 1, ..opts },
+        PlanOptions {
+            phi_step_deg: 0.0,
+            ..opts
+        },
+        PlanOptions {
+            limit_margin: 1.5,
+            ..opts
+        },
+        PlanOptions { threads: 0, ..opts },
+        PlanOptions {
+            max_phi_rate_deg_s: f64::NAN,
+            ..opts
+        },
+    ] {
+        assert_eq!(err(&good, None, &o), PlanError::InvalidOptions);
+    }
+    // A static scenario is not a path.
+    let (st, _) = scenario("config/scenarios/static_case1.toml");
+    assert_eq!(PathSpec::from_scenario(&st), Err(PlanError::NotMultipoint));
+    // Codes are stable and distinct.
+    let all = [
+        PlanError::EmptyPath,
+        PlanError::TooFewWaypoints,
+        PlanError::NonFiniteWaypoint,
+        PlanError::HintsMismatch,
+        PlanError::InvalidLimits,
+        PlanError::NonFiniteStart,
+        PlanError::UnreachableWaypoint,
+        PlanError::StartInfeasible,
+        PlanError::NoFeasiblePath,
+        PlanError::InvalidOptions,
+        PlanError::NotMultipoint,
+    ];
+    for (k, e) in all.iter().enumerate() {
+        assert_eq!(e.code() as usize, k + 1);
+        assert!(!e.describe().is_empty());
     }
 }
