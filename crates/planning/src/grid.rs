@@ -178,8 +178,11 @@ impl<'a> CellEvaluator<'a> {
     /// sin(q5) are |u × a| and |u × n| for the leg direction u and those axes.
     pub fn with_passive_margin(model: &'a HexapodModel, margin_rad: f64) -> Self {
         let limits = model.joint_limits();
+        // Limits on the middle angles q2 (universal) and q5 (spherical) alone are checked in
+        // closed form on the fast path: q2 = atan2(|a × u|, −a·u), q5 = atan2(|u × n|, −u·n)
+        // (the IK's branches; the leg axis z3 is u). Any other passive limit needs the IK.
         let passive_limited = (0..NQ).any(|i| {
-            i % 6 != motiongen_kinematics::hexapod::ACTUATED_IN_LEG
+            !matches!(i % 6, 1 | 2 | 4)
                 && (limits.q_min[i].is_finite() || limits.q_max[i].is_finite())
         });
         let ez = Vector3::z();
@@ -230,11 +233,22 @@ impl<'a> CellEvaluator<'a> {
                 return f64::INFINITY;
             }
             let u = l / len;
-            if self.min_passive_sin > 0.0 {
-                let n = rp * self.platform_axes[i];
-                if u.cross(&self.base_axes[i]).norm() < self.min_passive_sin
-                    || u.cross(&n).norm() < self.min_passive_sin
-                {
+            let n = rp * self.platform_axes[i];
+            let a = &self.base_axes[i];
+            let (s2, s5) = (u.cross(a).norm(), u.cross(&n).norm());
+            if s2 < self.min_passive_sin || s5 < self.min_passive_sin {
+                return f64::INFINITY;
+            }
+            let (k2, k5) = (6 * i + 1, 6 * i + 4);
+            if self.limits.q_min[k2].is_finite() || self.limits.q_max[k2].is_finite() {
+                let q2 = s2.atan2(-a.dot(&u));
+                if !(q2 >= self.limits.q_min[k2] && q2 <= self.limits.q_max[k2]) {
+                    return f64::INFINITY;
+                }
+            }
+            if self.limits.q_min[k5].is_finite() || self.limits.q_max[k5].is_finite() {
+                let q5 = s5.atan2(-u.dot(&n));
+                if !(q5 >= self.limits.q_min[k5] && q5 <= self.limits.q_max[k5]) {
                     return f64::INFINITY;
                 }
             }
@@ -465,6 +479,35 @@ mod tests {
                 }
             }
         }
+        // Deflection limits on q2/q5 (closed form on the fast path) exclude exactly the cells
+        // where the IK's q2 or q5 is outside them.
+        let mut lm = model;
+        lm.limits.universal_deflection_max_rad = 75f64.to_radians();
+        lm.limits.spherical_deflection_max_rad = 80f64.to_radians();
+        let jl = lm.joint_limits();
+        let ev = CellEvaluator::new(&lm);
+        let (mut inside, mut outside) = (0, 0);
+        for k in 0..360 {
+            let phi = (-180.0 + k as f64).to_radians();
+            let x = Vector6::new(
+                0.05,
+                0.03,
+                0.6,
+                30f64.to_radians(),
+                -30f64.to_radians(),
+                phi,
+            );
+            let pose = lm.ik(&x).expect("reachable");
+            let ok = (0..NQ).all(|i| pose.q[i] >= jl.q_min[i] && pose.q[i] <= jl.q_max[i]);
+            let e = ev.h(&x, &mut WarmCond::new());
+            assert_eq!(ok, e.is_finite(), "phi {phi}");
+            if ok {
+                inside += 1;
+            } else {
+                outside += 1;
+            }
+        }
+        assert!(inside > 0 && outside > 0, "{inside} / {outside}");
         // Warm-started along a sweep: the same values.
         let mut wc = WarmCond::new();
         for k in 0..3600 {

@@ -484,3 +484,34 @@ fn bad_inputs_give_their_named_errors() {
         assert!(!e.describe().is_empty());
     }
 }
+
+/// Why the plan does not reach the 150 / 225: without the per-cell rate intervals
+/// (only |Δφz| ≤ ω_max·Δt, the estimate model) the DP finds the map's 145-corridor, but
+/// following it needs passive-joint velocities above 45 °/s in the cruise phases, where no
+/// stretching of the acceleration phases helps (the velocity part of the limit ratio > 1).
+#[test]
+fn the_map_corridor_below_150_breaks_the_passive_velocity_limits() {
+    let (s, m) = scenario(MILLING);
+    let path = PathSpec::from_scenario(&s).expect("multipoint");
+    let opts = PlanOptions {
+        rate_stride: 0,
+        max_rounds: 1,
+        ..Default::default()
+    };
+    for start in [None, Some(45f64.to_radians())] {
+        let p = plan(&m, &path, start, &opts).expect("plans");
+        let vel_bound = p.samples.iter().filter(|x| x.vel_ratio > 1.0).count();
+        let worst_vel = p.samples.iter().fold(0.0f64, |a, x| a.max(x.vel_ratio));
+        println!(
+            "without the rate model, start {:?}: {} ; samples with |qd| (or the velocity-product qdd) beyond a limit: {vel_bound}, worst ratio {worst_vel:.2}",
+            start.map(f64::to_degrees),
+            figures("", &p)
+        );
+        assert!(vel_bound > 0);
+        if start.is_none() {
+            assert!(p.grid_max_cond <= 150.0, "{}", p.grid_max_cond);
+        } else {
+            assert!(p.max_cond_on(2.0, 7.0) <= 225.0);
+        }
+    }
+}
