@@ -85,6 +85,43 @@ fn every_command_is_finite_limited_on_the_manifold_sequenced_and_continuous() {
     );
 }
 
+/// Blocks of the 10⁷-cycle run (`motiongen soak --cycles 10000000`, seed 1) that published
+/// invariant breaches on commits e1412bd / 22ea24a (session 6) — milling 12 (8 breaches), milling-alt-gains 146 (27),
+/// singular-start 136 (2), 190 (17), 472 (1), 496 (5), singular-fixed-φz 438 (2), milling
+/// stalls/catch-up 248 (2) — replayed exactly (same block kind and seed as the long run): the
+/// brake's φz planned within 90 % of the q̈ limits and the coupled braking distance of the
+/// nullspace motion (`NullspaceController::step`) leave none. The blocks still open are in
+/// docs/faults.md.
+#[test]
+fn the_long_runs_former_breach_blocks_are_clean() {
+    let seed = 1u64;
+    for b in [12u64, 136, 146, 190, 248, 438, 472, 496] {
+        let block = ROTATION[b as usize % ROTATION.len()];
+        let r = fuzz_block(
+            block,
+            seed.wrapping_mul(1_000_003).wrapping_add(b),
+            20_000,
+            &mut |_| {},
+            None,
+        )
+        .expect("block runs");
+        println!(
+            "block {b} ({}): {} commands, {} violations, {} breaches, brake rungs {:?}",
+            block.name(),
+            r.inv.commands,
+            r.violations(),
+            r.events.invariant_breaches,
+            r.events.brake_rungs
+        );
+        assert_eq!(
+            (r.violations(), r.events.invariant_breaches),
+            (0, 0),
+            "block {b}: first violation {:?}",
+            r.inv.first_violation
+        );
+    }
+}
+
 #[test]
 fn the_fuzz_cycles_do_not_allocate_in_any_block_kind() {
     let n = env_u64("MOTIONGEN_FUZZ_ALLOC_CYCLES", 20_000);

@@ -574,12 +574,17 @@ impl NullspaceController {
         let mut vel = Interval::ALL;
         let mut pos = Interval::ALL;
         let mut task_ok = true;
+        let m_acc = m.min(self.acc_margin);
         for i in 0..NQ {
             let d = te.j6[i];
-            let amax = m.min(self.acc_margin) * self.limits.qdd_max[i];
+            let amax = m_acc * self.limits.qdd_max[i];
             task_ok &= acc.constrain(te.a0[i], d, -amax, amax);
             let vmax = m * self.limits.qd_max[i];
             task_ok &= vel.constrain(te.qd[i] + te.a0[i] * dt, d * dt, -vmax, vmax);
+        }
+        // φ̈z the acceleration limits of all joints leave in each direction here (at least 0).
+        let (phi_acc_down, phi_acc_up) = ((-acc.lo).max(0.0), acc.hi.max(0.0));
+        for i in 0..NQ {
             // Plan a hair inside the position limits: the re-evaluated manifold position of the
             // next sample differs from this second-order prediction by O(dt³).
             let (lo, hi) = (
@@ -587,12 +592,23 @@ impl NullspaceController {
                 self.limits.q_max[i] - POSITION_MARGIN,
             );
             if lo.is_finite() || hi.is_finite() {
+                let d = te.j6[i];
+                let amax = m_acc * self.limits.qdd_max[i];
                 let qn = q[i] + te.qd[i] * dt + 0.5 * te.a0[i] * dt * dt;
                 task_ok &= pos.constrain(qn, 0.5 * d * dt * dt, lo, hi);
-                // Braking distance: |q̇| must allow a stop before the limit.
-                let a_brake = 0.5 * amax;
-                let v_hi = (2.0 * a_brake * (hi - qn).max(0.0)).sqrt();
-                let v_lo = -(2.0 * a_brake * (qn - lo).max(0.0)).sqrt();
+                // Braking distance: |q̇| must allow a stop before the limit, at half the
+                // deceleration the joint has — its own limit, or, where the nullspace motion
+                // drives it (|J̃₆,ᵢ| large: near a type-II singularity), what the φ̈z that the
+                // other joints' acceleration limits leave gives it (|J̃₆,ᵢ|·φ̈z).
+                let (to_hi, to_lo) = if d >= 0.0 {
+                    (phi_acc_down, phi_acc_up)
+                } else {
+                    (phi_acc_up, phi_acc_down)
+                };
+                let brake_hi = 0.5 * amax.min(d.abs() * to_hi).max(0.5 * amax * 1e-3);
+                let brake_lo = 0.5 * amax.min(d.abs() * to_lo).max(0.5 * amax * 1e-3);
+                let v_hi = (2.0 * brake_hi * (hi - qn).max(0.0)).sqrt();
+                let v_lo = -(2.0 * brake_lo * (qn - lo).max(0.0)).sqrt();
                 task_ok &= pos.constrain(te.qd[i] + te.a0[i] * dt, d * dt, v_lo, v_hi);
             }
         }
