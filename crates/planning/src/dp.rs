@@ -3,9 +3,13 @@
 //! # Transition model
 //! From column i to column i + 1 the path may move at most `reach[i]` rows: the φz rate bound
 //! ω_max times the time between the two columns under the current timing, in grid steps
-//! (|Δφz| ≤ ω_max·Δt_i). Excluded cells (h = +∞: a joint outside its position limit, IK
-//! failure) are never entered. Acceleration is not a state here; the smoothing bounds it and
-//! the sample-by-sample check verifies it.
+//! (|Δφz| ≤ ω_max·Δt_i). Optionally ([`RateModel`]) each cell also carries the interval of φ̇z
+//! in which every joint's |q̇| = |J̃x⁻¹·(ẏ, φ̇z)| stays inside (a margin of) its limit at the
+//! task velocity ẏ of its column; a transition's rate Δφz/Δt_i must lie in its source cell's
+//! interval (± half a row). Excluded cells (h = +∞: a joint outside its position limit, IK
+//! failure, a passive joint near its singular configuration, a violation the time scaling
+//! cannot cure) are never entered. Acceleration is not a state here; the smoothing bounds it
+//! and the sample-by-sample check verifies it.
 //!
 //! # Objective (lexicographic, suffix-wise)
 //! The value of cell (i, j) is the pair (B, C): B = the smallest achievable maximum of h over

@@ -15,18 +15,32 @@
 //!    (the map depends on the geometry only, y(s) is the straight line of segment ⌊s⌋).
 //! 2. **Map** ([`grid`]): h = cond(J_x⁻¹) at every column × φz row (`phi_step_deg`, a full
 //!    turn centred on the fixed start φz, or [−180°, 180°] for a free start); cells with a joint
-//!    (passive joints included, where they have limits) outside its position limit excluded.
+//!    (passive joints included, where they have limits) outside its position limit, or with a
+//!    universal/spherical joint within `passive_margin_deg` of its singular configuration,
+//!    excluded. Then per cell the φ̇z interval that keeps every |q̇| within `rate_margin` of its
+//!    limit at the column's task velocity ([`grid::rate_bounds`]).
 //! 3. **DP** ([`dp`]): minimax-then-integral over the cells, suffix-wise, with the φz rate
-//!    bound |Δφz| ≤ ω_max·Δt between columns under the current timing.
+//!    bound |Δφz| ≤ ω_max·Δt between columns under the current timing and the cells' rate
+//!    intervals.
 //! 4. **Smoothing** ([`smooth`]): binomial smoothing inside a tube of cells no worse than the
 //!    DP path nearby, then a C² quintic Hermite φz*(t) through the column times, at rest at
 //!    both ends.
 //! 5. **Check** ([`verify`]): every 1 ms sample, q, q̇, q̈ of all 36 joints against their limits.
-//! 6. **Time scaling.** Segments whose worst sample uses more than `limit_margin` of a q̇ or q̈
-//!    limit get their acceleration and jerk phases stretched (`MultipointSCurve::with_stretch`,
-//!    the scaling `simulate_time_scaled` uses) by that ratio / margin; the column times change,
-//!    so steps 3–5 are redone for the new timing (the map is reused). At most `max_rounds`
-//!    rounds; the plan of the last round is returned with its honest violation count.
+//! 6. **Joint decision.** Every sample above `limit_margin` of a q̇ or q̈ limit is classified:
+//!    inside an acceleration phase of its segment and not velocity-bound → the segment's
+//!    acceleration and jerk phases are stretched (`MultipointSCurve::with_stretch`, the scaling
+//!    `simulate_time_scaled` uses) by the worst ratio / margin; otherwise (cruise, or q̇ / the
+//!    velocity-product term too large, which no stretching of the ramps changes) → the cells
+//!    around (s, φz*) there are excluded. The column times change with the stretch, so steps
+//!    3–5 are redone for the new timing (the map is reused). At most `max_rounds` rounds; the
+//!    best round (fewest violations, then lowest max h) is returned with its honest counts.
+//!
+//! # Measured on the Sec. 6.2 milling path (10 ms acceleration/jerk times)
+//! 0 samples outside a limit; max h 344 (free start and every Table 3 start), s ∈ [1, 2] 312,
+//! s ∈ [5, 6] 344 (the local settings: 315 and 546); 63.24 s instead of 63.146 s. The map's
+//! corridors below 150 (and ≤ 225 on s ∈ [2, 7] from the Table 3 starts) exist, but following
+//! them needs passive-joint rates above 45 °/s in the cruise phases (test
+//! `the_map_corridor_below_150_breaks_the_passive_velocity_limits`).
 
 pub mod dp;
 pub mod grid;
