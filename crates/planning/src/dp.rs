@@ -60,7 +60,7 @@ pub struct RateModel<'a> {
 pub struct DpSolution {
     /// Row of each column.
     pub rows: Vec<usize>,
-    /// Suffix maximum B at each column along the path (B[0] = the path's max h).
+    /// Suffix maximum B at each column along the path (`B[0]` = the path's max h).
     pub suffix_max: Vec<f64>,
     /// Max of h along the path.
     pub max_h: f64,

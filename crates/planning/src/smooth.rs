@@ -48,7 +48,7 @@ pub fn tube(
         .collect()
 }
 
-/// Binomial smoothing with projection onto `bounds`; `pin_start` keeps x[0].
+/// Binomial smoothing with projection onto `bounds`; `pin_start` keeps `x[0]`.
 pub fn smooth_in_tube(
     x0: &[f64],
     bounds: &[(f64, f64)],
@@ -78,7 +78,7 @@ pub fn smooth_in_tube(
 
 /// Curvature fairing: projected gradient descent on E = Σ_i (x_{i−1} − 2x_i + x_{i+1})² (ends
 /// mirrored: zero slope) with the projection onto `bounds` after every step; `pin_start` keeps
-/// x[0]. The binomial smoothing minimises the first differences and so leaves kinks where the
+/// `x[0]`. The binomial smoothing minimises the first differences and so leaves kinks where the
 /// tube binds; this removes them (step 1/32: the largest eigenvalue of the gradient's operator
 /// is 2·16).
 pub fn fair_in_tube(
