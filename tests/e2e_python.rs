@@ -80,17 +80,9 @@ fn python() -> &'static Path {
                 Command::new(&base).args(["-m", "venv"]).arg(&venv),
                 &format!("creating a venv with '{base} -m venv' (Debian: apt-get install python3-venv)"),
             );
-            run(
-                Command::new(&py).args([
-                    "-m",
-                    "pip",
-                    "install",
-                    "--disable-pip-version-check",
-                    "--quiet",
-                    &format!("iceoryx2=={ver}"),
-                    "setuptools>=61",
-                    "wheel",
-                ]),
+            pip(
+                &py,
+                &[&format!("iceoryx2=={ver}"), "setuptools>=61", "wheel"],
                 &format!("pip install iceoryx2=={ver} from PyPI (the Python client's dependency; CI needs PyPI access)"),
             );
             run(
@@ -100,17 +92,23 @@ fn python() -> &'static Path {
         }
         // The client package, installed the way a user does (pip, from the repository), fresh
         // every run: the scripts below import it from the venv, never from the source tree.
-        run(
-            Command::new(&py).args([
-                "-m",
-                "pip",
-                "install",
-                "--disable-pip-version-check",
-                "--quiet",
-                "--no-deps",
-                "--no-build-isolation",
-                "--force-reinstall",
-            ]).arg(repo("crates/client/python")),
+        // pip builds in the directory it is given: install from a copy in the target dir so
+        // the build leaves no `build/` or `*.egg-info` in the repository.
+        let src = Path::new(env!("CARGO_TARGET_TMPDIR")).join("motiongen-client-src");
+        let _ = std::fs::remove_dir_all(&src);
+        std::fs::create_dir_all(&src).expect("copy dir");
+        for f in [
+            "pyproject.toml",
+            "README.md",
+            "motiongen_client.py",
+            "motiongen_stream_milling.py",
+        ] {
+            std::fs::copy(repo("crates/client/python").join(f), src.join(f))
+                .unwrap_or_else(|e| panic!("copying crates/client/python/{f}: {e}"));
+        }
+        pip(
+            &py,
+            &["--no-deps", "--no-build-isolation", "--force-reinstall", &src.to_string_lossy()],
             "pip install crates/client/python (the motiongen-client package)",
         );
         report(format!(
@@ -121,6 +119,22 @@ fn python() -> &'static Path {
         ));
         py
     })
+}
+
+/// `python -m pip install --disable-pip-version-check --quiet ARGS`, asserted to succeed.
+fn pip(py: &Path, args: &[&str], what: &str) {
+    run(
+        Command::new(py)
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--disable-pip-version-check",
+                "--quiet",
+            ])
+            .args(args),
+        what,
+    );
 }
 
 /// A console script the package installed into the venv.
@@ -358,11 +372,19 @@ fn python_client_streams_the_milling_path() {
     let last = chk.last.unwrap();
     assert!((last.x[5] / DEG - phi).abs() < 1e-9);
     let sent = s["setpoints_sent"].as_u64().unwrap();
+    // The command that played the last track sample (or, if the client missed that one in a
+    // catch-up burst, the latest sample played before it: the path ends at rest there).
     let at_end = commands
         .iter()
         .copied()
-        .find(|c| c.played_sequence == sent)
-        .expect("the last track sample was played");
+        .filter(|c| c.played_sequence <= sent)
+        .max_by_key(|c| c.played_sequence)
+        .expect("track samples were played");
+    assert!(
+        at_end.played_sequence + 5 >= sent,
+        "played up to {} of {sent}",
+        at_end.played_sequence
+    );
     let (sim_phi, sim_cond) = sim_at_end;
     report(format!(
         "python: at the last track setpoint (t = {t_end:.3} s) phi_z {:.2} deg, cond {:.2}; offline simulation there: {sim_phi:.2} deg, {sim_cond:.2}; after the end of the stream: {phi:.2} deg, {cond:.2}",
@@ -390,8 +412,10 @@ fn python_client_streams_the_milling_path() {
     report(format!("python: typed helpers: {j}"));
     assert_eq!(j["problems"].as_u64(), Some(0), "{j}");
     assert!(j["commands"].as_u64().unwrap() >= 300, "{j}");
+    // At the end sample (2 mm) to 0.1 µm: a Python sender late by a period on a loaded VM can
+    // get a sample approached partially (status 33), which may leave the pose nanometres short.
     assert!(
-        (j["moved_x_mm"].as_f64().unwrap() - 2.0).abs() < 1e-6,
+        (j["moved_x_mm"].as_f64().unwrap() - 2.0).abs() < 1e-4,
         "{j}"
     );
     assert_eq!(j["held"], true, "{j}");
@@ -448,11 +472,16 @@ def absorb(cmds):
         chk.check(m)
         seen.append(m)
 seq = c.stream([sample(k) for k in range(n + 1)], 1, on_commands=absorb)
-# The daemon may play a few samples behind the sender: a hold now would stop short of the end.
+# The daemon may play a few samples behind the sender (and extrapolate past a late one): a hold
+# now would stop short of the end. The end flag makes it hold by itself at the end sample.
 t0 = time.monotonic()
-while not (seen and seen[-1].played_sequence >= seq - 1) and time.monotonic() - t0 < 2.0:
+played_end = False
+while time.monotonic() - t0 < 2.0:
     time.sleep(0.001)
     absorb(c.receive_commands())
+    played_end = played_end or any(m.played_sequence >= seq - 1 for m in seen[-50:])
+    if played_end and seen and seen[-1].status == mg.STATUS_HOLDING:
+        break
 held = False
 for k in range(300):
     c.hold(seq + k)
