@@ -137,6 +137,14 @@ fn pip(py: &Path, args: &[&str], what: &str) {
     );
 }
 
+/// The tests of this binary one at a time: a Python process starting on the other core (import
+/// of iceoryx2, ~0.3 s of CPU) made the 1 ms sender of the milling test late at its stream's
+/// start in CI (the stream failed at sample 92).
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// A console script the package installed into the venv.
 fn installed(name: &str) -> PathBuf {
     python().parent().unwrap().join(name)
@@ -144,6 +152,7 @@ fn installed(name: &str) -> PathBuf {
 
 #[test]
 fn python_layout_matches_the_rust_abi() {
+    let _serial = serial();
     let out = run(
         Command::new(python()).args(["-I", "-m", "motiongen_client", "layout"]),
         "python -I -m motiongen_client layout (the installed package)",
@@ -214,6 +223,7 @@ fn write_trajectory_csv(path: &Path, t_min: f64) -> (usize, f64) {
 
 #[test]
 fn python_client_streams_the_milling_path() {
+    let _serial = serial();
     // The first segments up to the rest point at or after 10 s (the full path is e2e_rust's).
     const T_MIN: f64 = 10.0;
     let t_test = Instant::now();
@@ -524,6 +534,7 @@ sys.stdin.read()
 
 #[test]
 fn abi_mismatch_is_refused_by_both_clients() {
+    let _serial = serial();
     let py = python();
     let prefix = unique_prefix("abi2");
     let mut child = Command::new(py)

@@ -245,7 +245,7 @@ def setpoint(mode: int, sequence: int, y, yd=(0.0,) * 5, ydd=(0.0,) * 5,
     return sp
 
 
-def _sleep_until_ns(deadline_ns: int) -> None:
+def sleep_until_ns(deadline_ns: int) -> None:
     """Sleep to an absolute CLOCK_MONOTONIC deadline (coarse sleep, then a short spin)."""
     while True:
         left = deadline_ns - monotonic_ns()
@@ -423,7 +423,7 @@ class Client:
             self.target(seq, goal)
             seq += 1
             next_ns += period_ns
-            _sleep_until_ns(next_ns)
+            sleep_until_ns(next_ns)
             cmds = self.receive_commands()
             if on_commands is not None and cmds:
                 on_commands(cmds)
@@ -447,7 +447,7 @@ class Client:
         period_ns = int(round(period_s * 1e9))
         t0 = monotonic_ns() + period_ns
         for k, (y, yd, ydd) in enumerate(items):
-            _sleep_until_ns(t0 + k * period_ns)
+            sleep_until_ns(t0 + k * period_ns)
             self.track(first_sequence + k, y, yd, ydd, end_of_stream=k == len(items) - 1)
             cmds = self.receive_commands()
             if on_commands is not None and cmds:

@@ -60,9 +60,8 @@ def load_limits(path):
 
 
 def sleep_until(deadline_ns):
-    d = deadline_ns - mg.monotonic_ns()
-    if d > 0:
-        time.sleep(d * 1e-9)
+    # Coarse sleep, then a short spin: time.sleep alone overshoots 1 ms periods on a VM.
+    mg.sleep_until_ns(deadline_ns)
 
 
 def main():
@@ -92,18 +91,28 @@ def main():
     last = None
     max_cond = 0.0
 
+    # While streaming, commands are only collected (the per-command checks cost Python time
+    # that would make the 1 ms sender late); every one is checked, in order, after the stream.
+    received = []
+
     def absorb(cmds):
-        nonlocal last, max_cond
-        for c in cmds:
-            chk.check(c)
-            if dump is not None:
-                dump.append(bytes(c))
-            last = c
-            if c.daemon_state == mg.STATE_TRACKING and math.isfinite(c.h):
-                max_cond = max(max_cond, c.h)
+        nonlocal last
+        if cmds:
+            received.extend(cmds)
+            last = cmds[-1]
 
     def receive():
         absorb(client.receive_commands())
+
+    def check_all():
+        nonlocal max_cond
+        for c in received:
+            chk.check(c)
+            if dump is not None:
+                dump.append(bytes(c))
+            if c.daemon_state == mg.STATE_TRACKING and math.isfinite(c.h):
+                max_cond = max(max_cond, c.h)
+        received.clear()
 
     def line(t, c):
         print(f"t {t:7.2f} s  phi_z {c.x[5] / DEG:8.2f} deg  cond {c.h:8.2f}  "
@@ -144,6 +153,7 @@ def main():
         time.sleep(0.002)
         receive()
     status = client.latest_status()
+    check_all()
     if last is not None:
         line(rows[-1][0], last)
     if dump is not None:
