@@ -26,6 +26,20 @@ use motiongen_daemon::clock::monotonic_ns;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// The full-path test runs alone, the others beside each other: on the 2-core CI VM the five
+/// daemons and clients of this binary at once made the full-path client late by more than a
+/// period for 8 824 of its 63 427 samples (wake-up p99 4.7 ms) and its stream ended in a
+/// refusal (10) in CI.
+static SERIAL: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+fn exclusive() -> std::sync::RwLockWriteGuard<'static, ()> {
+    SERIAL.write().unwrap_or_else(|e| e.into_inner())
+}
+
+fn shared() -> std::sync::RwLockReadGuard<'static, ()> {
+    SERIAL.read().unwrap_or_else(|e| e.into_inner())
+}
+
 fn assert_final_status_ok(
     s: &motiongen_client::DaemonStatus,
     exit: std::process::ExitStatus,
@@ -49,6 +63,7 @@ fn assert_final_status_ok(
 
 #[test]
 fn milling_full_path_through_the_rust_client() {
+    let _alone = exclusive();
     let t_test = Instant::now();
     let dir = TestDir::new("full");
     let prefix = unique_prefix("full");
@@ -188,6 +203,7 @@ fn observe(
 
 #[test]
 fn client_sigkill_mid_stream_then_a_new_client_resumes() {
+    let _beside = shared();
     let t_test = Instant::now();
     let dir = TestDir::new("kill-client");
     let prefix = unique_prefix("kill-client");
@@ -427,6 +443,7 @@ fn client_sigkill_mid_stream_then_a_new_client_resumes() {
 
 #[test]
 fn daemon_sigkill_then_restart_on_the_same_prefix() {
+    let _beside = shared();
     let t_test = Instant::now();
     let dir = TestDir::new("kill-daemon");
     let prefix = unique_prefix("kill-daemon");
@@ -551,6 +568,7 @@ fn daemon_sigkill_then_restart_on_the_same_prefix() {
 /// froze; the stop fallbacks of src/motion.rs fixed it: max |Δq̇|/(q̈_max·dt) 0.98.)
 #[test]
 fn stale_stop_mid_rotation_decelerates_without_a_velocity_jump() {
+    let _beside = shared();
     let dir = TestDir::new("stop-rot");
     let prefix = unique_prefix("stop-rot");
     let cfg = write_config(dir.path(), &prefix, &[]);

@@ -191,6 +191,7 @@ fn reach(
 
 #[test]
 fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
+    let _beside = super::shared();
     let t_test = Instant::now();
     let dir = TestDir::new("stranger");
     let prefix = unique_prefix("stranger");
