@@ -26,7 +26,8 @@ use core::sync::atomic::{
 use crossbeam::queue::ArrayQueue;
 use iceoryx2::prelude::*;
 use motiongen_ipc::{
-    DaemonStatus, JointCommand, RobotInfo, RtFlags, ServiceKind, ServiceNames, TaskSetpoint,
+    DaemonState, DaemonStatus, JointCommand, RobotInfo, RtFlags, ServiceKind, ServiceNames,
+    TaskSetpoint,
 };
 use std::sync::mpsc;
 use std::sync::Arc;
@@ -229,6 +230,11 @@ impl<C> Daemon<C> {
             h.thread().unpark();
             let _ = h.join();
         }
+        // Only now is every command counted (published, dropped or failed): stopped.
+        self.shared
+            .counters
+            .state
+            .store(DaemonState::Stopped as u32, Release);
         self.shared.telemetry_stop.store(true, Release);
         let status = self
             .telemetry_thread

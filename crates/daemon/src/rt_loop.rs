@@ -367,7 +367,8 @@ pub fn run<C: CycleController, S: SetpointSource, K: Clock>(
 ) {
     let mut l = Loop::start(clock, shared, cfg);
     while l.period(ctl, src, clock, shared, cfg, publisher) {}
-    l.finish(shared);
+    // The state stays `ShuttingDown` here: the daemon marks it `Stopped` once the publisher has
+    // sent the last command (a status record saying stopped has every command counted).
 }
 
 /// The loop as a value: [`run`] is `start`, `period` until it returns false, `finish`. Public
@@ -399,7 +400,8 @@ impl Loop {
         Self { st, sched }
     }
 
-    /// The state after the loop has left (`Stopped`).
+    /// The state after the loop has left (`Stopped`), for a driver without a publisher thread
+    /// (the soak); the daemon sets it after its publisher has drained the queue.
     pub fn finish(self, shared: &Shared) {
         shared
             .counters

@@ -40,9 +40,25 @@
 //! at ρ = 1; the warp only stretches cruising stretches, where the joints' accelerations are
 //! small. The gate judges the warped command like any other. A lag of 25 samples is gone in
 //! about 1.3 s, one of 60 in about 2 s; a daemon that keeps skipping r periods per second runs a
-//! steady lag of about r/([`RATE_STEP`]·1000) samples (`tests/it/track.rs`). ρ never drops below
-//! 1: a client that is late is extrapolated, not waited for (slowing down and ramping back up
-//! would add ρ̇·ẏ_s on top of a stream that may already use `task_a_max`).
+//! steady lag of about r/([`RATE_STEP`]·1000) samples (`tests/it/track.rs`).
+//!
+//! # A late client costs latency, not the job
+//! A client that falls behind (a loaded machine: it sends fewer samples than the daemon plays)
+//! is extrapolated from its newest sample for up to [`SLOW_DEADBAND_SAMPLES`]; beyond that the
+//! clock **slows down**: ρ goes towards the client's measured pace (new samples per cycle,
+//! averaged over 1/[`ARRIVAL_ALPHA`] cycles) − [`SLOW_GAIN`]·(lead − [`SLOW_DEADBAND_SAMPLES`]),
+//! within [0, 1] (0: the command pauses on the path at rest), and back to 1 once samples are
+//! ahead of it again, as a second-order motion of ρ (its change per cycle at most
+//! [`SLOW_RATE_STEP`], changing by at most [`SLOW_RATE_JERK`] per cycle) and only as far as the added
+//! tangential acceleration |ρ̇·ẏ_s| stays within [`SLOW_ACCEL_SHARE`] of `task_a_max` and, with
+//! the stream's own |ÿ_s|, within [`WARP_LIMIT_SHARE`] of it on every axis; while a joint's
+//! acceleration is above [`WARP_JOINT_ACCEL_FRACTION`] of its limit ρ is held. So a client
+//! running at 64 % of real time is played at ρ ≈ 0.64, about [`SLOW_DEADBAND_SAMPLES`] past its
+//! newest one,
+//! instead of being extrapolated further and further (which ended the job once the offset passed
+//! [`MAX_ALIGN_SAMPLES`]); a stalled client's command comes to rest on the path within the
+//! stale timeout. The loop's stale timeout counts the samples still to play at the current rate
+//! (`pending_samples`).
 //!
 //! Where the newest setpoint as sent continues the commanded task (in practice: the stream at
 //! rest, reached), the offset is dropped at once (τ = n, ρ = 1). Beyond [`MAX_ALIGN_SAMPLES`] the
@@ -79,6 +95,26 @@ pub const WARP_LIMIT_SHARE: f64 = 0.98;
 pub const WARP_JOINT_VELOCITY_FRACTION: f64 = 0.85;
 /// ... or above this fraction of its acceleration limit.
 pub const WARP_JOINT_ACCEL_FRACTION: f64 = 0.8;
+/// Samples the command may run past the newest setpoint (extrapolated) before the clock slows
+/// down (a late client).
+pub const SLOW_DEADBAND_SAMPLES: f64 = 3.0;
+/// Correction of the slowed rate per sample of lead off [`SLOW_DEADBAND_SAMPLES`] (on top of the
+/// client's measured pace).
+pub const SLOW_GAIN: f64 = 0.02;
+/// Weight of a cycle's new samples in the client's measured pace (`StreamClock::arrival_rate`).
+pub const ARRIVAL_ALPHA: f64 = 0.01;
+/// New samples per cycle counted at the most into the pace (a burst after a stall).
+const ARRIVAL_MAX: f64 = 4.0;
+/// Largest change of ρ per cycle below 1 (slowing down for a late client, ramping back).
+pub const SLOW_RATE_STEP: f64 = 0.05;
+/// Largest change of that change per cycle (ρ's own jerk limit: the tangential acceleration
+/// ρ̇·ẏ_s of a slow-down ramps in and out instead of stepping).
+pub const SLOW_RATE_JERK: f64 = 0.005;
+/// Cycles in which the tangential acceleration of a slow-down may ramp to its budget (the
+/// jerk limit in task terms).
+pub const SLOW_RAMP_CYCLES: f64 = 10.0;
+/// Share of `task_a_max` the tangential acceleration ρ̇·ẏ_s of a slow-down may use.
+pub const SLOW_ACCEL_SHARE: f64 = 0.1;
 
 /// The stream clock's state.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -87,12 +123,26 @@ pub(crate) struct StreamClock {
     pub tau: f64,
     /// Stream samples per cycle.
     pub rate: f64,
+    /// The rate's change in the last cycle (ρ_k − ρ_(k−1)).
+    pub rate_step: f64,
+    /// The newest sequence the clock saw last cycle.
+    pub newest_seen: u64,
+    /// The client's pace: new samples per cycle, averaged (an exponential mean over
+    /// 1/[`ARRIVAL_ALPHA`] cycles).
+    pub arrival_rate: f64,
+    /// Cycles the pace has been measured over (saturating; the mean is a plain running mean
+    /// until 1/[`ARRIVAL_ALPHA`] of them).
+    pub arrival_cycles: u32,
 }
 
 impl StreamClock {
     pub(crate) const START: Self = Self {
         tau: 0.0,
         rate: 1.0,
+        rate_step: 0.0,
+        newest_seen: 0,
+        arrival_rate: 1.0,
+        arrival_cycles: 0,
     };
 }
 
@@ -291,10 +341,13 @@ impl MotionController {
 
     /// The rate of this cycle (see the module docs): `lag` samples behind the newest after a
     /// normal advance.
-    fn warp_rate(&self, lag: f64) -> f64 {
+    fn warp_rate(&self, lag: f64, arrival_rate: f64) -> f64 {
         let c = self.clock;
         let dt = self.p.controller.dt_s;
         let e_prev = c.rate - 1.0;
+        if e_prev < 0.0 || lag < -SLOW_DEADBAND_SAMPLES {
+            return self.slow_rate(lag, arrival_rate);
+        }
         let fractional = c.tau != c.tau.round();
         let down = (e_prev - RATE_STEP).max(0.0);
         if lag <= 0.0 || (e_prev == 0.0 && lag <= WARP_DEADBAND_SAMPLES && !fractional) {
@@ -335,6 +388,70 @@ impl MotionController {
         }
     }
 
+    /// The rate of this cycle below 1 (see "A late client" in the module docs): `lag` samples
+    /// behind the newest after a normal advance (negative: past it).
+    fn slow_rate(&self, lag: f64, arrival_rate: f64) -> f64 {
+        let c = self.clock;
+        // The client's pace, corrected towards a lead of SLOW_DEADBAND_SAMPLES.
+        let target = (arrival_rate + SLOW_GAIN * (lag + SLOW_DEADBAND_SAMPLES)).clamp(0.0, 1.0);
+        // Second order: the change per cycle goes towards what still stops at the target (by
+        // `jerk` per cycle), within the budget.
+        let (step, jerk) = self.slow_step(c.tau + c.rate);
+        let err = target - c.rate;
+        let want = err.signum() * step.min((2.0 * jerk * err.abs()).sqrt());
+        let d = (c.rate_step + (want - c.rate_step).clamp(-jerk, jerk)).clamp(-step, step);
+        // Landing on 1 exactly hands the clock back to the normal regime.
+        (c.rate + d).clamp(0.0, c.rate.max(1.0))
+    }
+
+    /// The client's pace after this cycle, the ring's newest sample being `n`.
+    fn arrival_rate(&self, n: u64) -> f64 {
+        let c = self.clock;
+        let new = if n >= c.newest_seen {
+            ((n - c.newest_seen) as f64).min(ARRIVAL_MAX)
+        } else {
+            1.0
+        };
+        let w = (1.0 / f64::from(c.arrival_cycles.saturating_add(1))).max(ARRIVAL_ALPHA);
+        c.arrival_rate + (new - c.arrival_rate) * w
+    }
+
+    /// Largest |Δρ| this cycle below 1 and largest change of Δρ: [`SLOW_RATE_STEP`] within the
+    /// tangential acceleration budget at the stream sample `tau`, reached in
+    /// [`SLOW_RAMP_CYCLES`] (both 0 while a joint's acceleration is high).
+    pub(crate) fn slow_step(&self, tau: f64) -> (f64, f64) {
+        let dt = self.p.controller.dt_s;
+        if self.accel_fraction() > WARP_JOINT_ACCEL_FRACTION {
+            return (0.0, 0.0);
+        }
+        let Some(s) = self.ring.at(tau, dt) else {
+            return (0.0, 0.0);
+        };
+        let a = self.p.task_a_max;
+        let budget = (0..5).fold(f64::INFINITY, |step: f64, i| {
+            let v = s.1[i].abs();
+            let room = (SLOW_ACCEL_SHARE * a[i]).min(WARP_LIMIT_SHARE * a[i] - s.2[i].abs());
+            if v > 0.0 {
+                step.min((room.max(0.0) / v) * dt)
+            } else {
+                step
+            }
+        });
+        let step = budget.min(SLOW_RATE_STEP);
+        (step, (budget / SLOW_RAMP_CYCLES).min(SLOW_RATE_JERK))
+    }
+
+    /// Cycles the command needs to play the ring's samples ahead of it at the current rate (the
+    /// loop's stale timeout starts after them).
+    pub(crate) fn pending_cycles(&self) -> u64 {
+        let ahead = self.ring.ahead_of(self.clock.tau);
+        if ahead == 0 {
+            return 0;
+        }
+        let r = self.clock.rate.max(SLOW_GAIN);
+        ((ahead as f64) / r).ceil().min(10.0 * RING_SAMPLES as f64) as u64
+    }
+
     /// The stream at this cycle's sample (after `self.ring` got this period's setpoints), and
     /// the clock after this cycle (see the module docs). Outside tracking, or beyond
     /// [`MAX_ALIGN_SAMPLES`], the newest setpoint itself (the clock starts or re-synchronises
@@ -344,6 +461,10 @@ impl MotionController {
         let resync = StreamClock {
             tau: n as f64,
             rate: 1.0,
+            rate_step: 0.0,
+            newest_seen: n,
+            arrival_rate: 1.0,
+            arrival_cycles: 0,
         };
         if !matches!(self.mode, TaskMode::Tracking) {
             return Some((newest, resync));
@@ -365,15 +486,33 @@ impl MotionController {
             return Some((newest, resync));
         }
         let dt = self.p.controller.dt_s;
-        let rate = self.warp_rate(n as f64 - (c.tau + 1.0));
-        // A warp that landed is on a whole sample (not a rounding error away from it).
-        let mut tau = c.tau + rate;
+        let rate = self.warp_rate(n as f64 - (c.tau + 1.0), self.arrival_rate(n));
+        // Below 1 (a late client) the stream time advances by the mean of the two rates, so
+        // the position step is what the last command's velocity and this one's tangential
+        // acceleration ρ̇·ẏ_s give (the consistency the gate checks). A warp that landed is on a
+        // whole sample (not a rounding error away from it).
+        let advance = if rate < 1.0 || c.rate < 1.0 {
+            0.5 * (c.rate + rate)
+        } else {
+            rate
+        };
+        let mut tau = c.tau + advance;
         if (tau - tau.round()).abs() < 1e-9 {
             tau = tau.round();
         }
         let s = self.ring.at(tau, dt)?;
         let rate_dot = (rate - c.rate) / dt;
         let task = (s.0, s.1 * rate, s.2 * (rate * rate) + s.1 * rate_dot);
-        Some((task, StreamClock { tau, rate }))
+        Some((
+            task,
+            StreamClock {
+                tau,
+                rate,
+                rate_step: rate - c.rate,
+                newest_seen: n,
+                arrival_rate: self.arrival_rate(n),
+                arrival_cycles: c.arrival_cycles.saturating_add(1),
+            },
+        ))
     }
 }

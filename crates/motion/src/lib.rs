@@ -421,6 +421,11 @@ impl MotionController {
         self.y
     }
 
+    /// The stream sample (fractional; sequence units) the last tracked command played.
+    pub fn stream_tau(&self) -> f64 {
+        self.clock.tau
+    }
+
     /// The current φz, rad.
     pub fn phi_z_rad(&self) -> f64 {
         self.ctrl.phi_z_rad()
@@ -762,7 +767,7 @@ impl CycleController for MotionController {
 
     fn pending_samples(&self) -> u64 {
         if matches!(self.mode, TaskMode::Tracking) {
-            self.ring.ahead_of(self.clock.tau)
+            self.pending_cycles()
         } else {
             0
         }

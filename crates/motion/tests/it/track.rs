@@ -345,3 +345,79 @@ fn lost_setpoints_are_interpolated_across_the_gap() {
     eprintln!("lost setpoints: {partial} cycles partially tracked");
     assert_eq!(bad, 0, "{bad} cycles not tracking");
 }
+
+/// A client slower than real time (a loaded machine: its k-th sample goes out at cycle
+/// k / `speed`, rounded, so some periods bring none) over the whole milling path: the stream
+/// clock slows down to the client's pace instead of extrapolating further and further
+/// (`clock.rs`, "A late client costs latency, not the job"): every cycle tracks, the command
+/// stays within a few samples of the client's newest one, and the command ends exactly on the
+/// path's end (a path cut at sample `n_end` is not compared). Returns (max lead past the newest sample
+/// in samples, cycles, statuses).
+fn slow_client(speed: f64, n_end: Option<u64>) -> (f64, u64, std::collections::BTreeMap<u32, u64>) {
+    let traj = milling_30ms();
+    let mut rig = Rig::new();
+    let n = n_end.unwrap_or((traj.duration_s() / DT).round() as u64 + 1);
+    let (mut sent, mut cycle, mut bad, mut max_lead) = (0u64, 0u64, 0u64, 0.0f64);
+    let mut by_status = std::collections::BTreeMap::new();
+    while sent < n {
+        cycle += 1;
+        let due = ((cycle as f64 * speed).floor() as u64).min(n);
+        let code = if due <= sent {
+            rig.step(None)
+        } else {
+            let from = std::mem::replace(&mut sent, due);
+            deliver(&mut rig, &traj, from, due)
+        };
+        if sent == 0 {
+            continue; // holding before the first sample
+        }
+        *by_status.entry(code).or_insert(0u64) += 1;
+        if !(code == codes::OK || code == codes::DEGRADED_SINGULAR || code == codes::TRACK_PARTIAL)
+        {
+            if bad < 5 {
+                eprintln!("{speed}x client, sample {sent}: status {code}");
+            }
+            bad += 1;
+        }
+        max_lead = max_lead.max(rig.ctl.stream_tau() - sent as f64);
+    }
+    for _ in 0..200 {
+        rig.step(None);
+    }
+    let (end, _) = traj.sample((n - 1) as f64 * DT);
+    let ty = rig.ctl.task_y();
+    // (A path cut mid-motion ends in an extrapolation brought to rest: not compared.)
+    assert!(
+        n_end.is_some() || (0..5).all(|i| (ty[i] - end.y[i]).abs() < 1e-9),
+        "{speed}x client: the command ended at {ty:?}, the client's last sample is {:?}",
+        end.y
+    );
+    assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
+    assert_eq!(
+        bad, 0,
+        "{speed}x client: {bad} cycles not tracking ({by_status:?})"
+    );
+    (max_lead, cycle, by_status)
+}
+
+/// A client at 90 % and 75 % of real time over the whole path, and at 50 % over its first 50 s.
+/// (Below about 0.65 of the paper's timing the local controller itself fails at s ≈ 5.53 —
+/// the whole path streamed at 1 kHz but timed 0.64× slower, no stream clock involved: φz runs at
+/// 0.55 rad/s there and two joints' velocity limits leave no φ̈z, status 11 and a controlled
+/// stop; docs/faults.md. The stream clock is not what is tested there.)
+#[test]
+fn a_client_slower_than_real_time_is_played_at_its_pace_to_the_end() {
+    for (speed, n_end) in [(0.9, None), (0.75, None), (0.5, Some(50_000))] {
+        let (lead, cycles, st) = slow_client(speed, n_end);
+        eprintln!("{speed}x client: max lead {lead:.1} samples, {cycles} cycles, status {st:?}");
+        let partial = st.get(&codes::TRACK_PARTIAL).copied().unwrap_or(0);
+        assert!(
+            partial * 1000 <= cycles,
+            "{speed}x client: {partial} partial"
+        );
+        assert!(
+            lead <= 25.0,
+            "{speed}x client: the command ran {lead:.1} samples past the client"
+        );
+    }
+}
