@@ -51,10 +51,11 @@
 //! ahead of it again, as a second-order motion of ρ (its change per cycle at most
 //! [`SLOW_RATE_STEP`], changing by at most [`SLOW_RATE_JERK`] per cycle) and only as far as the added
 //! tangential acceleration |ρ̇·ẏ_s| stays within [`SLOW_ACCEL_SHARE`] of `task_a_max` and, with
-//! the stream's own |ÿ_s|, within [`WARP_LIMIT_SHARE`] of it on every axis, and the joint
-//! accelerations it adds (about (ρ̇/ρ)·q̇_i) within half of what each joint has left below
-//! [`WARP_JOINT_ACCEL_FRACTION`] of its limit (so near a type-II singularity, where |q̇| is
-//! large, ρ barely moves); while a joint's acceleration is above that fraction ρ is held. So a client
+//! the stream's own |ÿ_s|, within [`WARP_LIMIT_SHARE`] of it on every axis; while a joint's
+//! acceleration is above [`WARP_JOINT_ACCEL_FRACTION`] of its limit ρ is held. (A budget on the
+//! joint accelerations the change adds, ≈ (ρ̇/ρ)·q̇_i, was tried: it holds ρ so often near the
+//! passive joints' limits that the lead grows into jumps — the 0.75× client of
+//! `tests/it/track.rs` ended with status 10 — and the fuzz was no better.) So a client
 //! running at 64 % of real time is played at ρ ≈ 0.64, about [`SLOW_DEADBAND_SAMPLES`] past its
 //! newest one,
 //! instead of being extrapolated further and further (which ended the job once the offset passed
@@ -435,21 +436,6 @@ impl MotionController {
             let room = (SLOW_ACCEL_SHARE * a[i]).min(WARP_LIMIT_SHARE * a[i] - s.2[i].abs());
             if v > 0.0 {
                 step.min((room.max(0.0) / v) * dt)
-            } else {
-                step
-            }
-        });
-        // The joints: a change Δρ adds about (Δρ/ρ)·q̇_i/dt to joint i's acceleration (its
-        // velocity is ρ times the stream's, the nullspace motion counted in, conservatively);
-        // it stays within half of what the joint has left below WARP_JOINT_ACCEL_FRACTION (near
-        // a type-II singularity, where |q̇| is large, that is little).
-        let r = self.clock.rate.max(SLOW_GAIN);
-        let budget = (0..NQ).fold(budget, |step: f64, i| {
-            let v = self.out.qd[i].abs();
-            let room = (WARP_JOINT_ACCEL_FRACTION * self.limits.qdd_max[i] - self.out.qdd[i].abs())
-                .max(0.0);
-            if v > 0.0 {
-                step.min(0.5 * room * r * dt / v)
             } else {
                 step
             }
