@@ -1166,6 +1166,7 @@ impl RawSerialFile {
                 base,
                 tool,
                 limits,
+                chain: None,
             }),
             mounting: mounting(&self.mounting),
         })

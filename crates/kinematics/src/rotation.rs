@@ -27,6 +27,26 @@ pub fn rot_z(a_rad: f64) -> Matrix3<f64> {
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 
+/// Rotation about the unit axis `u` by `a_rad` (Rodrigues: c·I + s·[u]× + (1 − c)·u·uᵀ). `u` must
+/// have unit length; the result is not re-orthonormalised.
+#[inline]
+pub fn rot_axis(u: &Vector3<f64>, a_rad: f64) -> Matrix3<f64> {
+    let (s, c) = a_rad.sin_cos();
+    let v = 1.0 - c;
+    let (x, y, z) = (u.x, u.y, u.z);
+    Matrix3::new(
+        c + v * x * x,
+        v * x * y - s * z,
+        v * x * z + s * y,
+        v * x * y + s * z,
+        c + v * y * y,
+        v * y * z - s * x,
+        v * x * z - s * y,
+        v * y * z + s * x,
+        c + v * z * z,
+    )
+}
+
 /// Skew-symmetric cross-product matrix: `skew(a) * b == a × b`.
 #[inline]
 pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
@@ -159,6 +179,18 @@ mod tests {
         let r = rot_x(phi.x) * rot_y(phi.y) * rot_z(phi.z);
         assert!((cardan_xyz_to_matrix(&phi) - r).norm() < 1e-15);
         assert!((matrix_to_cardan_xyz(&r) - phi).norm() < 1e-14);
+    }
+
+    #[test]
+    fn rot_axis_is_the_elementary_rotation_and_nalgebras_axis_angle() {
+        for a in [-2.9, -0.3, 0.0, 1.1, 3.0] {
+            assert!((rot_axis(&Vector3::x(), a) - rot_x(a)).amax() < 1e-15);
+            assert!((rot_axis(&Vector3::y(), a) - rot_y(a)).amax() < 1e-15);
+            assert!((rot_axis(&Vector3::z(), a) - rot_z(a)).amax() < 1e-15);
+            let u = Vector3::new(0.3, -0.5, 0.8).normalize();
+            let na = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(u), a);
+            assert!((rot_axis(&u, a) - na.matrix()).amax() < 1e-15);
+        }
     }
 
     #[test]

@@ -1,7 +1,9 @@
 //! Kinematics of a 6R serial arm described by (standard or modified) Denavit–Hartenberg
-//! parameters: forward kinematics, the geometric and the analytic (Cardan-rate) Jacobian and
-//! their time derivatives, and the full and reduced residuals Φ(q, x) and Ψ(q, y) of a pointing
-//! task (paper eq. 2–4) with their partial derivatives and the time derivatives of those.
+//! parameters or by a general joint chain (a fixed origin and a unit axis per joint, as a URDF
+//! gives it; see [`JointChain`] and `crate::urdf`): forward kinematics, the geometric and the
+//! analytic (Cardan-rate) Jacobian and their time derivatives, and the full and reduced
+//! residuals Φ(q, x) and Ψ(q, y) of a pointing task (paper eq. 2–4) with their partial
+//! derivatives and the time derivatives of those.
 //!
 //! Pure functions on fixed-size nalgebra types. This module may not do I/O, may not allocate and
 //! may not panic: where a result would be singular (gimbal lock of the Cardan pose angles, or of
@@ -22,7 +24,7 @@ use nalgebra::{
 
 use crate::rotation::{
     cardan_rate_matrix, cardan_rate_matrix_dot, cardan_xyz_to_matrix, matrix_to_cardan_xyz,
-    matrix_to_zyx, skew, zyx_rate_matrix_dot,
+    matrix_to_zyx, rot_axis, skew, zyx_rate_matrix_dot,
 };
 
 /// Number of joints of the serial arm (all revolute).
@@ -54,12 +56,38 @@ pub struct SerialLimits {
     pub qdd_max_rad_s2: [f64; N_JOINTS],
 }
 
-/// A 6R serial arm: DH parameters, base placement, tool and joint limits.
+/// A general description of a 6R chain, as a URDF gives it: per joint a fixed origin and a unit
+/// axis ("URDF style"; equivalent to a product of exponentials with the twists in the local
+/// frames).
 ///
-/// Joint angle θi = q_i + theta_offset_rad[i]. The chain is base · A1 · … · A6 · tool.
+/// Joint i's frame J_i sits at (origin_rot[i], origin_pos_m[i]) in the frame of the link before
+/// it (the model's first chain frame, i.e. `base`, for i = 0); the joint turns J_i about
+/// axis[i] (unit length, in J_i) by θi; the flange sits at (tip_rot, tip_pos_m) in the last
+/// joint's turned frame. The chain is
+/// base · Π_i [Trans(origin_pos_m[i])·origin_rot[i]·Rot(axis[i], θi)] · tip · tool.
+/// Rotation matrices, not quaternions, so that FK does no conversion per joint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointChain {
+    /// Rotation of joint i's frame in the frame before it, at θi = 0.
+    pub origin_rot: [Matrix3<f64>; N_JOINTS],
+    /// Position of joint i's frame in the frame before it (m).
+    pub origin_pos_m: [Vector3<f64>; N_JOINTS],
+    /// Unit axis of joint i, in joint i's frame.
+    pub axis: [Vector3<f64>; N_JOINTS],
+    /// Rotation of the flange frame in the last joint's turned frame.
+    pub tip_rot: Matrix3<f64>,
+    /// Position of the flange frame in the last joint's turned frame (m).
+    pub tip_pos_m: Vector3<f64>,
+}
+
+/// A 6R serial arm: DH parameters (or a general [`JointChain`]), base placement, tool and joint
+/// limits.
+///
+/// Joint angle θi = q_i + theta_offset_rad[i]. The chain is base · A1 · … · A6 · tool with the
+/// DH link transforms A_i, or, when [`chain`](Self::chain) is set, base · (that chain) · tool.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SerialModel {
-    /// DH convention of the parameter arrays.
+    /// DH convention of the parameter arrays (unused when `chain` is set).
     pub convention: DhConvention,
     /// Link lengths a (m).
     pub a_m: [f64; N_JOINTS],
@@ -75,6 +103,10 @@ pub struct SerialModel {
     pub tool: Isometry3<f64>,
     /// Joint limits.
     pub limits: SerialLimits,
+    /// A general joint chain (URDF import). `None`: the DH arrays describe the chain. `Some`:
+    /// this chain does, and `convention`, `a_m`, `alpha_rad` and `d_m` are not used (the URDF
+    /// loader sets them to zero); `theta_offset_rad`, `base` and `tool` still apply.
+    pub chain: Option<JointChain>,
 }
 
 /// Failures of the serial-arm derivatives. Each variant has a stable numeric [`code`](Self::code).
@@ -259,11 +291,15 @@ impl SerialModel {
                 qd_max_rad_s: [3.14; N_JOINTS],
                 qdd_max_rad_s2: [15.0; N_JOINTS],
             },
+            chain: None,
         }
     }
 
     /// Joint axes, points on them and the tool frame at q, in the base frame.
     pub fn joint_frames(&self, q: &Vector6<f64>) -> JointFrames {
+        if let Some(chain) = &self.chain {
+            return self.joint_frames_of_chain(chain, q);
+        }
         let (mut rot, mut pos) = iso_parts(&self.base);
         let mut axis = [Vector3::zeros(); N_JOINTS];
         let mut point_m = [Vector3::zeros(); N_JOINTS];
@@ -292,6 +328,18 @@ impl SerialModel {
                 }
             }
         }
+        self.frames_with_tool(axis, point_m, &rot, &pos)
+    }
+
+    /// The frames with the tool appended to the flange (rot, pos).
+    #[inline]
+    fn frames_with_tool(
+        &self,
+        axis: [Vector3<f64>; N_JOINTS],
+        point_m: [Vector3<f64>; N_JOINTS],
+        rot: &Matrix3<f64>,
+        pos: &Vector3<f64>,
+    ) -> JointFrames {
         let (rot_t, pos_t) = iso_parts(&self.tool);
         JointFrames {
             axis,
@@ -299,6 +347,25 @@ impl SerialModel {
             rot_tool: rot * rot_t,
             pos_tool_m: pos + rot * pos_t,
         }
+    }
+
+    /// [`joint_frames`](Self::joint_frames) of a general joint chain. The point on axis i is
+    /// the origin of joint i's frame, which moves with the links before joint i only (what the
+    /// Jacobian time derivative assumes of it).
+    fn joint_frames_of_chain(&self, chain: &JointChain, q: &Vector6<f64>) -> JointFrames {
+        let (mut rot, mut pos) = iso_parts(&self.base);
+        let mut axis = [Vector3::zeros(); N_JOINTS];
+        let mut point_m = [Vector3::zeros(); N_JOINTS];
+        for i in 0..N_JOINTS {
+            pos += rot * chain.origin_pos_m[i];
+            rot *= chain.origin_rot[i];
+            axis[i] = rot * chain.axis[i];
+            point_m[i] = pos;
+            rot *= rot_axis(&chain.axis[i], q[i] + self.theta_offset_rad[i]);
+        }
+        pos += rot * chain.tip_pos_m;
+        rot *= chain.tip_rot;
+        self.frames_with_tool(axis, point_m, &rot, &pos)
     }
 
     /// Rotation and position (m) of the tool frame at q, in the base frame.
@@ -585,8 +652,101 @@ mod tests {
 
     const N_SAMPLES: usize = 150;
 
-    /// UR5, UR5 with base, tool and joint offsets, and an arbitrary modified-DH arm.
-    fn test_models() -> [SerialModel; 3] {
+    /// An arbitrary general joint chain: random origins, unit axes, flange, base, tool, offsets.
+    fn random_chain_model(rng: &mut Rng) -> SerialModel {
+        let mut m = SerialModel::ur5();
+        let mut c = JointChain {
+            origin_rot: [Matrix3::identity(); N_JOINTS],
+            origin_pos_m: [Vector3::zeros(); N_JOINTS],
+            axis: [Vector3::z(); N_JOINTS],
+            tip_rot: Matrix3::identity(),
+            tip_pos_m: Vector3::zeros(),
+        };
+        for i in 0..N_JOINTS {
+            let (r, p) = iso_parts(&rng.iso());
+            c.origin_rot[i] = r;
+            c.origin_pos_m[i] = p;
+            c.axis[i] = rng.vec::<3>(-1.0, 1.0).normalize();
+        }
+        (c.tip_rot, c.tip_pos_m) = iso_parts(&rng.iso());
+        m.a_m = [0.0; N_JOINTS];
+        m.alpha_rad = [0.0; N_JOINTS];
+        m.d_m = [0.0; N_JOINTS];
+        m.theta_offset_rad = [0.3, 0.0, -0.2, 0.1, 0.0, 0.5];
+        m.base = rng.iso();
+        m.tool = rng.iso();
+        m.chain = Some(c);
+        m
+    }
+
+    /// The same arm as a DH model, written as a general joint chain (DH arrays zeroed).
+    fn chain_of_dh(m: &SerialModel) -> SerialModel {
+        let (a, al, d) = (m.a_m, m.alpha_rad, m.d_m);
+        let mut c = JointChain {
+            origin_rot: [Matrix3::identity(); N_JOINTS],
+            origin_pos_m: [Vector3::zeros(); N_JOINTS],
+            axis: [Vector3::z(); N_JOINTS],
+            tip_rot: Matrix3::identity(),
+            tip_pos_m: Vector3::zeros(),
+        };
+        match m.convention {
+            // Π Rz(θi)·[Tz(di)·Tx(ai)·Rx(αi)]: joint i's origin is link i−1's bracket.
+            DhConvention::Standard => {
+                for i in 1..N_JOINTS {
+                    c.origin_pos_m[i] = Vector3::new(a[i - 1], 0.0, d[i - 1]);
+                    c.origin_rot[i] = rot_x(al[i - 1]);
+                }
+                c.tip_pos_m = Vector3::new(a[5], 0.0, d[5]);
+                c.tip_rot = rot_x(al[5]);
+            }
+            // Π [Rx(αi)·Tx(ai)]·Rz(θi)·Tz(di): origin i = Tz(d_{i−1})·Rx(αi)·Tx(ai).
+            DhConvention::Modified => {
+                for i in 0..N_JOINTS {
+                    let d_prev = if i == 0 { 0.0 } else { d[i - 1] };
+                    c.origin_pos_m[i] = Vector3::new(a[i], 0.0, d_prev);
+                    c.origin_rot[i] = rot_x(al[i]);
+                }
+                c.tip_pos_m = Vector3::new(0.0, 0.0, d[5]);
+            }
+        }
+        let mut out = *m;
+        out.a_m = [0.0; N_JOINTS];
+        out.alpha_rad = [0.0; N_JOINTS];
+        out.d_m = [0.0; N_JOINTS];
+        out.chain = Some(c);
+        out
+    }
+
+    #[test]
+    fn joint_chain_of_a_dh_table_is_the_same_arm() {
+        let mut rng = Rng(13);
+        let models = test_models();
+        let mut n_dh = 0;
+        for dh in models.iter().filter(|m| m.chain.is_none()) {
+            let gen = chain_of_dh(dh);
+            for _ in 0..N_SAMPLES {
+                let q = rng.vec::<6>(-PI, PI);
+                let (ra, pa) = dh.fk_rot_pos(&q);
+                let (rb, pb) = gen.fk_rot_pos(&q);
+                assert_close(&rb, &ra, 1e-13, "rotation");
+                assert_close(&pb, &pa, 1e-13, "position");
+                assert_close(&gen.jacobian_geo(&q), &dh.jacobian_geo(&q), 1e-13, "J_geo");
+                let qd = rng.vec::<6>(-3.0, 3.0);
+                assert_close(
+                    &gen.jacobian_geo_dot(&q, &qd),
+                    &dh.jacobian_geo_dot(&q, &qd),
+                    1e-12,
+                    "J_geo dot",
+                );
+            }
+            n_dh += 1;
+        }
+        assert_eq!(n_dh, 3, "both DH conventions are covered");
+    }
+
+    /// UR5, UR5 with base, tool and joint offsets, an arbitrary modified-DH arm, and an
+    /// arbitrary general joint chain.
+    fn test_models() -> [SerialModel; 4] {
         let mut rng = Rng(7);
         let ur5 = SerialModel::ur5();
         let mut ur5_bt = ur5;
@@ -602,8 +762,10 @@ mod tests {
             base: rng.iso(),
             tool: rng.iso(),
             limits: ur5.limits,
+            chain: None,
         };
-        [ur5, ur5_bt, mdh]
+        let general = random_chain_model(&mut rng);
+        [ur5, ur5_bt, mdh, general]
     }
 
     /// Central difference of a matrix-valued function of one scalar at 0.
@@ -680,7 +842,7 @@ mod tests {
         let mut rng = Rng(11);
         for sd in test_models()
             .iter()
-            .filter(|m| m.convention == DhConvention::Standard)
+            .filter(|m| m.chain.is_none() && m.convention == DhConvention::Standard)
         {
             let mut md = *sd;
             md.convention = DhConvention::Modified;
