@@ -7,8 +7,9 @@
 //! field path, e.g. `config/robots/x.toml:12:16: field 'limits.stroke_min_m': must be > 0 (got
 //! -0.1)`.
 //!
-//! What this module may not do: it is the crate's only contact with the outside world, and that
-//! contact is exactly one call, [`load_robot`], which reads one file. [`parse_robot`] is pure.
+//! What this module may not do: its contact with the outside world (beside the URDF loader's
+//! `SerialModel::from_urdf_file` in `crate::urdf`) is exactly one call, [`load_robot`], which
+//! reads one file. [`parse_robot`] is pure.
 //! Nothing here runs in the real-time loop: it allocates freely and is meant for start-up.
 //!
 //! # Units
@@ -257,8 +258,9 @@ pub fn parse_robot(text: &str, file_name: &str) -> Result<RobotSpec, ConfigError
     }
 }
 
-/// Reads `path` and parses it with [`parse_robot`]. This is the only I/O of the crate: one
-/// `std::fs::read_to_string`, at start-up, never in the real-time loop.
+/// Reads `path` and parses it with [`parse_robot`]. This is the crate's I/O for robot files (the
+/// URDF loader has its own): one `std::fs::read_to_string`, at start-up, never in the real-time
+/// loop.
 pub fn load_robot(path: &Path) -> Result<RobotSpec, ConfigError> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| ConfigError {

@@ -1,15 +1,18 @@
-//! motiongen-kinematics: rotations, Cardan and reciprocal residuals, serial (DH/MDH) and 6-UPS
-//! hexapod models, the constraints Φ/Ψ with their derivatives, and the criteria (condition
+//! motiongen-kinematics: rotations, Cardan and reciprocal residuals, serial (DH/MDH/URDF) and
+//! 6-UPS hexapod models, the constraints Φ/Ψ with their derivatives, and the criteria (condition
 //! number, joint-limit potentials).
 //!
 //! Everything here is a pure function on fixed-size nalgebra types: no I/O, no allocation, no
-//! panics in the numeric code. Units are SI (m, rad, s) throughout.
+//! panics in the numeric code. Units are SI (m, rad, s) throughout. The loaders ([`config`] for
+//! robot TOML files, [`urdf`] for URDF chains) are the exceptions: cold start-up code that
+//! allocates and reads one file each.
 
 pub mod config;
 pub mod criteria;
 pub mod hexapod;
 pub mod rotation;
 pub mod serial;
+pub mod urdf;
 
 /// Why a kinematic evaluation failed. Small, `Copy`, with a stable numeric code.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
