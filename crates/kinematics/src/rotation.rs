@@ -27,8 +27,8 @@ pub fn rot_z(a_rad: f64) -> Matrix3<f64> {
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 
-/// Rotation about the unit axis `u` by `a_rad` (Rodrigues: c·I + s·[u]× + (1 − c)·u·uᵀ). `u` must
-/// have unit length; the result is not re-orthonormalised.
+/// Rotation about the unit axis `u` by `a_rad` (Rodrigues: `c·I + s·[u]× + (1 − c)·u·uᵀ`). `u`
+/// must have unit length; the result is not re-orthonormalised.
 #[inline]
 pub fn rot_axis(u: &Vector3<f64>, a_rad: f64) -> Matrix3<f64> {
     let (s, c) = a_rad.sin_cos();

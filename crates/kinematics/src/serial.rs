@@ -60,11 +60,11 @@ pub struct SerialLimits {
 /// axis ("URDF style"; equivalent to a product of exponentials with the twists in the local
 /// frames).
 ///
-/// Joint i's frame J_i sits at (origin_rot[i], origin_pos_m[i]) in the frame of the link before
-/// it (the model's first chain frame, i.e. `base`, for i = 0); the joint turns J_i about
-/// axis[i] (unit length, in J_i) by θi; the flange sits at (tip_rot, tip_pos_m) in the last
-/// joint's turned frame. The chain is
-/// base · Π_i [Trans(origin_pos_m[i])·origin_rot[i]·Rot(axis[i], θi)] · tip · tool.
+/// Joint i's frame J_i sits at (`origin_rot[i]`, `origin_pos_m[i]`) in the frame of the link
+/// before it (the model's first chain frame, i.e. `base`, for i = 0); the joint turns J_i about
+/// `axis[i]` (unit length, in J_i) by θi; the flange sits at (`tip_rot`, `tip_pos_m`) in the
+/// last joint's turned frame. The chain is
+/// `base · Π_i [Trans(origin_pos_m[i])·origin_rot[i]·Rot(axis[i], θi)] · tip · tool`.
 /// Rotation matrices, not quaternions, so that FK does no conversion per joint.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JointChain {
@@ -83,7 +83,7 @@ pub struct JointChain {
 /// A 6R serial arm: DH parameters (or a general [`JointChain`]), base placement, tool and joint
 /// limits.
 ///
-/// Joint angle θi = q_i + theta_offset_rad[i]. The chain is base · A1 · … · A6 · tool with the
+/// Joint angle θi = q_i + `theta_offset_rad[i]`. The chain is base · A1 · … · A6 · tool with the
 /// DH link transforms A_i, or, when [`chain`](Self::chain) is set, base · (that chain) · tool.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SerialModel {
