@@ -359,7 +359,8 @@ pub fn summary_json(r: &SimResult) -> serde_json::Value {
     })
 }
 
-fn write_run_csv(path: &Path, r: &SimResult) -> CliResult {
+/// One CSV row per sample of a run (t_s, s, φz, cond, θ, θ̇, θ̈, …).
+pub fn write_run_csv(path: &Path, r: &SimResult) -> CliResult {
     let f = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
     let mut head = String::from("t_s,s,phi_z_deg,cond");
@@ -398,7 +399,8 @@ fn write_run_csv(path: &Path, r: &SimResult) -> CliResult {
     w.flush().map_err(|e| e.to_string())
 }
 
-fn suffixed(p: &Path, name: &str, many: bool) -> PathBuf {
+/// `p` with `-name` before its extension when several settings write files.
+pub fn suffixed(p: &Path, name: &str, many: bool) -> PathBuf {
     if !many {
         return p.to_path_buf();
     }

@@ -114,3 +114,117 @@ pub fn plan(
     }
     Ok(())
 }
+
+/// `motiongen simulate --scenario F [--setting NAME] --global [--out F.csv] [--json]`: each
+/// chosen setting planned globally with its own φz0 as the fixed start, then its controller run
+/// on the plan with φz*(t) as the reference (`motiongen_planning::simulate_plan`, the law in
+/// `motiongen_control::nullspace`); beside it the setting's local run on the same path. Output:
+/// per setting the local and the global max cond (whole path and per waypoint segment), limit
+/// violations and task error.
+pub fn simulate_global(
+    scenario: &Path,
+    setting: Option<&str>,
+    out: Option<&Path>,
+    json_out: bool,
+) -> Result<(), String> {
+    use motiongen::cli_offline::{run_settings_with, suffixed, summary_json, write_run_csv};
+    use motiongen_control::nullspace::ReferenceGains;
+    let (s, m, traj) = load_scenario(scenario)?;
+    let path = PathSpec::from_scenario(&s).map_err(|e| format!("simulate --global: {e}"))?;
+    let chosen: Vec<_> = s
+        .settings
+        .iter()
+        .filter(|st| setting.is_none_or(|n| n == st.name))
+        .collect();
+    if chosen.is_empty() {
+        return Err(format!(
+            "{}: no setting '{}'",
+            scenario.display(),
+            setting.unwrap_or("")
+        ));
+    }
+    let locals = run_settings_with(&s, &m, &traj, setting, false)?;
+    let n_seg = path.waypoints.len() - 1;
+    let per_segment = |r: &motiongen_control::scenario::SimResult| -> Vec<f64> {
+        (0..n_seg)
+            .map(|k| {
+                r.samples
+                    .iter()
+                    .filter(|x| x.s >= k as f64 && x.s <= (k + 1) as f64)
+                    .fold(0.0, |a, x| a.max(x.cond))
+            })
+            .collect()
+    };
+    let mut rows = serde_json::Map::new();
+    for st in &chosen {
+        let p = make_plan(
+            &m,
+            &path,
+            Some(st.phi_z0_deg * DEG),
+            &PlanOptions::default(),
+        )
+        .map_err(|e| {
+            format!(
+                "simulate --global {}: plan: {e} (code {})",
+                st.name,
+                e.code()
+            )
+        })?;
+        let params = st.params(s.dt_s)?;
+        let r = motiongen_planning::simulate_plan(&m, &p, &params, ReferenceGains::DEFAULT)
+            .map_err(|e| format!("simulate --global {}: {e}", st.name))?;
+        if let Some(f) = out {
+            write_run_csv(&suffixed(f, &st.name, chosen.len() > 1), &r)?;
+        }
+        let local = locals
+            .iter()
+            .find(|(n, _)| *n == st.name)
+            .map(|(_, r)| r)
+            .ok_or("local run missing")?;
+        let mut g = summary_json(&r);
+        g["max_cond_per_segment"] = json!(per_segment(&r));
+        g["plan_max_cond"] = json!(p.max_cond);
+        g["planning_time_s"] = json!(p.planning_time_s);
+        let mut l = summary_json(local);
+        l["max_cond_per_segment"] = json!(per_segment(local));
+        rows.insert(st.name.clone(), json!({"global": g, "local": l}));
+    }
+    if json_out {
+        println!("{}", serde_json::Value::Object(rows));
+        return Ok(());
+    }
+    println!(
+        "{}: each setting on its global plan (start phi_z = its phi_z0) vs its local run",
+        s.name
+    );
+    for (name, v) in &rows {
+        let f = |k: &str, w: &str| v[w][k].as_f64().unwrap_or(f64::NAN);
+        let segs = |w: &str| -> String {
+            v[w]["max_cond_per_segment"]
+                .as_array()
+                .map(|a| {
+                    a.iter()
+                        .map(|x| format!("{:.0}", x.as_f64().unwrap_or(f64::NAN)))
+                        .collect::<Vec<_>>()
+                        .join("/")
+                })
+                .unwrap_or_default()
+        };
+        println!(
+            "  {name:<6} local  max cond {:>7.1}  per segment {}  violations {}",
+            f("max_cond", "local"),
+            segs("local"),
+            v["local"]["limit_violations"]
+        );
+        println!(
+            "  {name:<6} global max cond {:>7.1}  per segment {}  violations {}  task error {:.1e}  (plan {:.1}, planned in {:.2} s)",
+            f("max_cond", "global"),
+            segs("global"),
+            v["global"]["limit_violations"],
+            f("max_task_error", "global"),
+            f("plan_max_cond", "global"),
+            f("planning_time_s", "global")
+        );
+    }
+    Ok(())
+}

@@ -105,6 +105,10 @@ enum Cmd {
         /// Machine-readable summary.
         #[arg(long)]
         json: bool,
+        /// Plan each setting globally (start at its phi_z0) and run its controller on the plan,
+        /// phi_z*(t) as the reference; printed beside the local run (`--plot` not supported).
+        #[arg(long)]
+        global: bool,
     },
     /// Run the real-time daemon (the systemd service's command).
     Run {
@@ -299,8 +303,20 @@ fn main() -> ExitCode {
             scenario,
             setting,
             out,
+            plot: None,
+            json,
+            global: true,
+        } => cli_plan::simulate_global(&scenario, setting.as_deref(), out.as_deref(), json),
+        Cmd::Simulate { global: true, .. } => {
+            Err("simulate --global: --plot is not supported".into())
+        }
+        Cmd::Simulate {
+            scenario,
+            setting,
+            out,
             plot,
             json,
+            global: false,
         } => cli_offline::simulate(
             &scenario,
             setting.as_deref(),

@@ -38,6 +38,19 @@
 //! (anti-windup). An `limit_margin` < 1 keeps the O(dt²) difference between predicted and
 //! re-evaluated manifold velocities inside the true limits.
 //!
+//! # Tracking a planned φz*(t) (DESIGN.md §8, the "global + local" layer)
+//! With a reference set ([`NullspaceController::set_reference`], once per sample: φz*, φ̇z*,
+//! φ̈z* of a global plan and the plan's own h* there) the demanded φ̈z is a blend of the plan's
+//! tracking law and the paper's local law:
+//! α_ref = φ̈z* + 2ω·(φ̇z* − φ̇z) + ω²·(φz* − φz) (critically damped, ω = `omega_rad_s`),
+//! α = (1 − w)·α_ref + w·α_local with w = clamp((h/h* − 1)/`avoid_band`, 0, 1):
+//! on the plan (h ≤ h*) the plan alone decides; where the robot is worse off than planned — a
+//! deviation after a feed override, a pause, a disturbance or a re-plan — the paper's gradient
+//! law takes over as avoidance, fully once h exceeds h* by `avoid_band`. The limit intervals
+//! below apply to α as to the local law. Without a reference the controller is exactly the
+//! paper's (the reference is cleared by [`NullspaceController::reset`] and ignored by
+//! [`NullspaceController::hold_step`] / [`NullspaceController::brake_step`]).
+//!
 //! # Actuator space (eq. 25)
 //! J_x = (J_x⁻¹)⁻¹, J_y its first five rows, N_θ = I − J_y^#J_y, v_θ from the gradient
 //! (∂h/∂φz)·(row 6 of J_x) (eq. 29/30), mapped to all joints as J̃x⁻¹J_x·θ̈_N/‖J̃x⁻¹J_x‖₂
@@ -49,6 +62,45 @@ use motiongen_kinematics::criteria::limit_potential;
 use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose, JointLimitArrays, Vector36, NQ};
 use motiongen_kinematics::KinError;
 use nalgebra::{Matrix5, Matrix5x6, Matrix6, SMatrix, Vector5, Vector6};
+
+/// One sample of a planned φz*(t) for [`NullspaceController::set_reference`] (SI units).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PhiZReference {
+    /// φz*, rad.
+    pub phi_z_rad: f64,
+    /// φ̇z*, rad/s.
+    pub rate_rad_s: f64,
+    /// φ̈z*, rad/s².
+    pub acc_rad_s2: f64,
+    /// h* = cond(J_x⁻¹) of the plan at this sample (the local law blends in above it).
+    pub cond: f64,
+}
+
+/// How the controller follows a [`PhiZReference`] (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReferenceGains {
+    /// Natural frequency ω of the critically damped tracking error, rad/s.
+    pub omega_rad_s: f64,
+    /// Relative excess of h over the plan's h* at which the paper's local law has fully taken
+    /// over (0.25: at h = 1.25·h*).
+    pub avoid_band: f64,
+}
+
+impl ReferenceGains {
+    /// ω = 20 rad/s (a 50 ms time constant, ~ the paper's jerk phases), band 0.25.
+    pub const DEFAULT: Self = Self {
+        omega_rad_s: 20.0,
+        avoid_band: 0.25,
+    };
+
+    /// Finite, ω > 0, band > 0.
+    pub fn is_valid(&self) -> bool {
+        self.omega_rad_s.is_finite()
+            && self.omega_rad_s > 0.0
+            && self.avoid_band.is_finite()
+            && self.avoid_band > 0.0
+    }
+}
 
 /// A task setpoint in SI units: y = (r_m, φx_rad, φy_rad) and its first two time derivatives.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -347,6 +399,8 @@ pub struct NullspaceController {
     /// Fraction of the q̈ limits φ̈z is planned within when below `params.limit_margin`
     /// (1 outside [`Self::brake_step`]).
     acc_margin: f64,
+    /// The plan's φz* at the coming sample and how to follow it (None: the paper's law).
+    reference: Option<(PhiZReference, ReferenceGains)>,
 }
 
 /// Result of evaluating the task part at a pose.
@@ -385,6 +439,7 @@ impl NullspaceController {
             has_last: false,
             steps: 0,
             acc_margin: 1.0,
+            reference: None,
         })
     }
 
@@ -419,8 +474,31 @@ impl NullspaceController {
         self.steps
     }
 
-    /// Reset the redundant coordinate to (φz, φ̇z) and forget the D-term memory.
+    /// Follow a planned φz* from the next [`Self::step`] on (see the module docs); set it before
+    /// every sample (a stale reference is followed as it is), `None` for the paper's law.
+    /// A reference that is not finite, or gains that are not valid, clear it.
+    pub fn set_reference(&mut self, reference: Option<PhiZReference>, gains: ReferenceGains) {
+        self.reference = reference
+            .filter(|r| {
+                r.phi_z_rad.is_finite()
+                    && r.rate_rad_s.is_finite()
+                    && r.acc_rad_s2.is_finite()
+                    && r.cond.is_finite()
+                    && r.cond > 0.0
+                    && gains.is_valid()
+            })
+            .map(|r| (r, gains));
+    }
+
+    /// The reference in use, if any.
+    pub fn reference(&self) -> Option<PhiZReference> {
+        self.reference.map(|r| r.0)
+    }
+
+    /// Reset the redundant coordinate to (φz, φ̇z) and forget the D-term memory and the
+    /// reference.
     pub fn reset(&mut self, phi_z_rad: f64, phi_z_rate_rad_s: f64) {
+        self.reference = None;
         self.phi_z_rad = phi_z_rad;
         self.phi_z_rate_rad_s = phi_z_rate_rad_s;
         self.nvd_prev = Vector36::zeros();
@@ -612,10 +690,18 @@ impl NullspaceController {
                 task_ok &= pos.constrain(te.qd[i] + te.a0[i] * dt, d * dt, v_lo, v_hi);
             }
         }
-        let desired = if p.redundancy_enabled {
-            alpha_task + alpha_n
-        } else {
-            alpha_n
+        let desired = match (p.redundancy_enabled, self.reference) {
+            (true, Some((r, g))) => {
+                let w = g.omega_rad_s;
+                let e = wrap_angle(r.phi_z_rad - self.phi_z_rad);
+                let a_ref =
+                    r.acc_rad_s2 + 2.0 * w * (r.rate_rad_s - self.phi_z_rate_rad_s) + w * w * e;
+                let blend = ((h0 / r.cond - 1.0) / g.avoid_band).clamp(0.0, 1.0);
+                let blend = if blend.is_finite() { blend } else { 1.0 };
+                (1.0 - blend) * a_ref + blend * (alpha_task + alpha_n)
+            }
+            (true, None) => alpha_task + alpha_n,
+            (false, _) => alpha_n,
         };
         // Priorities: acceleration limits (hard), then velocity, then position. Where a lower
         // priority cannot be met inside the higher ones, take the value nearest to it (the
@@ -663,7 +749,11 @@ impl NullspaceController {
         } else {
             alpha
         };
-        let kappa = if alpha_n.abs() > 1e-300 {
+        // (While a plan is followed the memory just follows: the local law blends in without a
+        // D kick.)
+        let kappa = if p.redundancy_enabled && self.reference.is_some() {
+            1.0
+        } else if alpha_n.abs() > 1e-300 {
             (applied_n / alpha_n).clamp(0.0, 1.0)
         } else {
             1.0
@@ -794,6 +884,17 @@ impl NullspaceController {
         self.acc_margin = 1.0;
         self.params.redundancy_enabled = saved;
         r
+    }
+}
+
+/// `a` wrapped to (−π, π].
+fn wrap_angle(a: f64) -> f64 {
+    let tau = core::f64::consts::TAU;
+    let w = a - tau * (a / tau).round();
+    if w <= -core::f64::consts::PI {
+        w + tau
+    } else {
+        w
     }
 }
 

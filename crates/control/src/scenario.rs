@@ -7,7 +7,7 @@
 
 use crate::nullspace::{
     ControllerParams, DTermStart, GradientScale, JointCommand, NullspaceController, NullspaceSpace,
-    StepError, TaskSetpoint,
+    PhiZReference, ReferenceGains, StepError, TaskSetpoint,
 };
 use crate::trajectory::{MultipointSCurve, SCurveParams};
 use motiongen_kinematics::hexapod::HexapodModel;
@@ -388,9 +388,26 @@ pub fn simulate(
     params: &ControllerParams,
     phi_z0_rad: f64,
 ) -> Result<SimResult, ScenarioError> {
+    let n = (traj.duration_s() / params.dt_s).round() as usize + 1;
+    simulate_with(model, n, params, phi_z0_rad, ReferenceGains::DEFAULT, |k| {
+        let (sp, s) = traj.sample(k as f64 * params.dt_s);
+        (sp, s, None)
+    })
+}
+
+/// [`simulate`] over `n` samples given by `sample(k)` = (task setpoint, path progress s, the
+/// φz reference to follow from this sample on, if any — a global plan; see
+/// [`NullspaceController::set_reference`]).
+pub fn simulate_with(
+    model: &HexapodModel,
+    n: usize,
+    params: &ControllerParams,
+    phi_z0_rad: f64,
+    gains: ReferenceGains,
+    mut sample: impl FnMut(usize) -> (TaskSetpoint, f64, Option<PhiZReference>),
+) -> Result<SimResult, ScenarioError> {
     let mut c = NullspaceController::new(model, params, phi_z0_rad)
         .map_err(|e| ScenarioError(e.describe().into()))?;
-    let n = (traj.duration_s() / params.dt_s).round() as usize + 1;
     let lim = model.joint_limits();
     let mut samples = Vec::with_capacity(n);
     let mut out = JointCommand::default();
@@ -399,7 +416,8 @@ pub fn simulate(
     let mut error = None;
     for k in 0..n {
         let t = k as f64 * params.dt_s;
-        let (sp, s) = traj.sample(t);
+        let (sp, s, reference) = sample(k);
+        c.set_reference(reference, gains);
         let t0 = std::time::Instant::now();
         let r = c.step(&sp, &mut out);
         let compute_ns = t0.elapsed().as_nanos() as u64;

@@ -673,3 +673,50 @@ pub fn plan(
         stretch = next;
     }
 }
+
+/// The local layer on the plan (issue 10 item 2): `params`' nullspace controller runs the plan's
+/// task samples y, ẏ, ÿ with φz*(t) as its reference (`NullspaceController::set_reference`,
+/// the law in `motiongen_control::nullspace`), starting at the plan's φz*(0) at rest. Cold
+/// code (records every sample). `params.dt_s` must be the plan's sample time.
+pub fn simulate_plan(
+    model: &HexapodModel,
+    plan: &Plan,
+    params: &motiongen_control::nullspace::ControllerParams,
+    gains: motiongen_control::nullspace::ReferenceGains,
+) -> Result<motiongen_control::scenario::SimResult, motiongen_control::scenario::ScenarioError> {
+    use motiongen_control::nullspace::{PhiZReference, TaskSetpoint};
+    use motiongen_control::scenario::ScenarioError;
+    if let [a, b, ..] = plan.samples.as_slice() {
+        if ((b.t_s - a.t_s) - params.dt_s).abs() > 1e-9 {
+            return Err(ScenarioError(format!(
+                "the plan's sample time {} s is not the controller's dt {} s",
+                b.t_s - a.t_s,
+                params.dt_s
+            )));
+        }
+    }
+    motiongen_control::scenario::simulate_with(
+        model,
+        plan.samples.len(),
+        params,
+        plan.start_phi_z_rad,
+        gains,
+        |k| {
+            let p = &plan.samples[k];
+            (
+                TaskSetpoint {
+                    y: Vector5::from(p.y),
+                    yd: Vector5::from(p.yd),
+                    ydd: Vector5::from(p.ydd),
+                },
+                p.s,
+                Some(PhiZReference {
+                    phi_z_rad: p.phi_z,
+                    rate_rad_s: p.phi_z_d,
+                    acc_rad_s2: p.phi_z_dd,
+                    cond: p.cond,
+                }),
+            )
+        },
+    )
+}

@@ -515,3 +515,98 @@ fn the_map_corridor_below_150_breaks_the_passive_velocity_limits() {
         }
     }
 }
+
+/// The local layer on the plan (issue 10 item 2): set2's controller, with φz*(t) of the free-start
+/// plan as its reference, runs the milling path with the plan's conditioning — max h within 2 %
+/// of the plan's (the local set2 alone: 547), every command inside every q, q̇, q̈ limit, the task
+/// tracked exactly, φz on the plan — and from a start 10° off the plan it joins it (the
+/// tracking law) without leaving a limit.
+#[test]
+fn the_local_layer_follows_the_plan() {
+    use motiongen_control::nullspace::{PhiZReference, ReferenceGains, TaskSetpoint};
+    use motiongen_control::scenario::simulate_with;
+    use motiongen_planning::simulate_plan;
+    let (m, _, p) = free_plan();
+    let (s, _) = scenario(MILLING);
+    let set2 = s.settings.iter().find(|x| x.name == "set2").expect("set2");
+    let params = set2.params(s.dt_s).expect("params");
+    let r = simulate_plan(m, p, &params, ReferenceGains::DEFAULT).expect("runs");
+    assert!(r.error.is_none(), "{:?}", r.error);
+    let max_cond = r.samples.iter().fold(0.0f64, |a, x| a.max(x.cond));
+    let max_task = r.samples.iter().fold(0.0f64, |a, x| a.max(x.task_error));
+    let max_dev = r
+        .samples
+        .iter()
+        .zip(&p.samples)
+        .fold(0.0f64, |a, (x, y)| a.max((x.phi_z_rad - y.phi_z).abs()));
+    println!(
+        "on the plan: max cond {max_cond:.1} (plan {:.1}), {} limit violations, max task error {max_task:.1e}, max |phi_z - phi_z*| {:.2e} deg",
+        p.max_cond,
+        r.limit_violations,
+        max_dev.to_degrees()
+    );
+    assert_eq!(r.samples.len(), p.samples.len());
+    assert_eq!(r.limit_violations, 0);
+    assert!(max_task < 1e-9, "task error {max_task:e}");
+    assert!(
+        max_cond <= 1.02 * p.max_cond,
+        "max cond {max_cond} vs plan {}",
+        p.max_cond
+    );
+    assert!(
+        max_dev.to_degrees() < 0.5,
+        "phi_z off the plan by {} deg",
+        max_dev.to_degrees()
+    );
+
+    // 10° off the plan at the start (at rest): the tracking law brings φz onto it.
+    let off = 10f64.to_radians();
+    let r = simulate_with(
+        m,
+        p.samples.len(),
+        &params,
+        p.start_phi_z_rad + off,
+        ReferenceGains::DEFAULT,
+        |k| {
+            let x = &p.samples[k];
+            (
+                TaskSetpoint {
+                    y: Vector5::from(x.y),
+                    yd: Vector5::from(x.yd),
+                    ydd: Vector5::from(x.ydd),
+                },
+                x.s,
+                Some(PhiZReference {
+                    phi_z_rad: x.phi_z,
+                    rate_rad_s: x.phi_z_d,
+                    acc_rad_s2: x.phi_z_dd,
+                    cond: x.cond,
+                }),
+            )
+        },
+    )
+    .expect("runs");
+    assert!(r.error.is_none(), "{:?}", r.error);
+    let dev_after = |t: f64| {
+        r.samples
+            .iter()
+            .zip(&p.samples)
+            .filter(|(x, _)| x.t_s >= t)
+            .fold(0.0f64, |a, (x, y)| a.max((x.phi_z_rad - y.phi_z).abs()))
+            .to_degrees()
+    };
+    let max_cond = r.samples.iter().fold(0.0f64, |a, x| a.max(x.cond));
+    println!(
+        "10 deg off: max |phi_z - phi_z*| after 0.5 s {:.3} deg, after 2 s {:.2e} deg; max cond {max_cond:.1}; {} limit violations",
+        dev_after(0.5),
+        dev_after(2.0),
+        r.limit_violations
+    );
+    assert_eq!(r.limit_violations, 0);
+    assert!(
+        dev_after(2.0) < 0.5,
+        "not on the plan 2 s later: {} deg",
+        dev_after(2.0)
+    );
+    assert!(max_cond <= 1.02 * p.max_cond, "max cond {max_cond}");
+}
