@@ -1,5 +1,9 @@
 //! Robot model files: the shipped files give the reference models of DESIGN.md §3, and every
-//! kind of invalid file is refused with the right line, field and message.
+//! kind of invalid file is refused with the right line, field and message. URDF import in
+//! [`urdf`] (one test binary for both).
+
+#[path = "config_robots/urdf.rs"]
+mod urdf;
 
 use std::path::{Path, PathBuf};
 

@@ -12,7 +12,7 @@ use nalgebra::{
     Isometry3, Matrix3, Matrix6, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6,
 };
 
-const UR5_URDF: &str = include_str!("../../../config/robots/ur5.urdf");
+const UR5_URDF: &str = include_str!("../../../../config/robots/ur5.urdf");
 const SRC: &str = "ur5.urdf";
 
 /// SplitMix64: deterministic, so every failure is reproducible.
