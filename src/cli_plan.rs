@@ -151,12 +151,21 @@ pub fn simulate_global(
                 r.samples
                     .iter()
                     .filter(|x| x.s >= k as f64 && x.s <= (k + 1) as f64)
-                    .fold(0.0, |a, x| a.max(x.cond))
+                    .fold(0.0f64, |a, x| a.max(x.cond))
             })
             .collect()
     };
     let mut rows = serde_json::Map::new();
     for st in &chosen {
+        let params = st.params(s.dt_s)?;
+        if !params.redundancy_enabled {
+            // The non-redundant reference holds φz: there is nothing to plan.
+            rows.insert(
+                st.name.clone(),
+                json!({"global": null, "note": "no redundancy (phi_z held): not planned"}),
+            );
+            continue;
+        }
         let p = make_plan(
             &m,
             &path,
@@ -170,7 +179,6 @@ pub fn simulate_global(
                 e.code()
             )
         })?;
-        let params = st.params(s.dt_s)?;
         let r = motiongen_planning::simulate_plan(&m, &p, &params, ReferenceGains::DEFAULT)
             .map_err(|e| format!("simulate --global {}: {e}", st.name))?;
         if let Some(f) = out {
@@ -198,6 +206,10 @@ pub fn simulate_global(
         s.name
     );
     for (name, v) in &rows {
+        if v["global"].is_null() {
+            println!("  {name:<6} {}", v["note"].as_str().unwrap_or(""));
+            continue;
+        }
         let f = |k: &str, w: &str| v[w][k].as_f64().unwrap_or(f64::NAN);
         let segs = |w: &str| -> String {
             v[w]["max_cond_per_segment"]
