@@ -446,10 +446,15 @@ fn python_client_streams_the_milling_path() {
         st.rejected_abi + st.rejected_mode + st.rejected_non_finite + st.rejected_sequence,
         0
     );
+    // Accepted: both streams' setpoints (the script's and the helpers'), less those superseded
+    // in a period by a newer one.
+    let sent_all = sent + j["sent"].as_u64().unwrap_or(0);
     assert!(
-        st.setpoints_accepted as f64 > 0.5 * sent as f64 && st.setpoints_accepted <= sent,
-        "accepted {} of {sent}",
-        st.setpoints_accepted
+        st.setpoints_accepted as f64 > 0.5 * sent as f64
+            && st.setpoints_accepted + st.setpoints_superseded <= sent_all,
+        "accepted {} + superseded {} of {sent_all} sent ({sent} by the script)",
+        st.setpoints_accepted,
+        st.setpoints_superseded
     );
     report(format!(
         "python: test took {:.1} s",
@@ -492,9 +497,10 @@ while time.monotonic() - t0 < 2.0:
     played_end = played_end or any(m.played_sequence >= seq - 1 for m in seen[-50:])
     if played_end and seen and seen[-1].status == mg.STATUS_HOLDING:
         break
-held = False
+held, holds = False, 0
 for k in range(300):
     c.hold(seq + k)
+    holds += 1
     time.sleep(0.001)
     absorb(c.receive_commands())
     if seen and seen[-1].status in (mg.STATUS_HOLDING, mg.STATUS_TARGET_REACHED):
@@ -503,6 +509,7 @@ for k in range(300):
 end = seen[-1]
 rejected = sum(1 for m in seen if m.status in (mg.STATUS_REJECT_STREAM_START, mg.STATUS_REJECT_JUMP))
 print("HELPERS " + json.dumps({"problems": chk.problems(), "commands": len(seen), "held": held,
+      "sent": n + 1 + holds,
       "moved_x_mm": (end.x[0] - y0[0]) * 1e3, "rejected": rejected,
       "last_status": end.status}), flush=True)
 c.close()
