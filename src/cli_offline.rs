@@ -100,6 +100,19 @@ pub fn check(robot: Option<&Path>, config: Option<&Path>) -> CliResult {
                     println!("  mounting: upside down (world placement only)");
                 }
             }
+            RobotModel::Serial(m) if m.chain.is_some() => {
+                println!("  kind: 6R serial arm from a URDF (joint origins and axes)");
+                for i in 0..6 {
+                    println!(
+                        "  joint {}: q in [{:.1}, {:.1}] deg  |qd| <= {:.1} deg/s  |qdd| <= {:.1} deg/s^2",
+                        i + 1,
+                        m.limits.q_min_rad[i] / DEG,
+                        m.limits.q_max_rad[i] / DEG,
+                        m.limits.qd_max_rad_s[i] / DEG,
+                        m.limits.qdd_max_rad_s2[i] / DEG
+                    );
+                }
+            }
             RobotModel::Serial(m) => {
                 println!("  kind: 6R serial arm, {:?} DH", m.convention);
                 for i in 0..6 {

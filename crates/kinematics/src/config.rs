@@ -9,7 +9,8 @@
 //!
 //! What this module may not do: its contact with the outside world (beside the URDF loader's
 //! `SerialModel::from_urdf_file` in `crate::urdf`) is exactly one call, [`load_robot`], which
-//! reads one file. [`parse_robot`] is pure.
+//! reads the robot file and, for `kind = "urdf"`, the URDF file it names (relative to the robot
+//! file). [`parse_robot`] is pure (it refuses `kind = "urdf"`: that needs the URDF file).
 //! Nothing here runs in the real-time loop: it allocates freely and is meant for start-up.
 //!
 //! # Units
@@ -26,7 +27,7 @@
 //! [robot]
 //! name = "hexapod_icinco2021"
 //! description = "free text"          # optional
-//! kind = "hexapod_6ups"              # or "serial_6r"
+//! kind = "hexapod_6ups"              # or "serial_6r", "urdf"
 //!
 //! # --- kind = "hexapod_6ups" ------------------------------------------------------------
 //! [geometry]                         # either parametric (DESIGN.md §3) ...
@@ -73,7 +74,16 @@
 //! qd_max_deg_s = [...]               # or qd_max_rad_s
 //! qdd_max_deg_s2 = [...]             # or qdd_max_rad_s2
 //!
-//! # --- both kinds --------------------------------------------------------------------------
+//! # --- kind = "urdf": a 6R arm from a URDF (crate::urdf) ------------------------------------
+//! [urdf]
+//! file = "ur5.urdf"                  # relative to this robot file
+//! base_link = "base_link"            # robot base frame
+//! tip_link = "tool0"                 # flange; [tool] is given in its frame
+//! [tool]                             # optional, as for serial_6r
+//! [limits]                           # URDF has no acceleration limits: six values
+//! qdd_max_deg_s2 = [...]             # or qdd_max_rad_s2 (q and q̇ limits come from the URDF)
+//!
+//! # --- every kind --------------------------------------------------------------------------
 //! [mounting]                         # optional, informational only
 //! upside_down = false                # world placement; poses x stay in the base frame
 //! ```
@@ -105,6 +115,7 @@ pub const COINCIDENT_POINT_TOL_M: f64 = 1e-6;
 const DEG: f64 = PI / 180.0;
 const KIND_HEXAPOD: &str = "hexapod_6ups";
 const KIND_SERIAL: &str = "serial_6r";
+const KIND_URDF: &str = "urdf";
 
 // ------------------------------------------------------------------------------------------
 // Public API
@@ -212,8 +223,19 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-/// Parses and validates a robot file. `file_name` is used only in error messages. Pure: no I/O.
+/// Parses and validates a robot file. `file_name` is used only in error messages. Pure: no I/O
+/// (a `kind = "urdf"` file is refused here: use [`load_robot`]).
 pub fn parse_robot(text: &str, file_name: &str) -> Result<RobotSpec, ConfigError> {
+    parse_robot_in(text, file_name, None)
+}
+
+/// [`parse_robot`]; `dir` is the robot file's directory, where a `kind = "urdf"` file's URDF is
+/// read from (None: refused).
+fn parse_robot_in(
+    text: &str,
+    file_name: &str,
+    dir: Option<&Path>,
+) -> Result<RobotSpec, ConfigError> {
     let ctx = Ctx {
         text,
         file: file_name,
@@ -235,7 +257,9 @@ pub fn parse_robot(text: &str, file_name: &str) -> Result<RobotSpec, ConfigError
             ConfigErrorKind::Schema,
             robot.span(),
             "robot.kind",
-            format!("required field is missing (`{KIND_HEXAPOD}` or `{KIND_SERIAL}`)"),
+            format!(
+                "required field is missing (`{KIND_HEXAPOD}`, `{KIND_SERIAL}` or `{KIND_URDF}`)"
+            ),
         )
     })?;
     match kind.get_ref().as_str() {
@@ -249,11 +273,18 @@ pub fn parse_robot(text: &str, file_name: &str) -> Result<RobotSpec, ConfigError
                 toml::from_str(text).map_err(|e| ctx.schema_error(&e, tree.get_ref()))?;
             raw.validate(&ctx)
         }
+        KIND_URDF => {
+            let raw: RawUrdfFile =
+                toml::from_str(text).map_err(|e| ctx.schema_error(&e, tree.get_ref()))?;
+            raw.validate(&ctx, dir)
+        }
         other => Err(ctx.err(
             ConfigErrorKind::Schema,
             kind.span(),
             "robot.kind",
-            format!("unknown robot kind `{other}`, expected `{KIND_HEXAPOD}` or `{KIND_SERIAL}`"),
+            format!(
+                "unknown robot kind `{other}`, expected `{KIND_HEXAPOD}`, `{KIND_SERIAL}` or `{KIND_URDF}`"
+            ),
         )),
     }
 }
@@ -271,7 +302,7 @@ pub fn load_robot(path: &Path) -> Result<RobotSpec, ConfigError> {
         field: String::new(),
         message: format!("cannot read robot file: {e}"),
     })?;
-    parse_robot(&text, &file)
+    parse_robot_in(&text, &file, Some(path.parent().unwrap_or(Path::new("."))))
 }
 
 // ------------------------------------------------------------------------------------------
@@ -380,6 +411,31 @@ struct RawSerialFile {
     tool: Option<Spanned<RawFrame>>,
     limits: Spanned<RawSerialLimits>,
     mounting: Option<RawMounting>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawUrdfFile {
+    robot: RawRobot,
+    urdf: Spanned<RawUrdf>,
+    tool: Option<Spanned<RawFrame>>,
+    limits: Spanned<RawUrdfLimits>,
+    mounting: Option<RawMounting>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawUrdf {
+    file: Spanned<String>,
+    base_link: Spanned<String>,
+    tip_link: Spanned<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawUrdfLimits {
+    qdd_max_deg_s2: Option<SArr<6>>,
+    qdd_max_rad_s2: Option<SArr<6>>,
 }
 
 #[derive(Deserialize, Clone, Copy)]
@@ -1170,6 +1226,62 @@ impl RawSerialFile {
                 limits,
                 chain: None,
             }),
+            mounting: mounting(&self.mounting),
+        })
+    }
+}
+
+impl RawUrdfFile {
+    fn validate(self, ctx: &Ctx<'_>, dir: Option<&Path>) -> Result<RobotSpec, ConfigError> {
+        let (name, description) = validate_robot(ctx, &self.robot)?;
+        let u = self.urdf.get_ref();
+        let Some(dir) = dir else {
+            return Err(ctx.invalid(
+                u.file.span(),
+                "urdf.file",
+                "a URDF robot is read with its URDF file: load it with load_robot (parse_robot reads no files)",
+            ));
+        };
+        let t = ("limits", self.limits.span());
+        let l = self.limits.get_ref();
+        let deg = (&l.qdd_max_deg_s2, "qdd_max_deg_s2");
+        let rad = (&l.qdd_max_rad_s2, "qdd_max_rad_s2");
+        let Some((arr, k, path)) = pick_angle(ctx, t.0, deg, rad, span_of)? else {
+            return Err(missing(ctx, t.1.clone(), t.0, &[deg.1, rad.1]));
+        };
+        let mut qdd_max_rad_s2 = [0.0; N_JOINTS];
+        for (j, v) in arr.iter().enumerate() {
+            qdd_max_rad_s2[j] = positive(ctx, v, &format!("{path}[{j}]"))? * k;
+        }
+        let tool = frame(ctx, &self.tool, "tool")?;
+        let chain = crate::urdf::UrdfChain {
+            base_link: u.base_link.get_ref().clone(),
+            tip_link: u.tip_link.get_ref().clone(),
+            tool: Some(tool),
+            qdd_max_rad_s2,
+        };
+        let model =
+            SerialModel::from_urdf_file(&dir.join(u.file.get_ref()), &chain).map_err(|e| {
+                use crate::urdf::UrdfErrorKind as K;
+                // The link names the error is about are fields of this file; the rest is in
+                // the URDF (its message names the URDF, the line and the element).
+                let (span, field) = match e.kind {
+                    K::UnknownLink if e.element.contains(&format!("'{}'", chain.base_link)) => {
+                        (u.base_link.span(), "urdf.base_link")
+                    }
+                    K::UnknownLink | K::NotBelowBase
+                        if e.element.contains(&format!("'{}'", chain.tip_link)) =>
+                    {
+                        (u.tip_link.span(), "urdf.tip_link")
+                    }
+                    _ => (u.file.span(), "urdf.file"),
+                };
+                ctx.invalid(span, field, e.to_string())
+            })?;
+        Ok(RobotSpec {
+            name,
+            description,
+            model: RobotModel::Serial(model),
             mounting: mounting(&self.mounting),
         })
     }

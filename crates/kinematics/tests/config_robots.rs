@@ -725,3 +725,75 @@ fn toml_field_at_names_table_and_key_of_the_error_line() {
     assert_eq!(toml_field_at(text, at("[loop]")), None);
     assert_eq!(toml_field_at(text, at("# c")), None);
 }
+
+/// `kind = "urdf"`: `config/robots/ur5_urdf.toml` (the URDF beside it, acceleration limits from
+/// the robot file) is `SerialModel::ur5()` — limits, FK and Jacobian over seeded q to 1e-12.
+#[test]
+fn ur5_urdf_robot_file_is_the_dh_ur5() {
+    use nalgebra::Vector6;
+    let spec = load("ur5_urdf.toml");
+    assert_eq!(spec.name, "ur5_urdf");
+    let m = *spec.model.as_serial().expect("a serial arm");
+    let want = SerialModel::ur5();
+    assert_eq!(m.limits, want.limits);
+    let mut seed = 7u64;
+    let mut u = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for _ in 0..500 {
+        let q = Vector6::from_fn(|_, _| (u() - 0.5) * 4.0 * std::f64::consts::PI);
+        let (a, b) = (m.fk(&q), want.fk(&q));
+        assert!((a.translation.vector - b.translation.vector).amax() < 1e-12);
+        assert!(
+            (a.rotation.to_rotation_matrix().matrix() - b.rotation.to_rotation_matrix().matrix())
+                .amax()
+                < 1e-12
+        );
+        assert!((m.jacobian_geo(&q) - want.jacobian_geo(&q)).amax() < 1e-12);
+    }
+}
+
+/// A URDF robot file names its URDF; errors point at the robot file's field (and carry the
+/// URDF's own position and element in the message).
+#[test]
+fn bad_urdf_robot_files_name_the_field() {
+    let dir = std::env::temp_dir().join(format!("motiongen-urdf-cfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(robots_dir().join("ur5.urdf"), dir.join("ur5.urdf")).unwrap();
+    let good = std::fs::read_to_string(robots_dir().join("ur5_urdf.toml")).unwrap();
+    let case = |name: &str, text: String| -> ConfigError {
+        let p = dir.join(format!("{name}.toml"));
+        std::fs::write(&p, text).unwrap();
+        load_robot(&p).expect_err(name)
+    };
+    let e = case("no_file", good.replace("\"ur5.urdf\"", "\"missing.urdf\""));
+    assert_eq!(
+        (e.kind, e.field.as_str()),
+        (ConfigErrorKind::Invalid, "urdf.file"),
+        "{e}"
+    );
+    assert!(e.message.contains("missing.urdf"), "{e}");
+    let e = case("tip", good.replace("\"tool0\"", "\"tool9\""));
+    assert_eq!(e.field, "urdf.tip_link", "{e}");
+    assert!(e.message.contains("tool9"), "{e}");
+    assert!(e.line > 0, "{e}");
+    let e = case("base", good.replace("\"base_link\"", "\"base9\""));
+    assert_eq!(e.field, "urdf.base_link", "{e}");
+    let e = case("qdd", good.replace("[15.0, 15.0,", "[15.0, -1.0,"));
+    assert_eq!(e.field, "limits.qdd_max_rad_s2[1]", "{e}");
+    let e = case("no_qdd", good.replace("qdd_max_rad_s2", "# qdd_max_rad_s2"));
+    assert_eq!(e.kind, ConfigErrorKind::Schema, "{e}");
+    let e = case(
+        "unknown",
+        good.replace("[urdf]", "[urdf]\nconvention = \"standard\""),
+    );
+    assert_eq!(e.kind, ConfigErrorKind::Schema, "{e}");
+    // parse_robot reads no files: refused by name.
+    let e = parse_robot(&good, "ur5_urdf.toml").expect_err("needs the URDF");
+    assert_eq!(e.field, "urdf.file", "{e}");
+    assert!(e.message.contains("load_robot"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
