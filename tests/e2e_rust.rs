@@ -118,8 +118,13 @@ fn milling_full_path_through_the_rust_client() {
     // fresh setpoint depends on the phase between the client's and the daemon's 1 ms clocks
     // and on late periods run back-to-back; every sample is played regardless.)
     assert_played(&run, "full path");
+    // Exact to 0.1 µm: a command between two samples (the stream clock's warp, or its slow-down
+    // for a late client) plays the daemon's quintic interpolation of the two, which differs from
+    // the client's own S-curve where a jerk switch falls inside that 1 ms (≈ Δjerk·dt³/100:
+    // 2e-9 m for the 30 ms path's 67 m/s³; 4.8e-10 m seen beside two CPU hogs); everywhere else
+    // ~1e-15.
     assert!(
-        run.max_track_error < 1e-9,
+        run.max_track_error < 1e-7,
         "commanded pose vs setpoint {:.2e}",
         run.max_track_error
     );
