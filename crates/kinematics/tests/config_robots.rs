@@ -730,30 +730,16 @@ fn toml_field_at_names_table_and_key_of_the_error_line() {
 /// the robot file) is `SerialModel::ur5()` — limits, FK and Jacobian over seeded q to 1e-12.
 #[test]
 fn ur5_urdf_robot_file_is_the_dh_ur5() {
-    use nalgebra::Vector6;
     let spec = load("ur5_urdf.toml");
     assert_eq!(spec.name, "ur5_urdf");
     let m = *spec.model.as_serial().expect("a serial arm");
     let want = SerialModel::ur5();
     assert_eq!(m.limits, want.limits);
-    let mut seed = 7u64;
-    let mut u = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
-    for _ in 0..500 {
-        let q = Vector6::from_fn(|_, _| (u() - 0.5) * 4.0 * std::f64::consts::PI);
-        let (a, b) = (m.fk(&q), want.fk(&q));
-        assert!((a.translation.vector - b.translation.vector).amax() < 1e-12);
-        assert!(
-            (a.rotation.to_rotation_matrix().matrix() - b.rotation.to_rotation_matrix().matrix())
-                .amax()
-                < 1e-12
-        );
-        assert!((m.jacobian_geo(&q) - want.jacobian_geo(&q)).amax() < 1e-12);
-    }
+    let (dp, dr, dj) = urdf::max_model_diff(&m, &want, 500, 7);
+    assert!(
+        dp < 1e-12 && dr < 1e-12 && dj < 1e-12,
+        "position {dp:e}, rotation {dr:e}, Jacobian {dj:e}"
+    );
 }
 
 /// A URDF robot file names its URDF; errors point at the robot file's field (and carry the

@@ -49,16 +49,16 @@
 //! averaged over 1/[`ARRIVAL_ALPHA`] cycles) − [`SLOW_GAIN`]·(lead − [`SLOW_DEADBAND_SAMPLES`]),
 //! within [0, 1] (0: the command pauses on the path at rest), and back to 1 once samples are
 //! ahead of it again, as a second-order motion of ρ (its change per cycle at most
-//! [`SLOW_RATE_STEP`], changing by at most [`SLOW_RATE_JERK`] per cycle) and only as far as the added
-//! tangential acceleration |ρ̇·ẏ_s| stays within [`SLOW_ACCEL_SHARE`] of `task_a_max` and, with
+//! [`SLOW_RATE_STEP`], that change ramping in over [`SLOW_RAMP_CYCLES`] and by at most
+//! [`SLOW_RATE_JERK`] per cycle) and only as far as the added tangential
+//! acceleration |ρ̇·ẏ_s| stays within [`SLOW_ACCEL_SHARE`] of `task_a_max` and, with
 //! the stream's own |ÿ_s|, within [`WARP_LIMIT_SHARE`] of it on every axis; while a joint's
 //! acceleration is above [`WARP_JOINT_ACCEL_FRACTION`] of its limit ρ is held. (A budget on the
 //! joint accelerations the change adds, ≈ (ρ̇/ρ)·q̇_i, was tried: it holds ρ so often near the
 //! passive joints' limits that the lead grows into jumps — the 0.75× client of
 //! `tests/it/track.rs` ended with status 10 — and the fuzz was no better.) So a client
 //! running at 64 % of real time is played at ρ ≈ 0.64, about [`SLOW_DEADBAND_SAMPLES`] past its
-//! newest one,
-//! instead of being extrapolated further and further (which ended the job once the offset passed
+//! newest one, instead of being extrapolated further and further (which ended the job once the offset passed
 //! [`MAX_ALIGN_SAMPLES`]); a stalled client's command comes to rest on the path within the
 //! stale timeout. The loop's stale timeout counts the samples still to play at the current rate
 //! (`pending_samples`).
@@ -422,7 +422,7 @@ impl MotionController {
     /// Largest |Δρ| this cycle below 1 and largest change of Δρ: [`SLOW_RATE_STEP`] within the
     /// tangential acceleration budget at the stream sample `tau`, reached in
     /// [`SLOW_RAMP_CYCLES`] (both 0 while a joint's acceleration is high).
-    pub(crate) fn slow_step(&self, tau: f64) -> (f64, f64) {
+    fn slow_step(&self, tau: f64) -> (f64, f64) {
         let dt = self.p.controller.dt_s;
         if self.accel_fraction() > WARP_JOINT_ACCEL_FRACTION {
             return (0.0, 0.0);
@@ -463,11 +463,8 @@ impl MotionController {
         let (n, newest) = self.ring.newest()?;
         let resync = StreamClock {
             tau: n as f64,
-            rate: 1.0,
-            rate_step: 0.0,
             newest_seen: n,
-            arrival_rate: 1.0,
-            arrival_cycles: 0,
+            ..StreamClock::START
         };
         if !matches!(self.mode, TaskMode::Tracking) {
             return Some((newest, resync));
@@ -489,7 +486,8 @@ impl MotionController {
             return Some((newest, resync));
         }
         let dt = self.p.controller.dt_s;
-        let rate = self.warp_rate(n as f64 - (c.tau + 1.0), self.arrival_rate(n));
+        let arrival_rate = self.arrival_rate(n);
+        let rate = self.warp_rate(n as f64 - (c.tau + 1.0), arrival_rate);
         // Below 1 (a late client) the stream time advances by the mean of the two rates, so
         // the position step is what the last command's velocity and this one's tangential
         // acceleration ρ̇·ẏ_s give (the consistency the gate checks). A warp that landed is on a
@@ -513,7 +511,7 @@ impl MotionController {
                 rate,
                 rate_step: rate - c.rate,
                 newest_seen: n,
-                arrival_rate: self.arrival_rate(n),
+                arrival_rate,
                 arrival_cycles: c.arrival_cycles.saturating_add(1),
             },
         ))

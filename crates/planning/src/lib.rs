@@ -351,6 +351,28 @@ pub struct PlanSample {
     pub vel_ratio: f64,
 }
 
+impl PlanSample {
+    /// The task part as the controller's setpoint.
+    pub fn task_setpoint(&self) -> motiongen_control::nullspace::TaskSetpoint {
+        motiongen_control::nullspace::TaskSetpoint {
+            y: Vector5::from(self.y),
+            yd: Vector5::from(self.yd),
+            ydd: Vector5::from(self.ydd),
+        }
+    }
+
+    /// φz*, its rates and h* as the controller's reference
+    /// (`NullspaceController::set_reference`).
+    pub fn phi_z_reference(&self) -> motiongen_control::nullspace::PhiZReference {
+        motiongen_control::nullspace::PhiZReference {
+            phi_z_rad: self.phi_z,
+            rate_rad_s: self.phi_z_d,
+            acc_rad_s2: self.phi_z_dd,
+            cond: self.cond,
+        }
+    }
+}
+
 /// The plan.
 #[derive(Clone, Debug)]
 pub struct Plan {
@@ -684,7 +706,6 @@ pub fn simulate_plan(
     params: &motiongen_control::nullspace::ControllerParams,
     gains: motiongen_control::nullspace::ReferenceGains,
 ) -> Result<motiongen_control::scenario::SimResult, motiongen_control::scenario::ScenarioError> {
-    use motiongen_control::nullspace::{PhiZReference, TaskSetpoint};
     use motiongen_control::scenario::ScenarioError;
     if let [a, b, ..] = plan.samples.as_slice() {
         if ((b.t_s - a.t_s) - params.dt_s).abs() > 1e-9 {
@@ -703,20 +724,7 @@ pub fn simulate_plan(
         gains,
         |k| {
             let p = &plan.samples[k];
-            (
-                TaskSetpoint {
-                    y: Vector5::from(p.y),
-                    yd: Vector5::from(p.yd),
-                    ydd: Vector5::from(p.ydd),
-                },
-                p.s,
-                Some(PhiZReference {
-                    phi_z_rad: p.phi_z,
-                    rate_rad_s: p.phi_z_d,
-                    acc_rad_s2: p.phi_z_dd,
-                    cond: p.cond,
-                }),
-            )
+            (p.task_setpoint(), p.s, Some(p.phi_z_reference()))
         },
     )
 }

@@ -523,7 +523,7 @@ fn the_map_corridor_below_150_breaks_the_passive_velocity_limits() {
 /// tracking law) without leaving a limit.
 #[test]
 fn the_local_layer_follows_the_plan() {
-    use motiongen_control::nullspace::{PhiZReference, ReferenceGains, TaskSetpoint};
+    use motiongen_control::nullspace::ReferenceGains;
     use motiongen_control::scenario::simulate_with;
     use motiongen_planning::simulate_plan;
     let (m, _, p) = free_plan();
@@ -569,20 +569,7 @@ fn the_local_layer_follows_the_plan() {
         ReferenceGains::DEFAULT,
         |k| {
             let x = &p.samples[k];
-            (
-                TaskSetpoint {
-                    y: Vector5::from(x.y),
-                    yd: Vector5::from(x.yd),
-                    ydd: Vector5::from(x.ydd),
-                },
-                x.s,
-                Some(PhiZReference {
-                    phi_z_rad: x.phi_z,
-                    rate_rad_s: x.phi_z_d,
-                    acc_rad_s2: x.phi_z_dd,
-                    cond: x.cond,
-                }),
-            )
+            (x.task_setpoint(), x.s, Some(x.phi_z_reference()))
         },
     )
     .expect("runs");

@@ -116,7 +116,12 @@ fn iso(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
 }
 
 /// Max |FK| and |J_geo| differences of two models over `n` random q ∈ [−2π, 2π]⁶.
-fn max_model_diff(a: &SerialModel, b: &SerialModel, n: usize, seed: u64) -> (f64, f64, f64) {
+pub(super) fn max_model_diff(
+    a: &SerialModel,
+    b: &SerialModel,
+    n: usize,
+    seed: u64,
+) -> (f64, f64, f64) {
     let mut rng = Rng(seed);
     let (mut dp, mut dr, mut dj) = (0.0_f64, 0.0_f64, 0.0_f64);
     for _ in 0..n {
