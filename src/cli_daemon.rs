@@ -222,6 +222,15 @@ pub fn build_controller(cfg: &AppConfig) -> Result<MotionController, String> {
     Ok(c)
 }
 
+/// The path-job planner of a config's robot and task limits.
+pub fn job_planner(cfg: &AppConfig) -> Box<dyn motiongen_daemon::JobPlanner> {
+    Box::new(crate::job_planner::HexapodJobPlanner::new(
+        &cfg.model,
+        cfg.motion.task_v_max,
+        cfg.motion.controller.dt_s,
+    ))
+}
+
 /// `motiongen run --config FILE`.
 pub fn run(config: &Path) -> CliResult {
     let cfg = app_config::load(config)?;
@@ -233,7 +242,8 @@ pub fn run(config: &Path) -> CliResult {
         prefix = %cfg.daemon.service_prefix,
         "starting"
     );
-    let st = motiongen_daemon::run(&cfg.daemon, ctl).map_err(|e| format!("daemon: {e}"))?;
+    let st = motiongen_daemon::run_with_planner(&cfg.daemon, ctl, Some(job_planner(&cfg)))
+        .map_err(|e| format!("daemon: {e}"))?;
     print_status(&st, false);
     Ok(())
 }

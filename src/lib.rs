@@ -13,4 +13,5 @@ pub mod cli_daemon;
 pub mod cli_ik;
 pub mod cli_offline;
 pub mod cli_soak;
+pub mod job_planner;
 pub mod plot;

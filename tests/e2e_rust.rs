@@ -15,8 +15,12 @@
 //!   contract (docs/ABI.md + robot info only): target to status 24, a stream with a 100 ms
 //!   stall resumed at the current time and ended by its flag (no stale event), two clients
 //!   SIGKILLed and a third connecting at once, a restarted daemon refusing an old stream (7).
+//! - `jobs::path_jobs_through_the_real_daemon_from_the_rust_client`: path jobs (ABI 5) —
+//!   refusals by name without motion, feed 50 %, pause/resume, restart and abort.
 
 mod common;
+#[path = "e2e_rust/jobs.rs"]
+mod jobs;
 #[path = "e2e_rust/stranger.rs"]
 mod stranger;
 

@@ -503,7 +503,7 @@ impl Checker {
         if c.abi_version != motiongen_ipc::ABI_VERSION
             || c.n_joints != 36
             || c.n_actuated != 6
-            || !(2..=5).contains(&c.daemon_state)
+            || !(2..=5).contains(&c.daemon_state) && c.daemon_state != DaemonState::Job as u32
         {
             st.bad_header += 1;
             self.problem(c, "bad header".into());

@@ -34,7 +34,7 @@ except ImportError as _e:  # the layout part works without it
     iox2 = None
     _IMPORT_ERROR = _e
 
-ABI_VERSION = 4
+ABI_VERSION = 5
 ABI_ATTRIBUTE_KEY = "motiongen.abi_version"
 IOX2_VERSION = "0.10.0"
 
@@ -58,8 +58,26 @@ MODE_NAMES = {1: "track", 2: "target", 3: "hold", 4: "stop"}
 
 STATE_STARTING, STATE_IDLE, STATE_TRACKING, STATE_STALE, STATE_SHUTTING_DOWN, STATE_STOPPED = (
     1, 2, 3, 4, 5, 6)
+STATE_JOB = 7
 STATE_NAMES = {1: "starting", 2: "idle", 3: "tracking", 4: "stale", 5: "shutting-down",
-               6: "stopped"}
+               6: "stopped", 7: "job"}
+
+# Path jobs (ABI 5, docs/ABI.md "Path jobs").
+MAX_JOB_WAYPOINTS = 64
+MAX_JOB_SEGMENTS = MAX_JOB_WAYPOINTS - 1
+JOB_SUBMIT, JOB_START, JOB_FEED, JOB_PAUSE, JOB_RESUME, JOB_ABORT = 1, 2, 3, 4, 5, 6
+JOB_FLAG_FIXED_START_PHI_Z, JOB_FLAG_PHI_Z_HINTS = 1, 2
+JOB_STATE_NAMES = {0: "none", 1: "planning", 2: "ready", 3: "approaching", 4: "running",
+                   5: "pausing", 6: "paused", 7: "done", 8: "aborted", 9: "failed"}
+JOB_STATES = {v: k for k, v in JOB_STATE_NAMES.items()}
+# Job result codes (JobReply.result, DaemonStatus.job_result).
+JOB_RESULTS = {0: "JOB_OK", 1: "JOB_BAD_ABI", 2: "JOB_UNKNOWN_KIND", 3: "JOB_BAD_ID",
+               4: "JOB_WAYPOINT_COUNT", 5: "JOB_NON_FINITE", 6: "JOB_BAD_LIMITS",
+               7: "JOB_UNREACHABLE", 8: "JOB_NO_PLAN", 9: "JOB_BUSY", 10: "JOB_UNKNOWN_JOB",
+               11: "JOB_STREAM_ACTIVE", 12: "JOB_BAD_FEED", 13: "JOB_WRONG_STATE",
+               14: "JOB_BAD_FLAGS", 15: "JOB_FOLLOW_FAILED", 16: "JOB_SHUTTING_DOWN",
+               17: "JOB_NOT_SUPPORTED"}
+JOB_CODE = {v: k for k, v in JOB_RESULTS.items()}
 
 _u32, _u64, _f64 = ctypes.c_uint32, ctypes.c_uint64, ctypes.c_double
 
@@ -130,7 +148,7 @@ _STATUS_COUNTERS = [
 
 
 class DaemonStatus(ctypes.Structure):
-    """Daemon -> clients, service ``{prefix}/status`` (10 Hz default + a final one); 304 bytes."""
+    """Daemon -> clients, service ``{prefix}/status`` (10 Hz default + a final one); 344 bytes."""
 
     _fields_ = [
         ("abi_version", _u32),
@@ -139,7 +157,14 @@ class DaemonStatus(ctypes.Structure):
         ("controller_status", _u32),
         ("sequence", _u64),
         ("timestamp_ns", _u64),
-    ] + [(n, _u64) for n in _STATUS_COUNTERS]
+    ] + [(n, _u64) for n in _STATUS_COUNTERS] + [
+        ("job_id", _u64),             # newest path job submitted (ABI 5)
+        ("job_state", _u32),          # JOB_STATE_NAMES
+        ("job_result", _u32),         # JOB_RESULTS
+        ("job_s", _f64),              # path parameter: waypoint index + segment fraction
+        ("job_remaining_s", _f64),    # planned time left / feed (inf at feed 0)
+        ("job_feed", _f64),           # feed in effect
+    ]
 
     @staticmethod
     def type_name() -> str:
@@ -203,9 +228,65 @@ class RobotInfo(ctypes.Structure):
         }
 
 
-MESSAGES = [(TaskSetpoint, 152), (JointCommand, 1144), (DaemonStatus, 304)]
+class JobRequest(ctypes.Structure):
+    """Client -> daemon job thread, service ``{prefix}/job`` (ABI 5); 3152 bytes."""
 
-for _t, _size in MESSAGES + [(RobotInfo, 2152)]:
+    _fields_ = [
+        ("abi_version", _u32),
+        ("kind", _u32),               # JOB_SUBMIT ... JOB_ABORT
+        ("request_id", _u64),         # echoed in the reply
+        ("job_id", _u64),             # never 0
+        ("n_waypoints", _u32),        # 2..=64 (submit)
+        ("flags", _u32),              # JOB_FLAG_* (submit)
+        ("v_max_m_s", _f64),
+        ("v_max_rad_s", _f64),
+        ("t_acc_s", _f64),
+        ("t_jerk_s", _f64),
+        ("start_phi_z", _f64),        # rad, with JOB_FLAG_FIXED_START_PHI_Z
+        ("feed", _f64),               # 0..1 (feed)
+        ("waypoints", _f64 * (5 * MAX_JOB_WAYPOINTS)),  # waypoint k at [5k, 5k+5), SI
+        ("phi_z_hints", _f64 * MAX_JOB_WAYPOINTS),      # rad, with JOB_FLAG_PHI_Z_HINTS
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "motiongen.JobRequest"
+
+
+class JobReply(ctypes.Structure):
+    """Daemon job thread -> clients, service ``{prefix}/job_reply`` (ABI 5); 560 bytes."""
+
+    _fields_ = [
+        ("abi_version", _u32),
+        ("kind", _u32),
+        ("request_id", _u64),
+        ("job_id", _u64),
+        ("result", _u32),             # 0 accepted / done, else JOB_RESULTS
+        ("n_segments", _u32),
+        ("planned_duration_s", _f64),
+        ("predicted_max_cond", _f64),
+        ("planning_time_s", _f64),
+        ("max_cond_per_segment", _f64 * MAX_JOB_SEGMENTS),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "motiongen.JobReply"
+
+    def as_dict(self) -> dict:
+        return {
+            "kind": self.kind, "request_id": self.request_id, "job_id": self.job_id,
+            "result": self.result, "result_name": JOB_RESULTS.get(self.result, "?"),
+            "planned_duration_s": self.planned_duration_s,
+            "predicted_max_cond": self.predicted_max_cond,
+            "planning_time_s": self.planning_time_s,
+            "max_cond_per_segment": list(self.max_cond_per_segment)[:self.n_segments],
+        }
+
+
+MESSAGES = [(TaskSetpoint, 152), (JointCommand, 1144), (DaemonStatus, 344)]
+
+for _t, _size in MESSAGES + [(RobotInfo, 2152), (JobRequest, 3152), (JobReply, 560)]:
     assert ctypes.sizeof(_t) == _size, (_t.__name__, ctypes.sizeof(_t))
     assert ctypes.alignment(_t) == 8, _t.__name__
     _end = 0
@@ -507,6 +588,96 @@ class Client:
 
     def close(self) -> None:
         for attr in ("_publisher", "_commands", "_status"):
+            port = getattr(self, attr, None)
+            if port is not None:
+                port.delete()
+                setattr(self, attr, None)
+
+
+class JobClient:
+    """Path jobs of one daemon (docs/ABI.md "Path jobs"): requests on ``{prefix}/job``, one
+    answer each on ``{prefix}/job_reply``. Uses a :class:`Client`'s node; not real-time."""
+
+    def __init__(self, client: "Client"):
+        self._client = client
+        self._requests_service = client._open("job", JobRequest)
+        self._replies_service = client._open("job_reply", JobReply)
+        try:
+            self._replies = self._replies_service.subscriber_builder().buffer_size(16).create()
+            self._publisher = self._requests_service.publisher_builder().create()
+        except Exception as e:
+            raise PortError(f"cannot create the job ports under '{client.prefix}' ({e})") from e
+        self._next = 1
+
+    def request(self, req: JobRequest, timeout_s: float = 5.0) -> JobReply:
+        """Send ``req`` (``request_id`` replaced by the next number) and wait for its answer."""
+        req.abi_version = req.abi_version or ABI_VERSION
+        req.request_id = self._next
+        self._next += 1
+        Client._take(self._replies, JobReply)
+        self._publisher.send_copy(req)
+        t0 = time.monotonic()
+        while True:
+            for r in Client._take(self._replies, JobReply):
+                if r.request_id == req.request_id and r.job_id == req.job_id:
+                    return r
+            if time.monotonic() - t0 > timeout_s:
+                raise TimeoutError(f"no answer to job request {req.request_id} "
+                                   f"(kind {req.kind}, job {req.job_id}) in {timeout_s} s")
+            time.sleep(0.002)
+
+    @staticmethod
+    def submit_request(job_id: int, waypoints, v_max_m_s: float, v_max_rad_s: float,
+                       t_acc_s: float, t_jerk_s: float, start_phi_z=None,
+                       phi_z_hints=None) -> JobRequest:
+        """The submit request of a path (waypoints (r_x, r_y, r_z m, phi_x, phi_y rad))."""
+        r = JobRequest()
+        r.abi_version, r.kind, r.job_id = ABI_VERSION, JOB_SUBMIT, job_id
+        r.n_waypoints = len(waypoints)
+        for k, w in enumerate(list(waypoints)[:MAX_JOB_WAYPOINTS]):
+            for i in range(5):
+                r.waypoints[5 * k + i] = float(w[i])
+        r.v_max_m_s, r.v_max_rad_s, r.t_acc_s, r.t_jerk_s = v_max_m_s, v_max_rad_s, t_acc_s, t_jerk_s
+        if start_phi_z is not None:
+            r.flags |= JOB_FLAG_FIXED_START_PHI_Z
+            r.start_phi_z = float(start_phi_z)
+        if phi_z_hints is not None:
+            r.flags |= JOB_FLAG_PHI_Z_HINTS
+            for k, v in enumerate(list(phi_z_hints)[:MAX_JOB_WAYPOINTS]):
+                r.phi_z_hints[k] = float(v)
+        return r
+
+    def submit(self, job_id: int, waypoints, v_max_m_s: float, v_max_rad_s: float,
+               t_acc_s: float, t_jerk_s: float, start_phi_z=None, phi_z_hints=None,
+               timeout_s: float = 60.0) -> JobReply:
+        """Submit a path and wait for its plan (``result`` 0 = accepted, else a JOB_* code)."""
+        return self.request(self.submit_request(job_id, waypoints, v_max_m_s, v_max_rad_s,
+                                                t_acc_s, t_jerk_s, start_phi_z, phi_z_hints),
+                            timeout_s)
+
+    def _simple(self, kind: int, job_id: int, feed: float = 0.0,
+                timeout_s: float = 5.0) -> JobReply:
+        r = JobRequest()
+        r.abi_version, r.kind, r.job_id, r.feed = ABI_VERSION, kind, job_id, feed
+        return self.request(r, timeout_s)
+
+    def start(self, job_id: int) -> JobReply:
+        return self._simple(JOB_START, job_id)
+
+    def feed(self, job_id: int, feed: float) -> JobReply:
+        return self._simple(JOB_FEED, job_id, feed)
+
+    def pause(self, job_id: int) -> JobReply:
+        return self._simple(JOB_PAUSE, job_id)
+
+    def resume(self, job_id: int) -> JobReply:
+        return self._simple(JOB_RESUME, job_id)
+
+    def abort(self, job_id: int) -> JobReply:
+        return self._simple(JOB_ABORT, job_id)
+
+    def close(self) -> None:
+        for attr in ("_publisher", "_replies"):
             port = getattr(self, attr, None)
             if port is not None:
                 port.delete()

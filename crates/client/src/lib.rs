@@ -322,3 +322,179 @@ impl Client {
         self.last_status
     }
 }
+
+pub use motiongen_ipc::{
+    JobFlags, JobReply, JobRequest, JobRequestKind, JobState, MAX_JOB_SEGMENTS, MAX_JOB_WAYPOINTS,
+};
+
+/// Why a [`JobClient`] request got no answer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JobError {
+    /// The request could not be sent.
+    Send(SendError),
+    /// No answer within the timeout (a submit is answered once its plan is made: seconds).
+    Timeout,
+}
+
+impl fmt::Display for JobError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Send(e) => write!(f, "job request not sent: {e:?}"),
+            Self::Timeout => write!(f, "no answer to the job request within the timeout"),
+        }
+    }
+}
+
+impl std::error::Error for JobError {}
+
+/// A path job as a client describes it (SI units; see `docs/ABI.md`, "Path jobs").
+#[derive(Clone, Debug, PartialEq)]
+pub struct JobSpec {
+    /// Waypoints (r_x, r_y, r_z m, φx, φy rad), 2..=[`MAX_JOB_WAYPOINTS`].
+    pub waypoints: Vec<[f64; 5]>,
+    /// Path velocity limit of the position axes, m/s.
+    pub v_max_m_s: f64,
+    /// Path velocity limit of the angle axes, rad/s.
+    pub v_max_rad_s: f64,
+    /// Acceleration time, s.
+    pub t_acc_s: f64,
+    /// Jerk time, s.
+    pub t_jerk_s: f64,
+    /// Fixed φz at the first waypoint, rad (`None`: the planner chooses).
+    pub start_phi_z: Option<f64>,
+    /// φz per waypoint for the segment timing only (`None`: timing from r, φx, φy).
+    pub phi_z_hints: Option<Vec<f64>>,
+}
+
+impl JobSpec {
+    /// The submit request of this job (waypoints beyond the capacity are cut; the daemon
+    /// refuses a count outside 2..=64 by `n_waypoints`).
+    pub fn request(&self, request_id: u64, job_id: u64) -> JobRequest {
+        let mut r = JobRequest::new(JobRequestKind::Submit, request_id, job_id);
+        r.n_waypoints = self.waypoints.len() as u32;
+        for (k, w) in self.waypoints.iter().take(MAX_JOB_WAYPOINTS).enumerate() {
+            r.waypoints[5 * k..5 * k + 5].copy_from_slice(w);
+        }
+        r.v_max_m_s = self.v_max_m_s;
+        r.v_max_rad_s = self.v_max_rad_s;
+        r.t_acc_s = self.t_acc_s;
+        r.t_jerk_s = self.t_jerk_s;
+        if let Some(p) = self.start_phi_z {
+            r.flags |= JobFlags::FIXED_START_PHI_Z;
+            r.start_phi_z = p;
+        }
+        if let Some(h) = &self.phi_z_hints {
+            r.flags |= JobFlags::PHI_Z_HINTS;
+            for (k, v) in h.iter().take(MAX_JOB_WAYPOINTS).enumerate() {
+                r.phi_z_hints[k] = *v;
+            }
+        }
+        r
+    }
+}
+
+/// Path jobs of one daemon: requests on `{prefix}/job`, answers from `{prefix}/job_reply`.
+/// Not real-time (allocates, sleeps while waiting for an answer). Not `Send`.
+pub struct JobClient {
+    requests: Publisher<ipc::Service, JobRequest, ()>,
+    replies: Subscriber<ipc::Service, JobReply, ()>,
+    next_request: u64,
+    _services: (Factory<JobRequest>, Factory<JobReply>),
+    _node: Node<ipc::Service>,
+}
+
+impl JobClient {
+    /// Open the job services of the daemon serving `prefix` (ABI and types checked as by
+    /// [`Client::connect`]).
+    pub fn connect(prefix: &str) -> Result<Self, ConnectError> {
+        let names = ServiceNames::new(prefix).map_err(ConnectError::Prefix)?;
+        let node = NodeName::new("motiongen-job-client")
+            .ok()
+            .and_then(|n| {
+                NodeBuilder::new()
+                    .name(&n)
+                    .signal_handling_mode(SignalHandlingMode::Disabled)
+                    .create::<ipc::Service>()
+                    .ok()
+            })
+            .ok_or(ConnectError::Node)?;
+        let _ = node.try_cleanup_dead_nodes();
+        let req: Factory<JobRequest> = open(&node, &names, ServiceKind::Job)?;
+        let rep: Factory<JobReply> = open(&node, &names, ServiceKind::JobReply)?;
+        let replies = rep
+            .subscriber_builder()
+            .buffer_size(qos::JOB_REPLY.subscriber_buffer_size)
+            .create()
+            .map_err(|_| ConnectError::Port(ServiceKind::JobReply))?;
+        let requests = req
+            .publisher_builder()
+            .create()
+            .map_err(|_| ConnectError::Port(ServiceKind::Job))?;
+        Ok(Self {
+            requests,
+            replies,
+            next_request: 1,
+            _services: (req, rep),
+            _node: node,
+        })
+    }
+
+    /// Send `req` (its `request_id` replaced by this client's next number) and wait up to
+    /// `timeout` for its answer. Answers to other requests are skipped.
+    pub fn request(
+        &mut self,
+        mut req: JobRequest,
+        timeout: std::time::Duration,
+    ) -> Result<JobReply, JobError> {
+        req.request_id = self.next_request;
+        self.next_request += 1;
+        while let Ok(Some(_)) = self.replies.receive() {}
+        self.requests.send_copy(req).map_err(JobError::Send)?;
+        let t0 = std::time::Instant::now();
+        loop {
+            while let Ok(Some(s)) = self.replies.receive() {
+                let r = *s.payload();
+                if r.request_id == req.request_id && r.job_id == req.job_id {
+                    return Ok(r);
+                }
+            }
+            if t0.elapsed() >= timeout {
+                return Err(JobError::Timeout);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+    }
+
+    /// Submit `job` as `job_id` and wait for the plan (accepted: `result` 0 with the plan's
+    /// figures; refused: a `codes::JOB_*` reason).
+    pub fn submit(
+        &mut self,
+        job_id: u64,
+        job: &JobSpec,
+        timeout: std::time::Duration,
+    ) -> Result<JobReply, JobError> {
+        self.request(job.request(0, job_id), timeout)
+    }
+
+    /// A request of `kind` without payload (start, pause, resume, abort).
+    pub fn simple(
+        &mut self,
+        kind: JobRequestKind,
+        job_id: u64,
+        timeout: std::time::Duration,
+    ) -> Result<JobReply, JobError> {
+        self.request(JobRequest::new(kind, 0, job_id), timeout)
+    }
+
+    /// Feed override 0..=1.
+    pub fn feed(
+        &mut self,
+        job_id: u64,
+        feed: f64,
+        timeout: std::time::Duration,
+    ) -> Result<JobReply, JobError> {
+        let mut r = JobRequest::new(JobRequestKind::Feed, 0, job_id);
+        r.feed = feed;
+        self.request(r, timeout)
+    }
+}

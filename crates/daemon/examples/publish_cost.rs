@@ -63,6 +63,8 @@ fn main() {
         commands: ArrayQueue::new(64),
         stop: AtomicBool::new(false),
         telemetry_stop: AtomicBool::new(false),
+        jobs_in: ArrayQueue::new(1),
+        jobs_out: ArrayQueue::new(1),
     });
 
     // Publisher thread: the daemon's own code.

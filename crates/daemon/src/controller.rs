@@ -12,7 +12,89 @@
 //! `setpoint_sequence`, `timestamp_ns`, `daemon_state`, `status`, `compute_ns`, `wakeup_ns`).
 //! The command buffer is reused across cycles, so a controller may update it incrementally.
 
-use motiongen_ipc::{JointCommand, TaskSetpoint};
+use motiongen_ipc::{JobState, JointCommand, TaskSetpoint};
+
+/// A plan made by the daemon's job thread ([`crate::jobs::JobPlanner`]), handed to the loop.
+/// Its type is known to the planner and the controller only (the controller downcasts it).
+/// It is allocated in the job thread and must be dropped there: a controller gives a plan back
+/// (in [`JobAnswer::retired`]) instead of dropping it on the loop thread.
+pub type PlanBox = Box<dyn core::any::Any + Send>;
+
+/// One path-job request, job thread → loop → controller ([`CycleController::job`]).
+pub enum JobAction {
+    /// Hold this planned job (replacing a finished or never-started one).
+    Load {
+        /// The job's id (≠ 0).
+        job_id: u64,
+        /// The plan.
+        plan: PlanBox,
+    },
+    /// Run the loaded job.
+    Start {
+        /// The job's id.
+        job_id: u64,
+    },
+    /// Feed override 0..=1.
+    Feed {
+        /// The job's id.
+        job_id: u64,
+        /// Path speed factor.
+        feed: f64,
+    },
+    /// Stop on the path.
+    Pause {
+        /// The job's id.
+        job_id: u64,
+    },
+    /// Continue a paused job.
+    Resume {
+        /// The job's id.
+        job_id: u64,
+    },
+    /// Controlled stop, job over.
+    Abort {
+        /// The job's id.
+        job_id: u64,
+    },
+}
+
+/// The controller's answer to a [`JobAction`].
+pub struct JobAnswer {
+    /// 0 or a `codes::JOB_*` reason.
+    pub result: u32,
+    /// A plan the controller no longer holds (the refused one, or the one a load replaced):
+    /// the job thread drops it.
+    pub retired: Option<PlanBox>,
+}
+
+/// Where the controller's job is, read by the loop after every step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JobProgress {
+    /// Id of the job held (0 = none).
+    pub job_id: u64,
+    /// Its state.
+    pub state: JobState,
+    /// 0 or the reason it failed.
+    pub result: u32,
+    /// Path parameter (waypoint index + segment fraction).
+    pub s: f64,
+    /// Planned time left at the current feed, s (+inf at feed 0).
+    pub remaining_s: f64,
+    /// Feed in effect.
+    pub feed: f64,
+}
+
+impl JobProgress {
+    /// No job.
+    pub const NONE: Self = Self {
+        job_id: 0,
+        state: JobState::None,
+        result: 0,
+        s: 0.0,
+        remaining_s: 0.0,
+        feed: 0.0,
+    };
+}
 
 /// A controller status/fault code as carried in [`JointCommand::status`]; 0 means ok.
 /// Codes are the controller's stable numeric error codes (STYLE.md 3).
@@ -70,6 +152,27 @@ pub trait CycleController {
 
     /// One cycle of a controlled stop: decelerate task and nullspace motion to rest within the
     /// limits, then hold. Called before the first setpoint, after the stream went stale and on
-    /// shutdown.
+    /// shutdown (a running job ends: aborted).
     fn controlled_stop(&mut self, info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus;
+
+    /// A path-job request, at most one per period, before that period's step (same real-time
+    /// contract as `step`; a plan is never dropped here but handed back in
+    /// [`JobAnswer::retired`]). The loop answers `Start` itself while a stream is live or the
+    /// daemon shuts down. While [`JobProgress::state`] is active the loop calls [`Self::step`]
+    /// every period (with the setpoints that arrive: only `stop` may interrupt a job). The
+    /// default serves no jobs.
+    fn job(&mut self, action: JobAction) -> JobAnswer {
+        JobAnswer {
+            result: motiongen_ipc::codes::JOB_NOT_SUPPORTED,
+            retired: match action {
+                JobAction::Load { plan, .. } => Some(plan),
+                _ => None,
+            },
+        }
+    }
+
+    /// The job held, read after every period's controller call. Default: none.
+    fn job_progress(&self) -> JobProgress {
+        JobProgress::NONE
+    }
 }

@@ -94,6 +94,26 @@ pub struct Counters {
     pub period_ns: AtomicU64,
     /// Set by the loop thread when it has left its loop.
     pub loop_done: AtomicBool,
+    // --- path job: the loop's job (written by the loop thread) ---
+    /// Id of the job the controller holds (0 = none).
+    pub job_id: AtomicU64,
+    /// Its [`motiongen_ipc::JobState`] code.
+    pub job_state: AtomicU32,
+    /// Its result code (`codes::JOB_*`).
+    pub job_result: AtomicU32,
+    /// Path parameter s, f64 bits.
+    pub job_s: AtomicU64,
+    /// Remaining time at the current feed, s, f64 bits.
+    pub job_remaining_s: AtomicU64,
+    /// Feed in effect, f64 bits.
+    pub job_feed: AtomicU64,
+    /// Pose x of the last command (f64 bits), for the job thread's planner.
+    pub cmd_x: [AtomicU64; 6],
+    /// The last command was at rest (every joint velocity and acceleration zero).
+    pub cmd_at_rest: AtomicBool,
+    // --- path job: written by the job thread ---
+    /// Id of the job being planned (0 = none planning).
+    pub job_planning_id: AtomicU64,
 }
 
 impl Counters {
@@ -144,6 +164,40 @@ impl Counters {
             deadline_misses: l(&self.deadline_misses),
             stream_id: l(&self.stream_id),
             stream_ends: l(&self.stream_ends),
+            job_id: 0,
+            job_state: 0,
+            job_result: 0,
+            job_s: 0.0,
+            job_remaining_s: 0.0,
+            job_feed: 0.0,
         }
+        .with_job(self)
+    }
+}
+
+/// The job fields of a status record.
+trait WithJob {
+    fn with_job(self, c: &Counters) -> Self;
+}
+
+impl WithJob for DaemonStatus {
+    /// The job fields: the job being planned while no job moves the robot, else the loop's job.
+    fn with_job(mut self, c: &Counters) -> Self {
+        let f = |a: &AtomicU64| f64::from_bits(a.load(Relaxed));
+        let state = c.job_state.load(Relaxed);
+        let planning = c.job_planning_id.load(Relaxed);
+        let active = motiongen_ipc::JobState::from_u32(state).is_some_and(|s| s.is_active());
+        if planning != 0 && !active {
+            self.job_id = planning;
+            self.job_state = motiongen_ipc::JobState::Planning as u32;
+        } else {
+            self.job_id = c.job_id.load(Relaxed);
+            self.job_state = state;
+            self.job_result = c.job_result.load(Relaxed);
+            self.job_s = f(&c.job_s);
+            self.job_remaining_s = f(&c.job_remaining_s);
+            self.job_feed = f(&c.job_feed);
+        }
+        self
     }
 }

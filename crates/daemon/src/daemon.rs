@@ -9,10 +9,11 @@
 
 use crate::clock::Monotonic;
 use crate::config::DaemonConfig;
-use crate::controller::CycleController;
+use crate::controller::{CycleController, JobAction, JobAnswer};
 use crate::counters::Counters;
 use crate::error::StartError;
 use crate::events::EventQueue;
+use crate::jobs::{JobDesk, JobPlanner};
 use crate::notify::{watchdog_interval, Notifier};
 use crate::rt::{self, RtRefusal};
 use crate::rt_loop::Stamped;
@@ -26,8 +27,8 @@ use core::sync::atomic::{
 use crossbeam::queue::ArrayQueue;
 use iceoryx2::prelude::*;
 use motiongen_ipc::{
-    DaemonState, DaemonStatus, JointCommand, RobotInfo, RtFlags, ServiceKind, ServiceNames,
-    TaskSetpoint,
+    DaemonState, DaemonStatus, JobReply, JobRequest, JointCommand, RobotInfo, RtFlags, ServiceKind,
+    ServiceNames, TaskSetpoint,
 };
 use std::sync::mpsc;
 use std::sync::Arc;
@@ -38,6 +39,8 @@ use std::time::{Duration, Instant};
 const LOOP_STACK_PREFAULT: usize = 256 * 1024;
 /// How long [`Daemon::start`] waits for the first period.
 const START_TIMEOUT: Duration = Duration::from_secs(10);
+/// Capacity of the job hand-off queues (the job thread has one action in flight at a time).
+const JOB_QUEUE: usize = 4;
 
 /// State shared by the daemon's threads. Preallocated at start-up; see [`Counters`] for who
 /// writes what.
@@ -52,6 +55,10 @@ pub struct Shared {
     pub stop: AtomicBool,
     /// Set by the supervisor after the loop and publisher ended: publish the final status.
     pub telemetry_stop: AtomicBool,
+    /// Job thread → loop: path-job actions (token, action); the loop takes one per period.
+    pub jobs_in: ArrayQueue<(u64, JobAction)>,
+    /// Loop → job thread: the answers (token, answer).
+    pub jobs_out: ArrayQueue<(u64, JobAnswer)>,
 }
 
 impl Shared {
@@ -63,6 +70,8 @@ impl Shared {
             commands: ArrayQueue::new(cfg.command_queue_capacity),
             stop: AtomicBool::new(false),
             telemetry_stop: AtomicBool::new(false),
+            jobs_in: ArrayQueue::new(JOB_QUEUE),
+            jobs_out: ArrayQueue::new(JOB_QUEUE),
         }
     }
 }
@@ -87,14 +96,20 @@ pub struct Daemon<C> {
     loop_thread: Option<JoinHandle<C>>,
     publisher_thread: Option<JoinHandle<()>>,
     telemetry_thread: Option<JoinHandle<DaemonStatus>>,
+    job_thread: Option<JoinHandle<()>>,
     // Dropped last: the services stay alive until every thread's ports are gone.
-    _services: (
-        Factory<TaskSetpoint>,
-        Factory<JointCommand>,
-        Factory<DaemonStatus>,
-    ),
+    _services: Services,
     _node: Node<ipc::Service>,
 }
+
+/// The daemon's services, held by the supervisor for the daemon's lifetime.
+type Services = (
+    Factory<TaskSetpoint>,
+    Factory<JointCommand>,
+    Factory<DaemonStatus>,
+    Factory<JobRequest>,
+    Factory<JobReply>,
+);
 
 type Ready<T> = mpsc::SyncSender<Result<T, StartError>>;
 
@@ -103,8 +118,18 @@ fn log_refusal(r: RtRefusal) {
 }
 
 impl<C: CycleController + Send + 'static> Daemon<C> {
-    /// Start the daemon with `cfg`, driving `controller` on the loop thread.
+    /// Start the daemon with `cfg`, driving `controller` on the loop thread; path jobs are
+    /// answered [`motiongen_ipc::codes::JOB_NOT_SUPPORTED`].
     pub fn start(cfg: &DaemonConfig, controller: C) -> Result<Self, StartError> {
+        Self::start_with_planner(cfg, controller, None)
+    }
+
+    /// As [`Self::start`], with a job thread that plans submitted path jobs with `planner`.
+    pub fn start_with_planner(
+        cfg: &DaemonConfig,
+        controller: C,
+        planner: Option<Box<dyn JobPlanner>>,
+    ) -> Result<Self, StartError> {
         let names = ServiceNames::new(&cfg.service_prefix).map_err(StartError::Prefix)?;
         let shared = Arc::new(Shared::new(&cfg.loop_));
         let c = &shared.counters;
@@ -133,6 +158,8 @@ impl<C: CycleController + Send + 'static> Daemon<C> {
         let sp: Factory<TaskSetpoint> = open_or_create(&node, &names, ServiceKind::Setpoint)?;
         let cmd: Factory<JointCommand> = open_or_create(&node, &names, ServiceKind::Command)?;
         let st: Factory<DaemonStatus> = open_or_create(&node, &names, ServiceKind::Status)?;
+        let jobs: Factory<JobRequest> = open_or_create(&node, &names, ServiceKind::Job)?;
+        let replies: Factory<JobReply> = open_or_create(&node, &names, ServiceKind::JobReply)?;
         if cmd.dynamic_config().number_of_publishers() > 0 {
             return Err(StartError::AnotherDaemon);
         }
@@ -143,7 +170,8 @@ impl<C: CycleController + Send + 'static> Daemon<C> {
             loop_thread: None,
             publisher_thread: None,
             telemetry_thread: None,
-            _services: (sp, cmd, st),
+            job_thread: None,
+            _services: (sp, cmd, st, jobs, replies),
             _node: node,
         };
 
@@ -168,6 +196,17 @@ impl<C: CycleController + Send + 'static> Daemon<C> {
             std::thread::Builder::new()
                 .name("mg-telemetry".into())
                 .spawn(move || telemetry_thread(&s, &n, period, info, tx))
+                .map_err(|_| StartError::Thread)?,
+        );
+        wait_ready(&rx)?;
+
+        // Job thread.
+        let (tx, rx) = mpsc::sync_channel(1);
+        let (s, n) = (shared.clone(), names.clone());
+        daemon.job_thread = Some(
+            std::thread::Builder::new()
+                .name("mg-jobs".into())
+                .spawn(move || job_thread(&s, &n, planner, tx))
                 .map_err(|_| StartError::Thread)?,
         );
         wait_ready(&rx)?;
@@ -236,6 +275,9 @@ impl<C> Daemon<C> {
             .state
             .store(DaemonState::Stopped as u32, Release);
         self.shared.telemetry_stop.store(true, Release);
+        if let Some(h) = self.job_thread.take() {
+            let _ = h.join();
+        }
         let status = self
             .telemetry_thread
             .take()
@@ -250,6 +292,7 @@ impl<C> Drop for Daemon<C> {
         if self.loop_thread.is_some()
             || self.publisher_thread.is_some()
             || self.telemetry_thread.is_some()
+            || self.job_thread.is_some()
         {
             self.stop_threads();
         }
@@ -344,6 +387,44 @@ fn telemetry_thread(
     shared.counters.snapshot(crate::clock::monotonic_ns())
 }
 
+fn job_thread(
+    shared: &Shared,
+    names: &ServiceNames,
+    planner: Option<Box<dyn JobPlanner>>,
+    ready: Ready<()>,
+) {
+    let setup = || -> Result<_, StartError> {
+        let node = create_node(&format!("motiongen-jobs:{}", names.prefix()))?;
+        let requests: Factory<JobRequest> = open_or_create(&node, names, ServiceKind::Job)?;
+        let subscriber = requests
+            .subscriber_builder()
+            .buffer_size(motiongen_ipc::qos::JOB.subscriber_buffer_size)
+            .create()
+            .map_err(StartError::Subscriber)?;
+        let replies: Factory<JobReply> = open_or_create(&node, names, ServiceKind::JobReply)?;
+        let publisher =
+            replies
+                .publisher_builder()
+                .create()
+                .map_err(|error| StartError::Publisher {
+                    kind: ServiceKind::JobReply,
+                    error,
+                })?;
+        Ok((node, requests, subscriber, replies, publisher))
+    };
+    match setup() {
+        Ok((_node, _requests, subscriber, _replies, publisher)) => {
+            if ready.send(Ok(())).is_ok() {
+                let mut desk = JobDesk::new(shared, planner);
+                crate::jobs::serve(&mut desk, &subscriber, &publisher);
+            }
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+        }
+    }
+}
+
 fn loop_thread<C: CycleController>(
     mut controller: C,
     shared: &Shared,
@@ -415,9 +496,18 @@ pub fn run<C: CycleController + Send + 'static>(
     cfg: &DaemonConfig,
     controller: C,
 ) -> Result<DaemonStatus, StartError> {
+    run_with_planner(cfg, controller, None)
+}
+
+/// As [`run`], planning path jobs with `planner` ([`Daemon::start_with_planner`]).
+pub fn run_with_planner<C: CycleController + Send + 'static>(
+    cfg: &DaemonConfig,
+    controller: C,
+    planner: Option<Box<dyn JobPlanner>>,
+) -> Result<DaemonStatus, StartError> {
     let signals = TerminationSignals::block().map_err(|_| StartError::Thread)?;
     let notifier = Notifier::from_env();
-    let daemon = Daemon::start(cfg, controller)?;
+    let daemon = Daemon::start_with_planner(cfg, controller, planner)?;
     tracing::info!(prefix = daemon.names().prefix(), "daemon ready");
     notifier.notify("READY=1");
 

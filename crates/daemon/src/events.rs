@@ -96,6 +96,13 @@ pub enum LogEvent {
         /// Sequence of the last sample.
         last_sequence: u64,
     },
+    /// A path job started (ABI 5): the loop runs it until it is done, aborted or failed.
+    JobStarted {
+        /// Period index.
+        cycle: u64,
+        /// The job's id.
+        job_id: u64,
+    },
     /// The last accepted setpoint was a `target`, `hold` or `stop` and the timeout passed
     /// without another: not a fault (those never go stale); the lock onto the publisher is
     /// released and the daemon finishes the command (ABI 4).
@@ -326,6 +333,9 @@ pub fn emit(ev: &LogEvent) {
             cycle,
             last_sequence,
         } => tracing::info!(cycle, last_sequence, "setpoint stream ended by the client"),
+        LogEvent::JobStarted { cycle, job_id } => {
+            tracing::info!(cycle, job_id, "path job started")
+        }
         LogEvent::ClientSilent {
             cycle,
             last_sequence,

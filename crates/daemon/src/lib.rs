@@ -5,6 +5,7 @@
 //! - [`daemon`]: start-up, supervision, shutdown ([`Daemon`], [`run`]).
 //! - [`publisher`], [`telemetry`]: the non-real-time threads that publish commands and status
 //!   and turn log events into `tracing` lines.
+//! - [`jobs`]: the non-real-time job thread (path-job requests, planning, hand-off to the loop).
 //! - [`schedule`], [`clock`], [`histogram`], [`counters`], [`events`]: the loop's preallocated
 //!   building blocks.
 //! - [`config`], [`rt`], [`notify`], [`signals`], [`services`]: cold-path set-up.
@@ -20,6 +21,7 @@ pub mod daemon;
 pub mod error;
 pub mod events;
 pub mod histogram;
+pub mod jobs;
 pub mod notify;
 pub mod publisher;
 pub mod rt;
@@ -30,6 +32,9 @@ pub mod signals;
 pub mod telemetry;
 
 pub use config::DaemonConfig;
-pub use controller::{CycleController, CycleInfo, StatusCode, StopStatus};
-pub use daemon::{run, Daemon, Shared};
+pub use controller::{
+    CycleController, CycleInfo, JobAction, JobAnswer, JobProgress, PlanBox, StatusCode, StopStatus,
+};
+pub use daemon::{run, run_with_planner, Daemon, Shared};
 pub use error::StartError;
+pub use jobs::{JobContext, JobPlanner, Planned};

@@ -9,14 +9,14 @@
 
 use crate::clock::Clock;
 use crate::config::LoopConfig;
-use crate::controller::{CycleController, CycleInfo};
+use crate::controller::{CycleController, CycleInfo, JobAction, JobAnswer};
 use crate::counters::{add, bump};
 use crate::events::{ChangeLimiter, LogEvent, OverrunCause, RateLimiter, RejectReason};
 use crate::schedule::Schedule;
 use crate::Shared;
 use core::sync::atomic::Ordering::{Relaxed, Release};
 use motiongen_ipc::{
-    qos, DaemonState, JointCommand, SetpointFlags, SetpointMode, TaskSetpoint, ABI_VERSION,
+    codes, qos, DaemonState, JointCommand, SetpointFlags, SetpointMode, TaskSetpoint, ABI_VERSION,
 };
 
 /// Upper bound of setpoints taken from the subscriber in one period: every connection's buffer.
@@ -285,6 +285,11 @@ fn accept_or_stale(
         st.last_accept_ns = now_ns;
         bump(&c.setpoints_accepted);
         c.last_setpoint_sequence.store(sp.sequence, Relaxed);
+        if st.state == DaemonState::Job {
+            // A job runs: the controller hears the setpoint (a stop aborts the job, the rest
+            // are refused); no stream starts.
+            return Some(sp);
+        }
         if st.state != DaemonState::Tracking {
             st.state = DaemonState::Tracking;
             st.finishing = false;
@@ -409,6 +414,45 @@ impl Loop {
             .store(DaemonState::Stopped as u32, Release);
     }
 
+    /// One job action: the loop answers a start itself while a stream is live or the daemon shuts
+    /// down; otherwise the controller does, and a started job puts the loop in `Job`.
+    fn job_action<C: CycleController>(
+        &mut self,
+        ctl: &mut C,
+        action: JobAction,
+        cycle: u64,
+        shared: &Shared,
+    ) -> JobAnswer {
+        let refuse = |result, action: JobAction| JobAnswer {
+            result,
+            retired: match action {
+                JobAction::Load { plan, .. } => Some(plan),
+                _ => None,
+            },
+        };
+        if self.st.state == DaemonState::ShuttingDown || shared.stop.load(Relaxed) {
+            return refuse(codes::JOB_SHUTTING_DOWN, action);
+        }
+        let start = matches!(action, JobAction::Start { .. });
+        if start && self.st.state == DaemonState::Tracking {
+            return refuse(codes::JOB_STREAM_ACTIVE, action);
+        }
+        let answer = ctl.job(action);
+        if start && answer.result == 0 && ctl.job_progress().state.is_active() {
+            release(&mut self.st, DaemonState::Job);
+            self.st.finishing = false;
+            let job = ctl.job_progress();
+            shared.events.push(
+                LogEvent::JobStarted {
+                    cycle,
+                    job_id: job.job_id,
+                },
+                &shared.counters.log_drops,
+            );
+        }
+        answer
+    }
+
     /// One period: sleep to its release, drain, one controller call, hand-off, count. Returns
     /// false when a requested shutdown has completed (at rest, or `max_stop_cycles` passed).
     #[inline]
@@ -470,18 +514,31 @@ impl Loop {
             cfg.setpoint_timeout_ns.saturating_add(backlog_ns),
         );
 
+        // At most one job action, answered before the step.
+        if let Some((token, action)) = shared.jobs_in.pop() {
+            let answer = self.job_action(ctl, action, w.cycle, shared);
+            if let Err((_, a)) = shared.jobs_out.push((token, answer)) {
+                // The queue holds more answers than the job thread has asked for: impossible
+                // (one action in flight); never drop a plan on this thread.
+                core::mem::forget(a);
+            }
+        }
+
         // One bounded controller call.
         let info = CycleInfo {
             cycle: w.cycle,
             release_ns: w.release_ns,
             period_ns: cfg.period_ns,
         };
-        let own_mode = self.st.state == DaemonState::Tracking
+        let own_mode = matches!(self.st.state, DaemonState::Tracking | DaemonState::Job)
             || (self.st.state == DaemonState::Idle && self.st.finishing);
         let code = if own_mode {
             self.st.at_rest = false;
             let code = ctl.step(accepted.as_ref(), &info, &mut self.st.cmd);
-            if self.st.ending && ctl.pending_samples() == 0 {
+            if self.st.state == DaemonState::Tracking
+                && self.st.ending
+                && ctl.pending_samples() == 0
+            {
                 // The client's last sample is played: the stream ends here, not stale.
                 release(&mut self.st, DaemonState::Idle);
                 self.st.finishing = true;
@@ -508,6 +565,30 @@ impl Loop {
         if self.st.state == DaemonState::ShuttingDown {
             self.st.stop_cycles += 1;
         }
+        let job = ctl.job_progress();
+        if self.st.state == DaemonState::Job && !job.state.is_active() {
+            // The job is over (done, aborted or failed): the controller finishes its stop or
+            // holds the path's end, as after a stream.
+            release(&mut self.st, DaemonState::Idle);
+            self.st.finishing = true;
+        }
+        c.job_id.store(job.job_id, Relaxed);
+        c.job_state.store(job.state as u32, Relaxed);
+        c.job_result.store(job.result, Relaxed);
+        c.job_s.store(job.s.to_bits(), Relaxed);
+        c.job_remaining_s.store(job.remaining_s.to_bits(), Relaxed);
+        c.job_feed.store(job.feed.to_bits(), Relaxed);
+        for i in 0..6 {
+            c.cmd_x[i].store(self.st.cmd.x[i].to_bits(), Relaxed);
+        }
+        let rest = self
+            .st
+            .cmd
+            .qd
+            .iter()
+            .chain(&self.st.cmd.qdd)
+            .all(|v| *v == 0.0);
+        c.cmd_at_rest.store(rest, Relaxed);
         let end_ns = clock.now_ns();
         let compute_ns = end_ns.saturating_sub(wake_ns);
 
@@ -629,6 +710,8 @@ mod tests {
             commands: ArrayQueue::new(4),
             stop: AtomicBool::new(false),
             telemetry_stop: AtomicBool::new(false),
+            jobs_in: ArrayQueue::new(4),
+            jobs_out: ArrayQueue::new(4),
         }
     }
 

@@ -16,19 +16,23 @@ extern "C" {
 #define MOTIONGEN_ALIGNOF(t) _Alignof(t)
 #endif
 
-#define MOTIONGEN_ABI_VERSION 4u
+#define MOTIONGEN_ABI_VERSION 5u
 #define MOTIONGEN_ABI_ATTRIBUTE_KEY "motiongen.abi_version"
 #define MOTIONGEN_MAX_JOINTS 36
 #define MOTIONGEN_N_ACTUATED_MAX 6
 #define MOTIONGEN_N_TASK 5
 #define MOTIONGEN_N_POSE 6
 #define MOTIONGEN_NAME_BYTES 16
+#define MOTIONGEN_MAX_JOB_WAYPOINTS 64
+#define MOTIONGEN_MAX_JOB_SEGMENTS 63
 
 /* Service suffixes: "{prefix}/<suffix>". */
 #define MOTIONGEN_SERVICE_SETPOINT "setpoint"
 #define MOTIONGEN_SERVICE_COMMAND "command"
 #define MOTIONGEN_SERVICE_STATUS "status"
 #define MOTIONGEN_SERVICE_ROBOT_INFO "robot_info"
+#define MOTIONGEN_SERVICE_JOB "job"
+#define MOTIONGEN_SERVICE_JOB_REPLY "job_reply"
 
 #define MOTIONGEN_MODE_TRACK 1u
 #define MOTIONGEN_MODE_TARGET 2u
@@ -43,6 +47,28 @@ extern "C" {
 #define MOTIONGEN_STATE_STALE 4u
 #define MOTIONGEN_STATE_SHUTTING_DOWN 5u
 #define MOTIONGEN_STATE_STOPPED 6u
+#define MOTIONGEN_STATE_JOB 7u
+
+#define MOTIONGEN_JOB_REQUEST_SUBMIT 1u
+#define MOTIONGEN_JOB_REQUEST_START 2u
+#define MOTIONGEN_JOB_REQUEST_FEED 3u
+#define MOTIONGEN_JOB_REQUEST_PAUSE 4u
+#define MOTIONGEN_JOB_REQUEST_RESUME 5u
+#define MOTIONGEN_JOB_REQUEST_ABORT 6u
+
+#define MOTIONGEN_JOB_STATE_NONE 0u
+#define MOTIONGEN_JOB_STATE_PLANNING 1u
+#define MOTIONGEN_JOB_STATE_READY 2u
+#define MOTIONGEN_JOB_STATE_APPROACHING 3u
+#define MOTIONGEN_JOB_STATE_RUNNING 4u
+#define MOTIONGEN_JOB_STATE_PAUSING 5u
+#define MOTIONGEN_JOB_STATE_PAUSED 6u
+#define MOTIONGEN_JOB_STATE_DONE 7u
+#define MOTIONGEN_JOB_STATE_ABORTED 8u
+#define MOTIONGEN_JOB_STATE_FAILED 9u
+
+#define MOTIONGEN_JOB_FLAG_FIXED_START_PHI_Z 1u
+#define MOTIONGEN_JOB_FLAG_PHI_Z_HINTS 2u
 
 #define MOTIONGEN_ROBOT_HEXAPOD_6UPS 1u
 #define MOTIONGEN_ROBOT_SERIAL_6R 2u
@@ -65,6 +91,7 @@ extern "C" {
 #define MOTIONGEN_STATUS_REJECT_WORKSPACE_PHI_Z 5u /**< a joint position limit is violated at the current phi_z (another phi_z would do, not reachable within a sample) */
 #define MOTIONGEN_STATUS_REJECT_STOPPING_POINT 6u /**< braking from the setpoint at the task deceleration would leave the joint position limits */
 #define MOTIONGEN_STATUS_REJECT_STREAM_START 7u /**< the first sample of a track stream does not continue the commanded task (pose within the jump tolerance, velocity within one sample): approach with target first */
+#define MOTIONGEN_STATUS_REJECT_JOB_ACTIVE 8u /**< a path job runs: track, target and hold setpoints are refused (stop aborts the job); ABI 5 */
 #define MOTIONGEN_STATUS_REJECT_JUMP 10u /**< a track sample jumps: position beyond the jump tolerance, velocity or acceleration beyond the task limits */
 #define MOTIONGEN_STATUS_REJECT_UNSAFE 11u /**< the controller's output would leave a joint limit: discarded, controlled stop */
 #define MOTIONGEN_STATUS_DRIFT_CORRECTED 12u /**< the controller state did not match the last command and was corrected from it */
@@ -78,9 +105,29 @@ extern "C" {
 #define MOTIONGEN_STATUS_BLENDING 32u /**< on_jump = blend: a jumped track sample is approached with the jerk-limited generator */
 #define MOTIONGEN_STATUS_TRACK_PARTIAL 33u /**< a track sample not reachable within the joint limits this sample: the command moved part of the way */
 
+/* Job result codes (JobReply.result, DaemonStatus.job_result). */
+#define MOTIONGEN_JOB_OK 0u /**< accepted / done */
+#define MOTIONGEN_JOB_BAD_ABI 1u /**< abi_version is not this daemon's */
+#define MOTIONGEN_JOB_UNKNOWN_KIND 2u /**< unknown request kind */
+#define MOTIONGEN_JOB_BAD_ID 3u /**< job_id is 0 */
+#define MOTIONGEN_JOB_WAYPOINT_COUNT 4u /**< fewer than 2 or more than 64 waypoints */
+#define MOTIONGEN_JOB_NON_FINITE 5u /**< a waypoint, limit or start phi_z is NaN or infinite */
+#define MOTIONGEN_JOB_BAD_LIMITS 6u /**< a velocity limit, acceleration or jerk time <= 0, or above the daemon's task limits */
+#define MOTIONGEN_JOB_UNREACHABLE 7u /**< a waypoint outside the workspace (or gimbal lock), or the fixed start phi_z infeasible there */
+#define MOTIONGEN_JOB_NO_PLAN 8u /**< no plan inside every joint limit was found */
+#define MOTIONGEN_JOB_BUSY 9u /**< another job is planning or moving the robot */
+#define MOTIONGEN_JOB_UNKNOWN_JOB 10u /**< no accepted job with this job_id */
+#define MOTIONGEN_JOB_STREAM_ACTIVE 11u /**< a setpoint stream is live: end or stop it first */
+#define MOTIONGEN_JOB_BAD_FEED 12u /**< feed not finite or outside 0..1 */
+#define MOTIONGEN_JOB_WRONG_STATE 13u /**< the request does not fit the job's state (start twice, resume a running job, ...) */
+#define MOTIONGEN_JOB_BAD_FLAGS 14u /**< unknown flags bits */
+#define MOTIONGEN_JOB_FOLLOW_FAILED 15u /**< the motion layer could not follow the plan: controlled stop (job_result of a failed job) */
+#define MOTIONGEN_JOB_SHUTTING_DOWN 16u /**< the daemon is shutting down */
+#define MOTIONGEN_JOB_NOT_SUPPORTED 17u /**< this daemon serves no path jobs */
+
 /** iceoryx2 type name "motiongen.TaskSetpoint", 152 bytes, alignment 8. */
 typedef struct motiongen_TaskSetpoint {
-    uint32_t abi_version; /**< must equal ABI_VERSION (4) [-] */
+    uint32_t abi_version; /**< must equal ABI_VERSION (5) [-] */
     uint32_t mode; /**< 1 track, 2 target, 3 hold, 4 stop [enum] */
     uint64_t sequence; /**< strictly increasing per stream, never 0 [count] */
     uint64_t timestamp_ns; /**< client send time, CLOCK_MONOTONIC (informational) [ns] */
@@ -105,13 +152,13 @@ MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_TaskSetpoint, reserved) == 148, "moti
 
 /** iceoryx2 type name "motiongen.JointCommand", 1144 bytes, alignment 8. */
 typedef struct motiongen_JointCommand {
-    uint32_t abi_version; /**< equals ABI_VERSION (4) [-] */
+    uint32_t abi_version; /**< equals ABI_VERSION (5) [-] */
     uint32_t status; /**< controller status/fault code of this step, 0 = ok [code] */
     uint64_t sequence; /**< +1 per command produced; a gap = a dropped command [count] */
     uint64_t cycle; /**< period index the command was computed in [count] */
     uint64_t setpoint_sequence; /**< sequence of the newest accepted setpoint, 0 = none [count] */
     uint64_t timestamp_ns; /**< release time of the period, CLOCK_MONOTONIC [ns] */
-    uint32_t daemon_state; /**< DaemonState: 1 starting, 2 idle, 3 tracking, 4 stale, 5 shutting-down, 6 stopped [enum] */
+    uint32_t daemon_state; /**< DaemonState: 1 starting, 2 idle, 3 tracking, 4 stale, 5 shutting-down, 6 stopped, 7 job (ABI 5) [enum] */
     uint32_t n_joints; /**< valid entries in q, qd, qdd [count] */
     uint32_t n_actuated; /**< valid entries in theta, thetad, thetadd [count] */
     uint32_t active_limits; /**< 1 position, 2 velocity, 4 acceleration, 8 limit potential, 16 task clipped [bits] */
@@ -154,9 +201,9 @@ MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JointCommand, stream_id) == 1128, "mo
 MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JointCommand, played_sequence) == 1136, "motiongen_JointCommand.played_sequence offset");
 #define MOTIONGEN_TYPE_NAME_JOINTCOMMAND "motiongen.JointCommand"
 
-/** iceoryx2 type name "motiongen.DaemonStatus", 304 bytes, alignment 8. */
+/** iceoryx2 type name "motiongen.DaemonStatus", 344 bytes, alignment 8. */
 typedef struct motiongen_DaemonStatus {
-    uint32_t abi_version; /**< equals ABI_VERSION (4) [-] */
+    uint32_t abi_version; /**< equals ABI_VERSION (5) [-] */
     uint32_t state; /**< DaemonState (see JointCommand.daemon_state) [enum] */
     uint32_t rt_flags; /**< granted: 1 SCHED_FIFO, 2 CPU affinity, 4 mlockall [bits] */
     uint32_t controller_status; /**< status code of the most recent step [code] */
@@ -196,8 +243,14 @@ typedef struct motiongen_DaemonStatus {
     uint64_t deadline_misses; /**< periods late (overruns_wakeup + overruns_compute) + periods skipped (ABI 3) [count] */
     uint64_t stream_id; /**< id of the newest stream accepted, 0 = none (ABI 4) [count] */
     uint64_t stream_ends; /**< track streams ended by their end-of-stream flag (ABI 4) [count] */
+    uint64_t job_id; /**< id of the newest path job submitted, 0 = none (ABI 5) [count] */
+    uint32_t job_state; /**< JobState: 0 none, 1 planning, 2 ready, 3 approaching, 4 running, 5 pausing, 6 paused, 7 done, 8 aborted, 9 failed (ABI 5) [enum] */
+    uint32_t job_result; /**< 0, or the job result code it was refused or failed with (ABI 5) [code] */
+    double job_s; /**< path parameter of the command: waypoint index + fraction of the segment (ABI 5) [1] */
+    double job_remaining_s; /**< planned time left on the path / feed; +inf while paused (ABI 5) [s] */
+    double job_feed; /**< feed override in effect, 0..1 (ABI 5) [1] */
 } motiongen_DaemonStatus;
-MOTIONGEN_STATIC_ASSERT(sizeof(motiongen_DaemonStatus) == 304, "motiongen_DaemonStatus size");
+MOTIONGEN_STATIC_ASSERT(sizeof(motiongen_DaemonStatus) == 344, "motiongen_DaemonStatus size");
 MOTIONGEN_STATIC_ASSERT(MOTIONGEN_ALIGNOF(motiongen_DaemonStatus) == 8, "motiongen_DaemonStatus alignment");
 MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, abi_version) == 0, "motiongen_DaemonStatus.abi_version offset");
 MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, state) == 4, "motiongen_DaemonStatus.state offset");
@@ -239,11 +292,17 @@ MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, rejected_publisher) == 
 MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, deadline_misses) == 280, "motiongen_DaemonStatus.deadline_misses offset");
 MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, stream_id) == 288, "motiongen_DaemonStatus.stream_id offset");
 MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, stream_ends) == 296, "motiongen_DaemonStatus.stream_ends offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, job_id) == 304, "motiongen_DaemonStatus.job_id offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, job_state) == 312, "motiongen_DaemonStatus.job_state offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, job_result) == 316, "motiongen_DaemonStatus.job_result offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, job_s) == 320, "motiongen_DaemonStatus.job_s offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, job_remaining_s) == 328, "motiongen_DaemonStatus.job_remaining_s offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, job_feed) == 336, "motiongen_DaemonStatus.job_feed offset");
 #define MOTIONGEN_TYPE_NAME_DAEMONSTATUS "motiongen.DaemonStatus"
 
 /** iceoryx2 type name "motiongen.RobotInfo", 2152 bytes, alignment 8. */
 typedef struct motiongen_RobotInfo {
-    uint32_t abi_version; /**< equals ABI_VERSION (4) [-] */
+    uint32_t abi_version; /**< equals ABI_VERSION (5) [-] */
     uint32_t kind; /**< RobotKind: 1 hexapod 6-UPS (36 joints), 2 serial 6R (6 joints) [enum] */
     uint32_t n_joints; /**< valid entries of the per-joint arrays (= JointCommand.n_joints) [count] */
     uint32_t n_actuated; /**< valid entries of actuated_index (= JointCommand.n_actuated) [count] */
@@ -286,9 +345,71 @@ MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_RobotInfo, daemon_version) == 1544, "
 MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_RobotInfo, joint_names) == 1576, "motiongen_RobotInfo.joint_names offset");
 #define MOTIONGEN_TYPE_NAME_ROBOTINFO "motiongen.RobotInfo"
 
+/** iceoryx2 type name "motiongen.JobRequest", 3152 bytes, alignment 8. */
+typedef struct motiongen_JobRequest {
+    uint32_t abi_version; /**< must equal ABI_VERSION (5) [-] */
+    uint32_t kind; /**< JobRequestKind: 1 submit, 2 start, 3 feed, 4 pause, 5 resume, 6 abort [enum] */
+    uint64_t request_id; /**< client's number of the request, echoed in the reply [count] */
+    uint64_t job_id; /**< the job (chosen by the client at submit), never 0 [count] */
+    uint32_t n_waypoints; /**< valid waypoints, 2..=64 (submit) [count] */
+    uint32_t flags; /**< 1 start_phi_z fixes the first pose's phi_z, 2 phi_z_hints valid (submit); other bits 0 [bits] */
+    double v_max_m_s; /**< path velocity limit, position axes (submit) [m/s] */
+    double v_max_rad_s; /**< path velocity limit, angle axes (submit) [rad/s] */
+    double t_acc_s; /**< acceleration time: a_max = v_max / t_acc (submit) [s] */
+    double t_jerk_s; /**< jerk time: j_max = a_max / t_jerk (submit) [s] */
+    double start_phi_z; /**< phi_z at the first waypoint if flags bit 1 (submit) [rad] */
+    double feed; /**< feed override 0..1 (feed) [1] */
+    double waypoints[320]; /**< waypoint k = (r_x, r_y, r_z, phi_x, phi_y) at [5k, 5k+5) (submit) [m, m, m, rad, rad] */
+    double phi_z_hints[64]; /**< phi_z per waypoint, segment timing only, if flags bit 2 (submit) [rad] */
+} motiongen_JobRequest;
+MOTIONGEN_STATIC_ASSERT(sizeof(motiongen_JobRequest) == 3152, "motiongen_JobRequest size");
+MOTIONGEN_STATIC_ASSERT(MOTIONGEN_ALIGNOF(motiongen_JobRequest) == 8, "motiongen_JobRequest alignment");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, abi_version) == 0, "motiongen_JobRequest.abi_version offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, kind) == 4, "motiongen_JobRequest.kind offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, request_id) == 8, "motiongen_JobRequest.request_id offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, job_id) == 16, "motiongen_JobRequest.job_id offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, n_waypoints) == 24, "motiongen_JobRequest.n_waypoints offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, flags) == 28, "motiongen_JobRequest.flags offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, v_max_m_s) == 32, "motiongen_JobRequest.v_max_m_s offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, v_max_rad_s) == 40, "motiongen_JobRequest.v_max_rad_s offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, t_acc_s) == 48, "motiongen_JobRequest.t_acc_s offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, t_jerk_s) == 56, "motiongen_JobRequest.t_jerk_s offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, start_phi_z) == 64, "motiongen_JobRequest.start_phi_z offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, feed) == 72, "motiongen_JobRequest.feed offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, waypoints) == 80, "motiongen_JobRequest.waypoints offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, phi_z_hints) == 2640, "motiongen_JobRequest.phi_z_hints offset");
+#define MOTIONGEN_TYPE_NAME_JOBREQUEST "motiongen.JobRequest"
+
+/** iceoryx2 type name "motiongen.JobReply", 560 bytes, alignment 8. */
+typedef struct motiongen_JobReply {
+    uint32_t abi_version; /**< equals ABI_VERSION (5) [-] */
+    uint32_t kind; /**< the request kind answered [enum] */
+    uint64_t request_id; /**< request_id of the request answered [count] */
+    uint64_t job_id; /**< job_id of the request answered [count] */
+    uint32_t result; /**< 0 accepted / done, else a job result code [code] */
+    uint32_t n_segments; /**< valid entries of max_cond_per_segment (submit) [count] */
+    double planned_duration_s; /**< path duration at feed 1, approach excluded (submit) [s] */
+    double predicted_max_cond; /**< predicted max cond(J_x^-1) on the path (submit) [1] */
+    double planning_time_s; /**< time the planner took (submit) [s] */
+    double max_cond_per_segment[63]; /**< predicted max cond per segment s in [k, k+1] (submit) [1] */
+} motiongen_JobReply;
+MOTIONGEN_STATIC_ASSERT(sizeof(motiongen_JobReply) == 560, "motiongen_JobReply size");
+MOTIONGEN_STATIC_ASSERT(MOTIONGEN_ALIGNOF(motiongen_JobReply) == 8, "motiongen_JobReply alignment");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobReply, abi_version) == 0, "motiongen_JobReply.abi_version offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobReply, kind) == 4, "motiongen_JobReply.kind offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobReply, request_id) == 8, "motiongen_JobReply.request_id offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobReply, job_id) == 16, "motiongen_JobReply.job_id offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobReply, result) == 24, "motiongen_JobReply.result offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobReply, n_segments) == 28, "motiongen_JobReply.n_segments offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobReply, planned_duration_s) == 32, "motiongen_JobReply.planned_duration_s offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobReply, predicted_max_cond) == 40, "motiongen_JobReply.predicted_max_cond offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobReply, planning_time_s) == 48, "motiongen_JobReply.planning_time_s offset");
+MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobReply, max_cond_per_segment) == 56, "motiongen_JobReply.max_cond_per_segment offset");
+#define MOTIONGEN_TYPE_NAME_JOBREPLY "motiongen.JobReply"
+
 /** iceoryx2 type name "motiongen.ActuatorState", 72 bytes, alignment 8. */
 typedef struct motiongen_ActuatorState {
-    uint32_t abi_version; /**< must equal ABI_VERSION (4) [-] */
+    uint32_t abi_version; /**< must equal ABI_VERSION (5) [-] */
     uint32_t n_actuated; /**< valid entries in theta; must be 6 (the hexapod's legs) [count] */
     uint64_t sequence; /**< +1 per sample (informational) [count] */
     uint64_t timestamp_ns; /**< measurement time, publisher's CLOCK_MONOTONIC (informational) [ns] */

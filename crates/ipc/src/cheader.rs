@@ -6,7 +6,7 @@
 //!
 //! Text generation only: nothing here runs in the daemon.
 
-use crate::layout::{Message, ACTUATOR_STATE, MESSAGES, ROBOT_INFO};
+use crate::layout::{Message, ACTUATOR_STATE, JOB_MESSAGES, MESSAGES, ROBOT_INFO};
 
 /// `double[5]` → (`double`, `[5]`); `char[36][16]` → (`char`, `[36][16]`).
 fn split_type(c: &str) -> (&str, &str) {
@@ -76,7 +76,9 @@ pub fn render() -> String {
          #define MOTIONGEN_N_ACTUATED_MAX {N_ACTUATED_MAX}\n\
          #define MOTIONGEN_N_TASK {N_TASK}\n\
          #define MOTIONGEN_N_POSE {N_POSE}\n\
-         #define MOTIONGEN_NAME_BYTES {NAME_BYTES}\n\n",
+         #define MOTIONGEN_NAME_BYTES {NAME_BYTES}\n\
+         #define MOTIONGEN_MAX_JOB_WAYPOINTS {MAX_JOB_WAYPOINTS}\n\
+         #define MOTIONGEN_MAX_JOB_SEGMENTS {MAX_JOB_SEGMENTS}\n\n",
         crate::ABI_ATTRIBUTE_KEY
     ));
     out.push_str("/* Service suffixes: \"{prefix}/<suffix>\". */\n");
@@ -85,6 +87,8 @@ pub fn render() -> String {
         crate::ServiceKind::Command,
         crate::ServiceKind::Status,
         crate::ServiceKind::RobotInfo,
+        crate::ServiceKind::Job,
+        crate::ServiceKind::JobReply,
     ] {
         out.push_str(&format!(
             "#define MOTIONGEN_SERVICE_{} \"{}\"\n",
@@ -93,7 +97,7 @@ pub fn render() -> String {
         ));
     }
     out.push('\n');
-    let enums: [(&str, &[(&str, u32)]); 6] = [
+    let enums: [(&str, &[(&str, u32)]); 9] = [
         (
             "MODE",
             &[
@@ -113,6 +117,40 @@ pub fn render() -> String {
                 ("STALE", DaemonState::Stale as u32),
                 ("SHUTTING_DOWN", DaemonState::ShuttingDown as u32),
                 ("STOPPED", DaemonState::Stopped as u32),
+                ("JOB", DaemonState::Job as u32),
+            ],
+        ),
+        (
+            "JOB_REQUEST",
+            &[
+                ("SUBMIT", JobRequestKind::Submit as u32),
+                ("START", JobRequestKind::Start as u32),
+                ("FEED", JobRequestKind::Feed as u32),
+                ("PAUSE", JobRequestKind::Pause as u32),
+                ("RESUME", JobRequestKind::Resume as u32),
+                ("ABORT", JobRequestKind::Abort as u32),
+            ],
+        ),
+        (
+            "JOB_STATE",
+            &[
+                ("NONE", JobState::None as u32),
+                ("PLANNING", JobState::Planning as u32),
+                ("READY", JobState::Ready as u32),
+                ("APPROACHING", JobState::Approaching as u32),
+                ("RUNNING", JobState::Running as u32),
+                ("PAUSING", JobState::Pausing as u32),
+                ("PAUSED", JobState::Paused as u32),
+                ("DONE", JobState::Done as u32),
+                ("ABORTED", JobState::Aborted as u32),
+                ("FAILED", JobState::Failed as u32),
+            ],
+        ),
+        (
+            "JOB_FLAG",
+            &[
+                ("FIXED_START_PHI_Z", JobFlags::FIXED_START_PHI_Z),
+                ("PHI_Z_HINTS", JobFlags::PHI_Z_HINTS),
             ],
         ),
         (
@@ -154,7 +192,20 @@ pub fn render() -> String {
         ));
     }
     out.push('\n');
-    for m in MESSAGES.iter().chain([&ROBOT_INFO, &ACTUATOR_STATE]) {
+    out.push_str("/* Job result codes (JobReply.result, DaemonStatus.job_result). */\n");
+    for c in crate::codes::JOB_CODES {
+        out.push_str(&format!(
+            "#define MOTIONGEN_{} {}u /**< {} */\n",
+            c.name, c.code, c.meaning
+        ));
+    }
+    out.push('\n');
+    for m in MESSAGES
+        .iter()
+        .chain([&ROBOT_INFO])
+        .chain(JOB_MESSAGES.iter())
+        .chain([&ACTUATOR_STATE])
+    {
         render_struct(&mut out, m);
     }
     out.push_str("#if defined(__cplusplus)\n}\n#endif\n\n#endif /* MOTIONGEN_ABI_H */\n");

@@ -26,6 +26,9 @@ pub const REJECT_STOPPING_POINT: u32 = 6;
 /// jump tolerance, velocity within one sample's acceleration): e.g. an old client's stream after
 /// a daemon restart. Refused, the daemon holds; approach with `target` first (ABI 4).
 pub const REJECT_STREAM_START: u32 = 7;
+/// Setpoint refused: a path job runs (only `stop` is heard during a job; it aborts the job).
+/// ABI 5.
+pub const REJECT_JOB_ACTIVE: u32 = 8;
 /// Setpoint rejected: it jumps (position, velocity or acceleration beyond the task limits).
 pub const REJECT_JUMP: u32 = 10;
 /// The controller's output failed the safety gate (a limit would be exceeded): discarded,
@@ -98,6 +101,7 @@ pub const CODES: &[Code] = &[
     Code { code: REJECT_WORKSPACE_PHI_Z, name: "REJECT_WORKSPACE_PHI_Z", class: Class::Refused, meaning: "a joint position limit is violated at the current phi_z (another phi_z would do, not reachable within a sample)" },
     Code { code: REJECT_STOPPING_POINT, name: "REJECT_STOPPING_POINT", class: Class::Refused, meaning: "braking from the setpoint at the task deceleration would leave the joint position limits" },
     Code { code: REJECT_STREAM_START, name: "REJECT_STREAM_START", class: Class::Refused, meaning: "the first sample of a track stream does not continue the commanded task (pose within the jump tolerance, velocity within one sample): approach with target first" },
+    Code { code: REJECT_JOB_ACTIVE, name: "REJECT_JOB_ACTIVE", class: Class::Refused, meaning: "a path job runs: track, target and hold setpoints are refused (stop aborts the job); ABI 5" },
     Code { code: REJECT_JUMP, name: "REJECT_JUMP", class: Class::Refused, meaning: "a track sample jumps: position beyond the jump tolerance, velocity or acceleration beyond the task limits" },
     Code { code: REJECT_UNSAFE, name: "REJECT_UNSAFE", class: Class::Refused, meaning: "the controller's output would leave a joint limit: discarded, controlled stop" },
     Code { code: DRIFT_CORRECTED, name: "DRIFT_CORRECTED", class: Class::Degraded, meaning: "the controller state did not match the last command and was corrected from it" },
@@ -155,4 +159,91 @@ mod tests {
         );
         assert!(describe(99).is_none());
     }
+}
+
+/// Job result codes ([`crate::JobReply::result`], [`crate::DaemonStatus::job_result`], ABI 5):
+/// 0 = accepted / done.
+pub const JOB_OK: u32 = 0;
+/// The request's `abi_version` is not [`crate::ABI_VERSION`].
+pub const JOB_BAD_ABI: u32 = 1;
+/// Unknown `kind`.
+pub const JOB_UNKNOWN_KIND: u32 = 2;
+/// `job_id` is 0.
+pub const JOB_BAD_ID: u32 = 3;
+/// Fewer than 2 or more than [`crate::MAX_JOB_WAYPOINTS`] waypoints.
+pub const JOB_WAYPOINT_COUNT: u32 = 4;
+/// A waypoint, a limit or the start φz is NaN or infinite.
+pub const JOB_NON_FINITE: u32 = 5;
+/// A velocity limit, acceleration or jerk time ≤ 0, or above the daemon's task limits.
+pub const JOB_BAD_LIMITS: u32 = 6;
+/// A waypoint is outside the workspace (no φz puts every joint inside its limits, or the
+/// gimbal lock), or the fixed start φz is infeasible there.
+pub const JOB_UNREACHABLE: u32 = 7;
+/// The planner found no plan inside every joint limit.
+pub const JOB_NO_PLAN: u32 = 8;
+/// Another job is planning or moving the robot.
+pub const JOB_BUSY: u32 = 9;
+/// No accepted job with this `job_id` (start, feed, pause, resume or abort).
+pub const JOB_UNKNOWN_JOB: u32 = 10;
+/// A setpoint stream is live: the job does not start (end or stop the stream first).
+pub const JOB_STREAM_ACTIVE: u32 = 11;
+/// The feed is not finite or outside 0..=1.
+pub const JOB_BAD_FEED: u32 = 12;
+/// The request does not fit the job's state (start twice, resume a running job, pause a
+/// finished one, …).
+pub const JOB_WRONG_STATE: u32 = 13;
+/// Unknown `flags` bits.
+pub const JOB_BAD_FLAGS: u32 = 14;
+/// The motion layer could not follow the plan (`job_result` only; the job failed): the command
+/// stopped in a controlled stop.
+pub const JOB_FOLLOW_FAILED: u32 = 15;
+/// The daemon is shutting down.
+pub const JOB_SHUTTING_DOWN: u32 = 16;
+/// This daemon serves no path jobs (no planner for its robot).
+pub const JOB_NOT_SUPPORTED: u32 = 17;
+
+/// One row of the job result table.
+#[derive(Clone, Copy, Debug)]
+pub struct JobCode {
+    /// The number.
+    pub code: u32,
+    /// Constant name.
+    pub name: &'static str,
+    /// Meaning, one line.
+    pub meaning: &'static str,
+}
+
+/// Every job result code, ascending.
+pub const JOB_CODES: &[JobCode] = &[
+    JobCode { code: JOB_OK, name: "JOB_OK", meaning: "accepted / done" },
+    JobCode { code: JOB_BAD_ABI, name: "JOB_BAD_ABI", meaning: "abi_version is not this daemon's" },
+    JobCode { code: JOB_UNKNOWN_KIND, name: "JOB_UNKNOWN_KIND", meaning: "unknown request kind" },
+    JobCode { code: JOB_BAD_ID, name: "JOB_BAD_ID", meaning: "job_id is 0" },
+    JobCode { code: JOB_WAYPOINT_COUNT, name: "JOB_WAYPOINT_COUNT", meaning: "fewer than 2 or more than 64 waypoints" },
+    JobCode { code: JOB_NON_FINITE, name: "JOB_NON_FINITE", meaning: "a waypoint, limit or start phi_z is NaN or infinite" },
+    JobCode { code: JOB_BAD_LIMITS, name: "JOB_BAD_LIMITS", meaning: "a velocity limit, acceleration or jerk time <= 0, or above the daemon's task limits" },
+    JobCode { code: JOB_UNREACHABLE, name: "JOB_UNREACHABLE", meaning: "a waypoint outside the workspace (or gimbal lock), or the fixed start phi_z infeasible there" },
+    JobCode { code: JOB_NO_PLAN, name: "JOB_NO_PLAN", meaning: "no plan inside every joint limit was found" },
+    JobCode { code: JOB_BUSY, name: "JOB_BUSY", meaning: "another job is planning or moving the robot" },
+    JobCode { code: JOB_UNKNOWN_JOB, name: "JOB_UNKNOWN_JOB", meaning: "no accepted job with this job_id" },
+    JobCode { code: JOB_STREAM_ACTIVE, name: "JOB_STREAM_ACTIVE", meaning: "a setpoint stream is live: end or stop it first" },
+    JobCode { code: JOB_BAD_FEED, name: "JOB_BAD_FEED", meaning: "feed not finite or outside 0..1" },
+    JobCode { code: JOB_WRONG_STATE, name: "JOB_WRONG_STATE", meaning: "the request does not fit the job's state (start twice, resume a running job, ...)" },
+    JobCode { code: JOB_BAD_FLAGS, name: "JOB_BAD_FLAGS", meaning: "unknown flags bits" },
+    JobCode { code: JOB_FOLLOW_FAILED, name: "JOB_FOLLOW_FAILED", meaning: "the motion layer could not follow the plan: controlled stop (job_result of a failed job)" },
+    JobCode { code: JOB_SHUTTING_DOWN, name: "JOB_SHUTTING_DOWN", meaning: "the daemon is shutting down" },
+    JobCode { code: JOB_NOT_SUPPORTED, name: "JOB_NOT_SUPPORTED", meaning: "this daemon serves no path jobs" },
+];
+
+/// The job result table as Markdown (part of the generated section of `docs/ABI.md`).
+pub fn job_markdown() -> String {
+    let mut out = String::from(
+        "### Job result codes\n\n`JobReply.result` and `DaemonStatus.job_result` (ABI 5).\n\n\
+         | code | name | meaning |\n|---:|---|---|\n",
+    );
+    for c in JOB_CODES {
+        out.push_str(&format!("| {} | `{}` | {} |\n", c.code, c.name, c.meaning));
+    }
+    out.push('\n');
+    out
 }

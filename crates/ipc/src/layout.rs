@@ -10,7 +10,9 @@
 //! service, kept apart so that client-side layout checks over [`MESSAGES`] stay as they are. The
 //! unit tests below check it the way `tests/abi.rs` checks [`MESSAGES`].
 
-use crate::messages::{ActuatorState, DaemonStatus, JointCommand, RobotInfo, TaskSetpoint};
+use crate::messages::{
+    ActuatorState, DaemonStatus, JobReply, JobRequest, JointCommand, RobotInfo, TaskSetpoint,
+};
 use core::mem::{offset_of, size_of};
 
 /// One field of a message.
@@ -70,7 +72,7 @@ macro_rules! message {
 /// The three messages of the daemon's services.
 pub const MESSAGES: [Message; 3] = [
     message!(TaskSetpoint, "motiongen.TaskSetpoint", {
-        abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (4)";
+        abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (5)";
         mode: u32 => "uint32_t", "enum", "1 track, 2 target, 3 hold, 4 stop";
         sequence: u64 => "uint64_t", "count", "strictly increasing per stream, never 0";
         timestamp_ns: u64 => "uint64_t", "ns", "client send time, CLOCK_MONOTONIC (informational)";
@@ -81,13 +83,13 @@ pub const MESSAGES: [Message; 3] = [
         reserved: u32 => "uint32_t", "-", "must be 0 (ABI 4)";
     }),
     message!(JointCommand, "motiongen.JointCommand", {
-        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (4)";
+        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (5)";
         status: u32 => "uint32_t", "code", "controller status/fault code of this step, 0 = ok";
         sequence: u64 => "uint64_t", "count", "+1 per command produced; a gap = a dropped command";
         cycle: u64 => "uint64_t", "count", "period index the command was computed in";
         setpoint_sequence: u64 => "uint64_t", "count", "sequence of the newest accepted setpoint, 0 = none";
         timestamp_ns: u64 => "uint64_t", "ns", "release time of the period, CLOCK_MONOTONIC";
-        daemon_state: u32 => "uint32_t", "enum", "DaemonState: 1 starting, 2 idle, 3 tracking, 4 stale, 5 shutting-down, 6 stopped";
+        daemon_state: u32 => "uint32_t", "enum", "DaemonState: 1 starting, 2 idle, 3 tracking, 4 stale, 5 shutting-down, 6 stopped, 7 job (ABI 5)";
         n_joints: u32 => "uint32_t", "count", "valid entries in q, qd, qdd";
         n_actuated: u32 => "uint32_t", "count", "valid entries in theta, thetad, thetadd";
         active_limits: u32 => "uint32_t", "bits", "1 position, 2 velocity, 4 acceleration, 8 limit potential, 16 task clipped";
@@ -105,7 +107,7 @@ pub const MESSAGES: [Message; 3] = [
         played_sequence: u64 => "uint64_t", "count", "sequence of the track sample this command plays, 0 = none (ABI 4)";
     }),
     message!(DaemonStatus, "motiongen.DaemonStatus", {
-        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (4)";
+        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (5)";
         state: u32 => "uint32_t", "enum", "DaemonState (see JointCommand.daemon_state)";
         rt_flags: u32 => "uint32_t", "bits", "granted: 1 SCHED_FIFO, 2 CPU affinity, 4 mlockall";
         controller_status: u32 => "uint32_t", "code", "status code of the most recent step";
@@ -145,12 +147,50 @@ pub const MESSAGES: [Message; 3] = [
         deadline_misses: u64 => "uint64_t", "count", "periods late (overruns_wakeup + overruns_compute) + periods skipped (ABI 3)";
         stream_id: u64 => "uint64_t", "count", "id of the newest stream accepted, 0 = none (ABI 4)";
         stream_ends: u64 => "uint64_t", "count", "track streams ended by their end-of-stream flag (ABI 4)";
+        job_id: u64 => "uint64_t", "count", "id of the newest path job submitted, 0 = none (ABI 5)";
+        job_state: u32 => "uint32_t", "enum", "JobState: 0 none, 1 planning, 2 ready, 3 approaching, 4 running, 5 pausing, 6 paused, 7 done, 8 aborted, 9 failed (ABI 5)";
+        job_result: u32 => "uint32_t", "code", "0, or the job result code it was refused or failed with (ABI 5)";
+        job_s: f64 => "double", "1", "path parameter of the command: waypoint index + fraction of the segment (ABI 5)";
+        job_remaining_s: f64 => "double", "s", "planned time left on the path / feed; +inf while paused (ABI 5)";
+        job_feed: f64 => "double", "1", "feed override in effect, 0..1 (ABI 5)";
+    }),
+];
+
+/// The path-job messages (ABI 5): requests client → daemon, answers daemon → clients.
+pub const JOB_MESSAGES: [Message; 2] = [
+    message!(JobRequest, "motiongen.JobRequest", {
+        abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (5)";
+        kind: u32 => "uint32_t", "enum", "JobRequestKind: 1 submit, 2 start, 3 feed, 4 pause, 5 resume, 6 abort";
+        request_id: u64 => "uint64_t", "count", "client's number of the request, echoed in the reply";
+        job_id: u64 => "uint64_t", "count", "the job (chosen by the client at submit), never 0";
+        n_waypoints: u32 => "uint32_t", "count", "valid waypoints, 2..=64 (submit)";
+        flags: u32 => "uint32_t", "bits", "1 start_phi_z fixes the first pose's phi_z, 2 phi_z_hints valid (submit); other bits 0";
+        v_max_m_s: f64 => "double", "m/s", "path velocity limit, position axes (submit)";
+        v_max_rad_s: f64 => "double", "rad/s", "path velocity limit, angle axes (submit)";
+        t_acc_s: f64 => "double", "s", "acceleration time: a_max = v_max / t_acc (submit)";
+        t_jerk_s: f64 => "double", "s", "jerk time: j_max = a_max / t_jerk (submit)";
+        start_phi_z: f64 => "double", "rad", "phi_z at the first waypoint if flags bit 1 (submit)";
+        feed: f64 => "double", "1", "feed override 0..1 (feed)";
+        waypoints: [f64; 320] => "double[320]", "m, m, m, rad, rad", "waypoint k = (r_x, r_y, r_z, phi_x, phi_y) at [5k, 5k+5) (submit)";
+        phi_z_hints: [f64; 64] => "double[64]", "rad", "phi_z per waypoint, segment timing only, if flags bit 2 (submit)";
+    }),
+    message!(JobReply, "motiongen.JobReply", {
+        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (5)";
+        kind: u32 => "uint32_t", "enum", "the request kind answered";
+        request_id: u64 => "uint64_t", "count", "request_id of the request answered";
+        job_id: u64 => "uint64_t", "count", "job_id of the request answered";
+        result: u32 => "uint32_t", "code", "0 accepted / done, else a job result code";
+        n_segments: u32 => "uint32_t", "count", "valid entries of max_cond_per_segment (submit)";
+        planned_duration_s: f64 => "double", "s", "path duration at feed 1, approach excluded (submit)";
+        predicted_max_cond: f64 => "double", "1", "predicted max cond(J_x^-1) on the path (submit)";
+        planning_time_s: f64 => "double", "s", "time the planner took (submit)";
+        max_cond_per_segment: [f64; 63] => "double[63]", "1", "predicted max cond per segment s in [k, k+1] (submit)";
     }),
 ];
 
 /// The robot-info message (daemon → clients, once at start and on change; ABI 4).
 pub const ROBOT_INFO: Message = message!(RobotInfo, "motiongen.RobotInfo", {
-    abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (4)";
+    abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (5)";
     kind: u32 => "uint32_t", "enum", "RobotKind: 1 hexapod 6-UPS (36 joints), 2 serial 6R (6 joints)";
     n_joints: u32 => "uint32_t", "count", "valid entries of the per-joint arrays (= JointCommand.n_joints)";
     n_actuated: u32 => "uint32_t", "count", "valid entries of actuated_index (= JointCommand.n_actuated)";
@@ -173,7 +213,7 @@ pub const ROBOT_INFO: Message = message!(RobotInfo, "motiongen.RobotInfo", {
 
 /// The joint-state message (robot → daemon, read once at start-up).
 pub const ACTUATOR_STATE: Message = message!(ActuatorState, "motiongen.ActuatorState", {
-    abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (4)";
+    abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (5)";
     n_actuated: u32 => "uint32_t", "count", "valid entries in theta; must be 6 (the hexapod's legs)";
     sequence: u64 => "uint64_t", "count", "+1 per sample (informational)";
     timestamp_ns: u64 => "uint64_t", "ns", "measurement time, publisher's CLOCK_MONOTONIC (informational)";
@@ -204,6 +244,16 @@ pub fn markdown() -> String {
             ROBOT_INFO.name,
             "daemon → clients (start-up and on change)",
         ),
+        (
+            ServiceKind::Job,
+            JOB_MESSAGES[0].name,
+            "client → daemon job thread",
+        ),
+        (
+            ServiceKind::JobReply,
+            JOB_MESSAGES[1].name,
+            "daemon job thread → clients",
+        ),
     ]
     .map(|(kind, payload, flow)| (kind.suffix(), payload, flow, qos::of(kind)))
     .into_iter()
@@ -226,7 +276,12 @@ pub fn markdown() -> String {
         ));
     }
     out.push('\n');
-    for m in MESSAGES.iter().chain([&ROBOT_INFO, &ACTUATOR_STATE]) {
+    for m in MESSAGES
+        .iter()
+        .chain([&ROBOT_INFO])
+        .chain(JOB_MESSAGES.iter())
+        .chain([&ACTUATOR_STATE])
+    {
         out.push_str(&format!(
             "### {}\n\niceoryx2 type name `{}`, size {} bytes, alignment {}.\n\n",
             m.name, m.type_name, m.size, m.align
@@ -242,6 +297,7 @@ pub fn markdown() -> String {
         out.push('\n');
     }
     out.push_str(&crate::codes::markdown());
+    out.push_str(&crate::codes::job_markdown());
     out
 }
 
@@ -285,6 +341,25 @@ mod tests {
         }
         assert_eq!(next, m.size);
         assert_eq!((m.size, m.align), (72, 8));
+    }
+
+    #[test]
+    fn job_messages_tile_without_holes_and_match_their_derives() {
+        for (m, n) in JOB_MESSAGES.iter().zip([
+            // SAFETY: reading the derives' type names.
+            unsafe { <JobRequest as ZeroCopySend>::type_name() },
+            unsafe { <JobReply as ZeroCopySend>::type_name() },
+        ]) {
+            let mut next = 0;
+            for f in m.fields {
+                assert_eq!(f.offset, next, "{}.{}: hole or overlap", m.name, f.name);
+                assert_eq!(f.offset % f.size.min(8), 0, "{}.{}", m.name, f.name);
+                next = f.offset + f.size;
+            }
+            assert_eq!((next, m.align), (m.size, 8), "{}", m.name);
+            assert_eq!(m.type_name, n);
+        }
+        assert_eq!((JOB_MESSAGES[0].size, JOB_MESSAGES[1].size), (3152, 560));
     }
 
     #[test]

@@ -21,7 +21,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// 7 and 24, stale only in track mode).
 /// The daemon stamps it into every message and into the `motiongen.abi_version` attribute of
 /// every service; clients refuse a daemon with another version.
-pub const ABI_VERSION: u32 = 4;
+pub const ABI_VERSION: u32 = 5;
 
 /// Capacity of the all-joints arrays (`q`, `qd`, `qdd`): 36 = 6 legs × 6 joints of a 6-UPS
 /// hexapod. Only the first `n_joints` entries are valid; the rest are zero.
@@ -78,6 +78,9 @@ pub enum DaemonState {
     ShuttingDown = 5,
     /// The loop has ended; this is the final status.
     Stopped = 6,
+    /// Running a path job (approach, path, pause): setpoints other than `stop` are refused
+    /// (ABI 5).
+    Job = 7,
 }
 
 impl DaemonState {
@@ -90,6 +93,7 @@ impl DaemonState {
             4 => Some(Self::Stale),
             5 => Some(Self::ShuttingDown),
             6 => Some(Self::Stopped),
+            7 => Some(Self::Job),
             _ => None,
         }
     }
@@ -103,6 +107,7 @@ impl DaemonState {
             Self::Stale => "stale",
             Self::ShuttingDown => "shutting-down",
             Self::Stopped => "stopped",
+            Self::Job => "job",
         }
     }
 }
@@ -329,14 +334,14 @@ impl Default for JointCommand {
 /// Health and counters of the daemon, service `{prefix}/status`, published by a non-real-time
 /// thread at the configured rate and once more, with `state = Stopped`, at exit.
 ///
-/// 304 bytes, 8-byte aligned. Counters are totals since start. Identities that hold in the
+/// 344 bytes, 8-byte aligned. Counters are totals since start. Identities that hold in the
 /// final status (and, up to the commands in flight, in every status):
 /// `cycles = steps + skipped_periods`, `steps = commands_published + command_drops +
 /// publish_errors`, hence `cycles = commands_published + (skipped_periods + command_drops +
 /// publish_errors)`, and `deadline_misses = overruns_wakeup + overruns_compute +
 /// skipped_periods`. Latency figures are p50/p99/max since start with ≤ 3.2 % bucket error
 /// (max is exact).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 #[type_name("motiongen.DaemonStatus")]
 #[repr(C)]
 pub struct DaemonStatus {
@@ -423,6 +428,20 @@ pub struct DaemonStatus {
     pub stream_id: u64,
     /// Track streams ended by their client ([`SetpointFlags::END_OF_STREAM`]), ABI 4.
     pub stream_ends: u64,
+    /// Id of the newest path job submitted; 0 = none (ABI 5).
+    pub job_id: u64,
+    /// A [`JobState`] code of that job (ABI 5).
+    pub job_state: u32,
+    /// Result code of that job: 0, or the `codes::JOB_*` reason it was refused or failed.
+    pub job_result: u32,
+    /// Path parameter of the job's command: waypoint index + fraction of the segment (as in
+    /// `motiongen simulate`), ABI 5.
+    pub job_s: f64,
+    /// Time left on the path at the current feed (the planned remainder / feed; +inf while
+    /// paused), s, ABI 5.
+    pub job_remaining_s: f64,
+    /// Feed override in effect (the path speed's current factor, 0..=1), ABI 5.
+    pub job_feed: f64,
 }
 
 /// Capacity of a name in [`RobotInfo`] (UTF-8, NUL-padded, at most this many bytes).
@@ -593,7 +612,7 @@ const _: () = assert!(offset_of!(JointCommand, theta) == 928);
 const _: () = assert!(offset_of!(JointCommand, x) == 1072);
 const _: () = assert!(offset_of!(JointCommand, h) == 1120);
 
-const _: () = assert!(size_of::<DaemonStatus>() == 304);
+const _: () = assert!(size_of::<DaemonStatus>() == 344);
 const _: () = assert!(offset_of!(DaemonStatus, stream_ends) == 296);
 const _: () = assert!(align_of::<DaemonStatus>() == 8);
 const _: () = assert!(offset_of!(DaemonStatus, sequence) == 16);
@@ -617,3 +636,251 @@ const _: () = assert!(offset_of!(ActuatorState, n_actuated) == 4);
 const _: () = assert!(offset_of!(ActuatorState, sequence) == 8);
 const _: () = assert!(offset_of!(ActuatorState, timestamp_ns) == 16);
 const _: () = assert!(offset_of!(ActuatorState, theta) == 24);
+
+/// Most waypoints a path job may carry ([`JobRequest::waypoints`]).
+pub const MAX_JOB_WAYPOINTS: usize = 64;
+/// Most segments of a path job (= [`MAX_JOB_WAYPOINTS`] − 1, [`JobReply::max_cond_per_segment`]).
+pub const MAX_JOB_SEGMENTS: usize = MAX_JOB_WAYPOINTS - 1;
+
+/// What a [`JobRequest`] asks for. Travels as `u32` in [`JobRequest::kind`] and
+/// [`JobReply::kind`] (ABI 5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum JobRequestKind {
+    /// Plan a path job (waypoints, limits, optional start φz); answered accepted or refused.
+    Submit = 1,
+    /// Run the accepted job: approach its start, then the path.
+    Start = 2,
+    /// Feed override: path speed × `feed` (0..=1), changed jerk-limited; the pose stays on the
+    /// path.
+    Feed = 3,
+    /// Stop on the path inside every limit (feed to 0, remembering the feed).
+    Pause = 4,
+    /// Continue a paused job at the feed it had.
+    Resume = 5,
+    /// End the job: controlled stop (task and nullspace motion to rest).
+    Abort = 6,
+}
+
+impl JobRequestKind {
+    /// The kind for a raw code, `None` for an unknown one.
+    pub const fn from_u32(code: u32) -> Option<Self> {
+        match code {
+            1 => Some(Self::Submit),
+            2 => Some(Self::Start),
+            3 => Some(Self::Feed),
+            4 => Some(Self::Pause),
+            5 => Some(Self::Resume),
+            6 => Some(Self::Abort),
+            _ => None,
+        }
+    }
+}
+
+/// Where a path job is. Travels as `u32` in [`DaemonStatus::job_state`] (ABI 5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum JobState {
+    /// No job submitted since start (or the last one was replaced).
+    None = 0,
+    /// The submitted job is being planned (non-real-time thread).
+    Planning = 1,
+    /// Accepted and planned; waiting for `start`.
+    Ready = 2,
+    /// Started: approaching the path's first pose (jerk-limited, φz to the plan's start).
+    Approaching = 3,
+    /// On the path.
+    Running = 4,
+    /// Pausing: the path speed ramps to 0 on the path.
+    Pausing = 5,
+    /// Paused at rest on the path.
+    Paused = 6,
+    /// The path's last pose is reached; the job is over.
+    Done = 7,
+    /// Aborted by the client (controlled stop), or by a `stop` setpoint.
+    Aborted = 8,
+    /// The motion layer could not follow the plan (`job_result` says why): controlled stop.
+    Failed = 9,
+}
+
+impl JobState {
+    /// The state for a raw code, `None` for an unknown one.
+    pub const fn from_u32(code: u32) -> Option<Self> {
+        match code {
+            0 => Some(Self::None),
+            1 => Some(Self::Planning),
+            2 => Some(Self::Ready),
+            3 => Some(Self::Approaching),
+            4 => Some(Self::Running),
+            5 => Some(Self::Pausing),
+            6 => Some(Self::Paused),
+            7 => Some(Self::Done),
+            8 => Some(Self::Aborted),
+            9 => Some(Self::Failed),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name as printed by tools.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Planning => "planning",
+            Self::Ready => "ready",
+            Self::Approaching => "approaching",
+            Self::Running => "running",
+            Self::Pausing => "pausing",
+            Self::Paused => "paused",
+            Self::Done => "done",
+            Self::Aborted => "aborted",
+            Self::Failed => "failed",
+        }
+    }
+
+    /// The job moves the robot (approach, path, pause ramp or paused on the path): a second
+    /// job, a stream or another start is refused.
+    pub const fn is_active(self) -> bool {
+        matches!(
+            self,
+            Self::Approaching | Self::Running | Self::Pausing | Self::Paused
+        )
+    }
+}
+
+/// Bits of [`JobRequest::flags`].
+pub struct JobFlags;
+
+impl JobFlags {
+    /// `start_phi_z` fixes the φz of the path's first pose (otherwise the planner chooses it).
+    pub const FIXED_START_PHI_Z: u32 = 1 << 0;
+    /// `phi_z_hints` hold one φz per waypoint for the segment timing (the authors' generator
+    /// synchronises φz with the other axes; the plan's φz is its own). Otherwise the timing
+    /// comes from (r, φx, φy) alone.
+    pub const PHI_Z_HINTS: u32 = 1 << 1;
+    /// Every defined bit.
+    pub const ALL: u32 = Self::FIXED_START_PHI_Z | Self::PHI_Z_HINTS;
+}
+
+/// A path-job request, client → daemon job thread, service `{prefix}/job` (ABI 5).
+///
+/// 3152 bytes, 8-byte aligned. The path is the scenario file's `multipoint` form: the tool
+/// moves on straight lines between the waypoints, rest-to-rest per segment, with the authors'
+/// jerk-limited timing (v_max, t_acc, t_jerk; a_max = v_max/t_acc, j_max = a_max/t_jerk).
+/// Only `Submit` reads the path fields; every kind needs `job_id` (≠ 0) and `request_id`
+/// (echoed in the reply).
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("motiongen.JobRequest")]
+#[repr(C)]
+pub struct JobRequest {
+    /// Equals [`ABI_VERSION`].
+    pub abi_version: u32,
+    /// A [`JobRequestKind`] code.
+    pub kind: u32,
+    /// Client's number of this request, echoed in [`JobReply::request_id`].
+    pub request_id: u64,
+    /// The job this request is about (chosen by the client at submit, ≠ 0).
+    pub job_id: u64,
+    /// Valid waypoints (2..=[`MAX_JOB_WAYPOINTS`]); submit only.
+    pub n_waypoints: u32,
+    /// [`JobFlags`] bits; submit only.
+    pub flags: u32,
+    /// Path velocity limit of the position axes, m/s; submit only.
+    pub v_max_m_s: f64,
+    /// Path velocity limit of the angle axes, rad/s; submit only.
+    pub v_max_rad_s: f64,
+    /// Acceleration time (a_max = v_max / t_acc), s; submit only.
+    pub t_acc_s: f64,
+    /// Jerk time (j_max = a_max / t_jerk), s; submit only.
+    pub t_jerk_s: f64,
+    /// φz of the first waypoint when [`JobFlags::FIXED_START_PHI_Z`] is set, rad.
+    pub start_phi_z: f64,
+    /// Feed override 0..=1 (`Feed` only).
+    pub feed: f64,
+    /// Waypoints, 5 values each (r_x, r_y, r_z m, φx, φy rad), waypoint k at [5k, 5k+5).
+    pub waypoints: [f64; 5 * MAX_JOB_WAYPOINTS],
+    /// φz per waypoint for the segment timing when [`JobFlags::PHI_Z_HINTS`] is set, rad.
+    pub phi_z_hints: [f64; MAX_JOB_WAYPOINTS],
+}
+
+impl JobRequest {
+    /// A request of `kind` for `job_id`, everything else zero.
+    pub const fn new(kind: JobRequestKind, request_id: u64, job_id: u64) -> Self {
+        Self {
+            abi_version: ABI_VERSION,
+            kind: kind as u32,
+            request_id,
+            job_id,
+            n_waypoints: 0,
+            flags: 0,
+            v_max_m_s: 0.0,
+            v_max_rad_s: 0.0,
+            t_acc_s: 0.0,
+            t_jerk_s: 0.0,
+            start_phi_z: 0.0,
+            feed: 0.0,
+            waypoints: [0.0; 5 * MAX_JOB_WAYPOINTS],
+            phi_z_hints: [0.0; MAX_JOB_WAYPOINTS],
+        }
+    }
+
+    /// Waypoint `k` (`None` beyond `n_waypoints` or the capacity).
+    pub fn waypoint(&self, k: usize) -> Option<[f64; 5]> {
+        if k >= (self.n_waypoints as usize).min(MAX_JOB_WAYPOINTS) {
+            return None;
+        }
+        let mut w = [0.0; 5];
+        w.copy_from_slice(&self.waypoints[5 * k..5 * k + 5]);
+        Some(w)
+    }
+}
+
+/// The daemon's answer to one [`JobRequest`], daemon → clients, service `{prefix}/job_reply`
+/// (ABI 5). Every request read is answered once (`request_id`, `job_id`, `kind` echoed); a
+/// submit is answered when its plan is made (or refused).
+///
+/// 560 bytes, 8-byte aligned.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("motiongen.JobReply")]
+#[repr(C)]
+pub struct JobReply {
+    /// Equals [`ABI_VERSION`].
+    pub abi_version: u32,
+    /// The [`JobRequestKind`] code answered.
+    pub kind: u32,
+    /// [`JobRequest::request_id`] of the request answered.
+    pub request_id: u64,
+    /// [`JobRequest::job_id`] of the request answered.
+    pub job_id: u64,
+    /// 0 = accepted / done; otherwise a job result code (`codes::JOB_*`).
+    pub result: u32,
+    /// Valid entries of `max_cond_per_segment` (submit: n_waypoints − 1).
+    pub n_segments: u32,
+    /// Planned duration of the path at feed 1 (approach excluded), s (submit).
+    pub planned_duration_s: f64,
+    /// Predicted max cond(J_x⁻¹) along the path (submit).
+    pub predicted_max_cond: f64,
+    /// Time the planner took, s (submit).
+    pub planning_time_s: f64,
+    /// Predicted max cond(J_x⁻¹) per segment s ∈ [k, k+1] (submit).
+    pub max_cond_per_segment: [f64; MAX_JOB_SEGMENTS],
+}
+
+impl JobReply {
+    /// An answer to `req` with `result`, no plan figures.
+    pub const fn to(req: &JobRequest, result: u32) -> Self {
+        Self {
+            abi_version: ABI_VERSION,
+            kind: req.kind,
+            request_id: req.request_id,
+            job_id: req.job_id,
+            result,
+            n_segments: 0,
+            planned_duration_s: 0.0,
+            predicted_max_cond: 0.0,
+            planning_time_s: 0.0,
+            max_cond_per_segment: [0.0; MAX_JOB_SEGMENTS],
+        }
+    }
+}
+const _: () = assert!(size_of::<JobRequest>() == 3152);
+const _: () = assert!(size_of::<JobReply>() == 560);

@@ -45,6 +45,10 @@ pub enum ServiceKind {
     Status,
     /// Daemon → clients robot description (ABI 4).
     RobotInfo,
+    /// Client → daemon path-job requests (ABI 5).
+    Job,
+    /// Daemon → clients answers to path-job requests (ABI 5).
+    JobReply,
 }
 
 impl ServiceKind {
@@ -55,6 +59,8 @@ impl ServiceKind {
             Self::Command => "command",
             Self::Status => "status",
             Self::RobotInfo => ROBOT_INFO_SUFFIX,
+            Self::Job => "job",
+            Self::JobReply => "job_reply",
         }
     }
 }
@@ -97,6 +103,8 @@ pub struct ServiceNames {
     command: String,
     status: String,
     robot_info: String,
+    job: String,
+    job_reply: String,
 }
 
 impl ServiceNames {
@@ -121,6 +129,8 @@ impl ServiceNames {
             command: name(ServiceKind::Command),
             status: name(ServiceKind::Status),
             robot_info: name(ServiceKind::RobotInfo),
+            job: name(ServiceKind::Job),
+            job_reply: name(ServiceKind::JobReply),
         })
     }
 
@@ -143,6 +153,8 @@ impl ServiceNames {
             ServiceKind::Command => &self.command,
             ServiceKind::Status => &self.status,
             ServiceKind::RobotInfo => &self.robot_info,
+            ServiceKind::Job => &self.job,
+            ServiceKind::JobReply => &self.job_reply,
         }
     }
 }

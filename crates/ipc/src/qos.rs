@@ -112,6 +112,33 @@ pub const ACTUATOR_STATE: ServiceQos = ServiceQos {
     safe_overflow: true,
 };
 
+/// `{prefix}/job`: clients publish path-job requests, the daemon's job thread (not the loop)
+/// subscribes. No history (an old request is never replayed to a restarted daemon); a buffer of
+/// 16 requests, two publishers (a client and, e.g., an operator's abort tool).
+pub const JOB: ServiceQos = ServiceQos {
+    history_size: 0,
+    subscriber_max_buffer_size: 16,
+    subscriber_buffer_size: 16,
+    subscriber_max_borrowed_samples: 2,
+    max_publishers: 2,
+    max_subscribers: 2,
+    max_nodes: 16,
+    safe_overflow: true,
+};
+
+/// `{prefix}/job_reply`: the daemon's job thread answers every request; clients subscribe
+/// before they send (no history: a late subscriber does not see older answers).
+pub const JOB_REPLY: ServiceQos = ServiceQos {
+    history_size: 0,
+    subscriber_max_buffer_size: 16,
+    subscriber_buffer_size: 16,
+    subscriber_max_borrowed_samples: 2,
+    max_publishers: 1,
+    max_subscribers: 8,
+    max_nodes: 16,
+    safe_overflow: true,
+};
+
 /// The settings of a service kind.
 pub const fn of(kind: crate::ServiceKind) -> ServiceQos {
     match kind {
@@ -119,5 +146,7 @@ pub const fn of(kind: crate::ServiceKind) -> ServiceQos {
         crate::ServiceKind::Command => COMMAND,
         crate::ServiceKind::Status => STATUS,
         crate::ServiceKind::RobotInfo => ROBOT_INFO,
+        crate::ServiceKind::Job => JOB,
+        crate::ServiceKind::JobReply => JOB_REPLY,
     }
 }

@@ -180,22 +180,33 @@ fn extrapolate(s: &TaskState, t: f64) -> TaskState {
     (s.0 + s.1 * t + s.2 * (0.5 * t * t), s.1 + s.2 * t, s.2)
 }
 
+/// Quintic Hermite interpolation of one coordinate (value, rate, acceleration) between two
+/// samples `h` seconds apart, at fraction `f`.
+pub(crate) fn hermite1(a: (f64, f64, f64), b: (f64, f64, f64), h: f64, f: f64) -> (f64, f64, f64) {
+    let c0 = a.0;
+    let c1 = h * a.1;
+    let c2 = 0.5 * h * h * a.2;
+    let ea = b.0 - (c0 + c1 + c2);
+    let eb = h * b.1 - (c1 + 2.0 * c2);
+    let ec = h * h * b.2 - 2.0 * c2;
+    let c3 = 10.0 * ea - 4.0 * eb + 0.5 * ec;
+    let c4 = -15.0 * ea + 7.0 * eb - ec;
+    let c5 = 6.0 * ea - 3.0 * eb + 0.5 * ec;
+    (
+        c0 + f * (c1 + f * (c2 + f * (c3 + f * (c4 + f * c5)))),
+        (c1 + f * (2.0 * c2 + f * (3.0 * c3 + f * (4.0 * c4 + f * 5.0 * c5)))) / h,
+        (2.0 * c2 + f * (6.0 * c3 + f * (12.0 * c4 + f * 20.0 * c5))) / (h * h),
+    )
+}
+
 /// Quintic Hermite interpolation between two samples `h` seconds apart, at fraction `f`.
-fn hermite(a: &TaskState, b: &TaskState, h: f64, f: f64) -> TaskState {
+pub(crate) fn hermite(a: &TaskState, b: &TaskState, h: f64, f: f64) -> TaskState {
     let mut out = (Vector5::zeros(), Vector5::zeros(), Vector5::zeros());
     for i in 0..5 {
-        let c0 = a.0[i];
-        let c1 = h * a.1[i];
-        let c2 = 0.5 * h * h * a.2[i];
-        let ea = b.0[i] - (c0 + c1 + c2);
-        let eb = h * b.1[i] - (c1 + 2.0 * c2);
-        let ec = h * h * b.2[i] - 2.0 * c2;
-        let c3 = 10.0 * ea - 4.0 * eb + 0.5 * ec;
-        let c4 = -15.0 * ea + 7.0 * eb - ec;
-        let c5 = 6.0 * ea - 3.0 * eb + 0.5 * ec;
-        out.0[i] = c0 + f * (c1 + f * (c2 + f * (c3 + f * (c4 + f * c5))));
-        out.1[i] = (c1 + f * (2.0 * c2 + f * (3.0 * c3 + f * (4.0 * c4 + f * 5.0 * c5)))) / h;
-        out.2[i] = (2.0 * c2 + f * (6.0 * c3 + f * (12.0 * c4 + f * 20.0 * c5))) / (h * h);
+        let v = hermite1((a.0[i], a.1[i], a.2[i]), (b.0[i], b.1[i], b.2[i]), h, f);
+        out.0[i] = v.0;
+        out.1[i] = v.1;
+        out.2[i] = v.2;
     }
     out
 }

@@ -76,15 +76,19 @@ use motiongen_control::nullspace::{
     TaskSetpoint as CtrlSetpoint,
 };
 use motiongen_control::trajectory::{OnlineSCurve, SCurveParams};
-use motiongen_daemon::{CycleController, CycleInfo, StatusCode, StopStatus};
+use motiongen_daemon::{
+    CycleController, CycleInfo, JobAction, JobAnswer, JobProgress, StatusCode, StopStatus,
+};
 use motiongen_ipc::messages::{ActiveLimits, JointCommand, SetpointMode, TaskSetpoint};
 use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, Vector36, NQ};
 use nalgebra::{SVector, Vector5, Vector6};
 
 use gate::Verdict;
+pub use job::JobPlan;
 
 mod clock;
 mod gate;
+mod job;
 mod stop;
 mod target;
 mod track;
@@ -191,6 +195,8 @@ enum TaskMode {
     Stopping { then_stop_nullspace: bool },
     /// At rest, nullspace motion stopped too.
     Stopped,
+    /// On the path of a job (`job.rs`).
+    Job,
 }
 
 /// A task state (y, ẏ, ÿ).
@@ -272,6 +278,8 @@ pub struct MotionController {
     forced_lookahead: core::cell::Cell<u32>,
     /// Controller steps run (every attempt, kept or discarded).
     steps_run: u64,
+    /// The path job held (`job.rs`).
+    job: job::JobRun,
 }
 
 /// See [`MotionController::spare`].
@@ -353,6 +361,7 @@ impl MotionController {
             events: MotionEvents::default(),
             forced_lookahead: core::cell::Cell::new(0),
             steps_run: 0,
+            job: job::JobRun::new(p.controller.dt_s),
         };
         me.out = me
             .rest_command(y0)
@@ -567,6 +576,7 @@ impl MotionController {
             // No new setpoint this period: the ring's next sample, or the stream extrapolated.
             TaskMode::Tracking => self.track_cycle(),
             TaskMode::Target => self.target_cycle(),
+            TaskMode::Job => self.job_path_cycle(),
             TaskMode::Holding => {
                 let task = (self.y, Vector5::zeros(), Vector5::zeros());
                 if self.attempt(task, true, false).is_ok() {
@@ -728,6 +738,10 @@ impl CycleController for MotionController {
     ) -> StatusCode {
         let drift = self.sync_state();
         self.played = 0;
+        if self.job.state.is_active() {
+            let code = self.job_cycle(setpoint);
+            return self.finish(drift, code, cmd);
+        }
         if let Some(sp) = setpoint {
             self.target_requested = sp.mode == SetpointMode::Target as u32;
         }
@@ -758,6 +772,14 @@ impl CycleController for MotionController {
         self.finish(drift, code, cmd)
     }
 
+    fn job(&mut self, action: JobAction) -> JobAnswer {
+        self.job_action(action)
+    }
+
+    fn job_progress(&self) -> JobProgress {
+        self.job.progress()
+    }
+
     fn superseded(&mut self, sp: &TaskSetpoint) {
         // Kept for the stream clock while tracking (a stream that starts afresh clears the ring).
         if sp.mode == SetpointMode::Track as u32 && matches!(self.mode, TaskMode::Tracking) {
@@ -775,6 +797,9 @@ impl CycleController for MotionController {
 
     fn controlled_stop(&mut self, _info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
         let drift = self.sync_state();
+        if self.job.state.is_active() {
+            self.end_job(motiongen_ipc::JobState::Aborted, 0);
+        }
         self.begin_full_stop();
         let code = self.run_mode();
         let code = self.finish(drift, code, cmd);

@@ -2,5 +2,6 @@
 //! loop drives it, every command checked by an independent statement of the output invariant.
 
 mod common;
+mod job;
 mod target;
 mod track;

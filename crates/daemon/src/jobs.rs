@@ -1,0 +1,269 @@
+//! The job thread: path-job requests from `{prefix}/job`, planning, the hand-off of plans to the
+//! loop, and one answer per request on `{prefix}/job_reply` (ABI 5, `docs/ABI.md` "Path jobs").
+//!
+//! **Cold code, never on the loop thread.** It allocates, blocks for as long as a plan takes
+//! (seconds), sleeps and does I/O. It talks to the loop only through two bounded lock-free
+//! queues in [`crate::Shared`]: one [`JobAction`] per request goes in (the loop takes at most one
+//! per period and hands it to [`crate::CycleController::job`]), the loop's [`JobAnswer`] comes
+//! back. Plans are allocated here and dropped here: a plan the controller gives back (replaced,
+//! refused) returns in the answer.
+//!
+//! What a request is checked for here (before any planning): `abi_version`, `kind`,
+//! `job_id` ≠ 0, and for a submit `flags` and 2 ≤ `n_waypoints` ≤ 64, no other job planning or
+//! moving the robot; a feed must be finite in 0..=1. The path itself (finite values, limits,
+//! reachability) is the [`JobPlanner`]'s to check. Everything that depends on the robot's state
+//! (a live stream, start twice, pause a finished job) is answered by the loop and the
+//! controller.
+
+use crate::controller::{JobAction, JobAnswer, PlanBox};
+use crate::daemon::Shared;
+use core::sync::atomic::Ordering::{Acquire, Relaxed};
+use iceoryx2::prelude::*;
+use motiongen_ipc::codes::{
+    JOB_BAD_ABI, JOB_BAD_FEED, JOB_BAD_FLAGS, JOB_BAD_ID, JOB_BUSY, JOB_NOT_SUPPORTED,
+    JOB_SHUTTING_DOWN, JOB_UNKNOWN_KIND, JOB_WAYPOINT_COUNT,
+};
+use motiongen_ipc::{
+    JobFlags, JobReply, JobRequest, JobRequestKind, JobState, ABI_VERSION, MAX_JOB_WAYPOINTS,
+};
+use std::time::{Duration, Instant};
+
+/// How long the job thread waits for the loop to take and answer one action.
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
+/// Poll period of the job thread (requests, answers, stop).
+const POLL: Duration = Duration::from_millis(1);
+
+/// A finished plan and the accepted answer that describes it.
+pub struct Planned {
+    /// The plan, handed to the controller as it is.
+    pub plan: PlanBox,
+    /// The reply to send once the loop holds the plan (`result` 0, figures filled).
+    pub reply: JobReply,
+}
+
+/// What the robot is doing when a job is submitted (from the loop's last command).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JobContext {
+    /// Commanded pose x (r m, φx, φy, φz rad).
+    pub x: [f64; 6],
+    /// The command is at rest (every joint velocity and acceleration zero).
+    pub at_rest: bool,
+}
+
+/// Turns a submitted path into a plan. Runs on the job thread only (may allocate and take
+/// seconds); the daemon serves no jobs without one.
+pub trait JobPlanner: Send + 'static {
+    /// Plan `request`, a submit whose header, flags and waypoint count are checked, for a
+    /// robot at `now`. `Err` is a `codes::JOB_*` reason.
+    fn plan(&mut self, request: &JobRequest, now: &JobContext) -> Result<Planned, u32>;
+}
+
+/// The checks of the module docs that need no planner and no loop: `Err` is the refusal.
+pub fn precheck(req: &JobRequest) -> Result<JobRequestKind, u32> {
+    if req.abi_version != ABI_VERSION {
+        return Err(JOB_BAD_ABI);
+    }
+    let kind = JobRequestKind::from_u32(req.kind).ok_or(JOB_UNKNOWN_KIND)?;
+    if req.job_id == 0 {
+        return Err(JOB_BAD_ID);
+    }
+    match kind {
+        JobRequestKind::Submit => {
+            if req.flags & !JobFlags::ALL != 0 {
+                return Err(JOB_BAD_FLAGS);
+            }
+            if !(2..=MAX_JOB_WAYPOINTS as u32).contains(&req.n_waypoints) {
+                return Err(JOB_WAYPOINT_COUNT);
+            }
+        }
+        JobRequestKind::Feed if !(req.feed.is_finite() && (0.0..=1.0).contains(&req.feed)) => {
+            return Err(JOB_BAD_FEED);
+        }
+        _ => {}
+    }
+    Ok(kind)
+}
+
+/// The action a checked request asks of the loop (a submit's comes from its plan).
+fn action_of(kind: JobRequestKind, req: &JobRequest) -> Option<JobAction> {
+    let job_id = req.job_id;
+    Some(match kind {
+        JobRequestKind::Submit => return None,
+        JobRequestKind::Start => JobAction::Start { job_id },
+        JobRequestKind::Feed => JobAction::Feed {
+            job_id,
+            feed: req.feed,
+        },
+        JobRequestKind::Pause => JobAction::Pause { job_id },
+        JobRequestKind::Resume => JobAction::Resume { job_id },
+        JobRequestKind::Abort => JobAction::Abort { job_id },
+    })
+}
+
+/// The job side of the loop hand-off (see the module docs).
+pub struct JobDesk<'a> {
+    shared: &'a Shared,
+    planner: Option<Box<dyn JobPlanner>>,
+    token: u64,
+}
+
+impl<'a> JobDesk<'a> {
+    /// A desk over `shared`'s queues; without a planner every submit is refused
+    /// ([`JOB_NOT_SUPPORTED`]).
+    pub fn new(shared: &'a Shared, planner: Option<Box<dyn JobPlanner>>) -> Self {
+        Self {
+            shared,
+            planner,
+            token: 0,
+        }
+    }
+
+    fn shutting_down(&self) -> bool {
+        self.shared.stop.load(Relaxed) || self.shared.counters.loop_done.load(Acquire)
+    }
+
+    /// Hand `action` to the loop and wait for its answer.
+    fn ask_loop(&mut self, action: JobAction) -> JobAnswer {
+        self.token += 1;
+        let token = self.token;
+        if let Err((_, action)) = self.shared.jobs_in.push((token, action)) {
+            // Never happens (one request at a time); a plan in it is dropped here.
+            drop(action);
+            return JobAnswer {
+                result: JOB_BUSY,
+                retired: None,
+            };
+        }
+        let t0 = Instant::now();
+        loop {
+            while let Some((t, answer)) = self.shared.jobs_out.pop() {
+                if t == token {
+                    return answer;
+                }
+                // A late answer to an earlier, timed-out action: drop its plan here.
+            }
+            if self.shared.counters.loop_done.load(Acquire) || t0.elapsed() > ANSWER_TIMEOUT {
+                return JobAnswer {
+                    result: JOB_SHUTTING_DOWN,
+                    retired: None,
+                };
+            }
+            std::thread::sleep(POLL);
+        }
+    }
+
+    /// Answer one request (blocking for as long as its plan takes).
+    pub fn handle(&mut self, req: &JobRequest) -> JobReply {
+        let kind = match precheck(req) {
+            Ok(k) => k,
+            Err(code) => return JobReply::to(req, code),
+        };
+        if self.shutting_down() {
+            return JobReply::to(req, JOB_SHUTTING_DOWN);
+        }
+        if let Some(action) = action_of(kind, req) {
+            let answer = self.ask_loop(action);
+            return JobReply::to(req, answer.result);
+        }
+        // Submit.
+        let c = &self.shared.counters;
+        let state = JobState::from_u32(c.job_state.load(Relaxed)).unwrap_or(JobState::None);
+        if state.is_active() {
+            return JobReply::to(req, JOB_BUSY);
+        }
+        let Some(planner) = self.planner.as_mut() else {
+            return JobReply::to(req, JOB_NOT_SUPPORTED);
+        };
+        c.job_planning_id.store(req.job_id, Relaxed);
+        let now = JobContext {
+            x: core::array::from_fn(|i| f64::from_bits(c.cmd_x[i].load(Relaxed))),
+            at_rest: c.cmd_at_rest.load(Relaxed),
+        };
+        let planned = planner.plan(req, &now);
+        c.job_planning_id.store(0, Relaxed);
+        match planned {
+            Err(code) => JobReply::to(req, code),
+            Ok(p) => {
+                let answer = self.ask_loop(JobAction::Load {
+                    job_id: req.job_id,
+                    plan: p.plan,
+                });
+                if answer.result == 0 {
+                    let mut reply = p.reply;
+                    reply.abi_version = ABI_VERSION;
+                    reply.kind = req.kind;
+                    reply.request_id = req.request_id;
+                    reply.job_id = req.job_id;
+                    reply.result = 0;
+                    reply
+                } else {
+                    JobReply::to(req, answer.result)
+                }
+            }
+        }
+    }
+
+    /// Drop answers nobody waits for (and the plans in them).
+    pub fn collect(&mut self) {
+        while self.shared.jobs_out.pop().is_some() {}
+    }
+}
+
+/// Nice value of the job thread (and of the planner's worker threads, which inherit it):
+/// planning never competes with the loop or the publisher for a core on equal terms.
+pub const JOB_THREAD_NICE: i32 = 10;
+
+/// Lower the calling thread's scheduling priority to [`JOB_THREAD_NICE`] (best effort).
+pub(crate) fn lower_priority() {
+    // SAFETY: setpriority on the calling thread's own tid; no memory is passed.
+    let r = unsafe {
+        libc::setpriority(
+            libc::PRIO_PROCESS as _,
+            libc::gettid() as _,
+            JOB_THREAD_NICE,
+        )
+    };
+    if r != 0 {
+        tracing::warn!("job thread: setpriority failed; planning runs at normal priority");
+    }
+}
+
+/// The job thread's body: serve `{prefix}/job` until the daemon stops.
+pub(crate) fn serve(
+    desk: &mut JobDesk<'_>,
+    subscriber: &iceoryx2::port::subscriber::Subscriber<ipc::Service, JobRequest, ()>,
+    publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, JobReply, ()>,
+) {
+    lower_priority();
+    while !desk.shared.telemetry_stop.load(Acquire) {
+        let mut idle = true;
+        loop {
+            match subscriber.receive() {
+                Ok(Some(sample)) => {
+                    idle = false;
+                    let req = *sample.payload();
+                    drop(sample);
+                    let reply = desk.handle(&req);
+                    if publisher.send_copy(reply).is_err() {
+                        tracing::warn!(job_id = req.job_id, "job reply publish failed");
+                    }
+                    tracing::info!(
+                        job_id = req.job_id,
+                        kind = req.kind,
+                        result = reply.result,
+                        "job request answered"
+                    );
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!(error = ?e, "job request receive failed");
+                    break;
+                }
+            }
+        }
+        desk.collect();
+        if idle {
+            std::thread::sleep(POLL);
+        }
+    }
+}

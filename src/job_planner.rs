@@ -1,0 +1,191 @@
+//! The daemon's path-job planner for the hexapod: a [`JobRequest`] (ABI 5) turned into a
+//! [`motiongen_planning::Plan`] for the motion layer (`motiongen_motion`'s `job.rs`).
+//!
+//! The plan starts where the robot is at submit ([`with_approach`]): the approach to the
+//! path's first waypoint is the plan's first segment, its φz planned with the rest (fixed to
+//! the robot's φz at its start); a robot already on the first waypoint gets a free start φz,
+//! turned at rest; a job with a fixed start φz is planned from its first waypoint and the motion
+//! layer approaches it itself.
+//!
+//! Cold code: runs on the daemon's job thread (never the loop), allocates and takes seconds
+//! (the planner's map and DP). It checks what the job thread's generic checks do not: finite
+//! numbers, limits that are positive and within the daemon's `[motion]` task limits, and — via
+//! the planner — that every waypoint is reachable and a plan inside every joint limit exists.
+
+use motiongen_daemon::{JobContext, JobPlanner, Planned};
+use motiongen_ipc::codes;
+use motiongen_ipc::{JobFlags, JobReply, JobRequest, MAX_JOB_SEGMENTS};
+use motiongen_kinematics::hexapod::HexapodModel;
+use motiongen_motion::JobPlan;
+use motiongen_planning::{plan, PathSpec, PlanError, PlanOptions};
+use nalgebra::Vector5;
+
+/// Plans path jobs for one hexapod with the daemon's task limits.
+pub struct HexapodJobPlanner {
+    model: HexapodModel,
+    task_v_max: Vector5<f64>,
+    dt_s: f64,
+    options: PlanOptions,
+}
+
+impl HexapodJobPlanner {
+    /// A planner for `model` whose paths may not exceed `task_v_max` (the `[motion]` limits),
+    /// sampled at `dt_s` (the loop period).
+    pub fn new(model: &HexapodModel, task_v_max: Vector5<f64>, dt_s: f64) -> Self {
+        Self {
+            model: *model,
+            task_v_max,
+            dt_s,
+            options: PlanOptions::default(),
+        }
+    }
+
+    /// The path of a submit request (SI), or the reason it is refused.
+    pub fn path_of(&self, req: &JobRequest) -> Result<(PathSpec, Option<f64>), u32> {
+        let n = req.n_waypoints as usize;
+        let waypoints: Vec<Vector5<f64>> = (0..n)
+            .filter_map(|k| req.waypoint(k))
+            .map(Vector5::from)
+            .collect();
+        if waypoints.len() != n || n < 2 {
+            return Err(codes::JOB_WAYPOINT_COUNT);
+        }
+        let hints: Vec<f64> = if req.flags & JobFlags::PHI_Z_HINTS != 0 {
+            req.phi_z_hints[..n].to_vec()
+        } else {
+            vec![0.0; n]
+        };
+        let fixed = req.flags & JobFlags::FIXED_START_PHI_Z != 0;
+        let numbers = [req.v_max_m_s, req.v_max_rad_s, req.t_acc_s, req.t_jerk_s];
+        let finite = waypoints.iter().all(|w| w.iter().all(|v| v.is_finite()))
+            && hints.iter().all(|v| v.is_finite())
+            && numbers.iter().all(|v| v.is_finite())
+            && (!fixed || req.start_phi_z.is_finite());
+        if !finite {
+            return Err(codes::JOB_NON_FINITE);
+        }
+        let v_lin = self.task_v_max.fixed_rows::<3>(0).min();
+        let v_rot = self.task_v_max.fixed_rows::<2>(3).min();
+        if numbers.iter().any(|v| *v <= 0.0)
+            || req.v_max_m_s > v_lin * (1.0 + 1e-12)
+            || req.v_max_rad_s > v_rot * (1.0 + 1e-12)
+            || req.t_acc_s > 60.0
+            || req.t_jerk_s > 60.0
+        {
+            return Err(codes::JOB_BAD_LIMITS);
+        }
+        let path = PathSpec {
+            waypoints,
+            phi_z_hints_rad: hints,
+            v_max_m_s: req.v_max_m_s,
+            v_max_rad_s: req.v_max_rad_s,
+            t_acc_s: req.t_acc_s,
+            t_jerk_s: req.t_jerk_s,
+            dt_s: self.dt_s,
+        };
+        Ok((path, fixed.then_some(req.start_phi_z)))
+    }
+}
+
+/// The job result code of a planner error.
+pub fn job_code(e: PlanError) -> u32 {
+    match e {
+        PlanError::EmptyPath | PlanError::TooFewWaypoints | PlanError::HintsMismatch => {
+            codes::JOB_WAYPOINT_COUNT
+        }
+        PlanError::NonFiniteWaypoint | PlanError::NonFiniteStart => codes::JOB_NON_FINITE,
+        PlanError::InvalidLimits => codes::JOB_BAD_LIMITS,
+        PlanError::UnreachableWaypoint | PlanError::StartInfeasible => codes::JOB_UNREACHABLE,
+        _ => codes::JOB_NO_PLAN,
+    }
+}
+
+/// Where a path is planned from: the job's own fixed start φz (the motion layer approaches the
+/// first waypoint itself); the robot's pose at submit with its φz, prepended as the approach
+/// segment; or, when the robot is on the first waypoint already, that waypoint with φz free
+/// (the motion layer turns φz there at rest before the path starts).
+/// Returns the path to plan, its start φz, and (from the current pose, approach prepended).
+pub fn with_approach(
+    mut path: PathSpec,
+    fixed: Option<f64>,
+    now: &JobContext,
+) -> (PathSpec, Option<f64>, bool, bool) {
+    if fixed.is_some() {
+        return (path, fixed, false, false);
+    }
+    let here = Vector5::new(now.x[0], now.x[1], now.x[2], now.x[3], now.x[4]);
+    if (here - path.waypoints[0]).amax() <= 1e-9 {
+        // On the first waypoint: φz free (the motion layer turns it there at rest).
+        return (path, None, true, false);
+    }
+    path.waypoints.insert(0, here);
+    let h0 = path.phi_z_hints_rad[0];
+    path.phi_z_hints_rad.insert(0, h0);
+    (path, Some(now.x[5]), true, true)
+}
+
+impl JobPlanner for HexapodJobPlanner {
+    fn plan(&mut self, req: &JobRequest, now: &JobContext) -> Result<Planned, u32> {
+        let (path, fixed) = self.path_of(req)?;
+        let finite_now = now.x.iter().all(|v| v.is_finite());
+        if fixed.is_none() && !finite_now {
+            return Err(codes::JOB_WRONG_STATE);
+        }
+        let (planned, start, from_current_pose, approach_segment) =
+            with_approach(path.clone(), fixed, now);
+        // A waypoint in the gimbal lock or outside the workspace: the planner's reachability
+        // check refuses it (JOB_UNREACHABLE).
+        let first = plan(&self.model, &planned, start, &self.options);
+        let (p, from_current_pose, approach_segment) = match first {
+            Err(PlanError::NoFeasiblePath | PlanError::StartInfeasible) if approach_segment => {
+                // No plan from the robot's pose and φz: plan the path from its first waypoint
+                // with φz free; the motion layer approaches it (target approach, then φz
+                // turned at rest).
+                tracing::info!(
+                    job_id = req.job_id,
+                    "no plan from the current pose; planning from the first waypoint"
+                );
+                let p = plan(&self.model, &path, None, &self.options);
+                (p, false, false)
+            }
+            other => (other, from_current_pose, approach_segment),
+        };
+        let p = p.map_err(|e| {
+            tracing::warn!(job_id = req.job_id, error = ?e, start_phi_z = ?start, "path job refused by the planner");
+            job_code(e)
+        })?;
+        if p.limit_violations > 0 {
+            tracing::warn!(
+                job_id = req.job_id,
+                violations = p.limit_violations,
+                max_limit_ratio = p.max_limit_ratio,
+                "path job refused: no plan inside every joint limit"
+            );
+            return Err(codes::JOB_NO_PLAN);
+        }
+        let mut reply = JobReply::to(req, 0);
+        reply.planned_duration_s = p.duration_s;
+        reply.planning_time_s = p.planning_time_s;
+        // The path's segments (the approach's is not one of them).
+        let segs = &p.max_cond_per_segment[usize::from(approach_segment)..];
+        let n = segs.len().min(MAX_JOB_SEGMENTS);
+        reply.n_segments = n as u32;
+        reply.max_cond_per_segment[..n].copy_from_slice(&segs[..n]);
+        reply.predicted_max_cond = segs.iter().fold(0.0, |m: f64, v| m.max(*v));
+        tracing::info!(
+            job_id = req.job_id,
+            duration_s = p.duration_s,
+            max_cond = p.max_cond,
+            planning_time_s = p.planning_time_s,
+            "path job planned"
+        );
+        Ok(Planned {
+            plan: Box::new(JobPlan {
+                plan: p,
+                from_current_pose,
+                approach_segment,
+            }),
+            reply,
+        })
+    }
+}
