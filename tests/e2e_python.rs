@@ -11,6 +11,10 @@
 //!   the stream with the end-of-stream flag; its own checks against the limits of the
 //!   robot-info service and its summary, plus every command it received (dumped raw) through the Rust
 //!   checker (manifold, limits, jumps, sequences), plus the daemon's final status;
+//! - `python_client_runs_path_jobs`: the Python `JobClient` submits a segment of the paper's
+//!   milling path (10 ms timing) to `motiongen run`, starts it, pauses it on the path,
+//!   resumes it to the end, has bad jobs refused by name, runs the next segment from where the
+//!   robot stands and aborts it; every command checked against the robot-info limits.
 //! - `abi_mismatch_is_refused_by_both_clients`: Python creates motiongen services with the next
 //!   ABI version (`ABI_VERSION + 1`); the Python and the Rust client both refuse them with an
 //!   ABI mismatch.
@@ -159,13 +163,23 @@ fn python_layout_matches_the_rust_abi() {
     );
     let py: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let py = py.as_array().unwrap();
-    // The client's three messages; other ABI messages (robot side) are not the client's.
+    // The client's messages; other ABI messages (robot side) are not the client's.
     let names: Vec<&str> = py.iter().map(|p| p["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["TaskSetpoint", "JointCommand", "DaemonStatus"]);
+    assert_eq!(
+        names,
+        [
+            "TaskSetpoint",
+            "JointCommand",
+            "DaemonStatus",
+            "JobRequest",
+            "JobReply"
+        ]
+    );
     let mut n_fields = 0;
     for p in py {
         let m = motiongen_ipc::layout::MESSAGES
             .iter()
+            .chain(motiongen_ipc::layout::JOB_MESSAGES.iter())
             .find(|m| m.name == p["name"])
             .unwrap_or_else(|| panic!("no Rust message {}", p["name"]));
         assert_eq!(p["type_name"], m.type_name, "{}", m.name);
@@ -187,7 +201,7 @@ fn python_layout_matches_the_rust_abi() {
         }
     }
     report(format!(
-        "python layout: 3 messages, {n_fields} fields: names, offsets, sizes, type names equal to motiongen_ipc::layout"
+        "python layout: 5 messages, {n_fields} fields: names, offsets, sizes, type names equal to motiongen_ipc::layout"
     ));
 }
 
@@ -538,6 +552,191 @@ except mg.AbiMismatch as e:
     print("PY-REFUSED", e, flush=True)
 sys.stdin.read()
 "#;
+
+/// The Python side of `python_client_runs_path_jobs`: argv = client dir, prefix, JSON of the
+/// two jobs; prints one JSON line of what it saw.
+const PY_JOBS: &str = r#"
+import json, math, sys, time
+sys.path.insert(0, sys.argv[1])
+import motiongen_client as mg
+
+prefix, jobs = sys.argv[2], json.loads(sys.argv[3])
+c = mg.Client.connect(prefix, wait_s=20.0)
+info = c.robot_info()
+chk = mg.CommandChecker(info.limits())
+j = mg.JobClient(c)
+out = {"refusals": {}, "states": []}
+
+def pump():
+    for cmd in c.receive_commands():
+        chk.check(cmd)
+        out["last_x"] = list(cmd.x)
+        out["last_qd_max"] = max(abs(v) for v in cmd.qd)
+
+def until(state, limit_s):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < limit_s:
+        pump()
+        s = c.latest_status()
+        if s is not None and s.job_state == mg.JOB_STATES[state]:
+            out["states"].append(state)
+            return s
+        time.sleep(0.005)
+    s = c.latest_status()
+    raise SystemExit(f"job state {state} not reached: {mg.JOB_STATE_NAMES.get(s.job_state) if s else None}")
+
+a, b = jobs
+def submit(job_id, spec, **kw):
+    return j.submit(job_id, spec["waypoints"], spec["v_max_m_s"], spec["v_max_rad_s"],
+                    spec["t_acc_s"], spec["t_jerk_s"], phi_z_hints=spec["hints"], **kw)
+
+r = j.submit(9, a["waypoints"][:1], a["v_max_m_s"], a["v_max_rad_s"], a["t_acc_s"], a["t_jerk_s"])
+out["refusals"]["one_waypoint"] = mg.JOB_RESULTS[r.result]
+bad = [list(w) for w in a["waypoints"]]
+bad[1][0] = float("nan")
+r = j.submit(9, bad, a["v_max_m_s"], a["v_max_rad_s"], a["t_acc_s"], a["t_jerk_s"])
+out["refusals"]["nan"] = mg.JOB_RESULTS[r.result]
+out["refusals"]["start_unknown"] = mg.JOB_RESULTS[j.start(99).result]
+out["refusals"]["feed_2"] = mg.JOB_RESULTS[j.feed(99, 2.0).result]
+
+r = submit(1, a)
+out["accepted"] = r.as_dict()
+assert r.result == 0, r.as_dict()
+assert j.start(1).result == 0
+until("running", 60)
+time.sleep(1.5)
+assert j.pause(1).result == 0
+s = until("paused", 10)
+time.sleep(0.3)
+pump()
+out["paused_s"] = s.job_s
+out["paused_remaining_inf"] = math.isinf(s.job_remaining_s)
+out["paused_qd_max"] = out["last_qd_max"]
+out["paused_x"] = out["last_x"]
+out["refusals"]["pause_twice_then_resume_twice"] = [mg.JOB_RESULTS[j.pause(1).result],
+                                                    mg.JOB_RESULTS[j.resume(1).result],
+                                                    mg.JOB_RESULTS[j.resume(1).result]]
+until("done", 60)
+time.sleep(0.05)
+pump()
+out["done_x"] = out["last_x"]
+
+r = submit(2, b)
+assert r.result == 0, r.as_dict()
+assert j.start(2).result == 0
+until("running", 60)
+time.sleep(1.0)
+assert j.abort(2).result == 0
+until("aborted", 5)
+t0 = time.monotonic()
+while time.monotonic() - t0 < 10:
+    pump()
+    if out["last_qd_max"] == 0.0:
+        break
+    time.sleep(0.01)
+out["abort_rest"] = out["last_qd_max"] == 0.0
+out["commands"] = chk.commands
+out["problems"] = chk.problems()
+out["first_problems"] = chk.first_problems
+out["states_seen"] = sorted(chk.by_state)
+j.close()
+c.close()
+print(json.dumps(out))
+"#;
+
+#[test]
+fn python_client_runs_path_jobs() {
+    let _serial = serial();
+    let py = python();
+    let dir = TestDir::new("py-jobs");
+    let prefix = unique_prefix("pyjobs");
+    let cfg = write_config(
+        dir.path(),
+        &prefix,
+        &[("telemetry", "status_rate_hz", "50.0")],
+    );
+    let mut d = DaemonProc::start(dir.path(), &cfg, &prefix, "daemon");
+    let _c = d.connect(Duration::from_secs(20));
+    let text = std::fs::read_to_string(repo("config/scenarios/milling_bezel.toml")).unwrap();
+    let sc = motiongen_control::scenario::parse_scenario(&text, "milling_bezel.toml").unwrap();
+    let path = motiongen_planning::PathSpec::from_scenario(&sc).unwrap();
+    let part = |k: usize| {
+        serde_json::json!({
+            "waypoints": [path.waypoints[k].as_slice(), path.waypoints[k + 1].as_slice()],
+            "hints": [path.phi_z_hints_rad[k], path.phi_z_hints_rad[k + 1]],
+            "v_max_m_s": path.v_max_m_s, "v_max_rad_s": path.v_max_rad_s,
+            "t_acc_s": path.t_acc_s, "t_jerk_s": path.t_jerk_s,
+        })
+    };
+    let jobs = serde_json::json!([part(0), part(1)]).to_string();
+    let out = Command::new(py)
+        .args(["-c", PY_JOBS])
+        .arg(repo("crates/client/python"))
+        .arg(&prefix)
+        .arg(&jobs)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "python jobs client failed ({}):\n{stdout}\n{}\n--- daemon:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr),
+        d.stderr_text()
+    );
+    let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    report(format!("python jobs: {v}"));
+    let r = &v["refusals"];
+    assert_eq!(r["one_waypoint"], "JOB_WAYPOINT_COUNT");
+    assert_eq!(r["nan"], "JOB_NON_FINITE");
+    assert_eq!(r["start_unknown"], "JOB_UNKNOWN_JOB");
+    assert_eq!(r["feed_2"], "JOB_BAD_FEED");
+    assert_eq!(
+        r["pause_twice_then_resume_twice"],
+        serde_json::json!(["JOB_OK", "JOB_OK", "JOB_WRONG_STATE"])
+    );
+    assert_eq!(
+        v["accepted"]["max_cond_per_segment"]
+            .as_array()
+            .unwrap()
+            .len(),
+        1
+    );
+    let s = v["paused_s"].as_f64().unwrap();
+    assert!(s > 0.0 && s < 1.0, "paused at s = {s}");
+    // The task at rest; φz settles on the reference at φz*(τ) (rates ~1e-14 rad/s).
+    assert!(
+        v["paused_qd_max"].as_f64().unwrap() < 1e-9,
+        "at rest while paused"
+    );
+    assert_eq!(
+        v["paused_remaining_inf"], true,
+        "remaining time while paused"
+    );
+    // Paused on the path: y, z, φx, φy of segment 0 are constant, x between its ends.
+    let px: Vec<f64> = serde_json::from_value(v["paused_x"].clone()).unwrap();
+    let (w0, w1) = (path.waypoints[0], path.waypoints[1]);
+    for i in 1..5 {
+        assert!(
+            (px[i] - w0[i]).abs() < 1e-9,
+            "paused off the path in axis {i}: {px:?}"
+        );
+    }
+    assert!(px[0] > w0[0] && px[0] < w1[0]);
+    let dx: Vec<f64> = serde_json::from_value(v["done_x"].clone()).unwrap();
+    assert!(
+        (0..5).all(|i| (dx[i] - w1[i]).abs() < 1e-9),
+        "done at {dx:?}"
+    );
+    assert_eq!(v["abort_rest"], true);
+    assert_eq!(v["problems"], 0, "{}", v["first_problems"]);
+    assert!(v["states_seen"]
+        .as_array()
+        .unwrap()
+        .contains(&serde_json::json!(7)));
+    d.signal(libc::SIGTERM);
+    assert!(d.wait_exit(Duration::from_secs(20)).success());
+}
 
 #[test]
 fn abi_mismatch_is_refused_by_both_clients() {

@@ -296,15 +296,19 @@ for _t, _size in MESSAGES + [(RobotInfo, 2152), (JobRequest, 3152), (JobReply, 5
     assert _end == _size, _t.__name__
 
 
+JOB_MESSAGES = [(JobRequest, 3152), (JobReply, 560)]
+
+
 def layout() -> list:
-    """Name, iceoryx2 type name, size, alignment and (field, offset, size) of every message."""
+    """Name, iceoryx2 type name, size, alignment and (field, offset, size) of every message a
+    client uses (the three stream messages, then the two path-job messages)."""
     return [{
         "name": t.__name__,
         "type_name": t.type_name(),
         "size": ctypes.sizeof(t),
         "align": ctypes.alignment(t),
         "fields": [[n, getattr(t, n).offset, getattr(t, n).size] for n, _ in t._fields_],
-    } for t, _ in MESSAGES]
+    } for t, _ in MESSAGES + JOB_MESSAGES]
 
 
 def monotonic_ns() -> int:
