@@ -4,7 +4,9 @@
 //! `deny_unknown_fields`, units in every field name) and the validated [`AppConfig`]. Every
 //! error names the file, the line and the field. Cold path only.
 
-use motiongen_control::nullspace::{ControllerParams, DTermStart, GradientScale, NullspaceSpace};
+use motiongen_control::nullspace::{
+    ControllerParams, DTermStart, GradientMethod, GradientScale, NullspaceSpace,
+};
 use motiongen_daemon::config::{RawDaemonConfig, RawLoop, RawRt, RawService, RawTelemetry};
 use motiongen_daemon::DaemonConfig;
 use motiongen_kinematics::config::{parse_robot, RobotModel, RobotSpec};
@@ -80,6 +82,8 @@ struct RawController {
     cond_threshold: f64,
     #[serde(default = "d_gscale")]
     gradient_scale: String,
+    #[serde(default = "d_gradient")]
+    gradient: String,
     #[serde(default = "d_dstart")]
     d_term_start: String,
     #[serde(default = "d_margin")]
@@ -96,6 +100,9 @@ fn d_thresh() -> f64 {
 }
 fn d_gscale() -> String {
     "authors".into()
+}
+fn d_gradient() -> String {
+    ControllerParams::default().gradient.name().into()
 }
 fn d_dstart() -> String {
     "current".into()
@@ -287,6 +294,13 @@ pub fn parse(
             ))
         }
     };
+    let gradient = GradientMethod::from_name(&c.gradient).ok_or_else(|| {
+        err(
+            "controller",
+            "gradient",
+            format!("expected quotient|analytic, got '{}'", c.gradient),
+        )
+    })?;
     let d_term_start = match c.d_term_start.as_str() {
         "zero" => DTermStart::Zero,
         "current" => DTermStart::Current,
@@ -337,6 +351,7 @@ pub fn parse(
         k_d_lim: c.k_d_lim,
         space,
         gradient_scale,
+        gradient,
         d_term_start,
         limit_margin: c.limit_margin,
         redundancy_enabled: c.redundancy,

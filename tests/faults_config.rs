@@ -155,6 +155,15 @@ fn cases(d: &Dir) -> Vec<Case> {
         "controller.k_p",
         true,
     );
+    let t = edit(CONFIG, "gradient =", "gradient = \"central\"");
+    put(
+        "unknown-gradient",
+        t.clone(),
+        PathBuf::new(),
+        line_of(&t, "gradient ="),
+        "controller.gradient",
+        true,
+    );
     let t = edit(
         CONFIG,
         "pose_mm_deg =",

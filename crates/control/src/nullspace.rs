@@ -20,7 +20,44 @@
 //!   acceleration. Total q̈ = a₀ + J̃₆·φ̈z, and φz integrates with constant acceleration.
 //!
 //! # Gradient and gains (eq. 28, Fig. 1)
-//! ∂h/∂φz by the two-evaluation quotient (h(x + Δx) − h(x))/Δφz. The joint-space gradient is
+//! ∂h/∂φz (y held) is computed one of two ways, [`ControllerParams::gradient`]
+//! (the step's phase `criterion_and_gradient`, exposed as
+//! [`NullspaceController::criterion_gradient_at`]):
+//! - [`GradientMethod::Quotient`] (the default, the authors'): the two-evaluation forward
+//!   quotient (h(x + Δx) − h(x))/Δφz with Δx = Δφz·e6, Δφz = `gradient_step_rad`: a second
+//!   IK-light evaluation and SVD per step. Its truncation error is ½h''Δφz — up to 2.5·10⁻⁴ of
+//!   max(|h'|, h) on the milling path at cond < 10⁴ (near optima, where h' → 0, that is most of
+//!   h'), growing like Δφz/distance towards a singularity. Where h(x) or h(x + Δx) is infinite
+//!   (numerically exactly singular) it takes a central difference over ±10³Δφz, or ∓10⁶/w
+//!   (w = 10³Δφz) from the one finite side, or 0 if both are infinite.
+//! - [`GradientMethod::Analytic`]: from the one SVD of M = J_x⁻¹ (U and V accumulated):
+//!   ∂h/∂φz = (∂σ₁·σ₆ − σ₁·∂σ₆)/σ₆² with ∂σᵢ = uᵢᵀ(∂M/∂φz)vᵢ
+//!   ([`cond6_with_derivative`]), and ∂M/∂φz in closed form from the leg geometry
+//!   ([`HexapodModel::jx_inv_dphiz`]: ∂R/∂φz = [R e_z]×R, so ṗᵢ = R e_z × R bᵢ,
+//!   u̇ᵢ = (I − uᵢuᵢᵀ)ṗᵢ/|lᵢ|, row i = (u̇ᵢᵀ, (ṗᵢ × uᵢ + R bᵢ × u̇ᵢ)ᵀT(φ)); T(φ) of the Cardan
+//!   rates does not depend on φz). It agrees with a central difference of h to ≤ 10⁻⁶ (relative
+//!   to max(|h'|, h·rad⁻¹)) and with the quotient once the latter's ½h''Δφz bias is removed
+//!   (tests `analytic_gradient_matches_quotient_and_central_difference_on_the_milling_path`,
+//!   `analytic_gradient_falls_back_to_the_quotient_at_the_singularity`).
+//!   **Singular points**: where the derivative is not defined — σ₁ or σ₆ repeated (relative gap
+//!   below
+//!   [`SINGULAR_GAP_MIN`](motiongen_kinematics::criteria::SINGULAR_GAP_MIN): σ_max and σ_min are only Lipschitz where two singular values
+//!   cross), σ₆ = 0 or an SVD that did not converge (h = ∞) — and where h ≥
+//!   [`ANALYTIC_COND_MAX`] (σ₆ is then rounding noise), the step takes the quotient above with
+//!   its fallbacks, so at a type-II singularity both settings give the same step. h itself is
+//!   the same σ₁/σ₆ in both to rounding (the SVD that also accumulates U and V rounds
+//!   differently in the last bits).
+//!
+//! The two trajectories agree to the printed figures of the paper tests (sweeps, Sec. 6.1
+//! cases, the Table 3 milling runs: same max cond per window, durations and final φz), but
+//! the analytic setting is not the default: on the un-scaled milling path with set3 it ends one
+//! velocity-limit recovery one sample later, so that one sample (q̇ 0.38 % over a passive joint's
+//! limit, inherited from the infeasible samples before it) is not flagged
+//! [`flags::TASK_INFEASIBLE`] and `milling_reference_and_settings` fails its exact count. The
+//! quotient with Δφz = 10⁻⁷, 5·10⁻⁷ or 2·10⁻⁶ moves the same count too (329, 329, 331 instead of
+//! 328 violations), all flagged.
+//!
+//! The joint-space gradient is
 //! `gradient_scale`·(∂h/∂φz)·J̃₆/‖J̃₆‖²: with [`GradientScale::Authors`] the factor is n_q (36),
 //! which is what the authors' element-wise division Δh/Δq_i amounts to after projection, so the
 //! paper's gains keep their meaning; [`GradientScale::MinimumNorm`] uses 1.
@@ -58,7 +95,7 @@
 //! [`NullspaceSpace::Auto`] uses it only while cond < threshold (the authors' `thresh_ns_qa`).
 
 use crate::interval::Interval;
-use motiongen_kinematics::criteria::limit_potential;
+use motiongen_kinematics::criteria::{cond6, cond6_with_derivative, limit_potential};
 use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose, JointLimitArrays, Vector36, NQ};
 use motiongen_kinematics::KinError;
 use nalgebra::{Matrix5, Matrix5x6, Matrix6, SMatrix, Vector5, Vector6};
@@ -147,6 +184,35 @@ pub enum GradientScale {
     MinimumNorm,
 }
 
+/// How ∂h/∂φz is computed (see the module docs, "Gradient and gains").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GradientMethod {
+    /// The authors' two-evaluation forward quotient (h(x + Δx) − h(x))/Δφz (eq. 28): a second
+    /// IK-light evaluation and SVD per step; O(Δφz) bias. The default.
+    Quotient,
+    /// (∂σ₁σ₆ − σ₁∂σ₆)/σ₆² with ∂σᵢ = uᵢᵀ(∂J_x⁻¹/∂φz)vᵢ from the one SVD of J_x⁻¹ and the
+    /// closed-form ∂J_x⁻¹/∂φz; the quotient where the derivative is not defined.
+    Analytic,
+}
+
+impl GradientMethod {
+    /// The config name ("quotient" | "analytic").
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Quotient => "quotient",
+            Self::Analytic => "analytic",
+        }
+    }
+    /// Parse a config name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "quotient" => Some(Self::Quotient),
+            "analytic" => Some(Self::Analytic),
+            _ => None,
+        }
+    }
+}
+
 /// Initial value of the stored velocity-level D term.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DTermStart {
@@ -173,6 +239,8 @@ pub struct ControllerParams {
     pub k_d_lim: f64,
     /// Δφz of the gradient quotient, rad.
     pub gradient_step_rad: f64,
+    /// How ∂h/∂φz is computed.
+    pub gradient: GradientMethod,
     /// Gradient scaling convention.
     pub gradient_scale: GradientScale,
     /// Nullspace joint space.
@@ -195,6 +263,7 @@ impl Default for ControllerParams {
             k_p_lim: 0.0,
             k_d_lim: 0.0,
             gradient_step_rad: 1e-6,
+            gradient: GradientMethod::Quotient,
             gradient_scale: GradientScale::Authors,
             space: NullspaceSpace::FullJoint,
             d_term_start: DTermStart::Current,
@@ -381,6 +450,11 @@ pub const POSITION_MARGIN: f64 = 1e-6;
 /// Above this cond(J_x⁻¹) the actuator-space scheme has no J_x to work with.
 pub const ACTUATOR_COND_MAX: f64 = 1e12;
 
+/// At and above this cond(J_x⁻¹) [`GradientMethod::Analytic`] uses the quotient: σ₆ carries a
+/// relative error of about ε·h (≈ 2·10⁻⁴ here), and at the singularity itself σ₆ is rounding
+/// noise; the quotient's fallbacks keep the authors' behaviour there.
+pub const ANALYTIC_COND_MAX: f64 = 1e12;
+
 /// The nullspace controller for a 6-UPS hexapod. Owns every buffer; `step` does not allocate.
 #[derive(Clone, Debug)]
 pub struct NullspaceController {
@@ -539,6 +613,58 @@ impl NullspaceController {
         (h, g)
     }
 
+    /// Phase "gradient": h = cond(J_x⁻¹) at `pose` and ∂h/∂φz by `params.gradient` (see the
+    /// module docs): analytic from the one SVD where the derivative is defined and
+    /// h < [`ANALYTIC_COND_MAX`], else the quotient with its fallbacks.
+    fn criterion_and_gradient(&self, pose: &HexapodPose) -> (f64, f64) {
+        let jinv = self.model.jx_inv(pose);
+        let h0 = match self.params.gradient {
+            GradientMethod::Analytic => {
+                let djinv = self.model.jx_inv_dphiz(pose);
+                match cond6_with_derivative(&jinv, &djinv) {
+                    (h0, Some(dh)) if h0 < ANALYTIC_COND_MAX => return (h0, dh),
+                    (h0, _) => h0,
+                }
+            }
+            GradientMethod::Quotient => cond6(&jinv),
+        };
+        (h0, self.quotient_gradient(&pose.x, h0))
+    }
+
+    /// ∂h/∂φz by the two-evaluation quotient (eq. 28) on the closed-form IK, h0 = h(x).
+    fn quotient_gradient(&self, x: &Vector6<f64>, h0: f64) -> f64 {
+        let step = self.params.gradient_step_rad;
+        let h_at = |phi_z: f64| {
+            let mut xx = *x;
+            xx[5] = phi_z;
+            self.model
+                .cond_at(&xx)
+                .map(|v| v.0)
+                .unwrap_or(f64::INFINITY)
+        };
+        let dh = (h_at(x[5] + step) - h0) / step;
+        if dh.is_finite() {
+            return dh;
+        }
+        // Numerically exactly singular here (h = ∞): the slope still points away from the
+        // singularity; take it from a wider central difference, or from the finite side.
+        let w = 1e3 * step;
+        let (hp, hm) = (h_at(x[5] + w), h_at(x[5] - w));
+        match (hp.is_finite(), hm.is_finite()) {
+            (true, true) => (hp - hm) / (2.0 * w),
+            (true, false) => -1e6 / w,
+            (false, true) => 1e6 / w,
+            (false, false) => 0.0,
+        }
+    }
+
+    /// h and ∂h/∂φz at the platform pose `x` exactly as [`Self::step`] computes them with the
+    /// configured [`GradientMethod`] (cold path: for tests, sweeps and diagnostics).
+    pub fn criterion_gradient_at(&self, x: &Vector6<f64>) -> Result<(f64, f64), StepError> {
+        let pose = self.model.ik(x)?;
+        Ok(self.criterion_and_gradient(&pose))
+    }
+
     /// One sample: setpoint in, command out. On error nothing is written and the state is kept.
     pub fn step(
         &mut self,
@@ -570,37 +696,11 @@ impl NullspaceController {
                 return Err(StepError::OutsideWorkspace);
             }
         }
-        let h0 = self.model.cond(&te.pose);
+        let (h0, dh) = self.criterion_and_gradient(&te.pose);
         let (h_lim, g_lim) = self.limit_potential(&q);
         let mut flags_out = 0u32;
         if h0 > 1e4 {
             flags_out |= flags::NEAR_SINGULAR;
-        }
-
-        // Gradient ∂h/∂φz by the two-evaluation quotient (eq. 28) on the closed-form IK.
-        let mut x1 = te.pose.x;
-        x1[5] += p.gradient_step_rad;
-        let h_at = |phi_z: f64| {
-            let mut xx = te.pose.x;
-            xx[5] = phi_z;
-            self.model
-                .cond_at(&xx)
-                .map(|v| v.0)
-                .unwrap_or(f64::INFINITY)
-        };
-        let h1 = h_at(x1[5]);
-        let mut dh = (h1 - h0) / p.gradient_step_rad;
-        if !dh.is_finite() {
-            // Numerically exactly singular here (h = ∞): the slope still points away from the
-            // singularity; take it from a wider central difference, or from the finite side.
-            let w = 1e3 * p.gradient_step_rad;
-            let (hp, hm) = (h_at(te.pose.x[5] + w), h_at(te.pose.x[5] - w));
-            dh = match (hp.is_finite(), hm.is_finite()) {
-                (true, true) => (hp - hm) / (2.0 * w),
-                (true, false) => -1e6 / w,
-                (false, true) => 1e6 / w,
-                (false, false) => 0.0,
-            };
         }
 
         let nn = te.nn.max(1e-300);

@@ -6,8 +6,8 @@
 //! per-step compute time. It does no file I/O: callers pass the text in and write results out.
 
 use crate::nullspace::{
-    ControllerParams, DTermStart, GradientScale, JointCommand, NullspaceController, NullspaceSpace,
-    PhiZReference, ReferenceGains, StepError, TaskSetpoint,
+    ControllerParams, DTermStart, GradientMethod, GradientScale, JointCommand, NullspaceController,
+    NullspaceSpace, PhiZReference, ReferenceGains, StepError, TaskSetpoint,
 };
 use crate::trajectory::{MultipointSCurve, SCurveParams};
 use motiongen_kinematics::hexapod::HexapodModel;
@@ -108,6 +108,10 @@ pub struct SettingSpec {
     /// "authors" (n_q) or "minimum_norm".
     #[serde(default = "default_gscale")]
     pub gradient_scale: String,
+    /// "quotient" (eq. 28, the authors') or "analytic" (from the one SVD); default: the
+    /// controller's default ([`ControllerParams::default`]).
+    #[serde(default = "default_gradient")]
+    pub gradient: String,
     /// false: the non-redundant reference (φz held).
     #[serde(default = "default_true")]
     pub redundancy: bool,
@@ -124,6 +128,9 @@ fn default_dstart() -> String {
 }
 fn default_gscale() -> String {
     "authors".into()
+}
+fn default_gradient() -> String {
+    ControllerParams::default().gradient.name().into()
 }
 fn default_true() -> bool {
     true
@@ -216,6 +223,12 @@ impl SettingSpec {
                 ))
             }
         };
+        let gradient = GradientMethod::from_name(&self.gradient).ok_or_else(|| {
+            format!(
+                "gradient must be quotient|analytic, got '{}'",
+                self.gradient
+            )
+        })?;
         let p = ControllerParams {
             dt_s,
             k_p: self.k_p,
@@ -226,6 +239,7 @@ impl SettingSpec {
             space,
             d_term_start,
             gradient_scale,
+            gradient,
             redundancy_enabled: self.redundancy,
             ..Default::default()
         };

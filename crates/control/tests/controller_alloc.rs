@@ -1,6 +1,6 @@
 //! `NullspaceController::step` allocates nothing after construction: a counting global
 //! allocator (counting only on this test's thread) around many steps, both nullspace spaces,
-//! static and moving tasks, including limit-active and rejected (NaN) steps.
+//! both gradients, static and moving tasks, including limit-active and rejected (NaN) steps.
 
 use motiongen_control::nullspace::*;
 use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
@@ -48,14 +48,18 @@ fn step_does_not_allocate() {
     let m2 = HexapodModel::parametric(0.6, 0.15, 0.1, HexapodLimits::ICINCO2021);
     let m1 = HexapodModel::icinco2021();
     let y61 = Vector5::new(0.05, 0.03, 0.6, 30.0 * DEG, -30.0 * DEG);
-    for space in [
+    for (space, gradient) in [
         NullspaceSpace::FullJoint,
         NullspaceSpace::Actuator,
         NullspaceSpace::Auto {
             cond_threshold: 1e3,
         },
-    ] {
+    ]
+    .into_iter()
+    .flat_map(|s| [(s, GradientMethod::Quotient), (s, GradientMethod::Analytic)])
+    {
         let params = ControllerParams {
+            gradient,
             k_p: 0.5,
             k_d: 0.03,
             k_v: 0.2,
@@ -84,6 +88,9 @@ fn step_does_not_allocate() {
         let _ = c1.hold_step(&TaskSetpoint::at_rest(y61), &mut out);
         ON.with(|c| c.set(false));
         let n = ALLOCS.load(Ordering::Relaxed);
-        assert_eq!(n, 0, "{space:?}: {n} allocations in steady state");
+        assert_eq!(
+            n, 0,
+            "{space:?} {gradient:?}: {n} allocations in steady state"
+        );
     }
 }

@@ -203,3 +203,52 @@ fn task_acceleration_equals_dense_eq20() {
         );
     }
 }
+
+#[test]
+fn analytic_gradient_falls_back_to_the_quotient_at_the_singularity() {
+    // At the type-II singularity (cond ≥ 1e12: σ₆ is rounding noise, ∂h/∂φz not defined) the
+    // analytic setting takes the quotient with its fallbacks: the same h, gradient and step as
+    // the authors' setting, and the controller still leaves. Away from it, the two differ (the
+    // analytic path is really used) by no more than the quotient's O(Δφz) bias.
+    use nalgebra::Vector6;
+    let m = HexapodModel::icinco2021();
+    let pq = ControllerParams {
+        gradient: GradientMethod::Quotient,
+        ..case1()
+    };
+    let pa = ControllerParams {
+        gradient: GradientMethod::Analytic,
+        ..case1()
+    };
+    let ca = NullspaceController::new(&m, &pa, 0.0).unwrap();
+    let cq = NullspaceController::new(&m, &pq, 0.0).unwrap();
+    let x_at = |phi_deg: f64| {
+        let y = y0();
+        Vector6::new(y[0], y[1], y[2], y[3], y[4], phi_deg * DEG)
+    };
+    let phi_sing = 33.836927885082815;
+    let (ha, ga) = ca.criterion_gradient_at(&x_at(phi_sing)).unwrap();
+    let (hq, gq) = cq.criterion_gradient_at(&x_at(phi_sing)).unwrap();
+    println!("at the singularity: h {ha:.3e}, dh/dphi_z analytic {ga:.6e} quotient {gq:.6e}");
+    assert!(ha >= ANALYTIC_COND_MAX);
+    assert_eq!((ha, ga.to_bits()), (hq, gq.to_bits()));
+    assert!(ga.is_finite());
+    let (mut oa, mut oq) = (JointCommand::default(), JointCommand::default());
+    let mut sa = NullspaceController::new(&m, &pa, phi_sing * DEG).unwrap();
+    let mut sq = NullspaceController::new(&m, &pq, phi_sing * DEG).unwrap();
+    let sp = TaskSetpoint::at_rest(y0());
+    assert_eq!(sa.step(&sp, &mut oa), sq.step(&sp, &mut oq));
+    assert_eq!(oa, oq);
+    // Close to it but below the threshold (cond 1.8e5 at the printed 33.8°) the analytic value
+    // is used; it agrees with a central difference to 1e-6 and with the quotient up to its bias.
+    for phi in [0.0, -25.0, 33.8, 60.0] {
+        let (h, ga) = ca.criterion_gradient_at(&x_at(phi)).unwrap();
+        let (_, gq) = cq.criterion_gradient_at(&x_at(phi)).unwrap();
+        let d = 1e-7;
+        let hc = |p: f64| m.cond_at(&x_at(phi + p / DEG)).unwrap().0;
+        let fd = (hc(d) - hc(-d)) / (2.0 * d);
+        println!("phi {phi}: h {h:.4} analytic {ga:.9e} central {fd:.9e} quotient {gq:.9e}");
+        assert_ne!(ga.to_bits(), gq.to_bits());
+        assert!((ga - fd).abs() <= 1e-6 * fd.abs().max(h), "{phi}");
+    }
+}

@@ -418,6 +418,30 @@ impl HexapodModel {
         j
     }
 
+    /// ∂J_x⁻¹/∂φz at `pose` with y = (r, φx, φy) held, closed form (for the analytic gradient
+    /// of h = cond(J_x⁻¹)). With R = Rx(φx)·Ry(φy)·Rz(φz), ∂R/∂φz = [ω_z]×·R with ω_z = R·e_z
+    /// (the platform's z axis, = T(φ)·e6), so for leg i with p = R·b_i, l = r + p − a_i, u = l/|l|:
+    /// ṗ = ω_z × p, u̇ = (I − u·uᵀ)·ṗ/|l|, and row i of ∂J_x⁻¹/∂φz is
+    /// (u̇ᵀ, (ṗ × u + p × u̇)ᵀ·T(φ)). T(φ) depends on φx and φy only, so it has no φz derivative:
+    /// the Cardan-rate convention of h enters only through the factor T(φ).
+    pub fn jx_inv_dphiz(&self, pose: &HexapodPose) -> Matrix6<f64> {
+        let wz = pose.r_platform.column(2).into_owned();
+        let mut j = Matrix6::zeros();
+        for i in 0..N_LEGS {
+            let (u, p) = (pose.u[i], pose.rb_m[i]);
+            let len = pose.q[6 * i + ACTUATED_IN_LEG];
+            let pd = wz.cross(&p);
+            let ud = (pd - u * u.dot(&pd)) / len;
+            let md = pd.cross(&u) + p.cross(&ud);
+            let rot = pose.t_rate.transpose() * md;
+            for c in 0..3 {
+                j[(i, c)] = ud[c];
+                j[(i, 3 + c)] = rot[c];
+            }
+        }
+        j
+    }
+
     /// The map from ẋ (Cardan rates) to the coupling-point twist (v_B, ω) of leg i:
     /// [[I, −[R·b_i]×·T], [0, T]].
     fn twist_map(pose: &HexapodPose, leg: usize) -> Matrix6<f64> {

@@ -307,3 +307,23 @@ fn phi_jacobian_time_derivatives_match_finite_differences() {
         assert!(((xp - xm) / (2.0 * h) - dx).amax() < 1e-6);
     }
 }
+
+#[test]
+fn jx_inverse_phi_z_derivative_matches_finite_differences() {
+    // ∂J_x⁻¹/∂φz (closed form, Cardan rates) against a central difference of J_x⁻¹ built from
+    // the IK at φz ± h.
+    let mut rng = Rng(21);
+    for m in models() {
+        for _ in 0..50 {
+            let x = random_pose(&mut rng);
+            let Ok(p) = m.ik(&x) else { continue };
+            let h = 1e-6;
+            let (mut xp, mut xm) = (x, x);
+            xp[5] += h;
+            xm[5] -= h;
+            let fd = (m.jx_inv(&m.ik(&xp).unwrap()) - m.jx_inv(&m.ik(&xm).unwrap())) / (2.0 * h);
+            let d = m.jx_inv_dphiz(&p);
+            assert!((d - fd).amax() < 1e-8, "{}", (d - fd).amax());
+        }
+    }
+}
