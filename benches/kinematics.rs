@@ -10,7 +10,7 @@ mod common;
 
 use common::{pose, y_sec61, Rng, DEG};
 use criterion::{criterion_group, criterion_main, Criterion};
-use motiongen_kinematics::criteria::cond6;
+use motiongen_kinematics::criteria::{cond6, cond6_with_derivative};
 use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose};
 use motiongen_kinematics::serial::SerialModel;
 use nalgebra::{Matrix6, Vector6};
@@ -137,6 +137,24 @@ fn criteria(c: &mut Criterion) {
     };
     g.bench_function("cond6_svd", |b| {
         b.iter(|| black_box(cond6(black_box(&js[next()]))))
+    });
+    // The analytic gradient's SVD (U and V accumulated) and its two directional derivatives,
+    // beside the pieces it replaces in the quotient (cond6 above, and `cond_at` of a pose).
+    let djs: Vec<Matrix6<f64>> = poses.iter().map(|p| m.jx_inv_dphiz(p)).collect();
+    g.bench_function("cond6_with_derivative", |b| {
+        b.iter(|| {
+            let k = next();
+            black_box(cond6_with_derivative(black_box(&js[k]), black_box(&djs[k])))
+        })
+    });
+    g.bench_function("svd_u_v", |b| {
+        b.iter(|| black_box(black_box(&js[next()]).try_svd(true, true, f64::EPSILON, 200)))
+    });
+    g.bench_function("svd_v_only", |b| {
+        b.iter(|| black_box(black_box(&js[next()]).try_svd(false, true, f64::EPSILON, 200)))
+    });
+    g.bench_function("jx_inv_dphiz", |b| {
+        b.iter(|| black_box(m.jx_inv_dphiz(black_box(&poses[next()]))))
     });
     g.bench_function("cond_gram_symmetric_eigen", |b| {
         b.iter(|| {

@@ -14,7 +14,11 @@
 //!   `config/robots/hexapod_icinco2021_traj.toml`), 63.1 s, 63 101 samples of 1 ms. The full
 //!   joint-space controller runs once per Table 3 setting (set1..set4, pooled into
 //!   `hexapod_full`) and once for the non-redundant reference (`ref`, φz held); the actuator-space
-//!   variant (`NullspaceSpace::Actuator`) runs with setting set1.
+//!   variant (`NullspaceSpace::Actuator`) runs with setting set1. Every Table 3 setting runs
+//!   twice in a row, with the default gradient ([`ControllerParams::default`]`.gradient`) and
+//!   with the other one (`quotient` | `analytic`, `crates/control/src/nullspace.rs`), and the
+//!   pooled medians and p99 are compared as analytic / quotient from the same run. The
+//!   actuator-space, reference and UR5 runs use the default.
 //! - UR5: no paper trajectory exists for it, so [`ur5_trajectory`] builds a comparable one: the
 //!   shape of the milling bezel (a 250 mm × 200 mm rectangle around the start pose, the tool
 //!   tilted 30° to one side along each edge, the tilt changed at rest at the corners; 45° as in
@@ -48,7 +52,8 @@
 //! the controller steps per cycle (counted), and the goal (worst-case median ≤ 250 µs).
 
 use motiongen_control::nullspace::{
-    ControllerParams, JointCommand, NullspaceController, NullspaceSpace, TaskSetpoint,
+    ControllerParams, GradientMethod, JointCommand, NullspaceController, NullspaceSpace,
+    TaskSetpoint,
 };
 use motiongen_control::scenario::{parse_scenario, ScenarioFile, TaskTrajectory};
 use motiongen_control::serial_controller::{SerialCommand, SerialNullspaceController};
@@ -366,13 +371,20 @@ fn print_run(label: &str, r: &mut Run, paper_us: f64) {
 /// and is reported with the samples it completed, the time and the error.
 pub fn bench_step(json_out: bool) -> Result<(), String> {
     let (s, model, traj) = milling()?;
+    let default_gradient = ControllerParams::default().gradient;
+    let other_gradient = match default_gradient {
+        GradientMethod::Quotient => GradientMethod::Analytic,
+        GradientMethod::Analytic => GradientMethod::Quotient,
+    };
     let mut full: Vec<Run> = Vec::new();
+    let mut full_other: Vec<Run> = Vec::new();
     let mut reference: Option<Run> = None;
     let mut set1: Option<(ControllerParams, f64)> = None;
     for st in &s.settings {
         let p = st.params(s.dt_s)?;
         let p = ControllerParams {
             space: NullspaceSpace::FullJoint,
+            gradient: default_gradient,
             ..p
         };
         let phi0 = st.phi_z0_deg * DEG;
@@ -385,6 +397,12 @@ pub fn bench_step(json_out: bool) -> Result<(), String> {
             set1 = Some((p, phi0));
         }
         full.push(r);
+        // The other gradient right after, on the same setting: side by side in one run.
+        let po = ControllerParams {
+            gradient: other_gradient,
+            ..p
+        };
+        full_other.push(run_hexapod(&st.name, &model, &traj, &po, phi0)?);
     }
     let (p1, phi1) = set1.ok_or("milling scenario has no setting 'set1'")?;
     let act_params = ControllerParams {
@@ -394,25 +412,46 @@ pub fn bench_step(json_out: bool) -> Result<(), String> {
     let mut actuator = run_hexapod("actuator set1", &model, &traj, &act_params, phi1)?;
     let (mut ur5, ur5_duration_s) = run_ur5()?;
 
-    let mut pooled = Run {
+    let pool = |runs: &[Run]| Run {
         label: "all Table 3".into(),
-        ns: full.iter().flat_map(|r| r.ns.iter().copied()).collect(),
-        planned: full.iter().map(|r| r.planned).sum(),
-        failure: full.iter().find_map(|r| r.failure),
+        ns: runs.iter().flat_map(|r| r.ns.iter().copied()).collect(),
+        planned: runs.iter().map(|r| r.planned).sum(),
+        failure: runs.iter().find_map(|r| r.failure),
     };
+    let mut pooled = pool(&full);
+    let mut pooled_other = pool(&full_other);
     let full_stats = pooled.stats();
+    let other_stats = pooled_other.stats();
+    // Analytic / quotient, whichever is the default.
+    let (an, qu) = match default_gradient {
+        GradientMethod::Analytic => (&full_stats, &other_stats),
+        GradientMethod::Quotient => (&other_stats, &full_stats),
+    };
+    let (ratio_median, ratio_p99) = (an.median_us / qu.median_us, an.p99_us / qu.p99_us);
     full.sort_by(|a, b| a.label.cmp(&b.label));
+    full_other.sort_by(|a, b| a.label.cmp(&b.label));
 
     if json_out {
         let mut by_setting = serde_json::Map::new();
         for r in &mut full {
             by_setting.insert(r.label.clone(), r.json(PAPER_STEP_US));
         }
+        let mut by_setting_other = serde_json::Map::new();
+        for r in &mut full_other {
+            by_setting_other.insert(r.label.clone(), r.json(PAPER_STEP_US));
+        }
         let v = json!({
+            "gradient": default_gradient.name(),
             "hexapod_full": pooled.json(PAPER_STEP_US),
             "hexapod_actuator": actuator.json(PAPER_STEP_US),
             "ur5": ur5.json(PAPER_STEP_US),
             "hexapod_full_by_setting": by_setting,
+            "hexapod_full_other_gradient": {
+                "gradient": other_gradient.name(),
+                "all": pooled_other.json(PAPER_STEP_US),
+                "by_setting": by_setting_other,
+            },
+            "analytic_over_quotient": {"median": ratio_median, "p99": ratio_p99},
             "hexapod_reference_nonredundant":
                 reference.as_mut().map(|r| r.json(PAPER_STEP_NONREDUNDANT_US)),
             "trajectory_s": {"hexapod": traj.duration_s(), "ur5": ur5_duration_s},
@@ -423,9 +462,11 @@ pub fn bench_step(json_out: bool) -> Result<(), String> {
     }
     println!(
         "per-step compute time (Instant around each step), hexapod: Sec. 6.2 milling, {:.1} s; \
-         UR5: bezel-shaped path, {:.1} s; 1 ms samples",
+         UR5: bezel-shaped path, {:.1} s; 1 ms samples; gradient (default) {}, {} beside it",
         traj.duration_s(),
-        ur5_duration_s
+        ur5_duration_s,
+        default_gradient.name(),
+        other_gradient.name()
     );
     println!(
         "{:<30} {:>7} {:>8} {:>8} {:>8} {:>9} {:>6} {:>10}",
@@ -436,12 +477,22 @@ pub fn bench_step(json_out: bool) -> Result<(), String> {
         print_run(&label, r, PAPER_STEP_US);
     }
     print_run("hexapod full (all Table 3)", &mut pooled, PAPER_STEP_US);
+    for r in &mut full_other {
+        let label = format!("  {} {}", other_gradient.name(), r.label);
+        print_run(&label, r, PAPER_STEP_US);
+    }
+    let label = format!("  {} (all Table 3)", other_gradient.name());
+    print_run(&label, &mut pooled_other, PAPER_STEP_US);
     print_run("hexapod actuator set1", &mut actuator, PAPER_STEP_US);
     if let Some(r) = &mut reference {
         print_run("hexapod ref (vs 0.20 ms)", r, PAPER_STEP_NONREDUNDANT_US);
     }
     print_run("ur5", &mut ur5, PAPER_STEP_US);
     let verdict = |ok: bool| if ok { "met" } else { "missed" };
+    println!(
+        "hexapod full, analytic / quotient gradient (same run): median {ratio_median:.3}, \
+         p99 {ratio_p99:.3} (issue 14 goal for the whole step: <= 0.5)"
+    );
     println!(
         "goal hexapod full: median <= 10 us ({}), worst <= 50 us ({}); this VM loses up to ~20 ms \
          at times, so compare the worst case with cyclictest in the same run",
