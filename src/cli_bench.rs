@@ -15,10 +15,12 @@
 //!   joint-space controller runs once per Table 3 setting (set1..set4, pooled into
 //!   `hexapod_full`) and once for the non-redundant reference (`ref`, φz held); the actuator-space
 //!   variant (`NullspaceSpace::Actuator`) runs with setting set1. Every Table 3 setting runs
-//!   twice in a row, with the default gradient ([`ControllerParams::default`]`.gradient`) and
-//!   with the other one (`quotient` | `analytic`, `crates/control/src/nullspace.rs`), and the
-//!   pooled medians and p99 are compared as analytic / quotient from the same run. The
-//!   actuator-space, reference and UR5 runs use the default.
+//!   with the default gradient ([`ControllerParams::default`]`.gradient`) and, interleaved
+//!   sample by sample with it (two controllers, the same setpoints, the order swapped every
+//!   sample, so that the machine's load drifts over both alike), with the other one
+//!   (`quotient` | `analytic`, `crates/control/src/nullspace.rs`); the pooled medians and p99
+//!   are compared as analytic / quotient. The actuator-space, reference and UR5 runs use the
+//!   default.
 //! - UR5: no paper trajectory exists for it, so [`ur5_trajectory`] builds a comparable one: the
 //!   shape of the milling bezel (a 250 mm × 200 mm rectangle around the start pose, the tool
 //!   tilted 30° to one side along each edge, the tilt changed at rest at the corners; 45° as in
@@ -217,6 +219,49 @@ fn run_hexapod(
     })
 }
 
+/// [`run_hexapod`] for two parameter sets side by side: both controllers step the same
+/// setpoint sequence, alternating sample by sample (the order swapped every sample), so that
+/// the machine's load drifts over both alike. A controller whose step fails stops there; the
+/// other goes on.
+fn run_hexapod_pair(
+    label: &str,
+    model: &HexapodModel,
+    traj: &TaskTrajectory,
+    params: [&ControllerParams; 2],
+    phi_z0_rad: f64,
+) -> Result<[Run; 2], String> {
+    let mk = |p: &ControllerParams| {
+        NullspaceController::new(model, p, phi_z0_rad)
+            .map_err(|e| format!("{label}: {}", e.describe()))
+    };
+    let mut c = [mk(params[0])?, mk(params[1])?];
+    let dt_s = params[0].dt_s;
+    let n = (traj.duration_s() / dt_s).round() as usize + 1;
+    let sps: Vec<TaskSetpoint> = (0..n).map(|k| traj.sample(k as f64 * dt_s).0).collect();
+    let mut runs = [0, 1].map(|_| Run {
+        label: label.into(),
+        ns: Vec::with_capacity(n),
+        planned: n,
+        failure: None,
+    });
+    let mut out = JointCommand::default();
+    for (k, sp) in sps.iter().enumerate() {
+        for j in [k % 2, 1 - k % 2] {
+            if runs[j].failure.is_some() {
+                continue;
+            }
+            let t0 = Instant::now();
+            let r = c[j].step(sp, &mut out);
+            let dt = t0.elapsed();
+            match r {
+                Ok(_) => runs[j].ns.push(dt.as_nanos() as u64),
+                Err(e) => runs[j].failure = Some((k as f64 * dt_s, e.describe())),
+            }
+        }
+    }
+    Ok(runs)
+}
+
 /// The UR5 model of the benchmark: manufacturer's DH with the angled tool (see module docs).
 pub fn ur5_bench_model() -> SerialModel {
     let mut m = SerialModel::ur5();
@@ -388,21 +433,21 @@ pub fn bench_step(json_out: bool) -> Result<(), String> {
             ..p
         };
         let phi0 = st.phi_z0_deg * DEG;
-        let r = run_hexapod(&st.name, &model, &traj, &p, phi0)?;
         if !p.redundancy_enabled {
-            reference = Some(r);
+            reference = Some(run_hexapod(&st.name, &model, &traj, &p, phi0)?);
             continue;
         }
         if st.name == "set1" {
             set1 = Some((p, phi0));
         }
-        full.push(r);
-        // The other gradient right after, on the same setting: side by side in one run.
+        // The other gradient interleaved sample by sample: side by side in one run.
         let po = ControllerParams {
             gradient: other_gradient,
             ..p
         };
-        full_other.push(run_hexapod(&st.name, &model, &traj, &po, phi0)?);
+        let [r, ro] = run_hexapod_pair(&st.name, &model, &traj, [&p, &po], phi0)?;
+        full.push(r);
+        full_other.push(ro);
     }
     let (p1, phi1) = set1.ok_or("milling scenario has no setting 'set1'")?;
     let act_params = ControllerParams {
