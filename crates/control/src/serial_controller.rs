@@ -23,8 +23,16 @@
 //!    [`COND_FALLBACK`] or the solve fails, n is the right singular vector of Ψ_q (padded to
 //!    6 × 6, bounded SVD) for the zero singular value. N = I − Ψ_q^#Ψ_q = n·nᵀ, so every
 //!    projection is a dot product and the nullspace acceleration is q̈_N = n·α with one scalar α.
-//! 4. **Gradient** of h = cond(J_x) ([`cond6`]) by the two-evaluation quotient (eq. 16/28):
-//!    ∂h/∂φz ≈ (h(q + J_x⁻¹Δx) − h(q))/Δφz with Δx = Δφz·e6. With J₆ = J_x⁻¹e6 the joint-space
+//! 4. **Gradient** of h = cond(J_x) ([`cond6`]), as [`ControllerParams::gradient`] says
+//!    ([`GradientMethod`], the same two as the hexapod's, see [`crate::nullspace`]): by the
+//!    two-evaluation quotient (eq. 16/28) ∂h/∂φz ≈ (h(q + J_x⁻¹Δx) − h(q))/Δφz with
+//!    Δx = Δφz·e6; or analytically from the one SVD of J_x, ∂σᵢ = uᵢᵀ(∂J_x/∂φz)vᵢ with
+//!    ∂J_x/∂φz = J̇_x(q, J₆) ([`SerialModel::jacobian_x_and_dot`]: along the self-motion φ̇ = e6,
+//!    so the Cardan-rate matrix has no derivative there), falling back to the quotient where
+//!    the derivative is not defined (repeated σ₁ or σ₆, h = ∞ or ≥
+//!    [`ANALYTIC_COND_MAX`](crate::nullspace::ANALYTIC_COND_MAX), no J₆: the SVD fallback of
+//!    step 3). Tested against a central difference and the quotient
+//!    (`analytic_gradient_matches_quotient_and_central_difference`). With J₆ = J_x⁻¹e6 the joint-space
 //!    gradient is `gradient_scale`·(∂h/∂φz)·J₆/‖J₆‖², exactly as the hexapod controller:
 //!    [`GradientScale::Authors`] = n_q = 6 (what the authors' element-wise Δh/Δq_i amounts to
 //!    after projection, so the paper's gains keep their meaning), [`GradientScale::MinimumNorm`]
@@ -78,13 +86,13 @@
 //! something to optimise.
 
 use crate::interval::Interval;
-use motiongen_kinematics::criteria::{cond6, limit_potential};
+use motiongen_kinematics::criteria::{cond6, cond6_with_derivative, limit_potential};
 use motiongen_kinematics::serial::{SerialError, SerialModel, N_JOINTS};
 use nalgebra::{Cholesky, Matrix5, Matrix5x6, Matrix6, Vector5, Vector6, U5};
 
 use crate::nullspace::{
-    flags, ControllerParams, DTermStart, GradientScale, ParamError, StepError, StepStatus,
-    TaskSetpoint,
+    flags, ControllerParams, DTermStart, GradientMethod, GradientScale, ParamError, StepError,
+    StepStatus, TaskSetpoint, ANALYTIC_COND_MAX,
 };
 
 /// Newton iterations per sample (the prediction is O(dt³) off the manifold: 1–2 suffice).
@@ -358,6 +366,61 @@ impl SerialNullspaceController {
         (h, g)
     }
 
+    /// h = cond(J_x) and, with [`GradientMethod::Analytic`], ∂h/∂φz from the same SVD along
+    /// J₆ = J_x⁻¹e6 ([`cond6_with_derivative`] with ∂J_x/∂φz = J̇_x(q, J₆)); None where that is
+    /// not defined (see [`crate::nullspace`]), J₆ does not exist or h ≥ [`ANALYTIC_COND_MAX`].
+    fn criterion(&self, q: &Vector6<f64>, jx: &Matrix6<f64>) -> (f64, Option<f64>) {
+        if self.params.gradient == GradientMethod::Analytic {
+            let j6 = jx.lu().solve(&Vector6::ith(5, 1.0));
+            if let Some(Ok((_, djx))) = j6.map(|j6| self.model.jacobian_x_and_dot(q, &j6)) {
+                let (h, d) = cond6_with_derivative(jx, &djx);
+                return (h, d.filter(|_| h < ANALYTIC_COND_MAX));
+            }
+        }
+        (cond6(jx), None)
+    }
+
+    /// ∂h/∂φz by the two-evaluation quotient (eq. 16/28) along Δq = J₆Δφz (= n·‖J₆‖Δφz); in the
+    /// SVD fallback (no J₆) along Δq = n·Δφz. 0 where h is not finite.
+    fn quotient_gradient(
+        &self,
+        q: &Vector6<f64>,
+        n: &Vector6<f64>,
+        j6_norm: Option<f64>,
+        h0: f64,
+    ) -> f64 {
+        let step = self.params.gradient_step_rad;
+        let dq = n * (step * j6_norm.unwrap_or(1.0));
+        let h1 = self
+            .model
+            .jacobian_x(&(q + dq))
+            .map(|j| cond6(&j))
+            .unwrap_or(f64::INFINITY);
+        let dh = (h1 - h0) / step;
+        if dh.is_finite() {
+            dh
+        } else {
+            0.0
+        }
+    }
+
+    /// h and ∂h/∂φz at joint configuration `q` (on the task manifold of `y`) exactly as
+    /// [`Self::step`] computes them with the configured gradient (cold path: for tests).
+    pub fn criterion_gradient_at(
+        &self,
+        q: &Vector6<f64>,
+        y: &Vector5<f64>,
+    ) -> Result<(f64, f64), StepError> {
+        let jx = self.model.jacobian_x(q).map_err(kin)?;
+        let tj = TaskJacobian::new(self.model.psi_q(q, y).map_err(kin)?)?;
+        let (h0, dh_analytic) = self.criterion(q, &jx);
+        let (n, j6_norm) = self.nullspace_direction(&jx, &tj.psi_q, h0)?;
+        Ok(match (dh_analytic, j6_norm) {
+            (Some(d), Some(_)) => (h0, d),
+            _ => (h0, self.quotient_gradient(q, &n, j6_norm, h0)),
+        })
+    }
+
     /// One sample: setpoint in, command out. On error nothing is written and the state is kept.
     pub fn step(
         &mut self,
@@ -400,7 +463,7 @@ impl SerialNullspaceController {
         // 3. Criterion, nullspace direction, gradient (eq. 16/28).
         let jx = self.model.jacobian_x(&q).map_err(kin)?;
         let jdx_qd = self.model.jdot_x_qdot(&q, &qd).map_err(kin)?;
-        let h0 = cond6(&jx);
+        let (h0, dh_analytic) = self.criterion(&q, &jx);
         let (n, j6_norm) = self.nullspace_direction(&jx, &tj.psi_q, h0)?;
         let psi_q_dot_n = self
             .model
@@ -410,18 +473,10 @@ impl SerialNullspaceController {
         if h0 >= COND_NEAR_SINGULAR || j6_norm.is_none() {
             flags_out |= flags::NEAR_SINGULAR;
         }
-        let step = p.gradient_step_rad;
-        // Δq = J₆Δφz (= n·‖J₆‖Δφz); in the fallback Δq = n·Δφz.
-        let dq = n * (step * j6_norm.unwrap_or(1.0));
-        let h1 = self
-            .model
-            .jacobian_x(&(q + dq))
-            .map(|j| cond6(&j))
-            .unwrap_or(f64::INFINITY);
-        let mut dh = (h1 - h0) / step;
-        if !dh.is_finite() {
-            dh = 0.0;
-        }
+        let dh = match (dh_analytic, j6_norm) {
+            (Some(d), Some(_)) => d,
+            _ => self.quotient_gradient(&q, &n, j6_norm, h0),
+        };
         // ∂h/∂s along the unit n.
         let g_n = dh / j6_norm.unwrap_or(1.0);
         let (h_lim, g_lim) = self.limit_potential(&q);

@@ -457,3 +457,80 @@ fn leaves_a_wrist_singularity_with_the_papers_gain_sets() {
 }
 
 const Q5_NEAR_SINGULAR: f64 = 1e-3;
+
+#[test]
+fn analytic_gradient_matches_quotient_and_central_difference() {
+    // Random UR5 configurations (angled tool), cond(J_x) < 1e4: ∂h/∂φz from the one SVD and
+    // J̇_x(q, J₆) against a (Richardson-extrapolated) central difference of h along J₆ = J_x⁻¹e6 (the tangent of the
+    // self-motion per unit φz: the curvature terms cancel in a central difference) and against
+    // the quotient once its ½h''Δφz bias is removed; both relative to max(|h'|, h·1/rad).
+    use motiongen_control::nullspace::GradientMethod;
+    let m = ur5_angled_tool();
+    let pa = ControllerParams {
+        gradient: GradientMethod::Analytic,
+        ..params()
+    };
+    let pq = ControllerParams {
+        gradient: GradientMethod::Quotient,
+        ..pa
+    };
+    let ca = SerialNullspaceController::new(&m, &pa, &q_start()).unwrap();
+    let cq = SerialNullspaceController::new(&m, &pq, &q_start()).unwrap();
+    let mut seed = 14u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    let h_of = |q: &Vector6<f64>| cond6(&m.jacobian_x(q).unwrap());
+    let (mut n, mut max_fd, mut max_q, mut max_qb) = (0, 0.0f64, 0.0f64, 0.0f64);
+    let mut steep = 0;
+    while n < 1000 {
+        let q = Vector6::from_fn(|_, _| std::f64::consts::PI * rnd());
+        let x = m.fk_x(&q);
+        if x[4].cos() < 0.1 {
+            continue;
+        }
+        let Ok(jx) = m.jacobian_x(&q) else { continue };
+        if cond6(&jx) >= 1e4 {
+            continue;
+        }
+        let y = task_of(&x);
+        let (ha, ga) = ca.criterion_gradient_at(&q, &y).unwrap();
+        let (hq, gq) = cq.criterion_gradient_at(&q, &y).unwrap();
+        assert!((ha - hq).abs() <= 1e-13 * ha);
+        let j6 = jx.lu().solve(&Vector6::ith(5, 1.0)).unwrap();
+        // Central difference with one Richardson step (the arm comes within ~1e-3 rad of a
+        // singularity along phi_z at cond < 1e4, where the plain central difference's own
+        // truncation error alone is ~1e-6 of h').
+        let d = 1e-6;
+        let (hp, hm) = (h_of(&(q + j6 * d)), h_of(&(q - j6 * d)));
+        let (hp2, hm2) = (h_of(&(q + j6 * (0.5 * d))), h_of(&(q - j6 * (0.5 * d))));
+        let fd = (4.0 * (hp2 - hm2) / d - (hp - hm) / (2.0 * d)) / 3.0;
+        let scale = fd.abs().max(ha);
+        let e_fd = (ga - fd).abs() / scale;
+        assert!(e_fd <= 1e-6, "q {q:?} h {ha} analytic {ga} central {fd}");
+        // The quotient: h' + ½h''Δφz + h'''Δφz²/6 + …; with the first-order bias removed the
+        // rest is ~(Δφz·h''/h')² of h', asserted where that is below 1e-7 (not within
+        // ~3000 Δφz of a singularity), counted otherwise.
+        let h2 = (hp - 2.0 * hq + hm) / (d * d);
+        let bias = 0.5 * h2 * pa.gradient_step_rad;
+        let e_qb = (ga + bias - gq).abs() / scale;
+        if (h2 * pa.gradient_step_rad / ga).abs() < 3e-4 {
+            assert!(e_qb <= 1e-6, "q {q:?} h {ha} analytic {ga} quotient {gq}");
+            max_qb = max_qb.max(e_qb);
+        } else {
+            steep += 1;
+        }
+        max_fd = max_fd.max(e_fd);
+        max_q = max_q.max((ga - gq).abs() / scale);
+        n += 1;
+    }
+    println!(
+        "{n} UR5 configurations (cond < 1e4): max |analytic - central|/scale {max_fd:.2e}, \
+         |analytic - quotient|/scale {max_q:.2e}, analytic + ½h''Δφz vs quotient {max_qb:.2e} \
+         ({steep} steep configurations not compared with the quotient)"
+    );
+    assert!(steep < n / 10);
+}

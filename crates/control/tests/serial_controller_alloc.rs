@@ -6,7 +6,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use motiongen_control::nullspace::{ControllerParams, TaskSetpoint};
+use motiongen_control::nullspace::{ControllerParams, GradientMethod, TaskSetpoint};
 use motiongen_control::serial_controller::{SerialCommand, SerialNullspaceController};
 use motiongen_kinematics::serial::SerialModel;
 use nalgebra::{Isometry3, Vector3, Vector5, Vector6};
@@ -48,6 +48,12 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn step_does_not_allocate() {
+    for gradient in [GradientMethod::Quotient, GradientMethod::Analytic] {
+        step_does_not_allocate_with(gradient);
+    }
+}
+
+fn step_does_not_allocate_with(gradient: GradientMethod) {
     let mut m = SerialModel::ur5();
     m.tool = Isometry3::new(Vector3::new(0.0, 0.0, 0.1), Vector3::new(0.0, 0.5, 0.0));
     let q0 = Vector6::new(0.05, -1.3, 1.9, -2.0, -0.4, 1.35);
@@ -59,6 +65,7 @@ fn step_does_not_allocate() {
         k_p: 1.0,
         k_d: 0.5,
         k_v: 0.8,
+        gradient,
         ..Default::default()
     };
     let Ok(mut c) = SerialNullspaceController::new(&m, &p, &q0) else {
@@ -90,5 +97,5 @@ fn step_does_not_allocate() {
     COUNTING.with(|c| c.set(false));
     assert!(with_box > after && *b == after);
     assert_eq!(failures, 0);
-    assert_eq!(after - before, 0, "step allocated");
+    assert_eq!(after - before, 0, "step allocated ({gradient:?})");
 }

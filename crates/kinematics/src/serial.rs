@@ -454,6 +454,30 @@ impl SerialModel {
         Ok(j)
     }
 
+    /// J_x and its derivative J̇_x = dJ_x/dt along `qd`, closed form: the linear rows are
+    /// J̇_v; with J_x,ω = T⁻¹J_ω and d(T⁻¹)/dt = −T⁻¹ṪT⁻¹ the angular rows are
+    /// T⁻¹·(J̇_ω − Ṫ(φ, φ̇)·J_x,ω), φ̇ = J_x,ω·q̇. Along the self-motion q̇ = J_x⁻¹e6 (φ̇ = e6, and
+    /// Ṫ depends on φ̇x, φ̇y only) this is ∂J_x/∂φz with Ṫ = 0: the analytic gradient of
+    /// cond(J_x) along the redundancy.
+    pub fn jacobian_x_and_dot(
+        &self,
+        q: &Vector6<f64>,
+        qd: &Vector6<f64>,
+    ) -> Result<(Matrix6<f64>, Matrix6<f64>), SerialError> {
+        let f = self.joint_frames(q);
+        let phi = matrix_to_cardan_xyz(&f.rot_tool);
+        let t_inv = cardan_rate_matrix_inv(&phi)?;
+        let mut j = Self::jacobian_geo_of(&f);
+        let jw = t_inv * j.fixed_view::<3, 6>(3, 0);
+        j.fixed_view_mut::<3, 6>(3, 0).copy_from(&jw);
+        let mut jd = Self::jacobian_geo_dot_of(&f, qd);
+        let phid = jw * qd;
+        let td = cardan_rate_matrix_dot(&phi, &phid);
+        let jwd = t_inv * (jd.fixed_view::<3, 6>(3, 0) - td * jw);
+        jd.fixed_view_mut::<3, 6>(3, 0).copy_from(&jwd);
+        Ok((j, jd))
+    }
+
     /// J̇_x·q̇ in closed form: the linear part of J̇_geo·q̇, and for the angles
     /// d/dt(T⁻¹ω) = T⁻¹·(ω̇ − Ṫ(φ, φ̇)·φ̇) with φ̇ = T⁻¹ω and ω̇ = J̇_ω·q̇ (at q̈ = 0).
     pub fn jdot_x_qdot(
@@ -971,6 +995,28 @@ mod tests {
                     TOL_FD,
                     "J_x dot qd",
                 );
+            }
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn jacobian_x_dot_matches_finite_differences() -> Res {
+        let mut rng = Rng(44);
+        for m in test_models() {
+            for _ in 0..N_SAMPLES {
+                let q = rng.vec::<6>(-PI, PI);
+                if m.fk_x(&q)[4].cos() < 0.05 {
+                    continue;
+                }
+                let qd = rng.vec::<6>(-3.0, 3.0);
+                let jxd_fd = fd(|t| {
+                    m.jacobian_x(&(q + qd * t))
+                        .unwrap_or_else(|_| Matrix6::zeros())
+                });
+                let (j, jd) = m.jacobian_x_and_dot(&q, &qd)?;
+                assert_close(&j, &m.jacobian_x(&q)?, 0.0, "J_x");
+                assert_close(&jd, &jxd_fd, TOL_FD, "J_x dot");
             }
         }
         Ok(())
