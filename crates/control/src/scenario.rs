@@ -608,3 +608,37 @@ pub fn simulate_setting(
 pub fn pose_of(sp: &TaskSetpoint, phi_z_rad: f64) -> Vector6<f64> {
     Vector6::new(sp.y[0], sp.y[1], sp.y[2], sp.y[3], sp.y[4], phi_z_rad)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MILLING: &str = include_str!("../../../config/scenarios/milling_bezel.toml");
+
+    fn with_set1_line(line: &str) -> String {
+        MILLING.replacen(
+            "name = \"set1\"\n",
+            &format!("name = \"set1\"\n{line}\n"),
+            1,
+        )
+    }
+
+    #[test]
+    fn gradient_is_parsed_and_defaults_to_the_controllers() {
+        let set1 = |s: &ScenarioFile| {
+            let st = s.settings.iter().find(|x| x.name == "set1").unwrap();
+            st.params(s.dt_s).unwrap().gradient
+        };
+        let s = parse_scenario(MILLING, "m.toml").unwrap();
+        assert_eq!(set1(&s), ControllerParams::default().gradient);
+        let s = parse_scenario(&with_set1_line("gradient = \"analytic\""), "m.toml").unwrap();
+        assert_eq!(set1(&s), GradientMethod::Analytic);
+        let s = parse_scenario(&with_set1_line("gradient = \"quotient\""), "m.toml").unwrap();
+        assert_eq!(set1(&s), GradientMethod::Quotient);
+        let e = parse_scenario(&with_set1_line("gradient = \"central\""), "m.toml").unwrap_err();
+        assert!(
+            e.0.contains("gradient must be quotient|analytic, got 'central'"),
+            "{e}"
+        );
+    }
+}
