@@ -6,8 +6,8 @@
 //! per-step compute time. It does no file I/O: callers pass the text in and write results out.
 
 use crate::nullspace::{
-    ControllerParams, DTermStart, GradientScale, JointCommand, NullspaceController, NullspaceSpace,
-    PhiZReference, ReferenceGains, StepError, TaskSetpoint,
+    ControllerParams, DTermStart, GradientMethod, GradientScale, JointCommand, NullspaceController,
+    NullspaceSpace, PhiZReference, ReferenceGains, StepError, TaskSetpoint,
 };
 use crate::trajectory::{MultipointSCurve, SCurveParams};
 use motiongen_kinematics::hexapod::HexapodModel;
@@ -108,6 +108,10 @@ pub struct SettingSpec {
     /// "authors" (n_q) or "minimum_norm".
     #[serde(default = "default_gscale")]
     pub gradient_scale: String,
+    /// "quotient" (eq. 28, the authors') or "analytic" (from the one SVD); default: the
+    /// controller's default ([`ControllerParams::default`]).
+    #[serde(default = "default_gradient")]
+    pub gradient: String,
     /// false: the non-redundant reference (φz held).
     #[serde(default = "default_true")]
     pub redundancy: bool,
@@ -124,6 +128,9 @@ fn default_dstart() -> String {
 }
 fn default_gscale() -> String {
     "authors".into()
+}
+fn default_gradient() -> String {
+    ControllerParams::default().gradient.name().into()
 }
 fn default_true() -> bool {
     true
@@ -216,6 +223,12 @@ impl SettingSpec {
                 ))
             }
         };
+        let gradient = GradientMethod::from_name(&self.gradient).ok_or_else(|| {
+            format!(
+                "gradient must be quotient|analytic, got '{}'",
+                self.gradient
+            )
+        })?;
         let p = ControllerParams {
             dt_s,
             k_p: self.k_p,
@@ -226,6 +239,7 @@ impl SettingSpec {
             space,
             d_term_start,
             gradient_scale,
+            gradient,
             redundancy_enabled: self.redundancy,
             ..Default::default()
         };
@@ -593,4 +607,38 @@ pub fn simulate_setting(
 /// Full pose from a setpoint and φz.
 pub fn pose_of(sp: &TaskSetpoint, phi_z_rad: f64) -> Vector6<f64> {
     Vector6::new(sp.y[0], sp.y[1], sp.y[2], sp.y[3], sp.y[4], phi_z_rad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MILLING: &str = include_str!("../../../config/scenarios/milling_bezel.toml");
+
+    fn with_set1_line(line: &str) -> String {
+        MILLING.replacen(
+            "name = \"set1\"\n",
+            &format!("name = \"set1\"\n{line}\n"),
+            1,
+        )
+    }
+
+    #[test]
+    fn gradient_is_parsed_and_defaults_to_the_controllers() {
+        let set1 = |s: &ScenarioFile| {
+            let st = s.settings.iter().find(|x| x.name == "set1").unwrap();
+            st.params(s.dt_s).unwrap().gradient
+        };
+        let s = parse_scenario(MILLING, "m.toml").unwrap();
+        assert_eq!(set1(&s), ControllerParams::default().gradient);
+        let s = parse_scenario(&with_set1_line("gradient = \"analytic\""), "m.toml").unwrap();
+        assert_eq!(set1(&s), GradientMethod::Analytic);
+        let s = parse_scenario(&with_set1_line("gradient = \"quotient\""), "m.toml").unwrap();
+        assert_eq!(set1(&s), GradientMethod::Quotient);
+        let e = parse_scenario(&with_set1_line("gradient = \"central\""), "m.toml").unwrap_err();
+        assert!(
+            e.0.contains("gradient must be quotient|analytic, got 'central'"),
+            "{e}"
+        );
+    }
 }
