@@ -23,6 +23,8 @@ const DEG: f64 = std::f64::consts::PI / 180.0;
 
 /// The scenario the demo streams (embedded).
 pub const DEMO_SCENARIO: &str = include_str!("../config/scenarios/milling_bezel_30ms.toml");
+/// The paper's milling path with its own 10 ms acceleration and jerk times (`demo`'s path job).
+pub const PAPER_SCENARIO: &str = include_str!("../config/scenarios/milling_bezel.toml");
 
 pub fn check_config(p: &Path) -> CliResult {
     let cfg = app_config::load(p)?;
@@ -813,22 +815,20 @@ fn set_key(text: &str, table: &str, key: &str, value: &str) -> String {
 }
 
 /// `motiongen demo`.
-pub fn demo(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
-    let scen = parse_scenario(DEMO_SCENARIO, "embedded milling_bezel_30ms.toml")
-        .map_err(|e| e.to_string())?;
-    let st = scen
-        .settings
-        .iter()
-        .find(|x| x.name == setting)
-        .ok_or_else(|| format!("--setting: no setting '{setting}' in the milling scenario"))?;
-    let traj = TaskTrajectory::from_scenario(&scen).map_err(|e| e.to_string())?;
-    let robot = parse_robot(DEFAULT_ROBOT, "embedded hexapod_icinco2021_traj.toml")
-        .map_err(|e| e.to_string())?;
-    let model = *robot
-        .model
-        .as_hexapod()
-        .ok_or("embedded robot is not a hexapod")?;
-    // A config for this run: the embedded default with the setting's gains and start phi_z.
+pub fn demo(setting: &str, out_dir: &Path, keep_rt: bool, stream: bool) -> CliResult {
+    if stream {
+        return demo_stream(setting, out_dir, keep_rt);
+    }
+    demo_job(setting, out_dir, keep_rt)
+}
+
+/// A demo config in a temporary folder: the embedded default with the setting's gains and
+/// start φz, a unique prefix, RT requests off unless `keep_rt`. Returns (folder, config path,
+/// prefix).
+fn demo_config(
+    st: &motiongen_control::scenario::SettingSpec,
+    keep_rt: bool,
+) -> Result<(PathBuf, PathBuf, String), String> {
     let dir = std::env::temp_dir().join(format!("motiongen-demo-{}", std::process::id()));
     std::fs::create_dir_all(dir.join("robots")).map_err(|e| e.to_string())?;
     std::fs::write(
@@ -845,12 +845,12 @@ pub fn demo(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         ("controller", "redundancy", st.redundancy.to_string()),
         ("initial", "phi_z_deg", st.phi_z0_deg.to_string()),
         ("service", "prefix", format!("\"{prefix}\"")),
+        ("telemetry", "status_rate_hz", "50.0".to_string()),
         ("logging", "level", "\"warn\"".to_string()),
     ] {
         text = set_key(&text, t, k, &v);
     }
     if !keep_rt {
-        // No RT privileges are expected for a demo: skip the requests instead of logging refusals.
         for k in ["loop_priority", "publisher_priority"] {
             text = set_key(&text, "rt", k, "0");
         }
@@ -858,6 +858,248 @@ pub fn demo(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
     }
     let cfg_path = dir.join("motiongen.toml");
     std::fs::write(&cfg_path, &text).map_err(|e| e.to_string())?;
+    Ok((dir, cfg_path, prefix))
+}
+
+/// `motiongen demo` (default): the paper's milling path at its own 10 ms timing as one path
+/// job through the real daemon — submitted, planned by the daemon (global φz*), started, every
+/// command checked as the streaming demo checks them; then max cond per segment of the
+/// executed job beside the paper's local method on the same path (offline, setting `setting`).
+fn demo_job(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
+    use motiongen_client::{JobClient, JobRequestKind, JobSpec, JobState};
+    let scen =
+        parse_scenario(PAPER_SCENARIO, "embedded milling_bezel.toml").map_err(|e| e.to_string())?;
+    let st = scen
+        .settings
+        .iter()
+        .find(|x| x.name == setting)
+        .ok_or_else(|| format!("--setting: no setting '{setting}' in the milling scenario"))?;
+    let path = motiongen_planning::PathSpec::from_scenario(&scen).map_err(|e| e.to_string())?;
+    let traj = TaskTrajectory::from_scenario(&scen).map_err(|e| e.to_string())?;
+    let robot = parse_robot(DEFAULT_ROBOT, "embedded hexapod_icinco2021_traj.toml")
+        .map_err(|e| e.to_string())?;
+    let model = *robot
+        .model
+        .as_hexapod()
+        .ok_or("embedded robot is not a hexapod")?;
+    let (dir, cfg_path, prefix) = demo_config(st, keep_rt)?;
+    println!(
+        "motiongen demo: Sec. 6.2 hexapod, milling path ({} waypoints, 10 ms acceleration/jerk times as in the paper) as a path job; inner layer: setting {} (K_p {}, K_d {}, K_v {}); service '{}'",
+        path.waypoints.len(),
+        st.name,
+        st.k_p,
+        st.k_d,
+        st.k_v,
+        prefix
+    );
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let child = std::process::Command::new(exe)
+        .args(["run", "--config"])
+        .arg(&cfg_path)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("starting the daemon: {e}"))?;
+    let n_seg = path.waypoints.len() - 1;
+    let result = (|| {
+        let mut client = connect_as(&prefix, Duration::from_secs(10), false)?;
+        let mut jobs = JobClient::connect(&prefix).map_err(|e| e.to_string())?;
+        let spec = JobSpec {
+            waypoints: path
+                .waypoints
+                .iter()
+                .map(|w| [w[0], w[1], w[2], w[3], w[4]])
+                .collect(),
+            v_max_m_s: path.v_max_m_s,
+            v_max_rad_s: path.v_max_rad_s,
+            t_acc_s: path.t_acc_s,
+            t_jerk_s: path.t_jerk_s,
+            start_phi_z: None,
+            phi_z_hints: Some(path.phi_z_hints_rad.clone()),
+        };
+        println!(
+            "daemon running (pid {}); submitting the job ...",
+            child.id()
+        );
+        let reply = jobs
+            .submit(1, &spec, Duration::from_secs(120))
+            .map_err(|e| e.to_string())?;
+        if reply.result != 0 {
+            return Err(format!(
+                "the daemon refused the job: result {} ({})",
+                reply.result,
+                motiongen_ipc::codes::JOB_CODES
+                    .iter()
+                    .find(|c| c.code == reply.result)
+                    .map_or("?", |c| c.name)
+            ));
+        }
+        println!(
+            "accepted: planned {:.3} s on the path, predicted max cond {:.1}, planned in {:.2} s",
+            reply.planned_duration_s, reply.predicted_max_cond, reply.planning_time_s
+        );
+        let start = jobs
+            .simple(JobRequestKind::Start, 1, Duration::from_secs(5))
+            .map_err(|e| e.to_string())?;
+        if start.result != 0 {
+            return Err(format!("start refused: result {}", start.result));
+        }
+        let mut r = StreamReport::default();
+        let mut chk = Checker {
+            model: &model,
+            lim: model.joint_limits(),
+            last_seq: 0,
+            last_answer: 0,
+        };
+        let mut last: Option<JointCommand> = None;
+        let mut per_seg = vec![0.0f64; n_seg];
+        let mut state = JobState::Approaching;
+        let mut s_now = 0.0f64;
+        let mut status = None;
+        let t0 = Instant::now();
+        let mut last_progress = Instant::now();
+        while state.is_active() || state == JobState::Ready {
+            std::thread::sleep(Duration::from_millis(5));
+            let _ = client.drain_commands(|c| {
+                chk.check(c, &mut r);
+                if state == JobState::Running {
+                    let k = (s_now.floor().max(0.0) as usize).min(n_seg - 1);
+                    per_seg[k] = per_seg[k].max(c.h);
+                    r.max_cond_tracking = r.max_cond_tracking.max(c.h);
+                    if c.cycle % 10 == 0 {
+                        r.t_s.push(t0.elapsed().as_secs_f64());
+                        r.phi_z_deg.push(c.x[5] / DEG);
+                        r.cond.push(c.h);
+                    }
+                }
+                last = Some(*c);
+            });
+            if let Some(s) = client.latest_status() {
+                state = JobState::from_u32(s.job_state).unwrap_or(JobState::None);
+                s_now = s.job_s;
+                status = Some(s);
+            }
+            if last_progress.elapsed() > Duration::from_millis(500) {
+                if let (Some(c), Some(s)) = (&last, status) {
+                    eprint!(
+                        "\r  {:11}  s {:5.2}  remaining {:6.1} s  deadline misses {:4}  phi_z {:8.2} deg  cond {:8.1}   ",
+                        state.name(),
+                        s.job_s,
+                        s.job_remaining_s,
+                        s.deadline_misses,
+                        c.x[5] / DEG,
+                        c.h
+                    );
+                }
+                last_progress = Instant::now();
+            }
+            if t0.elapsed() > Duration::from_secs(300) {
+                return Err("the job did not finish within 300 s".into());
+            }
+        }
+        eprintln!();
+        std::thread::sleep(Duration::from_millis(100));
+        let _ = client.drain_commands(|c| {
+            chk.check(c, &mut r);
+            last = Some(*c);
+        });
+        if let Some(c) = &last {
+            r.final_phi_z_deg = c.x[5] / DEG;
+            r.final_cond = c.h;
+        }
+        if state != JobState::Done {
+            let why = status.map_or(0, |s| s.job_result);
+            return Err(format!("the job ended {} (result {why})", state.name()));
+        }
+        let end = path.waypoints[n_seg];
+        let at_end = last.is_some_and(|c| (0..5).all(|i| (c.x[i] - end[i]).abs() < 1e-9));
+        if !at_end {
+            return Err("the job ended away from the last waypoint".into());
+        }
+        Ok::<_, String>((r, per_seg, reply, client.latest_status()))
+    })();
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let output = child.wait_with_output().map_err(|e| e.to_string())?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let (r, per_seg, reply, status) = result?;
+    println!(
+        "received {} commands: {} invalid, {} outside a limit, max constraint residual {:.1e}, sequence errors {}",
+        r.commands_received, r.invalid_commands, r.limit_violations, r.max_residual, r.sequence_errors
+    );
+    if let Some(s) = status {
+        print_status(&s, false);
+    }
+    // The paper's local method on the same path, offline (its own time scaling where the
+    // joints cannot follow the 10 ms corners).
+    let local = crate::cli_offline::run_settings_with(&scen, &model, &traj, Some(&st.name), true)?;
+    let local_seg: Vec<f64> = local
+        .first()
+        .map(|(_, lr)| {
+            (0..n_seg)
+                .map(|k| {
+                    lr.samples
+                        .iter()
+                        .filter(|x| x.s >= k as f64 && x.s <= (k + 1) as f64)
+                        .fold(0.0f64, |a, x| a.max(x.cond))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    println!("max cond per segment s in [k, k+1]   (paper Fig. 5/6, Table 3)");
+    println!(
+        "  segment   local {:>5} (offline)   planned   executed job",
+        st.name
+    );
+    for (k, job_max) in per_seg.iter().enumerate() {
+        println!(
+            "  {k}         {:>10.1}              {:>8.1}  {:>8.1}",
+            local_seg.get(k).copied().unwrap_or(f64::NAN),
+            reply.max_cond_per_segment[k],
+            job_max
+        );
+    }
+    println!(
+        "daemon exit: {} — final status:\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout).trim_end()
+    );
+    std::fs::create_dir_all(out_dir).map_err(|e| e.to_string())?;
+    let png: PathBuf = out_dir.join("demo.png");
+    crate::plot::plot_time_series(
+        &png,
+        "motiongen demo: the milling path as a path job (10 ms timing)",
+        &[crate::plot::RunSeries {
+            name: format!("daemon job, inner layer {}", st.name),
+            t_s: r.t_s.clone(),
+            phi_z_deg: r.phi_z_deg.clone(),
+            cond: r.cond.clone(),
+        }],
+    )?;
+    println!("plot: {}", png.display());
+    if r.invalid_commands + r.limit_violations + r.sequence_errors > 0 || !output.status.success() {
+        return Err("demo finished with errors (see above)".into());
+    }
+    Ok(())
+}
+
+/// `motiongen demo --stream`: the 30 ms substitute path streamed from this process.
+fn demo_stream(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
+    let scen = parse_scenario(DEMO_SCENARIO, "embedded milling_bezel_30ms.toml")
+        .map_err(|e| e.to_string())?;
+    let st = scen
+        .settings
+        .iter()
+        .find(|x| x.name == setting)
+        .ok_or_else(|| format!("--setting: no setting '{setting}' in the milling scenario"))?;
+    let traj = TaskTrajectory::from_scenario(&scen).map_err(|e| e.to_string())?;
+    let robot = parse_robot(DEFAULT_ROBOT, "embedded hexapod_icinco2021_traj.toml")
+        .map_err(|e| e.to_string())?;
+    let model = *robot
+        .model
+        .as_hexapod()
+        .ok_or("embedded robot is not a hexapod")?;
+    let (dir, cfg_path, prefix) = demo_config(st, keep_rt)?;
     let cfg = app_config::load(&cfg_path)?;
     println!(
         "motiongen demo: Sec. 6.2 hexapod, milling path ({} s, 30 ms acceleration/jerk times), setting {} (K_p {}, K_d {}, K_v {}, phi_z0 {} deg), service '{}'",

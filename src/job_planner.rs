@@ -20,6 +20,18 @@ use motiongen_motion::JobPlan;
 use motiongen_planning::{plan, PathSpec, PlanError, PlanOptions};
 use nalgebra::Vector5;
 
+/// The planner options of a daemon job: the defaults with 10 % headroom on every q̇/q̈ limit
+/// (`limit_margin` 0.9) for the local layer's corrections around the plan (the reference law's
+/// feedback, feed ramps). With the default 0.98 the whole milling path at 10 ms timing failed
+/// at the end of segment 0: a passive joint's velocity change over one sample at 1.015× its
+/// q̈_max·dt, with φz within 3e-5 rad of the plan (test `crates/motion` `it::job::the_whole_*`).
+pub fn job_plan_options() -> PlanOptions {
+    PlanOptions {
+        limit_margin: 0.9,
+        ..PlanOptions::default()
+    }
+}
+
 /// Plans path jobs for one hexapod with the daemon's task limits.
 pub struct HexapodJobPlanner {
     model: HexapodModel,
@@ -36,7 +48,7 @@ impl HexapodJobPlanner {
             model: *model,
             task_v_max,
             dt_s,
-            options: PlanOptions::default(),
+            options: job_plan_options(),
         }
     }
 

@@ -164,6 +164,9 @@ enum Cmd {
         /// Keep the config's SCHED_FIFO / mlockall requests (needs privileges).
         #[arg(long)]
         rt: bool,
+        /// Stream the 30 ms substitute path from this process instead of the path job.
+        #[arg(long)]
+        stream: bool,
     },
     /// Benchmarks (see BENCHMARKS.md).
     Bench {
@@ -342,7 +345,12 @@ fn main() -> ExitCode {
             prefix,
             json,
         } => cli_daemon::stream(&scenario, config.as_deref(), prefix.as_deref(), json),
-        Cmd::Demo { setting, out, rt } => cli_daemon::demo(&setting, &out, rt),
+        Cmd::Demo {
+            setting,
+            out,
+            rt,
+            stream,
+        } => cli_daemon::demo(&setting, &out, rt, stream),
         Cmd::Bench { what } => match what {
             BenchCmd::Step { json } => cli_bench::bench_step(json),
             BenchCmd::Worst { reps, json } => cli_daemon::bench_worst(reps, json),

@@ -67,6 +67,12 @@ pub const START_RATE_TOL: f64 = 1e-3;
 pub const START_WAIT_S: f64 = 2.0;
 /// Sample spacing of the approach's φz route check at the first pose, rad (5°).
 pub const ROUTE_STEP_RAD: f64 = 5.0 * core::f64::consts::PI / 180.0;
+/// The reference law without its feedback (ω → 0): φ̈z = φ̈z*, the first fallback of a path
+/// sample the gate refuses.
+const FEEDFORWARD_ONLY: ReferenceGains = ReferenceGains {
+    omega_rad_s: 1e-9,
+    avoid_band: 0.25,
+};
 /// How far the task may be from a plan's first pose (the pose at submit) at its start: the
 /// commanded pose is held exactly, so only a robot that moved since is refused.
 pub const START_POSE_TOL_M: f64 = 1e-9;
@@ -103,6 +109,8 @@ pub(crate) struct JobRun {
     rho_dot: f64,
     /// The client's feed (restored by resume).
     feed_set: f64,
+    /// Path samples whose reference step the gate refused and that a fallback took.
+    pub(crate) fallbacks: u64,
     /// 2π·k added to the plan's φz* (the controller's φz is continuous).
     phi_offset: f64,
     /// Approach: the task has arrived on the first pose and φz is moving (second part).
@@ -131,6 +139,7 @@ impl JobRun {
             rho: 1.0,
             rho_dot: 0.0,
             feed_set: 1.0,
+            fallbacks: 0,
             phi_offset: 0.0,
             phi_phase: false,
             ramp_from: 0.0,
@@ -591,7 +600,25 @@ impl MotionController {
         };
         self.ctrl
             .set_reference(Some(reference), ReferenceGains::DEFAULT);
-        match self.attempt(task, true, false) {
+        let mut r = self.attempt(task, true, false);
+        if r.is_err() {
+            // The plan's sample with the reference law does not pass the gate (its look-ahead
+            // near an acceleration limit): this sample with the paper's local law alone, then
+            // with the nullspace motion braked; the task stays the plan's either way.
+            self.job.fallbacks += 1;
+            // 1. The plan's φ̈z* alone (no correction of the lag this sample).
+            self.ctrl.set_reference(Some(reference), FEEDFORWARD_ONLY);
+            r = self.attempt(task, true, false);
+            if r.is_err() {
+                // 2. The paper's local law.
+                self.ctrl.set_reference(None, ReferenceGains::DEFAULT);
+                r = self.attempt(task, true, false);
+            }
+            if r.is_err() {
+                r = self.attempt(task, false, false);
+            }
+        }
+        match r {
             Ok(()) => {
                 self.job.tau_s = tau;
                 self.job.rho = rho;

@@ -2,7 +2,8 @@
 //! setpoint (y, ẏ, ÿ) of the (stretched) S-curve and (φz, φ̇z, φ̈z) of the reference give
 //! q = IK(y, φz), q̇ = J̃x⁻¹·(ẏ, φ̇z) and q̈ = J̃x⁻¹·(ÿ, φ̈z) + J̃̇x⁻¹·ẋ (the model's `rates`,
 //! the same terms `NullspaceController::eval_task` uses), checked against every joint's q, q̇
-//! and q̈ limit. The samples are split over scoped threads.
+//! and q̈ limit, and consecutive samples against the output gate's consistency rule (the mean
+//! acceleration over each sample, [`step_ratio`]). The samples are split over scoped threads.
 
 use crate::grid::WarmCond;
 use crate::smooth::QuinticHermite;
@@ -31,6 +32,27 @@ struct Chunk {
     violations: usize,
 }
 
+/// Joint positions and velocities of a sample (for the sample-to-sample check).
+type Joints = ([f64; NQ], [f64; NQ]);
+
+/// The output gate's consistency rule between consecutive samples (`motiongen_motion`'s
+/// `gate.rs`): |Δq − q̇_{k−1}·dt| ≤ ½·q̈_max·dt² and |q̇_k − q̇_{k−1}| ≤ q̈_max·dt, as a ratio
+/// (≤ 1 passes). Pointwise q̈ inside its limit is not enough: where q̈ peaks between two
+/// samples (10 ms jerk phases), the mean acceleration over the sample exceeds it.
+fn step_ratio(lim: &JointLimitArrays<NQ>, prev: &Joints, cur: &Joints, dt: f64) -> f64 {
+    let mut r = 0.0f64;
+    for i in 0..NQ {
+        let mut d = cur.0[i] - prev.0[i];
+        if i % 6 != 2 {
+            d = d.sin().atan2(d.cos());
+        }
+        r = r
+            .max((d - prev.1[i] * dt).abs() / (0.5 * lim.qdd_max[i] * dt * dt))
+            .max((cur.1[i] - prev.1[i]).abs() / (lim.qdd_max[i] * dt));
+    }
+    r
+}
+
 /// Evaluate one sample: (sample, limit ratio, outside a limit).
 fn eval_sample(
     model: &HexapodModel,
@@ -39,7 +61,7 @@ fn eval_sample(
     phi: &QuinticHermite,
     t: f64,
     wc: &mut WarmCond,
-) -> (PlanSample, usize, f64, f64, bool) {
+) -> (PlanSample, usize, f64, f64, bool, Option<Joints>) {
     let (p, v, a) = timing.sample(t);
     let (seg, s) = timing.segment_at(t);
     let (pz, pzd, pzdd) = phi.eval(t);
@@ -61,11 +83,11 @@ fn eval_sample(
     let xd = Vector6::new(v[0], v[1], v[2], v[3], v[4], pzd);
     let xdd = Vector6::new(a[0], a[1], a[2], a[3], a[4], pzdd);
     let Ok(pose) = model.ik(&x) else {
-        return (smp, seg, f64::INFINITY, f64::INFINITY, true);
+        return (smp, seg, f64::INFINITY, f64::INFINITY, true, None);
     };
     smp.cond = wc.cond(&model.jx_inv(&pose));
     let Ok(r) = model.rates(&pose, &xd) else {
-        return (smp, seg, f64::INFINITY, f64::INFINITY, true);
+        return (smp, seg, f64::INFINITY, f64::INFINITY, true, None);
     };
     let qdd = r.jtilde_inv * xdd + r.qdd_vp;
     let mut ratio = 0.0f64;
@@ -86,7 +108,11 @@ fn eval_sample(
     smp.limit_ratio = if outside { f64::INFINITY } else { ratio };
     smp.vel_ratio = vel;
     let bad = outside || ratio > 1.0 + LIMIT_TOL;
-    (smp, seg, smp.limit_ratio, vel, bad)
+    let joints = (
+        core::array::from_fn(|i| pose.q[i]),
+        core::array::from_fn(|i| r.qd[i]),
+    );
+    (smp, seg, smp.limit_ratio, vel, bad, Some(joints))
 }
 
 /// Check every sample t_k = k·dt, k = 0..=round(T/dt), of `timing` with the reference `phi`.
@@ -128,10 +154,26 @@ pub fn check_all(
                         violations: 0,
                     };
                     let mut wc = WarmCond::new();
+                    // The sample before this chunk, for the first step check.
+                    let mut prev = (c > 0)
+                        .then(|| {
+                            let t = (c * per - 1) as f64 * dt_s;
+                            eval_sample(model, lim, timing, phi, t, &mut wc).5
+                        })
+                        .flatten();
                     for (i, o) in out.iter_mut().enumerate() {
                         let t = (c * per + i) as f64 * dt_s;
-                        let (smp, seg, ratio, _vel, bad) =
+                        let (mut smp, seg, mut ratio, _vel, mut bad, joints) =
                             eval_sample(model, lim, timing, phi, t, &mut wc);
+                        if let (Some(p), Some(j)) = (&prev, &joints) {
+                            let sr = step_ratio(lim, p, j, dt_s);
+                            if sr > ratio && ratio.is_finite() {
+                                ratio = sr;
+                                smp.limit_ratio = sr;
+                                bad |= sr > 1.0 + LIMIT_TOL;
+                            }
+                        }
+                        prev = joints;
                         *o = smp;
                         if let Some(w) = ch.worst.get_mut(seg) {
                             *w = w.max(ratio);

@@ -353,3 +353,55 @@ fn job_requests_that_do_not_fit_are_refused_by_name_and_setpoints_during_a_job_t
     assert_eq!(rig.ctl.job_progress().state, JobState::Approaching);
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
 }
+
+/// The whole Sec. 6.2 milling path at the paper's own 10 ms timing as one job, from the
+/// default start pose (its first waypoint): planned with the start φz free, φz turned there at
+/// rest, then every one of its 63 s inside every limit, on the path, at the last waypoint.
+#[test]
+fn the_whole_milling_path_at_the_papers_timing_runs_as_one_job() {
+    let f = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/scenarios/milling_bezel.toml"
+    );
+    let sc = parse_scenario(&std::fs::read_to_string(f).unwrap(), f).unwrap();
+    let path = PathSpec::from_scenario(&sc).expect("multipoint");
+    // The daemon's job options (`motiongen::job_planner::job_plan_options`): 10 % headroom on
+    // every q̇/q̈ limit; with the default 0.98 this path fails at the end of segment 0.
+    let opts = PlanOptions {
+        limit_margin: 0.9,
+        ..PlanOptions::default()
+    };
+    let p = plan(&model(), &path, None, &opts).expect("plans");
+    eprintln!(
+        "plan: {:.3} s, {} rounds, {:.2} s planning, max ratio {:.3}, stretch {:?}",
+        p.duration_s, p.rounds, p.planning_time_s, p.max_limit_ratio, p.stretch
+    );
+    assert_eq!(p.limit_violations, 0);
+    let mut rig = Rig::new();
+    load_plan(&mut rig, job_plan(&p, true));
+    started(&mut rig);
+    let mut h_max: f64 = 0.0;
+    let mut h_seg = [0.0f64; 7];
+    let (n, worst) = run_to_end(&mut rig, &path, 200_000, |rig, _| {
+        h_max = h_max.max(rig.cmd.h);
+        let s = rig.ctl.job_progress().s;
+        let k = (s.floor().max(0.0) as usize).min(6);
+        h_seg[k] = h_seg[k].max(rig.cmd.h);
+    });
+    eprintln!(
+        "whole milling path: {n} cycles (plan {:.3} s), max h {h_max:.1} (plan {:.1}), per segment {:?} (plan {:?})",
+        p.duration_s,
+        p.max_cond,
+        h_seg.map(|v| v.round()),
+        p.max_cond_per_segment.iter().map(|v| v.round()).collect::<Vec<_>>()
+    );
+    assert_eq!(rig.ctl.job_progress().state, JobState::Done);
+    assert!(worst < 1e-9, "off the path by {worst:e}");
+    assert!((rig.ctl.task_y() - path.waypoints[7]).amax() < 1e-12);
+    assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
+    assert!(
+        h_max <= 1.02 * p.max_cond,
+        "max h {h_max} vs plan {}",
+        p.max_cond
+    );
+}
