@@ -256,6 +256,12 @@ fn state_name(s: u32) -> &'static str {
         .unwrap_or("unknown")
 }
 
+fn job_state_name(s: u32) -> &'static str {
+    motiongen_ipc::JobState::from_u32(s)
+        .map(|j| j.name())
+        .unwrap_or("unknown")
+}
+
 fn status_json(s: &DaemonStatus) -> serde_json::Value {
     json!({
         "state": state_name(s.state), "controller_status": s.controller_status, "rt_flags": s.rt_flags,
@@ -266,6 +272,8 @@ fn status_json(s: &DaemonStatus) -> serde_json::Value {
         "rejected_mode": s.rejected_mode, "rejected_publisher": s.rejected_publisher, "rejected_non_finite": s.rejected_non_finite,
         "setpoints_superseded": s.setpoints_superseded, "stale_events": s.stale_events, "log_drops": s.log_drops,
         "stream_id": s.stream_id, "stream_ends": s.stream_ends,
+        "job": {"id": s.job_id, "state": job_state_name(s.job_state), "result": s.job_result,
+                "s": s.job_s, "remaining_s": s.job_remaining_s, "feed": s.job_feed},
         "wakeup_ns": {"p50": s.wakeup_p50_ns, "p99": s.wakeup_p99_ns, "max": s.wakeup_max_ns},
         "compute_ns": {"p50": s.compute_p50_ns, "p99": s.compute_p99_ns, "max": s.compute_max_ns},
         "handoff_ns": {"p50": s.handoff_p50_ns, "p99": s.handoff_p99_ns, "max": s.handoff_max_ns},
@@ -311,6 +319,17 @@ fn print_status(s: &DaemonStatus, json_out: bool) {
         s.handoff_p99_ns as f64 * 1e-3,
         s.handoff_max_ns as f64 * 1e-3
     );
+    if s.job_id != 0 {
+        println!(
+            "  job {} {}  result {}  s {:.3}  remaining {:.1} s  feed {:.2}",
+            s.job_id,
+            job_state_name(s.job_state),
+            s.job_result,
+            s.job_s,
+            s.job_remaining_s,
+            s.job_feed
+        );
+    }
 }
 
 fn prefix_of(config: Option<&Path>, prefix: Option<&str>) -> Result<String, String> {
