@@ -15,7 +15,8 @@
 //! counting global allocator counts every allocation on the test thread while the loop's code
 //! runs (the loop, `Scripted` + `MotionController`: every step, stop, fallback and target
 //! check), in every block kind of the rotation; the simulated world's own code (generator,
-//! checker, report) runs outside the counted window.
+//! checker, report) runs outside the counted window. Likewise the path-job cycles (start, φz
+//! turn, path, feed, pause, resume, a refused setpoint, abort; the plan loaded outside).
 
 #[path = "../crates/daemon/tests/common/counting.rs"]
 mod counting;
@@ -169,4 +170,102 @@ fn the_fuzz_cycles_do_not_allocate_in_any_block_kind() {
     assert!(all.lp.catch_up_cycles > 0);
     assert!(all.events.gate_refusals > 0 && all.events.drift_corrections > 0);
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+/// The path-job cycles allocate nothing either: a plan of milling segment 0 (the daemon's job
+/// options) is loaded outside the counted window (it arrives boxed from the job thread), then
+/// start (φz turned at rest), the path, a feed change, pause, resume, a refused setpoint and an
+/// abort down to rest run inside it — every action and every step as the loop calls them.
+#[test]
+fn path_job_cycles_do_not_allocate() {
+    use motiongen_control::scenario::parse_scenario;
+    use motiongen_daemon::{CycleController, CycleInfo, JobAction};
+    use motiongen_ipc::{JobState, JointCommand, SetpointMode, TaskSetpoint};
+    use motiongen_motion::{JobPlan, MotionController};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cfg = motiongen::app_config::load(&root.join("config/motiongen.toml")).expect("config");
+    let f = root.join("config/scenarios/milling_bezel.toml");
+    let sc = parse_scenario(&std::fs::read_to_string(&f).unwrap(), "milling_bezel.toml").unwrap();
+    let mut path = motiongen_planning::PathSpec::from_scenario(&sc).unwrap();
+    path.waypoints.truncate(2);
+    path.phi_z_hints_rad.truncate(2);
+    let plan = motiongen_planning::plan(
+        &cfg.model,
+        &path,
+        None,
+        &motiongen::job_planner::job_plan_options(),
+    )
+    .expect("plans");
+    let mut ctl = MotionController::new(&cfg.model, &cfg.motion).expect("controller");
+    ctl.warm_up();
+    let boxed = Box::new(JobPlan {
+        plan,
+        from_current_pose: true,
+        approach_segment: false,
+    });
+    let loaded = ctl.job(JobAction::Load {
+        job_id: 3,
+        plan: boxed,
+    });
+    assert_eq!(loaded.result, 0);
+    let mut cmd = JointCommand::EMPTY;
+    let info = CycleInfo {
+        cycle: 0,
+        release_ns: 0,
+        period_ns: 1_000_000,
+    };
+    let target = TaskSetpoint::new(
+        1,
+        0,
+        SetpointMode::Target,
+        [0.0, 0.0, 0.7, 0.0, 0.0],
+        [0.0; 5],
+        [0.0; 5],
+    );
+    let mut results = [0u32; 5];
+    let mut cycles = 0u64;
+    counting::reset();
+    counting::set_counting(true);
+    results[0] = ctl.job(JobAction::Start { job_id: 3 }).result;
+    while ctl.job_progress().state == JobState::Approaching && cycles < 20_000 {
+        ctl.step(None, &info, &mut cmd);
+        cycles += 1;
+    }
+    for _ in 0..1000 {
+        ctl.step(None, &info, &mut cmd);
+    }
+    results[1] = ctl
+        .job(JobAction::Feed {
+            job_id: 3,
+            feed: 0.5,
+        })
+        .result;
+    for _ in 0..500 {
+        ctl.step(None, &info, &mut cmd);
+    }
+    ctl.step(Some(&target), &info, &mut cmd);
+    results[2] = ctl.job(JobAction::Pause { job_id: 3 }).result;
+    let mut k = 0;
+    while ctl.job_progress().state != JobState::Paused && k < 5000 {
+        ctl.step(None, &info, &mut cmd);
+        k += 1;
+    }
+    results[3] = ctl.job(JobAction::Resume { job_id: 3 }).result;
+    for _ in 0..500 {
+        ctl.step(None, &info, &mut cmd);
+    }
+    results[4] = ctl.job(JobAction::Abort { job_id: 3 }).result;
+    for _ in 0..3000 {
+        ctl.step(None, &info, &mut cmd);
+    }
+    counting::set_counting(false);
+    let count = counting::count();
+    println!(
+        "path job: {cycles} approach cycles, results {results:?}, final state {:?}, {count} allocations",
+        ctl.job_progress().state
+    );
+    assert_eq!(results, [0; 5], "every action accepted");
+    assert_eq!(ctl.job_progress().state, JobState::Aborted);
+    assert!(cmd.qd.iter().all(|v| *v == 0.0), "at rest after the abort");
+    assert_eq!(count, 0, "{}", counting::report());
 }

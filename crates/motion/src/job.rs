@@ -33,8 +33,11 @@
 //!   the same stop, `Failed` with [`codes::JOB_FOLLOW_FAILED`]. Other setpoints during a job are
 //!   refused ([`codes::REJECT_JOB_ACTIVE`]) and the job goes on.
 //!
-//! Real time: `job` and the per-cycle path step allocate nothing; a plan arrives boxed from the
-//! job thread and leaves the same way ([`JobAnswer::retired`]), never dropped here. Per cycle:
+//! Real time: `job` and the per-cycle path step allocate nothing (counted:
+//! `tests/faults_fuzz.rs::path_job_cycles_do_not_allocate`); a plan arrives boxed from the job
+//! thread and leaves the same way ([`JobAnswer::retired`]), never dropped here. The φz route
+//! check at the start costs up to 74 IK evaluations in one cycle (the bound of a target's
+//! workspace check). Per cycle:
 //! one rate-generator step, two Hermite evaluations and one controller attempt (the stop ladder
 //! on failure, as for a tracked sample).
 

@@ -8,7 +8,8 @@
 //! invariant). This file holds the state, the per-cycle dispatch and the command writer.
 //!
 //! Rules (DESIGN.md §6): after construction nothing here allocates, locks, logs or does I/O
-//! (proven by the counting-allocator test over every fuzz world, `tests/faults_fuzz.rs`), and
+//! (proven by the counting-allocator tests over every fuzz world and over a path job's cycles,
+//! `tests/faults_fuzz.rs`), and
 //! the work per cycle is bounded: at most **8 controller steps**, each followed by one gate
 //! verdict (Φ, plus the look-ahead's IK and J̃x⁻¹), 3 stopping-point IKs and one workspace
 //! check of 73 φz samples (a failed tracking attempt and its two partial approaches, then the
