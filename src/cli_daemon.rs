@@ -880,6 +880,18 @@ fn demo_config(
     Ok((dir, cfg_path, prefix))
 }
 
+/// `motiongen run --config cfg_path` as a child process of this binary, stdout piped (its
+/// final status line).
+fn spawn_daemon(cfg_path: &Path) -> Result<std::process::Child, String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    std::process::Command::new(exe)
+        .args(["run", "--config"])
+        .arg(cfg_path)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("starting the daemon: {e}"))
+}
+
 /// `motiongen demo` (default): the paper's milling path at its own 10 ms timing as one path
 /// job through the real daemon — submitted, planned by the daemon (global φz*), started, every
 /// command checked as the streaming demo checks them; then max cond per segment of the
@@ -911,13 +923,7 @@ fn demo_job(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         st.k_v,
         prefix
     );
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    let child = std::process::Command::new(exe)
-        .args(["run", "--config"])
-        .arg(&cfg_path)
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .map_err(|e| format!("starting the daemon: {e}"))?;
+    let child = spawn_daemon(&cfg_path)?;
     let n_seg = path.waypoints.len() - 1;
     let result = (|| {
         let mut client = connect_as(&prefix, Duration::from_secs(10), false)?;
@@ -1130,13 +1136,7 @@ fn demo_stream(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         st.phi_z0_deg,
         prefix
     );
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    let child = std::process::Command::new(exe)
-        .args(["run", "--config"])
-        .arg(&cfg_path)
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .map_err(|e| format!("starting the daemon: {e}"))?;
+    let child = spawn_daemon(&cfg_path)?;
     let result = (|| {
         let mut client = connect(&prefix, Duration::from_secs(10))?;
         println!(

@@ -163,6 +163,24 @@ fn check_service<T: ZeroCopySend>(
     Ok(name)
 }
 
+/// A client node named `name` without signal handlers, after cleaning up dead nodes: a crashed
+/// client's ports hold the services' publisher slots until its dead node is cleaned up (the
+/// daemon also does it every second).
+fn client_node(name: &str) -> Result<Node<ipc::Service>, ConnectError> {
+    let node = NodeName::new(name)
+        .ok()
+        .and_then(|n| {
+            NodeBuilder::new()
+                .name(&n)
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<ipc::Service>()
+                .ok()
+        })
+        .ok_or(ConnectError::Node)?;
+    let _ = node.try_cleanup_dead_nodes();
+    Ok(node)
+}
+
 fn open<T: ZeroCopySend + core::fmt::Debug>(
     node: &Node<ipc::Service>,
     names: &ServiceNames,
@@ -201,19 +219,7 @@ impl Client {
 
     fn connect_with(prefix: &str, publish: bool) -> Result<Self, ConnectError> {
         let names = ServiceNames::new(prefix).map_err(ConnectError::Prefix)?;
-        let node = NodeName::new("motiongen-client")
-            .ok()
-            .and_then(|n| {
-                NodeBuilder::new()
-                    .name(&n)
-                    .signal_handling_mode(SignalHandlingMode::Disabled)
-                    .create::<ipc::Service>()
-                    .ok()
-            })
-            .ok_or(ConnectError::Node)?;
-        // A crashed client's ports hold the setpoint service's publisher slots until its dead
-        // node is cleaned up: do it before taking one (the daemon also does it every second).
-        let _ = node.try_cleanup_dead_nodes();
+        let node = client_node("motiongen-client")?;
         let command_service: Factory<JointCommand> = open(&node, &names, ServiceKind::Command)?;
         let setpoint_service: Factory<TaskSetpoint> = open(&node, &names, ServiceKind::Setpoint)?;
         let status_service: Factory<DaemonStatus> = open(&node, &names, ServiceKind::Status)?;
@@ -408,17 +414,7 @@ impl JobClient {
     /// [`Client::connect`]).
     pub fn connect(prefix: &str) -> Result<Self, ConnectError> {
         let names = ServiceNames::new(prefix).map_err(ConnectError::Prefix)?;
-        let node = NodeName::new("motiongen-job-client")
-            .ok()
-            .and_then(|n| {
-                NodeBuilder::new()
-                    .name(&n)
-                    .signal_handling_mode(SignalHandlingMode::Disabled)
-                    .create::<ipc::Service>()
-                    .ok()
-            })
-            .ok_or(ConnectError::Node)?;
-        let _ = node.try_cleanup_dead_nodes();
+        let node = client_node("motiongen-job-client")?;
         let req: Factory<JobRequest> = open(&node, &names, ServiceKind::Job)?;
         let rep: Factory<JobReply> = open(&node, &names, ServiceKind::JobReply)?;
         let replies = rep
