@@ -71,7 +71,16 @@ fn milling_full_path_through_the_rust_client() {
     let t_test = Instant::now();
     let dir = TestDir::new("full");
     let prefix = unique_prefix("full");
-    let cfg = write_config(dir.path(), &prefix, &[]);
+    // The shipped real-time settings (SCHED_FIFO 80/79; refused and logged without the
+    // privilege, as deployed): the paper's whole path at its timing, as a deployment runs it.
+    let cfg = write_config(
+        dir.path(),
+        &prefix,
+        &[
+            ("rt", "loop_priority", "80"),
+            ("rt", "publisher_priority", "79"),
+        ],
+    );
     let mut d = DaemonProc::start(dir.path(), &cfg, &prefix, "daemon");
     let mut client = d.connect(Duration::from_secs(20));
     report(format!(
@@ -80,9 +89,7 @@ fn milling_full_path_through_the_rust_client() {
     ));
     let (model, traj, dt) = milling();
     let mut chk = Checker::new(&model, dt);
-    let t_stream = Instant::now();
     let run = approach_and_track(&mut client, &mut chk, &traj, dt, traj.duration_s(), 1, 5.0);
-    let stream_s = t_stream.elapsed().as_secs_f64();
     let during = client.latest_status();
     let (s, exit, stdout) = terminate(&mut d, &mut client, Some(&mut chk));
     // Commands still in the subscriber's buffer after the exit.
@@ -91,7 +98,7 @@ fn milling_full_path_through_the_rust_client() {
 
     report(format!(
         "full path: approach {:.3} s, {} track setpoints over {:.1} s wall ({} sent >1 period late), {} fresh answers ({} partially tracked, status 33), max |x - stream(tau)| {:.1e} over the others, max lag {} samples, {} commands played the ring after the last setpoint (tail {:.2} s)",
-        run.approach_s, run.track_samples, stream_s, run.late_sends, run.fresh_answers, run.partial_answers, run.max_track_error, run.max_retime_samples, run.backlog_commands, run.tail_s
+        run.approach_s, run.track_samples, run.stream_wall_s, run.late_sends, run.fresh_answers, run.partial_answers, run.max_track_error, run.max_retime_samples, run.backlog_commands, run.tail_s
     ));
     report(format!("full path: checker: {}", chk.stats.summary()));
     report(format!(

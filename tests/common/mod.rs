@@ -680,6 +680,8 @@ pub struct StreamRun {
     pub approach_s: f64,
     pub track_samples: u64,
     pub late_sends: u64,
+    /// Wall time from the first track sample's deadline to the last sample sent.
+    pub stream_wall_s: f64,
     pub fresh_answers: u64,
     /// Distinct stream samples the daemon played (`played_sequence`, ABI 4) and the last one:
     /// what a loaded machine cannot reduce (commands of late periods run back-to-back answer
@@ -832,6 +834,35 @@ pub fn match_stream(
 /// `target` to the start re-sent every period until the command's x equals it (for 5
 /// periods), then one `track` setpoint per period to absolute deadlines. Every received
 /// command goes through `chk`. Prints φz and cond every `print_every_s` (0 = never).
+/// This thread under SCHED_FIFO at `priority` while the guard lives (back to SCHED_OTHER when
+/// dropped), where the process may (root or CAP_SYS_NICE); otherwise nothing changes. A real
+/// client streaming at 1 kHz runs like this beside the daemon; a test client under the default
+/// policy lost up to 9 % of real time beside three CPU hogs on this 2-core VM (35 % in CI), and
+/// a client slower than real time slows the daemon's path (by design) into timings the paper's
+/// local controller cannot follow.
+pub struct RealtimeThread(bool);
+
+impl RealtimeThread {
+    pub fn try_fifo(priority: i32) -> Self {
+        let p = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: plain syscall on the calling thread with a valid sched_param.
+        let ok = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) } == 0;
+        Self(ok)
+    }
+}
+
+impl Drop for RealtimeThread {
+    fn drop(&mut self) {
+        if self.0 {
+            let p = libc::sched_param { sched_priority: 0 };
+            // SAFETY: as above.
+            unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &p) };
+        }
+    }
+}
+
 pub fn approach_and_track(
     client: &mut Client,
     chk: &mut Checker,
@@ -881,15 +912,34 @@ pub fn approach_and_track(
     r.approach_s = t_ap.elapsed().as_secs_f64();
     let n = (t_end.min(traj.duration_s()) / dt).round() as u64 + 1;
     let first_track = seq;
+    // On the stream the client does only what a real one must: send each sample at its time
+    // and take the commands off the subscriber. The messages are built before, the commands
+    // recorded and checked after the stream. (Checking every command inline, the CI VM ran
+    // this client at 0.65 of real time: the daemon slowed the path to its pace, and the
+    // paper's local controller fails the milling path timed that slow at s ≈ 5.5 — status 10
+    // after 373 partially tracked samples, the stream refused from there; docs/faults.md.)
+    let msgs: Vec<TaskSetpoint> = (0..n)
+        .map(|k| {
+            let (sp, _) = traj.sample(k as f64 * dt);
+            TaskSetpoint::new(
+                seq + k,
+                0,
+                SetpointMode::Track,
+                sp.y.into(),
+                sp.yd.into(),
+                sp.ydd.into(),
+            )
+        })
+        .collect();
+    for m in &msgs {
+        sent_y.push((m.sequence, m.y, m.yd, m.ydd));
+    }
+    let mut got: Vec<JointCommand> = Vec::with_capacity(n as usize + n as usize / 4 + 4096);
+    let _rt = RealtimeThread::try_fifo(10);
     let t0 = monotonic_ns() + period;
     let mut last_print = 0.0;
-    let mut last_answer = 0;
-    for k in 0..n {
-        let t = k as f64 * dt;
-        let (sp, _) = traj.sample(t);
-        let y: [f64; 5] = sp.y.into();
-        let msg = TaskSetpoint::new(seq, 0, SetpointMode::Track, y, sp.yd.into(), sp.ydd.into());
-        let deadline = t0 + k * period;
+    for (k, msg) in msgs.iter().enumerate() {
+        let deadline = t0 + k as u64 * period;
         sleep_until_ns(deadline);
         let now = monotonic_ns();
         if now > deadline + period {
@@ -898,17 +948,60 @@ pub fn approach_and_track(
         client
             .send_setpoint(&TaskSetpoint {
                 timestamp_ns: now,
-                ..msg
+                ..*msg
             })
             .expect("send track");
-        sent_y.push((seq, y, sp.yd.into(), sp.ydd.into()));
-        seq += 1;
-        r.setpoints_sent += 1;
-        r.track_samples += 1;
-        chk.drain(client, |c| {
-            if c.daemon_state == DaemonState::Tracking as u32
-                && c.setpoint_sequence >= first_track
-                && c.setpoint_sequence != last_answer
+        client
+            .drain_commands(|c| got.push(*c))
+            .expect("receive commands");
+        let t = k as f64 * dt;
+        if print_every_s > 0.0 && t - last_print >= print_every_s {
+            if let Some(c) = got.last() {
+                report(format!(
+                    "  t {t:6.2} s  phi_z {:8.2} deg  cond {:7.2}  status {}",
+                    c.x[5] / DEG,
+                    c.h,
+                    c.status
+                ));
+            }
+            last_print = t;
+        }
+    }
+    seq += n;
+    r.setpoints_sent += n;
+    r.track_samples += n;
+    // A daemon that lags its stream (after skipped periods) plays the rest of its ring after
+    // the last setpoint: drain until it is no longer tracking (stale, 50 ms after the last
+    // sample it played), then 100 ms more; every command that plays the ring is matched too.
+    let t_end = Instant::now();
+    r.stream_wall_s = monotonic_ns().saturating_sub(t0) as f64 * 1e-9;
+    let on_stream = got.len();
+    let mut t_done = None;
+    while t_done.is_none_or(|t: Instant| t.elapsed() < Duration::from_millis(100)) {
+        std::thread::sleep(Duration::from_millis(2));
+        let mut tracking = true;
+        client
+            .drain_commands(|c| {
+                tracking = c.daemon_state == DaemonState::Tracking as u32;
+                got.push(*c);
+            })
+            .expect("receive commands");
+        if !tracking && t_done.is_none() {
+            t_done = Some(Instant::now());
+        }
+        assert!(
+            t_end.elapsed() < Duration::from_secs(10),
+            "the daemon still tracks 10 s after the last setpoint"
+        );
+    }
+    // The recorded commands, in order: checked, and each tracking answer kept for matching.
+    let newest = sent_y.len().saturating_sub(1);
+    let mut last_answer = 0;
+    for (j, c) in got.iter().enumerate() {
+        chk.check(c);
+        let tracking = c.daemon_state == DaemonState::Tracking as u32;
+        if j < on_stream {
+            if tracking && c.setpoint_sequence >= first_track && c.setpoint_sequence != last_answer
             {
                 let i = (c.setpoint_sequence - first_track) as usize;
                 assert_eq!(sent_y[i].0, c.setpoint_sequence);
@@ -923,58 +1016,21 @@ pub fn approach_and_track(
                 }
                 r.fresh_answers += 1;
             }
-            if c.played_sequence >= first_track && c.played_sequence > r.last_played {
-                r.played_samples += 1;
-                r.last_played = c.played_sequence;
-            }
             last_answer = c.setpoint_sequence;
-            r.max_cond = r.max_cond.max(c.h);
-            last = Some(*c);
-        });
-        if print_every_s > 0.0 && t - last_print >= print_every_s {
-            if let Some(c) = &last {
-                report(format!(
-                    "  t {t:6.2} s  phi_z {:8.2} deg  cond {:7.2}  status {}",
-                    c.x[5] / DEG,
-                    c.h,
-                    c.status
-                ));
+        } else if tracking && !sent_y.is_empty() && c.setpoint_sequence >= first_track {
+            if c.status == TRACK_PARTIAL {
+                r.partial_answers += 1;
+            } else {
+                answers.push((newest, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
             }
-            last_print = t;
+            r.backlog_commands += 1;
         }
-    }
-    // A daemon that lags its stream (after skipped periods) plays the rest of its ring after
-    // the last setpoint: drain until it is no longer tracking (stale, 50 ms after the last
-    // sample it played), then 100 ms more; every command that plays the ring is matched too.
-    let t_end = Instant::now();
-    let newest = sent_y.len().saturating_sub(1);
-    let mut tracking = true;
-    let mut t_done = None;
-    while t_done.is_none_or(|t: Instant| t.elapsed() < Duration::from_millis(100)) {
-        std::thread::sleep(Duration::from_millis(2));
-        chk.drain(client, |c| {
-            tracking = c.daemon_state == DaemonState::Tracking as u32;
-            if tracking && !sent_y.is_empty() && c.setpoint_sequence >= first_track {
-                if c.status == TRACK_PARTIAL {
-                    r.partial_answers += 1;
-                } else {
-                    answers.push((newest, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
-                }
-                r.backlog_commands += 1;
-            }
-            if c.played_sequence >= first_track && c.played_sequence > r.last_played {
-                r.played_samples += 1;
-                r.last_played = c.played_sequence;
-            }
-            last = Some(*c);
-        });
-        if !tracking && t_done.is_none() {
-            t_done = Some(Instant::now());
+        if c.played_sequence >= first_track && c.played_sequence > r.last_played {
+            r.played_samples += 1;
+            r.last_played = c.played_sequence;
         }
-        assert!(
-            t_end.elapsed() < Duration::from_secs(10),
-            "the daemon still tracks 10 s after the last setpoint"
-        );
+        r.max_cond = r.max_cond.max(c.h);
+        last = Some(*c);
     }
     r.tail_s = t_end.elapsed().as_secs_f64();
     let mut hint = 0usize;
