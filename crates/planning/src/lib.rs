@@ -12,7 +12,11 @@
 //! # Pipeline ([`plan`])
 //! 1. **Columns.** `columns` path samples, equally spaced in time on the unstretched timing
 //!    (the map of Fig. 5 / `motiongen map`: 1062), plus every waypoint s = k; kept fixed in s
-//!    (the map depends on the geometry only, y(s) is the straight line of segment ⌊s⌋).
+//!    (the map depends on the geometry only, y(s) is the straight line of segment ⌊s⌋). On a
+//!    short path fewer: the time between columns is at least [`MIN_REACH_ROWS`] φz steps at
+//!    ω_max, so that the DP's rate bound ⌊ω_max·Δt/step⌋ allows a move of a row or two per
+//!    column (with 1062 columns on the 14 s of segments 0–1 it was 0 rows: φz could never
+//!    leave a fixed start's row, max h 2.5·10⁶ from 45°).
 //! 2. **Map** ([`grid`]): h = cond(J_x⁻¹) at every column × φz row (`phi_step_deg`, a full
 //!    turn centred on the fixed start φz, or [−180°, 180°] for a free start); cells with a joint
 //!    (passive joints included, where they have limits) outside its position limit, or with a
@@ -54,6 +58,14 @@ use nalgebra::{SVector, Vector5};
 use std::f64::consts::PI;
 
 const DEG: f64 = PI / 180.0;
+
+/// Rows the DP's rate bound must allow per column step on the unstretched timing
+/// (ω_max·Δt ≥ `MIN_REACH_ROWS`·step): the column count is reduced on short paths to keep it.
+/// With ⌊ω_max·Δt/step⌋ = 0 no transition changes the row and the plan keeps φz constant
+/// (from a fixed start: into whatever singularity lies on that row); with 1 the grid path can
+/// only stand still or move at the full ω_max, which the per-cell rate intervals often refuse.
+/// 2 is what the 1062 columns give on the whole Sec. 6.2 milling path (2.02).
+pub const MIN_REACH_ROWS: f64 = 2.0;
 
 /// Why a plan could not be made. Small, `Copy`, with a stable numeric code.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -216,7 +228,9 @@ impl PathSpec {
 /// Planner settings (defaults: [`PlanOptions::default`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlanOptions {
-    /// Path columns of the map (plus one per waypoint), equally spaced in time.
+    /// Path columns of the map (plus one per waypoint), equally spaced in time: at most this
+    /// many; fewer where the path is so short that the time between columns would be less
+    /// than [`MIN_REACH_ROWS`] φz steps at `max_phi_rate_deg_s`.
     pub columns: usize,
     /// φz grid step, deg.
     pub phi_step_deg: f64,
@@ -472,10 +486,16 @@ pub fn plan(
 
     // 1. Columns: equal time on the unstretched timing; the column nearest each waypoint is
     //    moved onto it (s = k exactly), so that the knots stay about equally spaced.
-    let mut s_cols: Vec<f64> = (0..opts.columns)
+    let step = opts.phi_step_deg * DEG;
+    let omega = opts.max_phi_rate_deg_s * DEG;
+    let columns = opts
+        .columns
+        .min(1 + (unscaled * omega / (MIN_REACH_ROWS * step) + 1e-9).floor() as usize)
+        .max(2);
+    let mut s_cols: Vec<f64> = (0..columns)
         .map(|i| {
             timing0
-                .segment_at(unscaled * i as f64 / (opts.columns - 1) as f64)
+                .segment_at(unscaled * i as f64 / (columns - 1) as f64)
                 .1
         })
         .collect();
@@ -493,7 +513,6 @@ pub fn plan(
     s_cols.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
 
     // 2. The map.
-    let step = opts.phi_step_deg * DEG;
     let rows = phi_rows(start_phi_z_rad.unwrap_or(0.0), step);
     let start_row = start_phi_z_rad.map(|_| rows.len() / 2);
     let t_map = std::time::Instant::now();
@@ -557,7 +576,6 @@ pub fn plan(
         let timing = path.timing(&stretch)?;
         let t_cols = column_times(&timing, &s_cols);
         // 3. DP with the rate bound under this timing.
-        let omega = opts.max_phi_rate_deg_s * DEG;
         let dts: Vec<f64> = t_cols.windows(2).map(|w| w[1] - w[0]).collect();
         let reach: Vec<usize> = t_cols
             .windows(2)
@@ -576,7 +594,10 @@ pub fn plan(
             }),
         }) else {
             // The exclusions of a previous round closed every path: that round's plan stands.
-            return last.ok_or(PlanError::NoFeasiblePath);
+            let mut p = last.ok_or(PlanError::NoFeasiblePath)?;
+            p.rounds = rounds;
+            p.planning_time_s = t_start.elapsed().as_secs_f64();
+            return Ok(p);
         };
         // 4. Smoothing and the C² reference.
         let work = grid::CondGrid {

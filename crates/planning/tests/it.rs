@@ -260,6 +260,46 @@ fn milling_plan_table3_starts() {
     }
 }
 
+/// docs/faults.md ("Gaps and findings"): segments 0–1 alone (waypoints 0–2, 14 s) from a fixed
+/// start φz. With 1062 columns on 14 s the rate bound ⌊ω_max·Δt/step⌋ was 0 rows per column:
+/// the DP could never leave the start row (45°: max cond 2.5·10⁶ through the singularity at
+/// s ≈ 1.6; −30° and 90°: `NoFeasiblePath`), and the free start was the best constant row
+/// (370). The planner now takes fewer columns on a short path (`MIN_REACH_ROWS`): every
+/// Table 3 start gives the free start's figure, starts exactly at its φz, inside every limit.
+#[test]
+fn fixed_start_on_segments_0_1_leaves_its_row() {
+    let (s, m) = scenario(MILLING);
+    let mut path = PathSpec::from_scenario(&s).expect("multipoint");
+    path.waypoints.truncate(3);
+    path.phi_z_hints_rad.truncate(3);
+    let opts = PlanOptions::default();
+    let free = plan(&m, &path, None, &opts).expect("free start plans");
+    println!("{}", figures("segments 0-1, free start", &free));
+    assert_eq!(free.limit_violations, 0);
+    // The local settings' 315 on s ∈ [1, 2]; the whole-path plan's 312 there.
+    assert!(free.max_cond < LOCAL_1_2, "free start {}", free.max_cond);
+    let mut starts: Vec<f64> = s.settings.iter().map(|x| x.phi_z0_deg).collect();
+    starts.sort_by(f64::total_cmp);
+    starts.dedup();
+    for deg in starts {
+        let start = deg.to_radians();
+        let p =
+            plan(&m, &path, Some(start), &opts).unwrap_or_else(|e| panic!("start {deg} deg: {e}"));
+        println!("{}", figures(&format!("segments 0-1, start {deg} deg"), &p));
+        assert!((p.samples[0].phi_z - start).abs() < 1e-12, "start {deg}");
+        assert_eq!(p.start_phi_z_rad, p.samples[0].phi_z);
+        assert_eq!(p.limit_violations, 0, "start {deg}");
+        assert!(
+            p.max_cond <= 1.05 * free.max_cond,
+            "start {deg}: max cond {} vs free {}",
+            p.max_cond,
+            free.max_cond
+        );
+        // The map's minimax from the start cell is the free start's (the corridor is reached).
+        assert!(p.grid_max_cond <= 1.01 * free.grid_max_cond, "start {deg}");
+    }
+}
+
 /// Unwrap the revolute joints (atan2 angles) along the samples.
 fn unwrap(prev: &[f64; NQ], q: &mut [f64; NQ]) {
     for i in 0..NQ {
