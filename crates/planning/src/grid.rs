@@ -8,8 +8,8 @@
 //!
 //! Cold code: allocates its result and runs on scoped threads.
 
-use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, NQ};
-use motiongen_kinematics::rotation::{cardan_rate_matrix, cardan_xyz_to_matrix};
+use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose, JointLimitArrays, NQ};
+use motiongen_kinematics::rotation::{cardan_rate_matrix, cardan_xyz_to_matrix, skew};
 use nalgebra::{Matrix6, Vector3, Vector5, Vector6};
 
 /// 2-norm condition number σ_max/σ_min of a 6 × 6 matrix by one-sided (Hestenes) Jacobi
@@ -290,7 +290,7 @@ impl CondGrid {
     }
 }
 
-/// Evaluate the grid on `threads` threads (columns split in contiguous chunks).
+/// Evaluate the grid on `threads` threads (blocks of columns, taken in turn).
 pub fn compute_grid(
     model: &HexapodModel,
     waypoints: &[Vector5<f64>],
@@ -302,22 +302,31 @@ pub fn compute_grid(
     let n_phi = phi_rad.len();
     let mut h = vec![f64::INFINITY; s.len() * n_phi];
     let ev = CellEvaluator::with_passive_margin(model, passive_margin_rad);
-    let per = s.len().div_ceil(threads.max(1)).max(1);
-    std::thread::scope(|sc| {
-        for (hc, sc_s) in h.chunks_mut(per * n_phi).zip(s.chunks(per)) {
-            let ev = &ev;
-            sc.spawn(move || {
-                let mut wc = WarmCond::new();
-                for (i, &si) in sc_s.iter().enumerate() {
-                    let y = y_at_s(waypoints, si);
-                    for (j, &p) in phi_rad.iter().enumerate() {
-                        let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], p);
-                        hc[i * n_phi + j] = ev.h(&x, &mut wc);
+    if n_phi > 0 {
+        let blocks = std::sync::Mutex::new(
+            h.chunks_mut(COLUMN_BLOCK * n_phi)
+                .zip(s.chunks(COLUMN_BLOCK)),
+        );
+        std::thread::scope(|sc| {
+            for _ in 0..threads.max(1).min(s.len().div_ceil(COLUMN_BLOCK)) {
+                let (ev, blocks) = (&ev, &blocks);
+                sc.spawn(move || {
+                    let mut wc = WarmCond::new();
+                    loop {
+                        let next = blocks.lock().map(|mut it| it.next());
+                        let Ok(Some((hc, sc_s))) = next else { break };
+                        for (i, &si) in sc_s.iter().enumerate() {
+                            let y = y_at_s(waypoints, si);
+                            for (j, &p) in phi_rad.iter().enumerate() {
+                                let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], p);
+                                hc[i * n_phi + j] = ev.h(&x, &mut wc);
+                            }
+                        }
                     }
-                }
-            });
-        }
-    });
+                });
+            }
+        });
+    }
     CondGrid {
         s: s.to_vec(),
         phi_rad: phi_rad.to_vec(),
@@ -325,11 +334,44 @@ pub fn compute_grid(
     }
 }
 
+/// q̇ at φ̇z = 0 and ∂q/∂φz (the 6th column of J̃x⁻¹) at `pose` for the task velocity
+/// `xd` (its φ̇z ignored): per leg one LU of the leg Jacobian and two right-hand sides, the
+/// coupling-point twist (v, ω) = (ṙ + ω × R·b, T·φ̇) and the 6th column of the twist map
+/// (−[R·b]×·T·e₃, T·e₃) — the two columns of `HexapodModel::rates` the rate intervals need,
+/// without its other five and the velocity-product term. None where a leg is singular.
+fn qd_and_phiz_column(pose: &HexapodPose, xd: &Vector6<f64>) -> Option<([f64; NQ], [f64; NQ])> {
+    let t = &pose.t_rate;
+    let omega = t * Vector3::new(xd[3], xd[4], 0.0);
+    let rd = Vector3::new(xd[0], xd[1], xd[2]);
+    let tz = t.column(2).into_owned();
+    let (mut qd, mut col) = ([0.0; NQ], [0.0; NQ]);
+    for leg in 0..6 {
+        let rb = pose.rb_m[leg];
+        let v = rd + omega.cross(&rb);
+        let top = -(skew(&rb) * tz);
+        let mut rhs = nalgebra::SMatrix::<f64, 6, 2>::new(
+            v.x, top.x, v.y, top.y, v.z, top.z, omega.x, tz.x, omega.y, tz.y, omega.z, tz.z,
+        );
+        if !pose.leg_jac[leg].lu().solve_mut(&mut rhs) {
+            return None;
+        }
+        for r in 0..6 {
+            qd[6 * leg + r] = rhs[(r, 0)];
+            col[6 * leg + r] = rhs[(r, 1)];
+        }
+    }
+    Some((qd, col))
+}
+
+/// Columns per block of the parallel map and rate intervals: threads take blocks in turn.
+const COLUMN_BLOCK: usize = 16;
+
 /// Per cell, the interval of φ̇z (rad/s) in which every joint's |q̇| = |J̃x⁻¹·(ẏ, φ̇z)| stays
 /// within `margin`·q̇_max at the task velocity ẏ of its column: (lo, hi), lo > hi where none.
 /// Evaluated on every column and every `stride`-th row (the velocity field is smooth in φz
 /// where the cell is not excluded) and copied to the rows in between from the nearest one;
-/// excluded cells get an empty interval. Each evaluation is a full IK and J̃x⁻¹.
+/// excluded cells get an empty interval. Each evaluation is a full IK and the two columns of
+/// J̃x⁻¹ it needs ([`qd_and_phiz_column`]). Columns in blocks taken by `threads` threads.
 #[allow(clippy::too_many_arguments)]
 pub fn rate_bounds(
     model: &HexapodModel,
@@ -345,35 +387,38 @@ pub fn rate_bounds(
     let stride = stride.max(1);
     let lim = model.joint_limits();
     let mut out = vec![(1.0f32, -1.0f32); n_s * n_phi];
+    if n_phi == 0 {
+        return out;
+    }
     let coarse_rows: Vec<usize> = (0..n_phi).step_by(stride).collect();
-    let per = n_s.div_ceil(threads.max(1)).max(1);
+    let blocks = std::sync::Mutex::new(out.chunks_mut(COLUMN_BLOCK * n_phi).enumerate());
     std::thread::scope(|sc| {
-        for (c, oc) in out.chunks_mut(per * n_phi).enumerate() {
-            let (lim, coarse_rows) = (&lim, &coarse_rows);
+        for _ in 0..threads.max(1).min(n_s.div_ceil(COLUMN_BLOCK)) {
+            let (lim, coarse_rows, blocks) = (&lim, &coarse_rows, &blocks);
             sc.spawn(move || {
-                let i0 = c * per;
-                let n_here = oc.len() / n_phi;
                 let mut cache: Vec<(f32, f32)> = vec![(1.0, -1.0); coarse_rows.len()];
-                for li in 0..n_here {
-                    let i = i0 + li;
-                    let ci = i;
-                    {
-                        let y = y_at_s(waypoints, grid.s[ci]);
+                loop {
+                    let next = blocks.lock().map(|mut it| it.next());
+                    let Ok(Some((c, oc))) = next else { break };
+                    let i0 = c * COLUMN_BLOCK;
+                    for li in 0..oc.len() / n_phi {
+                        let i = i0 + li;
+                        let y = y_at_s(waypoints, grid.s[i]);
+                        let v = yd[i];
+                        let xd = Vector6::new(v[0], v[1], v[2], v[3], v[4], 0.0);
                         for (k, &j) in coarse_rows.iter().enumerate() {
                             cache[k] = (1.0, -1.0);
-                            if !grid.at(ci, j).is_finite() {
+                            if !grid.at(i, j).is_finite() {
                                 continue;
                             }
                             let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], grid.phi_rad[j]);
                             let Ok(pose) = model.ik(&x) else { continue };
-                            let v = yd[ci];
-                            let xd = Vector6::new(v[0], v[1], v[2], v[3], v[4], 0.0);
-                            let Ok(r) = model.rates(&pose, &xd) else {
+                            let Some((qd, col)) = qd_and_phiz_column(&pose, &xd) else {
                                 continue;
                             };
                             let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
                             for q in 0..NQ {
-                                let (a, b) = (r.qd[q], r.jtilde_inv[(q, 5)]);
+                                let (a, b) = (qd[q], col[q]);
                                 let m = margin * lim.qd_max[q];
                                 if b.abs() < 1e-12 {
                                     if a.abs() > m {
@@ -387,13 +432,13 @@ pub fn rate_bounds(
                             }
                             cache[k] = (lo.max(-1e3) as f32, hi.min(1e3) as f32);
                         }
-                    }
-                    for j in 0..n_phi {
-                        if !grid.at(i, j).is_finite() {
-                            continue;
+                        for j in 0..n_phi {
+                            if !grid.at(i, j).is_finite() {
+                                continue;
+                            }
+                            let k = ((j + stride / 2) / stride).min(coarse_rows.len() - 1);
+                            oc[li * n_phi + j] = cache[k];
                         }
-                        let k = ((j + stride / 2) / stride).min(coarse_rows.len() - 1);
-                        oc[li * n_phi + j] = cache[k];
                     }
                 }
             });
