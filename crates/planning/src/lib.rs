@@ -67,6 +67,10 @@ const DEG: f64 = PI / 180.0;
 /// 2 is what the 1062 columns give on the whole Sec. 6.2 milling path (2.02).
 pub const MIN_REACH_ROWS: f64 = 2.0;
 
+/// Columns beyond the binomial smoothing's reach (its passes) within which a change of the DP
+/// path or the tube makes a round re-smooth a column (`smooth::keep_unchanged`).
+pub const SMOOTH_REUSE_COLS: usize = 100;
+
 /// Why a plan could not be made. Small, `Copy`, with a stable numeric code.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u16)]
@@ -569,6 +573,8 @@ pub fn plan(
         Vec::new()
     };
     let mut h_work = grid.h.clone();
+    let mut prev_samples: Vec<PlanSample> = Vec::new();
+    let mut prev_smooth: Option<smooth::Smoothed> = None;
     let mut rounds = 0;
     let mut last: Option<Plan> = None;
     loop {
@@ -619,10 +625,26 @@ pub fn plan(
         h_work = work.h;
         let x0: Vec<f64> = sol.rows.iter().map(|&j| rows[j]).collect();
         let x = smooth::smooth_in_tube(&x0, &bounds, passes, start_row.is_some());
-        let x = smooth::fair_in_tube(&x, &bounds, opts.fairing_iterations, start_row.is_some());
+        let mut x = smooth::fair_in_tube(&x, &bounds, opts.fairing_iterations, start_row.is_some());
+        //    Where neither the DP path nor the tube changed within `reuse_cols` columns, keep
+        //    the last round's values (the smoothing is local: what a change far away moves
+        //    here is below 1e-6 rad), so that the check can take over those samples.
+        let reuse_cols = passes + SMOOTH_REUSE_COLS;
+        if let Some(prev) = prev_smooth.as_ref().filter(|p| p.passes == passes) {
+            smooth::keep_unchanged(&mut x, &x0, &bounds, prev, reuse_cols);
+        }
+        prev_smooth = Some(smooth::Smoothed {
+            x0: x0.clone(),
+            bounds: bounds.clone(),
+            x: x.clone(),
+            passes,
+        });
         let phi = smooth::QuinticHermite::through(&t_cols, &x);
         // 5. Sample-by-sample check.
-        let chk = verify::check_all(model, &timing, &phi, path.dt_s, opts.threads);
+        //    Samples whose inputs this round did not change are taken from the last check.
+        let chk =
+            verify::check_all_reusing(model, &timing, &phi, path.dt_s, opts.threads, &prev_samples);
+        prev_samples.clone_from(&chk.samples);
         // 6. Joint decision per sample above the margin: inside an acceleration phase of its
         //    segment and not velocity-bound → stretch that segment; otherwise (a cruise, or
         //    q̇ / the velocity-product term too large: no stretch of the ramps helps) → exclude

@@ -122,6 +122,54 @@ pub fn fair_in_tube(
     x
 }
 
+/// One round's smoothing: its input (DP values, tube), output and binomial passes.
+#[derive(Clone, Debug, Default)]
+pub struct Smoothed {
+    /// The DP path's values per column, rad.
+    pub x0: Vec<f64>,
+    /// The tube per column, rad.
+    pub bounds: Vec<(f64, f64)>,
+    /// The smoothed and faired values per column, rad.
+    pub x: Vec<f64>,
+    /// Binomial passes.
+    pub passes: usize,
+}
+
+/// Between planning rounds: set `x[i]` back to `prev.x[i]` wherever neither the DP values `x0`
+/// nor the tube `bounds` differ from `prev`'s within `reach` columns of i. The binomial passes
+/// move a value by at most one column per pass and the fairing's influence decays within a
+/// few tens of columns, so a change farther away moves such a column only by rounding-level
+/// amounts; keeping it bit-identical lets the sample check take over its samples (and a
+/// change stays where it was made). The junction to the re-smoothed columns is as smooth as
+/// those amounts. No-op when the column counts differ.
+pub fn keep_unchanged(
+    x: &mut [f64],
+    x0: &[f64],
+    bounds: &[(f64, f64)],
+    prev: &Smoothed,
+    reach: usize,
+) {
+    let n = x.len();
+    if prev.x.len() != n || prev.x0.len() != n || x0.len() != n || bounds.len() != n {
+        return;
+    }
+    // Prefix counts of the changed columns.
+    let mut changed = vec![0usize; n + 1];
+    for i in 0..n {
+        let c = x0[i].to_bits() != prev.x0[i].to_bits()
+            || bounds[i].0.to_bits() != prev.bounds[i].0.to_bits()
+            || bounds[i].1.to_bits() != prev.bounds[i].1.to_bits();
+        changed[i + 1] = changed[i] + c as usize;
+    }
+    for (i, xi) in x.iter_mut().enumerate() {
+        let a = i.saturating_sub(reach);
+        let b = (i + reach + 1).min(n);
+        if changed[b] == changed[a] {
+            *xi = prev.x[i];
+        }
+    }
+}
+
 /// A C² piecewise-quintic through knots (t_i, x_i, ẋ_i, ẍ_i).
 #[derive(Clone, Debug, Default)]
 pub struct QuinticHermite {
@@ -232,6 +280,37 @@ mod tests {
             assert!(((vp - vm) / 2e-6 - a).abs() < 1e-3, "{tk}");
             assert!((p - (2.0 * tk).sin()).abs() < 0.01);
         }
+    }
+
+    #[test]
+    fn unchanged_columns_keep_the_last_rounds_values() {
+        let n = 100;
+        let x0: Vec<f64> = vec![0.0; n];
+        let b: Vec<(f64, f64)> = vec![(-1.0, 1.0); n];
+        let prev = Smoothed {
+            x0: x0.clone(),
+            bounds: b.clone(),
+            x: vec![0.5; n],
+            passes: 3,
+        };
+        // Column 50's input changed: columns within 10 of it keep the new values.
+        let mut x0n = x0.clone();
+        x0n[50] = 0.1;
+        let mut x = vec![0.25; n];
+        keep_unchanged(&mut x, &x0n, &b, &prev, 10);
+        for (i, v) in x.iter().enumerate() {
+            let expect = if (40..=60).contains(&i) { 0.25 } else { 0.5 };
+            assert_eq!(*v, expect, "column {i}");
+        }
+        // A changed tube counts too; a different column count is left alone.
+        let mut bn = b.clone();
+        bn[0].1 = 0.9;
+        let mut x = vec![0.25; n];
+        keep_unchanged(&mut x, &x0, &bn, &prev, 10);
+        assert!(x[..=10].iter().all(|&v| v == 0.25) && x[11..].iter().all(|&v| v == 0.5));
+        let mut x = vec![0.25; n - 1];
+        keep_unchanged(&mut x, &x0[..n - 1], &b[..n - 1], &prev, 10);
+        assert!(x.iter().all(|&v| v == 0.25));
     }
 
     #[test]

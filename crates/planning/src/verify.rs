@@ -3,7 +3,19 @@
 //! q = IK(y, φz), q̇ = J̃x⁻¹·(ẏ, φ̇z) and q̈ = J̃x⁻¹·(ÿ, φ̈z) + J̃̇x⁻¹·ẋ (the model's `rates`,
 //! the same terms `NullspaceController::eval_task` uses), checked against every joint's q, q̇
 //! and q̈ limit, and consecutive samples against the output gate's consistency rule (the mean
-//! acceleration over each sample, [`step_ratio`]). The samples are split over scoped threads.
+//! acceleration over each sample, [`step_ratio`]). The samples are split into blocks that
+//! scoped threads take in turn (a thread the machine preempts delays one block, not half the
+//! check).
+//!
+//! # Reuse between planning rounds ([`check_all_reusing`])
+//! A sample is a deterministic function of its inputs: t, s, (y, ẏ, ÿ) of the timing and
+//! (φz, φ̇z, φ̈z) of the reference; its step ratio also of the sample before. Where a round
+//! changes neither (the segments before the first newly stretched one, φz* unchanged there),
+//! the previous round's sample is taken as it was: a sample whose own inputs and whose
+//! predecessor's inputs are bit-identical to the previous round's at the same index is copied
+//! (its cond, limit ratio and velocity ratio included), every other sample is evaluated. The
+//! result equals a full check (up to the rounding of the warm-started condition number, which
+//! depends on the block boundaries anyway).
 
 use crate::grid::WarmCond;
 use crate::smooth::QuinticHermite;
@@ -25,6 +37,8 @@ pub struct Check {
     pub worst_ratio: Vec<f64>,
     /// Samples outside some q, q̇ or q̈ limit (or without an IK solution).
     pub violations: usize,
+    /// Samples taken over from the previous round's check ([`check_all_reusing`]).
+    pub reused: usize,
 }
 
 struct Chunk {
@@ -53,32 +67,16 @@ fn step_ratio(lim: &JointLimitArrays<NQ>, prev: &Joints, cur: &Joints, dt: f64) 
     r
 }
 
-/// Evaluate one sample: (sample, limit ratio, outside a limit).
+/// Evaluate one sample from its inputs ([`sample_inputs`]): (sample, segment, limit ratio,
+/// velocity ratio, outside a limit, joints).
 fn eval_sample(
     model: &HexapodModel,
     lim: &JointLimitArrays<NQ>,
-    timing: &MultipointSCurve<6>,
-    phi: &QuinticHermite,
-    t: f64,
+    (mut smp, seg): (PlanSample, usize),
     wc: &mut WarmCond,
 ) -> (PlanSample, usize, f64, f64, bool, Option<Joints>) {
-    let (p, v, a) = timing.sample(t);
-    let (seg, s) = timing.segment_at(t);
-    let (pz, pzd, pzdd) = phi.eval(t);
-    let f = |x: &Vector6<f64>| [x[0], x[1], x[2], x[3], x[4]];
-    let mut smp = PlanSample {
-        t_s: t,
-        s,
-        y: f(&p),
-        yd: f(&v),
-        ydd: f(&a),
-        phi_z: pz,
-        phi_z_d: pzd,
-        phi_z_dd: pzdd,
-        cond: f64::INFINITY,
-        limit_ratio: f64::INFINITY,
-        vel_ratio: f64::INFINITY,
-    };
+    let (p, v, a) = (smp.y, smp.yd, smp.ydd);
+    let (pz, pzd, pzdd) = (smp.phi_z, smp.phi_z_d, smp.phi_z_dd);
     let x = Vector6::new(p[0], p[1], p[2], p[3], p[4], pz);
     let xd = Vector6::new(v[0], v[1], v[2], v[3], v[4], pzd);
     let xdd = Vector6::new(a[0], a[1], a[2], a[3], a[4], pzdd);
@@ -123,6 +121,69 @@ pub fn check_all(
     dt_s: f64,
     threads: usize,
 ) -> Check {
+    check_all_reusing(model, timing, phi, dt_s, threads, &[])
+}
+
+/// Samples per block of the parallel check.
+const BLOCK: usize = 1024;
+
+/// The inputs of a sample (t, s, y, ẏ, ÿ, φz, φ̇z, φ̈z) and its segment.
+fn sample_inputs(
+    timing: &MultipointSCurve<6>,
+    phi: &QuinticHermite,
+    t: f64,
+) -> (PlanSample, usize) {
+    let (p, v, a) = timing.sample(t);
+    let (seg, s) = timing.segment_at(t);
+    let (pz, pzd, pzdd) = phi.eval(t);
+    let f = |x: &Vector6<f64>| [x[0], x[1], x[2], x[3], x[4]];
+    (
+        PlanSample {
+            t_s: t,
+            s,
+            y: f(&p),
+            yd: f(&v),
+            ydd: f(&a),
+            phi_z: pz,
+            phi_z_d: pzd,
+            phi_z_dd: pzdd,
+            cond: f64::INFINITY,
+            limit_ratio: f64::INFINITY,
+            vel_ratio: f64::INFINITY,
+        },
+        seg,
+    )
+}
+
+/// The same inputs, bit for bit.
+fn same_inputs(a: &PlanSample, b: &PlanSample) -> bool {
+    let bits = |x: &PlanSample| {
+        let mut v = [0u64; 20];
+        v[0] = x.t_s.to_bits();
+        v[1] = x.s.to_bits();
+        for i in 0..5 {
+            v[2 + i] = x.y[i].to_bits();
+            v[7 + i] = x.yd[i].to_bits();
+            v[12 + i] = x.ydd[i].to_bits();
+        }
+        v[17] = x.phi_z.to_bits();
+        v[18] = x.phi_z_d.to_bits();
+        v[19] = x.phi_z_dd.to_bits();
+        v
+    };
+    bits(a) == bits(b)
+}
+
+/// As [`check_all`], taking over the samples of `prev` (the previous round's check of the same
+/// path, same model and `dt_s`; empty: none) where the inputs are unchanged (module docs).
+pub fn check_all_reusing(
+    model: &HexapodModel,
+    timing: &MultipointSCurve<6>,
+    phi: &QuinticHermite,
+    dt_s: f64,
+    threads: usize,
+    prev: &[PlanSample],
+) -> Check {
     let n = (timing.duration_s() / dt_s).round() as usize + 1;
     let n_seg = timing.num_segments();
     let lim = model.joint_limits();
@@ -140,45 +201,72 @@ pub fn check_all(
         vel_ratio: 0.0,
     };
     let mut samples = vec![empty; n];
-
-    let per = n.div_ceil(threads.max(1)).max(1);
+    let reused = std::sync::atomic::AtomicUsize::new(0);
+    let blocks = std::sync::Mutex::new(samples.chunks_mut(BLOCK).enumerate());
+    let workers = threads.max(1).min(n.div_ceil(BLOCK));
     let chunks: Vec<Chunk> = std::thread::scope(|sc| {
-        let handles: Vec<_> = samples
-            .chunks_mut(per)
-            .enumerate()
-            .map(|(c, out)| {
-                let lim = &lim;
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                let (lim, blocks, reused) = (&lim, &blocks, &reused);
                 sc.spawn(move || {
                     let mut ch = Chunk {
                         worst: vec![0.0; n_seg],
                         violations: 0,
                     };
                     let mut wc = WarmCond::new();
-                    // The sample before this chunk, for the first step check.
-                    let mut prev = (c > 0)
-                        .then(|| {
-                            let t = (c * per - 1) as f64 * dt_s;
-                            eval_sample(model, lim, timing, phi, t, &mut wc).5
-                        })
-                        .flatten();
-                    for (i, o) in out.iter_mut().enumerate() {
-                        let t = (c * per + i) as f64 * dt_s;
-                        let (mut smp, seg, mut ratio, _vel, mut bad, joints) =
-                            eval_sample(model, lim, timing, phi, t, &mut wc);
-                        if let (Some(p), Some(j)) = (&prev, &joints) {
-                            let sr = step_ratio(lim, p, j, dt_s);
-                            if sr > ratio && ratio.is_finite() {
-                                ratio = sr;
-                                smp.limit_ratio = sr;
-                                bad |= sr > 1.0 + LIMIT_TOL;
+                    loop {
+                        let next = blocks.lock().map(|mut it| it.next());
+                        let Ok(Some((c, out))) = next else { break };
+                        let k0 = c * BLOCK;
+                        // Whether the sample before is unchanged, and its joints (None: not
+                        // evaluated here, or no IK solution).
+                        let unchanged = |k: usize, x: &PlanSample| {
+                            prev.get(k).is_some_and(|p| same_inputs(p, x))
+                        };
+                        let mut prev_same = k0 == 0
+                            || unchanged(
+                                k0 - 1,
+                                &sample_inputs(timing, phi, (k0 - 1) as f64 * dt_s).0,
+                            );
+                        let mut prev_joints: Option<Joints> = None;
+                        let mut prev_known = false;
+                        for (i, o) in out.iter_mut().enumerate() {
+                            let k = k0 + i;
+                            let t = k as f64 * dt_s;
+                            let (inp, seg) = sample_inputs(timing, phi, t);
+                            let same = unchanged(k, &inp);
+                            let (ratio, bad) = if same && prev_same {
+                                *o = prev[k];
+                                reused.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                                prev_known = false;
+                                (o.limit_ratio, o.limit_ratio > 1.0 + LIMIT_TOL)
+                            } else {
+                                if k > 0 && !prev_known {
+                                    let tp = (k - 1) as f64 * dt_s;
+                                    let pin = sample_inputs(timing, phi, tp);
+                                    prev_joints = eval_sample(model, lim, pin, &mut wc).5;
+                                }
+                                let (mut smp, _, mut ratio, _vel, mut bad, joints) =
+                                    eval_sample(model, lim, (inp, seg), &mut wc);
+                                if let (Some(p), Some(j)) = (&prev_joints, &joints) {
+                                    let sr = step_ratio(lim, p, j, dt_s);
+                                    if sr > ratio && ratio.is_finite() {
+                                        ratio = sr;
+                                        smp.limit_ratio = sr;
+                                        bad |= sr > 1.0 + LIMIT_TOL;
+                                    }
+                                }
+                                prev_joints = joints;
+                                prev_known = true;
+                                *o = smp;
+                                (ratio, bad)
+                            };
+                            prev_same = same;
+                            if let Some(w) = ch.worst.get_mut(seg) {
+                                *w = w.max(ratio);
                             }
+                            ch.violations += bad as usize;
                         }
-                        prev = joints;
-                        *o = smp;
-                        if let Some(w) = ch.worst.get_mut(seg) {
-                            *w = w.max(ratio);
-                        }
-                        ch.violations += bad as usize;
                     }
                     ch
                 })
@@ -206,6 +294,7 @@ pub fn check_all(
         samples,
         worst_ratio: worst,
         violations,
+        reused: reused.into_inner(),
     }
 }
 

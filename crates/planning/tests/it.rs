@@ -300,6 +300,65 @@ fn fixed_start_on_segments_0_1_leaves_its_row() {
     }
 }
 
+/// The check's reuse between rounds (`verify::check_all_reusing`): with the previous round's
+/// samples of the same inputs every sample is taken over; with φz* changed after t = 8 s the
+/// samples before are taken over and the result equals a full check of the new reference
+/// (limit ratios, velocity ratios, violations exactly; cond to the warm start's rounding).
+#[test]
+fn the_check_reuses_exactly_the_unchanged_samples() {
+    use motiongen_planning::smooth::QuinticHermite;
+    use motiongen_planning::verify::{check_all, check_all_reusing};
+    let (s, m) = scenario(MILLING);
+    let mut path = PathSpec::from_scenario(&s).expect("multipoint");
+    path.waypoints.truncate(3);
+    path.phi_z_hints_rad.truncate(3);
+    let timing = path.timing(&[1.5, 2.5]).expect("timing");
+    let knots: Vec<f64> = (0..=300)
+        .map(|i| timing.duration_s() * i as f64 / 300.0)
+        .collect();
+    let x1: Vec<f64> = knots
+        .iter()
+        .map(|&t| (30.0 + 10.0 * (0.2 * t).sin()).to_radians())
+        .collect();
+    let phi1 = QuinticHermite::through(&knots, &x1);
+    let full1 = check_all(&m, &timing, &phi1, path.dt_s, 2);
+    assert_eq!(full1.reused, 0);
+    let again = check_all_reusing(&m, &timing, &phi1, path.dt_s, 2, &full1.samples);
+    assert_eq!(again.reused, full1.samples.len());
+    assert_eq!(again.samples, full1.samples);
+    assert_eq!(again.violations, full1.violations);
+    let x2: Vec<f64> = knots
+        .iter()
+        .zip(&x1)
+        .map(|(&t, &x)| if t > 8.0 { x + 0.02 } else { x })
+        .collect();
+    let phi2 = QuinticHermite::through(&knots, &x2);
+    let full2 = check_all(&m, &timing, &phi2, path.dt_s, 2);
+    let part2 = check_all_reusing(&m, &timing, &phi2, path.dt_s, 3, &full1.samples);
+    println!(
+        "{} samples, {} taken over, {} / {} outside a limit",
+        full2.samples.len(),
+        part2.reused,
+        part2.violations,
+        full2.violations
+    );
+    assert!(part2.reused > 7000 && part2.reused < full2.samples.len() - 5000);
+    assert_eq!(part2.violations, full2.violations);
+    assert_eq!(part2.worst_ratio, full2.worst_ratio);
+    for (a, b) in part2.samples.iter().zip(&full2.samples) {
+        assert_eq!(
+            (a.t_s, a.phi_z, a.limit_ratio, a.vel_ratio),
+            (b.t_s, b.phi_z, b.limit_ratio, b.vel_ratio)
+        );
+        assert!(
+            (a.cond - b.cond).abs() <= 1e-9 * b.cond,
+            "{} vs {}",
+            a.cond,
+            b.cond
+        );
+    }
+}
+
 /// Unwrap the revolute joints (atan2 angles) along the samples.
 fn unwrap(prev: &[f64; NQ], q: &mut [f64; NQ]) {
     for i in 0..NQ {
