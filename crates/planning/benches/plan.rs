@@ -1,6 +1,8 @@
 //! Planning time of the Sec. 6.2 milling path (`config/scenarios/milling_bezel.toml`): the whole
 //! `plan` call (map 1062 × 361, DP, smoothing, 1 ms check, time-scaling rounds) with a free
-//! start φz and with each Table 3 start, on the cores `PlanOptions::default` finds (2 here).
+//! start φz and with the Table 3 start of set 1 (−30°), on the cores `PlanOptions::default`
+//! finds (2 here); and with the daemon's job options (`limit_margin` 0.9, `job_plan_options` in
+//! the binary: 11 rounds instead of 5).
 //!
 //! `cargo bench -p motiongen-planning --bench plan`
 
@@ -35,6 +37,16 @@ fn bench_plan(c: &mut Criterion) {
     });
     g.bench_function("milling_start_set1_-30deg", |b| {
         b.iter(|| black_box(plan(&m, &path, Some((-30f64).to_radians()), &opts).expect("plans")))
+    });
+    let job = PlanOptions {
+        limit_margin: 0.9,
+        ..PlanOptions::default()
+    };
+    g.bench_function("milling_free_start_margin_0.9", |b| {
+        b.iter(|| black_box(plan(&m, &path, None, &job).expect("plans")))
+    });
+    g.bench_function("milling_start_set1_-30deg_margin_0.9", |b| {
+        b.iter(|| black_box(plan(&m, &path, Some((-30f64).to_radians()), &job).expect("plans")))
     });
     g.finish();
 }

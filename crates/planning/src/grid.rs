@@ -371,7 +371,7 @@ const COLUMN_BLOCK: usize = 16;
 /// Evaluated on every column and every `stride`-th row (the velocity field is smooth in φz
 /// where the cell is not excluded) and copied to the rows in between from the nearest one;
 /// excluded cells get an empty interval. Each evaluation is a full IK and the two columns of
-/// J̃x⁻¹ it needs ([`qd_and_phiz_column`]). Columns in blocks taken by `threads` threads.
+/// J̃x⁻¹ it needs (`qd_and_phiz_column`). Columns in blocks taken by `threads` threads.
 #[allow(clippy::too_many_arguments)]
 pub fn rate_bounds(
     model: &HexapodModel,

@@ -28,15 +28,20 @@
 //!    intervals.
 //! 4. **Smoothing** ([`smooth`]): binomial smoothing inside a tube of cells no worse than the
 //!    DP path nearby, then a C² quintic Hermite φz*(t) through the column times, at rest at
-//!    both ends.
-//! 5. **Check** ([`verify`]): every 1 ms sample, q, q̇, q̈ of all 36 joints against their limits.
+//!    both ends. From the second round on, columns whose DP path and tube did not change
+//!    nearby keep the last round's values ([`smooth::keep_unchanged`]).
+//! 5. **Check** ([`verify`]): every 1 ms sample, q, q̇, q̈ of all 36 joints against their limits;
+//!    a sample whose inputs (timing and φz*) did not change since the last round is taken
+//!    over from it ([`verify::check_all_reusing`]).
 //! 6. **Joint decision.** Every sample above `limit_margin` of a q̇ or q̈ limit is classified:
 //!    inside an acceleration phase of its segment and not velocity-bound → the segment's
 //!    acceleration and jerk phases are stretched (`MultipointSCurve::with_stretch`, the scaling
 //!    `simulate_time_scaled` uses) by the worst ratio / margin; otherwise (cruise, or q̇ / the
 //!    velocity-product term too large, which no stretching of the ramps changes) → the cells
 //!    around (s, φz*) there are excluded. The column times change with the stretch, so steps
-//!    3–5 are redone for the new timing (the map is reused). At most `max_rounds` rounds; the
+//!    3–5 are redone for the new timing (the map and the rate intervals are reused; so are the
+//!    samples before the first newly stretched segment where φz* did not change there). At
+//!    most `max_rounds` rounds; the
 //!    best round (fewest violations, then lowest max h) is returned with its honest counts.
 //!
 //! # Measured on the Sec. 6.2 milling path (10 ms acceleration/jerk times)
@@ -68,8 +73,10 @@ const DEG: f64 = PI / 180.0;
 pub const MIN_REACH_ROWS: f64 = 2.0;
 
 /// Columns beyond the binomial smoothing's reach (its passes) within which a change of the DP
-/// path or the tube makes a round re-smooth a column (`smooth::keep_unchanged`).
-pub const SMOOTH_REUSE_COLS: usize = 100;
+/// path or the tube makes a round re-smooth a column (`smooth::keep_unchanged`). On the
+/// milling path a column kept this way differs from the full re-smoothing by ≤ 5·10⁻¹² rad
+/// (measured per round; 2·10⁻¹⁵ with 100 columns, 2·10⁻⁹ with 20).
+pub const SMOOTH_REUSE_COLS: usize = 40;
 
 /// Why a plan could not be made. Small, `Copy`, with a stable numeric code.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -627,8 +634,9 @@ pub fn plan(
         let x = smooth::smooth_in_tube(&x0, &bounds, passes, start_row.is_some());
         let mut x = smooth::fair_in_tube(&x, &bounds, opts.fairing_iterations, start_row.is_some());
         //    Where neither the DP path nor the tube changed within `reuse_cols` columns, keep
-        //    the last round's values (the smoothing is local: what a change far away moves
-        //    here is below 1e-6 rad), so that the check can take over those samples.
+        //    the last round's values (the smoothing is local: what a change farther away moves
+        //    there is ≤ 5e-12 rad on the milling path), so that the check can take over those
+        //    samples.
         let reuse_cols = passes + SMOOTH_REUSE_COLS;
         if let Some(prev) = prev_smooth.as_ref().filter(|p| p.passes == passes) {
             smooth::keep_unchanged(&mut x, &x0, &bounds, prev, reuse_cols);

@@ -9,7 +9,10 @@
 //!    each followed by the projection onto the tube (a Gaussian of variance passes/2 columns²
 //!    where no tube bound is active). Ends: mirrored (zero slope) — the plan starts and ends at
 //!    rest — and a fixed start value stays pinned.
-//! 3. **C² interpolation.** [`QuinticHermite`] through the smoothed values at the column times,
+//! 3. **Between rounds** ([`keep_unchanged`]): columns whose DP values and tube did not change
+//!    within the smoothing's reach (+ 40 columns) keep the previous round's result, so that
+//!    the sample check can take their samples over.
+//! 4. **C² interpolation.** [`QuinticHermite`] through the smoothed values at the column times,
 //!    with knot derivatives from three-point finite differences on the (non-uniform) knots
 //!    and φ̇ = φ̈ = 0 at both ends: position, velocity and acceleration are continuous by
 //!    construction; φ̈ is bounded by the smoothing (verified per sample by the caller).
@@ -138,10 +141,10 @@ pub struct Smoothed {
 /// Between planning rounds: set `x[i]` back to `prev.x[i]` wherever neither the DP values `x0`
 /// nor the tube `bounds` differ from `prev`'s within `reach` columns of i. The binomial passes
 /// move a value by at most one column per pass and the fairing's influence decays within a
-/// few tens of columns, so a change farther away moves such a column only by rounding-level
-/// amounts; keeping it bit-identical lets the sample check take over its samples (and a
-/// change stays where it was made). The junction to the re-smoothed columns is as smooth as
-/// those amounts. No-op when the column counts differ.
+/// few tens of columns, so a change farther away moves such a column only by tiny amounts
+/// (≤ 5·10⁻¹² rad on the milling path with `reach` = passes + 40); keeping it bit-identical
+/// lets the sample check take over its samples. The junction to the re-smoothed columns is as
+/// smooth as those amounts. No-op when the column counts differ.
 pub fn keep_unchanged(
     x: &mut [f64],
     x0: &[f64],
