@@ -16,7 +16,8 @@
 //!    short path fewer: the time between columns is at least [`MIN_REACH_ROWS`] φz steps at
 //!    ω_max, so that the DP's rate bound ⌊ω_max·Δt/step⌋ allows a move of a row or two per
 //!    column (with 1062 columns on the 14 s of segments 0–1 it was 0 rows: φz could never
-//!    leave a fixed start's row, max h 2.5·10⁶ from 45°).
+//!    leave a fixed start's row, max h 2.5·10⁶ from 45°). If the plan on fewer columns leaves a
+//!    limit, the dense grid is planned too and the better plan returned ([`plan`]).
 //! 2. **Map** ([`grid`]): h = cond(J_x⁻¹) at every column × φz row (`phi_step_deg`, a full
 //!    turn centred on the fixed start φz, or [−180°, 180°] for a free start); cells with a joint
 //!    (passive joints included, where they have limits) outside its position limit, or with a
@@ -478,6 +479,14 @@ fn phi_rows(centre: f64, step: f64) -> Vec<f64> {
 
 /// Plan `path` on `model`: see the crate docs. `start_phi_z_rad` fixes φz at t = 0 (None: the
 /// planner chooses it).
+///
+/// On a path so short that `opts.columns` would leave the DP less than [`MIN_REACH_ROWS`] rows
+/// per column, the plan is made on fewer columns; if that plan has samples outside a limit
+/// (or none is found), the path is also planned on `opts.columns` (where φz hardly moves:
+/// ⌊ω_max·Δt/step⌋ may be 0) and the better plan is returned (fewer samples outside a limit,
+/// then lower max h). Seen on milling segment 0 alone from −30° and 90° with `limit_margin`
+/// 0.9: the fewer columns let the DP turn φz at full rate from the fixed start (47 and 53
+/// samples outside a limit), the constant φz of the dense grid is inside every limit.
 pub fn plan(
     model: &HexapodModel,
     path: &PathSpec,
@@ -490,6 +499,52 @@ pub fn plan(
     if start_phi_z_rad.is_some_and(|p| !p.is_finite()) {
         return Err(PlanError::NonFiniteStart);
     }
+    let unscaled = path
+        .timing(&vec![1.0; path.waypoints.len() - 1])?
+        .duration_s();
+    let step = opts.phi_step_deg * DEG;
+    let omega = opts.max_phi_rate_deg_s * DEG;
+    let columns = opts
+        .columns
+        .min(1 + (unscaled * omega / (MIN_REACH_ROWS * step) + 1e-9).floor() as usize)
+        .max(2);
+    let first = plan_on(model, path, start_phi_z_rad, opts, columns);
+    if columns == opts.columns || first.as_ref().is_ok_and(|p| p.limit_violations == 0) {
+        return first.map(|mut p| {
+            p.planning_time_s = t_start.elapsed().as_secs_f64();
+            p
+        });
+    }
+    let dense = plan_on(model, path, start_phi_z_rad, opts, opts.columns);
+    let best = match (first, dense) {
+        (Ok(a), Ok(b)) => Ok(
+            if (b.limit_violations, b.max_cond) < (a.limit_violations, a.max_cond) {
+                b
+            } else {
+                a
+            },
+        ),
+        (Ok(a), Err(_)) => Ok(a),
+        (Err(_), b) => b,
+    };
+    best.map(|mut p| {
+        p.planning_time_s = t_start.elapsed().as_secs_f64();
+        p
+    })
+}
+
+/// [`plan`] on `columns` path columns.
+fn plan_on(
+    model: &HexapodModel,
+    path: &PathSpec,
+    start_phi_z_rad: Option<f64>,
+    opts: &PlanOptions,
+    columns: usize,
+) -> Result<Plan, PlanError> {
+    let t_start = std::time::Instant::now();
+    if start_phi_z_rad.is_some_and(|p| !p.is_finite()) {
+        return Err(PlanError::NonFiniteStart);
+    }
     let n_seg = path.waypoints.len() - 1;
     let mut stretch = vec![1.0; n_seg];
     let timing0 = path.timing(&stretch)?;
@@ -499,10 +554,6 @@ pub fn plan(
     //    moved onto it (s = k exactly), so that the knots stay about equally spaced.
     let step = opts.phi_step_deg * DEG;
     let omega = opts.max_phi_rate_deg_s * DEG;
-    let columns = opts
-        .columns
-        .min(1 + (unscaled * omega / (MIN_REACH_ROWS * step) + 1e-9).floor() as usize)
-        .max(2);
     let mut s_cols: Vec<f64> = (0..columns)
         .map(|i| {
             timing0

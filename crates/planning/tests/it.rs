@@ -300,6 +300,29 @@ fn fixed_start_on_segments_0_1_leaves_its_row() {
     }
 }
 
+/// Milling segment 0 alone (5 s) with the daemon's job options (`limit_margin` 0.9) from the
+/// Table 3 starts: on the fewer columns of a short path the DP turns φz at full rate from −30°
+/// and 90° (47 and 53 samples outside a limit); the planner then also plans on the dense grid
+/// (φz held: max cond 89.2 and 99.2, inside every limit) and returns the better plan.
+#[test]
+fn short_path_falls_back_to_the_dense_grid_when_the_coarse_plan_leaves_a_limit() {
+    let (s, m) = scenario(MILLING);
+    let mut path = PathSpec::from_scenario(&s).expect("multipoint");
+    path.waypoints.truncate(2);
+    path.phi_z_hints_rad.truncate(2);
+    let opts = PlanOptions {
+        limit_margin: 0.9,
+        ..PlanOptions::default()
+    };
+    for deg in [-30.0f64, 45.0, 90.0] {
+        let p = plan(&m, &path, Some(deg.to_radians()), &opts).expect("plans");
+        println!("{}", figures(&format!("segment 0, start {deg} deg"), &p));
+        assert_eq!(p.limit_violations, 0, "start {deg}");
+        assert!((p.samples[0].phi_z - deg.to_radians()).abs() < 1e-12);
+        assert!(p.max_cond < 100.0, "start {deg}: {}", p.max_cond);
+    }
+}
+
 /// The check's reuse between rounds (`verify::check_all_reusing`): with the previous round's
 /// samples of the same inputs every sample is taken over; with φz* changed after t = 8 s the
 /// samples before are taken over and the result equals a full check of the new reference
