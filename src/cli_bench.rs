@@ -38,7 +38,10 @@
 //! priority and CPU, parses its histogram into p50/p99/max wake-up latency, and, if the caller
 //! passes one, runs the daemon-loop side through a [`DaemonLoopFn`] closure with the same
 //! [`DeadlineOptions`], then prints both side by side with their difference. `--load` puts
-//! `stress-ng --cpu 1` on the other core for the whole measurement.
+//! `stress-ng --cpu 1` on the other core for the whole measurement. `--plan` measures the
+//! daemon twice instead of streaming to it: at rest, then at rest while its job thread plans the
+//! paper's milling path as path jobs back to back ([`DaemonWorkload`]) — the loop's timing
+//! during a plan beside the same loop without one.
 //!
 //! # `bench worst`
 //! `cli_daemon::bench_worst` prices the motion layer's worst cycle (`crates/motion/src/lib.rs`, "the work
@@ -571,6 +574,20 @@ pub struct DeadlineOptions {
     /// Latencies tracked by cyclictest's histogram, µs (larger ones count as overflows; its
     /// exact maximum is still reported).
     pub histogram_max_us: u64,
+    /// What the daemon does while it is measured.
+    pub workload: DaemonWorkload,
+}
+
+/// What the daemon under `bench deadline` does while it is measured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DaemonWorkload {
+    /// A client process streams the milling trajectory (`track`).
+    Stream,
+    /// The robot at rest, no client (the baseline of [`DaemonWorkload::Plan`]).
+    Rest,
+    /// The robot at rest while the job thread plans the paper's milling path (10 ms timing) as
+    /// path jobs, submitted back to back for the whole measurement (`--plan`).
+    Plan,
 }
 
 impl Default for DeadlineOptions {
@@ -583,6 +600,7 @@ impl Default for DeadlineOptions {
             load: false,
             concurrent: false,
             histogram_max_us: 50_000,
+            workload: DaemonWorkload::Stream,
         }
     }
 }
@@ -616,6 +634,14 @@ pub struct DaemonLoopStats {
     pub skipped_periods: u64,
     /// Deadline misses: late periods (both overrun kinds) + skipped periods.
     pub deadline_misses: u64,
+    /// The workload it ran.
+    pub workload: Option<DaemonWorkload>,
+    /// Plans finished during the measurement ([`DaemonWorkload::Plan`]; 0 otherwise).
+    pub plans: u64,
+    /// Their median and longest planning time (the daemon's `planning_time_s`), s.
+    pub planning_p50_s: f64,
+    /// See `planning_p50_s`.
+    pub planning_max_s: f64,
 }
 
 /// The daemon-loop side: runs the real loop (with the milling trajectory streamed by a client
@@ -833,14 +859,32 @@ pub fn bench_deadline_with(
     } else {
         None
     };
-    let (ct, daemon) = if opts.concurrent {
+    // `--plan`: the daemon at rest without and with plans, one after the other.
+    let run_daemon = |f: &DaemonLoopFn<'_>| -> Result<Vec<DaemonLoopStats>, String> {
+        let sides: &[DaemonWorkload] = match opts.workload {
+            DaemonWorkload::Plan => &[DaemonWorkload::Rest, DaemonWorkload::Plan],
+            w => &[w][..],
+        };
+        sides
+            .iter()
+            .map(|&workload| {
+                f(&DeadlineOptions { workload, ..*opts }).map(|d| DaemonLoopStats {
+                    workload: Some(workload),
+                    ..d
+                })
+            })
+            .collect()
+    };
+    let (ct, daemons) = if opts.concurrent {
         let child = spawn_cyclictest(opts)?;
-        let d = daemon_loop.map(|f| f(opts));
+        let d = daemon_loop.map(run_daemon);
         (finish_cyclictest(child)?, d.transpose()?)
     } else {
         let ct = finish_cyclictest(spawn_cyclictest(opts)?)?;
-        (ct, daemon_loop.map(|f| f(opts)).transpose()?)
+        (ct, daemon_loop.map(run_daemon).transpose()?)
     };
+    let daemons = daemons.unwrap_or_default();
+    let daemon = daemons.first().copied();
     let load_cpu = load.as_ref().map(|l| l.cpu);
     drop(load);
 
@@ -857,14 +901,8 @@ pub fn bench_deadline_with(
                 "min_us": ct.min_us, "overflows": ct.overflows,
                 "percentile_in_overflow": ct.percentile_in_overflow,
             },
-            "daemon": daemon.map(|d| json!({
-                "wakeup": latency_json(&d.wakeup),
-                "compute": latency_json(&d.compute),
-                "deadline_misses": d.deadline_misses,
-                "overruns_wakeup": d.overruns_wakeup,
-                "overruns_compute": d.overruns_compute,
-                "skipped_periods": d.skipped_periods,
-            })),
+            "daemon": daemon.map(|d| daemon_json(&d)),
+            "daemon_planning": daemons.get(1).map(daemon_json),
             "difference_us": daemon.map(|d| json!({
                 "p50": d.wakeup.p50_us - ct.latency.p50_us,
                 "p99": d.wakeup.p99_us - ct.latency.p99_us,
@@ -891,12 +929,12 @@ pub fn bench_deadline_with(
         }
     );
     println!(
-        "{:<22} {:>9} {:>9} {:>9} {:>10}",
+        "{:<26} {:>9} {:>9} {:>9} {:>10}",
         "", "samples", "p50_us", "p99_us", "max_us"
     );
     let line = |name: &str, l: &LatencyStats| {
         println!(
-            "{name:<22} {:>9} {:>9.1} {:>9.1} {:>10.1}",
+            "{name:<26} {:>9} {:>9.1} {:>9.1} {:>10.1}",
             l.samples, l.p50_us, l.p99_us, l.max_us
         )
     };
@@ -907,24 +945,57 @@ pub fn bench_deadline_with(
             opts.histogram_max_us
         );
     }
-    match daemon {
-        Some(d) => {
-            line("daemon wake-up", &d.wakeup);
-            line("daemon compute", &d.compute);
+    if daemons.is_empty() {
+        println!("daemon loop: not measured (no daemon-loop runner given)");
+    }
+    for d in &daemons {
+        let what = match d.workload {
+            Some(DaemonWorkload::Rest) => " (at rest)",
+            Some(DaemonWorkload::Plan) => " (planning)",
+            _ => "",
+        };
+        line(&format!("daemon wake-up{what}"), &d.wakeup);
+        line(&format!("daemon compute{what}"), &d.compute);
+    }
+    for d in &daemons {
+        let what = match d.workload {
+            Some(DaemonWorkload::Rest) => "at rest",
+            Some(DaemonWorkload::Plan) => "planning",
+            _ => "daemon",
+        };
+        println!(
+            "difference {what} - cyclictest: p50 {:+.1} us, p99 {:+.1} us, max {:+.1} us",
+            d.wakeup.p50_us - ct.latency.p50_us,
+            d.wakeup.p99_us - ct.latency.p99_us,
+            d.wakeup.max_us - ct.latency.max_us
+        );
+        println!(
+            "deadline misses ({what}): {} = late periods {} (wake-up latency) + {} (compute) + skipped periods {}",
+            d.deadline_misses, d.overruns_wakeup, d.overruns_compute, d.skipped_periods
+        );
+        if d.workload == Some(DaemonWorkload::Plan) {
             println!(
-                "difference daemon - cyclictest: p50 {:+.1} us, p99 {:+.1} us, max {:+.1} us",
-                d.wakeup.p50_us - ct.latency.p50_us,
-                d.wakeup.p99_us - ct.latency.p99_us,
-                d.wakeup.max_us - ct.latency.max_us
-            );
-            println!(
-                "deadline misses: {} = late periods {} (wake-up latency) + {} (compute) + skipped periods {}",
-                d.deadline_misses, d.overruns_wakeup, d.overruns_compute, d.skipped_periods
+                "plans finished while measured: {} (planning time median {:.2} s, max {:.2} s)",
+                d.plans, d.planning_p50_s, d.planning_max_s
             );
         }
-        None => println!("daemon loop: not measured (no daemon-loop runner given)"),
     }
     Ok(())
+}
+
+fn daemon_json(d: &DaemonLoopStats) -> Value {
+    json!({
+        "workload": d.workload.map(|w| format!("{w:?}").to_lowercase()),
+        "wakeup": latency_json(&d.wakeup),
+        "compute": latency_json(&d.compute),
+        "deadline_misses": d.deadline_misses,
+        "overruns_wakeup": d.overruns_wakeup,
+        "overruns_compute": d.overruns_compute,
+        "skipped_periods": d.skipped_periods,
+        "plans": d.plans,
+        "planning_p50_s": d.planning_p50_s,
+        "planning_max_s": d.planning_max_s,
+    })
 }
 
 // Also compiled (inert) into the harness-less bench targets that include this file.

@@ -892,12 +892,30 @@ fn spawn_daemon(cfg_path: &Path) -> Result<std::process::Child, String> {
         .map_err(|e| format!("starting the daemon: {e}"))
 }
 
+/// The path job of `path` as a client submits it: its waypoints, limits and φz timing hints,
+/// start φz free.
+fn job_spec(path: &motiongen_planning::PathSpec) -> motiongen_client::JobSpec {
+    motiongen_client::JobSpec {
+        waypoints: path
+            .waypoints
+            .iter()
+            .map(|w| [w[0], w[1], w[2], w[3], w[4]])
+            .collect(),
+        v_max_m_s: path.v_max_m_s,
+        v_max_rad_s: path.v_max_rad_s,
+        t_acc_s: path.t_acc_s,
+        t_jerk_s: path.t_jerk_s,
+        start_phi_z: None,
+        phi_z_hints: Some(path.phi_z_hints_rad.clone()),
+    }
+}
+
 /// `motiongen demo` (default): the paper's milling path at its own 10 ms timing as one path
 /// job through the real daemon — submitted, planned by the daemon (global φz*), started, every
 /// command checked as the streaming demo checks them; then max cond per segment of the
 /// executed job beside the paper's local method on the same path (offline, setting `setting`).
 fn demo_job(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
-    use motiongen_client::{JobClient, JobRequestKind, JobSpec, JobState};
+    use motiongen_client::{JobClient, JobRequestKind, JobState};
     let scen =
         parse_scenario(PAPER_SCENARIO, "embedded milling_bezel.toml").map_err(|e| e.to_string())?;
     let st = scen
@@ -928,19 +946,7 @@ fn demo_job(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
     let result = (|| {
         let mut client = connect_as(&prefix, Duration::from_secs(10), false)?;
         let mut jobs = JobClient::connect(&prefix).map_err(|e| e.to_string())?;
-        let spec = JobSpec {
-            waypoints: path
-                .waypoints
-                .iter()
-                .map(|w| [w[0], w[1], w[2], w[3], w[4]])
-                .collect(),
-            v_max_m_s: path.v_max_m_s,
-            v_max_rad_s: path.v_max_rad_s,
-            t_acc_s: path.t_acc_s,
-            t_jerk_s: path.t_jerk_s,
-            start_phi_z: None,
-            phi_z_hints: Some(path.phi_z_hints_rad.clone()),
-        };
+        let spec = job_spec(&path);
         println!(
             "daemon running (pid {}); submitting the job ...",
             child.id()
@@ -1235,18 +1241,61 @@ pub fn deadline_daemon_side(
         .spawn()
         .map_err(|e| format!("starting the daemon: {e}"))?;
     let result = (|| {
+        use crate::cli_bench::DaemonWorkload;
         let mut watcher = connect_as(&prefix, Duration::from_secs(10), false)?;
-        let mut client = std::process::Command::new(&exe)
-            .args(["stream", "--json", "--prefix", &prefix, "--scenario"])
-            .arg(dir.join("scenarios/milling.toml"))
-            .stdout(std::process::Stdio::null())
-            .spawn()
-            .map_err(|e| format!("starting the client: {e}"))?;
+        let mut client = match opts.workload {
+            DaemonWorkload::Stream => Some(
+                std::process::Command::new(&exe)
+                    .args(["stream", "--json", "--prefix", &prefix, "--scenario"])
+                    .arg(dir.join("scenarios/milling.toml"))
+                    .stdout(std::process::Stdio::null())
+                    .spawn()
+                    .map_err(|e| format!("starting the client: {e}"))?,
+            ),
+            DaemonWorkload::Rest | DaemonWorkload::Plan => None,
+        };
+        // `Plan`: the paper's 10 ms milling path submitted as path jobs, one after the other
+        // (each replaces the accepted one; none is started), until the measurement ends.
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let planner = (opts.workload == DaemonWorkload::Plan).then(|| {
+            let (stop, prefix) = (stop.clone(), prefix.clone());
+            std::thread::spawn(move || -> Result<Vec<f64>, String> {
+                let scen = parse_scenario(PAPER_SCENARIO, "embedded milling_bezel.toml")
+                    .map_err(|e| e.to_string())?;
+                let path = motiongen_planning::PathSpec::from_scenario(&scen)
+                    .map_err(|e| e.to_string())?;
+                let spec = job_spec(&path);
+                let mut jobs =
+                    motiongen_client::JobClient::connect(&prefix).map_err(|e| e.to_string())?;
+                let mut times = Vec::new();
+                for id in 1u64.. {
+                    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        break;
+                    }
+                    let r = jobs
+                        .submit(id, &spec, Duration::from_secs(120))
+                        .map_err(|e| e.to_string())?;
+                    if r.result != 0 {
+                        return Err(format!("the daemon refused the job: result {}", r.result));
+                    }
+                    times.push(r.planning_time_s);
+                }
+                Ok(times)
+            })
+        });
         std::thread::sleep(Duration::from_secs_f64(opts.seconds));
         let s = watcher.latest_status();
-        let _ = client.kill();
-        let _ = client.wait();
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(c) = client.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        let mut times = match planner {
+            Some(h) => h.join().map_err(|_| "the planning client panicked")??,
+            None => Vec::new(),
+        };
         let s = s.ok_or("no status record from the daemon")?;
+        times.sort_by(f64::total_cmp);
         let l = |p50: u64, p99: u64, max: u64| LatencyStats {
             samples: s.cycles,
             p50_us: p50 as f64 * 1e-3,
@@ -1260,6 +1309,11 @@ pub fn deadline_daemon_side(
             overruns_compute: s.overruns_compute,
             skipped_periods: s.skipped_periods,
             deadline_misses: s.deadline_misses,
+            workload: Some(opts.workload),
+            // (A plan still running when the status was read is counted if it finished.)
+            plans: times.len() as u64,
+            planning_p50_s: times.get(times.len() / 2).copied().unwrap_or(0.0),
+            planning_max_s: times.last().copied().unwrap_or(0.0),
         })
     })();
     unsafe {

@@ -163,7 +163,7 @@ impl JobPlanner for HexapodJobPlanner {
             other => (other, from_current_pose, approach_segment),
         };
         let p = p.map_err(|e| {
-            tracing::warn!(job_id = req.job_id, error = ?e, start_phi_z = ?start, "path job refused by the planner");
+            tracing::warn!(job_id = req.job_id, error = ?e, start_phi_z = ?start, pose = ?now.x, at_rest = now.at_rest, "path job refused by the planner");
             job_code(e)
         })?;
         if p.limit_violations > 0 {

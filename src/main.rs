@@ -260,6 +260,10 @@ enum BenchCmd {
         /// CPU of both.
         #[arg(long, default_value_t = 1)]
         cpu: usize,
+        /// Measure the daemon at rest, then at rest while it plans the milling path as path
+        /// jobs back to back (instead of streaming to it).
+        #[arg(long)]
+        plan: bool,
         /// Machine-readable output.
         #[arg(long)]
         json: bool,
@@ -359,6 +363,7 @@ fn main() -> ExitCode {
                 load,
                 priority,
                 cpu,
+                plan,
                 json,
             } => {
                 let opts = cli_bench::DeadlineOptions {
@@ -366,6 +371,11 @@ fn main() -> ExitCode {
                     load,
                     priority,
                     cpu,
+                    workload: if plan {
+                        cli_bench::DaemonWorkload::Plan
+                    } else {
+                        cli_bench::DaemonWorkload::Stream
+                    },
                     ..Default::default()
                 };
                 cli_bench::bench_deadline_with(&opts, json, Some(&cli_daemon::deadline_daemon_side))

@@ -111,6 +111,8 @@ pub struct Counters {
     pub cmd_x: [AtomicU64; 6],
     /// The last command was at rest (every joint velocity and acceleration zero).
     pub cmd_at_rest: AtomicBool,
+    /// `cmd_x` and `cmd_at_rest` hold a command (set once, after the loop's first cycle).
+    pub cmd_valid: AtomicBool,
     // --- path job: written by the job thread ---
     /// Id of the job being planned (0 = none planning).
     pub job_planning_id: AtomicU64,

@@ -171,6 +171,18 @@ impl<'a> JobDesk<'a> {
         if state.is_active() {
             return JobReply::to(req, JOB_BUSY);
         }
+        if self.planner.is_none() {
+            return JobReply::to(req, JOB_NOT_SUPPORTED);
+        }
+        // A submit that arrives before the loop's first command (a client that connected as the
+        // daemon started) waits for it: the pose to plan from is not known before.
+        let t0 = Instant::now();
+        while !c.cmd_valid.load(Acquire) {
+            if self.shutting_down() || t0.elapsed() > ANSWER_TIMEOUT {
+                return JobReply::to(req, JOB_SHUTTING_DOWN);
+            }
+            std::thread::sleep(POLL);
+        }
         let Some(planner) = self.planner.as_mut() else {
             return JobReply::to(req, JOB_NOT_SUPPORTED);
         };
@@ -265,5 +277,65 @@ pub(crate) fn serve(
         if idle {
             std::thread::sleep(POLL);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::sync::atomic::Ordering::Release;
+    use std::sync::{Arc, Mutex};
+
+    /// Records the robot state it was asked to plan from; refuses every job (no hand-off).
+    struct Recorder(Arc<Mutex<Option<JobContext>>>);
+
+    impl JobPlanner for Recorder {
+        fn plan(&mut self, _: &JobRequest, now: &JobContext) -> Result<Planned, u32> {
+            *self.0.lock().unwrap() = Some(*now);
+            Err(motiongen_ipc::codes::JOB_NO_PLAN)
+        }
+    }
+
+    fn submit() -> JobRequest {
+        let mut r = JobRequest::new(JobRequestKind::Submit, 1, 7);
+        r.n_waypoints = 2;
+        r
+    }
+
+    /// Seen in `motiongen bench deadline --plan`: a submit right after the daemon started was
+    /// planned from the counters' zero pose (unreachable) before the loop's first command.
+    #[test]
+    fn a_submit_before_the_loops_first_command_waits_for_the_pose() {
+        let shared = Shared::new(&crate::DaemonConfig::default().loop_);
+        let seen = Arc::new(Mutex::new(None));
+        std::thread::scope(|s| {
+            s.spawn(|| {
+                std::thread::sleep(Duration::from_millis(30));
+                let c = &shared.counters;
+                for (i, v) in [-0.05, 0.04, 0.7, 0.785, 0.0, 0.5].iter().enumerate() {
+                    c.cmd_x[i].store(f64::to_bits(*v), Relaxed);
+                }
+                c.cmd_at_rest.store(true, Relaxed);
+                c.cmd_valid.store(true, Release);
+            });
+            let mut desk = JobDesk::new(&shared, Some(Box::new(Recorder(seen.clone()))));
+            let reply = desk.handle(&submit());
+            assert_eq!(reply.result, motiongen_ipc::codes::JOB_NO_PLAN);
+        });
+        let now = seen.lock().unwrap().expect("the planner was called");
+        assert_eq!(now.x, [-0.05, 0.04, 0.7, 0.785, 0.0, 0.5]);
+        assert!(now.at_rest);
+    }
+
+    /// A loop that never produces a command (it died at start): the submit is answered, not
+    /// planned from nothing.
+    #[test]
+    fn a_submit_without_any_command_is_refused_after_the_answer_timeout() {
+        let shared = Shared::new(&crate::DaemonConfig::default().loop_);
+        let seen = Arc::new(Mutex::new(None));
+        let mut desk = JobDesk::new(&shared, Some(Box::new(Recorder(seen.clone()))));
+        let reply = desk.handle(&submit());
+        assert_eq!(reply.result, JOB_SHUTTING_DOWN);
+        assert!(seen.lock().unwrap().is_none());
     }
 }

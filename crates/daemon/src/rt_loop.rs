@@ -589,6 +589,7 @@ impl Loop {
             .chain(&self.st.cmd.qdd)
             .all(|v| *v == 0.0);
         c.cmd_at_rest.store(rest, Relaxed);
+        c.cmd_valid.store(true, Release);
         let end_ns = clock.now_ns();
         let compute_ns = end_ns.saturating_sub(wake_ns);
 
