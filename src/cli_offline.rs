@@ -624,7 +624,7 @@ pub fn map(
         // The overlay: φz(s) of the plan as given (the time-scaled runs differ only where a
         // segment was stretched, not visibly here, and take 4–13 runs each).
         let runs = run_settings_with(&s, &m, &traj, None, false)?;
-        let overlays: Vec<(String, Vec<(f64, f64)>)> = runs
+        let mut overlays: Vec<(String, Vec<(f64, f64)>)> = runs
             .iter()
             .map(|(name, r)| {
                 (
@@ -637,6 +637,26 @@ pub fn map(
                 )
             })
             .collect();
+        // Beside the local settings: the global plan (`motiongen plan`, start φz free).
+        let spec = motiongen_planning::PathSpec::from_scenario(&s)
+            .map_err(|e| format!("map --png: the global plan: {e}"))?;
+        let plan =
+            motiongen_planning::plan(&m, &spec, None, &motiongen_planning::PlanOptions::default())
+                .map_err(|e| format!("map --png: the global plan: {e} (code {})", e.code()))?;
+        if !quiet {
+            eprintln!(
+                "map: global plan max cond {:.1} ({} samples outside a limit), planned in {:.2} s",
+                plan.max_cond, plan.limit_violations, plan.planning_time_s
+            );
+        }
+        overlays.push((
+            format!("global plan (max cond {:.0})", plan.max_cond),
+            plan.samples
+                .iter()
+                .step_by(20)
+                .map(|x| (x.s, x.phi_z / DEG))
+                .collect(),
+        ));
         let map = crate::plot::PerfMap {
             s: pm.s.clone(),
             phi_deg: pm.phi_deg.clone(),

@@ -203,7 +203,8 @@ enum Cmd {
         /// CSV output (s, phi_z_deg, cond, violation).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// PNG output with the simulated phi_z(s) of every setting drawn over it.
+        /// PNG output with the simulated phi_z(s) of every setting and the global plan's
+        /// phi_z*(s) (`plan`, start free) drawn over it.
         #[arg(long)]
         png: Option<PathBuf>,
         /// Machine-readable summary.
