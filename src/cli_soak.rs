@@ -18,7 +18,9 @@
 //!   world runs while the loop sleeps: it checks every command the loop enqueued, and the
 //!   client publishes at 1×, 2×, 10× or 0.5× the loop rate, in bursts or with stalls, while the
 //!   loop itself wakes late now and then (skipped periods) or overruns ([`ClientTiming`],
-//!   [`ROTATION`]). [`SimLoop`] runs the same loop one period at a time for the fault tests.
+//!   [`ROTATION`]). In the [`JOB_BLOCKS`] the world also plays the job thread (path jobs
+//!   loaded, started, fed, paused, resumed, aborted through the loop's job queues).
+//!   [`SimLoop`] runs the same loop one period at a time for the fault tests.
 //!   `tests/faults_fuzz.rs` runs the fuzz at CI size and proves its cycles allocation-free.
 //! - [`soak_daemon`] runs the real daemon (`motiongen run`) and client processes that stream the
 //!   same generator through iceoryx2; the clients are killed (SIGKILL) and restarted at random.
@@ -714,6 +716,17 @@ impl CycleController for Scripted<'_> {
         self.ctl.pending_samples()
     }
 
+    fn job(
+        &mut self,
+        action: motiongen_daemon::controller::JobAction,
+    ) -> motiongen_daemon::controller::JobAnswer {
+        self.ctl.job(action)
+    }
+
+    fn job_progress(&self) -> motiongen_daemon::controller::JobProgress {
+        self.ctl.job_progress()
+    }
+
     fn controlled_stop(&mut self, info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
         self.before();
         let s = self.script;
@@ -982,6 +995,7 @@ struct FuzzWorld<'a, 'f> {
     on_command: &'f mut dyn FnMut(&JointCommand),
     window: Option<&'f dyn Fn(bool)>,
     trace: bool,
+    jobs: Option<JobFuzz>,
 }
 
 impl FuzzWorld<'_, '_> {
@@ -1016,6 +1030,20 @@ impl FuzzWorld<'_, '_> {
         while self.next_tick_ns < wake_ns {
             let t = self.next_tick_ns;
             self.next_tick_ns += self.tick_ns;
+            if self.jobs.as_ref().is_some_and(|j| j.quiet) {
+                // A job holds the robot: the stream's samples pass unsent, but for a stray one
+                // now and then (refused during a job, or a `stop`, which aborts it).
+                self.gen.now_ns = t;
+                self.gen.tick(self.last.as_ref(), &mut self.msgs);
+                if self.rng.chance(1.0 / 3000.0) {
+                    let key = self.key();
+                    let mut inbox = self.inbox.borrow_mut();
+                    for m in &self.msgs {
+                        inbox.publish(key, *m);
+                    }
+                }
+                continue;
+            }
             if t < self.stall_until_ns {
                 if !self.stall_continue {
                     // Jumping ahead: the stream's samples pass, nothing is sent.
@@ -1106,6 +1134,9 @@ impl SimWorld for FuzzWorld<'_, '_> {
                 self.counts.compute_stalls += 1;
                 let c = (self.rng.range(0.5, 2.0) * self.period_ns as f64) as u64;
                 self.script.compute_ns.set(c);
+            }
+            if let Some(j) = self.jobs.as_mut() {
+                j.period(self.shared);
             }
             self.clients(wake);
         }
@@ -1862,16 +1893,20 @@ pub struct Block {
     pub timing: ClientTiming,
     /// The loop's overrun policy is catch-up (else skip).
     pub catch_up: bool,
+    /// The world also plays the job thread: path jobs loaded, started, fed, paused, resumed
+    /// and aborted at random beside the streams ([`JobCounts`]; Sec. 6.2 robot worlds only).
+    pub jobs: bool,
 }
 
 impl Block {
-    /// "world/timing[/catch-up]".
+    /// "world/timing[/catch-up][/jobs]".
     pub fn name(&self) -> String {
         format!(
-            "{}/{}{}",
+            "{}/{}{}{}",
             self.world.name(),
             self.timing.name(),
-            if self.catch_up { "/catch-up" } else { "" }
+            if self.catch_up { "/catch-up" } else { "" },
+            if self.jobs { "/jobs" } else { "" }
         )
     }
 }
@@ -1885,6 +1920,7 @@ pub const ROTATION: [Block; 12] = {
             world,
             timing,
             catch_up,
+            jobs: false,
         }
     }
     use ClientTiming::*;
@@ -1903,6 +1939,172 @@ pub const ROTATION: [Block; 12] = {
         b(World::MillingAltGains, Bursty, true),
     ]
 };
+
+/// Blocks with path jobs ([`Block::jobs`]): both Sec. 6.2 worlds, the client at 1×, in bursts
+/// and with stalls (a stalled stream goes stale: the daemon idles, a job can start).
+pub const JOB_BLOCKS: [Block; 3] = [
+    Block {
+        world: World::Milling,
+        timing: ClientTiming::Stalling,
+        catch_up: false,
+        jobs: true,
+    },
+    Block {
+        world: World::MillingAltGains,
+        timing: ClientTiming::Nominal,
+        catch_up: true,
+        jobs: true,
+    },
+    Block {
+        world: World::Milling,
+        timing: ClientTiming::Bursty,
+        catch_up: true,
+        jobs: true,
+    },
+];
+
+/// What the job side of a fuzz block did ([`Block::jobs`]).
+#[derive(Clone, Debug, Default)]
+pub struct JobCounts {
+    /// Actions handed to the loop, by kind: load, start, feed, pause, resume, abort.
+    pub actions: [u64; 6],
+    /// Actions the loop or the controller refused (any `codes::JOB_*` ≠ 0).
+    pub refused: u64,
+    /// Jobs seen on the path (running), done, aborted, failed.
+    pub running: u64,
+    /// See `running`.
+    pub done: u64,
+    /// See `running`.
+    pub aborted: u64,
+    /// See `running`.
+    pub failed: u64,
+}
+
+/// The plan the job blocks load: the paper's milling path, its first segment at the paper's
+/// 10 ms timing, planned once per process with the daemon's job options (start φz free: the
+/// motion layer approaches the first waypoint itself, then turns φz at rest).
+pub fn fuzz_job_plan() -> Result<&'static motiongen_motion::JobPlan, String> {
+    static PLAN: std::sync::OnceLock<Result<motiongen_motion::JobPlan, String>> =
+        std::sync::OnceLock::new();
+    PLAN.get_or_init(|| {
+        let cfg = World::Milling.config()?;
+        let sc = parse_scenario(
+            crate::cli_daemon::PAPER_SCENARIO,
+            "embedded milling_bezel.toml",
+        )
+        .map_err(|e| e.to_string())?;
+        let mut path =
+            motiongen_planning::PathSpec::from_scenario(&sc).map_err(|e| e.to_string())?;
+        path.waypoints.truncate(2);
+        path.phi_z_hints_rad.truncate(2);
+        path.dt_s = cfg.motion.controller.dt_s;
+        let plan = motiongen_planning::plan(
+            &cfg.model,
+            &path,
+            None,
+            &crate::job_planner::job_plan_options(),
+        )
+        .map_err(|e| format!("the fuzz's job plan: {e}"))?;
+        Ok(motiongen_motion::JobPlan {
+            plan,
+            from_current_pose: false,
+            approach_segment: false,
+        })
+    })
+    .as_ref()
+    .map_err(|e| e.clone())
+}
+
+/// The job thread's part in a fuzz block.
+struct JobFuzz {
+    plan: &'static motiongen_motion::JobPlan,
+    rng: Rng,
+    job_id: u64,
+    token: u64,
+    in_flight: bool,
+    last_state: u32,
+    counts: JobCounts,
+    /// A job is ready or active: the streaming client falls silent (its stream goes stale, the
+    /// daemon idles and a start can take), sending only a stray setpoint now and then.
+    quiet: bool,
+}
+
+impl JobFuzz {
+    /// One period of the job thread: take the loop's answer (dropping a retired plan here, in
+    /// the world's code), follow the job's state, maybe hand the loop one action.
+    fn period(&mut self, shared: &Shared) {
+        use motiongen_daemon::controller::JobAction;
+        use motiongen_ipc::JobState;
+        while let Some((_, answer)) = shared.jobs_out.pop() {
+            self.in_flight = false;
+            if answer.result != 0 {
+                self.counts.refused += 1;
+            }
+            drop(answer.retired);
+        }
+        let code = shared.counters.job_state.load(Relaxed);
+        if code != self.last_state {
+            self.last_state = code;
+            match JobState::from_u32(code) {
+                Some(JobState::Running) => self.counts.running += 1,
+                Some(JobState::Done) => self.counts.done += 1,
+                Some(JobState::Aborted) => self.counts.aborted += 1,
+                Some(JobState::Failed) => self.counts.failed += 1,
+                _ => {}
+            }
+        }
+        let state = JobState::from_u32(code).unwrap_or(JobState::None);
+        self.quiet = state == JobState::Ready || state.is_active();
+        if self.in_flight {
+            return;
+        }
+        let id = self.job_id;
+        let r = &mut self.rng;
+        let (kind, action) = if !state.is_active() {
+            if state == JobState::Ready && r.chance(1.0 / 100.0) {
+                (1, JobAction::Start { job_id: id })
+            } else if state != JobState::Ready && r.chance(1.0 / 1500.0) {
+                self.job_id += 1;
+                let plan: motiongen_daemon::controller::PlanBox = Box::new(self.plan.clone());
+                (
+                    0,
+                    JobAction::Load {
+                        job_id: self.job_id,
+                        plan,
+                    },
+                )
+            } else if r.chance(1.0 / 20_000.0) {
+                // A client with a wrong or stale id.
+                (1, JobAction::Start { job_id: id + 1 })
+            } else {
+                return;
+            }
+        } else if r.chance(1.0 / 800.0) {
+            let feed = match r.below(4) {
+                0 => 0.0,
+                1 => 1.0,
+                _ => r.range(0.0, 1.0),
+            };
+            (2, JobAction::Feed { job_id: id, feed })
+        } else if r.chance(1.0 / 3000.0) {
+            (3, JobAction::Pause { job_id: id })
+        } else if r.chance(1.0 / 1500.0) {
+            (4, JobAction::Resume { job_id: id })
+        } else if r.chance(1.0 / 12_000.0) {
+            (5, JobAction::Abort { job_id: id })
+        } else {
+            return;
+        };
+        self.token += 1;
+        match shared.jobs_in.push((self.token, action)) {
+            Ok(()) => {
+                self.in_flight = true;
+                self.counts.actions[kind] += 1;
+            }
+            Err((_, a)) => drop(a),
+        }
+    }
+}
 
 /// Result of [`fuzz`].
 #[derive(Clone, Debug, Default)]
@@ -1934,6 +2136,8 @@ pub struct FuzzReport {
     /// Blocks whose motion layer published a brake that breaks the invariant:
     /// (block, kind, count).
     pub breach_blocks: Vec<(u64, String, u64)>,
+    /// The job side of the job blocks ([`Block::jobs`]).
+    pub jobs: JobCounts,
 }
 
 impl FuzzReport {
@@ -2105,6 +2309,20 @@ pub fn fuzz_block(
         on_command,
         window,
         trace: std::env::var_os("MOTIONGEN_FUZZ_TRACE").is_some(),
+        jobs: if block.jobs {
+            Some(JobFuzz {
+                plan: fuzz_job_plan()?,
+                rng: Rng::new(seed ^ 0x10B5_F022),
+                job_id: 0,
+                token: 0,
+                in_flight: false,
+                last_state: 0,
+                counts: JobCounts::default(),
+                quiet: false,
+            })
+        } else {
+            None
+        },
     };
     let mut clock = SimClock::new(&time, world);
     let me = std::thread::current();
@@ -2154,6 +2372,7 @@ pub fn fuzz_block(
         shutdowns_incomplete: (!rest) as u64,
         max_shutdown_cycles: status.steps.saturating_sub(cycles),
         events: *ctl.ctl.events(),
+        jobs: world.jobs.map(|j| j.counts).unwrap_or_default(),
         ..Default::default()
     })
 }
@@ -2181,6 +2400,15 @@ fn add_block(total: &mut FuzzReport, b: u64, name: &str, mut r: FuzzReport) {
     }
     total.shutdowns_incomplete += r.shutdowns_incomplete;
     add_events(&mut total.events, &r.events);
+    let (j, k) = (&mut total.jobs, &r.jobs);
+    for (x, y) in j.actions.iter_mut().zip(&k.actions) {
+        *x += y;
+    }
+    j.refused += k.refused;
+    j.running += k.running;
+    j.done += k.done;
+    j.aborted += k.aborted;
+    j.failed += k.failed;
     total.max_shutdown_cycles = total.max_shutdown_cycles.max(r.max_shutdown_cycles);
     match total.blocks.iter_mut().find(|(w, _)| w == name) {
         Some(e) => e.1 += 1,

@@ -21,7 +21,7 @@
 #[path = "../crates/daemon/tests/common/counting.rs"]
 mod counting;
 
-use motiongen::cli_soak::{fuzz, fuzz_block, fuzz_json, FuzzReport, ROTATION};
+use motiongen::cli_soak::{fuzz, fuzz_block, fuzz_json, FuzzReport, JOB_BLOCKS, ROTATION};
 
 #[global_allocator]
 static ALLOC: counting::Counting = counting::Counting;
@@ -170,6 +170,67 @@ fn the_fuzz_cycles_do_not_allocate_in_any_block_kind() {
     assert!(all.lp.catch_up_cycles > 0);
     assert!(all.events.gate_refusals > 0 && all.events.drift_corrections > 0);
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+/// Path jobs in the fuzz: the world also plays the job thread (`cli_soak::JOB_BLOCKS`) — a plan
+/// of milling segment 0 loaded, started, fed 0–100 %, paused, resumed and aborted at random, a
+/// start with a wrong id now and then — beside the generator's streams (refused during a job;
+/// a `stop` aborts it), late wake-ups, compute stalls and injected perturbations. Every command
+/// keeps the invariant, no velocity step, and the loop's code allocates nothing (counted as in
+/// the test above; the plan is cloned and dropped in the world's code).
+#[test]
+fn path_jobs_in_the_fuzz_keep_the_invariant_and_do_not_allocate() {
+    let n = env_u64("MOTIONGEN_FUZZ_JOB_CYCLES", 40_000);
+    let window = |on: bool| counting::set_counting(on);
+    let mut jobs = motiongen::cli_soak::JobCounts::default();
+    let mut failures = Vec::new();
+    for (b, block) in JOB_BLOCKS.iter().enumerate() {
+        counting::reset();
+        let r =
+            fuzz_block(*block, 31 + b as u64, n, &mut |_| {}, Some(&window)).expect("block runs");
+        counting::set_counting(false);
+        let count = counting::count();
+        let j = &r.jobs;
+        println!(
+            "{}: {} periods, {count} allocations, {} violations, {} velocity steps, {} breaches; jobs: actions load/start/feed/pause/resume/abort {:?}, refused {}, running {}, done {}, aborted {}, failed {}; status {:?}",
+            block.name(),
+            r.cycles,
+            r.violations(),
+            r.inv.velocity_steps,
+            r.events.invariant_breaches,
+            j.actions,
+            j.refused,
+            j.running,
+            j.done,
+            j.aborted,
+            j.failed,
+            r.inv.status.iter().enumerate().filter(|(_, n)| **n > 0).collect::<Vec<_>>()
+        );
+        if count > 0 {
+            failures.push(format!("{}: {}", block.name(), counting::report()));
+        }
+        if r.violations() > 0 || r.inv.velocity_steps > 0 {
+            failures.push(format!(
+                "{}: {} violations, first {:?}",
+                block.name(),
+                r.violations(),
+                r.inv.first_violation
+            ));
+        }
+        for (x, y) in jobs.actions.iter_mut().zip(&j.actions) {
+            *x += y;
+        }
+        jobs.running += j.running;
+        jobs.done += j.done;
+        jobs.aborted += j.aborted;
+        jobs.failed += j.failed;
+        jobs.refused += j.refused;
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+    // The job side was exercised: every action kind, jobs on the path, jobs ended.
+    assert!(jobs.actions.iter().all(|n| *n > 0), "{jobs:?}");
+    assert!(jobs.running > 0 && jobs.refused > 0, "{jobs:?}");
+    assert!(jobs.done + jobs.aborted + jobs.failed > 0, "{jobs:?}");
 }
 
 /// The path-job cycles allocate nothing either: a plan of milling segment 0 (the daemon's job
