@@ -203,7 +203,8 @@ enum Cmd {
         /// CSV output (s, phi_z_deg, cond, violation).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// PNG output with the simulated phi_z(s) of every setting drawn over it.
+        /// PNG output with the simulated phi_z(s) of every setting and the global plan's
+        /// phi_z*(s) (`plan`, start free) drawn over it.
         #[arg(long)]
         png: Option<PathBuf>,
         /// Machine-readable summary.
@@ -260,6 +261,10 @@ enum BenchCmd {
         /// CPU of both.
         #[arg(long, default_value_t = 1)]
         cpu: usize,
+        /// Measure the daemon at rest, then at rest while it plans the milling path as path
+        /// jobs back to back (instead of streaming to it).
+        #[arg(long)]
+        plan: bool,
         /// Machine-readable output.
         #[arg(long)]
         json: bool,
@@ -359,6 +364,7 @@ fn main() -> ExitCode {
                 load,
                 priority,
                 cpu,
+                plan,
                 json,
             } => {
                 let opts = cli_bench::DeadlineOptions {
@@ -366,6 +372,11 @@ fn main() -> ExitCode {
                     load,
                     priority,
                     cpu,
+                    workload: if plan {
+                        cli_bench::DaemonWorkload::Plan
+                    } else {
+                        cli_bench::DaemonWorkload::Stream
+                    },
                     ..Default::default()
                 };
                 cli_bench::bench_deadline_with(&opts, json, Some(&cli_daemon::deadline_daemon_side))
