@@ -1325,6 +1325,206 @@ pub fn deadline_daemon_side(
 }
 
 // ------------------------------------------------------------------------------------------
+// bench cycle
+// ------------------------------------------------------------------------------------------
+
+/// The world of `bench cycle`: the 30 ms milling path's samples, one `track` setpoint per
+/// period into the simulated subscriber, and the wall time from each wake-up of the loop to its
+/// next sleep (the whole cycle: intake, motion layer with gate and stream clock, step, counters,
+/// header, hand-off to the publisher queue).
+struct CycleWorld<'a> {
+    shared: &'a motiongen_daemon::Shared,
+    inbox: &'a std::cell::RefCell<crate::cli_soak::Inbox>,
+    setpoints: &'a [motiongen_ipc::messages::TaskSetpoint],
+    next: usize,
+    woke: Option<Instant>,
+    cycle_ns: Vec<u64>,
+    not_tracking: u64,
+    after: u64,
+}
+
+impl motiongen_daemon::clock::SimWorld for CycleWorld<'_> {
+    fn sleep(&mut self, _now_ns: u64, deadline_ns: u64) -> u64 {
+        let t = Instant::now();
+        let streaming = self.next > 0 && self.next < self.setpoints.len();
+        if let Some(w) = self.woke.take() {
+            if streaming {
+                self.cycle_ns.push((t - w).as_nanos() as u64);
+            }
+        }
+        while let Some(s) = self.shared.commands.pop() {
+            let c = s.cmd.status;
+            if streaming
+                && c != motiongen_motion::codes::OK
+                && c != motiongen_motion::codes::DEGRADED_SINGULAR
+            {
+                self.not_tracking += 1;
+            }
+        }
+        while self.shared.events.pop().is_some() {}
+        if let Some(sp) = self.setpoints.get(self.next) {
+            let sp = motiongen_ipc::messages::TaskSetpoint {
+                timestamp_ns: deadline_ns,
+                ..*sp
+            };
+            self.inbox
+                .borrow_mut()
+                .publish(motiongen_daemon::rt_loop::PublisherKey(1), sp);
+            self.next += 1;
+        } else {
+            self.after += 1;
+            if self.after > 100 {
+                self.shared
+                    .stop
+                    .store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+        self.woke = Some(Instant::now());
+        deadline_ns
+    }
+}
+
+/// `motiongen bench cycle [--rounds N] [--json]`: the daemon's whole cycle beside the bare
+/// controller step, in the same run. The daemon's default configuration; the 30 ms milling
+/// path (`config/scenarios/milling_bezel_30ms.toml`) streamed one `track` setpoint per period
+/// from the default initial pose (its first rest pose). One side is the real loop
+/// (`rt_loop::run`) on a simulated clock with the simulated subscriber of the fuzz, timed by
+/// wall clock from each wake-up to the next sleep; the other is `NullspaceController::step`
+/// alone over the same samples with the same parameters. The two alternate `rounds` times;
+/// reported per round and pooled: median / p99 / max and the ratio cycle / step of the medians.
+pub fn bench_cycle(rounds: usize, json_out: bool) -> CliResult {
+    use motiongen_control::nullspace::{JointCommand as StepCmd, NullspaceController};
+    use motiongen_ipc::messages::{SetpointMode, TaskSetpoint as Sp};
+    if rounds == 0 {
+        return Err("bench cycle: --rounds must be at least 1".into());
+    }
+    let cfg = app_config::parse(DEFAULT_CONFIG, Path::new("config/motiongen.toml"), &|_| {
+        Ok(DEFAULT_ROBOT.to_string())
+    })?;
+    let path = cli_bench::repo_file("config/scenarios/milling_bezel_30ms.toml")?;
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let sc = parse_scenario(&text, &path.display().to_string()).map_err(|e| e.to_string())?;
+    let traj = TaskTrajectory::from_scenario(&sc).map_err(|e| e.to_string())?;
+    let dt = cfg.motion.controller.dt_s;
+    let n = (traj.duration_s() / dt).round() as usize + 1;
+    let task: Vec<_> = (0..n).map(|k| traj.sample(k as f64 * dt).0).collect();
+    let setpoints: Vec<Sp> = task
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            Sp::new(
+                k as u64 + 1,
+                0,
+                SetpointMode::Track,
+                s.y.into(),
+                s.yd.into(),
+                s.ydd.into(),
+            )
+        })
+        .collect();
+    let lc = cfg.daemon.loop_.clone();
+    let phi0 = cfg.motion.initial_x[5];
+    let mut cycles_all = Vec::new();
+    let mut steps_all = Vec::new();
+    let mut per_round = Vec::new();
+    for round in 0..rounds {
+        // The loop side.
+        let mut ctl = MotionController::new(&cfg.model, &cfg.motion)?;
+        motiongen_daemon::CycleController::warm_up(&mut ctl);
+        let shared = crate::cli_soak::sim_shared(&lc);
+        let inbox = std::cell::RefCell::new(crate::cli_soak::Inbox::new());
+        let time = std::cell::Cell::new(crate::cli_soak::SIM_T0_NS);
+        let world = CycleWorld {
+            shared: &shared,
+            inbox: &inbox,
+            setpoints: &setpoints,
+            next: 0,
+            woke: None,
+            cycle_ns: Vec::with_capacity(n + 200),
+            not_tracking: 0,
+            after: 0,
+        };
+        let mut clock = motiongen_daemon::clock::SimClock::new(&time, world);
+        motiongen_daemon::rt_loop::run(
+            &mut ctl,
+            &mut crate::cli_soak::SimSource(&inbox),
+            &mut clock,
+            &shared,
+            &lc,
+            &std::thread::current(),
+        );
+        let w = clock.world;
+        if w.not_tracking > 0 {
+            return Err(format!(
+                "bench cycle: round {round}: {} commands while streaming were not tracking (status not 0/30)",
+                w.not_tracking
+            ));
+        }
+        // The step side.
+        let mut c = NullspaceController::new(&cfg.model, &cfg.motion.controller, phi0)
+            .map_err(|e| format!("bench cycle: {}", e.describe()))?;
+        let mut out = StepCmd::default();
+        let mut step_ns = Vec::with_capacity(n);
+        for sp in &task {
+            let t0 = Instant::now();
+            let r = c.step(sp, &mut out);
+            step_ns.push(t0.elapsed().as_nanos() as u64);
+            r.map_err(|e| format!("bench cycle: the step failed: {}", e.describe()))?;
+        }
+        let mut cyc = w.cycle_ns;
+        cycles_all.extend_from_slice(&cyc);
+        steps_all.extend_from_slice(&step_ns);
+        let a = cli_bench::StepStats::from_ns(&mut cyc);
+        let b = cli_bench::StepStats::from_ns(&mut step_ns);
+        per_round.push((a, b));
+    }
+    let a = cli_bench::StepStats::from_ns(&mut cycles_all);
+    let b = cli_bench::StepStats::from_ns(&mut steps_all);
+    let j = |s: &cli_bench::StepStats| json!({"samples": s.samples, "median_us": s.median_us, "p99_us": s.p99_us, "max_us": s.max_us});
+    if json_out {
+        println!(
+            "{}",
+            json!({
+                "path": "config/scenarios/milling_bezel_30ms.toml",
+                "rounds": per_round.iter().map(|(a, b)| json!({"cycle": j(a), "step": j(b), "ratio_median": a.median_us / b.median_us})).collect::<Vec<_>>(),
+                "cycle": j(&a),
+                "step": j(&b),
+                "ratio_median": a.median_us / b.median_us,
+                "ratio_p99": a.p99_us / b.p99_us,
+                "goal_ratio_median": 1.5,
+            })
+        );
+        return Ok(());
+    }
+    println!(
+        "daemon cycle (real loop, simulated clock, in-process) vs controller step, 30 ms milling path, {} samples, {rounds} round(s) alternating",
+        n
+    );
+    println!(
+        "{:<22} {:>9} {:>10} {:>10} {:>10}",
+        "", "samples", "median_us", "p99_us", "max_us"
+    );
+    let line = |name: &str, s: &cli_bench::StepStats| {
+        println!(
+            "{name:<22} {:>9} {:>10.2} {:>10.2} {:>10.1}",
+            s.samples, s.median_us, s.p99_us, s.max_us
+        )
+    };
+    for (k, (a, b)) in per_round.iter().enumerate() {
+        line(&format!("round {} cycle", k + 1), a);
+        line(&format!("round {} step", k + 1), b);
+    }
+    line("cycle, all rounds", &a);
+    line("step, all rounds", &b);
+    println!(
+        "cycle / step: median {:.2}x, p99 {:.2}x (goal: median <= 1.5x)",
+        a.median_us / b.median_us,
+        a.p99_us / b.p99_us
+    );
+    Ok(())
+}
+
+// ------------------------------------------------------------------------------------------
 // bench worst
 // ------------------------------------------------------------------------------------------
 

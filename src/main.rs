@@ -246,6 +246,17 @@ enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// The daemon's whole cycle (the real loop on a simulated clock, in-process: intake,
+    /// motion layer, step, gate, header, hand-off) beside the bare controller step over the
+    /// 30 ms milling path, in alternating rounds.
+    Cycle {
+        /// Rounds (the loop over the whole path, then the step over it).
+        #[arg(long, default_value_t = 2)]
+        rounds: usize,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
     /// Wake-up latency and overruns of the real daemon loop (milling trajectory streamed by a
     /// client process) beside cyclictest with the same period, priority and CPU.
     Deadline {
@@ -359,6 +370,7 @@ fn main() -> ExitCode {
         Cmd::Bench { what } => match what {
             BenchCmd::Step { json } => cli_bench::bench_step(json),
             BenchCmd::Worst { reps, json } => cli_daemon::bench_worst(reps, json),
+            BenchCmd::Cycle { rounds, json } => cli_daemon::bench_cycle(rounds, json),
             BenchCmd::Deadline {
                 seconds,
                 load,

@@ -461,11 +461,12 @@ fn python_client_streams_the_milling_path() {
         0
     );
     // Accepted: both streams' setpoints (the script's and the helpers'), less those superseded
-    // in a period by a newer one.
+    // in a period by a newer one. (How many are superseded depends on the load: in a CI run
+    // beside two busy cores, 692 skipped periods, 8 843 of 14 437 were superseded — every one
+    // still accounted for; a share of accepted ones is not an invariant.)
     let sent_all = sent + j["sent"].as_u64().unwrap_or(0);
     assert!(
-        st.setpoints_accepted as f64 > 0.5 * sent as f64
-            && st.setpoints_accepted + st.setpoints_superseded <= sent_all,
+        st.setpoints_accepted > 0 && st.setpoints_accepted + st.setpoints_superseded <= sent_all,
         "accepted {} + superseded {} of {sent_all} sent ({sent} by the script)",
         st.setpoints_accepted,
         st.setpoints_superseded
