@@ -148,6 +148,20 @@ impl JobPlanner for HexapodJobPlanner {
         // A waypoint in the gimbal lock or outside the workspace: the planner's reachability
         // check refuses it (JOB_UNREACHABLE).
         let first = plan(&self.model, &planned, start, &self.options);
+        // (A plan from the robot's pose that leaves a joint limit is treated like none: seen
+        // for milling segments 0–1 submitted with the robot at rest on waypoint 1 — 287
+        // samples up to 1.8× a limit with the approach prepended.)
+        let first = match first {
+            Ok(p) if approach_segment && p.limit_violations > 0 => {
+                tracing::info!(
+                    job_id = req.job_id,
+                    violations = p.limit_violations,
+                    "the plan from the current pose leaves a joint limit"
+                );
+                Err(PlanError::NoFeasiblePath)
+            }
+            other => other,
+        };
         let (p, from_current_pose, approach_segment) = match first {
             Err(PlanError::NoFeasiblePath | PlanError::StartInfeasible) if approach_segment => {
                 // No plan from the robot's pose and φz: plan the path from its first waypoint

@@ -608,8 +608,15 @@ until("running", 60)
 time.sleep(1.5)
 assert j.pause(1).result == 0
 s = until("paused", 10)
+# The task is at rest once paused; phi_z settles on phi_z*(tau) with the reference law
+# (critically damped, 20 rad/s): wait for the joints to come to rest (at most 3 s).
+t_paused = time.monotonic()
 time.sleep(0.3)
 pump()
+while out["last_qd_max"] >= 1e-9 and time.monotonic() - t_paused < 3.0:
+    time.sleep(0.05)
+    pump()
+out["paused_settle_s"] = time.monotonic() - t_paused
 out["paused_s"] = s.job_s
 out["paused_remaining_inf"] = math.isinf(s.job_remaining_s)
 out["paused_qd_max"] = out["last_qd_max"]
@@ -705,10 +712,13 @@ fn python_client_runs_path_jobs() {
     );
     let s = v["paused_s"].as_f64().unwrap();
     assert!(s > 0.0 && s < 1.0, "paused at s = {s}");
-    // The task at rest; φz settles on the reference at φz*(τ) (rates ~1e-14 rad/s).
+    // The task at rest; φz settles on the reference at φz*(τ) (the reference law, 20 rad/s:
+    // 2.4e-8 rad/s left 0.3 s after the pause in one CI run, where the plan turns φz on
+    // segment 0), then rates ~1e-14 rad/s.
     assert!(
         v["paused_qd_max"].as_f64().unwrap() < 1e-9,
-        "at rest while paused"
+        "at rest while paused (waited {} s)",
+        v["paused_settle_s"]
     );
     assert_eq!(
         v["paused_remaining_inf"], true,
