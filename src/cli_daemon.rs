@@ -1384,6 +1384,19 @@ impl motiongen_daemon::clock::SimWorld for CycleWorld<'_> {
     }
 }
 
+/// The daemon's default configuration (embedded robot) and the demo's 30 ms milling path
+/// (`config/scenarios/milling_bezel_30ms.toml`): what `bench cycle` and `bench worst` run.
+fn default_config_and_30ms_path() -> Result<(AppConfig, TaskTrajectory), String> {
+    let cfg = app_config::parse(DEFAULT_CONFIG, Path::new("config/motiongen.toml"), &|_| {
+        Ok(DEFAULT_ROBOT.to_string())
+    })?;
+    let path = cli_bench::repo_file("config/scenarios/milling_bezel_30ms.toml")?;
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let sc = parse_scenario(&text, &path.display().to_string()).map_err(|e| e.to_string())?;
+    let traj = TaskTrajectory::from_scenario(&sc).map_err(|e| e.to_string())?;
+    Ok((cfg, traj))
+}
+
 /// `motiongen bench cycle [--rounds N] [--json]`: the daemon's whole cycle beside the bare
 /// controller step, in the same run. The daemon's default configuration; the 30 ms milling
 /// path (`config/scenarios/milling_bezel_30ms.toml`) streamed one `track` setpoint per period
@@ -1398,13 +1411,7 @@ pub fn bench_cycle(rounds: usize, json_out: bool) -> CliResult {
     if rounds == 0 {
         return Err("bench cycle: --rounds must be at least 1".into());
     }
-    let cfg = app_config::parse(DEFAULT_CONFIG, Path::new("config/motiongen.toml"), &|_| {
-        Ok(DEFAULT_ROBOT.to_string())
-    })?;
-    let path = cli_bench::repo_file("config/scenarios/milling_bezel_30ms.toml")?;
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let sc = parse_scenario(&text, &path.display().to_string()).map_err(|e| e.to_string())?;
-    let traj = TaskTrajectory::from_scenario(&sc).map_err(|e| e.to_string())?;
+    let (cfg, traj) = default_config_and_30ms_path()?;
     let dt = cfg.motion.controller.dt_s;
     let n = (traj.duration_s() / dt).round() as usize + 1;
     let task: Vec<_> = (0..n).map(|k| traj.sample(k as f64 * dt).0).collect();
@@ -1537,13 +1544,7 @@ pub fn bench_worst(reps: usize, json_out: bool) -> Result<(), String> {
     use motiongen_ipc::messages::{JointCommand as Cmd, SetpointMode, TaskSetpoint as Sp};
     use motiongen_motion::InjectedFault;
 
-    let cfg = app_config::parse(DEFAULT_CONFIG, Path::new("config/motiongen.toml"), &|_| {
-        Ok(DEFAULT_ROBOT.to_string())
-    })?;
-    let path = cli_bench::repo_file("config/scenarios/milling_bezel_30ms.toml")?;
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let sc = parse_scenario(&text, &path.display().to_string()).map_err(|e| e.to_string())?;
-    let traj = TaskTrajectory::from_scenario(&sc).map_err(|e| e.to_string())?;
+    let (cfg, traj) = default_config_and_30ms_path()?;
     let dt = cfg.motion.controller.dt_s;
     let mut ctl = MotionController::new(&cfg.model, &cfg.motion)?;
     ctl.warm_up();

@@ -1980,6 +1980,20 @@ pub struct JobCounts {
     pub failed: u64,
 }
 
+impl JobCounts {
+    /// Add `other`'s counts to these.
+    pub fn add(&mut self, other: &JobCounts) {
+        for (x, y) in self.actions.iter_mut().zip(&other.actions) {
+            *x += y;
+        }
+        self.refused += other.refused;
+        self.running += other.running;
+        self.done += other.done;
+        self.aborted += other.aborted;
+        self.failed += other.failed;
+    }
+}
+
 /// The plan the job blocks load: the paper's milling path, its first segment at the paper's
 /// 10 ms timing, planned once per process with the daemon's job options (start φz free: the
 /// motion layer approaches the first waypoint itself, then turns φz at rest).
@@ -2400,15 +2414,7 @@ fn add_block(total: &mut FuzzReport, b: u64, name: &str, mut r: FuzzReport) {
     }
     total.shutdowns_incomplete += r.shutdowns_incomplete;
     add_events(&mut total.events, &r.events);
-    let (j, k) = (&mut total.jobs, &r.jobs);
-    for (x, y) in j.actions.iter_mut().zip(&k.actions) {
-        *x += y;
-    }
-    j.refused += k.refused;
-    j.running += k.running;
-    j.done += k.done;
-    j.aborted += k.aborted;
-    j.failed += k.failed;
+    total.jobs.add(&r.jobs);
     total.max_shutdown_cycles = total.max_shutdown_cycles.max(r.max_shutdown_cycles);
     match total.blocks.iter_mut().find(|(w, _)| w == name) {
         Some(e) => e.1 += 1,

@@ -217,14 +217,7 @@ fn path_jobs_in_the_fuzz_keep_the_invariant_and_do_not_allocate() {
                 r.inv.first_violation
             ));
         }
-        for (x, y) in jobs.actions.iter_mut().zip(&j.actions) {
-            *x += y;
-        }
-        jobs.running += j.running;
-        jobs.done += j.done;
-        jobs.aborted += j.aborted;
-        jobs.failed += j.failed;
-        jobs.refused += j.refused;
+        jobs.add(j);
     }
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
     // The job side was exercised: every action kind, jobs on the path, jobs ended.
