@@ -18,6 +18,11 @@ use std::path::{Path, PathBuf};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 
+/// Largest `[motion] stream_delay_ms` (and at most [`MAX_STREAM_DELAY_SAMPLES`] periods).
+pub const MAX_STREAM_DELAY_MS: u32 = 200;
+/// Largest stream delay in loop periods (a quarter of the daemon's stream ring).
+pub const MAX_STREAM_DELAY_SAMPLES: u64 = 256;
+
 /// The default configuration, embedded (also written to `config/motiongen.toml`).
 pub const DEFAULT_CONFIG: &str = include_str!("../config/motiongen.toml");
 /// The embedded default robot (the Sec. 6.2 hexapod).
@@ -128,6 +133,9 @@ struct RawMotion {
     /// "reject" (default) or "blend" (`motion::JumpPolicy`).
     #[serde(default = "d_on_jump")]
     on_jump: String,
+    /// Stream delay (jitter buffer) in ms; 0 (default): a sample is played when it arrives.
+    #[serde(default)]
+    stream_delay_ms: u32,
 }
 
 fn d_on_jump() -> String {
@@ -389,6 +397,24 @@ pub fn parse(
     let (v, w) = (m.v_max_mm_s * 1e-3, m.v_max_deg_s * DEG);
     let (a, al) = (m.a_max_mm_s2 * 1e-3, m.a_max_deg_s2 * DEG);
     let (jt, jr) = (m.jump_tolerance_mm * 1e-3, m.jump_tolerance_deg * DEG);
+    // The stream delay in whole loop periods, kept well inside the stream ring.
+    let period_ns = daemon.loop_.period_ns.max(1);
+    let delay_ns = u64::from(m.stream_delay_ms) * 1_000_000;
+    if m.stream_delay_ms > MAX_STREAM_DELAY_MS
+        || delay_ns % period_ns != 0
+        || delay_ns / period_ns > MAX_STREAM_DELAY_SAMPLES
+    {
+        return Err(err(
+            "motion",
+            "stream_delay_ms",
+            format!(
+                "must be a whole number of loop periods, at most {MAX_STREAM_DELAY_MS} ms and {MAX_STREAM_DELAY_SAMPLES} periods (got {} ms, period {} us)",
+                m.stream_delay_ms,
+                period_ns / 1000
+            ),
+        ));
+    }
+    let stream_delay_samples = (delay_ns / period_ns) as u32;
     // Initial pose.
     let p = raw.initial.pose_mm_deg;
     if p.iter().any(|v| !v.is_finite()) || !raw.initial.phi_z_deg.is_finite() {
@@ -481,6 +507,7 @@ pub fn parse(
         jump_tolerance: Vector5::new(jt, jt, jt, jr, jr),
         gimbal_margin_rad: m.gimbal_margin_deg * DEG,
         on_jump,
+        stream_delay_samples,
         initial_x,
     };
     daemon.robot_info = Some(Box::new(robot_info(

@@ -86,6 +86,9 @@ fn milling_full_path_through_the_rust_client() {
             &[
                 ("rt", "loop_priority", "80"),
                 ("rt", "publisher_priority", "79"),
+                // A jitter buffer as a deployment beside a non-real-time client sets it
+                // (docs/ABI.md "Delay"): client stalls up to ~30 ms cost only the latency.
+                ("motion", "stream_delay_ms", "30"),
             ],
         );
         let mut d = DaemonProc::start(dir.path(), &cfg, &prefix, "daemon");
@@ -117,8 +120,8 @@ fn milling_full_path_through_the_rust_client() {
     let last_seen = chk.last.map(|c| c.sequence).unwrap_or(0);
 
     report(format!(
-        "full path: approach {:.3} s, {} track setpoints over {:.1} s wall ({} sent >1 period late), {} fresh answers ({} partially tracked, status 33), max |x - stream(tau)| {:.1e} over the others, max lag {} samples, {} commands played the ring after the last setpoint (tail {:.2} s)",
-        run.approach_s, run.track_samples, run.stream_wall_s, run.late_sends, run.fresh_answers, run.partial_answers, run.max_track_error, run.max_retime_samples, run.backlog_commands, run.tail_s
+        "full path: approach {:.3} s, {} track setpoints over {:.1} s wall ({} sent >1 period late), {} fresh answers ({} partially tracked, status 33), max |x - stream(tau)| {:.1e} over the others ({}), max lag {} samples, {} commands played the ring after the last setpoint (tail {:.2} s)",
+        run.approach_s, run.track_samples, run.stream_wall_s, run.late_sends, run.fresh_answers, run.partial_answers, run.max_track_error, run.worst_match, run.max_retime_samples, run.backlog_commands, run.tail_s
     ));
     report(format!("full path: checker: {}", chk.stats.summary()));
     report(format!(
@@ -173,8 +176,9 @@ fn milling_full_path_through_the_rust_client() {
     // ~1e-15.
     assert!(
         run.max_track_error < 1e-7,
-        "commanded pose vs setpoint {:.2e}",
-        run.max_track_error
+        "commanded pose vs setpoint {:.2e}: {}",
+        run.max_track_error,
+        run.worst_match
     );
     // Partial tracking (33) happens only where the path's corners use the passive joints'
     // acceleration limits to 98 % and the stream time sits between two samples (after a warp

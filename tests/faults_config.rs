@@ -177,6 +177,15 @@ fn cases(d: &Dir) -> Vec<Case> {
         "initial.pose_mm_deg",
         true,
     );
+    let t = edit(CONFIG, "stream_delay_ms =", "stream_delay_ms = 500");
+    put(
+        "stream-delay-too-long",
+        t.clone(),
+        PathBuf::new(),
+        line_of(&t, "stream_delay_ms"),
+        "motion.stream_delay_ms",
+        true,
+    );
     let robot = edit(ROBOT, "platform_radius_m =", "platform_radius_m = -0.15");
     let rp = d.0.join("robots/bad_geometry.toml");
     std::fs::write(&rp, &robot).unwrap();

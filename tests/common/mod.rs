@@ -692,6 +692,8 @@ pub struct StreamRun {
     /// command's stream sample (the daemon's stream clock, src/motion.rs: the answered
     /// setpoint extrapolated by d samples with constant acceleration, the best |d| ≤ 50).
     pub max_track_error: f64,
+    /// The command of `max_track_error`: what it answered and played.
+    pub worst_match: String,
     /// Largest |d| of those answers (samples).
     pub max_retime_samples: i64,
     /// Commands that played the daemon's ring after the last setpoint (its lag at the end).
@@ -878,7 +880,7 @@ pub fn approach_and_track(
     // (sequence, y, ẏ, ÿ) of every track setpoint sent.
     let mut sent_y: Vec<Sent> = Vec::new();
     // (index of the newest sample sent it answers, commanded y) of every tracking command.
-    let mut answers: Vec<(usize, [f64; 5])> = Vec::new();
+    let mut answers: Vec<(usize, JointCommand)> = Vec::new();
     let (start, _) = traj.sample(0.0);
     let goal: [f64; 5] = start.y.into();
     let t_ap = Instant::now();
@@ -999,7 +1001,9 @@ pub fn approach_and_track(
     let mut last_answer = 0;
     for (j, c) in got.iter().enumerate() {
         chk.check(c);
-        let tracking = c.daemon_state == DaemonState::Tracking as u32;
+        // A command that plays no stream sample (`played_sequence` 0: the stop that ends a
+        // stream, still in the tracking state) is checked, not matched against the stream.
+        let tracking = c.daemon_state == DaemonState::Tracking as u32 && c.played_sequence != 0;
         if j < on_stream {
             if tracking && c.setpoint_sequence >= first_track && c.setpoint_sequence != last_answer
             {
@@ -1012,7 +1016,7 @@ pub fn approach_and_track(
                 if c.status == TRACK_PARTIAL {
                     r.partial_answers += 1;
                 } else {
-                    answers.push((i, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
+                    answers.push((i, *c));
                 }
                 r.fresh_answers += 1;
             }
@@ -1021,7 +1025,7 @@ pub fn approach_and_track(
             if c.status == TRACK_PARTIAL {
                 r.partial_answers += 1;
             } else {
-                answers.push((newest, [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]]));
+                answers.push((newest, *c));
             }
             r.backlog_commands += 1;
         }
@@ -1033,12 +1037,46 @@ pub fn approach_and_track(
         last = Some(*c);
     }
     r.tail_s = t_end.elapsed().as_secs_f64();
+    if let Some(path) = std::env::var_os("MOTIONGEN_E2E_DUMP") {
+        // Every recorded command, one line each (for a failure's post-mortem).
+        let mut out = String::new();
+        for c in &got {
+            out += &format!(
+                "{} {} {} {} {} {} {:?} {:?}\n",
+                c.sequence,
+                c.cycle,
+                c.daemon_state,
+                c.status,
+                c.setpoint_sequence,
+                c.played_sequence,
+                &c.x[..6],
+                &c.qd[..6]
+            );
+        }
+        let _ = std::fs::write(path, out);
+    }
     let mut hint = 0usize;
     let path = |t: f64| -> [f64; 5] { traj.sample(t * dt).0.y.into() };
-    for (i, x) in &answers {
-        let (e, j, lag) = match_stream(&sent_y, &path, *i, hint, x, dt);
+    for (i, c) in &answers {
+        let x = [c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]];
+        // The sample the command says it plays first (ABI: `played_sequence`), then the search.
+        let played = c.played_sequence.saturating_sub(first_track) as usize;
+        let h = if played <= *i { played } else { hint };
+        let (e, j, lag) = match_stream(&sent_y, &path, *i, h, &x, dt);
         hint = j;
-        r.max_track_error = r.max_track_error.max(e);
+        if e > r.max_track_error {
+            r.max_track_error = e;
+            r.worst_match = format!(
+                "command {} (cycle {}, state {}, status {}) answering setpoint {} playing {}: best sample {} (lag {lag})",
+                c.sequence,
+                c.cycle,
+                c.daemon_state,
+                c.status,
+                c.setpoint_sequence,
+                c.played_sequence,
+                first_track + j as u64
+            );
+        }
         r.max_retime_samples = r.max_retime_samples.max(lag as i64);
     }
     if let Some(c) = &last {

@@ -63,9 +63,23 @@
 //! stale timeout. The loop's stale timeout counts the samples still to play at the current rate
 //! (`pending_samples`).
 //!
-//! Where the newest setpoint as sent continues the commanded task (in practice: the stream at
-//! rest, reached), the offset is dropped at once (τ = n, ρ = 1). Beyond [`MAX_ALIGN_SAMPLES`] the
-//! clock re-synchronises to the newest setpoint and the jump checks decide.
+//! Where the stream's sample at the clock's goal (below) continues the commanded task (in
+//! practice: the stream at rest, reached), the offset is dropped at once (τ = goal, ρ = 1).
+//! Beyond [`MAX_ALIGN_SAMPLES`] the clock re-synchronises to the newest setpoint and the jump
+//! checks decide.
+//!
+//! # Delay (jitter buffer)
+//! With `MotionParams::stream_delay_samples` = D > 0 the clock's goal is the newest sample
+//! less D (not before the stream's first sample): the warp above measures its lag to n − D, the
+//! slow-down for a late client its lead past n − D/2 (so a client at 64 % of real time is
+//! played from real samples about D/2 − 3 behind its newest), and a stream starts by holding at
+//! its first sample (at rest, as every stream starts) until D samples are buffered. A client
+//! that stalls for less than about D periods then costs nothing but the latency: the command
+//! plays real samples through the stall, never extrapolated, and the burst afterwards refills
+//! the buffer (`tests/it/track.rs`: client stalls of 1–20 ms in 3 % of the periods beside loop
+//! stalls, with D = 20: 0 samples extrapolated, every command on the client's path to 1e-15,
+//! every cycle ok — the same load without a delay ends the stream at its first stall on the
+//! path's first samples, status 10). D = 0 is the behaviour above exactly.
 
 use super::*;
 
@@ -165,6 +179,8 @@ pub(crate) struct StreamRing {
     e: Vec<Entry>,
     /// Sequence of the newest sample (0: empty).
     newest: u64,
+    /// Sequence of the first sample since the ring started afresh (0: empty).
+    first: u64,
 }
 
 fn state_of(e: &Entry) -> TaskState {
@@ -216,6 +232,7 @@ impl StreamRing {
         Self {
             e: vec![Entry::default(); RING_SAMPLES],
             newest: 0,
+            first: 0,
         }
     }
 
@@ -224,6 +241,7 @@ impl StreamRing {
             e.seq = 0;
         }
         self.newest = 0;
+        self.first = 0;
     }
 
     /// Keep a track setpoint (a sequence not above the newest starts the ring afresh).
@@ -241,6 +259,9 @@ impl StreamRing {
             yd: sp.yd,
             ydd: sp.ydd,
         };
+        if self.newest == 0 {
+            self.first = sp.sequence;
+        }
         self.newest = sp.sequence;
     }
 
@@ -353,14 +374,15 @@ impl MotionController {
         true
     }
 
-    /// The rate of this cycle (see the module docs): `lag` samples behind the newest after a
-    /// normal advance.
-    fn warp_rate(&self, lag: f64, arrival_rate: f64) -> f64 {
+    /// The rate of this cycle (see the module docs): `lag` samples behind the clock's goal
+    /// (the newest sample less the delay) after a normal advance, `slow_lag` behind the
+    /// newest less half the delay (where the slow-down for a late client measures its lead).
+    fn warp_rate(&self, lag: f64, slow_lag: f64, arrival_rate: f64) -> f64 {
         let c = self.clock;
         let dt = self.p.controller.dt_s;
         let e_prev = c.rate - 1.0;
-        if e_prev < 0.0 || lag < -SLOW_DEADBAND_SAMPLES {
-            return self.slow_rate(lag, arrival_rate);
+        if e_prev < 0.0 || slow_lag < -SLOW_DEADBAND_SAMPLES {
+            return self.slow_rate(slow_lag, arrival_rate);
         }
         let fractional = c.tau != c.tau.round();
         let down = (e_prev - RATE_STEP).max(0.0);
@@ -485,20 +507,41 @@ impl MotionController {
         if !(-MAX_ALIGN_SAMPLES..=MAX_ALIGN_SAMPLES).contains(&d_now) {
             return Some((newest, resync));
         }
-        // Where the setpoint as sent continues the commanded task anyway (in practice: the
-        // stream at rest), the offset costs nothing to drop: re-synchronise there.
+        let dt = self.p.controller.dt_s;
+        // The clock's goal: the newest sample less the delay, not before the stream's first
+        // (the start holds there, at rest, until the delay is buffered).
+        let delay = f64::from(self.p.stream_delay_samples);
+        let first = self.ring.first as f64;
+        let goal = (n as f64 - delay).max(first);
+        let slow_goal = (n as f64 - 0.5 * delay).max(first);
+        // Where the stream's sample at the goal continues the commanded task anyway (in
+        // practice: the stream at rest), the offset costs nothing to drop: re-synchronise there.
+        let at_goal = if goal == n as f64 {
+            newest
+        } else {
+            self.ring.at(goal, dt)?
+        };
         let (y_pred, yd_pred) = self.predicted();
         let continues = (0..5).all(|i| {
-            (newest.0[i] - y_pred[i]).abs() <= RESYNC_TOL
-                && (newest.1[i] - yd_pred[i]).abs() <= RESYNC_TOL
-                && (newest.2[i] - self.ydd[i]).abs() <= RESYNC_TOL
+            (at_goal.0[i] - y_pred[i]).abs() <= RESYNC_TOL
+                && (at_goal.1[i] - yd_pred[i]).abs() <= RESYNC_TOL
+                && (at_goal.2[i] - self.ydd[i]).abs() <= RESYNC_TOL
         });
         if continues {
-            return Some((newest, resync));
+            return Some((
+                at_goal,
+                StreamClock {
+                    tau: goal,
+                    ..resync
+                },
+            ));
         }
-        let dt = self.p.controller.dt_s;
         let arrival_rate = self.arrival_rate(n);
-        let rate = self.warp_rate(n as f64 - (c.tau + 1.0), arrival_rate);
+        let rate = self.warp_rate(
+            goal - (c.tau + 1.0),
+            slow_goal - (c.tau + 1.0),
+            arrival_rate,
+        );
         // Below 1 (a late client) the stream time advances by the mean of the two rates, so
         // the position step is what the last command's velocity and this one's tangential
         // acceleration ρ̇·ẏ_s give (the consistency the gate checks). A warp that landed is on a

@@ -153,6 +153,10 @@ pub struct MotionParams {
     pub gimbal_margin_rad: f64,
     /// What a jump in a tracked stream leads to.
     pub on_jump: JumpPolicy,
+    /// Stream delay (a jitter buffer), samples: a tracked stream is played this many samples
+    /// behind its newest sample, so client stalls up to about this long cost nothing but the
+    /// latency (`clock.rs`, "Delay"). 0 = as soon as a sample arrives.
+    pub stream_delay_samples: u32,
     /// Start pose of the platform (y, φz) when no joint state is measured.
     pub initial_x: Vector6<f64>,
 }

@@ -41,6 +41,7 @@ pub fn params() -> MotionParams {
         jump_tolerance: Vector5::new(2e-4, 2e-4, 2e-4, 0.05 * DEG, 0.05 * DEG),
         gimbal_margin_rad: 5.0 * DEG,
         on_jump: JumpPolicy::Reject,
+        stream_delay_samples: 0,
         initial_x: Vector6::new(-0.05, 0.04, 0.7, 45.0 * DEG, 0.0, 45.0 * DEG),
     }
 }
@@ -70,8 +71,13 @@ pub struct Rig {
 
 impl Rig {
     pub fn new() -> Self {
+        Self::with_params(params())
+    }
+
+    /// A rig with other motion parameters.
+    pub fn with_params(p: MotionParams) -> Self {
         let m = model();
-        let mut ctl = MotionController::new(&m, &params()).expect("controller");
+        let mut ctl = MotionController::new(&m, &p).expect("controller");
         ctl.warm_up();
         Self {
             ctl,

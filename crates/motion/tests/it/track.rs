@@ -421,3 +421,224 @@ fn a_client_slower_than_real_time_is_played_at_its_pace_to_the_end() {
         );
     }
 }
+
+/// Distance (max over the five task coordinates) of `y` from the path near stream sample
+/// `tau` (sequence units: sample k has sequence k + 1): the best point on the path within
+/// ±2 samples of it (ternary search between whole samples).
+fn off_path(traj: &TaskTrajectory, y: &[f64; 5], tau: f64) -> f64 {
+    let err = |s: f64| {
+        let (p, _) = traj.sample(((s - 1.0) * DT).max(0.0));
+        (0..5).map(|i| (p.y[i] - y[i]).abs()).fold(0.0, f64::max)
+    };
+    let k0 = tau.floor() as i64;
+    (k0 - 2..=k0 + 2)
+        .filter(|k| *k >= 1)
+        .map(|k| {
+            let (mut lo, mut hi) = (k as f64, k as f64 + 1.0);
+            for _ in 0..60 {
+                let (a, b) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+                if err(a) <= err(b) {
+                    hi = b;
+                } else {
+                    lo = a;
+                }
+            }
+            err(k as f64).min(err(0.5 * (lo + hi)))
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// What [`stalls_on_both_sides`] saw.
+#[derive(Debug)]
+struct StallRun {
+    cycles: u64,
+    /// Largest distance of a command played from the ring (τ ≤ the newest sample) from the
+    /// client's path, and where.
+    max_on_path: f64,
+    worst: String,
+    /// Largest distance of a command past the newest sample from that sample's extrapolation.
+    max_extrapolated: f64,
+    /// Commands past the newest sample (extrapolated).
+    extrapolated: u64,
+    by_status: std::collections::BTreeMap<u32, u64>,
+    violations: u64,
+}
+
+/// A loaded VM, both sides at once (as CI's: the client sent 7 066 of 63 427 samples more than a
+/// period late, the loop woke late 6 694 times and skipped 44 periods, wake-ups up to 17.7 ms)
+/// over the 30 ms milling path: in each cycle the client starts a stall of 1–20 ms (then the
+/// burst of what it owes) with probability `client_per_mille`/1000, the loop one of 1–18
+/// periods (the drain then holds everything sent meanwhile) with `loop_per_mille`/1000; the
+/// daemon plays the stream `delay` samples late.
+fn stalls_on_both_sides(
+    delay: u32,
+    client_per_mille: u64,
+    loop_per_mille: u64,
+    seed: u64,
+) -> StallRun {
+    let traj = milling_30ms();
+    let mut p = params();
+    p.stream_delay_samples = delay;
+    let mut rig = Rig::with_params(p);
+    let n = (traj.duration_s() / DT).round() as u64 + 1;
+    let mut rng = seed | 1;
+    let mut rand = move |m: u64| {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        rng % m
+    };
+    let (mut sent, mut taken, mut cycle) = (0u64, 0u64, 0u64);
+    let (mut client_stall, mut loop_stall) = (0u64, 0u64);
+    let mut r = StallRun {
+        cycles: 0,
+        max_on_path: 0.0,
+        worst: String::new(),
+        max_extrapolated: 0.0,
+        extrapolated: 0,
+        by_status: Default::default(),
+        violations: 0,
+    };
+    // Until the path's end is played (the delay and a lag included) or the stream has ended.
+    while cycle < n + 20_000 {
+        cycle += 1;
+        // The client: sends what is due unless it stalls.
+        if client_stall > 0 {
+            client_stall -= 1;
+        } else {
+            sent = cycle.min(n);
+            if rand(1000) < client_per_mille {
+                client_stall = 1 + rand(20);
+            }
+        }
+        // The loop: skipped periods are lost cycles (the drain afterwards holds all of it).
+        if loop_stall > 0 {
+            loop_stall -= 1;
+            continue;
+        }
+        if rand(1000) < loop_per_mille {
+            loop_stall = 1 + rand(18);
+        }
+        let code = if sent > taken {
+            let from = std::mem::replace(&mut taken, sent);
+            deliver(&mut rig, &traj, from, sent)
+        } else {
+            rig.step(None)
+        };
+        *r.by_status.entry(code).or_insert(0u64) += 1;
+        let tau = rig.ctl.stream_tau();
+        if taken == n && tau >= n as f64 {
+            break;
+        }
+        if code != codes::OK || taken == 0 {
+            if code != codes::TRACK_PARTIAL && code != codes::DEGRADED_SINGULAR {
+                break; // the stream ended (a refusal): the statuses tell
+            }
+            continue;
+        }
+        let y: [f64; 5] = rig.ctl.task_y().into();
+        if tau <= taken as f64 {
+            let e = off_path(&traj, &y, tau);
+            if e > r.max_on_path {
+                r.max_on_path = e;
+                r.worst = format!("cycle {cycle}: tau {tau:.3}, newest {taken}, status {code}");
+            }
+        } else {
+            r.extrapolated += 1;
+            let (p, _) = traj.sample((taken - 1) as f64 * DT);
+            let t = (tau - taken as f64) * DT;
+            let e = (0..5)
+                .map(|i| (y[i] - (p.y[i] + p.yd[i] * t + 0.5 * p.ydd[i] * t * t)).abs())
+                .fold(0.0, f64::max);
+            r.max_extrapolated = r.max_extrapolated.max(e);
+        }
+    }
+    r.cycles = cycle;
+    r.violations = rig.check.violations;
+    r
+}
+
+/// Without a delay: every tracked command is on the client's path, or — past the newest sample
+/// the loop had — on that sample's extrapolation (what `docs/ABI.md` promises a late client).
+#[test]
+fn stalls_on_both_sides_keep_every_command_on_the_path_or_its_extrapolation() {
+    let r = stalls_on_both_sides(0, 8, 3, 0x2545_f491_4f6c_dd1d);
+    eprintln!("stalls on both sides, no delay: {r:?}");
+    assert_eq!(r.violations, 0);
+    assert!(r.max_on_path < 1e-7, "{r:?}");
+    assert!(r.max_extrapolated < 1e-7, "{r:?}");
+}
+
+/// With a 20 ms delay the same kind of load, but client stalls four times as often (3 % of the
+/// periods start one), is played from real samples only: no command is extrapolated, every
+/// one is on the client's path, each cycle tracks (no partial sample, no refusal) and the path
+/// ends where it ends. (Without the delay these seeds end the stream: a stall on the path's
+/// first samples is extrapolated, the real samples read as a jump — status 10.)
+#[test]
+fn with_a_stream_delay_stalls_shorter_than_it_cost_only_latency() {
+    for seed in [1u64, 7, 99] {
+        let seed = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        let r = stalls_on_both_sides(20, 30, 3, seed);
+        eprintln!("stalls, 20 ms delay, seed {seed:#x}: {r:?}");
+        assert_eq!(r.violations, 0, "{r:?}");
+        assert_eq!(r.extrapolated, 0, "{r:?}");
+        assert!(r.max_on_path < 1e-7, "{r:?}");
+        assert!(
+            r.by_status.keys().all(|k| *k == codes::OK),
+            "{:?}",
+            r.by_status
+        );
+        assert!(r.cycles < 64_000, "the path's end not played: {r:?}");
+        let r0 = stalls_on_both_sides(0, 30, 3, seed);
+        eprintln!("  the same without a delay: {:?}", r0.by_status);
+    }
+}
+
+/// A stream from rest with a delay of D samples: the command holds at the first sample (at
+/// rest) for D cycles, then plays sample k at cycle k + D exactly.
+#[test]
+fn a_delayed_stream_plays_each_sample_the_delay_later_exactly() {
+    let traj = milling_30ms();
+    const D: u64 = 25;
+    let mut p = params();
+    p.stream_delay_samples = D as u32;
+    let mut rig = Rig::with_params(p);
+    let n = 3000u64; // the first segment: from rest through its acceleration into the cruise
+    let start = traj.sample(0.0).0.y;
+    for k in 0..n {
+        let code = rig.step(Some(&track_sample(&traj, k + 1, k as f64 * DT)));
+        assert_eq!(code, codes::OK, "cycle {k}");
+        let y = rig.ctl.task_y();
+        let want = traj.sample(k.saturating_sub(D) as f64 * DT).0.y;
+        let e = (0..5).map(|i| (y[i] - want[i]).abs()).fold(0.0, f64::max);
+        assert!(
+            e < 1e-12,
+            "cycle {k}: {e:.2e} off sample {}",
+            k.saturating_sub(D)
+        );
+        if k <= D {
+            assert!(
+                (0..5).all(|i| y[i] == start[i]),
+                "cycle {k}: left the start"
+            );
+        }
+    }
+    assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
+}
+
+/// Exploration (ignored): stall frequency × delay.
+#[test]
+#[ignore]
+fn explore_stalls_and_delay() {
+    for (cpm, lpm) in [(8, 3), (30, 3), (30, 10)] {
+        for delay in [0, 10, 20, 30] {
+            for seed in [1u64, 7, 99] {
+                let r = stalls_on_both_sides(delay, cpm, lpm, seed * 0x9e37_79b9_7f4a_7c15);
+                eprintln!(
+                    "client {cpm}/1000 loop {lpm}/1000 delay {delay} seed {seed}: cycles {} on-path {:.1e} ({}) extrapolated {} ({:.1e}) status {:?} violations {}",
+                    r.cycles, r.max_on_path, r.worst, r.extrapolated, r.max_extrapolated, r.by_status, r.violations
+                );
+            }
+        }
+    }
+}
