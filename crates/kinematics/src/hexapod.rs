@@ -359,15 +359,26 @@ impl HexapodModel {
             if len < 1e-9 {
                 return Err(KinError::DegenerateLeg);
             }
-            let lb = self.base_frames[leg].transpose() * l;
+            let bf = &self.base_frames[leg];
+            let lb = bf.transpose() * l;
             let rho = (lb.x * lb.x + lb.y * lb.y).sqrt();
+            if rho < 1e-12 {
+                // Joint axes aligned: the leg chain itself is singular (type I).
+                return Err(KinError::LegSingular);
+            }
             let q1 = lb.y.atan2(lb.x);
             let q2 = rho.atan2(-lb.z);
-            let r3 = self.base_frames[leg] * rot_z(q1) * rx * rot_z(q2) * rx;
-            let m = r3.transpose() * rp * self.platform_frames[leg];
+            // The chain's rotations from the atan2 arguments (no sin/cos of the angles):
+            // cos q1 = l_x/ρ, sin q1 = l_y/ρ, cos q2 = −l_z/|l|, sin q2 = ρ/|l|.
+            let (c1, s1) = (lb.x / rho, lb.y / rho);
+            let (c2, s2) = (-lb.z / len, rho / len);
+            let rz = |c: f64, s: f64| Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+            let r1 = bf * rz(c1, s1);
+            let r3 = r1 * rx * rz(c2, s2) * rx;
+            let rc = rp * self.platform_frames[leg];
+            let m = r3.transpose() * rc;
             let s5 = (m[(0, 2)] * m[(0, 2)] + m[(1, 2)] * m[(1, 2)]).sqrt();
-            if s5 < 1e-9 || rho < 1e-12 {
-                // Joint axes aligned: the leg chain itself is singular (type I).
+            if s5 < 1e-9 {
                 return Err(KinError::LegSingular);
             }
             let q4 = m[(1, 2)].atan2(m[(0, 2)]);
@@ -377,7 +388,24 @@ impl HexapodModel {
             for (j, v) in ql.iter().enumerate() {
                 q[6 * leg + j] = *v;
             }
-            let fr = self.leg_frames(leg, &ql);
+            // The joint axes of `leg_frames` in closed form: z1 = B·e_z, z2 = r1·(0, −1, 0)
+            // (α2 = π/2), z3 = z4 = the leg's direction (r3's z axis), z5 = r3·Rz(q4)·(0, −1, 0),
+            // z6 = the coupling frame's z axis (the chain is closed).
+            let (c4, s4) = (m[(0, 2)] / s5, m[(1, 2)] / s5);
+            let z3 = r3.column(2).into_owned();
+            let z = [
+                bf.column(2).into_owned(),
+                -r1.column(1).into_owned(),
+                z3,
+                z3,
+                r3 * Vector3::new(s4, -c4, 0.0),
+                rc.column(2).into_owned(),
+            ];
+            let fr = LegFrames {
+                z,
+                l: z3 * len,
+                r_end: rc,
+            };
             u[leg] = l / len;
             rb_m[leg] = rbi;
             leg_jac[leg] = Self::leg_jacobian(&fr);
@@ -570,6 +598,61 @@ impl HexapodModel {
             out.qdd_vp.fixed_rows_mut::<6>(6 * leg).copy_from(&acc);
         }
         Ok(out)
+    }
+
+    /// Joint motion of a platform motion (ẋ, ẍ) without J̃x⁻¹: returns (q̇, q̈, J̃̇x⁻¹ẋ) with
+    /// q̈ = J̃x⁻¹ẍ + J̃̇x⁻¹ẋ. One LU factorisation per leg and three right-hand sides (the
+    /// twist, then the twist acceleration at ẍ = 0 minus J̇_leg·q̇_leg, and the ẍ part) instead
+    /// of [`Self::rates`]' eight: for checks that need the joints' motion only (the planner's
+    /// sample check). Equal to `rates` (tested).
+    pub fn joint_motion(
+        &self,
+        pose: &HexapodPose,
+        xd: &Vector6<f64>,
+        xdd: &Vector6<f64>,
+    ) -> Result<(Vector36, Vector36, Vector36), KinError> {
+        let phi = Vector3::new(pose.x[3], pose.x[4], pose.x[5]);
+        let phid = Vector3::new(xd[3], xd[4], xd[5]);
+        let rd = Vector3::new(xd[0], xd[1], xd[2]);
+        let omega = pose.t_rate * phid;
+        let tdot_phid = cardan_rate_matrix_dot(&phi, &phid) * phid;
+        // The ẍ part of the twist acceleration: (r̈ + (T·φ̈)×Rb, T·φ̈).
+        let rdd = Vector3::new(xdd[0], xdd[1], xdd[2]);
+        let w_dd = pose.t_rate * Vector3::new(xdd[3], xdd[4], xdd[5]);
+        let mut qd = Vector36::zeros();
+        let mut qdd = Vector36::zeros();
+        let mut qdd_vp = Vector36::zeros();
+        for leg in 0..N_LEGS {
+            let rb = pose.rb_m[leg];
+            let lu = pose.leg_jac[leg].lu();
+            let v = rd + omega.cross(&rb);
+            let mut tw = Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z);
+            if !lu.solve_mut(&mut tw) {
+                return Err(KinError::LegSingular);
+            }
+            let qdl = [tw[0], tw[1], tw[2], tw[3], tw[4], tw[5]];
+            let fr = LegFrames {
+                z: pose.leg_axes[leg],
+                l: pose.u[leg] * pose.q[6 * leg + ACTUATED_IN_LEG],
+                r_end: Matrix3::identity(),
+            };
+            let jdqd = Self::leg_jdot_qdot(&fr, &qdl);
+            let a = tdot_phid.cross(&rb) + omega.cross(&omega.cross(&rb));
+            let ax = rdd + w_dd.cross(&rb);
+            let mut rhs = SMatrix::<f64, 6, 2>::zeros();
+            let vp = Vector6::new(a.x, a.y, a.z, tdot_phid.x, tdot_phid.y, tdot_phid.z) - jdqd;
+            rhs.set_column(0, &vp);
+            rhs.set_column(1, &Vector6::new(ax.x, ax.y, ax.z, w_dd.x, w_dd.y, w_dd.z));
+            if !lu.solve_mut(&mut rhs) {
+                return Err(KinError::LegSingular);
+            }
+            for j in 0..6 {
+                qd[6 * leg + j] = tw[j];
+                qdd_vp[6 * leg + j] = rhs[(j, 0)];
+                qdd[6 * leg + j] = rhs[(j, 0)] + rhs[(j, 1)];
+            }
+        }
+        Ok((qd, qdd, qdd_vp))
     }
 
     /// Criterion h = cond(J_x⁻¹) (2-norm, Cardan rates). Infinite where J_x⁻¹ is singular.

@@ -33,7 +33,11 @@
 //!    nearby keep the last round's values ([`smooth::keep_unchanged`]).
 //! 5. **Check** ([`verify`]): every 1 ms sample, q, q̇, q̈ of all 36 joints against their limits;
 //!    a sample whose inputs (timing and φz*) did not change since the last round is taken
-//!    over from it ([`verify::check_all_reusing`]).
+//!    over from it ([`verify::check_all_reusing`]). A round first checks sparsely — every
+//!    sample of the segments' ramp windows, every `sparse_stride`-th elsewhere
+//!    ([`verify::Sparse`]); if that finds violations that change the plan (step 6), the next
+//!    round starts from it; otherwise, and in the last round, the round is checked in full
+//!    (taking over what the sparse check evaluated). A returned plan always had a full check.
 //! 6. **Joint decision.** Every sample above `limit_margin` of a q̇ or q̈ limit is classified:
 //!    inside an acceleration phase of its segment and not velocity-bound → the segment's
 //!    acceleration and jerk phases are stretched (`MultipointSCurve::with_stretch`, the scaling
@@ -276,6 +280,10 @@ pub struct PlanOptions {
     pub limit_margin: f64,
     /// Most planning rounds (DP, smoothing, check, stretch).
     pub max_rounds: usize,
+    /// Stride of the sparse check of a round outside the segments' ramp windows
+    /// ([`verify::Sparse`]; 1: every round checks every sample). A round is returned only
+    /// after a full check.
+    pub sparse_stride: usize,
     /// Largest stretch factor of a segment.
     pub max_stretch: f64,
     /// Threads for the map and the check.
@@ -287,7 +295,8 @@ impl Default for PlanOptions {
     /// path), per-cell rate intervals at 90 % of the q̇ limits on every 3rd row, passive-joint
     /// margin 5°, σ = 0.3 s, 2000 fairing iterations, ≤ 5° from the DP path, tube slack 2 %,
     /// 98 % of the joint limits, ramp window 2·(t_acc + t_jerk), ±2 rows excluded around an
-    /// incurable violation, ≤ 12 rounds, stretch ≤ 8, all available cores. (Measured on the
+    /// incurable violation, ≤ 12 rounds, sparse checks at every 8th sample outside the ramps,
+    /// stretch ≤ 8, all available cores. (Measured on the
     /// Sec. 6.2 path: see the crate README figures in the integration test output.)
     fn default() -> Self {
         Self {
@@ -305,6 +314,7 @@ impl Default for PlanOptions {
             max_deviation_deg: 5.0,
             limit_margin: 0.98,
             max_rounds: 12,
+            sparse_stride: 8,
             max_stretch: motiongen_control::scenario::TIME_SCALING_MAX_STRETCH,
             threads: std::thread::available_parallelism()
                 .map(|n| n.get())
@@ -338,6 +348,7 @@ impl PlanOptions {
             && self.limit_margin > 0.0
             && self.limit_margin <= 1.0
             && self.max_rounds >= 1
+            && self.sparse_stride >= 1
             && self.max_stretch.is_finite()
             && self.max_stretch >= 1.0
             && self.threads >= 1;
@@ -534,6 +545,9 @@ pub fn plan(
 }
 
 /// [`plan`] on `columns` path columns.
+/// A round decided on its sparse check alone: timing, φz*, the DP's max h, stretch factors.
+type PendingRound = (MultipointSCurve<6>, smooth::QuinticHermite, f64, Vec<f64>);
+
 fn plan_on(
     model: &HexapodModel,
     path: &PathSpec,
@@ -635,6 +649,99 @@ fn plan_on(
     let mut prev_smooth: Option<smooth::Smoothed> = None;
     let mut rounds = 0;
     let mut last: Option<Plan> = None;
+    // The last round decided on a sparse check alone: timing, φz*, grid max h, stretch.
+    let mut pending: Option<PendingRound> = None;
+    // The plan of a fully checked round.
+    let assemble = |chk: verify::Check,
+                    timing: &MultipointSCurve<6>,
+                    grid_max_cond: f64,
+                    stretch: &[f64],
+                    rounds: usize|
+     -> Plan {
+        let samples = chk.samples;
+        let mut per_seg = vec![0.0f64; n_seg];
+        for smp in &samples {
+            let k = (smp.s.floor().max(0.0) as usize).min(n_seg - 1);
+            per_seg[k] = per_seg[k].max(smp.cond);
+            if smp.s.fract() == 0.0 && k > 0 && smp.s as usize == k {
+                per_seg[k - 1] = per_seg[k - 1].max(smp.cond);
+            }
+        }
+        Plan {
+            duration_s: timing.duration_s(),
+            unscaled_duration_s: unscaled,
+            max_cond: samples.iter().fold(0.0, |m, x| m.max(x.cond)),
+            max_cond_per_segment: per_seg,
+            grid_max_cond,
+            planning_time_s: 0.0,
+            map_time_s,
+            limit_violations: chk.violations,
+            max_limit_ratio: samples.iter().fold(0.0, |m, x| m.max(x.limit_ratio)),
+            stretch: stretch.to_vec(),
+            rounds,
+            start_phi_z_rad: samples.first().map_or(0.0, |x| x.phi_z),
+            grid_size: (n_s, n_phi),
+            samples,
+        }
+    };
+    // 6. Joint decision per sample above the margin: inside an acceleration phase of its
+    //    segment and not velocity-bound → stretch that segment; otherwise (a cruise, or q̇ /
+    //    the velocity-product term too large: no stretch of the ramps helps) → exclude the grid
+    //    cells around (s, φz*) there, so that the next DP routes around them. Returns the next
+    //    stretch factors and whether anything changed. Samples a sparse check skipped are
+    //    ignored.
+    let ramp = opts.ramp_window * (path.t_acc_s + path.t_jerk_s);
+    let decide = |samples: &[PlanSample],
+                  timing: &MultipointSCurve<6>,
+                  stretch: &[f64],
+                  h_work: &mut [f64],
+                  start_row: Option<usize>|
+     -> (Vec<f64>, bool) {
+        let mut worst = vec![0.0f64; n_seg];
+        let mut excluded = 0usize;
+        for smp in samples {
+            let vel = smp.vel_ratio;
+            if !verify::evaluated(smp) || smp.limit_ratio <= opts.limit_margin {
+                continue;
+            }
+            let (k, _) = timing.segment_at(smp.t_s);
+            let t0 = timing.waypoint_arrival_s(k).unwrap_or(0.0);
+            let t1 = timing.waypoint_arrival_s(k + 1).unwrap_or(t0);
+            let w = ramp * stretch[k];
+            let in_ramp = smp.t_s - t0 <= w || t1 - smp.t_s <= w;
+            if in_ramp && vel <= opts.limit_margin && smp.limit_ratio.is_finite() {
+                worst[k] = worst[k].max(smp.limit_ratio);
+            } else {
+                let i = s_cols.partition_point(|&s| s < smp.s).min(n_s - 1);
+                let j = ((smp.phi_z - rows[0]) / step).round();
+                if !(j.is_finite() && j >= 0.0) {
+                    continue;
+                }
+                let j = (j as usize).min(n_phi - 1);
+                let r = opts.exclusion_rows;
+                for ii in i.saturating_sub(1)..=(i + 1).min(n_s - 1) {
+                    for jj in j.saturating_sub(r)..=(j + r).min(n_phi - 1) {
+                        let c = &mut h_work[ii * n_phi + jj];
+                        if c.is_finite() && !(ii == 0 && Some(jj) == start_row) {
+                            *c = f64::INFINITY;
+                            excluded += 1;
+                        }
+                    }
+                }
+            }
+        }
+        let mut next = stretch.to_vec();
+        let mut changed = excluded > 0;
+        for (f, &w) in next.iter_mut().zip(&worst) {
+            if w > opts.limit_margin {
+                let g = (w / opts.limit_margin * 1.005).clamp(1.01, 2.0);
+                let nf = (*f * g).min(opts.max_stretch);
+                changed |= nf > *f;
+                *f = nf;
+            }
+        }
+        (next, changed)
+    };
     loop {
         rounds += 1;
         let timing = path.timing(&stretch)?;
@@ -657,7 +764,22 @@ fn plan_on(
                 dt_s: &dts,
             }),
         }) else {
-            // The exclusions of a previous round closed every path: that round's plan stands.
+            // The exclusions of a previous round closed every path: that round's plan stands
+            // (checked in full if its check was sparse and no round was returned yet).
+            if last.is_none() {
+                if let Some((timing, phi, max_h, st)) = pending.take() {
+                    let chk = verify::check_all_reusing(
+                        model,
+                        &timing,
+                        &phi,
+                        path.dt_s,
+                        opts.threads,
+                        &prev_samples,
+                        None,
+                    );
+                    last = Some(assemble(chk, &timing, max_h, &st, rounds - 1));
+                }
+            }
             let mut p = last.ok_or(PlanError::NoFeasiblePath)?;
             p.rounds = rounds;
             p.planning_time_s = t_start.elapsed().as_secs_f64();
@@ -701,82 +823,56 @@ fn plan_on(
         let phi = smooth::QuinticHermite::through(&t_cols, &x);
         // 5. Sample-by-sample check.
         //    Samples whose inputs this round did not change are taken from the last check.
-        let chk =
-            verify::check_all_reusing(model, &timing, &phi, path.dt_s, opts.threads, &prev_samples);
-        prev_samples.clone_from(&chk.samples);
-        // 6. Joint decision per sample above the margin: inside an acceleration phase of its
-        //    segment and not velocity-bound → stretch that segment; otherwise (a cruise, or
-        //    q̇ / the velocity-product term too large: no stretch of the ramps helps) → exclude
-        //    the grid cells around (s, φz*) there, so that the next DP routes around them.
-        let mut worst = vec![0.0f64; n_seg];
-        let mut excluded = 0usize;
-        let ramp = opts.ramp_window * (path.t_acc_s + path.t_jerk_s);
-        for smp in &chk.samples {
-            let vel = smp.vel_ratio;
-            if smp.limit_ratio <= opts.limit_margin {
-                continue;
-            }
-            let (k, _) = timing.segment_at(smp.t_s);
-            let t0 = timing.waypoint_arrival_s(k).unwrap_or(0.0);
-            let t1 = timing.waypoint_arrival_s(k + 1).unwrap_or(t0);
-            let w = ramp * stretch[k];
-            let in_ramp = smp.t_s - t0 <= w || t1 - smp.t_s <= w;
-            if in_ramp && vel <= opts.limit_margin && smp.limit_ratio.is_finite() {
-                worst[k] = worst[k].max(smp.limit_ratio);
-            } else {
-                let i = s_cols.partition_point(|&s| s < smp.s).min(n_s - 1);
-                let j = ((smp.phi_z - rows[0]) / step).round();
-                if !(j.is_finite() && j >= 0.0) {
+        //    First sparsely (the ramp windows densely, every `sparse_stride`-th sample
+        //    elsewhere): a round with violations that change the plan is decided on that alone;
+        //    a round that may be returned is checked in full.
+        if opts.sparse_stride > 1 && rounds < opts.max_rounds {
+            let windows = (0..n_seg)
+                .flat_map(|k| {
+                    let t0 = timing.waypoint_arrival_s(k).unwrap_or(0.0);
+                    let t1 = timing.waypoint_arrival_s(k + 1).unwrap_or(t0);
+                    let w = ramp * stretch[k] + path.dt_s;
+                    [(t0, t0 + w), (t1 - w, t1)]
+                })
+                .collect();
+            let sparse = verify::Sparse {
+                stride: opts.sparse_stride,
+                windows,
+            };
+            let chk = verify::check_all_reusing(
+                model,
+                &timing,
+                &phi,
+                path.dt_s,
+                opts.threads,
+                &prev_samples,
+                Some(&sparse),
+            );
+            if chk.violations > 0 {
+                let (next, changed) =
+                    decide(&chk.samples, &timing, &stretch, &mut h_work, start_row);
+                if changed {
+                    prev_samples = chk.samples;
+                    pending = Some((timing, phi, sol.max_h, stretch));
+                    stretch = next;
                     continue;
                 }
-                let j = (j as usize).min(n_phi - 1);
-                let r = opts.exclusion_rows;
-                for ii in i.saturating_sub(1)..=(i + 1).min(n_s - 1) {
-                    for jj in j.saturating_sub(r)..=(j + r).min(n_phi - 1) {
-                        let c = &mut h_work[ii * n_phi + jj];
-                        if c.is_finite() && !(ii == 0 && Some(jj) == start_row) {
-                            *c = f64::INFINITY;
-                            excluded += 1;
-                        }
-                    }
-                }
             }
+            prev_samples = chk.samples;
         }
-        let mut next = stretch.clone();
-        let mut changed = excluded > 0;
-        for (f, &w) in next.iter_mut().zip(&worst) {
-            if w > opts.limit_margin {
-                let g = (w / opts.limit_margin * 1.005).clamp(1.01, 2.0);
-                let nf = (*f * g).min(opts.max_stretch);
-                changed |= nf > *f;
-                *f = nf;
-            }
-        }
-        let samples = chk.samples;
-        let mut per_seg = vec![0.0f64; n_seg];
-        for smp in &samples {
-            let k = (smp.s.floor().max(0.0) as usize).min(n_seg - 1);
-            per_seg[k] = per_seg[k].max(smp.cond);
-            if smp.s.fract() == 0.0 && k > 0 && smp.s as usize == k {
-                per_seg[k - 1] = per_seg[k - 1].max(smp.cond);
-            }
-        }
-        let this = Plan {
-            duration_s: timing.duration_s(),
-            unscaled_duration_s: unscaled,
-            max_cond: samples.iter().fold(0.0, |m, x| m.max(x.cond)),
-            max_cond_per_segment: per_seg,
-            grid_max_cond: sol.max_h,
-            planning_time_s: 0.0,
-            map_time_s,
-            limit_violations: chk.violations,
-            max_limit_ratio: samples.iter().fold(0.0, |m, x| m.max(x.limit_ratio)),
-            stretch: stretch.clone(),
-            rounds,
-            start_phi_z_rad: samples.first().map_or(0.0, |x| x.phi_z),
-            grid_size: (n_s, n_phi),
-            samples,
-        };
+        let chk = verify::check_all_reusing(
+            model,
+            &timing,
+            &phi,
+            path.dt_s,
+            opts.threads,
+            &prev_samples,
+            None,
+        );
+        prev_samples.clone_from(&chk.samples);
+        let (next, changed) = decide(&chk.samples, &timing, &stretch, &mut h_work, start_row);
+
+        let this = assemble(chk, &timing, sol.max_h, &stretch, rounds);
         // Keep the better of this round and the last (fewer violations, then lower max h).
         let better = match &last {
             None => true,

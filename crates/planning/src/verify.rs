@@ -1,7 +1,8 @@
 //! The sample-by-sample feasibility check of a plan: at every 1 ms sample t_k = k·dt the task
 //! setpoint (y, ẏ, ÿ) of the (stretched) S-curve and (φz, φ̇z, φ̈z) of the reference give
-//! q = IK(y, φz), q̇ = J̃x⁻¹·(ẏ, φ̇z) and q̈ = J̃x⁻¹·(ÿ, φ̈z) + J̃̇x⁻¹·ẋ (the model's `rates`,
-//! the same terms `NullspaceController::eval_task` uses), checked against every joint's q, q̇
+//! q = IK(y, φz), q̇ = J̃x⁻¹·(ẏ, φ̇z) and q̈ = J̃x⁻¹·(ÿ, φ̈z) + J̃̇x⁻¹·ẋ (the model's
+//! `joint_motion`: the terms of `rates`, which `NullspaceController::eval_task` uses, without
+//! forming J̃x⁻¹), checked against every joint's q, q̇
 //! and q̈ limit, and consecutive samples against the output gate's consistency rule (the mean
 //! acceleration over each sample, [`step_ratio`]). The samples are split into blocks that
 //! scoped threads take in turn (a thread the machine preempts delays one block, not half the
@@ -16,6 +17,16 @@
 //! (its cond, limit ratio and velocity ratio included), every other sample is evaluated. The
 //! result equals a full check (up to the rounding of the warm-started condition number, which
 //! depends on the block boundaries anyway).
+//!
+//! # Sparse checks of the intermediate rounds ([`Sparse`])
+//! A round whose check finds violations is followed by another round; it needs the violations
+//! (where, how far above the margin), not every sample. Such a check may evaluate only the
+//! samples inside the ramp windows of every segment (where q̈ peaks: all of them, for the
+//! stretch factors) and every `stride`-th sample elsewhere (with its predecessor, for the step
+//! ratio): q̇ and the velocity-product term, the cruise's violations, change smoothly over a few
+//! ms. The samples it skips carry no inputs (t = NaN) and `limit_ratio` = NaN, count as
+//! neither violation nor reusable, and are never part of a returned plan: the planner confirms a round by a full
+//! check (which takes over the sparse check's evaluated samples) before it returns it.
 
 use crate::grid::WarmCond;
 use crate::smooth::QuinticHermite;
@@ -84,20 +95,19 @@ fn eval_sample(
         return (smp, seg, f64::INFINITY, f64::INFINITY, true, None);
     };
     smp.cond = wc.cond(&model.jx_inv(&pose));
-    let Ok(r) = model.rates(&pose, &xd) else {
+    let Ok((qd, qdd, qdd_vp)) = model.joint_motion(&pose, &xd, &xdd) else {
         return (smp, seg, f64::INFINITY, f64::INFINITY, true, None);
     };
-    let qdd = r.jtilde_inv * xdd + r.qdd_vp;
     let mut ratio = 0.0f64;
     let mut vel = 0.0f64;
     let mut outside = false;
     for i in 0..NQ {
         outside |= !(pose.q[i] >= lim.q_min[i] && pose.q[i] <= lim.q_max[i]);
         vel = vel
-            .max(r.qd[i].abs() / lim.qd_max[i])
-            .max(r.qdd_vp[i].abs() / lim.qdd_max[i]);
+            .max(qd[i].abs() / lim.qd_max[i])
+            .max(qdd_vp[i].abs() / lim.qdd_max[i]);
         ratio = ratio
-            .max(r.qd[i].abs() / lim.qd_max[i])
+            .max(qd[i].abs() / lim.qd_max[i])
             .max(qdd[i].abs() / lim.qdd_max[i]);
     }
     if !ratio.is_finite() {
@@ -108,9 +118,35 @@ fn eval_sample(
     let bad = outside || ratio > 1.0 + LIMIT_TOL;
     let joints = (
         core::array::from_fn(|i| pose.q[i]),
-        core::array::from_fn(|i| r.qd[i]),
+        core::array::from_fn(|i| qd[i]),
     );
     (smp, seg, smp.limit_ratio, vel, bad, Some(joints))
+}
+
+/// Which samples a sparse check evaluates (module docs): all inside `windows` (time intervals,
+/// s), every `stride`-th (and its predecessor) elsewhere.
+#[derive(Clone, Debug, Default)]
+pub struct Sparse {
+    /// Evaluate every `stride`-th sample outside the windows (≥ 1; 1: all).
+    pub stride: usize,
+    /// Closed time intervals [t0, t1] evaluated densely, s, sorted by t0.
+    pub windows: Vec<(f64, f64)>,
+}
+
+impl Sparse {
+    fn wants(&self, k: usize, t: f64) -> bool {
+        if self.stride <= 1 || k.is_multiple_of(self.stride) {
+            return true;
+        }
+        let i = self.windows.partition_point(|w| w.1 < t);
+        self.windows.get(i).is_some_and(|w| w.0 <= t)
+    }
+}
+
+/// Whether a sample of a check was evaluated (a sparse check leaves `limit_ratio` NaN where
+/// it skipped one).
+pub fn evaluated(s: &PlanSample) -> bool {
+    !s.limit_ratio.is_nan()
 }
 
 /// Check every sample t_k = k·dt, k = 0..=round(T/dt), of `timing` with the reference `phi`.
@@ -121,7 +157,7 @@ pub fn check_all(
     dt_s: f64,
     threads: usize,
 ) -> Check {
-    check_all_reusing(model, timing, phi, dt_s, threads, &[])
+    check_all_reusing(model, timing, phi, dt_s, threads, &[], None)
 }
 
 /// Samples per block of the parallel check.
@@ -175,7 +211,8 @@ fn same_inputs(a: &PlanSample, b: &PlanSample) -> bool {
 }
 
 /// As [`check_all`], taking over the samples of `prev` (the previous round's check of the same
-/// path, same model and `dt_s`; empty: none) where the inputs are unchanged (module docs).
+/// path, same model and `dt_s`; empty: none) where the inputs are unchanged and `prev`
+/// evaluated them (module docs); with `sparse`, only the samples it wants are evaluated.
 pub fn check_all_reusing(
     model: &HexapodModel,
     timing: &MultipointSCurve<6>,
@@ -183,6 +220,7 @@ pub fn check_all_reusing(
     dt_s: f64,
     threads: usize,
     prev: &[PlanSample],
+    sparse: Option<&Sparse>,
 ) -> Check {
     let n = (timing.duration_s() / dt_s).round() as usize + 1;
     let n_seg = timing.num_segments();
@@ -201,6 +239,15 @@ pub fn check_all_reusing(
         vel_ratio: 0.0,
     };
     let mut samples = vec![empty; n];
+    // What a sparse check leaves where it skips: no inputs (t = NaN never matches) and no
+    // results.
+    let skipped = PlanSample {
+        t_s: f64::NAN,
+        cond: f64::NAN,
+        limit_ratio: f64::NAN,
+        vel_ratio: f64::NAN,
+        ..empty
+    };
     let reused = std::sync::atomic::AtomicUsize::new(0);
     let blocks = std::sync::Mutex::new(samples.chunks_mut(BLOCK).enumerate());
     let workers = threads.max(1).min(n.div_ceil(BLOCK));
@@ -218,32 +265,60 @@ pub fn check_all_reusing(
                         let next = blocks.lock().map(|mut it| it.next());
                         let Ok(Some((c, out))) = next else { break };
                         let k0 = c * BLOCK;
-                        // Whether the sample before is unchanged, and its joints (None: not
+                        // Whether a sample's inputs are unchanged (its own: it can be taken
+                        // over if `prev` evaluated it; its predecessor's: the step ratio then
+                        // is unchanged too), and the predecessor's joints (None: not
                         // evaluated here, or no IK solution).
                         let unchanged = |k: usize, x: &PlanSample| {
                             prev.get(k).is_some_and(|p| same_inputs(p, x))
                         };
-                        let mut prev_same = k0 == 0
-                            || unchanged(
-                                k0 - 1,
-                                &sample_inputs(timing, phi, (k0 - 1) as f64 * dt_s).0,
-                            );
+                        // `None`: the sample before was skipped by a sparse check without
+                        // computing its inputs.
+                        let mut prev_same = None;
                         let mut prev_joints: Option<Joints> = None;
                         let mut prev_known = false;
-                        for (i, o) in out.iter_mut().enumerate() {
+                        for i in 0..out.len() {
                             let k = k0 + i;
                             let t = k as f64 * dt_s;
+                            if sparse.is_some_and(|sp| !sp.wants(k, t)) {
+                                // Skipped by the sparse check: neither evaluated nor (no
+                                // inputs) taken over by the next check.
+                                out[i] = skipped;
+                                prev_same = None;
+                                prev_known = false;
+                                continue;
+                            }
                             let (inp, seg) = sample_inputs(timing, phi, t);
                             let same = unchanged(k, &inp);
-                            let (ratio, bad) = if same && prev_same {
-                                *o = prev[k];
+                            // The predecessor's inputs, where this block skipped it.
+                            let mut before = None;
+                            let before_same = k == 0
+                                || *prev_same.get_or_insert_with(|| {
+                                    let b = sample_inputs(timing, phi, (k - 1) as f64 * dt_s);
+                                    let u = unchanged(k - 1, &b.0);
+                                    before = Some(b);
+                                    u
+                                });
+                            let reusable = same && before_same && evaluated(&prev[k]);
+                            let (ratio, bad) = if reusable {
+                                out[i] = prev[k];
                                 reused.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                                 prev_known = false;
-                                (o.limit_ratio, o.limit_ratio > 1.0 + LIMIT_TOL)
+                                (out[i].limit_ratio, out[i].limit_ratio > 1.0 + LIMIT_TOL)
                             } else {
                                 if k > 0 && !prev_known {
-                                    let tp = (k - 1) as f64 * dt_s;
-                                    let pin = sample_inputs(timing, phi, tp);
+                                    let pin = before.unwrap_or_else(|| {
+                                        sample_inputs(timing, phi, (k - 1) as f64 * dt_s)
+                                    });
+                                    if i > 0 && !evaluated(&out[i - 1]) {
+                                        // Its inputs (not its results) for the next round.
+                                        out[i - 1] = PlanSample {
+                                            cond: f64::NAN,
+                                            limit_ratio: f64::NAN,
+                                            vel_ratio: f64::NAN,
+                                            ..pin.0
+                                        };
+                                    }
                                     prev_joints = eval_sample(model, lim, pin, &mut wc).5;
                                 }
                                 let (mut smp, _, mut ratio, _vel, mut bad, joints) =
@@ -258,10 +333,10 @@ pub fn check_all_reusing(
                                 }
                                 prev_joints = joints;
                                 prev_known = true;
-                                *o = smp;
+                                out[i] = smp;
                                 (ratio, bad)
                             };
-                            prev_same = same;
+                            prev_same = Some(same);
                             if let Some(w) = ch.worst.get_mut(seg) {
                                 *w = w.max(ratio);
                             }

@@ -346,7 +346,7 @@ fn the_check_reuses_exactly_the_unchanged_samples() {
     let phi1 = QuinticHermite::through(&knots, &x1);
     let full1 = check_all(&m, &timing, &phi1, path.dt_s, 2);
     assert_eq!(full1.reused, 0);
-    let again = check_all_reusing(&m, &timing, &phi1, path.dt_s, 2, &full1.samples);
+    let again = check_all_reusing(&m, &timing, &phi1, path.dt_s, 2, &full1.samples, None);
     assert_eq!(again.reused, full1.samples.len());
     assert_eq!(again.samples, full1.samples);
     assert_eq!(again.violations, full1.violations);
@@ -357,7 +357,7 @@ fn the_check_reuses_exactly_the_unchanged_samples() {
         .collect();
     let phi2 = QuinticHermite::through(&knots, &x2);
     let full2 = check_all(&m, &timing, &phi2, path.dt_s, 2);
-    let part2 = check_all_reusing(&m, &timing, &phi2, path.dt_s, 3, &full1.samples);
+    let part2 = check_all_reusing(&m, &timing, &phi2, path.dt_s, 3, &full1.samples, None);
     println!(
         "{} samples, {} taken over, {} / {} outside a limit",
         full2.samples.len(),
@@ -379,6 +379,56 @@ fn the_check_reuses_exactly_the_unchanged_samples() {
             a.cond,
             b.cond
         );
+    }
+    // A sparse check (the intermediate rounds'): the ramp windows densely, every 8th sample
+    // elsewhere. What it evaluates equals the full check; what it skips is marked and neither
+    // counted nor taken over; a full check after it takes over what it evaluated and equals
+    // the full check again.
+    use motiongen_planning::verify::{evaluated, Sparse};
+    let windows: Vec<(f64, f64)> = (0..2)
+        .flat_map(|k| {
+            let t0 = timing.waypoint_arrival_s(k).unwrap();
+            let t1 = timing.waypoint_arrival_s(k + 1).unwrap();
+            [(t0, t0 + 0.1), (t1 - 0.1, t1)]
+        })
+        .collect();
+    let sparse = Sparse { stride: 8, windows };
+    let sp = check_all_reusing(&m, &timing, &phi2, path.dt_s, 2, &[], Some(&sparse));
+    let n_eval = sp.samples.iter().filter(|x| evaluated(x)).count();
+    println!(
+        "sparse: {n_eval} of {} evaluated, {} / {} outside a limit",
+        sp.samples.len(),
+        sp.violations,
+        full2.violations
+    );
+    assert!(n_eval > sp.samples.len() / 8 && n_eval < sp.samples.len() / 6);
+    assert!(sp.violations <= full2.violations);
+    for (a, b) in sp.samples.iter().zip(&full2.samples) {
+        if evaluated(a) {
+            assert_eq!((a.t_s, a.s, a.phi_z), (b.t_s, b.s, b.phi_z));
+            assert_eq!((a.limit_ratio, a.vel_ratio), (b.limit_ratio, b.vel_ratio));
+        } else {
+            // Skipped: no results, and no inputs unless it preceded an evaluated sample.
+            assert!(a.cond.is_nan() && a.vel_ratio.is_nan());
+            assert!(a.t_s.is_nan() || (a.t_s, a.s, a.phi_z) == (b.t_s, b.s, b.phi_z));
+        }
+    }
+    for k in 0..sp.samples.len() {
+        let t = k as f64 * path.dt_s;
+        let dense = sparse.windows.iter().any(|w| w.0 <= t && t <= w.1);
+        assert!(
+            !dense || evaluated(&sp.samples[k]),
+            "sample {k} in a ramp window skipped"
+        );
+    }
+    let after_none = check_all_reusing(&m, &timing, &phi2, path.dt_s, 2, &sp.samples, None);
+    // Every evaluated sample is taken over, except where its predecessor (skipped) lies in
+    // the block before (1024 samples per block): its inputs are not known there.
+    let blocks = sp.samples.len().div_ceil(1024);
+    assert!(after_none.reused <= n_eval && after_none.reused + blocks >= n_eval);
+    assert_eq!(after_none.violations, full2.violations);
+    for (a, b) in after_none.samples.iter().zip(&full2.samples) {
+        assert_eq!((a.limit_ratio, a.vel_ratio), (b.limit_ratio, b.vel_ratio));
     }
 }
 
