@@ -295,7 +295,7 @@ impl Default for PlanOptions {
     /// path), per-cell rate intervals at 90 % of the q̇ limits on every 3rd row, passive-joint
     /// margin 5°, σ = 0.3 s, 2000 fairing iterations, ≤ 5° from the DP path, tube slack 2 %,
     /// 98 % of the joint limits, ramp window 2·(t_acc + t_jerk), ±2 rows excluded around an
-    /// incurable violation, ≤ 12 rounds, sparse checks at every 8th sample outside the ramps,
+    /// incurable violation, ≤ 12 rounds, sparse checks at every 16th sample outside the ramps,
     /// stretch ≤ 8, all available cores. (Measured on the
     /// Sec. 6.2 path: see the crate README figures in the integration test output.)
     fn default() -> Self {
@@ -314,7 +314,7 @@ impl Default for PlanOptions {
             max_deviation_deg: 5.0,
             limit_margin: 0.98,
             max_rounds: 12,
-            sparse_stride: 8,
+            sparse_stride: 16,
             max_stretch: motiongen_control::scenario::TIME_SCALING_MAX_STRETCH,
             threads: std::thread::available_parallelism()
                 .map(|n| n.get())
@@ -838,6 +838,7 @@ fn plan_on(
             let sparse = verify::Sparse {
                 stride: opts.sparse_stride,
                 windows,
+                refine_above: opts.limit_margin,
             };
             let chk = verify::check_all_reusing(
                 model,

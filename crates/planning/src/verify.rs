@@ -123,14 +123,88 @@ fn eval_sample(
     (smp, seg, smp.limit_ratio, vel, bad, Some(joints))
 }
 
+/// [`eval_sample`] and the step ratio against the predecessor's joints (where known):
+/// (sample, limit ratio, outside a limit, joints).
+fn eval_with_step(
+    model: &HexapodModel,
+    lim: &JointLimitArrays<NQ>,
+    input: (PlanSample, usize),
+    prev_joints: &Option<Joints>,
+    dt_s: f64,
+    wc: &mut WarmCond,
+) -> (PlanSample, f64, bool, Option<Joints>) {
+    let (mut smp, _, mut ratio, _vel, mut bad, joints) = eval_sample(model, lim, input, wc);
+    if let (Some(p), Some(j)) = (prev_joints, &joints) {
+        let sr = step_ratio(lim, p, j, dt_s);
+        if sr > ratio && ratio.is_finite() {
+            ratio = sr;
+            smp.limit_ratio = sr;
+            bad |= sr > 1.0 + LIMIT_TOL;
+        }
+    }
+    (smp, ratio, bad, joints)
+}
+
+/// What a block of a check needs to evaluate a sample.
+struct BlockCtx<'a> {
+    model: &'a HexapodModel,
+    lim: &'a JointLimitArrays<NQ>,
+    timing: &'a MultipointSCurve<6>,
+    phi: &'a QuinticHermite,
+    dt_s: f64,
+    /// Index of the block's first sample.
+    k0: usize,
+}
+
+impl BlockCtx<'_> {
+    /// Evaluate the samples of `out[a..b]` a sparse check skipped, in order (the refinement
+    /// around a sample above the margin), counting them into `ch`.
+    fn fill_skipped(
+        &self,
+        out: &mut [PlanSample],
+        (a, b): (usize, usize),
+        ch: &mut Chunk,
+        wc: &mut WarmCond,
+    ) {
+        let mut pj: Option<Joints> = None;
+        let mut known = false;
+        for i in a..b.min(out.len()) {
+            if evaluated(&out[i]) {
+                known = false;
+                continue;
+            }
+            let k = self.k0 + i;
+            if k > 0 && !known {
+                let pin = sample_inputs(self.timing, self.phi, (k - 1) as f64 * self.dt_s);
+                pj = eval_sample(self.model, self.lim, pin, wc).5;
+            }
+            let input = sample_inputs(self.timing, self.phi, k as f64 * self.dt_s);
+            let seg = input.1;
+            let (smp, ratio, bad, joints) =
+                eval_with_step(self.model, self.lim, input, &pj, self.dt_s, wc);
+            out[i] = smp;
+            pj = joints;
+            known = true;
+            if let Some(w) = ch.worst.get_mut(seg) {
+                *w = w.max(ratio);
+            }
+            ch.violations += bad as usize;
+        }
+    }
+}
+
 /// Which samples a sparse check evaluates (module docs): all inside `windows` (time intervals,
-/// s), every `stride`-th (and its predecessor) elsewhere.
+/// s), every `stride`-th (and its predecessor) elsewhere, and all within `stride` of a sample
+/// above `refine_above`.
 #[derive(Clone, Debug, Default)]
 pub struct Sparse {
     /// Evaluate every `stride`-th sample outside the windows (≥ 1; 1: all).
     pub stride: usize,
     /// Closed time intervals [t0, t1] evaluated densely, s, sorted by t0.
     pub windows: Vec<(f64, f64)>,
+    /// Limit ratio above which the samples within `stride` of a sample (in its block) are
+    /// evaluated too, so that a violation's extent is found as a full check finds it.
+    pub refine_above: f64,
 }
 
 impl Sparse {
@@ -277,10 +351,20 @@ pub fn check_all_reusing(
                         let mut prev_same = None;
                         let mut prev_joints: Option<Joints> = None;
                         let mut prev_known = false;
+                        let ctx = BlockCtx {
+                            model,
+                            lim,
+                            timing,
+                            phi,
+                            dt_s,
+                            k0,
+                        };
+                        // Samples before this index are evaluated densely (refinement).
+                        let mut dense_until = 0;
                         for i in 0..out.len() {
                             let k = k0 + i;
                             let t = k as f64 * dt_s;
-                            if sparse.is_some_and(|sp| !sp.wants(k, t)) {
+                            if i >= dense_until && sparse.is_some_and(|sp| !sp.wants(k, t)) {
                                 // Skipped by the sparse check: neither evaluated nor (no
                                 // inputs) taken over by the next check.
                                 out[i] = skipped;
@@ -321,16 +405,14 @@ pub fn check_all_reusing(
                                     }
                                     prev_joints = eval_sample(model, lim, pin, &mut wc).5;
                                 }
-                                let (mut smp, _, mut ratio, _vel, mut bad, joints) =
-                                    eval_sample(model, lim, (inp, seg), &mut wc);
-                                if let (Some(p), Some(j)) = (&prev_joints, &joints) {
-                                    let sr = step_ratio(lim, p, j, dt_s);
-                                    if sr > ratio && ratio.is_finite() {
-                                        ratio = sr;
-                                        smp.limit_ratio = sr;
-                                        bad |= sr > 1.0 + LIMIT_TOL;
-                                    }
-                                }
+                                let (smp, ratio, bad, joints) = eval_with_step(
+                                    model,
+                                    lim,
+                                    (inp, seg),
+                                    &prev_joints,
+                                    dt_s,
+                                    &mut wc,
+                                );
                                 prev_joints = joints;
                                 prev_known = true;
                                 out[i] = smp;
@@ -341,6 +423,13 @@ pub fn check_all_reusing(
                                 *w = w.max(ratio);
                             }
                             ch.violations += bad as usize;
+                            if let Some(sp) = sparse.filter(|sp| ratio > sp.refine_above) {
+                                // Refinement: the skipped samples before it, and the next
+                                // `stride` ones.
+                                let a = i.saturating_sub(sp.stride);
+                                ctx.fill_skipped(out, (a, i), &mut ch, &mut wc);
+                                dense_until = dense_until.max(i + 1 + sp.stride);
+                            }
                         }
                     }
                     ch

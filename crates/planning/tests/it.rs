@@ -392,7 +392,11 @@ fn the_check_reuses_exactly_the_unchanged_samples() {
             [(t0, t0 + 0.1), (t1 - 0.1, t1)]
         })
         .collect();
-    let sparse = Sparse { stride: 8, windows };
+    let sparse = Sparse {
+        stride: 8,
+        windows,
+        refine_above: f64::INFINITY,
+    };
     let sp = check_all_reusing(&m, &timing, &phi2, path.dt_s, 2, &[], Some(&sparse));
     let n_eval = sp.samples.iter().filter(|x| evaluated(x)).count();
     println!(
@@ -420,6 +424,25 @@ fn the_check_reuses_exactly_the_unchanged_samples() {
             !dense || evaluated(&sp.samples[k]),
             "sample {k} in a ramp window skipped"
         );
+    }
+    // With the refinement around samples above 0.9 of a limit (the planner's margin): every
+    // violation of the full check is found, each with the full check's ratio.
+    let refined = Sparse {
+        refine_above: 0.9,
+        ..sparse.clone()
+    };
+    let sr = check_all_reusing(&m, &timing, &phi2, path.dt_s, 2, &[], Some(&refined));
+    let n_ref = sr.samples.iter().filter(|x| evaluated(x)).count();
+    println!(
+        "refined: {n_ref} evaluated, {} outside a limit",
+        sr.violations
+    );
+    assert_eq!(sr.violations, full2.violations);
+    assert!(n_ref < sp.samples.len() / 4);
+    for (a, b) in sr.samples.iter().zip(&full2.samples) {
+        if evaluated(a) {
+            assert_eq!((a.limit_ratio, a.vel_ratio), (b.limit_ratio, b.vel_ratio));
+        }
     }
     let after_none = check_all_reusing(&m, &timing, &phi2, path.dt_s, 2, &sp.samples, None);
     // Every evaluated sample is taken over, except where its predecessor (skipped) lies in
