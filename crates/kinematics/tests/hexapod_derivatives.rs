@@ -286,6 +286,12 @@ fn one_pass_rates_equal_the_separate_functions() {
         assert!((r.jtilde_inv - m.jtilde_inv(&p).unwrap()).amax() < 1e-12);
         assert!((r.qd - qd).amax() < 1e-12);
         assert!((r.qdd_vp - qdd).amax() < 1e-10);
+        // The closed-form axes of the planner's IK: the same pose to rounding.
+        let pc = m.ik_closed_axes(&x).unwrap();
+        assert!((pc.q - p.q).amax() < 1e-12);
+        let rc = m.rates(&pc, &xd).unwrap();
+        assert!((rc.jtilde_inv - r.jtilde_inv).amax() < 1e-10);
+        assert!((rc.qdd_vp - r.qdd_vp).amax() < 1e-9);
         // The planner's three-column form: the same q̇, q̈ = J̃x⁻¹ẍ + J̃̇x⁻¹ẋ and J̃̇x⁻¹ẋ.
         let xdd = random_vec::<6>(&mut rng, 2.0);
         let (qd3, qdd3, vp3) = m.joint_motion(&p, &xd, &xdd).unwrap();

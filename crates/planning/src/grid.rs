@@ -203,7 +203,7 @@ impl<'a> CellEvaluator<'a> {
             return f64::INFINITY;
         }
         if self.passive_limited {
-            let Ok(pose) = self.model.ik(x) else {
+            let Ok(pose) = self.model.ik_closed_axes(x) else {
                 return f64::INFINITY;
             };
             for i in 0..NQ {
@@ -412,7 +412,9 @@ pub fn rate_bounds(
                                 continue;
                             }
                             let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], grid.phi_rad[j]);
-                            let Ok(pose) = model.ik(&x) else { continue };
+                            let Ok(pose) = model.ik_closed_axes(&x) else {
+                                continue;
+                            };
                             let Some((qd, col)) = qd_and_phiz_column(&pose, &xd) else {
                                 continue;
                             };

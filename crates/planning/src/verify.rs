@@ -91,7 +91,7 @@ fn eval_sample(
     let x = Vector6::new(p[0], p[1], p[2], p[3], p[4], pz);
     let xd = Vector6::new(v[0], v[1], v[2], v[3], v[4], pzd);
     let xdd = Vector6::new(a[0], a[1], a[2], a[3], a[4], pzdd);
-    let Ok(pose) = model.ik(&x) else {
+    let Ok(pose) = model.ik_closed_axes(&x) else {
         return (smp, seg, f64::INFINITY, f64::INFINITY, true, None);
     };
     smp.cond = wc.cond(&model.jx_inv(&pose));
