@@ -247,7 +247,10 @@ fn python_client_streams_the_milling_path() {
     let (n, t_end) = write_trajectory_csv(&csv, T_MIN);
     let dump = dir.path().join("commands.bin");
     let prefix = unique_prefix("python");
-    let cfg = write_config(dir.path(), &prefix, &[]);
+    // A 30 ms stream delay (jitter buffer), as e2e_rust's full path: without one a client
+    // stall on a loaded VM ends the stream (CI, session 11: 84 late sends, a jump at 5.5 s,
+    // the rest refused; docs/faults.md).
+    let cfg = write_config(dir.path(), &prefix, &[("motion", "stream_delay_ms", "30")]);
     let mut d = DaemonProc::start(dir.path(), &cfg, &prefix, "daemon");
     let mut watcher = d.connect(Duration::from_secs(20));
     drop(watcher);
