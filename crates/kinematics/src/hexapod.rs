@@ -373,83 +373,63 @@ impl HexapodModel {
             if len < 1e-9 {
                 return Err(KinError::DegenerateLeg);
             }
-            if CLOSED_AXES {
-                let bf = &self.base_frames[leg];
-                let lb = bf.transpose() * l;
-                let rho = (lb.x * lb.x + lb.y * lb.y).sqrt();
-                if rho < 1e-12 {
-                    // Joint axes aligned: the leg chain itself is singular (type I).
-                    return Err(KinError::LegSingular);
-                }
-                let q1 = lb.y.atan2(lb.x);
-                let q2 = rho.atan2(-lb.z);
-                // The chain's rotations from the atan2 arguments (no sin/cos of the angles):
-                // cos q1 = l_x/ρ, sin q1 = l_y/ρ, cos q2 = −l_z/|l|, sin q2 = ρ/|l|.
-                let (c1, s1) = (lb.x / rho, lb.y / rho);
-                let (c2, s2) = (-lb.z / len, rho / len);
+            let bf = &self.base_frames[leg];
+            let lb = bf.transpose() * l;
+            let rho = (lb.x * lb.x + lb.y * lb.y).sqrt();
+            if rho < 1e-12 {
+                // Joint axes aligned: the leg chain itself is singular (type I).
+                return Err(KinError::LegSingular);
+            }
+            let q1 = lb.y.atan2(lb.x);
+            let q2 = rho.atan2(-lb.z);
+            let (rz1, rz2) = if CLOSED_AXES {
+                // From the atan2 arguments (no sin/cos of the angles): cos q1 = l_x/ρ,
+                // sin q1 = l_y/ρ, cos q2 = −l_z/|l|, sin q2 = ρ/|l|.
                 let rz = |c: f64, s: f64| Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
-                let r1 = bf * rz(c1, s1);
-                let r3 = r1 * rx * rz(c2, s2) * rx;
-                let rc = rp * self.platform_frames[leg];
-                let m = r3.transpose() * rc;
-                let s5 = (m[(0, 2)] * m[(0, 2)] + m[(1, 2)] * m[(1, 2)]).sqrt();
-                if s5 < 1e-9 {
-                    return Err(KinError::LegSingular);
-                }
-                let q4 = m[(1, 2)].atan2(m[(0, 2)]);
-                let q5 = s5.atan2(-m[(2, 2)]);
-                let q6 = (-m[(2, 1)]).atan2(m[(2, 0)]);
-                let ql = [q1, q2, len, q4, q5, q6];
-                for (j, v) in ql.iter().enumerate() {
-                    q[6 * leg + j] = *v;
-                }
+                (rz(lb.x / rho, lb.y / rho), rz(-lb.z / len, rho / len))
+            } else {
+                (rot_z(q1), rot_z(q2))
+            };
+            let r1 = bf * rz1;
+            let r3 = r1 * rx * rz2 * rx;
+            let m = r3.transpose() * rp * self.platform_frames[leg];
+            let s5 = (m[(0, 2)] * m[(0, 2)] + m[(1, 2)] * m[(1, 2)]).sqrt();
+            if s5 < 1e-9 {
+                return Err(KinError::LegSingular);
+            }
+            let q4 = m[(1, 2)].atan2(m[(0, 2)]);
+            let q5 = s5.atan2(-m[(2, 2)]);
+            let q6 = (-m[(2, 1)]).atan2(m[(2, 0)]);
+            let ql = [q1, q2, len, q4, q5, q6];
+            for (j, v) in ql.iter().enumerate() {
+                q[6 * leg + j] = *v;
+            }
+            let fr = if CLOSED_AXES {
                 // The joint axes of `leg_frames` in closed form: z1 = B·e_z,
                 // z2 = r1·(0, −1, 0) (α2 = π/2), z3 = z4 = the leg's direction (r3's z axis),
                 // z5 = r3·Rz(q4)·(0, −1, 0), z6 = the coupling frame's z axis (closed chain).
                 let (c4, s4) = (m[(0, 2)] / s5, m[(1, 2)] / s5);
                 let z3 = r3.column(2).into_owned();
-                let z = [
-                    bf.column(2).into_owned(),
-                    -r1.column(1).into_owned(),
-                    z3,
-                    z3,
-                    r3 * Vector3::new(s4, -c4, 0.0),
-                    rc.column(2).into_owned(),
-                ];
-                let fr = LegFrames {
-                    z,
+                let rc = rp * self.platform_frames[leg];
+                LegFrames {
+                    z: [
+                        bf.column(2).into_owned(),
+                        -r1.column(1).into_owned(),
+                        z3,
+                        z3,
+                        r3 * Vector3::new(s4, -c4, 0.0),
+                        rc.column(2).into_owned(),
+                    ],
                     l: z3 * len,
                     r_end: rc,
-                };
-                u[leg] = l / len;
-                rb_m[leg] = rbi;
-                leg_jac[leg] = Self::leg_jacobian(&fr);
-                leg_axes[leg] = fr.z;
+                }
             } else {
-                let lb = self.base_frames[leg].transpose() * l;
-                let rho = (lb.x * lb.x + lb.y * lb.y).sqrt();
-                let q1 = lb.y.atan2(lb.x);
-                let q2 = rho.atan2(-lb.z);
-                let r3 = self.base_frames[leg] * rot_z(q1) * rx * rot_z(q2) * rx;
-                let m = r3.transpose() * rp * self.platform_frames[leg];
-                let s5 = (m[(0, 2)] * m[(0, 2)] + m[(1, 2)] * m[(1, 2)]).sqrt();
-                if s5 < 1e-9 || rho < 1e-12 {
-                    // Joint axes aligned: the leg chain itself is singular (type I).
-                    return Err(KinError::LegSingular);
-                }
-                let q4 = m[(1, 2)].atan2(m[(0, 2)]);
-                let q5 = s5.atan2(-m[(2, 2)]);
-                let q6 = (-m[(2, 1)]).atan2(m[(2, 0)]);
-                let ql = [q1, q2, len, q4, q5, q6];
-                for (j, v) in ql.iter().enumerate() {
-                    q[6 * leg + j] = *v;
-                }
-                let fr = self.leg_frames(leg, &ql);
-                u[leg] = l / len;
-                rb_m[leg] = rbi;
-                leg_jac[leg] = Self::leg_jacobian(&fr);
-                leg_axes[leg] = fr.z;
-            }
+                self.leg_frames(leg, &ql)
+            };
+            u[leg] = l / len;
+            rb_m[leg] = rbi;
+            leg_jac[leg] = Self::leg_jacobian(&fr);
+            leg_axes[leg] = fr.z;
         }
         Ok(HexapodPose {
             x: *x,

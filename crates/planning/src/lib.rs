@@ -651,6 +651,13 @@ fn plan_on(
     let mut last: Option<Plan> = None;
     // The last round decided on a sparse check alone: timing, φz*, grid max h, stretch.
     let mut pending: Option<PendingRound> = None;
+    // The round's sample check (module docs, step 5), taking over from `prev` what it can.
+    let check = |timing: &MultipointSCurve<6>,
+                 phi: &smooth::QuinticHermite,
+                 prev: &[PlanSample],
+                 sparse: Option<&verify::Sparse>| {
+        verify::check_all_reusing(model, timing, phi, path.dt_s, opts.threads, prev, sparse)
+    };
     // The plan of a fully checked round.
     let assemble = |chk: verify::Check,
                     timing: &MultipointSCurve<6>,
@@ -768,15 +775,7 @@ fn plan_on(
             // (checked in full if its check was sparse and no round was returned yet).
             if last.is_none() {
                 if let Some((timing, phi, max_h, st)) = pending.take() {
-                    let chk = verify::check_all_reusing(
-                        model,
-                        &timing,
-                        &phi,
-                        path.dt_s,
-                        opts.threads,
-                        &prev_samples,
-                        None,
-                    );
+                    let chk = check(&timing, &phi, &prev_samples, None);
                     last = Some(assemble(chk, &timing, max_h, &st, rounds - 1));
                 }
             }
@@ -840,15 +839,7 @@ fn plan_on(
                 windows,
                 refine_above: opts.limit_margin,
             };
-            let chk = verify::check_all_reusing(
-                model,
-                &timing,
-                &phi,
-                path.dt_s,
-                opts.threads,
-                &prev_samples,
-                Some(&sparse),
-            );
+            let chk = check(&timing, &phi, &prev_samples, Some(&sparse));
             if chk.violations > 0 {
                 let (next, changed) =
                     decide(&chk.samples, &timing, &stretch, &mut h_work, start_row);
@@ -861,15 +852,7 @@ fn plan_on(
             }
             prev_samples = chk.samples;
         }
-        let chk = verify::check_all_reusing(
-            model,
-            &timing,
-            &phi,
-            path.dt_s,
-            opts.threads,
-            &prev_samples,
-            None,
-        );
+        let chk = check(&timing, &phi, &prev_samples, None);
         prev_samples.clone_from(&chk.samples);
         let (next, changed) = decide(&chk.samples, &timing, &stretch, &mut h_work, start_row);
 
