@@ -9,8 +9,10 @@ use motiongen_control::nullspace::{
 };
 use motiongen_daemon::config::{RawDaemonConfig, RawLoop, RawRt, RawService, RawTelemetry};
 use motiongen_daemon::DaemonConfig;
-use motiongen_kinematics::config::{parse_robot, RobotModel, RobotSpec};
+use motiongen_kinematics::config::{parse_robot_in, RobotModel, RobotSpec};
 use motiongen_kinematics::hexapod::HexapodModel;
+use motiongen_kinematics::pointing::PointingModel;
+use motiongen_kinematics::serial::SerialModel;
 use motiongen_motion::MotionParams;
 use nalgebra::{Vector5, Vector6};
 use serde::Deserialize;
@@ -38,10 +40,16 @@ struct RawRobot {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawInitial {
-    /// Start task pose (x_mm, y_mm, z_mm, φx_deg, φy_deg).
-    pose_mm_deg: [f64; 5],
-    /// Start φz, deg.
-    phi_z_deg: f64,
+    /// Start task pose (x_mm, y_mm, z_mm, φx_deg, φy_deg) of a hexapod.
+    #[serde(default)]
+    pose_mm_deg: Option<[f64; 5]>,
+    /// Start φz of a hexapod, deg.
+    #[serde(default)]
+    phi_z_deg: Option<f64>,
+    /// Start joints of an arm, deg (base to tip): the start pose is their forward kinematics,
+    /// and the arm's IK stays on their branch.
+    #[serde(default)]
+    joints_deg: Option<[f64; 6]>,
     /// Measured actuator positions (leg lengths, mm): when given, the start pose is computed
     /// from them by forward kinematics (with `pose_mm_deg`/`phi_z_deg` as the first guess).
     /// Ignored when `joint_state_service` is set (the live measurement takes precedence).
@@ -176,8 +184,8 @@ pub struct AppConfig {
     pub path: PathBuf,
     /// The robot.
     pub robot: RobotSpec,
-    /// The hexapod model (the daemon drives hexapods).
-    pub model: HexapodModel,
+    /// The robot the daemon drives.
+    pub model: DaemonModel,
     /// Motion-layer parameters.
     pub motion: MotionParams,
     /// Measured actuator positions to start from (m), if configured.
@@ -189,6 +197,35 @@ pub struct AppConfig {
     pub daemon: DaemonConfig,
     /// Log filter.
     pub log_level: String,
+}
+
+/// The robot the daemon drives, with what its motion layer starts from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum DaemonModel {
+    /// A 6-UPS hexapod (36 joints, the paper's robot).
+    Hexapod(HexapodModel),
+    /// A 6R arm and its start joints `[initial] joints_deg` (rad).
+    Arm {
+        /// The arm.
+        model: SerialModel,
+        /// Start joints, rad.
+        q0_rad: Vector6<f64>,
+    },
+}
+
+impl AppConfig {
+    /// The hexapod of a hexapod config; an error naming the config for an arm (for the
+    /// hexapod-only tools: path jobs' planner, soak, benchmarks).
+    pub fn hexapod(&self) -> Result<&HexapodModel, String> {
+        match &self.model {
+            DaemonModel::Hexapod(m) => Ok(m),
+            DaemonModel::Arm { .. } => Err(format!(
+                "{}: robot '{}' is a 6R arm; this needs a 6-UPS hexapod",
+                self.path.display(),
+                self.robot.name
+            )),
+        }
+    }
 }
 
 /// Line (1-based) of `key = ` inside `[table]` of `text`, for error messages (0 if not found).
@@ -248,18 +285,12 @@ pub fn parse(
         .unwrap_or(Path::new("."))
         .join(&raw.robot.file);
     let rtext = robot_text(&robot_path).map_err(|e| err("robot", "file", e))?;
-    let robot =
-        parse_robot(&rtext, &robot_path.display().to_string()).map_err(|e| e.to_string())?;
-    let model = match &robot.model {
-        RobotModel::Hexapod(m) => *m,
-        RobotModel::Serial(_) => {
-            return Err(err(
-                "robot",
-                "file",
-                "the daemon drives 6-UPS hexapods; serial arms are offline-only for now".into(),
-            ))
-        }
-    };
+    let robot = parse_robot_in(
+        &rtext,
+        &robot_path.display().to_string(),
+        robot_path.parent(),
+    )
+    .map_err(|e| e.to_string())?;
     // Controller.
     let c = &raw.controller;
     for (k, v) in [
@@ -416,40 +447,122 @@ pub fn parse(
     }
     let stream_delay_samples = (delay_ns / period_ns) as u32;
     // Initial pose.
-    let p = raw.initial.pose_mm_deg;
-    if p.iter().any(|v| !v.is_finite()) || !raw.initial.phi_z_deg.is_finite() {
-        return Err(err(
-            "initial",
-            "pose_mm_deg",
-            "values must be finite".into(),
-        ));
-    }
-    if p[4].abs() > 90.0 - m.gimbal_margin_deg {
-        return Err(err(
-            "initial",
-            "pose_mm_deg",
-            "phi_y within the gimbal-lock margin".into(),
-        ));
-    }
-    let initial_x = Vector6::new(
-        p[0] * 1e-3,
-        p[1] * 1e-3,
-        p[2] * 1e-3,
-        p[3] * DEG,
-        p[4] * DEG,
-        raw.initial.phi_z_deg * DEG,
-    );
-    let pose = model
-        .ik(&initial_x)
-        .map_err(|e| err("initial", "pose_mm_deg", format!("unreachable: {e}")))?;
-    let lim = model.joint_limits();
-    if (0..36).any(|i| pose.q[i] < lim.q_min[i] || pose.q[i] > lim.q_max[i]) {
-        return Err(err(
-            "initial",
-            "pose_mm_deg",
-            "unreachable: a leg stroke is outside its limits at this pose and phi_z".into(),
-        ));
-    }
+    let ini = &raw.initial;
+    let (model, initial_x) = match &robot.model {
+        RobotModel::Hexapod(model) => {
+            if ini.joints_deg.is_some() {
+                return Err(err(
+                    "initial",
+                    "joints_deg",
+                    "a hexapod starts from pose_mm_deg and phi_z_deg (joints_deg is for arms)"
+                        .into(),
+                ));
+            }
+            let p = ini.pose_mm_deg.ok_or_else(|| {
+                err(
+                    "initial",
+                    "pose_mm_deg",
+                    "required for a hexapod (x_mm, y_mm, z_mm, phix_deg, phiy_deg)".into(),
+                )
+            })?;
+            let phi_z_deg = ini
+                .phi_z_deg
+                .ok_or_else(|| err("initial", "phi_z_deg", "required for a hexapod".into()))?;
+            if p.iter().any(|v| !v.is_finite()) || !phi_z_deg.is_finite() {
+                return Err(err(
+                    "initial",
+                    "pose_mm_deg",
+                    "values must be finite".into(),
+                ));
+            }
+            if p[4].abs() > 90.0 - m.gimbal_margin_deg {
+                return Err(err(
+                    "initial",
+                    "pose_mm_deg",
+                    "phi_y within the gimbal-lock margin".into(),
+                ));
+            }
+            let initial_x = Vector6::new(
+                p[0] * 1e-3,
+                p[1] * 1e-3,
+                p[2] * 1e-3,
+                p[3] * DEG,
+                p[4] * DEG,
+                phi_z_deg * DEG,
+            );
+            let pose = model
+                .ik(&initial_x)
+                .map_err(|e| err("initial", "pose_mm_deg", format!("unreachable: {e}")))?;
+            let lim = model.joint_limits();
+            if (0..36).any(|i| pose.q[i] < lim.q_min[i] || pose.q[i] > lim.q_max[i]) {
+                return Err(err(
+                    "initial",
+                    "pose_mm_deg",
+                    "unreachable: a leg stroke is outside its limits at this pose and phi_z".into(),
+                ));
+            }
+            (DaemonModel::Hexapod(*model), initial_x)
+        }
+        RobotModel::Serial(model) => {
+            for (k, given) in [
+                ("pose_mm_deg", ini.pose_mm_deg.is_some()),
+                ("phi_z_deg", ini.phi_z_deg.is_some()),
+                ("measured_theta_mm", ini.measured_theta_mm.is_some()),
+            ] {
+                if given {
+                    return Err(err(
+                        "initial",
+                        k,
+                        "an arm starts from joints_deg (its pose is their forward kinematics)"
+                            .into(),
+                    ));
+                }
+            }
+            let qd = ini.joints_deg.ok_or_else(|| {
+                err(
+                    "initial",
+                    "joints_deg",
+                    "required for an arm (6 joint angles, deg, base to tip)".into(),
+                )
+            })?;
+            if qd.iter().any(|v| !v.is_finite()) {
+                return Err(err("initial", "joints_deg", "values must be finite".into()));
+            }
+            let q0 = Vector6::from_fn(|i, _| qd[i] * DEG);
+            if !model.q_inside_limits(&q0) {
+                return Err(err(
+                    "initial",
+                    "joints_deg",
+                    "a joint is outside its position limits".into(),
+                ));
+            }
+            let x0 = model.fk_x(&q0);
+            if x0[4].abs() > 90.0 * DEG - m.gimbal_margin_deg * DEG {
+                return Err(err(
+                    "initial",
+                    "joints_deg",
+                    "the tool's phi_y is within the gimbal-lock margin at these joints".into(),
+                ));
+            }
+            match model.jacobian_x(&q0) {
+                Ok(j) if motiongen_kinematics::criteria::cond6(&j) < 1e6 => {}
+                _ => {
+                    return Err(err(
+                        "initial",
+                        "joints_deg",
+                        "the arm is singular at these joints (cond(J_x) >= 1e6)".into(),
+                    ))
+                }
+            }
+            (
+                DaemonModel::Arm {
+                    model: *model,
+                    q0_rad: q0,
+                },
+                x0,
+            )
+        }
+    };
     let measured_theta_m = raw
         .initial
         .measured_theta_mm
@@ -510,13 +623,23 @@ pub fn parse(
         stream_delay_samples,
         initial_x,
     };
-    daemon.robot_info = Some(Box::new(robot_info(
-        &robot.name,
-        &model,
-        rtext.as_bytes(),
-        &motion,
-        daemon.loop_.period_ns,
-    )));
+    let info = match &model {
+        DaemonModel::Hexapod(h) => robot_info(
+            &robot.name,
+            h,
+            rtext.as_bytes(),
+            &motion,
+            daemon.loop_.period_ns,
+        ),
+        DaemonModel::Arm { model: a, .. } => arm_robot_info(
+            &robot.name,
+            a,
+            rtext.as_bytes(),
+            &motion,
+            daemon.loop_.period_ns,
+        ),
+    };
+    daemon.robot_info = Some(Box::new(info));
     Ok(AppConfig {
         path: path.to_path_buf(),
         robot,
@@ -574,6 +697,12 @@ pub fn robot_info(
     info.q_max = l.q_max;
     info.qd_max = l.qd_max;
     info.qdd_max = l.qdd_max;
+    put_common(&mut info, name, motion);
+    info
+}
+
+fn put_common(info: &mut motiongen_ipc::RobotInfo, name: &str, motion: &MotionParams) {
+    use motiongen_ipc::RobotInfo;
     for i in 0..5 {
         info.task_v_max[i] = motion.task_v_max[i];
         info.task_a_max[i] = motion.task_a_max[i];
@@ -581,5 +710,34 @@ pub fn robot_info(
     }
     RobotInfo::put_name(&mut info.robot_name, name);
     RobotInfo::put_name(&mut info.daemon_version, env!("CARGO_PKG_VERSION"));
+}
+
+/// What the robot-info service publishes for a 6R arm: 6 revolute joints base to tip
+/// (`joint1` … `joint6`), all actuated (θ = q), the gate's limits, task limits, hash, version.
+pub fn arm_robot_info(
+    name: &str,
+    model: &SerialModel,
+    robot_file: &[u8],
+    motion: &MotionParams,
+    period_ns: u64,
+) -> motiongen_ipc::RobotInfo {
+    use motiongen_ipc::{JointKind, RobotInfo, RobotKind};
+    let mut info = RobotInfo::EMPTY;
+    info.kind = RobotKind::Serial6R as u32;
+    info.n_joints = 6;
+    info.n_actuated = 6;
+    info.robot_file_hash = motiongen_ipc::fnv1a64(robot_file);
+    info.period_ns = period_ns;
+    let l = model.limits_of();
+    for j in 0..6 {
+        info.actuated_index[j] = j as u32;
+        info.joint_kind[j] = JointKind::REVOLUTE;
+        RobotInfo::put_name(&mut info.joint_names[j], &format!("joint{}", j + 1));
+        info.q_min[j] = l.q_min[j];
+        info.q_max[j] = l.q_max[j];
+        info.qd_max[j] = l.qd_max[j];
+        info.qdd_max[j] = l.qdd_max[j];
+    }
+    put_common(&mut info, name, motion);
     info
 }

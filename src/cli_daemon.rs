@@ -2,7 +2,7 @@
 //! scenario's task trajectory at 1 kHz and checks every answer) and `demo` (daemon + client on
 //! the embedded Sec. 6.2 hexapod). Process, file and terminal I/O live here, never in the loop.
 
-use crate::app_config::{self, AppConfig, DEFAULT_CONFIG, DEFAULT_ROBOT};
+use crate::app_config::{self, AppConfig, DaemonModel, DEFAULT_CONFIG, DEFAULT_ROBOT};
 use crate::cli_bench;
 use crate::cli_offline::{load_scenario, CliResult};
 use motiongen_client::Client;
@@ -13,7 +13,7 @@ use motiongen_ipc::messages::{
 };
 use motiongen_kinematics::config::parse_robot;
 use motiongen_kinematics::hexapod::HexapodModel;
-use motiongen_motion::MotionController;
+use motiongen_motion::{ArmMotion, MotionController};
 use nalgebra::Vector5;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -63,7 +63,7 @@ fn init_logging(level: &str) {
 /// service).
 fn read_joint_state(
     src: &crate::app_config::JointStateSource,
-    model: &HexapodModel,
+    limits: &ActuatorRange,
 ) -> Result<(nalgebra::Vector6<f64>, u64), String> {
     use iceoryx2::prelude::*;
     use iceoryx2::service::builder::publish_subscribe::{
@@ -121,7 +121,7 @@ fn read_joint_state(
         .buffer_size(q.subscriber_buffer_size)
         .create()
         .map_err(|e| format!("cannot create a subscriber: {e:?}"))?;
-    let lim = &model.limits;
+    let lim = limits;
     let check = |s: &ActuatorState| -> Result<nalgebra::Vector6<f64>, String> {
         if s.abi_version != ABI_VERSION {
             return Err(format!(
@@ -131,7 +131,7 @@ fn read_joint_state(
         }
         if s.n_actuated as usize != N_ACTUATED_MAX {
             return Err(format!(
-                "n_actuated {} (the hexapod has {N_ACTUATED_MAX})",
+                "n_actuated {} (the robot has {N_ACTUATED_MAX})",
                 s.n_actuated
             ));
         }
@@ -139,10 +139,10 @@ fn read_joint_state(
             if !t.is_finite() {
                 return Err(format!("theta[{i}] = {t} is not finite"));
             }
-            if t < lim.stroke_min_m || t > lim.stroke_max_m {
+            if t < lim.min[i] || t > lim.max[i] {
                 return Err(format!(
-                    "theta[{i}] = {t} m is outside the stroke limits [{}, {}] m",
-                    lim.stroke_min_m, lim.stroke_max_m
+                    "theta[{i}] = {t} {} is outside the {} limits [{}, {}] {}",
+                    lim.unit, lim.what, lim.min[i], lim.max[i], lim.unit
                 ));
             }
         }
@@ -195,7 +195,8 @@ fn read_joint_state(
 /// `measured_theta_mm` (forward kinematics), or `pose_mm_deg`/`phi_z_deg`. Both FK cases use
 /// `pose_mm_deg`/`phi_z_deg` as the first guess.
 pub fn build_controller(cfg: &AppConfig) -> Result<MotionController, String> {
-    let mut c = MotionController::new(&cfg.model, &cfg.motion)?;
+    let model = cfg.hexapod()?;
+    let mut c = MotionController::new(model, &cfg.motion)?;
     if let Some(src) = &cfg.joint_state {
         if cfg.measured_theta_m.is_some() {
             tracing::warn!(
@@ -209,8 +210,14 @@ pub fn build_controller(cfg: &AppConfig) -> Result<MotionController, String> {
                 src.service
             )
         };
-        let (theta, seq) = read_joint_state(src, &cfg.model).map_err(refuse)?;
-        c.start_from_theta(&cfg.model, &theta).map_err(refuse)?;
+        let range = ActuatorRange {
+            min: [model.limits.stroke_min_m; 6],
+            max: [model.limits.stroke_max_m; 6],
+            unit: "m",
+            what: "stroke",
+        };
+        let (theta, seq) = read_joint_state(src, &range).map_err(refuse)?;
+        c.start_from_theta(model, &theta).map_err(refuse)?;
         tracing::info!(
             service = %src.service,
             sample = seq,
@@ -218,34 +225,84 @@ pub fn build_controller(cfg: &AppConfig) -> Result<MotionController, String> {
             "start pose from the joint-state service (forward kinematics)"
         );
     } else if let Some(theta) = cfg.measured_theta_m {
-        c.start_from_theta(&cfg.model, &theta)?;
+        c.start_from_theta(model, &theta)?;
         tracing::info!("start pose from measured actuator positions (forward kinematics)");
     }
     Ok(c)
 }
 
-/// The path-job planner of a config's robot and task limits.
-pub fn job_planner(cfg: &AppConfig) -> Box<dyn motiongen_daemon::JobPlanner> {
-    Box::new(crate::job_planner::HexapodJobPlanner::new(
-        &cfg.model,
+/// What a joint-state sample's six values may be (the actuators' position limits).
+struct ActuatorRange {
+    min: [f64; 6],
+    max: [f64; 6],
+    unit: &'static str,
+    what: &'static str,
+}
+
+/// Build the motion layer of an arm config (cold path): from `[initial] joints_deg`, or from
+/// one sample of the joint-state service (the six joint angles, rad, in `theta`).
+pub fn build_arm_controller(cfg: &AppConfig) -> Result<ArmMotion, String> {
+    let DaemonModel::Arm { model, q0_rad } = &cfg.model else {
+        return Err(format!("{}: not an arm config", cfg.path.display()));
+    };
+    let mut c = ArmMotion::new_seeded(model, &cfg.motion, q0_rad)?;
+    if let Some(src) = &cfg.joint_state {
+        let refuse = |why: String| {
+            format!(
+                "start-up from joint-state service '{}' failed: {why}; refusing to start",
+                src.service
+            )
+        };
+        let range = ActuatorRange {
+            min: model.limits.q_min_rad,
+            max: model.limits.q_max_rad,
+            unit: "rad",
+            what: "joint",
+        };
+        let (q, seq) = read_joint_state(src, &range).map_err(refuse)?;
+        c.start_from_q(&q).map_err(refuse)?;
+        tracing::info!(
+            service = %src.service,
+            sample = seq,
+            q_rad = ?q.as_slice(),
+            "start joints from the joint-state service"
+        );
+    }
+    Ok(c)
+}
+
+/// The path-job planner of a hexapod config's robot and task limits.
+pub fn job_planner(cfg: &AppConfig) -> Result<Box<dyn motiongen_daemon::JobPlanner>, String> {
+    Ok(Box::new(crate::job_planner::HexapodJobPlanner::new(
+        cfg.hexapod()?,
         cfg.motion.task_v_max,
         cfg.motion.controller.dt_s,
-    ))
+    )))
 }
 
 /// `motiongen run --config FILE`.
 pub fn run(config: &Path) -> CliResult {
     let cfg = app_config::load(config)?;
     init_logging(&cfg.log_level);
-    let ctl = build_controller(&cfg)?;
     tracing::info!(
         config = %config.display(),
         robot = %cfg.robot.name,
         prefix = %cfg.daemon.service_prefix,
         "starting"
     );
-    let st = motiongen_daemon::run_with_planner(&cfg.daemon, ctl, Some(job_planner(&cfg)))
-        .map_err(|e| format!("daemon: {e}"))?;
+    let st = match cfg.model {
+        DaemonModel::Hexapod(_) => {
+            let ctl = build_controller(&cfg)?;
+            motiongen_daemon::run_with_planner(&cfg.daemon, ctl, Some(job_planner(&cfg)?))
+        }
+        // Path jobs are planned for hexapods only: an arm's daemon refuses them
+        // (JOB_NOT_SUPPORTED); track, target, hold and stop work as for the hexapod.
+        DaemonModel::Arm { .. } => {
+            let ctl = build_arm_controller(&cfg)?;
+            motiongen_daemon::run_with_planner(&cfg.daemon, ctl, None)
+        }
+    }
+    .map_err(|e| format!("daemon: {e}"))?;
     print_status(&st, false);
     Ok(())
 }
@@ -1436,7 +1493,7 @@ pub fn bench_cycle(rounds: usize, json_out: bool) -> CliResult {
     let mut per_round = Vec::new();
     for round in 0..rounds {
         // The loop side.
-        let mut ctl = MotionController::new(&cfg.model, &cfg.motion)?;
+        let mut ctl = MotionController::new(cfg.hexapod()?, &cfg.motion)?;
         motiongen_daemon::CycleController::warm_up(&mut ctl);
         let shared = crate::cli_soak::sim_shared(&lc);
         let inbox = std::cell::RefCell::new(crate::cli_soak::Inbox::new());
@@ -1468,7 +1525,7 @@ pub fn bench_cycle(rounds: usize, json_out: bool) -> CliResult {
             ));
         }
         // The step side.
-        let mut c = NullspaceController::new(&cfg.model, &cfg.motion.controller, phi0)
+        let mut c = NullspaceController::new(cfg.hexapod()?, &cfg.motion.controller, phi0)
             .map_err(|e| format!("bench cycle: {}", e.describe()))?;
         let mut out = StepCmd::default();
         let mut step_ns = Vec::with_capacity(n);
@@ -1546,7 +1603,7 @@ pub fn bench_worst(reps: usize, json_out: bool) -> Result<(), String> {
 
     let (cfg, traj) = default_config_and_30ms_path()?;
     let dt = cfg.motion.controller.dt_s;
-    let mut ctl = MotionController::new(&cfg.model, &cfg.motion)?;
+    let mut ctl = MotionController::new(cfg.hexapod()?, &cfg.motion)?;
     ctl.warm_up();
     let mut cmd = Cmd::EMPTY;
     let mut cycle = 0u64;

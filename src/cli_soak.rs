@@ -1255,7 +1255,7 @@ impl GenSetup {
             _ => None,
         };
         Ok(Self {
-            model: cfg.model,
+            model: *cfg.hexapod()?,
             dt_s: cfg.motion.controller.dt_s,
             v_max: cfg.motion.task_v_max,
             a_max: cfg.motion.task_a_max,
@@ -2013,7 +2013,7 @@ pub fn fuzz_job_plan() -> Result<&'static motiongen_motion::JobPlan, String> {
         path.phi_z_hints_rad.truncate(2);
         path.dt_s = cfg.motion.controller.dt_s;
         let plan = motiongen_planning::plan(
-            &cfg.model,
+            cfg.hexapod()?,
             &path,
             None,
             &crate::job_planner::job_plan_options(),
@@ -2284,7 +2284,7 @@ pub fn fuzz_block(
     let time = Cell::new(SIM_T0_NS);
     let script = Script::default();
     let mut ctl = Scripted {
-        ctl: MotionController::new(&cfg.model, &cfg.motion)?,
+        ctl: MotionController::new(cfg.hexapod()?, &cfg.motion)?,
         script: &script,
         time: &time,
     };
@@ -2302,7 +2302,7 @@ pub fn fuzz_block(
         inbox: &inbox,
         script: &script,
         gen,
-        inv: Invariant::new(&cfg.model, cfg.motion.controller.dt_s),
+        inv: Invariant::new(cfg.hexapod()?, cfg.motion.controller.dt_s),
         rng: Rng::new(seed ^ 0x7157_11AE),
         timing: block.timing,
         period_ns: lc.period_ns,
@@ -2713,7 +2713,7 @@ pub fn soak_daemon(
         .map_err(|e| format!("starting the daemon: {e}"))?;
     let mut rep = DaemonSoakReport {
         seed,
-        inv: Invariant::new(&cfg.model, cfg.motion.controller.dt_s).s,
+        inv: Invariant::new(cfg.hexapod()?, cfg.motion.controller.dt_s).s,
         ..Default::default()
     };
     let result = (|| -> Result<(), String> {
@@ -2727,7 +2727,7 @@ pub fn soak_daemon(
                 Err(_) => std::thread::sleep(Duration::from_millis(20)),
             }
         };
-        let mut inv = Invariant::new(&cfg.model, cfg.motion.controller.dt_s);
+        let mut inv = Invariant::new(cfg.hexapod()?, cfg.motion.controller.dt_s);
         let mut client: Option<std::process::Child> = None;
         let mut next_client_at = Instant::now();
         let mut kill_at_cycle = 0u64;

@@ -244,13 +244,14 @@ fn path_job_cycles_do_not_allocate() {
     path.waypoints.truncate(2);
     path.phi_z_hints_rad.truncate(2);
     let plan = motiongen_planning::plan(
-        &cfg.model,
+        cfg.hexapod().expect("hexapod"),
         &path,
         None,
         &motiongen::job_planner::job_plan_options(),
     )
     .expect("plans");
-    let mut ctl = MotionController::new(&cfg.model, &cfg.motion).expect("controller");
+    let mut ctl =
+        MotionController::new(cfg.hexapod().expect("hexapod"), &cfg.motion).expect("controller");
     ctl.warm_up();
     let boxed = Box::new(JobPlan {
         plan,

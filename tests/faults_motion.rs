@@ -42,12 +42,13 @@ impl Rig {
     fn with(world: World, f: impl FnOnce(&mut AppConfig)) -> Self {
         let mut cfg = world.config().expect("config");
         f(&mut cfg);
-        let mut ctl = MotionController::new(&cfg.model, &cfg.motion).expect("controller");
+        let mut ctl = MotionController::new(cfg.hexapod().expect("hexapod"), &cfg.motion)
+            .expect("controller");
         ctl.warm_up();
         Self {
-            lim: cfg.model.joint_limits(),
+            lim: cfg.hexapod().expect("hexapod").joint_limits(),
             lp: SimLoop::new(&cfg.daemon.loop_),
-            inv: Invariant::new(&cfg.model, cfg.motion.controller.dt_s),
+            inv: Invariant::new(cfg.hexapod().expect("hexapod"), cfg.motion.controller.dt_s),
             strict: true,
             ctl,
             cfg,
@@ -284,7 +285,7 @@ fn target_outside_the_workspace_is_refused_with_the_reason() {
 
 fn wall_stream(r: &mut Rig, continue_after_refusal: bool) -> (usize, u32, f64) {
     r.hold(20);
-    let lim = r.cfg.model.limits;
+    let lim = r.cfg.hexapod().expect("hexapod").limits;
     let y0 = r.log.last().unwrap().x;
     // Straight up (+z) at 80 mm/s after a ramp at the task acceleration limit, for 5 s: the
     // longest leg reaches the 1.2 m stroke limit after ~ 0.3 m.

@@ -113,7 +113,7 @@ fn run(policy: OverrunPolicy, slot: usize, tag: &str) {
     client.drain_commands(|c| cmds.push(*c)).unwrap();
 
     // Every command inside the limits, on the manifold; consecutive ones one sample apart.
-    let mut inv = Invariant::new(&cfg.model, cfg.motion.controller.dt_s);
+    let mut inv = Invariant::new(cfg.hexapod().expect("hexapod"), cfg.motion.controller.dt_s);
     let mut gaps = 0;
     for w in cmds.windows(2) {
         if w[1].sequence != w[0].sequence + 1 {

@@ -96,9 +96,10 @@
 
 use crate::interval::Interval;
 use motiongen_kinematics::criteria::{cond6, cond6_with_derivative, limit_potential};
-use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose, JointLimitArrays, Vector36, NQ};
+use motiongen_kinematics::hexapod::{HexapodModel, NQ as HEX_NQ};
+use motiongen_kinematics::pointing::{JointLimitArrays, PointingModel};
 use motiongen_kinematics::KinError;
-use nalgebra::{Matrix5, Matrix5x6, Matrix6, SMatrix, Vector5, Vector6};
+use nalgebra::{Matrix5, Matrix5x6, Matrix6, SMatrix, SVector, Vector5, Vector6};
 
 /// One sample of a planned φz*(t) for [`NullspaceController::set_reference`] (SI units).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -399,15 +400,16 @@ pub struct StepStatus {
     pub active_limits: u32,
 }
 
-/// The joint command of one sample (hexapod: all 36 joints and the 6 actuated ones).
+/// The joint command of one sample: all `N` joints (hexapod: 36, the 6 actuated ones among
+/// them; 6R arm: 6).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct JointCommand {
+pub struct JointCommandOf<const N: usize> {
     /// All joint positions (rad, m).
-    pub q: Vector36,
+    pub q: SVector<f64, N>,
     /// All joint velocities.
-    pub qd: Vector36,
+    pub qd: SVector<f64, N>,
     /// All joint accelerations.
-    pub qdd: Vector36,
+    pub qdd: SVector<f64, N>,
     /// Full platform pose x including the chosen φz (m, rad).
     pub x: Vector6<f64>,
     /// ẋ (Cardan rates).
@@ -416,12 +418,15 @@ pub struct JointCommand {
     pub xdd: Vector6<f64>,
 }
 
-impl Default for JointCommand {
+/// The hexapod's joint command (36 joints).
+pub type JointCommand = JointCommandOf<HEX_NQ>;
+
+impl<const N: usize> Default for JointCommandOf<N> {
     fn default() -> Self {
         Self {
-            q: Vector36::zeros(),
-            qd: Vector36::zeros(),
-            qdd: Vector36::zeros(),
+            q: SVector::zeros(),
+            qd: SVector::zeros(),
+            qdd: SVector::zeros(),
             x: Vector6::zeros(),
             xd: Vector6::zeros(),
             xdd: Vector6::zeros(),
@@ -455,19 +460,24 @@ pub const ACTUATOR_COND_MAX: f64 = 1e12;
 /// noise; the quotient's fallbacks keep the authors' behaviour there.
 pub const ANALYTIC_COND_MAX: f64 = 1e12;
 
-/// The nullspace controller for a 6-UPS hexapod. Owns every buffer; `step` does not allocate.
+/// The x-space nullspace controller of a pointing robot `K` with `N` joint coordinates (the
+/// hexapod, [`NullspaceController`]; a 6R arm, [`ArmController`]). Owns every buffer; `step`
+/// does not allocate.
 #[derive(Clone, Debug)]
-pub struct NullspaceController {
-    model: HexapodModel,
-    limits: JointLimitArrays<NQ>,
+pub struct PointingController<K: PointingModel<N>, const N: usize> {
+    model: K,
+    limits: JointLimitArrays<N>,
     params: ControllerParams,
     phi_z_rad: f64,
     phi_z_rate_rad_s: f64,
     /// Stored N·v_D of the previous sample (joint space).
-    nvd_prev: Vector36,
+    nvd_prev: SVector<f64, N>,
     nvd_valid: bool,
     /// The last command (what the robot was told), for stops and holds.
-    last: JointCommand,
+    last: JointCommandOf<N>,
+    /// The joints the IK starts from (an iterative IK stays on their branch): the last
+    /// command's, or the configured start. Not changed by [`Self::reset`].
+    seed_q: SVector<f64, N>,
     has_last: bool,
     steps: u64,
     /// Fraction of the q̈ limits φ̈z is planned within when below `params.limit_margin`
@@ -477,39 +487,46 @@ pub struct NullspaceController {
     reference: Option<(PhiZReference, ReferenceGains)>,
 }
 
+/// The nullspace controller of the 6-UPS hexapod (the paper's robot).
+pub type NullspaceController = PointingController<HexapodModel, HEX_NQ>;
+
+/// The nullspace controller of a 6R arm in x-space (seeded Newton IK).
+pub type ArmController = PointingController<
+    motiongen_kinematics::serial::SerialModel,
+    { motiongen_kinematics::serial::N_JOINTS },
+>;
+
 /// Result of evaluating the task part at a pose.
-struct TaskEval {
-    pose: HexapodPose,
-    j6: Vector36,
+struct TaskEval<P, const N: usize> {
+    pose: P,
+    j6: SVector<f64, N>,
     nn: f64,
     xd: Vector6<f64>,
-    qd: Vector36,
+    qd: SVector<f64, N>,
     /// q̈ with φ̈z = 0.
-    a0: Vector36,
-    jt: SMatrix<f64, NQ, 6>,
+    a0: SVector<f64, N>,
+    jt: SMatrix<f64, N, 6>,
 }
 
-impl NullspaceController {
+impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     /// Build the controller for `model` with `params`, starting at φz = `phi_z0_rad` at rest.
-    pub fn new(
-        model: &HexapodModel,
-        params: &ControllerParams,
-        phi_z0_rad: f64,
-    ) -> Result<Self, ParamError> {
+    /// An iterative IK (arm) starts from zero joints until [`Self::set_seed`].
+    pub fn new(model: &K, params: &ControllerParams, phi_z0_rad: f64) -> Result<Self, ParamError> {
         params.validate()?;
-        model.validate().map_err(|_| ParamError::Model)?;
+        model.check().map_err(|_| ParamError::Model)?;
         if !phi_z0_rad.is_finite() {
             return Err(ParamError::Model);
         }
         Ok(Self {
             model: *model,
-            limits: model.joint_limits(),
+            limits: model.limits_of(),
             params: *params,
             phi_z_rad: phi_z0_rad,
             phi_z_rate_rad_s: 0.0,
-            nvd_prev: Vector36::zeros(),
+            nvd_prev: SVector::zeros(),
             nvd_valid: params.d_term_start == DTermStart::Zero,
-            last: JointCommand::default(),
+            last: JointCommandOf::default(),
+            seed_q: SVector::zeros(),
             has_last: false,
             steps: 0,
             acc_margin: 1.0,
@@ -517,8 +534,19 @@ impl NullspaceController {
         })
     }
 
+    /// The joints the IK starts from (see [`Self::set_seed`]).
+    pub fn seed(&self) -> &SVector<f64, N> {
+        &self.seed_q
+    }
+
+    /// Set the joints the IK starts from (an arm's start configuration: its IK stays on this
+    /// branch). Every step sets it to its command's joints.
+    pub fn set_seed(&mut self, q: &SVector<f64, N>) {
+        self.seed_q = *q;
+    }
+
     /// The model.
-    pub fn model(&self) -> &HexapodModel {
+    pub fn model(&self) -> &K {
         &self.model
     }
     /// The parameters.
@@ -540,7 +568,7 @@ impl NullspaceController {
         self.phi_z_rate_rad_s
     }
     /// The last command produced (valid once a step succeeded).
-    pub fn last_command(&self) -> Option<&JointCommand> {
+    pub fn last_command(&self) -> Option<&JointCommandOf<N>> {
         self.has_last.then_some(&self.last)
     }
     /// Number of successful steps.
@@ -575,20 +603,25 @@ impl NullspaceController {
         self.reference = None;
         self.phi_z_rad = phi_z_rad;
         self.phi_z_rate_rad_s = phi_z_rate_rad_s;
-        self.nvd_prev = Vector36::zeros();
+        self.nvd_prev = SVector::zeros();
         self.nvd_valid = self.params.d_term_start == DTermStart::Zero;
         self.has_last = false;
     }
 
-    fn eval_task(&self, sp: &TaskSetpoint, phi_z: f64, phi_zd: f64) -> Result<TaskEval, StepError> {
+    fn eval_task(
+        &self,
+        sp: &TaskSetpoint,
+        phi_z: f64,
+        phi_zd: f64,
+    ) -> Result<TaskEval<K::Pose, N>, StepError> {
         let x = Vector6::new(sp.y[0], sp.y[1], sp.y[2], sp.y[3], sp.y[4], phi_z);
-        let pose = self.model.ik(&x)?;
+        let pose = self.model.ik_near(&x, &self.seed_q)?;
         let xd = Vector6::new(sp.yd[0], sp.yd[1], sp.yd[2], sp.yd[3], sp.yd[4], phi_zd);
-        let rates = self.model.rates(&pose, &xd)?;
+        let rates = self.model.joint_rates(&pose, &xd)?;
         let (jt, qd, qdd0) = (rates.jtilde_inv, rates.qd, rates.qdd_vp);
         let xdd_task = Vector6::new(sp.ydd[0], sp.ydd[1], sp.ydd[2], sp.ydd[3], sp.ydd[4], 0.0);
         let a0 = jt * xdd_task + qdd0;
-        let j6: Vector36 = jt.column(5).into_owned();
+        let j6: SVector<f64, N> = jt.column(5).into_owned();
         let nn = j6.norm_squared();
         Ok(TaskEval {
             pose,
@@ -602,10 +635,10 @@ impl NullspaceController {
     }
 
     /// Joint-limit potential and its gradient over all joints.
-    fn limit_potential(&self, q: &Vector36) -> (f64, Vector36) {
+    fn limit_potential(&self, q: &SVector<f64, N>) -> (f64, SVector<f64, N>) {
         let mut h = 0.0;
-        let mut g = Vector36::zeros();
-        for i in 0..NQ {
+        let mut g = SVector::<f64, N>::zeros();
+        for i in 0..N {
             let (hi, gi) = limit_potential(q[i], self.limits.q_min[i], self.limits.q_max[i]);
             h += hi;
             g[i] = gi;
@@ -616,11 +649,11 @@ impl NullspaceController {
     /// Phase "gradient": h = cond(J_x⁻¹) at `pose` and ∂h/∂φz by `params.gradient` (see the
     /// module docs): analytic from the one SVD where the derivative is defined and
     /// h < [`ANALYTIC_COND_MAX`], else the quotient with its fallbacks.
-    fn criterion_and_gradient(&self, pose: &HexapodPose) -> (f64, f64) {
-        let jinv = self.model.jx_inv(pose);
+    fn criterion_and_gradient(&self, pose: &K::Pose) -> (f64, f64) {
+        let jinv = self.model.criterion_matrix(pose);
         let h0 = match self.params.gradient {
             GradientMethod::Analytic => {
-                let djinv = self.model.jx_inv_dphiz(pose);
+                let djinv = self.model.criterion_matrix_dphiz(pose);
                 match cond6_with_derivative(&jinv, &djinv) {
                     (h0, Some(dh)) if h0 < ANALYTIC_COND_MAX => return (h0, dh),
                     (h0, _) => h0,
@@ -628,7 +661,7 @@ impl NullspaceController {
             }
             GradientMethod::Quotient => cond6(&jinv),
         };
-        (h0, self.quotient_gradient(&pose.x, h0))
+        (h0, self.quotient_gradient(K::pose_x(pose), h0))
     }
 
     /// ∂h/∂φz by the two-evaluation quotient (eq. 28) on the closed-form IK, h0 = h(x).
@@ -638,8 +671,7 @@ impl NullspaceController {
             let mut xx = *x;
             xx[5] = phi_z;
             self.model
-                .cond_at(&xx)
-                .map(|v| v.0)
+                .criterion_near(&xx, &self.seed_q)
                 .unwrap_or(f64::INFINITY)
         };
         let dh = (h_at(x[5] + step) - h0) / step;
@@ -661,7 +693,7 @@ impl NullspaceController {
     /// h and ∂h/∂φz at the platform pose `x` exactly as [`Self::step`] computes them with the
     /// configured [`GradientMethod`] (cold path: for tests, sweeps and diagnostics).
     pub fn criterion_gradient_at(&self, x: &Vector6<f64>) -> Result<(f64, f64), StepError> {
-        let pose = self.model.ik(x)?;
+        let pose = self.model.ik_near(x, &self.seed_q)?;
         Ok(self.criterion_and_gradient(&pose))
     }
 
@@ -669,7 +701,7 @@ impl NullspaceController {
     pub fn step(
         &mut self,
         sp: &TaskSetpoint,
-        out: &mut JointCommand,
+        out: &mut JointCommandOf<N>,
     ) -> Result<StepStatus, StepError> {
         if !(sp.y.iter().chain(sp.yd.iter()).chain(sp.ydd.iter())).all(|v| v.is_finite()) {
             return Err(StepError::NonFinite);
@@ -677,12 +709,12 @@ impl NullspaceController {
         let p = self.params;
         let dt = p.dt_s;
         let te = self.eval_task(sp, self.phi_z_rad, self.phi_z_rate_rad_s)?;
-        let mut q = te.pose.q;
+        let mut q = *K::pose_q(&te.pose);
         if self.has_last {
             // Keep unlimited revolute joints continuous: the closed-form IK returns atan2
             // angles in (−π, π]; add the multiple of 2π nearest to the last command.
-            for i in 0..NQ {
-                if i % 6 != 2
+            for i in 0..N {
+                if !K::is_prismatic(i)
                     && !self.limits.q_min[i].is_finite()
                     && !self.limits.q_max[i].is_finite()
                 {
@@ -691,7 +723,7 @@ impl NullspaceController {
                 }
             }
         }
-        for i in 0..NQ {
+        for i in 0..N {
             if q[i] < self.limits.q_min[i] || q[i] > self.limits.q_max[i] {
                 return Err(StepError::OutsideWorkspace);
             }
@@ -705,7 +737,7 @@ impl NullspaceController {
 
         let nn = te.nn.max(1e-300);
         // φz-coordinates of the projected vectors: N·w = J̃₆·(J̃₆ᵀw/‖J̃₆‖²).
-        let coord = |w: &Vector36| te.j6.dot(w) / nn;
+        let coord = |w: &SVector<f64, N>| te.j6.dot(w) / nn;
         let mut alpha_task = -coord(&te.a0);
 
         let use_actuator = match p.space {
@@ -715,7 +747,7 @@ impl NullspaceController {
         };
 
         let (alpha_p, nvd) = if !p.redundancy_enabled {
-            (0.0, Vector36::zeros())
+            (0.0, SVector::<f64, N>::zeros())
         } else if use_actuator {
             flags_out |= flags::ACTUATOR_SPACE;
             let (a_task, a_p, nvd) = self.actuator_terms(&te, h0, dh, &g_lim, &sp.ydd);
@@ -723,7 +755,7 @@ impl NullspaceController {
             (a_p, nvd)
         } else {
             let scale = match p.gradient_scale {
-                GradientScale::Authors => NQ as f64,
+                GradientScale::Authors => N as f64,
                 GradientScale::MinimumNorm => 1.0,
             };
             let s_h = scale * dh / nn;
@@ -753,7 +785,7 @@ impl NullspaceController {
         let mut pos = Interval::ALL;
         let mut task_ok = true;
         let m_acc = m.min(self.acc_margin);
-        for i in 0..NQ {
+        for i in 0..N {
             let d = te.j6[i];
             let amax = m_acc * self.limits.qdd_max[i];
             task_ok &= acc.constrain(te.a0[i], d, -amax, amax);
@@ -762,7 +794,7 @@ impl NullspaceController {
         }
         // φ̈z the acceleration limits of all joints leave in each direction here (at least 0).
         let (phi_acc_down, phi_acc_up) = ((-acc.lo).max(0.0), acc.hi.max(0.0));
-        for i in 0..NQ {
+        for i in 0..N {
             // Plan a hair inside the position limits: the re-evaluated manifold position of the
             // next sample differs from this second-order prediction by O(dt³).
             let (lo, hi) = (
@@ -864,7 +896,7 @@ impl NullspaceController {
         out.q = q;
         out.qd = te.qd;
         out.qdd = te.a0 + te.j6 * alpha;
-        out.x = te.pose.x;
+        out.x = *K::pose_x(&te.pose);
         out.xd = te.xd;
         out.xdd = Vector6::new(sp.ydd[0], sp.ydd[1], sp.ydd[2], sp.ydd[3], sp.ydd[4], alpha);
         let _ = &te.jt;
@@ -882,6 +914,7 @@ impl NullspaceController {
         self.phi_z_rad += self.phi_z_rate_rad_s * dt + 0.5 * alpha * dt * dt;
         self.phi_z_rate_rad_s += alpha * dt;
         self.last = *out;
+        self.seed_q = out.q;
         self.has_last = true;
         self.steps += 1;
         Ok(status)
@@ -893,34 +926,34 @@ impl NullspaceController {
     /// cond(J_x⁻¹); without J_x (singular) it returns no motion.
     fn actuator_terms(
         &self,
-        te: &TaskEval,
+        te: &TaskEval<K::Pose, N>,
         h0: f64,
         dh: f64,
-        g_lim: &Vector36,
+        g_lim: &SVector<f64, N>,
         ydd: &Vector5<f64>,
-    ) -> (f64, f64, Vector36) {
+    ) -> (f64, f64, SVector<f64, N>) {
         let p = &self.params;
-        let jinv = self.model.jx_inv(&te.pose);
+        let jinv = self.model.actuated_jx_inv(&te.pose);
         // J_x = (J_x⁻¹)⁻¹ carries a relative error of about cond·ε: beyond cond = 1e12 it is
         // numerically undefined (at the singularity it does not exist), so there is no
         // actuator-space motion to compute.
         if h0.is_nan() || h0 >= ACTUATOR_COND_MAX {
-            return (0.0, 0.0, Vector36::zeros());
+            return (0.0, 0.0, SVector::zeros());
         }
         let Some(jx) = jinv.try_inverse() else {
-            return (0.0, 0.0, Vector36::zeros());
+            return (0.0, 0.0, SVector::zeros());
         };
         let jy: Matrix5x6<f64> = jx.fixed_rows::<5>(0).into_owned();
         let gram: Matrix5<f64> = jy * jy.transpose();
         let Some(gi) = gram.try_inverse() else {
-            return (0.0, 0.0, Vector36::zeros());
+            return (0.0, 0.0, SVector::zeros());
         };
         let jy_pinv = jy.transpose() * gi;
         let n_theta: Matrix6<f64> = Matrix6::identity() - jy_pinv * jy;
         // θ̈_T = J_y^#(ÿ − J̇_y θ̇) with J̇_x θ̇ = −J_x·(J̇_x⁻¹ẋ) (the actuated rows of J̃̇x⁻¹ẋ).
         // a₀ = J̃x⁻¹(ÿ, 0) + J̃̇x⁻¹ẋ: its actuated rows minus J_x⁻¹(ÿ, 0) are J̇_x⁻¹ẋ.
         let xdd = Vector6::new(ydd[0], ydd[1], ydd[2], ydd[3], ydd[4], 0.0);
-        let qdd0_theta = Vector6::from_fn(|i, _| te.a0[6 * i + 2]) - jinv * xdd;
+        let qdd0_theta = Vector6::from_fn(|i, _| te.a0[K::ACTUATED[i]]) - jinv * xdd;
         let jdot_theta_d: Vector6<f64> = -(jx * qdd0_theta);
         let jy_dot_theta_d = Vector5::new(
             jdot_theta_d[0],
@@ -933,13 +966,11 @@ impl NullspaceController {
         // The platform acceleration this implies: ẍ = J_x·(θ̈ − J̇_x⁻¹ẋ); its φz component.
         let alpha_task = (jx * (theta_dd_t - qdd0_theta))[5];
         // q̇ = J̃x⁻¹·J_x·θ̇ (eq. 24).
-        let map: SMatrix<f64, NQ, 6> = te.jt * jx;
-        let kprime = two_norm_36x6(&map)
-            .unwrap_or_else(|| map.norm())
-            .max(1e-300);
+        let map: SMatrix<f64, N, 6> = te.jt * jx;
+        let kprime = two_norm_nx6(&map).unwrap_or_else(|| map.norm()).max(1e-300);
         let grad_theta: Vector6<f64> = jx.row(5).transpose() * dh;
-        let thetad = Vector6::from_fn(|i, _| te.qd[6 * i + 2]);
-        let g_lim_theta = Vector6::from_fn(|i, _| g_lim[6 * i + 2]);
+        let thetad = Vector6::from_fn(|i, _| te.qd[K::ACTUATED[i]]);
+        let g_lim_theta = Vector6::from_fn(|i, _| g_lim[K::ACTUATED[i]]);
         let v_p = -grad_theta * p.k_p - g_lim_theta * p.k_p_lim - thetad * p.k_v;
         let v_d = -grad_theta * p.k_d - g_lim_theta * p.k_d_lim;
         let qdd_p = map * (n_theta * v_p) / kprime;
@@ -949,7 +980,7 @@ impl NullspaceController {
         if a.0.is_finite() && a.1.is_finite() && nvd.iter().all(|v| v.is_finite()) {
             a
         } else {
-            (0.0, 0.0, Vector36::zeros())
+            (0.0, 0.0, SVector::zeros())
         }
     }
 
@@ -958,7 +989,7 @@ impl NullspaceController {
     pub fn hold_step(
         &mut self,
         sp: &TaskSetpoint,
-        out: &mut JointCommand,
+        out: &mut JointCommandOf<N>,
     ) -> Result<StepStatus, StepError> {
         let saved = self.params.redundancy_enabled;
         self.params.redundancy_enabled = false;
@@ -974,7 +1005,7 @@ impl NullspaceController {
     pub fn brake_step(
         &mut self,
         sp: &TaskSetpoint,
-        out: &mut JointCommand,
+        out: &mut JointCommandOf<N>,
         acc_margin: f64,
     ) -> Result<StepStatus, StepError> {
         let saved = self.params.redundancy_enabled;
@@ -998,8 +1029,8 @@ fn wrap_angle(a: f64) -> f64 {
     }
 }
 
-/// Spectral norm of a 36 × 6 matrix via the 6 × 6 Gram matrix (bounded, allocation-free).
-fn two_norm_36x6(m: &SMatrix<f64, NQ, 6>) -> Option<f64> {
+/// Spectral norm of an N × 6 matrix via the 6 × 6 Gram matrix (bounded, allocation-free).
+fn two_norm_nx6<const N: usize>(m: &SMatrix<f64, N, 6>) -> Option<f64> {
     let g: Matrix6<f64> = m.transpose() * m;
     let ev = g.try_symmetric_eigen(1e-14, 200)?.eigenvalues;
     Some(ev.max().max(0.0).sqrt())

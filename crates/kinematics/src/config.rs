@@ -231,7 +231,7 @@ pub fn parse_robot(text: &str, file_name: &str) -> Result<RobotSpec, ConfigError
 
 /// [`parse_robot`]; `dir` is the robot file's directory, where a `kind = "urdf"` file's URDF is
 /// read from (None: refused).
-fn parse_robot_in(
+pub fn parse_robot_in(
     text: &str,
     file_name: &str,
     dir: Option<&Path>,

@@ -144,15 +144,7 @@ pub struct HexapodPose {
 
 /// Everything the controller needs from the velocity level at one state, computed with one
 /// factorisation per leg ([`HexapodModel::rates`]).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct HexapodRates {
-    /// J̃x⁻¹ (36 × 6).
-    pub jtilde_inv: Matrix36x6,
-    /// q̇ = J̃x⁻¹·ẋ.
-    pub qd: Vector36,
-    /// J̃̇x⁻¹·ẋ (the velocity-product part of q̈).
-    pub qdd_vp: Vector36,
-}
+pub type HexapodRates = crate::pointing::JointRates<NQ>;
 
 impl HexapodPose {
     /// Actuated joint positions θ (leg lengths), m.

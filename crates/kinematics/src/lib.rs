@@ -10,6 +10,7 @@
 pub mod config;
 pub mod criteria;
 pub mod hexapod;
+pub mod pointing;
 pub mod rotation;
 pub mod serial;
 pub mod urdf;

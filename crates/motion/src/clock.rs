@@ -325,7 +325,7 @@ impl StreamRing {
     }
 }
 
-impl MotionController {
+impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// The task of the last command advanced by one sample with constant acceleration.
     pub(crate) fn predicted(&self) -> (Vector5<f64>, Vector5<f64>) {
         let dt = self.p.controller.dt_s;

@@ -37,9 +37,6 @@ pub(crate) const LOOKAHEAD_STEP_MARGIN: f64 = 0.99;
 /// Fraction of the q̈ limits a safe command may use: the next sample's velocity step is q̈·dt
 /// plus O(dt²) manifold curvature, which must stay within q̈_max·dt.
 pub(crate) const ACCEL_MARGIN: f64 = 0.99;
-/// |sin| of a passive joint's middle angle (universal q2, spherical q5) below which the
-/// stopping-point check does not compare the outer angles (their branch is ill-defined there).
-pub(crate) const PASSIVE_SINGULAR_SIN: f64 = 0.1;
 /// A safe command's continuation does not move a passive joint's middle angle (universal q2,
 /// spherical q5) closer to 0 or π once |sin| is below this (≈ 1.1°). There the IK's branch
 /// (q2, q5 ∈ (0, π)) re-labels the outer angles by π as the joint passes through, which the
@@ -62,20 +59,20 @@ pub(crate) enum Verdict {
     Fail,
 }
 
-impl MotionController {
-    pub(crate) fn q_inside(&self, q: &Vector36) -> bool {
+impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
+    pub(crate) fn q_inside(&self, q: &SVector<f64, N>) -> bool {
         let l = &self.limits;
-        (0..NQ).all(|i| q[i] >= l.q_min[i] && q[i] <= l.q_max[i])
+        (0..N).all(|i| q[i] >= l.q_min[i] && q[i] <= l.q_max[i])
     }
 
     /// The gate (see the module docs).
-    pub(crate) fn verdict(&self, c: &CtrlCommand) -> Verdict {
+    pub(crate) fn verdict(&self, c: &CtrlCommand<N>) -> Verdict {
         let l = &self.limits;
         let dt = self.p.controller.dt_s;
         let prev = self.have_out.then_some(&self.out);
         let mut lookahead_ok = true;
         let s = 1.0 + LIMIT_SLACK;
-        for i in 0..NQ {
+        for i in 0..N {
             let (q, qd, qdd) = (c.q[i], c.qd[i], c.qdd[i]);
             if !(q.is_finite() && qd.is_finite() && qdd.is_finite())
                 || q < l.q_min[i]
@@ -86,7 +83,7 @@ impl MotionController {
                 return Verdict::Fail;
             }
             if let Some(p) = prev {
-                let d = if i % 6 == 2 {
+                let d = if K::is_prismatic(i) {
                     q - p.q[i]
                 } else {
                     wrap_pi(q - p.q[i])
@@ -102,7 +99,7 @@ impl MotionController {
         if !(c.x.iter().chain(c.xd.iter()).chain(c.xdd.iter())).all(|v| v.is_finite()) {
             return Verdict::Fail;
         }
-        if self.model.phi(&c.q, &c.x).amax() > MANIFOLD_TOL {
+        if self.model.residual_amax(&c.q, &c.x) > MANIFOLD_TOL {
             return Verdict::Fail;
         }
         if lookahead_ok && self.continuation_admissible(c) {
@@ -124,31 +121,32 @@ impl MotionController {
     /// [`NEXT_VELOCITY_MARGIN`] of the velocity limits and consistent with this command (the
     /// rule of the module docs). That state is what the next cycle's continuation publishes,
     /// whatever it then chooses for the acceleration.
-    fn continuation_admissible(&self, c: &CtrlCommand) -> bool {
+    fn continuation_admissible(&self, c: &CtrlCommand<N>) -> bool {
         let l = &self.limits;
         let dt = self.p.controller.dt_s;
         let x = c.x + c.xd * dt + c.xdd * (0.5 * dt * dt);
         let xd = c.xd + c.xdd * dt;
-        let Ok(pose) = self.model.ik(&x) else {
+        let Ok(pose) = self.model.ik_near(&x, &c.q) else {
             return false;
         };
-        let Ok(jt) = self.model.jtilde_inv(&pose) else {
+        let Ok(jt) = self.model.jtilde_inv_of(&pose) else {
             return false;
         };
+        let q_next = K::pose_q(&pose);
         let qd_next = jt * xd;
         // Not deeper into a passive joint's representation singularity (see
         // [`PASSIVE_GUARD_SIN`]); moving out of the band is always allowed.
-        let toward_singular = (0..NQ).any(|i| {
-            let m = i % 6 == 1 || i % 6 == 4;
-            let s_next = pose.q[i].sin().abs();
+        let toward_singular = (0..N).any(|i| {
+            let m = K::is_euler_middle(i);
+            let s_next = q_next[i].sin().abs();
             m && s_next < PASSIVE_GUARD_SIN && s_next < c.q[i].sin().abs()
         });
         if toward_singular {
             return false;
         }
-        (0..NQ).all(|i| {
-            let q = pose.q[i];
-            let d = if i % 6 == 2 {
+        (0..N).all(|i| {
+            let q = q_next[i];
+            let d = if K::is_prismatic(i) {
                 q - c.q[i]
             } else {
                 wrap_pi(q - c.q[i])
@@ -173,24 +171,12 @@ impl MotionController {
             y[i] + yd[i] * yd[i].abs() / (2.0 * STOPPING_POINT_DECEL * a[i])
         });
         let x = Vector6::new(yb[0], yb[1], yb[2], yb[3], yb[4], self.ctrl.phi_z_rad());
-        match self.model.ik(&x) {
+        match self.model.ik_near(&x, &self.out.q) {
             // Inside the limits, and on the same IK branch (no passive joint flips by ~π on
-            // the way: the spherical joints' own singularity).
+            // the way: the spherical joints' own singularity; `PointingModel::same_branch`).
             Ok(pose) => {
-                let deg = |m: usize| {
-                    pose.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
-                        || self.out.q[m].sin().abs() < PASSIVE_SINGULAR_SIN
-                };
-                self.q_inside(&pose.q)
-                    && (0..NQ).all(|i| {
-                        let leg = 6 * (i / 6);
-                        match i % 6 {
-                            2 => true,
-                            0 if deg(leg + 1) => true,
-                            3 | 5 if deg(leg + 4) => true,
-                            _ => wrap_pi(pose.q[i] - self.out.q[i]).abs() < 1.0,
-                        }
-                    })
+                let q = K::pose_q(&pose);
+                self.q_inside(q) && K::same_branch(q, &self.out.q)
             }
             Err(_) => false,
         }

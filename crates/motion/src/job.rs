@@ -41,14 +41,14 @@
 //! one rate-generator step, two Hermite evaluations and one controller attempt (the stop ladder
 //! on failure, as for a tracked sample).
 
-use crate::{codes, MotionController, TaskMode};
+use crate::{codes, PointingModel, PointingMotion, TaskMode};
 use motiongen_control::nullspace::{PhiZReference, ReferenceGains};
 use motiongen_control::trajectory::{OnlineSCurve, SCurveParams};
 use motiongen_daemon::{JobAction, JobAnswer, JobProgress, PlanBox};
 use motiongen_ipc::{JobState, SetpointMode, TaskSetpoint};
 use motiongen_planning::{Plan, PlanSample};
 
-use nalgebra::{Vector1, Vector5};
+use nalgebra::{Vector1, Vector5, Vector6};
 
 /// Largest ρ̇ of a feed change, 1/s (full speed to rest in ≈ 1.2 s).
 pub const RATE_V: f64 = 1.0;
@@ -276,7 +276,7 @@ fn quintic(a: f64, b: f64, len: f64, t: f64) -> (f64, f64, f64) {
     (a + d * p, d * v, d * acc)
 }
 
-impl MotionController {
+impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// A path-job action from the loop (see the module docs for what each does).
     pub(crate) fn job_action(&mut self, action: JobAction) -> JobAnswer {
         let ok = |result| JobAnswer {
@@ -473,7 +473,11 @@ impl MotionController {
         };
         [near, far].into_iter().find(|to| {
             let n = ((to - from).abs() / ROUTE_STEP_RAD).ceil().max(1.0) as usize;
-            (1..=n).all(|k| self.inside_at(y0, from + (to - from) * k as f64 / n as f64))
+            (1..=n).all(|k| {
+                let phi = from + (to - from) * k as f64 / n as f64;
+                let x = Vector6::new(y0[0], y0[1], y0[2], y0[3], y0[4], phi);
+                self.model.inside_at(&x, &self.out.q)
+            })
         })
     }
 

@@ -73,7 +73,7 @@
 //!   q̇ = q̈ = 0 and `controlled_stop` reports `at_rest`.
 
 use motiongen_control::nullspace::{
-    flags, ControllerParams, JointCommand as CtrlCommand, NullspaceController, StepStatus,
+    flags, ControllerParams, JointCommandOf as CtrlCommand, PointingController, StepStatus,
     TaskSetpoint as CtrlSetpoint,
 };
 use motiongen_control::trajectory::{OnlineSCurve, SCurveParams};
@@ -81,7 +81,9 @@ use motiongen_daemon::{
     CycleController, CycleInfo, JobAction, JobAnswer, JobProgress, StatusCode, StopStatus,
 };
 use motiongen_ipc::messages::{ActiveLimits, JointCommand, SetpointMode, TaskSetpoint};
-use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, Vector36, NQ};
+use motiongen_kinematics::hexapod::{HexapodModel, NQ as HEX_NQ};
+use motiongen_kinematics::pointing::{JointLimitArrays, PointingModel};
+use motiongen_kinematics::serial::{SerialModel, N_JOINTS};
 use nalgebra::{SVector, Vector5, Vector6};
 
 use gate::Verdict;
@@ -215,25 +217,24 @@ const MIN_TARGET_SCALE: f64 = 1.0 / 16.0;
 /// A target approach whose joints reach this fraction of a velocity limit despite the feed is
 /// stopped and retried slower.
 const TARGET_VELOCITY_FRACTION: f64 = 0.97;
-/// φz samples of the workspace check.
-const PHI_Z_SAMPLES: usize = 72;
 
 fn wrap_pi(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
     a - t * (a / t).round()
 }
 
-/// The hexapod motion layer: owns the controller, the task state and every buffer. `Clone` for
-/// the benchmarks and tests that replay one state (cold; the clone allocates the ring).
+/// The motion layer of a pointing robot `K` with `N` joint coordinates: owns the controller, the
+/// task state and every buffer. `Clone` for the benchmarks and tests that replay one state
+/// (cold; the clone allocates the ring).
 #[derive(Clone)]
-pub struct MotionController {
-    ctrl: NullspaceController,
-    backup: NullspaceController,
+pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
+    ctrl: PointingController<K, N>,
+    backup: PointingController<K, N>,
     /// The brake's first admissible-but-not-safe candidate of this stop cycle (controller state
     /// after its step, its output and task), kept so that publishing it needs no re-run.
-    spare: Spare,
-    model: HexapodModel,
-    limits: JointLimitArrays<NQ>,
+    spare: Spare<K, N>,
+    model: K,
+    limits: JointLimitArrays<N>,
     p: MotionParams,
     /// Task of the last command written.
     y: Vector5<f64>,
@@ -265,7 +266,7 @@ pub struct MotionController {
     refused_goal: Option<(Vector5<f64>, u32)>,
     pending_target: Option<Vector5<f64>>,
     /// The last command written (gate-checked).
-    out: CtrlCommand,
+    out: CtrlCommand<N>,
     /// `out` is a command that was written (continuity is checked against it).
     have_out: bool,
     status: Option<StepStatus>,
@@ -289,16 +290,22 @@ pub struct MotionController {
 
 /// See [`MotionController::spare`].
 #[derive(Clone)]
-struct Spare {
+struct Spare<K: PointingModel<N>, const N: usize> {
     /// Collect the next look-ahead-only candidate (set by the brake for its rungs).
     collect: bool,
     /// A candidate is held.
     valid: bool,
-    ctrl: NullspaceController,
-    out: CtrlCommand,
+    ctrl: PointingController<K, N>,
+    out: CtrlCommand<N>,
     status: Option<StepStatus>,
     task: TaskState,
 }
+
+/// The hexapod's motion layer (the paper's robot, 36 joints).
+pub type MotionController = PointingMotion<HexapodModel, HEX_NQ>;
+
+/// A 6R arm's motion layer (6 joints; x-space controller with a seeded IK).
+pub type ArmMotion = PointingMotion<SerialModel, N_JOINTS>;
 
 fn y_of(x: &Vector6<f64>) -> Vector5<f64> {
     Vector5::new(x[0], x[1], x[2], x[3], x[4])
@@ -308,14 +315,26 @@ fn head5(v: &Vector6<f64>) -> Vector5<f64> {
     y_of(v)
 }
 
-impl MotionController {
-    /// Build from a model, parameters and the start pose x0 (platform pose incl. φz).
-    pub fn new(model: &HexapodModel, p: &MotionParams) -> Result<Self, String> {
-        let ctrl = NullspaceController::new(model, &p.controller, p.initial_x[5])
+impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
+    /// Build from a model, parameters and the start pose x0 (platform pose incl. φz); an
+    /// iterative IK (arm) starts from zero joints — see [`Self::new_seeded`].
+    pub fn new(model: &K, p: &MotionParams) -> Result<Self, String> {
+        Self::new_seeded(model, p, &SVector::zeros())
+    }
+
+    /// Build with the joints `seed_q` the IK starts from (an arm's start configuration, whose
+    /// branch it keeps; x0 = `p.initial_x` must be its pose). A closed-form IK ignores it.
+    pub fn new_seeded(
+        model: &K,
+        p: &MotionParams,
+        seed_q: &SVector<f64, N>,
+    ) -> Result<Self, String> {
+        let mut ctrl = PointingController::new(model, &p.controller, p.initial_x[5])
             .map_err(|e| e.describe().to_string())?;
+        ctrl.set_seed(seed_q);
         let y0 = y_of(&p.initial_x);
         model
-            .ik(&p.initial_x)
+            .ik_near(&p.initial_x, seed_q)
             .map_err(|e| format!("initial pose: {e}"))?;
         let gen_params = SCurveParams::new(
             SVector::<f64, 5>::from_fn(|i, _| p.task_v_max[i]),
@@ -331,13 +350,13 @@ impl MotionController {
                 collect: false,
                 valid: false,
                 ctrl: ctrl.clone(),
-                out: CtrlCommand::default(),
+                out: CtrlCommand::<N>::default(),
                 status: None,
                 task: (Vector5::zeros(), Vector5::zeros(), Vector5::zeros()),
             },
             ctrl,
             model: *model,
-            limits: model.joint_limits(),
+            limits: model.limits_of(),
             p: *p,
             y: y0,
             yd: Vector5::zeros(),
@@ -356,7 +375,7 @@ impl MotionController {
             checked_goal: None,
             refused_goal: None,
             pending_target: None,
-            out: CtrlCommand::default(),
+            out: CtrlCommand::<N>::default(),
             have_out: false,
             status: None,
             clock: clock::StreamClock::START,
@@ -375,8 +394,8 @@ impl MotionController {
     }
 
     /// The command holding `y` at rest at the controller's φz (on a copy), gate-checked.
-    pub(crate) fn rest_command(&self, y: Vector5<f64>) -> Result<CtrlCommand, String> {
-        let mut out = CtrlCommand::default();
+    pub(crate) fn rest_command(&self, y: Vector5<f64>) -> Result<CtrlCommand<N>, String> {
+        let mut out = CtrlCommand::<N>::default();
         let mut probe = self.ctrl.clone();
         probe
             .hold_step(&CtrlSetpoint::at_rest(y), &mut out)
@@ -386,7 +405,9 @@ impl MotionController {
         }
         Ok(out)
     }
+}
 
+impl MotionController {
     /// Start from measured actuator positions θ (hexapod forward kinematics from the
     /// configured initial pose as the guess). Cold path.
     pub fn start_from_theta(
@@ -397,9 +418,28 @@ impl MotionController {
         let (x, _) = model
             .forward(theta_m, &self.p.initial_x, 100, 1e-12)
             .map_err(|e| format!("forward kinematics from measured actuators: {e}"))?;
-        let y = y_of(&x);
+        self.start_at(&x, &SVector::zeros())
+    }
+}
+
+impl ArmMotion {
+    /// Start from measured joint angles q (rad): x0 = FK(q), the IK seeded there. Cold path.
+    pub fn start_from_q(&mut self, q: &Vector6<f64>) -> Result<(), String> {
+        if !q.iter().all(|v| v.is_finite()) {
+            return Err("measured joints not finite".into());
+        }
+        let x = self.model.fk_x(q);
+        self.start_at(&x, q)
+    }
+}
+
+impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
+    /// Hold at rest at the measured pose x (joints seeded with `seed_q`). Cold path.
+    fn start_at(&mut self, x: &Vector6<f64>, seed_q: &SVector<f64, N>) -> Result<(), String> {
+        let y = y_of(x);
         let saved = self.ctrl.clone();
         self.ctrl.reset(x[5], 0.0);
+        self.ctrl.set_seed(seed_q);
         match self.rest_command(y) {
             Ok(out) => {
                 self.out = out;
@@ -457,14 +497,14 @@ impl MotionController {
 
     /// max_i |q̇_i| / q̇_max,i of the last command.
     pub(crate) fn velocity_fraction(&self) -> f64 {
-        (0..NQ)
+        (0..N)
             .map(|i| self.out.qd[i].abs() / self.limits.qd_max[i])
             .fold(0.0, f64::max)
     }
 
     /// max_i |q̈_i| / q̈_max,i of the last command.
     pub(crate) fn accel_fraction(&self) -> f64 {
-        (0..NQ)
+        (0..N)
             .map(|i| self.out.qdd[i].abs() / self.limits.qdd_max[i])
             .fold(0.0, f64::max)
     }
@@ -531,7 +571,7 @@ impl MotionController {
         let sp = CtrlSetpoint { y, yd, ydd };
         self.steps_run += 1;
         self.backup.clone_from(&self.ctrl);
-        let mut out = CtrlCommand::default();
+        let mut out = CtrlCommand::<N>::default();
         let r = if nullspace {
             self.ctrl.step(&sp, &mut out)
         } else {
@@ -616,17 +656,19 @@ impl MotionController {
     pub(crate) fn write(&self, cmd: &mut JointCommand, code: u32) {
         let o = &self.out;
         cmd.played_sequence = self.played;
-        cmd.n_joints = NQ as u32;
+        cmd.n_joints = N as u32;
         cmd.n_actuated = 6;
-        for i in 0..NQ {
+        for i in 0..N {
             cmd.q[i] = o.q[i];
             cmd.qd[i] = o.qd[i];
             cmd.qdd[i] = o.qdd[i];
         }
+        for (i, &a) in K::ACTUATED.iter().enumerate() {
+            cmd.theta[i] = o.q[a];
+            cmd.thetad[i] = o.qd[a];
+            cmd.thetadd[i] = o.qdd[a];
+        }
         for i in 0..6 {
-            cmd.theta[i] = o.q[6 * i + 2];
-            cmd.thetad[i] = o.qd[6 * i + 2];
-            cmd.thetadd[i] = o.qdd[6 * i + 2];
             cmd.x[i] = o.x[i];
         }
         let (h, f) = self
@@ -684,7 +726,7 @@ pub enum InjectedFault {
     ForceGateLookahead(u32),
 }
 
-impl MotionController {
+impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// Task and nullspace motion to rest (a `stop` setpoint, or the loop's controlled stop); a
     /// stop of that kind already running goes on. Pending and blended targets are dropped.
     fn begin_full_stop(&mut self) {
@@ -721,12 +763,12 @@ impl MotionController {
     }
 }
 
-impl CycleController for MotionController {
+impl<K: PointingModel<N>, const N: usize> CycleController for PointingMotion<K, N> {
     fn warm_up(&mut self) {
         // Touch every path once on copies so the loop's first cycles are not cold.
         let mut probe = self.ctrl.clone();
         let sp = CtrlSetpoint::at_rest(self.y);
-        let mut out = CtrlCommand::default();
+        let mut out = CtrlCommand::<N>::default();
         for _ in 0..10 {
             let _ = probe.step(&sp, &mut out);
             let _ = probe.hold_step(&sp, &mut out);

@@ -51,7 +51,7 @@ pub const RUNG_SLOTS: usize = RUNGS + 1;
 /// Internal: the attempt's output was admissible but not safe (look-ahead).
 pub(crate) const LOOKAHEAD_ONLY: u32 = u32::MAX - 1;
 
-impl MotionController {
+impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// The task acceleration of brake rung `rung` from task velocity `v0` (see the module docs).
     fn brake_accel(&self, rung: usize, v0: &Vector5<f64>) -> Vector5<f64> {
         let dt = self.p.controller.dt_s;
@@ -143,7 +143,7 @@ impl MotionController {
             ydd: Vector5::zeros(),
         };
         self.backup.clone_from(&self.ctrl);
-        let mut out = CtrlCommand::default();
+        let mut out = CtrlCommand::<N>::default();
         // Published only if finite everywhere and inside every limit (the continuity bounds are
         // what could not be met); otherwise the previous pose at rest: a velocity step, but
         // finite and inside the limits.
@@ -160,7 +160,7 @@ impl MotionController {
                     .chain(out.xdd.iter())
                     .all(|v| v.is_finite())
                     && self.q_inside(&out.q)
-                    && (0..NQ).all(|i| {
+                    && (0..N).all(|i| {
                         out.qd[i].abs() <= l.qd_max[i] && out.qdd[i].abs() <= l.qdd_max[i]
                     }) =>
             {
@@ -172,8 +172,8 @@ impl MotionController {
             _ => {
                 self.ctrl.clone_from(&self.backup);
                 let x = self.out.x;
-                self.out.qd = Vector36::zeros();
-                self.out.qdd = Vector36::zeros();
+                self.out.qd = SVector::zeros();
+                self.out.qdd = SVector::zeros();
                 self.out.xd = Vector6::zeros();
                 self.out.xdd = Vector6::zeros();
                 (self.y, self.yd, self.ydd) = (y_of(&x), Vector5::zeros(), Vector5::zeros());

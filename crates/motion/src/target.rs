@@ -14,37 +14,12 @@ const FEED_ACCEL_SHARE: f64 = 0.5;
 /// Fastest change of the feed, 1/s.
 const FEED_RATE_MAX: f64 = 20.0;
 
-impl MotionController {
-    /// Whether every joint is inside its position limits at task pose `y` with `phi_z`.
-    pub(crate) fn inside_at(&self, y: &Vector5<f64>, phi_z: f64) -> bool {
-        let lim = &self.model.limits;
-        let passive_free = lim.universal_q_max_rad.is_infinite()
-            && lim.spherical_q_max_rad.is_infinite()
-            && lim.universal_deflection_max_rad.is_infinite()
-            && lim.spherical_deflection_max_rad.is_infinite();
-        let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], phi_z);
-        let l = self.model.leg_lengths_m(&x);
-        if !l
-            .iter()
-            .all(|v| *v >= lim.stroke_min_m && *v <= lim.stroke_max_m)
-        {
-            return false;
-        }
-        passive_free
-            || self
-                .model
-                .ik(&x)
-                .map(|pose| self.q_inside(&pose.q))
-                .unwrap_or(false)
-    }
-
-    /// Whether some φz puts every joint inside its position limits at task pose `y`.
+impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
+    /// Whether some φz puts every joint inside its position limits at task pose `y`
+    /// (`PointingModel::reachable_any_phi_z`: the current φz first, bounded work).
     pub(crate) fn reachable_any_phi_z(&self, y: &Vector5<f64>) -> bool {
-        if self.inside_at(y, self.ctrl.phi_z_rad()) {
-            return true;
-        }
-        let step = std::f64::consts::TAU / PHI_Z_SAMPLES as f64;
-        (0..PHI_Z_SAMPLES).any(|k| self.inside_at(y, -std::f64::consts::PI + k as f64 * step))
+        self.model
+            .reachable_any_phi_z(y, self.ctrl.phi_z_rad(), &self.out.q)
     }
 
     pub(crate) fn start_target(&mut self, goal: Vector5<f64>) {

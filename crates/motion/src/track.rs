@@ -8,7 +8,7 @@ use super::*;
 /// the setpoint itself is not admissible (0 = the continuation with the setpoint's ÿ).
 const TRACK_APPROACH: [f64; 2] = [0.5, 0.0];
 
-impl MotionController {
+impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// A setpoint's task state as sent.
     pub(crate) fn task_of(sp: &TaskSetpoint) -> TaskState {
         (
