@@ -66,7 +66,7 @@ use motiongen_control::trajectory::{MultipointSCurve, SCurveParams};
 use motiongen_kinematics::config::load_robot;
 use motiongen_kinematics::hexapod::HexapodModel;
 use motiongen_kinematics::serial::SerialModel;
-use nalgebra::{Isometry3, Vector3, Vector5, Vector6};
+use nalgebra::{Isometry3, SVector, Vector3, Vector5, Vector6};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -286,6 +286,12 @@ pub const UR5_LAPS: usize = 2;
 /// y ∈ y0 + [−100, 100] mm) with the tool tilted by [`UR5_TILT_RAD`] about x, then y, then −x,
 /// then −y (one per edge; changed at rest at the corners) back to the first corner.
 pub fn ur5_trajectory(model: &SerialModel) -> Result<MultipointSCurve<5>, String> {
+    MultipointSCurve::new(&ur5_waypoints(model, UR5_LAPS), &ur5_scurve_params::<5>()?)
+        .map_err(|e| format!("UR5 trajectory: {e:?}"))
+}
+
+/// The corners of the UR5 path (see [`ur5_trajectory`]) for `laps` laps, from the start pose.
+pub fn ur5_waypoints(model: &SerialModel, laps: usize) -> Vec<Vector5<f64>> {
     let q0 = Vector6::from_row_slice(&UR5_Q0_RAD);
     let x0 = model.fk_x(&q0);
     let y0 = Vector5::new(x0[0], x0[1], x0[2], x0[3], x0[4]);
@@ -305,14 +311,20 @@ pub fn ur5_trajectory(model: &SerialModel) -> Result<MultipointSCurve<5>, String
         corner(-1.0, 1.0, 1.0, 0.0),
     ];
     let mut pts = vec![y0, corner(-1.0, 1.0, 1.0, 0.0)];
-    for _ in 0..UR5_LAPS {
+    for _ in 0..laps {
         pts.extend_from_slice(&lap);
     }
+    pts
+}
+
+/// The UR5 path's S-curve timing on `N` axes: 50 mm/s, 10 °/s (a 6th axis, φz, likewise),
+/// 10 ms acceleration and jerk times, 1 ms samples.
+pub fn ur5_scurve_params<const N: usize>() -> Result<SCurveParams<N>, String> {
     let (v, w) = (0.05, 10.0 * DEG);
-    let params = SCurveParams::new(Vector5::new(v, v, v, w, w), 0.01, 0.01, 1e-3)
+    let vmax = SVector::<f64, N>::from_fn(|i, _| if i < 3 { v } else { w });
+    SCurveParams::new(vmax, 0.01, 0.01, 1e-3)
         .and_then(|p| p.with_dwell_s(1e-3))
-        .map_err(|e| format!("UR5 trajectory parameters: {e:?}"))?;
-    MultipointSCurve::new(&pts, &params).map_err(|e| format!("UR5 trajectory: {e:?}"))
+        .map_err(|e| format!("UR5 trajectory parameters: {e:?}"))
 }
 
 /// Gains of the UR5 run (Sec. 6.1.1, authors' gradient scaling).

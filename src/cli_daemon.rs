@@ -337,7 +337,7 @@ fn status_json(s: &DaemonStatus) -> serde_json::Value {
     })
 }
 
-fn print_status(s: &DaemonStatus, json_out: bool) {
+pub fn print_status(s: &DaemonStatus, json_out: bool) {
     if json_out {
         println!("{}", status_json(s));
         return;
@@ -404,7 +404,7 @@ fn prefix_of(config: Option<&Path>, prefix: Option<&str>) -> Result<String, Stri
     }
 }
 
-fn connect(prefix: &str, wait: Duration) -> Result<Client, String> {
+pub fn connect(prefix: &str, wait: Duration) -> Result<Client, String> {
     connect_as(prefix, wait, true)
 }
 
@@ -601,6 +601,9 @@ pub struct StreamReport {
     pub limit_violations: u64,
     pub max_residual: f64,
     pub sequence_errors: u64,
+    /// Consecutive commands (sequence k, k+1) whose position or velocity step exceeds what
+    /// q̈_max allows over one period (|Δq − q̇·dt| ≤ ½q̈_max·dt², |Δq̇| ≤ q̈_max·dt).
+    pub step_violations: u64,
     pub answer_order_errors: u64,
     pub max_cond_tracking: f64,
     pub final_phi_z_deg: f64,
@@ -611,14 +614,63 @@ pub struct StreamReport {
     pub cond: Vec<f64>,
 }
 
+/// The robot a streaming client checks the daemon's commands against.
+#[derive(Clone, Copy)]
+pub enum CheckedRobot<'a> {
+    /// The 6-UPS hexapod (36 joints; the strokes are prismatic).
+    Hexapod(&'a HexapodModel),
+    /// A 6R arm (6 revolute joints).
+    Arm(&'a motiongen_kinematics::serial::SerialModel),
+}
+
+/// The client's statement of the output invariant (DESIGN.md §6) on every received command:
+/// finite, the robot's joint count, inside the q, q̇, q̈ limits, on the task manifold (|Ψ(q, y)|
+/// reported), and consistent with the previous command where the two are consecutive.
 struct Checker<'a> {
-    model: &'a HexapodModel,
+    robot: CheckedRobot<'a>,
+    n: usize,
     lim: motiongen_kinematics::hexapod::JointLimitArrays<36>,
+    dt_s: f64,
+    prev: Option<JointCommand>,
     last_seq: u64,
     last_answer: u64,
 }
 
-impl Checker<'_> {
+impl<'a> Checker<'a> {
+    fn new(robot: CheckedRobot<'a>, dt_s: f64) -> Self {
+        use motiongen_kinematics::pointing::PointingModel;
+        let (n, lim) = match robot {
+            CheckedRobot::Hexapod(m) => (36, m.joint_limits()),
+            CheckedRobot::Arm(m) => {
+                let l = m.limits_of();
+                let mut lim = motiongen_kinematics::hexapod::JointLimitArrays {
+                    q_min: [0.0; 36],
+                    q_max: [0.0; 36],
+                    qd_max: [0.0; 36],
+                    qdd_max: [0.0; 36],
+                };
+                lim.q_min[..6].copy_from_slice(&l.q_min);
+                lim.q_max[..6].copy_from_slice(&l.q_max);
+                lim.qd_max[..6].copy_from_slice(&l.qd_max);
+                lim.qdd_max[..6].copy_from_slice(&l.qdd_max);
+                (6, lim)
+            }
+        };
+        Self {
+            robot,
+            n,
+            lim,
+            dt_s,
+            prev: None,
+            last_seq: 0,
+            last_answer: 0,
+        }
+    }
+
+    fn prismatic(&self, i: usize) -> bool {
+        matches!(self.robot, CheckedRobot::Hexapod(_)) && i % 6 == 2
+    }
+
     fn check(&mut self, c: &JointCommand, r: &mut StreamReport) {
         r.commands_received += 1;
         if c.sequence <= self.last_seq {
@@ -640,28 +692,54 @@ impl Checker<'_> {
                 );
             }
         }
-        let finite =
-            c.q.iter()
-                .chain(&c.qd)
-                .chain(&c.qdd)
-                .chain(&c.x)
-                .all(|v| v.is_finite());
-        if !finite || c.n_joints != 36 {
+        let n = self.n;
+        let finite = c.q[..n]
+            .iter()
+            .chain(&c.qd[..n])
+            .chain(&c.qdd[..n])
+            .chain(&c.x)
+            .all(|v| v.is_finite());
+        if !finite || c.n_joints as usize != n {
             r.invalid_commands += 1;
+            self.prev = None;
             return;
         }
         let l = &self.lim;
-        let bad = (0..36).any(|i| {
+        let bad = (0..n).any(|i| {
             c.q[i] < l.q_min[i]
                 || c.q[i] > l.q_max[i]
                 || c.qd[i].abs() > l.qd_max[i] * (1.0 + 1e-9)
                 || c.qdd[i].abs() > l.qdd_max[i] * (1.0 + 1e-9)
         });
         r.limit_violations += bad as u64;
-        let q = motiongen_kinematics::hexapod::Vector36::from_column_slice(&c.q);
         let y = Vector5::new(c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]);
-        let res = self.model.psi(&q, &y).amax();
-        r.max_residual = r.max_residual.max(res);
+        let res = match self.robot {
+            CheckedRobot::Hexapod(m) => m
+                .psi(
+                    &motiongen_kinematics::hexapod::Vector36::from_column_slice(&c.q),
+                    &y,
+                )
+                .amax(),
+            CheckedRobot::Arm(m) => m
+                .psi(&nalgebra::Vector6::from_column_slice(&c.q[..6]), &y)
+                .amax(),
+        };
+        r.max_residual = r
+            .max_residual
+            .max(if res.is_nan() { f64::INFINITY } else { res });
+        if let Some(p) = self.prev.filter(|p| p.sequence + 1 == c.sequence) {
+            let (dt, tol) = (self.dt_s, 1.0 + 1e-9);
+            let step_bad = (0..n).any(|i| {
+                let mut d = c.q[i] - p.q[i];
+                if !self.prismatic(i) {
+                    d = d.sin().atan2(d.cos());
+                }
+                (d - p.qd[i] * dt).abs() > 0.5 * l.qdd_max[i] * dt * dt * tol
+                    || (c.qd[i] - p.qd[i]).abs() > l.qdd_max[i] * dt * tol
+            });
+            r.step_violations += step_bad as u64;
+        }
+        self.prev = Some(*c);
     }
 }
 
@@ -681,18 +759,13 @@ fn drain(
 /// `track` at the daemon's period. `progress(t_s, last command)` is called about twice a second.
 pub fn stream_trajectory(
     client: &mut Client,
-    model: &HexapodModel,
+    robot: CheckedRobot,
     traj: &TaskTrajectory,
     dt_s: f64,
     progress: &mut dyn FnMut(f64, &JointCommand, Option<DaemonStatus>),
 ) -> Result<StreamReport, String> {
     let mut r = StreamReport::default();
-    let mut chk = Checker {
-        model,
-        lim: model.joint_limits(),
-        last_seq: 0,
-        last_answer: 0,
-    };
+    let mut chk = Checker::new(robot, dt_s);
     let mut last: Option<JointCommand> = None;
     let period_ns = (dt_s * 1e9).round() as u64;
     let mut seq = 0u64;
@@ -801,19 +874,21 @@ fn report_json(r: &StreamReport) -> serde_json::Value {
     json!({
         "setpoints_sent": r.setpoints_sent, "commands_received": r.commands_received,
         "invalid_commands": r.invalid_commands, "limit_violations": r.limit_violations,
+        "step_violations": r.step_violations,
         "max_residual": r.max_residual, "sequence_errors": r.sequence_errors,
         "answer_order_errors": r.answer_order_errors, "max_cond": r.max_cond_tracking,
         "final_phi_z_deg": r.final_phi_z_deg, "final_cond": r.final_cond, "nonzero_status": r.nonzero_status,
     })
 }
 
-fn print_report(r: &StreamReport) {
+pub fn print_report(r: &StreamReport) {
     println!(
-        "streamed {} setpoints, received {} commands: {} invalid, {} outside a limit, max constraint residual {:.1e}, sequence errors {}, answer-order errors {}, non-ok status {}",
+        "streamed {} setpoints, received {} commands: {} invalid, {} outside a limit, {} steps beyond q-ddot limits, max constraint residual {:.1e}, sequence errors {}, answer-order errors {}, non-ok status {}",
         r.setpoints_sent,
         r.commands_received,
         r.invalid_commands,
         r.limit_violations,
+        r.step_violations,
         r.max_residual,
         r.sequence_errors,
         r.answer_order_errors,
@@ -847,11 +922,17 @@ pub fn stream(
     let prefix = prefix_of(config, prefix)?;
     let mut client = connect(&prefix, Duration::from_secs(5))?;
     let quiet = json_out;
-    let r = stream_trajectory(&mut client, &model, &traj, s.dt_s, &mut |t, c, st| {
-        if !quiet {
-            live_line(t, c, st)
-        }
-    })?;
+    let r = stream_trajectory(
+        &mut client,
+        CheckedRobot::Hexapod(&model),
+        &traj,
+        s.dt_s,
+        &mut |t, c, st| {
+            if !quiet {
+                live_line(t, c, st)
+            }
+        },
+    )?;
     if !quiet {
         eprintln!();
     }
@@ -860,7 +941,7 @@ pub fn stream(
     } else {
         print_report(&r);
     }
-    if r.invalid_commands + r.limit_violations + r.sequence_errors > 0 {
+    if r.invalid_commands + r.limit_violations + r.sequence_errors + r.step_violations > 0 {
         return Err("the daemon sent commands that failed the client's checks".into());
     }
     Ok(())
@@ -868,7 +949,7 @@ pub fn stream(
 
 /// Replace `key = value` inside `[table]` of a TOML text (line-based; the embedded default
 /// config has one key per line).
-fn set_key(text: &str, table: &str, key: &str, value: &str) -> String {
+pub fn set_key(text: &str, table: &str, key: &str, value: &str) -> String {
     let mut out = String::with_capacity(text.len());
     let mut in_table = false;
     for line in text.lines() {
@@ -939,7 +1020,7 @@ fn demo_config(
 
 /// `motiongen run --config cfg_path` as a child process of this binary, stdout piped (its
 /// final status line).
-fn spawn_daemon(cfg_path: &Path) -> Result<std::process::Child, String> {
+pub fn spawn_daemon(cfg_path: &Path) -> Result<std::process::Child, String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     std::process::Command::new(exe)
         .args(["run", "--config"])
@@ -1032,12 +1113,7 @@ fn demo_job(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
             return Err(format!("start refused: result {}", start.result));
         }
         let mut r = StreamReport::default();
-        let mut chk = Checker {
-            model: &model,
-            lim: model.joint_limits(),
-            last_seq: 0,
-            last_answer: 0,
-        };
+        let mut chk = Checker::new(CheckedRobot::Hexapod(&model), path.dt_s);
         let mut last: Option<JointCommand> = None;
         let mut per_seg = vec![0.0f64; n_seg];
         let mut state = JobState::Approaching;
@@ -1165,7 +1241,9 @@ fn demo_job(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         }],
     )?;
     println!("plot: {}", png.display());
-    if r.invalid_commands + r.limit_violations + r.sequence_errors > 0 || !output.status.success() {
+    if r.invalid_commands + r.limit_violations + r.sequence_errors + r.step_violations > 0
+        || !output.status.success()
+    {
         return Err("demo finished with errors (see above)".into());
     }
     Ok(())
@@ -1208,7 +1286,7 @@ fn demo_stream(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         );
         let r = stream_trajectory(
             &mut client,
-            &model,
+            CheckedRobot::Hexapod(&model),
             &traj,
             cfg.motion.controller.dt_s,
             &mut |t, c, s| live_line(t, c, s),
@@ -1249,7 +1327,9 @@ fn demo_stream(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         }],
     )?;
     println!("plot: {}", png.display());
-    if r.invalid_commands + r.limit_violations + r.sequence_errors > 0 || !output.status.success() {
+    if r.invalid_commands + r.limit_violations + r.sequence_errors + r.step_violations > 0
+        || !output.status.success()
+    {
         return Err("demo finished with errors (see above)".into());
     }
     Ok(())

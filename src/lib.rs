@@ -4,10 +4,11 @@
 //!
 //! - The motion layer (setpoint semantics, controlled stops, output gate) is `motiongen-motion`.
 //! - [`app_config`]: the daemon configuration file, `motiongen.toml`.
-//! - [`cli_offline`], [`cli_ik`], [`cli_daemon`]: the subcommands (I/O at the edge).
+//! - [`cli_offline`], [`cli_ik`], [`cli_daemon`], [`cli_arm`]: the subcommands (I/O at the edge).
 //! - [`plot`]: PNG plots.
 
 pub mod app_config;
+pub mod cli_arm;
 pub mod cli_bench;
 pub mod cli_daemon;
 pub mod cli_ik;

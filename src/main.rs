@@ -3,7 +3,7 @@
 //! else is done by motiongen-kinematics / motiongen-control (and the daemon crate for `run`).
 
 use clap::{Parser, Subcommand};
-use motiongen::{cli_bench, cli_daemon, cli_offline, cli_soak};
+use motiongen::{cli_arm, cli_bench, cli_daemon, cli_offline, cli_soak};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -153,8 +153,12 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
-    /// The main demo: daemon on the embedded Sec. 6.2 hexapod + a client streaming the milling path.
+    /// The main demo: daemon on the embedded Sec. 6.2 hexapod running the milling path as a path
+    /// job (`--robot ur5`: the UR5 with a spindle streaming the bezel path of `bench step`).
     Demo {
+        /// Robot: hexapod (the paper's, default) or ur5 (a 6R arm from its URDF).
+        #[arg(long, default_value = "hexapod")]
+        robot: String,
         /// Controller setting of Table 3 (set1..set4, ref).
         #[arg(long, default_value = "set2")]
         setting: String,
@@ -362,11 +366,16 @@ fn main() -> ExitCode {
             json,
         } => cli_daemon::stream(&scenario, config.as_deref(), prefix.as_deref(), json),
         Cmd::Demo {
+            robot,
             setting,
             out,
             rt,
             stream,
-        } => cli_daemon::demo(&setting, &out, rt, stream),
+        } => match robot.as_str() {
+            "hexapod" => cli_daemon::demo(&setting, &out, rt, stream),
+            "ur5" => cli_arm::demo_arm(&out, rt),
+            o => Err(format!("--robot: expected hexapod or ur5, got '{o}'")),
+        },
         Cmd::Bench { what } => match what {
             BenchCmd::Step { json } => cli_bench::bench_step(json),
             BenchCmd::Worst { reps, json } => cli_daemon::bench_worst(reps, json),

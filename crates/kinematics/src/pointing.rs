@@ -152,7 +152,13 @@ impl PointingModel<HEX_NQ> for HexapodModel {
         self.joint_limits()
     }
     fn residual_amax(&self, q: &SVector<f64, HEX_NQ>, x: &Vector6<f64>) -> f64 {
-        self.phi(q, x).amax()
+        // Not bare `amax()`: it skips a NaN unless it is the last component.
+        let r = self.phi(q, x);
+        if r.iter().any(|v| v.is_nan()) {
+            f64::INFINITY
+        } else {
+            r.amax()
+        }
     }
     fn check(&self) -> Result<(), &'static str> {
         self.validate()
@@ -263,7 +269,8 @@ impl SerialModel {
             return Err(KinError::GimbalLock);
         }
         let mut q = *seed;
-        for _ in 0..=max_iter {
+        // At most `max_iter` Newton steps; the residual after the last one is checked below.
+        for _ in 0..max_iter {
             let r = self.phi(&q, x);
             if !r.iter().all(|v| v.is_finite()) {
                 return Err(KinError::NonFinite);
@@ -276,7 +283,11 @@ impl SerialModel {
             let scale = (ARM_IK_MAX_STEP_RAD / dq.amax()).min(1.0);
             q -= dq * scale;
         }
-        if self.phi(&q, x).amax() > ARM_IK_ACCEPT {
+        let r = self.phi(&q, x);
+        if !r.iter().all(|v| v.is_finite()) {
+            return Err(KinError::NonFinite);
+        }
+        if r.amax() > ARM_IK_ACCEPT {
             return Err(KinError::NoConvergence);
         }
         let jx = self.jacobian_x(&q).map_err(|_| KinError::GimbalLock)?;
@@ -353,11 +364,12 @@ impl PointingModel<N_JOINTS> for SerialModel {
         }
     }
     fn residual_amax(&self, q: &Vector6<f64>, x: &Vector6<f64>) -> f64 {
-        let r = self.phi(q, x).amax();
-        if r.is_nan() {
+        // Not `amax().is_nan()`: nalgebra's amax skips a NaN unless it is the last component.
+        let r = self.phi(q, x);
+        if r.iter().any(|v| v.is_nan()) {
             f64::INFINITY
         } else {
-            r
+            r.amax()
         }
     }
     fn check(&self) -> Result<(), &'static str> {

@@ -2,6 +2,8 @@
 //! kind of invalid file is refused with the right line, field and message. URDF import in
 //! [`urdf`] (one test binary for both).
 
+#[path = "config_robots/pointing.rs"]
+mod pointing;
 #[path = "config_robots/urdf.rs"]
 mod urdf;
 

@@ -1,0 +1,290 @@
+//! `motiongen demo --robot ur5`: a 6R arm through the real daemon. The UR5 of
+//! `config/robots/ur5_spindle.toml` (loaded from `ur5.urdf`, a tilted spindle as the tool)
+//! streams the bezel-shaped path of `bench step` (two laps of a 250 mm × 200 mm rectangle with
+//! the tool tilted along each edge, ≈ 66 s); every received command is checked as the hexapod
+//! demo checks them (finite, limits, task manifold, consecutive steps within q̈_max), and the
+//! run is set beside the offline simulation of the same stream by the same motion layer, with
+//! and without the nullspace motion — where the redundancy helps the arm. Cold path only: I/O,
+//! files, a child process.
+
+use crate::app_config::{self, AppConfig, DaemonModel};
+use crate::cli_bench::UR5_LAPS;
+use crate::cli_daemon::{
+    connect, print_report, print_status, set_key, spawn_daemon, stream_trajectory, CheckedRobot,
+};
+use crate::cli_offline::CliResult;
+use motiongen_control::scenario::TaskTrajectory;
+use motiongen_daemon::{CycleController, CycleInfo};
+use motiongen_ipc::messages::{JointCommand, SetpointMode, TaskSetpoint};
+use motiongen_kinematics::criteria::cond6;
+use motiongen_kinematics::serial::SerialModel;
+use motiongen_motion::{ArmMotion, MotionParams};
+use nalgebra::Vector6;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+/// The arm's daemon configuration, embedded (`config/motiongen_ur5.toml`).
+pub const UR5_CONFIG: &str = include_str!("../config/motiongen_ur5.toml");
+/// The arm's robot file, embedded (`config/robots/ur5_spindle.toml`).
+pub const UR5_ROBOT: &str = include_str!("../config/robots/ur5_spindle.toml");
+/// The URDF it loads, embedded (`config/robots/ur5.urdf`).
+pub const UR5_URDF: &str = include_str!("../config/robots/ur5.urdf");
+
+/// The arm's config in a fresh folder (robot file and URDF beside it) for `prefix`, RT requests
+/// off unless `keep_rt`; `extra` (table, key, value) on top. Returns (folder, config path).
+pub fn write_arm_config(
+    dir: &Path,
+    prefix: &str,
+    keep_rt: bool,
+    extra: &[(&str, &str, &str)],
+) -> Result<PathBuf, String> {
+    std::fs::create_dir_all(dir.join("robots")).map_err(|e| e.to_string())?;
+    std::fs::write(dir.join("robots/ur5_spindle.toml"), UR5_ROBOT).map_err(|e| e.to_string())?;
+    std::fs::write(dir.join("robots/ur5.urdf"), UR5_URDF).map_err(|e| e.to_string())?;
+    let mut text = UR5_CONFIG.to_string();
+    text = set_key(&text, "service", "prefix", &format!("\"{prefix}\""));
+    if !keep_rt {
+        for k in ["loop_priority", "publisher_priority"] {
+            text = set_key(&text, "rt", k, "0");
+        }
+        text = set_key(&text, "rt", "mlockall", "false");
+        text = set_key(&text, "rt", "loop_cpus", "[]");
+    }
+    for (t, k, v) in extra {
+        text = set_key(&text, t, k, v);
+    }
+    let p = dir.join("motiongen.toml");
+    std::fs::write(&p, text).map_err(|e| e.to_string())?;
+    Ok(p)
+}
+
+/// Acceleration time of the streamed UR5 path, s: its 50 mm/s and 10 °/s are reached at
+/// 0.5 m/s² and 100 °/s², inside `config/motiongen_ur5.toml`'s task limits (1 m/s², 200 °/s²;
+/// the daemon refuses a stream beyond them). `bench step` times the controller alone on a
+/// 10 ms version of the path (5 m/s²).
+pub const UR5_STREAM_T_ACC_S: f64 = 0.1;
+/// Jerk time of the streamed UR5 path, s.
+pub const UR5_STREAM_T_JERK_S: f64 = 0.05;
+
+/// The UR5 path of `laps` laps as a streamed task trajectory (`motiongen demo --robot ur5`, the
+/// arm's e2e test): the corners of [`crate::cli_bench::ur5_trajectory`] at its speeds with
+/// [`UR5_STREAM_T_ACC_S`] and [`UR5_STREAM_T_JERK_S`]; φz (not part of the task) held at the
+/// start's.
+pub fn ur5_task_trajectory(model: &SerialModel, laps: usize) -> Result<TaskTrajectory, String> {
+    use motiongen_control::trajectory::{MultipointSCurve, SCurveParams};
+    let phi_z0 = model.fk_x(&Vector6::from_row_slice(&crate::cli_bench::UR5_Q0_RAD))[5];
+    let pts: Vec<Vector6<f64>> = crate::cli_bench::ur5_waypoints(model, laps)
+        .iter()
+        .map(|y| Vector6::new(y[0], y[1], y[2], y[3], y[4], phi_z0))
+        .collect();
+    let v = crate::cli_bench::ur5_scurve_params::<6>()?
+        .limits()
+        .v_max()
+        .to_owned();
+    let params = SCurveParams::new(v, UR5_STREAM_T_ACC_S, UR5_STREAM_T_JERK_S, 1e-3)
+        .and_then(|p| p.with_dwell_s(1e-3))
+        .map_err(|e| format!("UR5 trajectory parameters: {e:?}"))?;
+    let traj =
+        MultipointSCurve::new(&pts, &params).map_err(|e| format!("UR5 trajectory: {e:?}"))?;
+    Ok(TaskTrajectory::Multipoint(Box::new(traj)))
+}
+
+/// An arm config's model and start joints.
+pub fn arm_of(cfg: &AppConfig) -> Result<(SerialModel, Vector6<f64>), String> {
+    match cfg.model {
+        DaemonModel::Arm { model, q0_rad } => Ok((model, q0_rad)),
+        DaemonModel::Hexapod(_) => Err(format!("{}: not an arm config", cfg.path.display())),
+    }
+}
+
+/// What the offline simulation of a stream gives (one entry per 10 ms).
+#[derive(Debug, Default, Clone)]
+pub struct ArmRun {
+    /// Time, s.
+    pub t_s: Vec<f64>,
+    /// φz, deg.
+    pub phi_z_deg: Vec<f64>,
+    /// cond(J_x) of the command.
+    pub cond: Vec<f64>,
+    /// Largest cond(J_x) over every command.
+    pub cond_max: f64,
+    /// Mean cond(J_x) over every command.
+    pub cond_mean: f64,
+    /// The last command.
+    pub last: Option<JointCommand>,
+    /// Commands whose status was not ok (0), degraded (20) or holding (21).
+    pub non_ok: u64,
+}
+
+/// The stream of `traj` (one `track` setpoint per period from its start, which must be the
+/// arm's start pose) through the arm's motion layer in this process, as the daemon's loop calls
+/// it; the nullspace motion on or off.
+pub fn simulate_arm_stream(
+    model: &SerialModel,
+    q0: &Vector6<f64>,
+    params: &MotionParams,
+    traj: &TaskTrajectory,
+    redundancy: bool,
+) -> Result<ArmRun, String> {
+    let mut p = *params;
+    p.controller.redundancy_enabled = redundancy;
+    let mut ctl = ArmMotion::new_seeded(model, &p, q0)?;
+    let dt = p.controller.dt_s;
+    let period_ns = (dt * 1e9).round() as u64;
+    let n = (traj.duration_s() / dt).round() as u64 + 1;
+    let mut cmd = JointCommand::EMPTY;
+    let mut run = ArmRun::default();
+    let mut sum = 0.0;
+    for k in 0..n {
+        let t = k as f64 * dt;
+        let (sp, _) = traj.sample(t);
+        let msg = TaskSetpoint::new(
+            k + 1,
+            0,
+            SetpointMode::Track,
+            sp.y.into(),
+            sp.yd.into(),
+            sp.ydd.into(),
+        );
+        let info = CycleInfo {
+            cycle: k,
+            release_ns: k * period_ns,
+            period_ns,
+        };
+        let code = ctl.step(Some(&msg), &info, &mut cmd);
+        if !matches!(code, 0 | 20 | 21) {
+            run.non_ok += 1;
+        }
+        let q = Vector6::from_column_slice(&cmd.q[..6]);
+        let c = model
+            .jacobian_x(&q)
+            .map(|j| cond6(&j))
+            .unwrap_or(f64::INFINITY);
+        run.cond_max = run.cond_max.max(c);
+        sum += c;
+        if k % 10 == 0 {
+            run.t_s.push(t);
+            run.phi_z_deg.push(cmd.x[5] / DEG);
+            run.cond.push(c);
+        }
+    }
+    run.cond_mean = sum / n as f64;
+    run.last = Some(cmd);
+    Ok(run)
+}
+
+/// `motiongen demo --robot ur5` (see the module docs).
+pub fn demo_arm(out_dir: &Path, keep_rt: bool) -> CliResult {
+    let dir = std::env::temp_dir().join(format!("motiongen-demo-ur5-{}", std::process::id()));
+    let prefix = format!("motiongen/demo-ur5-{}", std::process::id());
+    let cfg_path = write_arm_config(
+        &dir,
+        &prefix,
+        keep_rt,
+        &[
+            ("telemetry", "status_rate_hz", "50.0"),
+            ("logging", "level", "\"warn\""),
+        ],
+    )?;
+    let cfg = app_config::load(&cfg_path)?;
+    let (model, q0) = arm_of(&cfg)?;
+    let traj = ur5_task_trajectory(&model, UR5_LAPS)?;
+    let c = &cfg.motion.controller;
+    println!(
+        "motiongen demo --robot ur5: {} (URDF, tilted spindle), bezel path of `bench step` ({:.1} s, {} laps), K_p {}, K_d {}, K_v {}, service '{}'",
+        cfg.robot.name,
+        traj.duration_s(),
+        UR5_LAPS,
+        c.k_p,
+        c.k_d,
+        c.k_v,
+        prefix
+    );
+    let child = spawn_daemon(&cfg_path)?;
+    let result = (|| {
+        let mut client = connect(&prefix, Duration::from_secs(10))?;
+        let info = client
+            .robot_info(Duration::from_secs(2))
+            .map_err(|e| format!("robot info: {e}"))?;
+        println!(
+            "daemon running (pid {}), robot info: kind {} (6R arm), {} joints, {} actuated; streaming at 1 kHz ...",
+            child.id(),
+            info.kind,
+            info.n_joints,
+            info.n_actuated
+        );
+        let r = stream_trajectory(
+            &mut client,
+            CheckedRobot::Arm(&model),
+            &traj,
+            c.dt_s,
+            &mut |t, cmd, _| {
+                eprint!(
+                    "\r  t {t:6.2} s  phi_z {:8.2} deg  cond {:7.2}  status {}   ",
+                    cmd.x[5] / DEG,
+                    cmd.h,
+                    cmd.status
+                )
+            },
+        )?;
+        eprintln!();
+        let status = client.latest_status();
+        Ok::<_, String>((r, status))
+    })();
+    // SAFETY: kill(2) on our own child's pid (SIGTERM: controlled stop and exit).
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let output = child.wait_with_output().map_err(|e| e.to_string())?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let (r, status) = result?;
+    print_report(&r);
+    if let Some(s) = status {
+        print_status(&s, false);
+    }
+    println!(
+        "daemon exit: {} — final status:\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout).trim_end()
+    );
+    let on = simulate_arm_stream(&model, &q0, &cfg.motion, &traj, true)?;
+    let off = simulate_arm_stream(&model, &q0, &cfg.motion, &traj, false)?;
+    println!(
+        "cond(J_x) on the path: daemon max {:.2}; offline with the nullspace motion max {:.2} / mean {:.2}, phi_z held max {:.2} / mean {:.2}; final phi_z daemon {:.2} deg, offline {:.2} deg",
+        r.max_cond_tracking,
+        on.cond_max,
+        on.cond_mean,
+        off.cond_max,
+        off.cond_mean,
+        r.final_phi_z_deg,
+        on.last.map_or(f64::NAN, |c| c.x[5] / DEG)
+    );
+    std::fs::create_dir_all(out_dir).map_err(|e| e.to_string())?;
+    let png: PathBuf = out_dir.join("demo_ur5.png");
+    crate::plot::plot_time_series(
+        &png,
+        "motiongen demo --robot ur5: UR5 with a tilted spindle, bezel path",
+        &[
+            crate::plot::RunSeries {
+                name: "daemon (nullspace motion)".into(),
+                t_s: r.t_s.clone(),
+                phi_z_deg: r.phi_z_deg.clone(),
+                cond: r.cond.clone(),
+            },
+            crate::plot::RunSeries {
+                name: "offline, phi_z held".into(),
+                t_s: off.t_s.clone(),
+                phi_z_deg: off.phi_z_deg.clone(),
+                cond: off.cond.clone(),
+            },
+        ],
+    )?;
+    println!("plot: {}", png.display());
+    let bad = r.invalid_commands + r.limit_violations + r.sequence_errors + r.step_violations;
+    if bad > 0 || r.max_residual > 1e-9 || !output.status.success() {
+        return Err("demo finished with errors (see above)".into());
+    }
+    Ok(())
+}
