@@ -114,19 +114,29 @@ pub struct ArmRun {
     pub cond_mean: f64,
     /// The last command.
     pub last: Option<JointCommand>,
-    /// Commands whose status was not ok (0), degraded (20) or holding (21).
+    /// The first command that played the stream's last sample (`played_sequence`).
+    pub at_end: Option<JointCommand>,
+    /// Commands whose status was not ok (0), stopping (20) or holding (21).
     pub non_ok: u64,
+    /// Time and status of the first such command (the path not followed from there).
+    pub first_not_ok: Option<(f64, u32)>,
+    /// Largest cond(J_x) before that command (over every command if none).
+    pub cond_max_followed: f64,
 }
 
 /// The stream of `traj` (one `track` setpoint per period from its start, which must be the
 /// arm's start pose) through the arm's motion layer in this process, as the daemon's loop calls
-/// it; the nullspace motion on or off.
+/// it: first `approach_cycles` periods of a `target` setpoint at the path's start (what a
+/// client's approach gives the daemon; the nullspace motion runs meanwhile), then the stream,
+/// then `stream_delay` + 10 periods without a setpoint (a delayed stream plays out). The
+/// nullspace motion on or off. Returned times count from the stream's first sample.
 pub fn simulate_arm_stream(
     model: &SerialModel,
     q0: &Vector6<f64>,
     params: &MotionParams,
     traj: &TaskTrajectory,
     redundancy: bool,
+    approach_cycles: u64,
 ) -> Result<ArmRun, String> {
     let mut p = *params;
     p.controller.redundancy_enabled = redundancy;
@@ -134,28 +144,53 @@ pub fn simulate_arm_stream(
     let dt = p.controller.dt_s;
     let period_ns = (dt * 1e9).round() as u64;
     let n = (traj.duration_s() / dt).round() as u64 + 1;
+    let total = n + u64::from(p.stream_delay_samples) + 10;
     let mut cmd = JointCommand::EMPTY;
-    let mut run = ArmRun::default();
-    let mut sum = 0.0;
-    for k in 0..n {
-        let t = k as f64 * dt;
-        let (sp, _) = traj.sample(t);
-        let msg = TaskSetpoint::new(
+    let (start, _) = traj.sample(0.0);
+    for k in 0..approach_cycles {
+        let sp = TaskSetpoint::new(
             k + 1,
             0,
-            SetpointMode::Track,
-            sp.y.into(),
-            sp.yd.into(),
-            sp.ydd.into(),
+            SetpointMode::Target,
+            start.y.into(),
+            [0.0; 5],
+            [0.0; 5],
         );
         let info = CycleInfo {
             cycle: k,
             release_ns: k * period_ns,
             period_ns,
         };
-        let code = ctl.step(Some(&msg), &info, &mut cmd);
+        ctl.step(Some(&sp), &info, &mut cmd);
+    }
+    let mut run = ArmRun::default();
+    let mut sum = 0.0;
+    for k in 0..total {
+        let t = k as f64 * dt;
+        let msg = (k < n).then(|| {
+            let (sp, _) = traj.sample(t);
+            TaskSetpoint::new(
+                approach_cycles + k + 1,
+                0,
+                SetpointMode::Track,
+                sp.y.into(),
+                sp.yd.into(),
+                sp.ydd.into(),
+            )
+        });
+        let c = approach_cycles + k;
+        let info = CycleInfo {
+            cycle: c,
+            release_ns: c * period_ns,
+            period_ns,
+        };
+        let code = ctl.step(msg.as_ref(), &info, &mut cmd);
+        if cmd.played_sequence == approach_cycles + n && run.at_end.is_none() {
+            run.at_end = Some(cmd);
+        }
         if !matches!(code, 0 | 20 | 21) {
             run.non_ok += 1;
+            run.first_not_ok.get_or_insert((t, code));
         }
         let q = Vector6::from_column_slice(&cmd.q[..6]);
         let c = model
@@ -163,6 +198,9 @@ pub fn simulate_arm_stream(
             .map(|j| cond6(&j))
             .unwrap_or(f64::INFINITY);
         run.cond_max = run.cond_max.max(c);
+        if run.first_not_ok.is_none() {
+            run.cond_max_followed = run.cond_max_followed.max(c);
+        }
         sum += c;
         if k % 10 == 0 {
             run.t_s.push(t);
@@ -170,7 +208,7 @@ pub fn simulate_arm_stream(
             run.cond.push(c);
         }
     }
-    run.cond_mean = sum / n as f64;
+    run.cond_mean = sum / total as f64;
     run.last = Some(cmd);
     Ok(run)
 }
@@ -249,15 +287,26 @@ pub fn demo_arm(out_dir: &Path, keep_rt: bool) -> CliResult {
         output.status,
         String::from_utf8_lossy(&output.stdout).trim_end()
     );
-    let on = simulate_arm_stream(&model, &q0, &cfg.motion, &traj, true)?;
-    let off = simulate_arm_stream(&model, &q0, &cfg.motion, &traj, false)?;
+    let on = simulate_arm_stream(&model, &q0, &cfg.motion, &traj, true, 0)?;
+    let off = simulate_arm_stream(&model, &q0, &cfg.motion, &traj, false, 0)?;
+    let followed = |a: &ArmRun| match a.first_not_ok {
+        None => "follows every sample".to_string(),
+        Some((t, code)) => format!(
+            "leaves the path at t = {t:.2} s (status {code}; {} commands not ok)",
+            a.non_ok
+        ),
+    };
     println!(
-        "cond(J_x) on the path: daemon max {:.2}; offline with the nullspace motion max {:.2} / mean {:.2}, phi_z held max {:.2} / mean {:.2}; final phi_z daemon {:.2} deg, offline {:.2} deg",
-        r.max_cond_tracking,
+        "offline, same stream, same motion layer: with the nullspace motion cond(J_x) max {:.2} / mean {:.2}, {}; with phi_z held max {:.2} (while on the path), {}",
         on.cond_max,
         on.cond_mean,
-        off.cond_max,
-        off.cond_mean,
+        followed(&on),
+        off.cond_max_followed,
+        followed(&off),
+    );
+    println!(
+        "daemon: max cond {:.2}, final phi_z {:.2} deg (offline {:.2} deg)",
+        r.max_cond_tracking,
         r.final_phi_z_deg,
         on.last.map_or(f64::NAN, |c| c.x[5] / DEG)
     );

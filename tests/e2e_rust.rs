@@ -17,7 +17,12 @@
 //!   SIGKILLed and a third connecting at once, a restarted daemon refusing an old stream (7).
 //! - `jobs::path_jobs_through_the_real_daemon_from_the_rust_client`: path jobs (ABI 5) —
 //!   refusals by name without motion, feed 50 %, pause/resume, restart and abort.
+//! - `arm::an_arm_streams_its_path_through_the_real_daemon`: a 6R arm (the UR5 of its URDF with
+//!   a spindle) streamed one lap of its path; every command checked by the stranger's rules and
+//!   the arm's FK, on the client's path, ending where the offline simulation ends.
 
+#[path = "e2e_rust/arm.rs"]
+mod arm;
 mod common;
 #[path = "e2e_rust/jobs.rs"]
 mod jobs;
@@ -40,7 +45,7 @@ fn exclusive() -> std::sync::RwLockWriteGuard<'static, ()> {
     SERIAL.write().unwrap_or_else(|e| e.into_inner())
 }
 
-fn shared() -> std::sync::RwLockReadGuard<'static, ()> {
+pub(crate) fn shared() -> std::sync::RwLockReadGuard<'static, ()> {
     SERIAL.read().unwrap_or_else(|e| e.into_inner())
 }
 

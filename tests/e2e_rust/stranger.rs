@@ -15,18 +15,18 @@ use motiongen_daemon::clock::{monotonic_ns, sleep_until_ns};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// What a stranger checks on every command, from `RobotInfo` alone.
-struct StrangerCheck {
+/// What a stranger checks on every command, from `RobotInfo` alone (also the arm's e2e test).
+pub struct StrangerCheck {
     info: RobotInfo,
     dt: f64,
     last: Option<JointCommand>,
-    commands: u64,
-    problems: Vec<String>,
-    by_status: std::collections::BTreeMap<u32, u64>,
+    pub commands: u64,
+    pub problems: Vec<String>,
+    pub by_status: std::collections::BTreeMap<u32, u64>,
 }
 
 impl StrangerCheck {
-    fn new(info: RobotInfo) -> Self {
+    pub fn new(info: RobotInfo) -> Self {
         Self {
             info,
             dt: info.period_ns as f64 * 1e-9,
@@ -44,7 +44,7 @@ impl StrangerCheck {
         }
     }
 
-    fn check(&mut self, c: &JointCommand) {
+    pub fn check(&mut self, c: &JointCommand) {
         self.commands += 1;
         *self.by_status.entry(c.status).or_default() += 1;
         let i = self.info;
