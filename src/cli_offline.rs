@@ -138,9 +138,8 @@ pub fn check(robot: Option<&Path>, config: Option<&Path>) -> CliResult {
 pub fn sweep(
     robot: &Path,
     pose: &str,
-    from: f64,
-    to: f64,
-    step: f64,
+    (from, to, step): (f64, f64, f64),
+    q0: Option<&str>,
     out: Option<&Path>,
     json_out: bool,
 ) -> CliResult {
@@ -148,13 +147,33 @@ pub fn sweep(
         return Err("sweep: need --to > --from and --step > 0".into());
     }
     let spec = load(robot)?;
-    let m = hexapod(&spec, robot)?;
     let y = parse_task_pose(pose)?;
-    let sw = analysis::sweep(&m, &y, from, to, step);
+    let (sw, arm) = match &spec.model {
+        RobotModel::Hexapod(m) => (analysis::sweep(m, &y, from, to, step), false),
+        RobotModel::Serial(m) => {
+            let q0 = q0.ok_or_else(|| {
+                format!(
+                    "{}: a serial arm's sweep needs --q0 q1,..,q6 (rad): the IK branch to follow",
+                    robot.display()
+                )
+            })?;
+            let q0 = Vector6::from_column_slice(&parse_list(q0, 6, "--q0")?);
+            (analysis::sweep_arm(m, &y, &q0, from, to, step), true)
+        }
+    };
+    let (values, limits_what) = if arm {
+        (&sw.joints_rad, "joint limits")
+    } else {
+        (&sw.leg_lengths_m, "stroke limits")
+    };
     if let Some(p) = out {
-        let mut s = String::from("phi_z_deg,cond,within_limits,l1_m,l2_m,l3_m,l4_m,l5_m,l6_m\n");
+        let mut s = if arm {
+            String::from("phi_z_deg,cond,within_limits,q1_rad,q2_rad,q3_rad,q4_rad,q5_rad,q6_rad\n")
+        } else {
+            String::from("phi_z_deg,cond,within_limits,l1_m,l2_m,l3_m,l4_m,l5_m,l6_m\n")
+        };
         for k in 0..sw.phi_z_deg.len() {
-            let l = sw.leg_lengths_m[k];
+            let l = values[k];
             let _ = writeln!(
                 s,
                 "{:.6},{:.9e},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
@@ -187,9 +206,11 @@ pub fn sweep(
         .iter()
         .position(|p| p.abs() < 0.5 * step)
         .map(|k| sw.cond[k]);
+    let matrix = if arm { "J_x" } else { "J_x^-1" };
     println!(
-        "sweep of h = cond(J_x^-1) over phi_z in [{from}, {to}] deg, step {step} deg ({} samples)",
-        sw.phi_z_deg.len()
+        "sweep of h = cond({matrix}) over phi_z in [{from}, {to}] deg, step {step} deg ({} samples{})",
+        sw.phi_z_deg.len(),
+        if arm { ", on the IK branch of --q0" } else { "" }
     );
     if let Some(h) = at0 {
         println!("  cond at phi_z = 0:        {h:.1}");
@@ -219,21 +240,35 @@ pub fn sweep(
             mn.phi_z_deg, mn.cond
         );
     }
-    println!("  type-II singularities (sign change of det J_x^-1):");
+    let kind = if arm {
+        "singularities"
+    } else {
+        "type-II singularities"
+    };
+    println!("  {kind} (sign change of det {matrix}):");
     for s in &sw.singularities_deg {
         println!("    phi_z = {s:8.2} deg");
     }
     let bad = sw.within_limits.iter().filter(|ok| !**ok).count();
-    let (lmin, lmax) = sw
-        .leg_lengths_m
+    let (lmin, lmax) = values
         .iter()
         .flatten()
-        .fold((f64::MAX, 0.0f64), |a, l| (a.0.min(*l), a.1.max(*l)));
-    println!(
-        "  leg lengths {:.1}..{:.1} mm; samples outside the stroke limits: {bad}",
-        lmin * 1e3,
-        lmax * 1e3
-    );
+        .filter(|v| v.is_finite())
+        .fold((f64::MAX, f64::MIN), |a, l| (a.0.min(*l), a.1.max(*l)));
+    if arm {
+        let failed = sw.cond.iter().filter(|c| !c.is_finite()).count();
+        println!(
+            "  joints {:.1}..{:.1} deg; IK failed at {failed} samples; samples outside the {limits_what}: {bad}",
+            lmin.to_degrees(),
+            lmax.to_degrees()
+        );
+    } else {
+        println!(
+            "  leg lengths {:.1}..{:.1} mm; samples outside the {limits_what}: {bad}",
+            lmin * 1e3,
+            lmax * 1e3
+        );
+    }
     Ok(())
 }
 
@@ -322,8 +357,15 @@ pub fn kin(robot: &Path, q: Option<&str>, pose: Option<&str>, json_out: bool) ->
     Ok(())
 }
 
-pub fn ik(robot: &Path, pose: &str, phi_z_start: f64, method: &str, json_out: bool) -> CliResult {
-    crate::cli_ik::ik(robot, pose, phi_z_start, method, json_out)
+pub fn ik(
+    robot: &Path,
+    pose: &str,
+    phi_z_start: f64,
+    q0: Option<&str>,
+    method: &str,
+    json_out: bool,
+) -> CliResult {
+    crate::cli_ik::ik(robot, pose, phi_z_start, q0, method, json_out)
 }
 
 /// Load a scenario file and its robot (path relative to the scenario).

@@ -31,7 +31,8 @@ enum Cmd {
         #[arg(long)]
         config: Option<PathBuf>,
     },
-    /// Evaluate h = cond(J_x^-1) over phi_z at a task pose: minima, singularities, limits.
+    /// Evaluate h = cond(J_x^-1) over phi_z at a task pose: minima, singularities, limits (arms:
+    /// on the IK branch of --q0).
     Sweep {
         /// Robot model file.
         #[arg(long)]
@@ -48,6 +49,9 @@ enum Cmd {
         /// Step, deg.
         #[arg(long, default_value_t = 0.1)]
         step: f64,
+        /// Start joints q1,..,q6 in rad (serial arms: the IK branch the sweep follows).
+        #[arg(long, allow_hyphen_values = true)]
+        q0: Option<String>,
         /// Write every sample as CSV.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -81,6 +85,9 @@ enum Cmd {
         /// Start value of phi_z, deg.
         #[arg(long, allow_hyphen_values = true, default_value_t = 0.0)]
         phi_z_start: f64,
+        /// Start joints q1,..,q6 in rad (serial arms: the IK branch to stay on).
+        #[arg(long, allow_hyphen_values = true)]
+        q0: Option<String>,
         /// newton (phi_z quotient, eq. 16/28) | newton-general (per joint, eq. 9/27) | search.
         #[arg(long, default_value = "newton")]
         method: String,
@@ -306,9 +313,17 @@ fn main() -> ExitCode {
             from,
             to,
             step,
+            q0,
             out,
             json,
-        } => cli_offline::sweep(&robot, &pose, from, to, step, out.as_deref(), json),
+        } => cli_offline::sweep(
+            &robot,
+            &pose,
+            (from, to, step),
+            q0.as_deref(),
+            out.as_deref(),
+            json,
+        ),
         Cmd::Kin {
             robot,
             q,
@@ -319,9 +334,10 @@ fn main() -> ExitCode {
             robot,
             pose,
             phi_z_start,
+            q0,
             method,
             json,
-        } => cli_offline::ik(&robot, &pose, phi_z_start, &method, json),
+        } => cli_offline::ik(&robot, &pose, phi_z_start, q0.as_deref(), &method, json),
         Cmd::Simulate {
             scenario,
             setting,

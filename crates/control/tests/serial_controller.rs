@@ -534,3 +534,79 @@ fn analytic_gradient_matches_quotient_and_central_difference() {
     );
     assert!(steep < n / 10);
 }
+
+/// `motiongen sweep` / `ik` for arms (`analysis::sweep_arm`, `optimize_arm_phi_z`): the sweep
+/// follows the seed's IK branch (every sample on the task, joints continuous), its minima are
+/// stationary points of h (central difference of an independent IK + SVD), and the φz optimum
+/// from a start far from it is the sweep's nearest minimum with the task error zero.
+#[test]
+fn arm_sweep_and_phi_z_optimum_agree_with_finite_differences() {
+    use motiongen_control::analysis::{optimize_arm_phi_z, sweep_arm};
+    let m = ur5_angled_tool();
+    let q0 = q_start();
+    let x0 = m.fk_x(&q0);
+    let y = task_of(&x0);
+    let sw = sweep_arm(&m, &y, &q0, -180.0, 180.0, 1.0);
+    assert_eq!(sw.cond.len(), 361);
+    assert!(sw.cond.iter().all(|c| c.is_finite()), "IK failed somewhere");
+    for k in 0..361 {
+        let q = Vector6::from_row_slice(&sw.joints_rad[k]);
+        let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], sw.phi_z_deg[k].to_radians());
+        assert!(m.phi(&q, &x).amax() < 1e-11, "sample {k} off the task");
+        assert!((cond6(&m.jacobian_x(&q).unwrap()) - sw.cond[k]).abs() < 1e-9 * sw.cond[k]);
+        if k > 0 {
+            let p = Vector6::from_row_slice(&sw.joints_rad[k - 1]);
+            assert!((q - p).amax() < 0.3, "sample {k}: the branch changed");
+        }
+    }
+    assert!(!sw.minima.is_empty());
+    // h at φz from the IK seeded with the sweep's nearest sample.
+    let h_at = |phi_deg: f64| {
+        let k = sw
+            .phi_z_deg
+            .iter()
+            .position(|p| (p - phi_deg).abs() <= 0.5)
+            .unwrap();
+        let seed = Vector6::from_row_slice(&sw.joints_rad[k]);
+        let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], phi_deg.to_radians());
+        cond6(&m.ik_seeded(&x, &seed, 30).unwrap().jx)
+    };
+    for mn in &sw.minima {
+        let e = 1e-3;
+        let d = (h_at(mn.phi_z_deg + e) - h_at(mn.phi_z_deg - e)) / (2.0 * e);
+        assert!(
+            d.abs() < 1e-3,
+            "minimum at {} deg: dh/dphi {d}",
+            mn.phi_z_deg
+        );
+        assert!((h_at(mn.phi_z_deg) - mn.cond).abs() < 1e-9 * mn.cond);
+    }
+    let start = x0[5];
+    let r = optimize_arm_phi_z(&m, &y, &q0, start, 50).unwrap();
+    assert!(r.converged, "{r:?}");
+    assert!(r.residual < 1e-12);
+    assert!(r.h < cond6(&m.jacobian_x(&q0).unwrap()), "h improved");
+    let best = sw
+        .minima
+        .iter()
+        .min_by(|a, b| {
+            (a.phi_z_deg.to_radians() - r.x[5])
+                .abs()
+                .total_cmp(&(b.phi_z_deg.to_radians() - r.x[5]).abs())
+        })
+        .unwrap();
+    assert!(
+        (best.phi_z_deg - r.x[5].to_degrees()).abs() < 1e-3 && (best.cond - r.h).abs() < 1e-6,
+        "optimum {} deg / {} vs the sweep's minimum {best:?}",
+        r.x[5].to_degrees(),
+        r.h
+    );
+    eprintln!(
+        "UR5 angled tool: h {:.3} at the start phi_z {:.2} deg -> {:.4} at {:.3} deg in {} iterations",
+        cond6(&m.jacobian_x(&q0).unwrap()),
+        start.to_degrees(),
+        r.h,
+        r.x[5].to_degrees(),
+        r.iterations
+    );
+}
