@@ -93,6 +93,16 @@
 //! (∂h/∂φz)·(row 6 of J_x) (eq. 29/30), mapped to all joints as J̃x⁻¹J_x·θ̈_N/‖J̃x⁻¹J_x‖₂
 //! (the k′ compensation of Sec. 6.1.2). It needs J_x and so fails near type-II singularities;
 //! [`NullspaceSpace::Auto`] uses it only while cond < threshold (the authors' `thresh_ns_qa`).
+//!
+//! # Robots
+//! The controller is generic over the robot ([`PointingController`]`<K, N>`, `K:`
+//! [`PointingModel`]): everything above is written in x-space with q = IK(y, φz), J̃x⁻¹ and
+//! its velocity product, so the same law runs the hexapod ([`NullspaceController`], closed-form
+//! IK, N = 36) and a 6R arm ([`ArmController`], N = 6: the IK is a Newton iteration seeded with
+//! the previous command's joints — [`PointingController::set_seed`] gives the start — so it
+//! stays on one branch; h = cond(J_x), ∂J_x/∂φz from J̇_x along the self-motion). The
+//! joint-space arm controller of `serial_controller` (Newton correction of integrated joints)
+//! stays the offline reference for arms.
 
 use crate::interval::Interval;
 use motiongen_kinematics::criteria::{cond6, cond6_with_derivative, limit_potential};

@@ -1,5 +1,9 @@
 //! The setpoint path of the daemon: setpoint semantics (track, target, hold, stop), the stream
-//! clock, controlled stops and the output gate around the hexapod [`NullspaceController`].
+//! clock, controlled stops and the output gate around the x-space nullspace controller
+//! ([`PointingController`]) of a pointing robot — generic over the robot's
+//! [`PointingModel`]: [`MotionController`] for the 6-UPS hexapod (36 joints, closed-form IK),
+//! [`ArmMotion`] for a 6R arm (6 joints, IK by a Newton iteration seeded with the previous
+//! command, at most 12 iterations per evaluation; a goal check at most 36 + 12·12).
 //! Implements [`CycleController`]; the daemon's loop (`motiongen_daemon::rt_loop`) drives it.
 //! The fault model it implements is documented, row by row with its tests, in `docs/faults.md`.
 //!
