@@ -1676,102 +1676,47 @@ pub fn bench_cycle(rounds: usize, json_out: bool) -> CliResult {
 pub const WORST_CYCLE_GOAL_US: f64 = 250.0;
 
 /// `motiongen bench worst [--reps N] [--json]` (see `src/cli_bench.rs`, module docs).
-pub fn bench_worst(reps: usize, json_out: bool) -> Result<(), String> {
-    use motiongen_daemon::{CycleController, CycleInfo};
-    use motiongen_ipc::messages::{JointCommand as Cmd, SetpointMode, TaskSetpoint as Sp};
-    use motiongen_motion::InjectedFault;
-
-    let (cfg, traj) = default_config_and_30ms_path()?;
-    let dt = cfg.motion.controller.dt_s;
-    let mut ctl = MotionController::new(cfg.hexapod()?, &cfg.motion)?;
-    ctl.warm_up();
-    let mut cmd = Cmd::EMPTY;
-    let mut cycle = 0u64;
-    let mut step = |c: &mut MotionController, sp: Option<&Sp>, cmd: &mut Cmd| {
-        let info = CycleInfo {
-            cycle,
-            release_ns: cycle * 1_000_000,
-            period_ns: 1_000_000,
-        };
-        cycle += 1;
-        c.step(sp, &info, cmd)
+pub fn bench_worst(reps: usize, robot: &str, json_out: bool) -> Result<(), String> {
+    let (runs, what) = match robot {
+        "hexapod" => {
+            let (cfg, traj) = default_config_and_30ms_path()?;
+            let mut ctl = MotionController::new(cfg.hexapod()?, &cfg.motion)?;
+            // 2 m up: no φz reaches it.
+            let outside = [0.0, 0.0, 2.0, 0.0, 0.0];
+            (
+                worst_runs(&mut ctl, &traj, cfg.motion.controller.dt_s, outside, reps)?,
+                "default config, 30 ms milling path",
+            )
+        }
+        "ur5" => {
+            let dir =
+                std::env::temp_dir().join(format!("motiongen-bench-ur5-{}", std::process::id()));
+            let cfg_path =
+                crate::cli_arm::write_arm_config(&dir, "motiongen/bench-ur5", false, &[])?;
+            let cfg = app_config::load(&cfg_path);
+            let _ = std::fs::remove_dir_all(&dir);
+            let cfg = cfg?;
+            let (model, q0) = crate::cli_arm::arm_of(&cfg)?;
+            let traj = crate::cli_arm::ur5_task_trajectory(&model, 1)?;
+            let mut ctl = ArmMotion::new_seeded(&model, &cfg.motion, &q0)?;
+            let x0 = cfg.motion.initial_x;
+            // 3 m away: beyond the UR5's reach (the IK from the current joints runs its cap).
+            let outside = [x0[0] + 3.0, x0[1], x0[2], x0[3], x0[4]];
+            (
+                worst_runs(&mut ctl, &traj, cfg.motion.controller.dt_s, outside, reps)?,
+                "UR5 arm config, one lap of the UR5 path",
+            )
+        }
+        o => return Err(format!("--robot: expected hexapod or ur5, got '{o}'")),
     };
-    // To the path's start (target), then track it.
-    let (start, _) = traj.sample(0.0);
-    let goal: [f64; 5] = start.y.into();
-    let mut seq = 0u64;
-    let mut arrived = 0;
-    while arrived < 5 {
-        seq += 1;
-        let sp = Sp::new(seq, 0, SetpointMode::Target, goal, [0.0; 5], [0.0; 5]);
-        step(&mut ctl, Some(&sp), &mut cmd);
-        let d = (0..5)
-            .map(|i| (cmd.x[i] - goal[i]).abs())
-            .fold(0.0, f64::max);
-        arrived = if d < 1e-9 { arrived + 1 } else { 0 };
-        if seq > 60_000 {
-            return Err("bench worst: the path start was not reached".into());
-        }
-    }
-    let sample = |seq: u64, k: u64| {
-        let (s, _) = traj.sample(k as f64 * dt);
-        Sp::new(
-            seq,
-            0,
-            SetpointMode::Track,
-            s.y.into(),
-            s.yd.into(),
-            s.ydd.into(),
-        )
-    };
-    let outside = [0.0, 0.0, 2.0, 0.0, 0.0]; // 2 m up: no φz reaches it
-    let n = (traj.duration_s() / dt).round() as u64;
-    let (mut nominal, mut worst) = (Vec::new(), Vec::new());
-    let (mut steps_min, mut steps_max) = (u64::MAX, 0u64);
-    let mut worst_status = std::collections::BTreeMap::new();
-    let mut states = 0;
-    for k in 0..n {
-        seq += 1;
-        let code = step(&mut ctl, Some(&sample(seq, k)), &mut cmd);
-        if code != motiongen_motion::codes::OK && code != motiongen_motion::codes::DEGRADED_SINGULAR
-        {
-            return Err(format!(
-                "bench worst: the path was not tracked (sample {k}: status {code})"
-            ));
-        }
-        if k % 2000 != 1000 {
-            continue;
-        }
-        states += 1;
-        for _ in 0..reps {
-            let mut c = ctl.clone();
-            let mut out = cmd;
-            let next = sample(seq + 1, k + 1);
-            let t0 = Instant::now();
-            step(&mut c, Some(&next), &mut out);
-            nominal.push(t0.elapsed().as_nanos() as u64);
-
-            let mut c = ctl.clone();
-            let mut out = cmd;
-            c.inject_fault(InjectedFault::ForceGateLookahead(u32::MAX));
-            let target = Sp::new(
-                seq + 1,
-                0,
-                SetpointMode::Target,
-                outside,
-                [0.0; 5],
-                [0.0; 5],
-            );
-            let s0 = c.controller_steps();
-            let t0 = Instant::now();
-            let code = step(&mut c, Some(&target), &mut out);
-            worst.push(t0.elapsed().as_nanos() as u64);
-            let steps = c.controller_steps() - s0;
-            steps_min = steps_min.min(steps);
-            steps_max = steps_max.max(steps);
-            *worst_status.entry(code).or_insert(0u64) += 1;
-        }
-    }
+    let WorstRuns {
+        mut nominal,
+        mut worst,
+        steps_min,
+        steps_max,
+        worst_status,
+        states,
+    } = runs;
     let nom = cli_bench::StepStats::from_ns(&mut nominal);
     let wst = cli_bench::StepStats::from_ns(&mut worst);
     let met = wst.median_us <= WORST_CYCLE_GOAL_US;
@@ -1779,7 +1724,7 @@ pub fn bench_worst(reps: usize, json_out: bool) -> Result<(), String> {
         println!(
             "{}",
             json!({
-                "states": states, "reps": reps,
+                "robot": robot, "states": states, "reps": reps,
                 "nominal": nom.json(cli_bench::PAPER_STEP_US), "worst": wst.json(cli_bench::PAPER_STEP_US),
                 "worst_controller_steps": {"min": steps_min, "max": steps_max},
                 "worst_status": worst_status,
@@ -1788,9 +1733,7 @@ pub fn bench_worst(reps: usize, json_out: bool) -> Result<(), String> {
         );
         return Ok(());
     }
-    println!(
-        "motion-layer cycle, default config, 30 ms milling path: {states} states x {reps} reps"
-    );
+    println!("motion-layer cycle, {what}: {states} states x {reps} reps");
     println!(
         "{:<44} {:>7} {:>8} {:>8} {:>8}",
         "cycle", "samples", "med_us", "p99_us", "max_us"
@@ -1811,4 +1754,123 @@ pub fn bench_worst(reps: usize, json_out: bool) -> Result<(), String> {
         if met { "met" } else { "missed" }
     );
     Ok(())
+}
+
+/// What [`worst_runs`] measured.
+struct WorstRuns {
+    nominal: Vec<u64>,
+    worst: Vec<u64>,
+    steps_min: u64,
+    steps_max: u64,
+    worst_status: std::collections::BTreeMap<u32, u64>,
+    states: usize,
+}
+
+/// `bench worst` on one robot's motion layer: to the path's start (target), then along the
+/// path; at every 2000th sample `reps` times the next cycle from a copy of that state, once
+/// nominal (the next sample) and once the worst path (a target `outside` the workspace with
+/// every gate verdict forced to look-ahead-only: failed attempt, whole brake ladder, new
+/// target's workspace check).
+fn worst_runs<K: motiongen_kinematics::pointing::PointingModel<N>, const N: usize>(
+    ctl: &mut motiongen_motion::PointingMotion<K, N>,
+    traj: &TaskTrajectory,
+    dt: f64,
+    outside: [f64; 5],
+    reps: usize,
+) -> Result<WorstRuns, String> {
+    use motiongen_daemon::{CycleController, CycleInfo};
+    use motiongen_ipc::messages::{JointCommand as Cmd, SetpointMode, TaskSetpoint as Sp};
+    use motiongen_motion::InjectedFault;
+    ctl.warm_up();
+    let mut cmd = Cmd::EMPTY;
+    let mut cycle = 0u64;
+    let mut step =
+        |c: &mut motiongen_motion::PointingMotion<K, N>, sp: Option<&Sp>, cmd: &mut Cmd| {
+            let info = CycleInfo {
+                cycle,
+                release_ns: cycle * 1_000_000,
+                period_ns: 1_000_000,
+            };
+            cycle += 1;
+            c.step(sp, &info, cmd)
+        };
+    let (start, _) = traj.sample(0.0);
+    let goal: [f64; 5] = start.y.into();
+    let mut seq = 0u64;
+    let mut arrived = 0;
+    while arrived < 5 {
+        seq += 1;
+        let sp = Sp::new(seq, 0, SetpointMode::Target, goal, [0.0; 5], [0.0; 5]);
+        step(ctl, Some(&sp), &mut cmd);
+        let d = (0..5)
+            .map(|i| (cmd.x[i] - goal[i]).abs())
+            .fold(0.0, f64::max);
+        arrived = if d < 1e-9 { arrived + 1 } else { 0 };
+        if seq > 60_000 {
+            return Err("bench worst: the path start was not reached".into());
+        }
+    }
+    let sample = |seq: u64, k: u64| {
+        let (s, _) = traj.sample(k as f64 * dt);
+        Sp::new(
+            seq,
+            0,
+            SetpointMode::Track,
+            s.y.into(),
+            s.yd.into(),
+            s.ydd.into(),
+        )
+    };
+    let n = (traj.duration_s() / dt).round() as u64;
+    let mut r = WorstRuns {
+        nominal: Vec::new(),
+        worst: Vec::new(),
+        steps_min: u64::MAX,
+        steps_max: 0,
+        worst_status: Default::default(),
+        states: 0,
+    };
+    for k in 0..n {
+        seq += 1;
+        let code = step(ctl, Some(&sample(seq, k)), &mut cmd);
+        if code != motiongen_motion::codes::OK && code != motiongen_motion::codes::DEGRADED_SINGULAR
+        {
+            return Err(format!(
+                "bench worst: the path was not tracked (sample {k}: status {code})"
+            ));
+        }
+        if k % 2000 != 1000 {
+            continue;
+        }
+        r.states += 1;
+        for _ in 0..reps {
+            let mut c = ctl.clone();
+            let mut out = cmd;
+            let next = sample(seq + 1, k + 1);
+            let t0 = Instant::now();
+            step(&mut c, Some(&next), &mut out);
+            r.nominal.push(t0.elapsed().as_nanos() as u64);
+
+            let mut c = ctl.clone();
+            let mut out = cmd;
+            c.inject_fault(InjectedFault::ForceGateLookahead(u32::MAX));
+            let target = Sp::new(
+                seq + 1,
+                0,
+                SetpointMode::Target,
+                outside,
+                [0.0; 5],
+                [0.0; 5],
+            );
+            let s0 = c.controller_steps();
+            let t0 = Instant::now();
+            let code = step(&mut c, Some(&target), &mut out);
+            r.worst.push(t0.elapsed().as_nanos() as u64);
+            let steps = c.controller_steps() - s0;
+            r.steps_min = r.steps_min.min(steps);
+            r.steps_max = r.steps_max.max(steps);
+            *r.worst_status.entry(code).or_insert(0u64) += 1;
+        }
+    }
+    Ok(r)
 }

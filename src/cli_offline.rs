@@ -172,8 +172,7 @@ pub fn sweep(
         } else {
             String::from("phi_z_deg,cond,within_limits,l1_m,l2_m,l3_m,l4_m,l5_m,l6_m\n")
         };
-        for k in 0..sw.phi_z_deg.len() {
-            let l = values[k];
+        for (k, l) in values.iter().enumerate() {
             let _ = writeln!(
                 s,
                 "{:.6},{:.9e},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",

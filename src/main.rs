@@ -253,6 +253,10 @@ enum BenchCmd {
         /// Repetitions per state (30 states along the milling path).
         #[arg(long, default_value_t = 20)]
         reps: usize,
+        /// Robot: hexapod (the default config on the milling path) or ur5 (the arm config on
+        /// the UR5 path).
+        #[arg(long, default_value = "hexapod")]
+        robot: String,
         /// Machine-readable output.
         #[arg(long)]
         json: bool,
@@ -394,7 +398,7 @@ fn main() -> ExitCode {
         },
         Cmd::Bench { what } => match what {
             BenchCmd::Step { json } => cli_bench::bench_step(json),
-            BenchCmd::Worst { reps, json } => cli_daemon::bench_worst(reps, json),
+            BenchCmd::Worst { reps, robot, json } => cli_daemon::bench_worst(reps, &robot, json),
             BenchCmd::Cycle { rounds, json } => cli_daemon::bench_cycle(rounds, json),
             BenchCmd::Deadline {
                 seconds,
