@@ -122,10 +122,11 @@ do_install() {
   else
     note "config/motiongen.toml not found in the repository: write $CONF_DIR/motiongen.toml yourself"
   fi
-  # The config names its robot model relative to itself (robot.file = "robots/...").
+  # The config names its robot model relative to itself (robot.file = "robots/..."); a URDF
+  # robot file names its URDF beside it.
   if [ -d "$REPO/config/robots" ]; then
     run install -d -m 0750 -o root -g "$USER_NAME" "$CONF_DIR/robots"
-    for f in "$REPO"/config/robots/*.toml; do
+    for f in "$REPO"/config/robots/*.toml "$REPO"/config/robots/*.urdf; do
       [ -e "$f" ] || continue
       install_keep "$f" "$CONF_DIR/robots/$(basename "$f")"
     done
