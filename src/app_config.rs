@@ -228,13 +228,18 @@ impl AppConfig {
     }
 }
 
-/// Line (1-based) of `key = ` inside `[table]` of `text`, for error messages (0 if not found).
+/// Line (1-based) of `key = ` inside `[table]` of `text`, for error messages: the table's
+/// header line where the key is absent (a missing field), 0 if the table is absent too.
 fn locate(text: &str, table: &str, key: &str) -> usize {
     let mut in_table = table.is_empty();
+    let mut header = 0;
     for (i, line) in text.lines().enumerate() {
         let t = line.trim();
         if t.starts_with('[') {
             in_table = t.trim_matches(|c| c == '[' || c == ']').trim() == table;
+            if in_table {
+                header = i + 1;
+            }
             continue;
         }
         if in_table {
@@ -245,7 +250,7 @@ fn locate(text: &str, table: &str, key: &str) -> usize {
             }
         }
     }
-    0
+    header
 }
 
 fn line_col(text: &str, offset: usize) -> (usize, usize) {

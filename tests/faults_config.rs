@@ -1,7 +1,9 @@
 //! Issue 6, invalid configuration: `motiongen check --config F` and `motiongen run --config F`
 //! refuse it before anything starts, exit non-zero (2) and name the file, the line and the
 //! field. Cases: unknown key, a key with the wrong unit suffix, a value with a unit string,
-//! negative gain, unreachable initial pose, bad robot geometry.
+//! negative gain, unreachable initial pose, bad robot geometry; for the arm config (issue 12):
+//! no start joints, a start pose besides them, a start joint outside its limits, a singular
+//! start, and start joints given to a hexapod.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -10,6 +12,9 @@ use std::time::{Duration, Instant};
 const BIN: &str = env!("CARGO_BIN_EXE_motiongen");
 const CONFIG: &str = include_str!("../config/motiongen.toml");
 const ROBOT: &str = include_str!("../config/robots/hexapod_icinco2021_traj.toml");
+const ARM_CONFIG: &str = include_str!("../config/motiongen_ur5.toml");
+const ARM_ROBOT: &str = include_str!("../config/robots/ur5_spindle.toml");
+const ARM_URDF: &str = include_str!("../config/robots/ur5.urdf");
 
 struct Dir(PathBuf);
 
@@ -21,6 +26,8 @@ impl Dir {
         ));
         std::fs::create_dir_all(d.join("robots")).unwrap();
         std::fs::write(d.join("robots/hexapod_icinco2021_traj.toml"), ROBOT).unwrap();
+        std::fs::write(d.join("robots/ur5_spindle.toml"), ARM_ROBOT).unwrap();
+        std::fs::write(d.join("robots/ur5.urdf"), ARM_URDF).unwrap();
         Self(d)
     }
 }
@@ -186,6 +193,68 @@ fn cases(d: &Dir) -> Vec<Case> {
         "motion.stream_delay_ms",
         true,
     );
+    // The arm config (issue 12): its start is `joints_deg`, a hexapod's is the pose.
+    let t = edit(ARM_CONFIG, "joints_deg =", "# no start joints");
+    put(
+        "arm-without-start-joints",
+        t.clone(),
+        PathBuf::new(),
+        line_of(&t, "[initial]"),
+        "initial.joints_deg",
+        true,
+    );
+    let t = edit(
+        ARM_CONFIG,
+        "joints_deg =",
+        "joints_deg = [2.86, -74.5, 108.9, -114.6, -22.9, 77.3]\npose_mm_deg = [0.0, 0.0, 500.0, 0.0, 0.0]",
+    );
+    put(
+        "arm-with-a-pose",
+        t.clone(),
+        PathBuf::new(),
+        line_of(&t, "pose_mm_deg"),
+        "initial.pose_mm_deg",
+        true,
+    );
+    let t = edit(
+        ARM_CONFIG,
+        "joints_deg =",
+        "joints_deg = [2.86, -74.5, 108.9, -114.6, -22.9, 400.0]",
+    );
+    put(
+        "arm-joint-outside-its-limits",
+        t.clone(),
+        PathBuf::new(),
+        line_of(&t, "joints_deg"),
+        "initial.joints_deg",
+        true,
+    );
+    let t = edit(
+        ARM_CONFIG,
+        "joints_deg =",
+        "joints_deg = [2.86, -74.5, 108.9, -114.6, 0.0, 77.3]",
+    );
+    put(
+        "arm-singular-start",
+        t.clone(),
+        PathBuf::new(),
+        line_of(&t, "joints_deg"),
+        "initial.joints_deg",
+        true,
+    );
+    let t = edit(
+        CONFIG,
+        "phi_z_deg =",
+        "phi_z_deg = 45.0\njoints_deg = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+    );
+    put(
+        "hexapod-with-start-joints",
+        t.clone(),
+        PathBuf::new(),
+        line_of(&t, "joints_deg"),
+        "initial.joints_deg",
+        true,
+    );
     let robot = edit(ROBOT, "platform_radius_m =", "platform_radius_m = -0.15");
     let rp = d.0.join("robots/bad_geometry.toml");
     std::fs::write(&rp, &robot).unwrap();
@@ -226,6 +295,25 @@ fn invalid_configs_are_refused_with_file_line_and_field() {
         }
     }
     assert!(gaps.is_empty(), "fields not named: {gaps:?}");
+}
+
+#[test]
+fn the_shipped_arm_config_passes_check() {
+    let d = Dir::new("shipped-arm");
+    let p = d.0.join("motiongen_ur5.toml");
+    std::fs::write(&p, ARM_CONFIG).unwrap();
+    let out = Command::new(BIN)
+        .args(["check", "--config"])
+        .arg(&p)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text} {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("robot 'ur5_spindle'"), "{text}");
 }
 
 #[test]
