@@ -61,35 +61,8 @@ fn det_at(m: &HexapodModel, y: &Vector5<f64>, phi_deg: f64) -> f64 {
 }
 
 /// Golden-section search for a minimum of h on [a, b] (deg), bounded iterations.
-pub fn golden_min(m: &HexapodModel, y: &Vector5<f64>, mut a: f64, mut b: f64) -> Minimum {
-    let g = 0.5 * (5f64.sqrt() - 1.0);
-    let mut c = b - g * (b - a);
-    let mut d = a + g * (b - a);
-    let mut fc = h_at(m, y, c);
-    let mut fd = h_at(m, y, d);
-    for _ in 0..80 {
-        if (b - a).abs() < 1e-9 {
-            break;
-        }
-        if fc < fd {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - g * (b - a);
-            fc = h_at(m, y, c);
-        } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + g * (b - a);
-            fd = h_at(m, y, d);
-        }
-    }
-    let x = 0.5 * (a + b);
-    Minimum {
-        phi_z_deg: x,
-        cond: h_at(m, y, x),
-    }
+pub fn golden_min(m: &HexapodModel, y: &Vector5<f64>, a: f64, b: f64) -> Minimum {
+    golden(&|p| h_at(m, y, p), a, b)
 }
 
 /// Sweep h over φz ∈ [from, to] with `step` (deg) at task pose y.
@@ -245,7 +218,7 @@ pub fn sweep_arm(
 }
 
 /// Golden-section search for a minimum of `h` on [a, b] (deg), bounded iterations.
-fn golden(h: &dyn Fn(f64) -> f64, mut a: f64, mut b: f64) -> Minimum {
+pub fn golden(h: &dyn Fn(f64) -> f64, mut a: f64, mut b: f64) -> Minimum {
     let g = 0.5 * (5f64.sqrt() - 1.0);
     let mut c = b - g * (b - a);
     let mut d = a + g * (b - a);
