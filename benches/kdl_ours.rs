@@ -11,7 +11,10 @@
 //!   KDL's `ChainIkSolverVel_pinv`, which also recomputes J inside);
 //! - `step`: one `SerialNullspaceController::step` (Newton correction, eq. 20 task acceleration,
 //!   nullspace direction, the two-evaluation gradient of cond(J_x), limits) along the UR5
-//!   trajectory of `motiongen bench step`, timed per step (no batches: it carries state).
+//!   trajectory of `motiongen bench step`, timed per step (no batches: it carries state);
+//! - `step_x`: one `ArmController::step` — the x-space controller the daemon runs for arms
+//!   (seeded Newton IK of (y, φz), J_x⁻¹, J̇_x q̇, the gradient, limits) — along the same
+//!   trajectory (`step_x_errors`: steps it refused, e.g. a joint limit; timed all the same).
 //!
 //! Checksums of fk positions and Jacobian entries let `run.sh` check that both sides computed
 //! the same thing.
@@ -128,6 +131,20 @@ fn main() {
         step_ns.push(t0.elapsed().as_nanos() as f64);
         r.expect("UR5 step");
     }
+    let mut cx = motiongen_control::nullspace::ArmController::new(&m, &p, m.fk_x(&q0)[5])
+        .expect("x-space controller");
+    cx.set_seed(&q0);
+    let mut outx = motiongen_control::nullspace::JointCommandOf::<6>::default();
+    let mut step_x_ns = Vec::with_capacity(steps);
+    let mut step_x_errors = 0u64;
+    for k in 0..steps {
+        let (y, yd, ydd) = traj.sample(k as f64 * p.dt_s);
+        let sp = TaskSetpoint { y, yd, ydd };
+        let t0 = Instant::now();
+        let r = cx.step(black_box(&sp), &mut outx);
+        step_x_ns.push(t0.elapsed().as_nanos() as f64);
+        step_x_errors += r.is_err() as u64;
+    }
     black_box(sink);
 
     let v = json!({
@@ -136,6 +153,7 @@ fn main() {
         "fk": stats(fk), "jac": stats(jac),
         "fk_jac_lu": stats(fk_jac_lu), "fk_jac_svd": stats(fk_jac_svd),
         "step": stats(step_ns),
+        "step_x": stats(step_x_ns), "step_x_errors": step_x_errors,
         "checksum": {"fk": ck_fk, "jac": ck_jac},
     });
     println!("{v}");
