@@ -69,7 +69,7 @@ def merge(runs, key):
     }
 
 k = {key: merge(kdl, key) for key in ("fk", "jac", "pinv", "fk_jac_pinv")}
-o = {key: merge(ours, key) for key in ("fk", "jac", "fk_jac_lu", "fk_jac_svd", "step")}
+o = {key: merge(ours, key) for key in ("fk", "jac", "fk_jac_lu", "fk_jac_svd", "step", "step_x")}
 ck_ok = all(
     abs(a["checksum"][c] - b["checksum"][c]) <= 1e-9 * max(1.0, abs(a["checksum"][c]))
     for a in kdl for b in ours for c in ("fk", "jac")
@@ -89,6 +89,7 @@ res = {
         "fk_jac_pinv_vs_fk_jac_lu": ratio("fk_jac_pinv", "fk_jac_lu"),
         "fk_jac_pinv_vs_fk_jac_svd": ratio("fk_jac_pinv", "fk_jac_svd"),
         "fk_jac_pinv_vs_step": ratio("fk_jac_pinv", "step"),
+        "fk_jac_pinv_vs_step_x": ratio("fk_jac_pinv", "step_x"),
     },
 }
 print(json.dumps(res, indent=1))
