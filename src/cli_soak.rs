@@ -20,7 +20,10 @@
 //!   loop itself wakes late now and then (skipped periods) or overruns ([`ClientTiming`],
 //!   [`ROTATION`]). In the [`JOB_BLOCKS`] the world also plays the job thread (path jobs
 //!   loaded, started, fed, paused, resumed, aborted through the loop's job queues).
-//!   [`SimLoop`] runs the same loop one period at a time for the fault tests.
+//!   [`SimLoop`] runs the same loop one period at a time for the fault tests. The same fuzz
+//!   runs a 6R arm ([`World::Ur5`], [`ARM_BLOCKS`], [`fuzz_arm`]; `--world ur5
+//!   motiongen soak`): [`Scripted`], the [`Invariant`] and the generator are generic over the
+//!   robot, the hexapod's blocks unchanged.
 //!   `tests/faults_fuzz.rs` runs the fuzz at CI size and proves its cycles allocation-free.
 //! - [`soak_daemon`] runs the real daemon (`motiongen run`) and client processes that stream the
 //!   same generator through iceoryx2; the clients are killed (SIGKILL) and restarted at random.
@@ -30,7 +33,7 @@
 //! Cold code: this is a test tool, it allocates freely — except in what runs during the
 //! simulated loop's periods ([`Scripted`], [`SimSource`]), which the allocation test counts.
 
-use crate::app_config::{self, AppConfig, DEFAULT_CONFIG, DEFAULT_ROBOT};
+use crate::app_config::{self, AppConfig, DaemonModel, DEFAULT_CONFIG, DEFAULT_ROBOT};
 use crate::cli_daemon::DEMO_SCENARIO;
 use core::sync::atomic::Ordering::Relaxed;
 use motiongen_client::Client;
@@ -45,7 +48,11 @@ use motiongen_ipc::messages::{
 };
 use motiongen_ipc::qos;
 use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, Vector36, NQ};
-use motiongen_motion::{codes, InjectedFault, MotionController, MotionEvents};
+use motiongen_kinematics::pointing::PointingModel;
+use motiongen_kinematics::serial::SerialModel;
+use motiongen_motion::{
+    codes, ArmMotion, InjectedFault, MotionController, MotionEvents, PointingMotion,
+};
 use nalgebra::{Vector5, Vector6};
 use serde_json::json;
 use std::cell::{Cell, RefCell};
@@ -130,6 +137,11 @@ pub enum World {
     Singular,
     /// The same start with the redundancy switched off: φz stays at the singular value.
     SingularFixedPhiZ,
+    /// A 6R arm: the UR5 with the tilted spindle of `config/motiongen_ur5.toml` (the embedded
+    /// [`crate::cli_arm::UR5_CONFIG`], its robot file and URDF), started at its configured
+    /// joints; its valid streams are the UR5 path ([`crate::cli_arm::ur5_task_trajectory`]).
+    /// Not in [`ROTATION`]: its blocks are [`ARM_BLOCKS`].
+    Ur5,
 }
 
 impl World {
@@ -140,11 +152,30 @@ impl World {
             World::MillingAltGains => "milling-alt-gains",
             World::Singular => "singular-start",
             World::SingularFixedPhiZ => "singular-fixed-phi-z",
+            World::Ur5 => "ur5",
         }
     }
 
-    /// The config text and robot text of this world.
+    /// The world of a [`Self::name`].
+    pub fn from_name(s: &str) -> Option<Self> {
+        [
+            World::Milling,
+            World::MillingAltGains,
+            World::Singular,
+            World::SingularFixedPhiZ,
+            World::Ur5,
+        ]
+        .into_iter()
+        .find(|w| w.name() == s)
+    }
+
+    /// The config text and robot text of this world (the UR5's robot file also needs its URDF
+    /// beside it: [`Self::config`] loads the three from a temporary folder).
     pub fn texts(self) -> (String, &'static str) {
+        if self == World::Ur5 {
+            let t = set_key(crate::cli_arm::UR5_CONFIG, "logging", "level", "\"warn\"");
+            return (t, crate::cli_arm::UR5_ROBOT);
+        }
         let mut t = DEFAULT_CONFIG.to_string();
         let mut set = |tab: &str, k: &str, v: &str| t = set_key(&t, tab, k, v);
         set("logging", "level", "\"warn\"");
@@ -172,24 +203,40 @@ impl World {
                     set("controller", "redundancy", "false");
                 }
             }
+            World::Ur5 => unreachable!("returned above"),
         }
         let robot = match self {
             World::Milling | World::MillingAltGains => DEFAULT_ROBOT,
             World::Singular | World::SingularFixedPhiZ => SEC61_ROBOT,
+            World::Ur5 => crate::cli_arm::UR5_ROBOT,
         };
         (t, robot)
     }
 
     /// Parsed and validated config of this world.
     pub fn config(self) -> Result<AppConfig, String> {
+        if self == World::Ur5 {
+            return ur5_config();
+        }
         let (text, robot) = self.texts();
         app_config::parse(&text, Path::new("soak/motiongen.toml"), &|_| {
             Ok(robot.to_string())
         })
     }
 
-    fn envelope(self) -> (Vector5<f64>, Vector5<f64>) {
+    /// The task-space box of the generator's random poses and valid targets in this world (its
+    /// config `cfg`): (centre, half-widths) in (x, y, z, φx, φy), m and rad.
+    pub fn envelope(self, cfg: &AppConfig) -> (Vector5<f64>, Vector5<f64>) {
         match self {
+            World::Ur5 => {
+                // Around the start pose (FK of the configured joints), as far as the UR5 path
+                // goes in x and y (its rectangle is ±125 mm × ±100 mm, the tool tilted 20°).
+                let x0 = cfg.motion.initial_x;
+                (
+                    Vector5::new(x0[0], x0[1], x0[2], x0[3], x0[4]),
+                    Vector5::new(0.12, 0.10, 0.05, 20.0 * DEG, 20.0 * DEG),
+                )
+            }
             World::Milling | World::MillingAltGains => (
                 Vector5::new(0.075, -0.06, 0.70, 0.0, 0.0),
                 Vector5::new(0.125, 0.10, 0.05, 45.0 * DEG, 45.0 * DEG),
@@ -200,6 +247,25 @@ impl World {
             ),
         }
     }
+}
+
+/// The UR5 world's config, loaded from a fresh temporary folder (`motiongen-fuzz-ur5-<pid>-<n>`
+/// in the temporary directory: the config, its robot file and the URDF beside it, as the robot
+/// file names it), which is removed again once loaded.
+fn ur5_config() -> Result<AppConfig, String> {
+    static N: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let pid = std::process::id();
+    let n = N.fetch_add(1, Relaxed);
+    let dir = std::env::temp_dir().join(format!("motiongen-fuzz-ur5-{pid}-{n}"));
+    let r = crate::cli_arm::write_arm_config(
+        &dir,
+        &format!("motiongen/fuzz-ur5-{pid}"),
+        false,
+        &[("logging", "level", "\"warn\"")],
+    )
+    .and_then(|p| app_config::load(&p));
+    let _ = std::fs::remove_dir_all(&dir);
+    r.map_err(|e| format!("the UR5 world's config: {e}"))
 }
 
 /// Replace `key = value` inside `[table]` of a TOML text (one key per line).
@@ -299,12 +365,26 @@ impl InvariantStats {
 /// and q̈_max allow over one sample, the velocity step within q̈_max·dt (tolerance 1e-9
 /// relative, no exception). The one checker of the fuzz, the daemon soak and the fault tests.
 pub struct Invariant {
-    model: HexapodModel,
+    robot: CheckedModel,
+    /// Joint coordinates of the robot (36 for the hexapod, 6 for an arm).
+    n: usize,
+    /// Limits of joint i in entry i < `n`.
     lim: JointLimitArrays<NQ>,
+    /// Joint i is prismatic (its Δq is not wrapped).
+    prismatic: [bool; NQ],
     dt_s: f64,
     prev: Option<JointCommand>,
     /// The statistics.
     pub s: InvariantStats,
+}
+
+/// The robot an [`Invariant`] checks commands of.
+#[derive(Clone, Copy, Debug)]
+enum CheckedModel {
+    /// A 6-UPS hexapod: Φ(q, x) of its 36 joints, θ = the legs' strokes.
+    Hexapod(HexapodModel),
+    /// A 6R arm: Φ(q, x) by its FK ([`PointingModel::residual_amax`]), θ = q.
+    Arm(SerialModel),
 }
 
 fn wrap_pi(a: f64) -> f64 {
@@ -318,9 +398,56 @@ const STEP_TOL: f64 = 1.0 + 1e-9;
 impl Invariant {
     /// For `model` at sample time `dt_s`.
     pub fn new(model: &HexapodModel, dt_s: f64) -> Self {
+        Self::with(
+            CheckedModel::Hexapod(*model),
+            NQ,
+            model.joint_limits(),
+            core::array::from_fn(<HexapodModel as PointingModel<NQ>>::is_prismatic),
+            dt_s,
+        )
+    }
+
+    /// For a 6R arm `model` at sample time `dt_s` (6 joints, all revolute: Δq wrapped).
+    pub fn new_arm(model: &SerialModel, dt_s: f64) -> Self {
+        let l = PointingModel::<6>::limits_of(model);
+        let mut lim = JointLimitArrays::<NQ> {
+            q_min: [f64::NEG_INFINITY; NQ],
+            q_max: [f64::INFINITY; NQ],
+            qd_max: [f64::INFINITY; NQ],
+            qdd_max: [f64::INFINITY; NQ],
+        };
+        lim.q_min[..6].copy_from_slice(&l.q_min);
+        lim.q_max[..6].copy_from_slice(&l.q_max);
+        lim.qd_max[..6].copy_from_slice(&l.qd_max);
+        lim.qdd_max[..6].copy_from_slice(&l.qdd_max);
+        let mut prismatic = [false; NQ];
+        for (i, p) in prismatic.iter_mut().enumerate().take(6) {
+            *p = <SerialModel as PointingModel<6>>::is_prismatic(i);
+        }
+        Self::with(CheckedModel::Arm(*model), 6, lim, prismatic, dt_s)
+    }
+
+    /// For the robot of a daemon config (hexapod or arm).
+    pub fn for_config(cfg: &AppConfig) -> Self {
+        let dt = cfg.motion.controller.dt_s;
+        match &cfg.model {
+            DaemonModel::Hexapod(m) => Self::new(m, dt),
+            DaemonModel::Arm { model, .. } => Self::new_arm(model, dt),
+        }
+    }
+
+    fn with(
+        robot: CheckedModel,
+        n: usize,
+        lim: JointLimitArrays<NQ>,
+        prismatic: [bool; NQ],
+        dt_s: f64,
+    ) -> Self {
         Self {
-            model: *model,
-            lim: model.joint_limits(),
+            robot,
+            n,
+            lim,
+            prismatic,
             dt_s,
             prev: None,
             s: InvariantStats {
@@ -369,7 +496,7 @@ impl Invariant {
                 .chain(&c.x)
                 .all(|v| v.is_finite())
                 && c.h.is_finite()
-                && c.n_joints as usize == NQ
+                && c.n_joints as usize == self.n
                 && c.n_actuated == 6;
         if !finite {
             s.non_finite += 1;
@@ -379,7 +506,7 @@ impl Invariant {
         }
         let l = self.lim;
         let mut worst = String::new();
-        for i in 0..NQ {
+        for i in 0..self.n {
             let rq = c.qd[i].abs() / l.qd_max[i];
             let ra = c.qdd[i].abs() / l.qdd_max[i];
             s.max_qd_ratio = s.max_qd_ratio.max(rq);
@@ -397,14 +524,28 @@ impl Invariant {
             self.violation(c, worst);
         }
         let s = &mut self.s;
-        let q = Vector36::from_column_slice(&c.q);
         let x = Vector6::from_column_slice(&c.x);
-        let res = self.model.phi(&q, &x).amax();
-        let theta_ok = (0..6).all(|i| {
-            c.theta[i] == c.q[6 * i + 2]
-                && c.thetad[i] == c.qd[6 * i + 2]
-                && c.thetadd[i] == c.qdd[6 * i + 2]
-        });
+        let (res, theta_ok) = match &self.robot {
+            CheckedModel::Hexapod(m) => {
+                let q = Vector36::from_column_slice(&c.q);
+                let res = m.phi(&q, &x).amax();
+                let theta_ok = (0..6).all(|i| {
+                    c.theta[i] == c.q[6 * i + 2]
+                        && c.thetad[i] == c.qd[6 * i + 2]
+                        && c.thetadd[i] == c.qdd[6 * i + 2]
+                });
+                (res, theta_ok)
+            }
+            CheckedModel::Arm(m) => {
+                let q = Vector6::from_column_slice(&c.q[..6]);
+                // ∞ for a NaN in any component (not nalgebra's amax).
+                let res = PointingModel::<6>::residual_amax(m, &q, &x);
+                let theta_ok = (0..6).all(|i| {
+                    c.theta[i] == c.q[i] && c.thetad[i] == c.qd[i] && c.thetadd[i] == c.qdd[i]
+                });
+                (res, theta_ok)
+            }
+        };
         s.max_residual = s.max_residual.max(res);
         if res.is_nan() || res > 1e-9 || !theta_ok {
             s.off_manifold += 1;
@@ -432,8 +573,8 @@ impl Invariant {
         // position-step ratios (violations above 1 + 1e-9), and the worst joint of each.
         let (mut rv, mut ra, mut rp) = (0.0f64, 0.0f64, 0.0f64);
         let (mut ja, mut jp) = (0usize, 0usize);
-        for i in 0..NQ {
-            let dq = if i % 6 == 2 {
+        for i in 0..self.n {
+            let dq = if self.prismatic[i] {
                 c.q[i] - p.q[i]
             } else {
                 wrap_pi(c.q[i] - p.q[i])
@@ -657,19 +798,20 @@ pub struct Script {
     pub at_rest: Cell<bool>,
 }
 
-/// The fuzz's [`CycleController`]: the real [`MotionController`] plus what the world scripts
-/// per cycle (malformed setpoints past the loop's checks, state perturbations, compute time).
+/// The fuzz's [`CycleController`]: the real motion layer of a robot ([`MotionController`] of
+/// the hexapod by default, [`ArmMotion`] of a 6R arm) plus what the world scripts per cycle
+/// (malformed setpoints past the loop's checks, state perturbations, compute time).
 /// Allocation-free: everything it adds is `Cell`s.
-pub struct Scripted<'a> {
+pub struct Scripted<'a, K: PointingModel<N> = HexapodModel, const N: usize = NQ> {
     /// The motion controller.
-    pub ctl: MotionController,
+    pub ctl: PointingMotion<K, N>,
     /// The script.
     pub script: &'a Script,
     /// The simulated clock's time (advanced by the scripted compute time).
     pub time: &'a Cell<u64>,
 }
 
-impl Scripted<'_> {
+impl<K: PointingModel<N>, const N: usize> Scripted<'_, K, N> {
     #[inline]
     fn before(&mut self) {
         if let Some(f) = self.script.inject.take() {
@@ -683,7 +825,7 @@ impl Scripted<'_> {
     }
 }
 
-impl CycleController for Scripted<'_> {
+impl<K: PointingModel<N>, const N: usize> CycleController for Scripted<'_, K, N> {
     fn warm_up(&mut self) {
         self.ctl.warm_up();
     }
@@ -1217,9 +1359,20 @@ pub(crate) enum Episode {
     },
 }
 
+/// The robot of a generator (its robot-specific targets: near a limit, near a singularity).
+#[derive(Clone, Copy, Debug)]
+enum GenRobot {
+    Hexapod(HexapodModel),
+    /// A 6R arm and its start joints.
+    Arm {
+        model: SerialModel,
+        q0: Vector6<f64>,
+    },
+}
+
 /// Static inputs of the generator.
 pub struct GenSetup {
-    model: HexapodModel,
+    robot: GenRobot,
     dt_s: f64,
     v_max: Vector5<f64>,
     a_max: Vector5<f64>,
@@ -1238,24 +1391,39 @@ pub struct GenSetup {
 impl GenSetup {
     /// For a world's config; `direct`: allow bypass and injections.
     pub fn new(world: World, cfg: &AppConfig, direct: bool) -> Result<Self, String> {
-        let (center, half) = world.envelope();
-        let milling = match world {
+        let (center, half) = world.envelope(cfg);
+        let traj = match world {
+            World::Ur5 => {
+                // The arm's "milling" path: the UR5 path of `motiongen demo --robot ur5`.
+                let (model, _) = crate::cli_arm::arm_of(cfg)?;
+                Some(crate::cli_arm::ur5_task_trajectory(&model, 1)?)
+            }
             World::Milling | World::MillingAltGains => {
                 let scen = parse_scenario(DEMO_SCENARIO, "embedded milling_bezel_30ms.toml")
                     .map_err(|e| e.to_string())?;
-                let traj = TaskTrajectory::from_scenario(&scen).map_err(|e| e.to_string())?;
-                let times = match &traj {
-                    TaskTrajectory::Multipoint(c) => (0..c.num_segments())
-                        .filter_map(|i| c.waypoint_arrival_s(i))
-                        .collect(),
-                    TaskTrajectory::Static { .. } => vec![0.0],
-                };
-                Some((traj, times))
+                Some(TaskTrajectory::from_scenario(&scen).map_err(|e| e.to_string())?)
             }
             _ => None,
         };
+        // The path and its waypoint arrival times.
+        let milling = traj.map(|traj| {
+            let times = match &traj {
+                TaskTrajectory::Multipoint(c) => (0..c.num_segments())
+                    .filter_map(|i| c.waypoint_arrival_s(i))
+                    .collect(),
+                TaskTrajectory::Static { .. } => vec![0.0],
+            };
+            (traj, times)
+        });
+        let robot = match &cfg.model {
+            DaemonModel::Hexapod(m) => GenRobot::Hexapod(*m),
+            DaemonModel::Arm { model, q0_rad } => GenRobot::Arm {
+                model: *model,
+                q0: *q0_rad,
+            },
+        };
         Ok(Self {
-            model: *cfg.hexapod()?,
+            robot,
             dt_s: cfg.motion.controller.dt_s,
             v_max: cfg.motion.task_v_max,
             a_max: cfg.motion.task_a_max,
@@ -1349,13 +1517,16 @@ impl Generator {
         Vector5::from_fn(|i, _| c[i] + h[i] * self.rng.range(-1.0, 1.0))
     }
 
-    /// z such that the longest (or shortest) leg is `target` at (y, φz): bisection.
-    fn z_for_leg(&self, y: &Vector5<f64>, phi_z: f64, longest: bool, target: f64) -> f64 {
+    /// z such that the longest (or shortest) leg of `model` is `target` at (y, φz): bisection.
+    fn z_for_leg(
+        model: &HexapodModel,
+        y: &Vector5<f64>,
+        phi_z: f64,
+        longest: bool,
+        target: f64,
+    ) -> f64 {
         let f = |z: f64| {
-            let l = self
-                .g
-                .model
-                .leg_lengths_m(&Vector6::new(y[0], y[1], z, y[3], y[4], phi_z));
+            let l = model.leg_lengths_m(&Vector6::new(y[0], y[1], z, y[3], y[4], phi_z));
             if longest {
                 l.max() - target
             } else {
@@ -1376,7 +1547,6 @@ impl Generator {
     }
 
     fn pick_target(&mut self, phi_z: f64) -> [f64; 5] {
-        let lim = self.g.model.limits;
         // The first targets of a generator take the rare classes once each, then at random.
         const FIRST: [usize; 6] = [3, 2, 1, 4, 5, 0];
         let first = self.target_picks;
@@ -1396,8 +1566,9 @@ impl Generator {
         };
         self.counts.targets[class] += 1;
         let mut y = self.random_pose();
-        match class {
-            1 => {
+        match (class, self.g.robot) {
+            (1, GenRobot::Hexapod(model)) => {
+                let lim = model.limits;
                 let longest = self.rng.chance(0.5);
                 let d = self.rng.range(-0.002, 0.002);
                 let target = if longest {
@@ -1405,23 +1576,53 @@ impl Generator {
                 } else {
                     lim.stroke_min_m + d
                 };
-                y[2] = self.z_for_leg(&y, phi_z, longest, target);
+                y[2] = Self::z_for_leg(&model, &y, phi_z, longest, target);
             }
-            2 => {
+            (1, GenRobot::Arm { model, q0 }) => {
+                // The pose of the start joints with one joint at (±2 mrad) a position limit. The
+                // UR5's are a full turn each way, so this is the pose of that joint near 0: a
+                // large reorientation of the arm, which the IK from the current joints reaches
+                // on its own branch (or the target is refused) — an arm in the envelope cannot
+                // come near a position limit.
+                let l = PointingModel::<6>::limits_of(&model);
+                let j = self.rng.below(6) as usize;
+                let d = self.rng.range(-0.002, 0.002);
+                let mut q = q0;
+                q[j] = if self.rng.chance(0.5) {
+                    l.q_max[j] - d
+                } else {
+                    l.q_min[j] + d
+                };
+                let x = model.fk_x(&q);
+                y = Vector5::new(x[0], x[1], x[2], x[3], x[4]);
+            }
+            (2, _) => {
                 let m = self.g.gimbal_margin_rad;
                 y[4] = self.rng.sign()
                     * (std::f64::consts::FRAC_PI_2 - m + self.rng.range(-0.5, 0.5) * DEG);
             }
-            3 => match self.rng.below(3) {
+            (3, _) => match self.rng.below(3) {
                 0 => y[2] += self.rng.sign() * self.rng.range(0.3, 0.8),
                 1 => y[0] = self.rng.sign() * self.rng.range(0.6, 2.0),
                 _ => y[3] = self.rng.sign() * self.rng.range(70.0, 89.0) * DEG,
             },
-            4 => {
+            (4, _) => {
                 let i = self.rng.below(5) as usize;
                 y[i] = self.rng.sign() * 10f64.powf(self.rng.range(3.0, 300.0));
             }
-            5 => {
+            (5, GenRobot::Arm { model, q0 }) => {
+                // The arm's wrist singularity (joint 5 at 0: axes 4 and 6 aligned) from the
+                // start joints, or near it.
+                let mut q = q0;
+                q[4] = if self.rng.chance(0.5) {
+                    self.rng.range(-1e-3, 1e-3)
+                } else {
+                    0.0
+                };
+                let x = model.fk_x(&q);
+                y = Vector5::new(x[0], x[1], x[2], x[3], x[4]);
+            }
+            (5, _) => {
                 // The Sec. 6.1.2 singular pose (the φz is the controller's) or near it.
                 y = Vector5::new(0.05, 0.03, 0.60, 30.0 * DEG, -30.0 * DEG);
                 if self.rng.chance(0.5) {
@@ -1940,6 +2141,30 @@ pub const ROTATION: [Block; 12] = {
     ]
 };
 
+/// The blocks of the 6R-arm fuzz ([`World::Ur5`], [`fuzz_arm`]): the UR5 at every client
+/// timing (1×, 2×, 10×, 0.5×, bursts, stalls with both overrun policies). Apart from
+/// [`ROTATION`], whose block numbers the long runs compare (docs/faults.md).
+pub const ARM_BLOCKS: [Block; 7] = {
+    const fn b(timing: ClientTiming, catch_up: bool) -> Block {
+        Block {
+            world: World::Ur5,
+            timing,
+            catch_up,
+            jobs: false,
+        }
+    }
+    use ClientTiming::*;
+    [
+        b(Nominal, false),
+        b(Double, false),
+        b(Tenfold, false),
+        b(Half, false),
+        b(Bursty, true),
+        b(Stalling, false),
+        b(Stalling, true),
+    ]
+};
+
 /// Blocks with path jobs ([`Block::jobs`]): both Sec. 6.2 worlds, the client at 1×, in bursts
 /// and with stalls (a stalled stream goes stale: the daemon idles, a job can start).
 pub const JOB_BLOCKS: [Block; 3] = [
@@ -2280,11 +2505,36 @@ pub fn fuzz_block(
     } else {
         OverrunPolicy::Skip
     };
+    match cfg.model {
+        DaemonModel::Hexapod(m) => {
+            let ctl = MotionController::new(&m, &cfg.motion)?;
+            run_block(block, seed, cycles, on_command, window, &cfg, ctl)
+        }
+        DaemonModel::Arm { model, q0_rad } => {
+            if block.jobs {
+                return Err(format!("{}: path jobs need a hexapod world", block.name()));
+            }
+            let ctl = ArmMotion::new_seeded(&model, &cfg.motion, &q0_rad)?;
+            run_block(block, seed, cycles, on_command, window, &cfg, ctl)
+        }
+    }
+}
+
+/// [`fuzz_block`] with the world's config `cfg` and a fresh motion layer `motion` of its robot.
+fn run_block<K: PointingModel<N>, const N: usize>(
+    block: Block,
+    seed: u64,
+    cycles: u64,
+    on_command: &mut dyn FnMut(&JointCommand),
+    window: Option<&dyn Fn(bool)>,
+    cfg: &AppConfig,
+    motion: PointingMotion<K, N>,
+) -> Result<FuzzReport, String> {
     let lc = cfg.daemon.loop_.clone();
     let time = Cell::new(SIM_T0_NS);
     let script = Script::default();
     let mut ctl = Scripted {
-        ctl: MotionController::new(cfg.hexapod()?, &cfg.motion)?,
+        ctl: motion,
         script: &script,
         time: &time,
     };
@@ -2294,7 +2544,7 @@ pub fn fuzz_block(
     let (num, den) = block.timing.rate();
     let gen = Generator::new(
         seed,
-        GenSetup::new(block.world, &cfg, true)?.with_rate(num, den),
+        GenSetup::new(block.world, cfg, true)?.with_rate(num, den),
     );
     let tick_ns = lc.period_ns * den / num;
     let world = FuzzWorld {
@@ -2302,7 +2552,7 @@ pub fn fuzz_block(
         inbox: &inbox,
         script: &script,
         gen,
-        inv: Invariant::new(cfg.hexapod()?, cfg.motion.controller.dt_s),
+        inv: Invariant::for_config(cfg),
         rng: Rng::new(seed ^ 0x7157_11AE),
         timing: block.timing,
         period_ns: lc.period_ns,
@@ -2426,6 +2676,17 @@ fn add_block(total: &mut FuzzReport, b: u64, name: &str, mut r: FuzzReport) {
 /// through [`ROTATION`], seeds derived from `seed`. `MOTIONGEN_FUZZ_ONLY_BLOCK=b` runs block b
 /// only (to replay a report's block).
 pub fn fuzz(cycles: u64, seed: u64) -> Result<FuzzReport, String> {
+    fuzz_rotation(cycles, seed, &ROTATION)
+}
+
+/// The direct-drive fuzz of the 6R arm: as [`fuzz`], rotating through [`ARM_BLOCKS`] (block b
+/// has the seed `seed·1000003 + b`, as in [`fuzz`]).
+pub fn fuzz_arm(cycles: u64, seed: u64) -> Result<FuzzReport, String> {
+    fuzz_rotation(cycles, seed, &ARM_BLOCKS)
+}
+
+/// [`fuzz`] over the blocks `rotation`.
+pub fn fuzz_rotation(cycles: u64, seed: u64, rotation: &[Block]) -> Result<FuzzReport, String> {
     let t0 = Instant::now();
     let mut total = FuzzReport {
         seed,
@@ -2443,7 +2704,7 @@ pub fn fuzz(cycles: u64, seed: u64) -> Result<FuzzReport, String> {
     let mut b = 0u64;
     while done < cycles {
         let n = BLOCK_CYCLES.min(cycles - done);
-        let block = ROTATION[b as usize % ROTATION.len()];
+        let block = rotation[b as usize % rotation.len()];
         if only.is_none_or(|o| o == b) {
             let r = fuzz_block(
                 block,
@@ -2627,7 +2888,27 @@ pub struct DaemonSoakReport {
 }
 
 /// Write a config for the daemon soak: the shipped default with `prefix`, no RT requests.
-pub fn write_soak_config(dir: &Path, prefix: &str) -> Result<PathBuf, String> {
+pub fn write_soak_config(dir: &Path, prefix: &str, world: World) -> Result<PathBuf, String> {
+    let common = [
+        ("logging", "level", "\"warn\"".to_string()),
+        ("rt", "loop_priority", "0".into()),
+        ("rt", "publisher_priority", "0".into()),
+        ("rt", "mlockall", "false".into()),
+        ("telemetry", "status_rate_hz", "20.0".into()),
+    ];
+    if world == World::Ur5 {
+        let extra: Vec<(&str, &str, &str)> = common
+            .iter()
+            .map(|(t, k, v)| (*t, *k, v.as_str()))
+            .collect();
+        return crate::cli_arm::write_arm_config(dir, prefix, false, &extra);
+    }
+    if world != World::Milling {
+        return Err(format!(
+            "the daemon soak runs the milling or the ur5 world, not {}",
+            world.name()
+        ));
+    }
     std::fs::create_dir_all(dir.join("robots")).map_err(|e| e.to_string())?;
     std::fs::write(
         dir.join("robots/hexapod_icinco2021_traj.toml"),
@@ -2635,25 +2916,38 @@ pub fn write_soak_config(dir: &Path, prefix: &str) -> Result<PathBuf, String> {
     )
     .map_err(|e| e.to_string())?;
     let mut t = DEFAULT_CONFIG.to_string();
-    for (tab, k, v) in [
-        ("service", "prefix", format!("\"{prefix}\"")),
-        ("logging", "level", "\"warn\"".into()),
-        ("rt", "loop_priority", "0".into()),
-        ("rt", "publisher_priority", "0".into()),
-        ("rt", "mlockall", "false".into()),
-        ("telemetry", "status_rate_hz", "20.0".into()),
-    ] {
-        t = set_key(&t, tab, k, &v);
+    t = set_key(&t, "service", "prefix", &format!("\"{prefix}\""));
+    for (tab, k, v) in &common {
+        t = set_key(&t, tab, k, v);
     }
     let p = dir.join("motiongen.toml");
     std::fs::write(&p, t).map_err(|e| e.to_string())?;
     Ok(p)
 }
 
+/// The value of [`CLIENT_ENV`] for a soak client of `world` on `prefix` with `seed`.
+pub fn client_env(prefix: &str, seed: u64, world: World) -> String {
+    format!("{prefix},{seed},{}", world.name())
+}
+
+/// (prefix, seed, world) of a [`CLIENT_ENV`] value.
+pub fn parse_client_env(v: &str) -> Result<(String, u64, World), String> {
+    let mut it = v.rsplitn(3, ',');
+    let (w, s, p) = (it.next(), it.next(), it.next());
+    match (
+        p,
+        s.and_then(|s| s.parse().ok()),
+        w.and_then(World::from_name),
+    ) {
+        (Some(p), Some(s), Some(w)) => Ok((p.to_string(), s, w)),
+        _ => Err(format!("bad {CLIENT_ENV} value '{v}' (prefix,seed,world)")),
+    }
+}
+
 /// The client role of [`soak_daemon`]: connect to `prefix`, stream the generator (no bypass,
 /// no injections) at 1 kHz with the newest command as feedback, until killed.
-pub fn soak_client(prefix: &str, seed: u64) -> Result<(), String> {
-    let cfg = World::Milling.config()?;
+pub fn soak_client(prefix: &str, seed: u64, world: World) -> Result<(), String> {
+    let cfg = world.config()?;
     let t0 = Instant::now();
     let client = loop {
         match Client::connect(prefix) {
@@ -2664,7 +2958,7 @@ pub fn soak_client(prefix: &str, seed: u64) -> Result<(), String> {
             Err(_) => std::thread::sleep(Duration::from_millis(5)),
         }
     };
-    let mut gen = Generator::new(seed, GenSetup::new(World::Milling, &cfg, false)?);
+    let mut gen = Generator::new(seed, GenSetup::new(world, &cfg, false)?);
     let period = cfg.daemon.loop_.period_ns;
     let mut next = monotonic_ns();
     let mut last: Option<JointCommand> = None;
@@ -2690,6 +2984,7 @@ pub fn soak_client(prefix: &str, seed: u64) -> Result<(), String> {
 /// after 0..300 ms; then SIGTERM. The monitor (this process) checks every command.
 pub fn soak_daemon(
     exe: &Path,
+    world: World,
     cycles: u64,
     seed: u64,
     kill_every: u64,
@@ -2698,9 +2993,11 @@ pub fn soak_daemon(
 ) -> Result<DaemonSoakReport, String> {
     let t_start = Instant::now();
     let mut rng = Rng::new(seed);
-    let prefix = format!("motiongen/soak{}x{seed}", std::process::id());
-    let dir = std::env::temp_dir().join(format!("motiongen-soak-{}-{seed}", std::process::id()));
-    let cfg_path = write_soak_config(&dir, &prefix)?;
+    let w = world.name();
+    let prefix = format!("motiongen/soak{}x{seed}{w}", std::process::id());
+    let dir =
+        std::env::temp_dir().join(format!("motiongen-soak-{}-{seed}-{w}", std::process::id()));
+    let cfg_path = write_soak_config(&dir, &prefix, world)?;
     let cfg = app_config::load(&cfg_path)?;
     let err_path = dir.join("daemon.stderr");
     let err_file = std::fs::File::create(&err_path).map_err(|e| e.to_string())?;
@@ -2713,7 +3010,7 @@ pub fn soak_daemon(
         .map_err(|e| format!("starting the daemon: {e}"))?;
     let mut rep = DaemonSoakReport {
         seed,
-        inv: Invariant::new(cfg.hexapod()?, cfg.motion.controller.dt_s).s,
+        inv: Invariant::for_config(&cfg).s,
         ..Default::default()
     };
     let result = (|| -> Result<(), String> {
@@ -2727,7 +3024,7 @@ pub fn soak_daemon(
                 Err(_) => std::thread::sleep(Duration::from_millis(20)),
             }
         };
-        let mut inv = Invariant::new(cfg.hexapod()?, cfg.motion.controller.dt_s);
+        let mut inv = Invariant::for_config(&cfg);
         let mut client: Option<std::process::Child> = None;
         let mut next_client_at = Instant::now();
         let mut kill_at_cycle = 0u64;
@@ -2907,15 +3204,26 @@ pub fn soak(
     cycles: u64,
     seed: u64,
     kill_client_every: Option<u64>,
+    world: &str,
     json_out: bool,
 ) -> Result<(), String> {
     if let Ok(v) = std::env::var(CLIENT_ENV) {
-        let (prefix, s) = v.rsplit_once(',').ok_or("bad MOTIONGEN_SOAK_CLIENT")?;
-        return soak_client(prefix, s.parse().map_err(|_| "bad seed")?);
+        let (prefix, s, w) = parse_client_env(&v)?;
+        return soak_client(&prefix, s, w);
     }
+    let world = match World::from_name(world) {
+        Some(w @ (World::Milling | World::Ur5)) => w,
+        _ => return Err(format!("--world: expected milling or ur5, got '{world}'")),
+    };
     match kill_client_every {
         None => {
-            let r = fuzz(cycles, seed)?;
+            // `--world ur5`: the 6R arm's blocks ([`ARM_BLOCKS`]) instead of [`ROTATION`].
+            let arm = world == World::Ur5;
+            let r = if arm {
+                fuzz_arm(cycles, seed)?
+            } else {
+                fuzz(cycles, seed)?
+            };
             if json_out {
                 println!("{}", fuzz_json(&r));
             } else {
@@ -2931,13 +3239,14 @@ pub fn soak(
             let e2 = exe.clone();
             let r = soak_daemon(
                 &exe,
+                world,
                 cycles,
                 seed,
                 k,
                 &move |prefix, s| {
                     let mut c = std::process::Command::new(&e2);
                     c.args(["soak", "--cycles", "0"])
-                        .env(CLIENT_ENV, format!("{prefix},{s}"));
+                        .env(CLIENT_ENV, client_env(prefix, s, world));
                     c
                 },
                 !json_out,

@@ -196,6 +196,10 @@ enum Cmd {
         /// Run the real daemon and SIGKILL its client on average every K cycles.
         #[arg(long, value_name = "K")]
         kill_clients: Option<u64>,
+        /// World: milling (the hexapod's rotation of worlds; the daemon soak: its default
+        /// config) or ur5 (the 6R arm's config and blocks).
+        #[arg(long, default_value = "milling")]
+        world: String,
         /// Machine-readable report.
         #[arg(long)]
         json: bool,
@@ -427,8 +431,9 @@ fn main() -> ExitCode {
             cycles,
             seed,
             kill_clients,
+            world,
             json,
-        } => cli_soak::soak(cycles, seed, kill_clients, json),
+        } => cli_soak::soak(cycles, seed, kill_clients, &world, json),
         Cmd::Map {
             scenario,
             phi_step,

@@ -17,11 +17,20 @@
 //! check), in every block kind of the rotation; the simulated world's own code (generator,
 //! checker, report) runs outside the counted window. Likewise the path-job cycles (start, φz
 //! turn, path, feed, pause, resume, a refused setpoint, abort; the plan loaded outside).
+//!
+//! And the same fuzz for a 6R arm (`cli_soak::ARM_BLOCKS`, the UR5 with the tilted spindle of
+//! `config/motiongen_ur5.toml`): the same loop, generator and invariant, the arm's motion layer
+//! (`ArmMotion`) at every client timing, its cycles counted by the allocator too. Size:
+//! `MOTIONGEN_FUZZ_UR5_CYCLES` per block (default 40 000; allocation test
+//! `MOTIONGEN_FUZZ_UR5_ALLOC_CYCLES`, default 10 000). Longer: `motiongen soak --world ur5
+//! --cycles N`.
 
 #[path = "../crates/daemon/tests/common/counting.rs"]
 mod counting;
 
-use motiongen::cli_soak::{fuzz, fuzz_block, fuzz_json, FuzzReport, JOB_BLOCKS, ROTATION};
+use motiongen::cli_soak::{
+    fuzz, fuzz_block, fuzz_json, FuzzReport, World, ARM_BLOCKS, JOB_BLOCKS, ROTATION,
+};
 
 #[global_allocator]
 static ALLOC: counting::Counting = counting::Counting;
@@ -124,13 +133,139 @@ fn the_long_runs_former_breach_blocks_are_clean() {
     }
 }
 
+/// The 6R arm in the fuzz (`cli_soak::ARM_BLOCKS`): the UR5 world at 1×, 2×, 10×, 0.5×, in
+/// bursts and with stalls (both overrun policies), the arm's own streams (the UR5 path, targets
+/// in an envelope around its start pose, near-singular and far targets) mixed with the same
+/// malformed setpoints, jitter, late wake-ups, compute stalls and state perturbations as the
+/// hexapod's: every command keeps the invariant, no velocity step, no breach, every shutdown
+/// reaches rest.
+#[test]
+fn the_ur5_world_keeps_the_invariant_at_every_client_rate() {
+    let n = env_u64("MOTIONGEN_FUZZ_UR5_CYCLES", 40_000);
+    let seed = env_u64("MOTIONGEN_FUZZ_SEED", 1);
+    let mut failures = Vec::new();
+    let (mut commands, mut executed, mut targets) = (0u64, 0u64, [0u64; 6]);
+    let mut episodes = [0u64; 8];
+    for (b, block) in ARM_BLOCKS.iter().enumerate() {
+        let r = fuzz_block(
+            *block,
+            seed.wrapping_mul(1_000_003).wrapping_add(b as u64),
+            n,
+            &mut |_| {},
+            None,
+        )
+        .expect("block runs");
+        let i = &r.inv;
+        eprintln!(
+            "ur5 block {b} ({}): {} periods, {} commands, {} violations (non-finite {}, outside limits {}, off manifold {}, sequence {}, position steps {}, velocity jumps {}), {} velocity steps, {} breaches, shutdown incomplete {}; max residual {:.1e}, max |qd|/limit {:.3}, max |qdd|/limit {:.3}, max position-step ratio {:.3}, max velocity-step ratio {:.3}; targets {:?}, episodes {:?}, injections {}, bypassed {}, stale {}, skipped {}; rejections {:?}; events {:?}; status {:?}",
+            block.name(),
+            r.cycles,
+            i.commands,
+            r.violations(),
+            i.non_finite,
+            i.outside_limits,
+            i.off_manifold,
+            i.sequence_errors,
+            i.position_steps,
+            i.velocity_jumps,
+            i.velocity_steps,
+            r.events.invariant_breaches,
+            r.shutdowns_incomplete,
+            i.max_residual,
+            i.max_qd_ratio,
+            i.max_qdd_ratio,
+            i.max_position_step_ratio,
+            i.max_step_acceleration_ratio,
+            r.gen.targets,
+            r.gen.episodes,
+            r.gen.injections,
+            r.lp.bypassed,
+            r.lp.stale_events,
+            r.lp.skipped_periods,
+            r.rejections.iter().enumerate().filter(|(_, n)| **n > 0).collect::<Vec<_>>(),
+            r.events,
+            i.status.iter().enumerate().filter(|(_, n)| **n > 0).collect::<Vec<_>>()
+        );
+        if let Some(v) = &i.first_violation {
+            eprintln!("  first violation: {v}");
+        }
+        for w in &i.worst_steps {
+            eprintln!("  worst step: {w}");
+        }
+        assert_eq!(i.commands, r.lp.executed, "every command checked");
+        assert!(r.lp.executed >= n);
+        commands += i.commands;
+        executed += r.lp.executed;
+        for (x, y) in targets.iter_mut().zip(&r.gen.targets) {
+            *x += y;
+        }
+        for (x, y) in episodes.iter_mut().zip(&r.gen.episodes) {
+            *x += y;
+        }
+        if r.violations() > 0
+            || i.velocity_steps > 0
+            || r.events.invariant_breaches > 0
+            || r.shutdowns_incomplete > 0
+            || i.max_residual > 1e-9
+        {
+            failures.push(format!(
+                "block {b} ({}): {} violations, {} velocity steps, {} breaches, {} shutdowns incomplete; first {:?}",
+                block.name(),
+                r.violations(),
+                i.velocity_steps,
+                r.events.invariant_breaches,
+                r.shutdowns_incomplete,
+                i.first_violation
+            ));
+        }
+    }
+    eprintln!(
+        "ur5: {} blocks, {commands} commands ({executed} executed periods), targets {targets:?}, episodes {episodes:?}, {} failing",
+        ARM_BLOCKS.len(),
+        failures.len()
+    );
+    // The mix was exercised: every target class, the UR5 path and the other stream kinds.
+    assert!(targets.iter().all(|n| *n > 0), "{targets:?}");
+    assert!(episodes.iter().all(|n| *n > 0), "{episodes:?}");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The UR5 world's envelope (the box of its random poses and valid targets, ±120 mm / ±100 mm /
+/// ±50 mm and ±20° in φx, φy around the start pose) is inside what the arm reaches: every corner
+/// passes the motion layer's goal check from the start joints.
+#[test]
+fn the_ur5_envelope_is_reachable_from_the_start_joints() {
+    use motiongen_kinematics::pointing::PointingModel;
+    let cfg = World::Ur5.config().expect("the UR5 world's config");
+    let (model, q0) = motiongen::cli_arm::arm_of(&cfg).expect("an arm");
+    let (c, h) = World::Ur5.envelope(&cfg);
+    let phi_z0 = cfg.motion.initial_x[5];
+    let mut bad = Vec::new();
+    for k in 0..32u32 {
+        let y = nalgebra::Vector5::from_fn(|i, _| {
+            c[i] + h[i] * if (k >> i) & 1 == 1 { 1.0 } else { -1.0 }
+        });
+        if !model.reachable_any_phi_z(&y, phi_z0, &q0) {
+            bad.push(y);
+        }
+    }
+    eprintln!(
+        "ur5 envelope: centre {c:?}, half {h:?}: {} of 32 corners unreachable",
+        bad.len()
+    );
+    assert!(bad.is_empty(), "unreachable corners: {bad:?}");
+}
+
 #[test]
 fn the_fuzz_cycles_do_not_allocate_in_any_block_kind() {
     let n = env_u64("MOTIONGEN_FUZZ_ALLOC_CYCLES", 20_000);
     let window = |on: bool| counting::set_counting(on);
     let mut failures = Vec::new();
     let mut all = FuzzReport::default();
-    for (b, block) in ROTATION.iter().enumerate() {
+    // The hexapod's rotation, then the arm's blocks (fewer cycles: they are slower).
+    let n_arm = env_u64("MOTIONGEN_FUZZ_UR5_ALLOC_CYCLES", 10_000);
+    for (b, block) in ROTATION.iter().chain(ARM_BLOCKS.iter()).enumerate() {
+        let n = if b < ROTATION.len() { n } else { n_arm };
         counting::reset();
         let r =
             fuzz_block(*block, 77 + b as u64, n, &mut |_| {}, Some(&window)).expect("block runs");

@@ -1,4 +1,4 @@
-//! Issue 6, soak through the real daemon: `motiongen run` as a process, soak clients (this test
+//! Issue 6 (and issue 12 for the arm), soak through the real daemon: `motiongen run` as a process, soak clients (this test
 //! binary re-run as a child, streaming `cli_soak`'s generator — valid, borderline and malformed
 //! setpoints — through iceoryx2) killed with SIGKILL and restarted at random; an observer checks
 //! every command it receives (finite, limits, manifold, sequence), that the daemon never stops,
@@ -10,7 +10,10 @@
 //! --test faults_soak_daemon -- --nocapture`, or `motiongen soak --cycles 300000
 //! --kill-clients 2000` (docs/faults.md).
 
-use motiongen::cli_soak::{daemon_json, daemon_ok, soak_client, soak_daemon, CLIENT_ENV};
+use motiongen::cli_soak::{
+    client_env, daemon_json, daemon_ok, parse_client_env, soak_client, soak_daemon, World,
+    CLIENT_ENV,
+};
 
 fn env_u64(k: &str, d: u64) -> u64 {
     std::env::var(k)
@@ -24,31 +27,44 @@ fn env_u64(k: &str, d: u64) -> u64 {
 #[ignore]
 fn child_entry() {
     if let Ok(v) = std::env::var(CLIENT_ENV) {
-        let (prefix, seed) = v.rsplit_once(',').unwrap();
-        soak_client(prefix, seed.parse().unwrap()).unwrap();
+        let (prefix, seed, world) = parse_client_env(&v).unwrap();
+        soak_client(&prefix, seed, world).unwrap();
     }
 }
 
 #[test]
 fn the_daemon_survives_client_kills_and_its_counters_account_for_every_cycle() {
+    soak_world(World::Milling);
+}
+
+/// The same soak with the 6R arm (issue 12): `config/motiongen_ur5.toml` and the UR5 world's
+/// generator (its path, envelope and target classes, `cli_soak::World::Ur5`).
+#[test]
+fn the_arm_daemon_survives_client_kills_and_its_counters_account_for_every_cycle() {
+    soak_world(World::Ur5);
+}
+
+fn soak_world(world: World) {
     let cycles = env_u64("MOTIONGEN_SOAK_CYCLES", 12_000);
     let kill_every = env_u64("MOTIONGEN_SOAK_KILL_EVERY", 1_000);
     let seed = env_u64("MOTIONGEN_SOAK_SEED", 7);
     let me = std::env::current_exe().unwrap();
     let r = soak_daemon(
         std::path::Path::new(env!("CARGO_BIN_EXE_motiongen")),
+        world,
         cycles,
         seed,
         kill_every,
         &|prefix, s| {
             let mut c = std::process::Command::new(&me);
             c.args(["--exact", "child_entry", "--ignored", "--nocapture"])
-                .env(CLIENT_ENV, format!("{prefix},{s}"));
+                .env(CLIENT_ENV, client_env(prefix, s, world));
             c
         },
         false,
     )
     .expect("soak ran");
+    println!("world {}", world.name());
     println!("{:#}", daemon_json(&r));
     println!("daemon stdout: {}", r.daemon_stdout);
     let i = &r.inv;
