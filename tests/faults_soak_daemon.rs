@@ -8,7 +8,7 @@
 //! CI size: 12 000 cycles, a kill on average every 1000 (≈ 12 kills). The long run (≥ 100
 //! kills): `MOTIONGEN_SOAK_CYCLES=300000 MOTIONGEN_SOAK_KILL_EVERY=2000 cargo test --release
 //! --test faults_soak_daemon -- --nocapture`, or `motiongen soak --cycles 300000
-//! --kill-clients 2000` (docs/faults.md).
+//! --kill-clients 2000 [--world ur5]` (docs/faults.md).
 
 use motiongen::cli_soak::{
     client_env, daemon_json, daemon_ok, parse_client_env, soak_client, soak_daemon, World,
