@@ -245,9 +245,14 @@ fn an_arm_streams_its_path_through_the_real_daemon() {
         st.0,
         st.1
     ));
-    // The same inputs in the same order give the same motion; periods the daemon skipped (a
-    // loaded machine) are worked off by a time warp, which changes the history a little.
-    let tol = if st.0 == 0 { 1e-9 } else { 2f64.to_radians() };
+    // The same inputs in the same order give the same motion. A period the loop ran late or
+    // skipped (a loaded machine: CI saw 33 late periods and φz 4e-3 rad apart) changes what the
+    // stream clock plays in it (a lag worked off by a time warp) and so the history a little.
+    let tol = if st.0 == 0 && st.1 == 0 {
+        1e-9
+    } else {
+        2f64.to_radians()
+    };
     assert!(
         dphi <= tol,
         "final phi_z differs from the offline run by {dphi:e} rad"
@@ -257,7 +262,7 @@ fn an_arm_streams_its_path_through_the_real_daemon() {
     assert!(exit.success(), "daemon exit {exit}");
 }
 
-/// (skipped periods, late periods) from the daemon's status record.
+/// (skipped periods, deadline misses) from the daemon's status record.
 fn client_status(d: &mut DaemonProc) -> (u64, u64) {
     let mut obs = motiongen_client::Client::connect_observer(&d.prefix).expect("observer");
     let t0 = Instant::now();
