@@ -122,29 +122,27 @@ fn main() {
     let mut c = SerialNullspaceController::new(&m, &p, &q0).expect("controller");
     let mut out = SerialCommand::default();
     let steps = (traj.duration_s() / p.dt_s).round() as usize + 1;
-    let mut step_ns = Vec::with_capacity(steps);
-    for k in 0..steps {
-        let (y, yd, ydd) = traj.sample(k as f64 * p.dt_s);
-        let sp = TaskSetpoint { y, yd, ydd };
-        let t0 = Instant::now();
-        let r = c.step(black_box(&sp), &mut out);
-        step_ns.push(t0.elapsed().as_nanos() as f64);
-        r.expect("UR5 step");
-    }
+    // Each step timed along the trajectory; returns the times and the steps that returned Err.
+    let along = |step: &mut dyn FnMut(&TaskSetpoint) -> bool| {
+        let mut ns = Vec::with_capacity(steps);
+        let mut errors = 0u64;
+        for k in 0..steps {
+            let (y, yd, ydd) = traj.sample(k as f64 * p.dt_s);
+            let sp = TaskSetpoint { y, yd, ydd };
+            let t0 = Instant::now();
+            let ok = step(black_box(&sp));
+            ns.push(t0.elapsed().as_nanos() as f64);
+            errors += u64::from(!ok);
+        }
+        (ns, errors)
+    };
+    let (step_ns, step_errors) = along(&mut |sp| c.step(sp, &mut out).is_ok());
+    assert_eq!(step_errors, 0, "UR5 step failed");
     let mut cx = motiongen_control::nullspace::ArmController::new(&m, &p, m.fk_x(&q0)[5])
         .expect("x-space controller");
     cx.set_seed(&q0);
     let mut outx = motiongen_control::nullspace::JointCommandOf::<6>::default();
-    let mut step_x_ns = Vec::with_capacity(steps);
-    let mut step_x_errors = 0u64;
-    for k in 0..steps {
-        let (y, yd, ydd) = traj.sample(k as f64 * p.dt_s);
-        let sp = TaskSetpoint { y, yd, ydd };
-        let t0 = Instant::now();
-        let r = cx.step(black_box(&sp), &mut outx);
-        step_x_ns.push(t0.elapsed().as_nanos() as f64);
-        step_x_errors += r.is_err() as u64;
-    }
+    let (step_x_ns, step_x_errors) = along(&mut |sp| cx.step(sp, &mut outx).is_ok());
     black_box(sink);
 
     let v = json!({

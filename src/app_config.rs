@@ -220,9 +220,11 @@ impl AppConfig {
         match &self.model {
             DaemonModel::Hexapod(m) => Ok(m),
             DaemonModel::Arm { .. } => Err(format!(
-                "{}: robot '{}' is a 6R arm; this needs a 6-UPS hexapod",
+                "{}: robot '{}' is a {}; this needs a {}",
                 self.path.display(),
-                self.robot.name
+                self.robot.name,
+                <SerialModel as PointingModel<6>>::KIND,
+                <HexapodModel as PointingModel<36>>::KIND,
             )),
         }
     }
@@ -679,13 +681,12 @@ pub fn robot_info(
     period_ns: u64,
 ) -> motiongen_ipc::RobotInfo {
     use motiongen_ipc::{JointKind, RobotInfo, RobotKind};
-    let mut info = RobotInfo::EMPTY;
-    info.kind = RobotKind::Hexapod6Ups as u32;
-    info.n_joints = 36;
-    info.n_actuated = 6;
-    info.robot_file_hash = motiongen_ipc::fnv1a64(robot_file);
-    info.period_ns = period_ns;
-    let l = model.joint_limits();
+    let mut info = info_base(
+        RobotKind::Hexapod6Ups,
+        &model.joint_limits(),
+        robot_file,
+        period_ns,
+    );
     for leg in 0..6 {
         info.actuated_index[leg] = (6 * leg + 2) as u32;
         for (j, joint) in HEXAPOD_LEG_JOINTS.iter().enumerate() {
@@ -698,14 +699,32 @@ pub fn robot_info(
             RobotInfo::put_name(&mut info.joint_names[k], &format!("leg{leg}_{joint}"));
         }
     }
-    info.q_min = l.q_min;
-    info.q_max = l.q_max;
-    info.qd_max = l.qd_max;
-    info.qdd_max = l.qdd_max;
     put_common(&mut info, name, motion);
     info
 }
 
+/// A robot info of `kind` with its joint count, the gate's per-joint limits `l`, the robot
+/// file's hash and the period (joint names, kinds and actuated indices are the caller's).
+fn info_base<const N: usize>(
+    kind: motiongen_ipc::RobotKind,
+    l: &motiongen_kinematics::pointing::JointLimitArrays<N>,
+    robot_file: &[u8],
+    period_ns: u64,
+) -> motiongen_ipc::RobotInfo {
+    let mut info = motiongen_ipc::RobotInfo::EMPTY;
+    info.kind = kind as u32;
+    info.n_joints = N as u32;
+    info.n_actuated = 6;
+    info.robot_file_hash = motiongen_ipc::fnv1a64(robot_file);
+    info.period_ns = period_ns;
+    info.q_min[..N].copy_from_slice(&l.q_min);
+    info.q_max[..N].copy_from_slice(&l.q_max);
+    info.qd_max[..N].copy_from_slice(&l.qd_max);
+    info.qdd_max[..N].copy_from_slice(&l.qdd_max);
+    info
+}
+
+/// The robot name, daemon version and the motion layer's task limits of a robot info.
 fn put_common(info: &mut motiongen_ipc::RobotInfo, name: &str, motion: &MotionParams) {
     use motiongen_ipc::RobotInfo;
     for i in 0..5 {
@@ -727,21 +746,16 @@ pub fn arm_robot_info(
     period_ns: u64,
 ) -> motiongen_ipc::RobotInfo {
     use motiongen_ipc::{JointKind, RobotInfo, RobotKind};
-    let mut info = RobotInfo::EMPTY;
-    info.kind = RobotKind::Serial6R as u32;
-    info.n_joints = 6;
-    info.n_actuated = 6;
-    info.robot_file_hash = motiongen_ipc::fnv1a64(robot_file);
-    info.period_ns = period_ns;
-    let l = model.limits_of();
+    let mut info = info_base(
+        RobotKind::Serial6R,
+        &model.limits_of(),
+        robot_file,
+        period_ns,
+    );
     for j in 0..6 {
         info.actuated_index[j] = j as u32;
         info.joint_kind[j] = JointKind::REVOLUTE;
         RobotInfo::put_name(&mut info.joint_names[j], &format!("joint{}", j + 1));
-        info.q_min[j] = l.q_min[j];
-        info.q_max[j] = l.q_max[j];
-        info.qd_max[j] = l.qd_max[j];
-        info.qdd_max[j] = l.qdd_max[j];
     }
     put_common(&mut info, name, motion);
     info

@@ -9,9 +9,7 @@
 
 use crate::app_config::{self, AppConfig, DaemonModel};
 use crate::cli_bench::UR5_LAPS;
-use crate::cli_daemon::{
-    connect, print_report, print_status, set_key, spawn_daemon, stream_trajectory, CheckedRobot,
-};
+use crate::cli_daemon::{set_key, spawn_daemon, stream_demo, CheckedRobot};
 use crate::cli_offline::CliResult;
 use motiongen_control::scenario::TaskTrajectory;
 use motiongen_daemon::{CycleController, CycleInfo};
@@ -241,52 +239,32 @@ pub fn demo_arm(out_dir: &Path, keep_rt: bool) -> CliResult {
         prefix
     );
     let child = spawn_daemon(&cfg_path)?;
-    let result = (|| {
-        let mut client = connect(&prefix, Duration::from_secs(10))?;
-        let info = client
-            .robot_info(Duration::from_secs(2))
-            .map_err(|e| format!("robot info: {e}"))?;
-        println!(
-            "daemon running (pid {}), robot info: kind {} (6R arm), {} joints, {} actuated; streaming at 1 kHz ...",
-            child.id(),
-            info.kind,
-            info.n_joints,
-            info.n_actuated
-        );
-        let r = stream_trajectory(
-            &mut client,
-            CheckedRobot::Arm(&model),
-            &traj,
-            c.dt_s,
-            &mut |t, cmd, _| {
-                eprint!(
-                    "\r  t {t:6.2} s  phi_z {:8.2} deg  cond {:7.2}  status {}   ",
-                    cmd.x[5] / DEG,
-                    cmd.h,
-                    cmd.status
-                )
-            },
-        )?;
-        eprintln!();
-        let status = client.latest_status();
-        Ok::<_, String>((r, status))
-    })();
-    // SAFETY: kill(2) on our own child's pid (SIGTERM: controlled stop and exit).
-    unsafe {
-        libc::kill(child.id() as i32, libc::SIGTERM);
-    }
-    let output = child.wait_with_output().map_err(|e| e.to_string())?;
-    let _ = std::fs::remove_dir_all(&dir);
-    let (r, status) = result?;
-    print_report(&r);
-    if let Some(s) = status {
-        print_status(&s, false);
-    }
-    println!(
-        "daemon exit: {} — final status:\n{}",
-        output.status,
-        String::from_utf8_lossy(&output.stdout).trim_end()
-    );
+    let (r, exit) = stream_demo(
+        child,
+        &prefix,
+        &dir,
+        CheckedRobot::Arm(&model),
+        &traj,
+        c.dt_s,
+        &|client, pid| {
+            let info = client
+                .robot_info(Duration::from_secs(2))
+                .map_err(|e| format!("robot info: {e}"))?;
+            println!(
+                "daemon running (pid {pid}), robot info: kind {} (6R arm), {} joints, {} actuated; streaming at 1 kHz ...",
+                info.kind, info.n_joints, info.n_actuated
+            );
+            Ok(())
+        },
+        &mut |t, cmd, _| {
+            eprint!(
+                "\r  t {t:6.2} s  phi_z {:8.2} deg  cond {:7.2}  status {}   ",
+                cmd.x[5] / DEG,
+                cmd.h,
+                cmd.status
+            )
+        },
+    )?;
     let on = simulate_arm_stream(&model, &q0, &cfg.motion, &traj, true, 0)?;
     let off = simulate_arm_stream(&model, &q0, &cfg.motion, &traj, false, 0)?;
     let followed = |a: &ArmRun| match a.first_not_ok {
@@ -332,7 +310,7 @@ pub fn demo_arm(out_dir: &Path, keep_rt: bool) -> CliResult {
     )?;
     println!("plot: {}", png.display());
     let bad = r.invalid_commands + r.limit_violations + r.sequence_errors + r.step_violations;
-    if bad > 0 || r.max_residual > 1e-9 || !output.status.success() {
+    if bad > 0 || r.max_residual > 1e-9 || !exit.success() {
         return Err("demo finished with errors (see above)".into());
     }
     Ok(())

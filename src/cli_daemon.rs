@@ -1278,39 +1278,19 @@ fn demo_stream(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         prefix
     );
     let child = spawn_daemon(&cfg_path)?;
-    let result = (|| {
-        let mut client = connect(&prefix, Duration::from_secs(10))?;
-        println!(
-            "daemon running (pid {}); streaming from this process at 1 kHz ...",
-            child.id()
-        );
-        let r = stream_trajectory(
-            &mut client,
-            CheckedRobot::Hexapod(&model),
-            &traj,
-            cfg.motion.controller.dt_s,
-            &mut |t, c, s| live_line(t, c, s),
-        )?;
-        eprintln!();
-        let status = client.latest_status();
-        Ok::<_, String>((r, status))
-    })();
-    // Controlled stop and clean exit of the daemon.
-    unsafe {
-        libc::kill(child.id() as i32, libc::SIGTERM);
-    }
-    let output = child.wait_with_output().map_err(|e| e.to_string())?;
-    let _ = std::fs::remove_dir_all(&dir);
-    let (r, status) = result?;
-    print_report(&r);
-    if let Some(s) = status {
-        print_status(&s, false);
-    }
-    println!(
-        "daemon exit: {} — final status:\n{}",
-        output.status,
-        String::from_utf8_lossy(&output.stdout).trim_end()
-    );
+    let (r, exit) = stream_demo(
+        child,
+        &prefix,
+        &dir,
+        CheckedRobot::Hexapod(&model),
+        &traj,
+        cfg.motion.controller.dt_s,
+        &|_, pid| {
+            println!("daemon running (pid {pid}); streaming from this process at 1 kHz ...");
+            Ok(())
+        },
+        &mut |t, c, s| live_line(t, c, s),
+    )?;
     std::fs::create_dir_all(out_dir).map_err(|e| e.to_string())?;
     let png: PathBuf = out_dir.join("demo.png");
     crate::plot::plot_time_series(
@@ -1328,11 +1308,54 @@ fn demo_stream(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
     )?;
     println!("plot: {}", png.display());
     if r.invalid_commands + r.limit_violations + r.sequence_errors + r.step_violations > 0
-        || !output.status.success()
+        || !exit.success()
     {
         return Err("demo finished with errors (see above)".into());
     }
     Ok(())
+}
+
+/// The streaming demos' common part: connect to the demo daemon `child` on `prefix`,
+/// `announce` (the client, the daemon's pid), stream `traj` checking every command against
+/// `robot` with `progress`, then SIGTERM (controlled stop and exit), remove the demo's folder
+/// `dir`, print the client's report, the last status record and the daemon's final status
+/// line. Returns the report and the daemon's exit status.
+#[allow(clippy::too_many_arguments)]
+pub fn stream_demo(
+    child: std::process::Child,
+    prefix: &str,
+    dir: &Path,
+    robot: CheckedRobot,
+    traj: &TaskTrajectory,
+    dt_s: f64,
+    announce: &dyn Fn(&Client, u32) -> Result<(), String>,
+    progress: &mut dyn FnMut(f64, &JointCommand, Option<DaemonStatus>),
+) -> Result<(StreamReport, std::process::ExitStatus), String> {
+    let result = (|| {
+        let mut client = connect(prefix, Duration::from_secs(10))?;
+        announce(&client, child.id())?;
+        let r = stream_trajectory(&mut client, robot, traj, dt_s, progress)?;
+        eprintln!();
+        let status = client.latest_status();
+        Ok::<_, String>((r, status))
+    })();
+    // SAFETY: kill(2) on our own child's pid (SIGTERM: controlled stop and exit).
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let output = child.wait_with_output().map_err(|e| e.to_string())?;
+    let _ = std::fs::remove_dir_all(dir);
+    let (r, status) = result?;
+    print_report(&r);
+    if let Some(s) = status {
+        print_status(&s, false);
+    }
+    println!(
+        "daemon exit: {} — final status:\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout).trim_end()
+    );
+    Ok((r, output.status))
 }
 
 /// The daemon side of `motiongen bench deadline`: the real daemon (`motiongen run`, with

@@ -168,18 +168,16 @@ pub fn sweep_arm(
         Some(q)
     };
     if let Some(q0) = put(k0, seed, ARM_GOAL_IK_MAX_ITER) {
-        let mut q = q0;
-        for k in k0 + 1..n {
-            match put(k, &q, ARM_IK_MAX_ITER) {
-                Some(v) => q = v,
-                None => break,
-            }
-        }
-        q = q0;
-        for k in (0..k0).rev() {
-            match put(k, &q, ARM_IK_MAX_ITER) {
-                Some(v) => q = v,
-                None => break,
+        // Continued both ways from k0, each sample seeded with its neighbour's joints.
+        let up: &mut dyn Iterator<Item = usize> = &mut (k0 + 1..n);
+        let down: &mut dyn Iterator<Item = usize> = &mut (0..k0).rev();
+        for side in [up, down] {
+            let mut q = q0;
+            for k in side {
+                match put(k, &q, ARM_IK_MAX_ITER) {
+                    Some(v) => q = v,
+                    None => break,
+                }
             }
         }
     }

@@ -88,6 +88,16 @@ fn x_of(y: &Vector5<f64>, phi_z: f64) -> Vector6<f64> {
 /// φz samples of the hexapod's goal check (over the full turn, besides the current φz).
 pub const HEXAPOD_GOAL_PHI_SAMPLES: usize = 72;
 
+/// max |vᵢ|, +∞ if any entry is NaN (nalgebra's `amax` skips a NaN unless it is the last
+/// component, so a NaN residual would read as small).
+fn amax_nan_inf<const R: usize>(v: &SVector<f64, R>) -> f64 {
+    if v.iter().any(|e| e.is_nan()) {
+        f64::INFINITY
+    } else {
+        v.amax()
+    }
+}
+
 fn wrap_pi(a: f64) -> f64 {
     let t = core::f64::consts::TAU;
     a - t * (a / t).round()
@@ -152,13 +162,7 @@ impl PointingModel<HEX_NQ> for HexapodModel {
         self.joint_limits()
     }
     fn residual_amax(&self, q: &SVector<f64, HEX_NQ>, x: &Vector6<f64>) -> f64 {
-        // Not bare `amax()`: it skips a NaN unless it is the last component.
-        let r = self.phi(q, x);
-        if r.iter().any(|v| v.is_nan()) {
-            f64::INFINITY
-        } else {
-            r.amax()
-        }
+        amax_nan_inf(&self.phi(q, x))
     }
     fn check(&self) -> Result<(), &'static str> {
         self.validate()
@@ -364,13 +368,7 @@ impl PointingModel<N_JOINTS> for SerialModel {
         }
     }
     fn residual_amax(&self, q: &Vector6<f64>, x: &Vector6<f64>) -> f64 {
-        // Not `amax().is_nan()`: nalgebra's amax skips a NaN unless it is the last component.
-        let r = self.phi(q, x);
-        if r.iter().any(|v| v.is_nan()) {
-            f64::INFINITY
-        } else {
-            r.amax()
-        }
+        amax_nan_inf(&self.phi(q, x))
     }
     fn check(&self) -> Result<(), &'static str> {
         let l = &self.limits;
