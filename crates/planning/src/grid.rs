@@ -10,7 +10,8 @@
 
 use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose, JointLimitArrays, NQ};
 use motiongen_kinematics::rotation::{cardan_rate_matrix, cardan_xyz_to_matrix, skew};
-use nalgebra::{Matrix6, Vector3, Vector5, Vector6};
+use crate::model::{PlanModel, SeedMap};
+use nalgebra::{Matrix6, SVector, Vector3, Vector5, Vector6};
 
 /// 2-norm condition number σ_max/σ_min of a 6 × 6 matrix by one-sided (Hestenes) Jacobi
 /// (see [`WarmCond`]), cold-started.
@@ -150,8 +151,8 @@ pub fn y_at_s(waypoints: &[Vector5<f64>], s: f64) -> Vector5<f64> {
 
 /// Evaluates h and the position limits at poses x, the fast way where it is exact.
 #[derive(Clone, Copy, Debug)]
-pub struct CellEvaluator<'a> {
-    model: &'a HexapodModel,
+pub struct CellEvaluator {
+    model: HexapodModel,
     limits: JointLimitArrays<NQ>,
     /// Some passive joint has a finite position limit: the full IK is needed to check it.
     passive_limited: bool,
@@ -164,9 +165,9 @@ pub struct CellEvaluator<'a> {
     platform_axes: [Vector3<f64>; 6],
 }
 
-impl<'a> CellEvaluator<'a> {
+impl CellEvaluator {
     /// For `model` (its joint limits included), no passive-joint margin.
-    pub fn new(model: &'a HexapodModel) -> Self {
+    pub fn new(model: &HexapodModel) -> Self {
         Self::with_passive_margin(model, 0.0)
     }
 
@@ -176,7 +177,7 @@ impl<'a> CellEvaluator<'a> {
     /// coupling axis) make the cell excluded. There the passive joints' rates grow as
     /// 1/sin(q2), 1/sin(q5) and no timing keeps them inside their q̇, q̈ limits. sin(q2) and
     /// sin(q5) are |u × a| and |u × n| for the leg direction u and those axes.
-    pub fn with_passive_margin(model: &'a HexapodModel, margin_rad: f64) -> Self {
+    pub fn with_passive_margin(model: &HexapodModel, margin_rad: f64) -> Self {
         let limits = model.joint_limits();
         // Limits on the middle angles q2 (universal) and q5 (spherical) alone are checked in
         // closed form on the fast path: q2 = atan2(|a × u|, −a·u), q5 = atan2(|u × n|, −u·n)
@@ -187,7 +188,7 @@ impl<'a> CellEvaluator<'a> {
         });
         let ez = Vector3::z();
         Self {
-            model,
+            model: *model,
             limits,
             passive_limited,
             min_passive_sin: margin_rad.clamp(0.0, core::f64::consts::FRAC_PI_2).sin(),
@@ -290,26 +291,53 @@ impl CondGrid {
     }
 }
 
-/// Evaluate the grid on `threads` threads (blocks of columns, taken in turn).
-pub fn compute_grid(
-    model: &HexapodModel,
+/// Evaluate the grid on `threads` threads. An unseeded model (the hexapod): blocks of columns
+/// taken in turn. A seeded one (an arm, `crate::model` module docs): `start` holds the joints at
+/// the path's first pose and their φz; the first column is continued along φz from the row
+/// nearest that φz (mod 2π) both ways round, then every row along the columns (blocks of rows
+/// taken in turn), each cell solved from its predecessor's joints. Without `start` a seeded
+/// model's map is all excluded. Returns the map and (seeded models) every cell's joints.
+pub fn compute_grid<M: PlanModel<N>, const N: usize>(
+    model: &M,
     waypoints: &[Vector5<f64>],
     s: &[f64],
     phi_rad: &[f64],
     passive_margin_rad: f64,
+    start: Option<(&SVector<f64, N>, f64)>,
     threads: usize,
-) -> CondGrid {
+) -> (CondGrid, SeedMap<N>) {
     let n_phi = phi_rad.len();
     let mut h = vec![f64::INFINITY; s.len() * n_phi];
-    let ev = CellEvaluator::with_passive_margin(model, passive_margin_rad);
-    if n_phi > 0 {
+    let cells = model.cells(passive_margin_rad);
+    let x_at = |i: usize, j: usize| {
+        let y = y_at_s(waypoints, s[i]);
+        Vector6::new(y[0], y[1], y[2], y[3], y[4], phi_rad[j])
+    };
+    let mut seeds = SeedMap::none();
+    if M::SEEDED {
+        seeds = SeedMap {
+            s: s.to_vec(),
+            phi0_rad: phi_rad.first().copied().unwrap_or(0.0),
+            step_rad: if n_phi > 1 {
+                phi_rad[1] - phi_rad[0]
+            } else {
+                1.0
+            },
+            n_phi,
+            q: vec![SVector::from_element(f64::NAN); s.len() * n_phi],
+        };
+        if let (Some((q0, phi0)), false) = (start, s.is_empty() || n_phi == 0) {
+            seeded_grid(model, &cells, &x_at, (q0, phi0), &mut h, &mut seeds, threads);
+        }
+    } else if n_phi > 0 {
         let blocks = std::sync::Mutex::new(
             h.chunks_mut(COLUMN_BLOCK * n_phi)
                 .zip(s.chunks(COLUMN_BLOCK)),
         );
+        let zero = SVector::<f64, N>::zeros();
         std::thread::scope(|sc| {
             for _ in 0..threads.max(1).min(s.len().div_ceil(COLUMN_BLOCK)) {
-                let (ev, blocks) = (&ev, &blocks);
+                let (cells, blocks, zero) = (&cells, &blocks, &zero);
                 sc.spawn(move || {
                     let mut wc = WarmCond::new();
                     loop {
@@ -319,7 +347,7 @@ pub fn compute_grid(
                             let y = y_at_s(waypoints, si);
                             for (j, &p) in phi_rad.iter().enumerate() {
                                 let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], p);
-                                hc[i * n_phi + j] = ev.h(&x, &mut wc);
+                                hc[i * n_phi + j] = model.cell(cells, &x, zero, &mut wc).0;
                             }
                         }
                     }
@@ -327,11 +355,108 @@ pub fn compute_grid(
             }
         });
     }
-    CondGrid {
-        s: s.to_vec(),
-        phi_rad: phi_rad.to_vec(),
-        h,
+    (
+        CondGrid {
+            s: s.to_vec(),
+            phi_rad: phi_rad.to_vec(),
+            h,
+        },
+        seeds,
+    )
+}
+
+/// Rows per block of a seeded map's continuation along the columns.
+const ROW_BLOCK: usize = 8;
+
+/// The seeded map of [`compute_grid`]: the first column by continuation along φz, then each
+/// row along s.
+fn seeded_grid<M: PlanModel<N>, const N: usize>(
+    model: &M,
+    cells: &M::Cells,
+    x_at: &(dyn Fn(usize, usize) -> Vector6<f64> + Sync),
+    (q0, phi0): (&SVector<f64, N>, f64),
+    h: &mut [f64],
+    seeds: &mut SeedMap<N>,
+    threads: usize,
+) {
+    let n_phi = seeds.n_phi;
+    let n_s = seeds.s.len();
+    let mut wc = WarmCond::new();
+    // The row nearest φz0 modulo 2π.
+    let wrap = |a: f64| a.sin().atan2(a.cos());
+    let j0 = (0..n_phi)
+        .min_by(|&a, &b| {
+            let da = wrap(x_at(0, a)[5] - phi0).abs();
+            let db = wrap(x_at(0, b)[5] - phi0).abs();
+            da.total_cmp(&db)
+        })
+        .unwrap_or(0);
+    let (h0, first) = model.cell(cells, &x_at(0, j0), q0, &mut wc);
+    let Some(first) = first else {
+        return;
+    };
+    h[j0] = h0;
+    seeds.q[j0] = first;
+    for dir in [1isize, -1] {
+        let mut seed = first;
+        let mut j = j0 as isize + dir;
+        while (0..n_phi as isize).contains(&j) {
+            let ju = j as usize;
+            let (hv, q) = model.cell(cells, &x_at(0, ju), &seed, &mut wc);
+            h[ju] = hv;
+            if let Some(q) = q {
+                seeds.q[ju] = q;
+                seed = q;
+            }
+            j += dir;
+        }
     }
+    // Along s, row by row.
+    let column0: Vec<SVector<f64, N>> = seeds.q[..n_phi].to_vec();
+    let out = std::sync::Mutex::new((h, &mut seeds.q));
+    let next_block = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|sc| {
+        for _ in 0..threads.max(1).min(n_phi.div_ceil(ROW_BLOCK)) {
+            let (out, next_block, column0) = (&out, &next_block, &column0);
+            sc.spawn(move || {
+                let mut wc = WarmCond::new();
+                let mut row: Vec<(f64, SVector<f64, N>)> = Vec::with_capacity(n_s);
+                loop {
+                    let b = next_block.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if b * ROW_BLOCK >= n_phi {
+                        break;
+                    }
+                    for j in b * ROW_BLOCK..((b + 1) * ROW_BLOCK).min(n_phi) {
+                        // The row's own first cell, else the nearest one in the first column.
+                        let Some(mut seed) = (0..n_phi)
+                            .flat_map(|d| [j.checked_sub(d), (j + d < n_phi).then_some(j + d)])
+                            .flatten()
+                            .map(|jj| column0[jj])
+                            .find(|q| q.iter().all(|v| v.is_finite()))
+                        else {
+                            continue;
+                        };
+                        row.clear();
+                        for i in 1..n_s {
+                            let (hv, q) = model.cell(cells, &x_at(i, j), &seed, &mut wc);
+                            let qv = q.unwrap_or(SVector::from_element(f64::NAN));
+                            if let Some(q) = q {
+                                seed = q;
+                            }
+                            row.push((hv, qv));
+                        }
+                        if let Ok(mut o) = out.lock() {
+                            for (k, (hv, qv)) in row.iter().enumerate() {
+                                let c = (k + 1) * n_phi + j;
+                                o.0[c] = *hv;
+                                o.1[c] = *qv;
+                            }
+                        }
+                    }
+                }
+            });
+        }
+    });
 }
 
 /// q̇ at φ̇z = 0 and ∂q/∂φz (the 6th column of J̃x⁻¹) at `pose` for the task velocity
@@ -339,7 +464,10 @@ pub fn compute_grid(
 /// coupling-point twist (v, ω) = (ṙ + ω × R·b, T·φ̇) and the 6th column of the twist map
 /// (−[R·b]×·T·e₃, T·e₃) — the two columns of `HexapodModel::rates` the rate intervals need,
 /// without its other five and the velocity-product term. None where a leg is singular.
-fn qd_and_phiz_column(pose: &HexapodPose, xd: &Vector6<f64>) -> Option<([f64; NQ], [f64; NQ])> {
+pub(crate) fn hexapod_qd_and_phiz_column(
+    pose: &HexapodPose,
+    xd: &Vector6<f64>,
+) -> Option<([f64; NQ], [f64; NQ])> {
     let t = &pose.t_rate;
     let omega = t * Vector3::new(xd[3], xd[4], 0.0);
     let rd = Vector3::new(xd[0], xd[1], xd[2]);
@@ -371,11 +499,14 @@ const COLUMN_BLOCK: usize = 16;
 /// Evaluated on every column and every `stride`-th row (the velocity field is smooth in φz
 /// where the cell is not excluded) and copied to the rows in between from the nearest one;
 /// excluded cells get an empty interval. Each evaluation is a full IK and the two columns of
-/// J̃x⁻¹ it needs (`qd_and_phiz_column`). Columns in blocks taken by `threads` threads.
+/// J̃x⁻¹ it needs (`PlanModel::qd_and_phiz_column`; a seeded model's IK from the cell's joints
+/// in `seeds`, cells without joints get an empty interval). Columns in blocks taken by
+/// `threads` threads.
 #[allow(clippy::too_many_arguments)]
-pub fn rate_bounds(
-    model: &HexapodModel,
+pub fn rate_bounds<M: PlanModel<N>, const N: usize>(
+    model: &M,
     grid: &CondGrid,
+    seeds: &SeedMap<N>,
     waypoints: &[Vector5<f64>],
     yd: &[Vector5<f64>],
     margin: f64,
@@ -385,7 +516,7 @@ pub fn rate_bounds(
     let n_phi = grid.n_phi();
     let n_s = grid.s.len();
     let stride = stride.max(1);
-    let lim = model.joint_limits();
+    let lim = model.limits_of();
     let mut out = vec![(1.0f32, -1.0f32); n_s * n_phi];
     if n_phi == 0 {
         return out;
@@ -412,14 +543,19 @@ pub fn rate_bounds(
                                 continue;
                             }
                             let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], grid.phi_rad[j]);
-                            let Ok(pose) = model.ik_closed_axes(&x) else {
+                            let seed = match seeds.at(i, j) {
+                                Some(q) => *q,
+                                None if seeds.is_empty() => SVector::zeros(),
+                                None => continue,
+                            };
+                            let Ok(pose) = model.plan_ik(&x, &seed) else {
                                 continue;
                             };
-                            let Some((qd, col)) = qd_and_phiz_column(&pose, &xd) else {
+                            let Some((qd, col)) = model.qd_and_phiz_column(&pose, &xd) else {
                                 continue;
                             };
                             let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-                            for q in 0..NQ {
+                            for q in 0..N {
                                 let (a, b) = (qd[q], col[q]);
                                 let m = margin * lim.qd_max[q];
                                 if b.abs() < 1e-12 {

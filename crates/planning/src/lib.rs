@@ -58,13 +58,15 @@
 
 pub mod dp;
 pub mod grid;
+pub mod model;
 pub mod smooth;
 pub mod verify;
 
 use motiongen_control::scenario::{ScenarioFile, TaskSpec};
 use motiongen_control::trajectory::{MultipointSCurve, SCurveParams};
 use motiongen_kinematics::hexapod::HexapodModel;
-use nalgebra::{SVector, Vector5};
+pub use model::{continue_joints, PlanModel, SeedMap};
+use nalgebra::{SVector, Vector5, Vector6};
 use std::f64::consts::PI;
 
 const DEG: f64 = PI / 180.0;
@@ -110,6 +112,9 @@ pub enum PlanError {
     InvalidOptions = 10,
     /// The scenario's task is not a multipoint path.
     NotMultipoint = 11,
+    /// A robot whose IK needs a seed (an arm) was planned without the joints at the path's
+    /// first pose, or those joints are not finite or do not solve that pose.
+    NoStartJoints = 12,
 }
 
 impl PlanError {
@@ -133,6 +138,7 @@ impl PlanError {
             Self::NoFeasiblePath => "no phi_z path avoids the joint limits under the rate bound",
             Self::InvalidOptions => "a planner option is out of range",
             Self::NotMultipoint => "the scenario task is not a multipoint path",
+            Self::NoStartJoints => "the robot's joints at the path's first pose are not known",
         }
     }
 }
@@ -498,10 +504,33 @@ fn phi_rows(centre: f64, step: f64) -> Vec<f64> {
 /// then lower max h). Seen on milling segment 0 alone from −30° and 90° with `limit_margin`
 /// 0.9: the fewer columns let the DP turn φz at full rate from the fixed start (47 and 53
 /// samples outside a limit), the constant φz of the dense grid is inside every limit.
-pub fn plan(
-    model: &HexapodModel,
+pub fn plan<M: PlanModel<N>, const N: usize>(
+    model: &M,
     path: &PathSpec,
     start_phi_z_rad: Option<f64>,
+    opts: &PlanOptions,
+) -> Result<Plan, PlanError> {
+    plan_from(model, path, start_phi_z_rad, None, opts)
+}
+
+/// The robot's joints at the path's first pose: `q` solves (waypoint 0, `phi_z_rad`). What a
+/// seeded model (an arm, [`model`] module docs) is planned from: the branch it is on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StartJoints<const N: usize> {
+    /// Joint coordinates, rad (m for prismatic joints).
+    pub q: SVector<f64, N>,
+    /// The φz they are at, rad.
+    pub phi_z_rad: f64,
+}
+
+/// [`plan`] from the robot's joints at the path's first pose (required by a seeded model, an
+/// arm: [`PlanError::NoStartJoints`] without them; ignored by an unseeded one). With a fixed
+/// start φz the joints are continued there from theirs along φz first.
+pub fn plan_from<M: PlanModel<N>, const N: usize>(
+    model: &M,
+    path: &PathSpec,
+    start_phi_z_rad: Option<f64>,
+    joints: Option<&StartJoints<N>>,
     opts: &PlanOptions,
 ) -> Result<Plan, PlanError> {
     let t_start = std::time::Instant::now();
@@ -510,6 +539,21 @@ pub fn plan(
     if start_phi_z_rad.is_some_and(|p| !p.is_finite()) {
         return Err(PlanError::NonFiniteStart);
     }
+    let joints = if M::SEEDED {
+        let j = joints.ok_or(PlanError::NoStartJoints)?;
+        let w = &path.waypoints[0];
+        let x = Vector6::new(w[0], w[1], w[2], w[3], w[4], j.phi_z_rad);
+        let solved = j.phi_z_rad.is_finite()
+            && model
+                .plan_ik(&x, &j.q)
+                .is_ok_and(|p| M::same_branch(M::pose_q(&p), &j.q));
+        if !solved {
+            return Err(PlanError::NoStartJoints);
+        }
+        Some(j)
+    } else {
+        None
+    };
     let unscaled = path
         .timing(&vec![1.0; path.waypoints.len() - 1])?
         .duration_s();
@@ -519,14 +563,14 @@ pub fn plan(
         .columns
         .min(1 + (unscaled * omega / (MIN_REACH_ROWS * step) + 1e-9).floor() as usize)
         .max(2);
-    let first = plan_on(model, path, start_phi_z_rad, opts, columns);
+    let first = plan_on(model, path, start_phi_z_rad, joints, opts, columns);
     if columns == opts.columns || first.as_ref().is_ok_and(|p| p.limit_violations == 0) {
         return first.map(|mut p| {
             p.planning_time_s = t_start.elapsed().as_secs_f64();
             p
         });
     }
-    let dense = plan_on(model, path, start_phi_z_rad, opts, opts.columns);
+    let dense = plan_on(model, path, start_phi_z_rad, joints, opts, opts.columns);
     let best = match (first, dense) {
         (Ok(a), Ok(b)) => Ok(
             if (b.limit_violations, b.max_cond) < (a.limit_violations, a.max_cond) {
@@ -548,10 +592,11 @@ pub fn plan(
 /// A round decided on its sparse check alone: timing, φz*, the DP's max h, stretch factors.
 type PendingRound = (MultipointSCurve<6>, smooth::QuinticHermite, f64, Vec<f64>);
 
-fn plan_on(
-    model: &HexapodModel,
+fn plan_on<M: PlanModel<N>, const N: usize>(
+    model: &M,
     path: &PathSpec,
     start_phi_z_rad: Option<f64>,
+    joints: Option<&StartJoints<N>>,
     opts: &PlanOptions,
     columns: usize,
 ) -> Result<Plan, PlanError> {
@@ -592,12 +637,13 @@ fn plan_on(
     let rows = phi_rows(start_phi_z_rad.unwrap_or(0.0), step);
     let start_row = start_phi_z_rad.map(|_| rows.len() / 2);
     let t_map = std::time::Instant::now();
-    let grid = grid::compute_grid(
+    let (grid, seeds) = grid::compute_grid(
         model,
         &path.waypoints,
         &s_cols,
         &rows,
         opts.passive_margin_deg * DEG,
+        joints.map(|j| (&j.q, j.phi_z_rad)),
         opts.threads,
     );
     let map_time_s = t_map.elapsed().as_secs_f64();
@@ -635,6 +681,7 @@ fn plan_on(
         grid::rate_bounds(
             model,
             &grid,
+            &seeds,
             &path.waypoints,
             &yd_cols,
             opts.rate_margin,
@@ -656,7 +703,16 @@ fn plan_on(
                  phi: &smooth::QuinticHermite,
                  prev: &[PlanSample],
                  sparse: Option<&verify::Sparse>| {
-        verify::check_all_reusing(model, timing, phi, path.dt_s, opts.threads, prev, sparse)
+        verify::check_seeded(
+            model,
+            &seeds,
+            timing,
+            phi,
+            path.dt_s,
+            opts.threads,
+            prev,
+            sparse,
+        )
     };
     // The plan of a fully checked round.
     let assemble = |chk: verify::Check,

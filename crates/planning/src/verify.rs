@@ -32,7 +32,8 @@ use crate::grid::WarmCond;
 use crate::smooth::QuinticHermite;
 use crate::PlanSample;
 use motiongen_control::trajectory::MultipointSCurve;
-use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, NQ};
+use crate::model::{PlanModel, SeedMap};
+use motiongen_kinematics::pointing::JointLimitArrays;
 use nalgebra::{Vector5, Vector6};
 
 /// Relative tolerance of the limit comparison (as `scenario::simulate`).
@@ -58,17 +59,22 @@ struct Chunk {
 }
 
 /// Joint positions and velocities of a sample (for the sample-to-sample check).
-type Joints = ([f64; NQ], [f64; NQ]);
+type Joints<const N: usize> = ([f64; N], [f64; N]);
 
 /// The output gate's consistency rule between consecutive samples (`motiongen_motion`'s
 /// `gate.rs`): |Δq − q̇_{k−1}·dt| ≤ ½·q̈_max·dt² and |q̇_k − q̇_{k−1}| ≤ q̈_max·dt, as a ratio
 /// (≤ 1 passes). Pointwise q̈ inside its limit is not enough: where q̈ peaks between two
 /// samples (10 ms jerk phases), the mean acceleration over the sample exceeds it.
-fn step_ratio(lim: &JointLimitArrays<NQ>, prev: &Joints, cur: &Joints, dt: f64) -> f64 {
+fn step_ratio<M: PlanModel<N>, const N: usize>(
+    lim: &JointLimitArrays<N>,
+    prev: &Joints<N>,
+    cur: &Joints<N>,
+    dt: f64,
+) -> f64 {
     let mut r = 0.0f64;
-    for i in 0..NQ {
+    for i in 0..N {
         let mut d = cur.0[i] - prev.0[i];
-        if i % 6 != 2 {
+        if !M::is_prismatic(i) {
             d = d.sin().atan2(d.cos());
         }
         r = r
@@ -79,30 +85,33 @@ fn step_ratio(lim: &JointLimitArrays<NQ>, prev: &Joints, cur: &Joints, dt: f64) 
 }
 
 /// Evaluate one sample from its inputs ([`sample_inputs`]): (sample, segment, limit ratio,
-/// velocity ratio, outside a limit, joints).
-fn eval_sample(
-    model: &HexapodModel,
-    lim: &JointLimitArrays<NQ>,
+/// velocity ratio, outside a limit, joints). A seeded model's IK starts from the joints of the
+/// map cell nearest the sample (`SeedMap::near`).
+fn eval_sample<M: PlanModel<N>, const N: usize>(
+    model: &M,
+    seeds: &SeedMap<N>,
+    lim: &JointLimitArrays<N>,
     (mut smp, seg): (PlanSample, usize),
     wc: &mut WarmCond,
-) -> (PlanSample, usize, f64, f64, bool, Option<Joints>) {
+) -> (PlanSample, usize, f64, f64, bool, Option<Joints<N>>) {
     let (p, v, a) = (smp.y, smp.yd, smp.ydd);
     let (pz, pzd, pzdd) = (smp.phi_z, smp.phi_z_d, smp.phi_z_dd);
     let x = Vector6::new(p[0], p[1], p[2], p[3], p[4], pz);
     let xd = Vector6::new(v[0], v[1], v[2], v[3], v[4], pzd);
     let xdd = Vector6::new(a[0], a[1], a[2], a[3], a[4], pzdd);
-    let Ok(pose) = model.ik_closed_axes(&x) else {
+    let Ok(pose) = model.plan_ik(&x, &seeds.near(smp.s, pz)) else {
         return (smp, seg, f64::INFINITY, f64::INFINITY, true, None);
     };
-    smp.cond = wc.cond(&model.jx_inv(&pose));
-    let Ok((qd, qdd, qdd_vp)) = model.joint_motion(&pose, &xd, &xdd) else {
+    smp.cond = wc.cond(&model.criterion_matrix(&pose));
+    let Ok((qd, qdd, qdd_vp)) = model.joint_motion_of(&pose, &xd, &xdd) else {
         return (smp, seg, f64::INFINITY, f64::INFINITY, true, None);
     };
+    let q = M::pose_q(&pose);
     let mut ratio = 0.0f64;
     let mut vel = 0.0f64;
     let mut outside = false;
-    for i in 0..NQ {
-        outside |= !(pose.q[i] >= lim.q_min[i] && pose.q[i] <= lim.q_max[i]);
+    for i in 0..N {
+        outside |= !(q[i] >= lim.q_min[i] && q[i] <= lim.q_max[i]);
         vel = vel
             .max(qd[i].abs() / lim.qd_max[i])
             .max(qdd_vp[i].abs() / lim.qdd_max[i]);
@@ -117,7 +126,7 @@ fn eval_sample(
     smp.vel_ratio = vel;
     let bad = outside || ratio > 1.0 + LIMIT_TOL;
     let joints = (
-        core::array::from_fn(|i| pose.q[i]),
+        core::array::from_fn(|i| q[i]),
         core::array::from_fn(|i| qd[i]),
     );
     (smp, seg, smp.limit_ratio, vel, bad, Some(joints))
@@ -125,17 +134,19 @@ fn eval_sample(
 
 /// [`eval_sample`] and the step ratio against the predecessor's joints (where known):
 /// (sample, limit ratio, outside a limit, joints).
-fn eval_with_step(
-    model: &HexapodModel,
-    lim: &JointLimitArrays<NQ>,
+fn eval_with_step<M: PlanModel<N>, const N: usize>(
+    model: &M,
+    seeds: &SeedMap<N>,
+    lim: &JointLimitArrays<N>,
     input: (PlanSample, usize),
-    prev_joints: &Option<Joints>,
+    prev_joints: &Option<Joints<N>>,
     dt_s: f64,
     wc: &mut WarmCond,
-) -> (PlanSample, f64, bool, Option<Joints>) {
-    let (mut smp, _, mut ratio, _vel, mut bad, joints) = eval_sample(model, lim, input, wc);
+) -> (PlanSample, f64, bool, Option<Joints<N>>) {
+    let (mut smp, _, mut ratio, _vel, mut bad, joints) =
+        eval_sample(model, seeds, lim, input, wc);
     if let (Some(p), Some(j)) = (prev_joints, &joints) {
-        let sr = step_ratio(lim, p, j, dt_s);
+        let sr = step_ratio::<M, N>(lim, p, j, dt_s);
         if sr > ratio && ratio.is_finite() {
             ratio = sr;
             smp.limit_ratio = sr;
@@ -146,9 +157,10 @@ fn eval_with_step(
 }
 
 /// What a block of a check needs to evaluate a sample.
-struct BlockCtx<'a> {
-    model: &'a HexapodModel,
-    lim: &'a JointLimitArrays<NQ>,
+struct BlockCtx<'a, M: PlanModel<N>, const N: usize> {
+    model: &'a M,
+    seeds: &'a SeedMap<N>,
+    lim: &'a JointLimitArrays<N>,
     timing: &'a MultipointSCurve<6>,
     phi: &'a QuinticHermite,
     dt_s: f64,
@@ -156,7 +168,7 @@ struct BlockCtx<'a> {
     k0: usize,
 }
 
-impl BlockCtx<'_> {
+impl<M: PlanModel<N>, const N: usize> BlockCtx<'_, M, N> {
     /// Evaluate the samples of `out[a..b]` a sparse check skipped, in order (the refinement
     /// around a sample above the margin), counting them into `ch`.
     fn fill_skipped(
@@ -166,7 +178,7 @@ impl BlockCtx<'_> {
         ch: &mut Chunk,
         wc: &mut WarmCond,
     ) {
-        let mut pj: Option<Joints> = None;
+        let mut pj: Option<Joints<N>> = None;
         let mut known = false;
         for i in a..b.min(out.len()) {
             if evaluated(&out[i]) {
@@ -176,12 +188,12 @@ impl BlockCtx<'_> {
             let k = self.k0 + i;
             if k > 0 && !known {
                 let pin = sample_inputs(self.timing, self.phi, (k - 1) as f64 * self.dt_s);
-                pj = eval_sample(self.model, self.lim, pin, wc).5;
+                pj = eval_sample(self.model, self.seeds, self.lim, pin, wc).5;
             }
             let input = sample_inputs(self.timing, self.phi, k as f64 * self.dt_s);
             let seg = input.1;
             let (smp, ratio, bad, joints) =
-                eval_with_step(self.model, self.lim, input, &pj, self.dt_s, wc);
+                eval_with_step(self.model, self.seeds, self.lim, input, &pj, self.dt_s, wc);
             out[i] = smp;
             pj = joints;
             known = true;
@@ -224,8 +236,8 @@ pub fn evaluated(s: &PlanSample) -> bool {
 }
 
 /// Check every sample t_k = k·dt, k = 0..=round(T/dt), of `timing` with the reference `phi`.
-pub fn check_all(
-    model: &HexapodModel,
+pub fn check_all<M: PlanModel<N>, const N: usize>(
+    model: &M,
     timing: &MultipointSCurve<6>,
     phi: &QuinticHermite,
     dt_s: f64,
@@ -287,8 +299,33 @@ fn same_inputs(a: &PlanSample, b: &PlanSample) -> bool {
 /// As [`check_all`], taking over the samples of `prev` (the previous round's check of the same
 /// path, same model and `dt_s`; empty: none) where the inputs are unchanged and `prev`
 /// evaluated them (module docs); with `sparse`, only the samples it wants are evaluated.
-pub fn check_all_reusing(
-    model: &HexapodModel,
+pub fn check_all_reusing<M: PlanModel<N>, const N: usize>(
+    model: &M,
+    timing: &MultipointSCurve<6>,
+    phi: &QuinticHermite,
+    dt_s: f64,
+    threads: usize,
+    prev: &[PlanSample],
+    sparse: Option<&Sparse>,
+) -> Check {
+    check_seeded(
+        model,
+        &SeedMap::none(),
+        timing,
+        phi,
+        dt_s,
+        threads,
+        prev,
+        sparse,
+    )
+}
+
+/// As [`check_all_reusing`], a seeded model's samples solved from the map's joints `seeds`
+/// (`SeedMap::near`; an unseeded model ignores them).
+#[allow(clippy::too_many_arguments)]
+pub fn check_seeded<M: PlanModel<N>, const N: usize>(
+    model: &M,
+    seeds: &SeedMap<N>,
     timing: &MultipointSCurve<6>,
     phi: &QuinticHermite,
     dt_s: f64,
@@ -298,7 +335,7 @@ pub fn check_all_reusing(
 ) -> Check {
     let n = (timing.duration_s() / dt_s).round() as usize + 1;
     let n_seg = timing.num_segments();
-    let lim = model.joint_limits();
+    let lim = model.limits_of();
     let empty = PlanSample {
         t_s: 0.0,
         s: 0.0,
@@ -349,10 +386,11 @@ pub fn check_all_reusing(
                         // `None`: the sample before was skipped by a sparse check without
                         // computing its inputs.
                         let mut prev_same = None;
-                        let mut prev_joints: Option<Joints> = None;
+                        let mut prev_joints: Option<Joints<N>> = None;
                         let mut prev_known = false;
                         let ctx = BlockCtx {
                             model,
+                            seeds,
                             lim,
                             timing,
                             phi,
@@ -403,10 +441,12 @@ pub fn check_all_reusing(
                                             ..pin.0
                                         };
                                     }
-                                    prev_joints = eval_sample(model, lim, pin, &mut wc).5;
+                                    prev_joints =
+                                        eval_sample(model, seeds, lim, pin, &mut wc).5;
                                 }
                                 let (smp, ratio, bad, joints) = eval_with_step(
                                     model,
+                                    seeds,
                                     lim,
                                     (inp, seg),
                                     &prev_joints,

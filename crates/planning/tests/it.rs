@@ -12,6 +12,9 @@ use nalgebra::{Vector5, Vector6};
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
+#[path = "it/arm.rs"]
+mod arm;
+
 fn repo(p: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../..")
