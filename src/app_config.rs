@@ -215,7 +215,7 @@ pub enum DaemonModel {
 
 impl AppConfig {
     /// The hexapod of a hexapod config; an error naming the config for an arm (for the
-    /// hexapod-only tools: path jobs' planner, soak, benchmarks).
+    /// hexapod-only tools: scenario streams, simulate, plan and map, benchmarks).
     pub fn hexapod(&self) -> Result<&HexapodModel, String> {
         match &self.model {
             DaemonModel::Hexapod(m) => Ok(m),

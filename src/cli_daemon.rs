@@ -271,13 +271,15 @@ pub fn build_arm_controller(cfg: &AppConfig) -> Result<ArmMotion, String> {
     Ok(c)
 }
 
-/// The path-job planner of a hexapod config's robot and task limits.
+/// The path-job planner of a config's robot (hexapod or arm) and task limits.
 pub fn job_planner(cfg: &AppConfig) -> Result<Box<dyn motiongen_daemon::JobPlanner>, String> {
-    Ok(Box::new(crate::job_planner::HexapodJobPlanner::new(
-        cfg.hexapod()?,
-        cfg.motion.task_v_max,
-        cfg.motion.controller.dt_s,
-    )))
+    let (v, dt) = (cfg.motion.task_v_max, cfg.motion.controller.dt_s);
+    Ok(match &cfg.model {
+        DaemonModel::Hexapod(m) => Box::new(crate::job_planner::HexapodJobPlanner::new(m, v, dt)),
+        DaemonModel::Arm { model, .. } => {
+            Box::new(crate::job_planner::ArmJobPlanner::new(model, v, dt))
+        }
+    })
 }
 
 /// `motiongen run --config FILE`.
@@ -295,11 +297,9 @@ pub fn run(config: &Path) -> CliResult {
             let ctl = build_controller(&cfg)?;
             motiongen_daemon::run_with_planner(&cfg.daemon, ctl, Some(job_planner(&cfg)?))
         }
-        // Path jobs are planned for hexapods only: an arm's daemon refuses them
-        // (JOB_NOT_SUPPORTED); track, target, hold and stop work as for the hexapod.
         DaemonModel::Arm { .. } => {
             let ctl = build_arm_controller(&cfg)?;
-            motiongen_daemon::run_with_planner(&cfg.daemon, ctl, None)
+            motiongen_daemon::run_with_planner(&cfg.daemon, ctl, Some(job_planner(&cfg)?))
         }
     }
     .map_err(|e| format!("daemon: {e}"))?;

@@ -1,11 +1,18 @@
-//! The daemon's path-job planner for the hexapod: a [`JobRequest`] (ABI 5) turned into a
-//! [`motiongen_planning::Plan`] for the motion layer (`motiongen_motion`'s `job.rs`).
+//! The daemon's path-job planner for every robot it drives (the hexapod, 6R arms): a
+//! [`JobRequest`] (ABI 5) turned into a [`motiongen_planning::Plan`] for the motion layer
+//! (`motiongen_motion`'s `job.rs`).
 //!
 //! The plan starts where the robot is at submit ([`with_approach`]): the approach to the
 //! path's first waypoint is the plan's first segment, its φz planned with the rest (fixed to
 //! the robot's φz at its start); a robot already on the first waypoint gets a free start φz,
 //! turned at rest; a job with a fixed start φz is planned from its first waypoint and the motion
 //! layer approaches it itself.
+//!
+//! An arm is planned from the branch it is on ([`motiongen_planning::model`] module docs): its
+//! joints at submit ([`JobContext::theta`]), continued along the straight line in x to the
+//! plan's first pose at the current φz (what the motion layer's target approach does) where the
+//! plan does not start at the robot's pose. A first waypoint the continuation does not reach is
+//! refused as unreachable (`JOB_UNREACHABLE`).
 //!
 //! Cold code: runs on the daemon's job thread (never the loop), allocates and takes seconds
 //! (the planner's map and DP). It checks what the job thread's generic checks do not: finite
@@ -15,10 +22,13 @@
 use motiongen_daemon::{JobContext, JobPlanner, Planned};
 use motiongen_ipc::codes;
 use motiongen_ipc::{JobFlags, JobReply, JobRequest, MAX_JOB_SEGMENTS};
-use motiongen_kinematics::hexapod::HexapodModel;
+use motiongen_kinematics::hexapod::{HexapodModel, NQ};
+use motiongen_kinematics::serial::{SerialModel, N_JOINTS};
 use motiongen_motion::JobPlan;
-use motiongen_planning::{plan, PathSpec, PlanError, PlanOptions};
-use nalgebra::Vector5;
+use motiongen_planning::{
+    continue_joints, plan_from, PathSpec, PlanError, PlanModel, PlanOptions, StartJoints,
+};
+use nalgebra::{SVector, Vector5, Vector6};
 
 /// The planner options of a daemon job: the defaults with 10 % headroom on every q̇/q̈ limit
 /// (`limit_margin` 0.9) for the local layer's corrections around the plan (the reference law's
@@ -32,18 +42,27 @@ pub fn job_plan_options() -> PlanOptions {
     }
 }
 
-/// Plans path jobs for one hexapod with the daemon's task limits.
-pub struct HexapodJobPlanner {
-    model: HexapodModel,
+/// Largest step of the continuation of an arm's joints to the plan's first pose: m, rad.
+pub const CONTINUE_STEP_M: f64 = 5e-3;
+pub const CONTINUE_STEP_RAD: f64 = 1.0 * core::f64::consts::PI / 180.0;
+
+/// Plans path jobs for one robot with the daemon's task limits.
+pub struct PathJobPlanner<M: PlanModel<N>, const N: usize> {
+    model: M,
     task_v_max: Vector5<f64>,
     dt_s: f64,
     options: PlanOptions,
 }
 
-impl HexapodJobPlanner {
+/// The hexapod's job planner.
+pub type HexapodJobPlanner = PathJobPlanner<HexapodModel, NQ>;
+/// A 6R arm's job planner.
+pub type ArmJobPlanner = PathJobPlanner<SerialModel, N_JOINTS>;
+
+impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
     /// A planner for `model` whose paths may not exceed `task_v_max` (the `[motion]` limits),
     /// sampled at `dt_s` (the loop period).
-    pub fn new(model: &HexapodModel, task_v_max: Vector5<f64>, dt_s: f64) -> Self {
+    pub fn new(model: &M, task_v_max: Vector5<f64>, dt_s: f64) -> Self {
         Self {
             model: *model,
             task_v_max,
@@ -97,6 +116,43 @@ impl HexapodJobPlanner {
         };
         Ok((path, fixed.then_some(req.start_phi_z)))
     }
+
+    /// A seeded model's (an arm's) joints at `w0` with the robot's φz: its joints at submit
+    /// (θ = q) continued along the straight line from its pose (module docs). None for an
+    /// unseeded model, and where the continuation fails (`plan_from` then refuses the path:
+    /// `NoStartJoints`).
+    pub fn start_joints(&self, now: &JobContext, w0: &Vector5<f64>) -> Option<StartJoints<N>> {
+        if !M::SEEDED || N != 6 || M::ACTUATED != [0, 1, 2, 3, 4, 5] {
+            return None;
+        }
+        let q_now = SVector::<f64, N>::from_fn(|i, _| now.theta[i]);
+        let x_now = Vector6::from(now.x);
+        let x0 = Vector6::new(w0[0], w0[1], w0[2], w0[3], w0[4], now.x[5]);
+        let q = continue_joints(
+            &self.model,
+            &x_now,
+            &q_now,
+            &x0,
+            CONTINUE_STEP_M,
+            CONTINUE_STEP_RAD,
+        )
+        .unwrap_or(SVector::from_element(f64::NAN));
+        Some(StartJoints {
+            q,
+            phi_z_rad: now.x[5],
+        })
+    }
+
+    /// [`plan_from`] with the robot's start joints for `path`'s first waypoint.
+    fn plan_path(
+        &self,
+        path: &PathSpec,
+        start: Option<f64>,
+        now: &JobContext,
+    ) -> Result<motiongen_planning::Plan, PlanError> {
+        let joints = self.start_joints(now, &path.waypoints[0]);
+        plan_from(&self.model, path, start, joints.as_ref(), &self.options)
+    }
 }
 
 /// The job result code of a planner error.
@@ -107,7 +163,9 @@ pub fn job_code(e: PlanError) -> u32 {
         }
         PlanError::NonFiniteWaypoint | PlanError::NonFiniteStart => codes::JOB_NON_FINITE,
         PlanError::InvalidLimits => codes::JOB_BAD_LIMITS,
-        PlanError::UnreachableWaypoint | PlanError::StartInfeasible => codes::JOB_UNREACHABLE,
+        PlanError::UnreachableWaypoint | PlanError::StartInfeasible | PlanError::NoStartJoints => {
+            codes::JOB_UNREACHABLE
+        }
         _ => codes::JOB_NO_PLAN,
     }
 }
@@ -136,7 +194,7 @@ pub fn with_approach(
     (path, Some(now.x[5]), true, true)
 }
 
-impl JobPlanner for HexapodJobPlanner {
+impl<M: PlanModel<N>, const N: usize> JobPlanner for PathJobPlanner<M, N> {
     fn plan(&mut self, req: &JobRequest, now: &JobContext) -> Result<Planned, u32> {
         let (path, fixed) = self.path_of(req)?;
         let finite_now = now.x.iter().all(|v| v.is_finite());
@@ -147,7 +205,7 @@ impl JobPlanner for HexapodJobPlanner {
             with_approach(path.clone(), fixed, now);
         // A waypoint in the gimbal lock or outside the workspace: the planner's reachability
         // check refuses it (JOB_UNREACHABLE).
-        let first = plan(&self.model, &planned, start, &self.options);
+        let first = self.plan_path(&planned, start, now);
         // (A plan from the robot's pose that leaves a joint limit is treated like none: seen
         // for milling segments 0–1 submitted with the robot at rest on waypoint 1 — 287
         // samples up to 1.8× a limit with the approach prepended.)
@@ -171,7 +229,7 @@ impl JobPlanner for HexapodJobPlanner {
                     job_id = req.job_id,
                     "no plan from the current pose; planning from the first waypoint"
                 );
-                let p = plan(&self.model, &path, None, &self.options);
+                let p = self.plan_path(&path, None, now);
                 (p, false, false)
             }
             other => (other, from_current_pose, approach_segment),

@@ -109,6 +109,9 @@ pub struct Counters {
     pub job_feed: AtomicU64,
     /// Pose x of the last command (f64 bits), for the job thread's planner.
     pub cmd_x: [AtomicU64; 6],
+    /// Actuated joints θ of the last command (f64 bits), for the job thread's planner (an
+    /// arm's IK branch).
+    pub cmd_theta: [AtomicU64; 6],
     /// The last command was at rest (every joint velocity and acceleration zero).
     pub cmd_at_rest: AtomicBool,
     /// `cmd_x` and `cmd_at_rest` hold a command (set once, after the loop's first cycle).

@@ -46,6 +46,8 @@ pub struct Planned {
 pub struct JobContext {
     /// Commanded pose x (r m, φx, φy, φz rad).
     pub x: [f64; 6],
+    /// Commanded actuated joints θ (an arm: its joints q, the branch it is on), rad or m.
+    pub theta: [f64; 6],
     /// The command is at rest (every joint velocity and acceleration zero).
     pub at_rest: bool,
 }
@@ -189,6 +191,7 @@ impl<'a> JobDesk<'a> {
         c.job_planning_id.store(req.job_id, Relaxed);
         let now = JobContext {
             x: core::array::from_fn(|i| f64::from_bits(c.cmd_x[i].load(Relaxed))),
+            theta: core::array::from_fn(|i| f64::from_bits(c.cmd_theta[i].load(Relaxed))),
             at_rest: c.cmd_at_rest.load(Relaxed),
         };
         let planned = planner.plan(req, &now);
@@ -314,6 +317,7 @@ mod tests {
                 let c = &shared.counters;
                 for (i, v) in [-0.05, 0.04, 0.7, 0.785, 0.0, 0.5].iter().enumerate() {
                     c.cmd_x[i].store(f64::to_bits(*v), Relaxed);
+                    c.cmd_theta[i].store(f64::to_bits(0.6 + 0.01 * i as f64), Relaxed);
                 }
                 c.cmd_at_rest.store(true, Relaxed);
                 c.cmd_valid.store(true, Release);
@@ -324,6 +328,7 @@ mod tests {
         });
         let now = seen.lock().unwrap().expect("the planner was called");
         assert_eq!(now.x, [-0.05, 0.04, 0.7, 0.785, 0.0, 0.5]);
+        assert_eq!(now.theta, [0.6, 0.61, 0.62, 0.63, 0.64, 0.65]);
         assert!(now.at_rest);
     }
 

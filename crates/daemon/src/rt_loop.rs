@@ -580,6 +580,7 @@ impl Loop {
         c.job_feed.store(job.feed.to_bits(), Relaxed);
         for i in 0..6 {
             c.cmd_x[i].store(self.st.cmd.x[i].to_bits(), Relaxed);
+            c.cmd_theta[i].store(self.st.cmd.theta[i].to_bits(), Relaxed);
         }
         let rest = self
             .st

@@ -75,6 +75,13 @@ pub trait PointingModel<const N: usize>: Copy + core::fmt::Debug + Send + Sync +
     /// Whether every joint is inside its position limits at x (the workspace check of goals),
     /// the IK seeded with `seed`.
     fn inside_at(&self, x: &Vector6<f64>, seed: &SVector<f64, N>) -> bool;
+    /// [`Self::inside_at`] along a chain of nearby poses: the IK seeded with `seed`, which
+    /// becomes the joints found (an iterative model then stays on the seed's branch, with the
+    /// bounded iterations of a 1 ms step: ≤ [`ARM_IK_MAX_ITER`]); a closed-form model as
+    /// `inside_at`.
+    fn inside_along(&self, x: &Vector6<f64>, seed: &mut SVector<f64, N>) -> bool {
+        self.inside_at(x, seed)
+    }
     /// Whether some φz puts every joint inside its position limits at task pose `y` (the goal
     /// check of `target`), trying `phi_z_now` first; bounded work (see the implementations).
     fn reachable_any_phi_z(&self, y: &Vector5<f64>, phi_z_now: f64, seed: &SVector<f64, N>)
@@ -404,6 +411,15 @@ impl PointingModel<N_JOINTS> for SerialModel {
         self.ik_seeded(x, seed, ARM_GOAL_IK_MAX_ITER)
             .map(|p| self.q_inside_limits(&p.q))
             .unwrap_or(false)
+    }
+    fn inside_along(&self, x: &Vector6<f64>, seed: &mut Vector6<f64>) -> bool {
+        match self.ik_seeded(x, seed, ARM_IK_MAX_ITER) {
+            Ok(p) if Self::same_branch(&p.q, seed) => {
+                *seed = p.q;
+                self.q_inside_limits(&p.q)
+            }
+            _ => false,
+        }
     }
     /// The IK at (y, φz_now) from the current joints (≤ [`ARM_GOAL_IK_MAX_ITER`] iterations),
     /// then continued over φz in [`ARM_GOAL_PHI_STEPS`] steps of [`ARM_GOAL_PHI_STEP_RAD`]

@@ -461,7 +461,8 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
 
     /// The φz route at the path's first pose `y0` from the current φz to φz*(0) (`phi0`, any
     /// multiple of 2π): the shorter way round, else the longer one, each sampled every
-    /// [`ROUTE_STEP_RAD`] with every joint inside its position limits. At most
+    /// [`ROUTE_STEP_RAD`] with every joint inside its position limits (an arm's IK continued
+    /// from the current joints along the route: the branch the turn keeps). At most
     /// 2π / ROUTE_STEP_RAD + 2 IK evaluations (the bound of a target's workspace check).
     fn phi_route(&self, y0: &Vector5<f64>, phi0: f64) -> Option<f64> {
         let from = self.ctrl.phi_z_rad();
@@ -473,10 +474,11 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         };
         [near, far].into_iter().find(|to| {
             let n = ((to - from).abs() / ROUTE_STEP_RAD).ceil().max(1.0) as usize;
+            let mut seed = self.out.q;
             (1..=n).all(|k| {
                 let phi = from + (to - from) * k as f64 / n as f64;
                 let x = Vector6::new(y0[0], y0[1], y0[2], y0[3], y0[4], phi);
-                self.model.inside_at(&x, &self.out.q)
+                self.model.inside_along(&x, &mut seed)
             })
         })
     }

@@ -8,9 +8,9 @@
 //!
 //! Cold code: allocates its result and runs on scoped threads.
 
+use crate::model::{PlanModel, SeedMap};
 use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose, JointLimitArrays, NQ};
 use motiongen_kinematics::rotation::{cardan_rate_matrix, cardan_xyz_to_matrix, skew};
-use crate::model::{PlanModel, SeedMap};
 use nalgebra::{Matrix6, SVector, Vector3, Vector5, Vector6};
 
 /// 2-norm condition number σ_max/σ_min of a 6 × 6 matrix by one-sided (Hestenes) Jacobi
@@ -327,7 +327,15 @@ pub fn compute_grid<M: PlanModel<N>, const N: usize>(
             q: vec![SVector::from_element(f64::NAN); s.len() * n_phi],
         };
         if let (Some((q0, phi0)), false) = (start, s.is_empty() || n_phi == 0) {
-            seeded_grid(model, &cells, &x_at, (q0, phi0), &mut h, &mut seeds, threads);
+            seeded_grid(
+                model,
+                &cells,
+                &x_at,
+                (q0, phi0),
+                &mut h,
+                &mut seeds,
+                threads,
+            );
         }
     } else if n_phi > 0 {
         let blocks = std::sync::Mutex::new(

@@ -62,10 +62,10 @@ pub mod model;
 pub mod smooth;
 pub mod verify;
 
+pub use model::{continue_joints, PlanModel, SeedMap};
 use motiongen_control::scenario::{ScenarioFile, TaskSpec};
 use motiongen_control::trajectory::{MultipointSCurve, SCurveParams};
 use motiongen_kinematics::hexapod::HexapodModel;
-pub use model::{continue_joints, PlanModel, SeedMap};
 use nalgebra::{SVector, Vector5, Vector6};
 use std::f64::consts::PI;
 
@@ -634,7 +634,13 @@ fn plan_on<M: PlanModel<N>, const N: usize>(
     s_cols.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
 
     // 2. The map.
-    let rows = phi_rows(start_phi_z_rad.unwrap_or(0.0), step);
+    // A full turn centred on the fixed start; for a free start on a seeded model's start φz
+    // (every row is then reached from the start joints by the shorter way round, as the
+    // motion layer turns φz at the first pose), else on 0.
+    let centre = start_phi_z_rad
+        .or(joints.map(|j| j.phi_z_rad))
+        .unwrap_or(0.0);
+    let rows = phi_rows(centre, step);
     let start_row = start_phi_z_rad.map(|_| rows.len() / 2);
     let t_map = std::time::Instant::now();
     let (grid, seeds) = grid::compute_grid(

@@ -29,10 +29,10 @@
 //! check (which takes over the sparse check's evaluated samples) before it returns it.
 
 use crate::grid::WarmCond;
+use crate::model::{PlanModel, SeedMap};
 use crate::smooth::QuinticHermite;
 use crate::PlanSample;
 use motiongen_control::trajectory::MultipointSCurve;
-use crate::model::{PlanModel, SeedMap};
 use motiongen_kinematics::pointing::JointLimitArrays;
 use nalgebra::{Vector5, Vector6};
 
@@ -143,8 +143,7 @@ fn eval_with_step<M: PlanModel<N>, const N: usize>(
     dt_s: f64,
     wc: &mut WarmCond,
 ) -> (PlanSample, f64, bool, Option<Joints<N>>) {
-    let (mut smp, _, mut ratio, _vel, mut bad, joints) =
-        eval_sample(model, seeds, lim, input, wc);
+    let (mut smp, _, mut ratio, _vel, mut bad, joints) = eval_sample(model, seeds, lim, input, wc);
     if let (Some(p), Some(j)) = (prev_joints, &joints) {
         let sr = step_ratio::<M, N>(lim, p, j, dt_s);
         if sr > ratio && ratio.is_finite() {
@@ -235,7 +234,8 @@ pub fn evaluated(s: &PlanSample) -> bool {
     !s.limit_ratio.is_nan()
 }
 
-/// Check every sample t_k = k·dt, k = 0..=round(T/dt), of `timing` with the reference `phi`.
+/// Check every sample t_k = k·dt, k = 0..=⌈T/dt⌉ (the last one at rest at or after the end), of
+/// `timing` with the reference `phi`.
 pub fn check_all<M: PlanModel<N>, const N: usize>(
     model: &M,
     timing: &MultipointSCurve<6>,
@@ -333,7 +333,13 @@ pub fn check_seeded<M: PlanModel<N>, const N: usize>(
     prev: &[PlanSample],
     sparse: Option<&Sparse>,
 ) -> Check {
-    let n = (timing.duration_s() / dt_s).round() as usize + 1;
+    // The last sample at or after the end (at rest there: the timing is clamped), so that a
+    // plan ends exactly at rest whatever the rounding of its duration.
+    let t_end = timing.duration_s();
+    let mut n = (t_end / dt_s).ceil().max(0.0) as usize + 1;
+    if ((n - 1) as f64 * dt_s) < t_end {
+        n += 1;
+    }
     let n_seg = timing.num_segments();
     let lim = model.limits_of();
     let empty = PlanSample {
@@ -441,8 +447,7 @@ pub fn check_seeded<M: PlanModel<N>, const N: usize>(
                                             ..pin.0
                                         };
                                     }
-                                    prev_joints =
-                                        eval_sample(model, seeds, lim, pin, &mut wc).5;
+                                    prev_joints = eval_sample(model, seeds, lim, pin, &mut wc).5;
                                 }
                                 let (smp, ratio, bad, joints) = eval_with_step(
                                     model,

@@ -7,12 +7,15 @@
 use crate::common::DT;
 use motiongen_control::nullspace::ControllerParams;
 use motiongen_control::trajectory::{MultipointSCurve, SCurveParams};
+use motiongen_daemon::JobAction;
 use motiongen_daemon::{CycleController, CycleInfo};
 use motiongen_ipc::messages::{JointCommand, SetpointMode, TaskSetpoint};
+use motiongen_ipc::JobState;
 use motiongen_kinematics::config::load_robot;
 use motiongen_kinematics::criteria::cond6;
 use motiongen_kinematics::serial::SerialModel;
-use motiongen_motion::{codes, ArmMotion, JumpPolicy, MotionParams};
+use motiongen_motion::{codes, ArmMotion, JobPlan, JumpPolicy, MotionParams};
+use motiongen_planning::{plan_from, PathSpec, PlanOptions, StartJoints};
 use nalgebra::{Vector5, Vector6};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -175,9 +178,9 @@ impl ArmRig {
     }
 }
 
-/// One lap of a 200 mm × 160 mm rectangle around the start pose, the tool tilted by 20° about
-/// x, then y, then −x, then −y along the edges (changed at rest at the corners), at 50 mm/s.
-pub fn arm_path(m: &SerialModel) -> MultipointSCurve<5> {
+/// The corners of one lap of a 200 mm × 160 mm rectangle around the start pose, the tool tilted
+/// by 20° about x, then y, then −x, then −y along the edges, from and back to the start pose.
+fn arm_corners(m: &SerialModel) -> Vec<Vector5<f64>> {
     let x0 = m.fk_x(&Vector6::from_row_slice(&Q0));
     let y0 = Vector5::new(x0[0], x0[1], x0[2], x0[3], x0[4]);
     let a = 20.0 * DEG;
@@ -185,7 +188,7 @@ pub fn arm_path(m: &SerialModel) -> MultipointSCurve<5> {
     let c = |sx: f64, sy: f64, tx: f64, ty: f64| {
         y0 + Vector5::new(sx * dx, sy * dy, 0.0, tx * a, ty * a)
     };
-    let pts = [
+    vec![
         y0,
         c(-1.0, 1.0, 1.0, 0.0),
         c(1.0, 1.0, 1.0, 0.0),
@@ -196,12 +199,35 @@ pub fn arm_path(m: &SerialModel) -> MultipointSCurve<5> {
         c(-1.0, -1.0, 0.0, 1.0),
         c(-1.0, 1.0, 0.0, 1.0),
         y0,
-    ];
-    let (v, w) = (0.05, 10.0 * DEG);
-    let p = SCurveParams::new(Vector5::new(v, v, v, w, w), 0.05, 0.02, DT)
+    ]
+}
+
+/// [`arm_corners`] at 50 mm/s and 10 °/s, 50 ms acceleration and 20 ms jerk time (the tool
+/// tilt changed at rest at the corners).
+const ARM_V: (f64, f64, f64, f64) = (0.05, 10.0 * DEG, 0.05, 0.02);
+
+/// The lap as a stream.
+pub fn arm_path(m: &SerialModel) -> MultipointSCurve<5> {
+    let (v, w, t_acc, t_jerk) = ARM_V;
+    let p = SCurveParams::new(Vector5::new(v, v, v, w, w), t_acc, t_jerk, DT)
         .and_then(|p| p.with_dwell_s(DT))
         .expect("parameters");
-    MultipointSCurve::new(&pts, &p).expect("path")
+    MultipointSCurve::new(&arm_corners(m), &p).expect("path")
+}
+
+/// The lap as a path job's path.
+fn arm_job_path(m: &SerialModel) -> PathSpec {
+    let (v, w, t_acc, t_jerk) = ARM_V;
+    let waypoints = arm_corners(m);
+    PathSpec {
+        phi_z_hints_rad: vec![0.0; waypoints.len()],
+        waypoints,
+        v_max_m_s: v,
+        v_max_rad_s: w,
+        t_acc_s: t_acc,
+        t_jerk_s: t_jerk,
+        dt_s: DT,
+    }
 }
 
 /// Streams the path (one `track` setpoint per cycle) through a fresh rig; returns the rig, the
@@ -343,4 +369,77 @@ fn an_arm_refuses_unreachable_and_bad_setpoints_without_an_unsafe_command() {
         q.iter().zip(Q0).all(|(a, b)| (a - b).abs() < 0.5),
         "the arm stayed near its start: {q:?}"
     );
+}
+
+/// Path jobs on the arm: the lap planned from the start joints (the daemon's job options) with
+/// the start φz fixed at the robot's and with it free (the motion layer turns φz at rest at the
+/// first pose first), loaded and run through the motion layer as the loop runs it; every
+/// command checked by the arm's invariant, the pose against the waypoints' polyline itself.
+#[test]
+fn an_arm_runs_planned_jobs_on_its_path_inside_the_invariant() {
+    let m = arm();
+    let path = arm_job_path(&m);
+    let q0 = Vector6::from_row_slice(&Q0);
+    let st = StartJoints {
+        q: q0,
+        phi_z_rad: m.fk_x(&q0)[5],
+    };
+    let opts = PlanOptions {
+        limit_margin: 0.9,
+        ..PlanOptions::default()
+    };
+    for (name, start) in [("fixed", Some(st.phi_z_rad)), ("free", None)] {
+        let p = plan_from(&m, &path, start, Some(&st), &opts).expect("the lap plans");
+        assert_eq!(p.limit_violations, 0, "{name}");
+        let mut rig = ArmRig::new(true);
+        let plan = Box::new(JobPlan {
+            plan: p.clone(),
+            from_current_pose: true,
+            approach_segment: false,
+        });
+        let load = rig.ctl.job(JobAction::Load { job_id: 3, plan });
+        assert_eq!(load.result, 0);
+        assert_eq!(rig.ctl.job(JobAction::Start { job_id: 3 }).result, 0);
+        let (mut cond_max, mut off, mut cycles, mut approach) = (0.0f64, 0.0f64, 0u64, 0u64);
+        let limit = (p.duration_s / DT) as u64 + 20_000;
+        loop {
+            let code = rig.step(None);
+            assert!(
+                !(1..=11).contains(&code),
+                "{name}: cycle {cycles}: status {code}"
+            );
+            let pr = rig.ctl.job_progress();
+            match pr.state {
+                JobState::Approaching => approach += 1,
+                JobState::Running | JobState::Done => {
+                    off = off.max(crate::job::off_path(&path, &rig.ctl.task_y()));
+                    cond_max = cond_max.max(rig.cond());
+                }
+                _ => {}
+            }
+            cycles += 1;
+            if !pr.state.is_active() {
+                assert_eq!((pr.state, pr.result), (JobState::Done, 0), "{name}");
+                break;
+            }
+            assert!(cycles < limit, "{name}: the job did not end: {pr:?}");
+        }
+        eprintln!(
+            "UR5 job ({name} start phi_z): plan {:.2} s, start phi_z {:.1} deg, max cond {:.2} \
+             (commanded {cond_max:.2}), {approach} approach cycles, off the path {off:.1e}",
+            p.duration_s,
+            p.start_phi_z_rad / DEG,
+            p.max_cond
+        );
+        assert_eq!(rig.check.violations, 0, "{name}: {:?}", rig.check.first);
+        assert!(off < 1e-9, "{name}: off the path by {off:e}");
+        let end = path.waypoints[path.waypoints.len() - 1];
+        assert!((rig.ctl.task_y() - end).amax() < 1e-12, "{name}");
+        // The local layer follows the plan's φz*: the commanded cond is the planned one.
+        assert!(
+            cond_max <= 1.02 * p.max_cond,
+            "{name}: commanded cond {cond_max} vs plan {}",
+            p.max_cond
+        );
+    }
 }

@@ -66,7 +66,7 @@ fn load_plan(rig: &mut Rig, plan: Box<JobPlan>) {
 
 /// Distance of the commanded task pose (m and rad mixed as 1 rad = 1 m, as the tolerance
 /// is) from the polyline of the waypoints.
-fn off_path(path: &PathSpec, y: &Vector5<f64>) -> f64 {
+pub fn off_path(path: &PathSpec, y: &Vector5<f64>) -> f64 {
     let mut best = f64::INFINITY;
     for w in path.waypoints.windows(2) {
         let (a, b) = (w[0], w[1]);

@@ -139,7 +139,13 @@ fn an_arm_path_is_planned_on_its_branch_inside_every_limit() {
         let pose = m.ik_seeded(&x_of(&s.y, s.phi_z), &q, 20).expect("solves");
         q = pose.q;
         let c = cond6(&pose.jx);
-        assert!((c - s.cond).abs() <= 1e-6 * c, "t {}: {} vs {}", s.t_s, c, s.cond);
+        assert!(
+            (c - s.cond).abs() <= 1e-6 * c,
+            "t {}: {} vs {}",
+            s.t_s,
+            c,
+            s.cond
+        );
     }
 
     // The same timing with φz held at its start value: the plan's worst cond is lower.
