@@ -274,3 +274,272 @@ fn client_status(d: &mut DaemonProc) -> (u64, u64) {
         std::thread::sleep(Duration::from_millis(20));
     }
 }
+
+/// Path jobs on the arm through the real daemon (issue 12: "path jobs once they exist"): a job
+/// client written from docs/ABI.md submits the UR5 lap from where the arm stands (its first
+/// waypoint: φz free, turned there at rest), starts it and watches it to the end; then two
+/// edges from a corner the arm is not at (the approach planned as the first segment), aborted
+/// on the way: a controlled stop to rest. A waypoint out of reach is refused by name. Every
+/// command passes the stranger's checks and the arm's FK; every command of a running job is on
+/// the waypoints' polyline.
+#[test]
+fn an_arm_runs_path_jobs_through_the_real_daemon() {
+    use motiongen_client::{JobClient, JobRequestKind, JobSpec, JobState};
+    const PLAN_WAIT: Duration = Duration::from_secs(60);
+    const ANSWER_WAIT: Duration = Duration::from_secs(5);
+    let _g = shared();
+    let dir = TestDir::new("arm-jobs");
+    let prefix = unique_prefix("armjobs");
+    let cfg_path = motiongen::cli_arm::write_arm_config(
+        dir.path(),
+        &prefix,
+        false,
+        &[
+            ("telemetry", "status_rate_hz", "50.0"),
+            ("logging", "level", "\"info\""),
+        ],
+    )
+    .expect("arm config");
+    let cfg = motiongen::app_config::load(&cfg_path).expect("arm config loads");
+    let (model, _) = motiongen::cli_arm::arm_of(&cfg).expect("an arm");
+    let mut d = DaemonProc::start(dir.path(), &cfg_path, &prefix, "armjobs");
+    let mut client = d.connect(Duration::from_secs(10));
+    let info = client
+        .robot_info(Duration::from_secs(2))
+        .expect("robot info");
+    let mut chk = StrangerCheck::new(info);
+    let mut jobs = JobClient::connect(&prefix).expect("job services");
+    let mut log: Vec<JointCommand> = Vec::new();
+    let mut pump = |client: &mut motiongen_client::Client, log: &mut Vec<JointCommand>| {
+        client
+            .drain_commands(|c| {
+                chk.check(c);
+                log.push(*c);
+            })
+            .expect("receive");
+        client.latest_status().map(|s| {
+            (
+                JobState::from_u32(s.job_state).unwrap_or(JobState::None),
+                s.job_result,
+            )
+        })
+    };
+    let until = |want: JobState,
+                 limit: Duration,
+                 client: &mut motiongen_client::Client,
+                 log: &mut Vec<JointCommand>,
+                 pump: &mut dyn FnMut(
+        &mut motiongen_client::Client,
+        &mut Vec<JointCommand>,
+    ) -> Option<(JobState, u32)>| {
+        let t0 = Instant::now();
+        loop {
+            let st = pump(client, log);
+            if st.is_some_and(|s| s.0 == want) {
+                return;
+            }
+            assert!(
+                t0.elapsed() < limit,
+                "job state {want:?} not reached: {st:?}"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    // A submit blocks while the daemon plans (a second or so): it runs on its own thread with
+    // its own job client while this one drains every command (none may be lost: the checks
+    // compare consecutive commands).
+    let submit = |id: u64,
+                  spec: &JobSpec,
+                  client: &mut motiongen_client::Client,
+                  log: &mut Vec<JointCommand>,
+                  pump: &mut dyn FnMut(
+        &mut motiongen_client::Client,
+        &mut Vec<JointCommand>,
+    ) -> Option<(JobState, u32)>| {
+        let (prefix, spec) = (prefix.clone(), spec.clone());
+        let h = std::thread::spawn(move || {
+            JobClient::connect(&prefix)
+                .expect("job services")
+                .submit(id, &spec, PLAN_WAIT)
+                .expect("answer")
+        });
+        while !h.is_finished() {
+            pump(client, log);
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        h.join().expect("submit thread")
+    };
+    let t0 = Instant::now();
+    while log.is_empty() {
+        assert!(t0.elapsed() < Duration::from_secs(5), "no commands");
+        std::thread::sleep(Duration::from_millis(10));
+        pump(&mut client, &mut log);
+    }
+    let lap: Vec<[f64; 5]> = motiongen::cli_bench::ur5_waypoints(&model, 1)
+        .iter()
+        .map(|w| [w[0], w[1], w[2], w[3], w[4]])
+        .collect();
+    let spec = JobSpec {
+        waypoints: lap.clone(),
+        v_max_m_s: 0.05,
+        v_max_rad_s: 10f64.to_radians(),
+        t_acc_s: 0.1,
+        t_jerk_s: 0.05,
+        start_phi_z: None,
+        phi_z_hints: None,
+    };
+    let off_path = |wps: &[[f64; 5]], c: &JointCommand| -> f64 {
+        wps.windows(2)
+            .map(|w| {
+                let (a, b) = (nalgebra::Vector5::from(w[0]), nalgebra::Vector5::from(w[1]));
+                let y = nalgebra::Vector5::new(c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]);
+                let dv = b - a;
+                let t = ((y - a).dot(&dv) / dv.norm_squared()).clamp(0.0, 1.0);
+                (y - (a + dv * t)).norm()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let cond_of = |c: &JointCommand| {
+        let q = Vector6::from_column_slice(&c.q[..6]);
+        model
+            .jacobian_x(&q)
+            .map(|j| motiongen_kinematics::criteria::cond6(&j))
+            .unwrap_or(f64::INFINITY)
+    };
+
+    // A waypoint 2 m away: refused by name, no motion.
+    let mut far = spec.clone();
+    far.waypoints[3][0] += 2.0;
+    let r = submit(9, &far, &mut client, &mut log, &mut pump);
+    assert_eq!(r.result, codes::JOB_UNREACHABLE, "{r:?}");
+
+    // 1. The lap from where the arm stands.
+    let r = submit(1, &spec, &mut client, &mut log, &mut pump);
+    assert_eq!(r.result, 0, "refused: {r:?}");
+    assert_eq!(r.n_segments as usize, lap.len() - 1);
+    let from = log.len();
+    let started = jobs
+        .simple(JobRequestKind::Start, 1, ANSWER_WAIT)
+        .expect("answer");
+    assert_eq!(started.result, 0);
+    until(
+        JobState::Done,
+        Duration::from_secs(120),
+        &mut client,
+        &mut log,
+        &mut pump,
+    );
+    pump(&mut client, &mut log);
+    let run = &log[from..];
+    let job_state = motiongen_client::DaemonState::Job as u32;
+    let on_job: Vec<&JointCommand> = run.iter().filter(|c| c.daemon_state == job_state).collect();
+    let on_path = on_job.iter().map(|c| off_path(&lap, c)).fold(0.0, f64::max);
+    let cond_max = on_job.iter().map(|c| cond_of(c)).fold(0.0, f64::max);
+    let last = *log.last().expect("commands");
+    report(format!(
+        "arm job: planned {:.2} s in {:.2} s, predicted max cond {:.2}, commanded max cond \
+         {cond_max:.2}, {} job commands, off the path <= {on_path:.1e}",
+        r.planned_duration_s,
+        r.planning_time_s,
+        r.predicted_max_cond,
+        on_job.len()
+    ));
+    assert!(
+        on_job.len() as f64 >= r.planned_duration_s / 1e-3,
+        "the whole plan played"
+    );
+    assert!(on_path <= 1e-6, "a job command off the path by {on_path:e}");
+    assert!(
+        cond_max <= 1.05 * r.predicted_max_cond,
+        "commanded cond {cond_max} vs predicted {}",
+        r.predicted_max_cond
+    );
+    let end = lap[lap.len() - 1];
+    assert!(
+        (0..5).all(|i| (last.x[i] - end[i]).abs() <= 1e-9),
+        "{:?}",
+        &last.x[..5]
+    );
+
+    // 2. Two edges from the rectangle's opposite corner (the approach planned from here),
+    // aborted on the way.
+    let part = JobSpec {
+        waypoints: lap[4..=6].to_vec(),
+        ..spec.clone()
+    };
+    let r = submit(2, &part, &mut client, &mut log, &mut pump);
+    assert_eq!(r.result, 0, "refused: {r:?}");
+    assert_eq!(
+        r.n_segments, 2,
+        "the approach is not one of the path's segments"
+    );
+    assert_eq!(
+        jobs.simple(JobRequestKind::Start, 2, ANSWER_WAIT)
+            .expect("answer")
+            .result,
+        0
+    );
+    until(
+        JobState::Running,
+        Duration::from_secs(30),
+        &mut client,
+        &mut log,
+        &mut pump,
+    );
+    let t_run = Instant::now();
+    while t_run.elapsed() < Duration::from_millis(1500) {
+        pump(&mut client, &mut log);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(
+        jobs.simple(JobRequestKind::Abort, 2, ANSWER_WAIT)
+            .expect("answer")
+            .result,
+        0
+    );
+    until(
+        JobState::Aborted,
+        Duration::from_secs(5),
+        &mut client,
+        &mut log,
+        &mut pump,
+    );
+    let t0 = Instant::now();
+    loop {
+        pump(&mut client, &mut log);
+        let c = log.last().expect("commands");
+        if c.qd[..6].iter().all(|v| *v == 0.0) && c.daemon_state == DaemonState::Idle as u32 {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "no rest after the abort"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+
+    // Every command: the stranger's rules and the arm's FK.
+    assert!(chk.problems.is_empty(), "{:#?}", chk.problems);
+    let worst_fk = log
+        .iter()
+        .map(|c| {
+            let q = Vector6::from_column_slice(&c.q[..6]);
+            let x = Vector6::from_column_slice(&c.x);
+            let r = model.phi(&q, &x).amax();
+            if r.is_nan() {
+                f64::INFINITY
+            } else {
+                r
+            }
+        })
+        .fold(0.0, f64::max);
+    assert!(worst_fk <= 1e-9, "FK residual {worst_fk:e}");
+    report(format!(
+        "arm jobs: {} commands, statuses {:?}, FK residual {worst_fk:.1e}",
+        log.len(),
+        chk.by_status
+    ));
+    d.signal(libc::SIGTERM);
+    let exit = d.wait_exit(Duration::from_secs(20));
+    assert!(exit.success(), "daemon exit {exit}\n{}", d.stderr_text());
+}
