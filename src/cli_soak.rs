@@ -2095,7 +2095,8 @@ pub struct Block {
     /// The loop's overrun policy is catch-up (else skip).
     pub catch_up: bool,
     /// The world also plays the job thread: path jobs loaded, started, fed, paused, resumed
-    /// and aborted at random beside the streams ([`JobCounts`]; Sec. 6.2 robot worlds only).
+    /// and aborted at random beside the streams ([`JobCounts`]; the Sec. 6.2 hexapod worlds and
+    /// the UR5: [`fuzz_job_plan`]).
     pub jobs: bool,
 }
 
@@ -2142,26 +2143,29 @@ pub const ROTATION: [Block; 12] = {
 };
 
 /// The blocks of the 6R-arm fuzz ([`World::Ur5`], [`fuzz_arm`]): the UR5 at every client
-/// timing (1×, 2×, 10×, 0.5×, bursts, stalls with both overrun policies). Apart from
-/// [`ROTATION`], whose block numbers the long runs compare (docs/faults.md).
-pub const ARM_BLOCKS: [Block; 7] = {
-    const fn b(timing: ClientTiming, catch_up: bool) -> Block {
+/// timing (1×, 2×, 10×, 0.5×, bursts, stalls with both overrun policies), then with path jobs
+/// (stalls and bursts, as [`JOB_BLOCKS`]). Apart from [`ROTATION`], whose block numbers the
+/// long runs compare (docs/faults.md).
+pub const ARM_BLOCKS: [Block; 9] = {
+    const fn b(timing: ClientTiming, catch_up: bool, jobs: bool) -> Block {
         Block {
             world: World::Ur5,
             timing,
             catch_up,
-            jobs: false,
+            jobs,
         }
     }
     use ClientTiming::*;
     [
-        b(Nominal, false),
-        b(Double, false),
-        b(Tenfold, false),
-        b(Half, false),
-        b(Bursty, true),
-        b(Stalling, false),
-        b(Stalling, true),
+        b(Nominal, false, false),
+        b(Double, false, false),
+        b(Tenfold, false, false),
+        b(Half, false, false),
+        b(Bursty, true, false),
+        b(Stalling, false, false),
+        b(Stalling, true, false),
+        b(Stalling, false, true),
+        b(Bursty, true, true),
     ]
 };
 
@@ -2219,12 +2223,21 @@ impl JobCounts {
     }
 }
 
-/// The plan the job blocks load: the paper's milling path, its first segment at the paper's
-/// 10 ms timing, planned once per process with the daemon's job options (start φz free: the
-/// motion layer approaches the first waypoint itself, then turns φz at rest).
-pub fn fuzz_job_plan() -> Result<&'static motiongen_motion::JobPlan, String> {
-    static PLAN: std::sync::OnceLock<Result<motiongen_motion::JobPlan, String>> =
-        std::sync::OnceLock::new();
+/// The plan the job blocks of `world` load, planned once per process with the daemon's job
+/// options (start φz free: the motion layer approaches the first waypoint itself, then turns φz
+/// at rest). The hexapod: the paper's milling path, its first segment at the paper's 10 ms
+/// timing. The UR5: the first two edges of its rectangle (`cli_bench::ur5_waypoints`, 50 mm/s,
+/// 100 ms acceleration time) from the world's start joints.
+pub fn fuzz_job_plan(world: World) -> Result<&'static motiongen_motion::JobPlan, String> {
+    type Slot = std::sync::OnceLock<Result<motiongen_motion::JobPlan, String>>;
+    static PLAN: Slot = std::sync::OnceLock::new();
+    static ARM_PLAN: Slot = std::sync::OnceLock::new();
+    if world == World::Ur5 {
+        return ARM_PLAN
+            .get_or_init(arm_job_plan)
+            .as_ref()
+            .map_err(|e| e.clone());
+    }
     PLAN.get_or_init(|| {
         let cfg = World::Milling.config()?;
         let sc = parse_scenario(
@@ -2252,6 +2265,39 @@ pub fn fuzz_job_plan() -> Result<&'static motiongen_motion::JobPlan, String> {
     })
     .as_ref()
     .map_err(|e| e.clone())
+}
+
+/// The UR5 world's job plan ([`fuzz_job_plan`]).
+fn arm_job_plan() -> Result<motiongen_motion::JobPlan, String> {
+    let cfg = World::Ur5.config()?;
+    let (model, q0) = crate::cli_arm::arm_of(&cfg)?;
+    let waypoints = crate::cli_bench::ur5_waypoints(&model, 1)[..3].to_vec();
+    let path = motiongen_planning::PathSpec {
+        phi_z_hints_rad: vec![0.0; waypoints.len()],
+        waypoints,
+        v_max_m_s: 0.05,
+        v_max_rad_s: 10f64.to_radians(),
+        t_acc_s: crate::cli_arm::UR5_STREAM_T_ACC_S,
+        t_jerk_s: crate::cli_arm::UR5_STREAM_T_JERK_S,
+        dt_s: cfg.motion.controller.dt_s,
+    };
+    let start = motiongen_planning::StartJoints {
+        q: q0,
+        phi_z_rad: model.fk_x(&q0)[5],
+    };
+    let plan = motiongen_planning::plan_from(
+        &model,
+        &path,
+        None,
+        Some(&start),
+        &crate::job_planner::job_plan_options(),
+    )
+    .map_err(|e| format!("the UR5 fuzz's job plan: {e}"))?;
+    Ok(motiongen_motion::JobPlan {
+        plan,
+        from_current_pose: false,
+        approach_segment: false,
+    })
 }
 
 /// The job thread's part in a fuzz block.
@@ -2511,9 +2557,6 @@ pub fn fuzz_block(
             run_block(block, seed, cycles, on_command, window, &cfg, ctl)
         }
         DaemonModel::Arm { model, q0_rad } => {
-            if block.jobs {
-                return Err(format!("{}: path jobs need a hexapod world", block.name()));
-            }
             let ctl = ArmMotion::new_seeded(&model, &cfg.motion, &q0_rad)?;
             run_block(block, seed, cycles, on_command, window, &cfg, ctl)
         }
@@ -2575,7 +2618,7 @@ fn run_block<K: PointingModel<N>, const N: usize>(
         trace: std::env::var_os("MOTIONGEN_FUZZ_TRACE").is_some(),
         jobs: if block.jobs {
             Some(JobFuzz {
-                plan: fuzz_job_plan()?,
+                plan: fuzz_job_plan(block.world)?,
                 rng: Rng::new(seed ^ 0x10B5_F022),
                 job_id: 0,
                 token: 0,

@@ -307,7 +307,8 @@ fn the_fuzz_cycles_do_not_allocate_in_any_block_kind() {
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
 }
 
-/// Path jobs in the fuzz: the world also plays the job thread (`cli_soak::JOB_BLOCKS`) — a plan
+/// Path jobs in the fuzz: the world also plays the job thread (`cli_soak::JOB_BLOCKS`, and the
+/// UR5's job blocks of `ARM_BLOCKS` with the first two edges of its rectangle) — a plan
 /// of milling segment 0 loaded, started, fed 0–100 %, paused, resumed and aborted at random, a
 /// start with a wrong id now and then — beside the generator's streams (refused during a job;
 /// a `stop` aborts it), late wake-ups, compute stalls and injected perturbations. Every command
@@ -319,7 +320,12 @@ fn path_jobs_in_the_fuzz_keep_the_invariant_and_do_not_allocate() {
     let window = |on: bool| counting::set_counting(on);
     let mut jobs = motiongen::cli_soak::JobCounts::default();
     let mut failures = Vec::new();
-    for (b, block) in JOB_BLOCKS.iter().enumerate() {
+    // The hexapod's job blocks, then the UR5's (`ARM_BLOCKS` with jobs).
+    let blocks = JOB_BLOCKS
+        .iter()
+        .chain(ARM_BLOCKS.iter().filter(|b| b.jobs));
+    let mut arm_jobs = motiongen::cli_soak::JobCounts::default();
+    for (b, block) in blocks.enumerate() {
         counting::reset();
         let r =
             fuzz_block(*block, 31 + b as u64, n, &mut |_| {}, Some(&window)).expect("block runs");
@@ -353,8 +359,17 @@ fn path_jobs_in_the_fuzz_keep_the_invariant_and_do_not_allocate() {
             ));
         }
         jobs.add(j);
+        if block.world == motiongen::cli_soak::World::Ur5 {
+            arm_jobs.add(j);
+        }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+    // The arm's jobs ran too: on the path, and to an end.
+    assert!(arm_jobs.running > 0, "{arm_jobs:?}");
+    assert!(
+        arm_jobs.done + arm_jobs.aborted + arm_jobs.failed > 0,
+        "{arm_jobs:?}"
+    );
     // The job side was exercised: every action kind, jobs on the path, jobs ended.
     assert!(jobs.actions.iter().all(|n| *n > 0), "{jobs:?}");
     assert!(jobs.running > 0 && jobs.refused > 0, "{jobs:?}");
