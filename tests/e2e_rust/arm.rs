@@ -285,8 +285,6 @@ fn client_status(d: &mut DaemonProc) -> (u64, u64) {
 #[test]
 fn an_arm_runs_path_jobs_through_the_real_daemon() {
     use motiongen_client::{JobClient, JobRequestKind, JobSpec, JobState};
-    const PLAN_WAIT: Duration = Duration::from_secs(60);
-    const ANSWER_WAIT: Duration = Duration::from_secs(5);
     let _g = shared();
     let dir = TestDir::new("arm-jobs");
     let prefix = unique_prefix("armjobs");
@@ -303,77 +301,21 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
     let cfg = motiongen::app_config::load(&cfg_path).expect("arm config loads");
     let (model, _) = motiongen::cli_arm::arm_of(&cfg).expect("an arm");
     let mut d = DaemonProc::start(dir.path(), &cfg_path, &prefix, "armjobs");
-    let mut client = d.connect(Duration::from_secs(10));
+    let client = d.connect(Duration::from_secs(10));
     let info = client
         .robot_info(Duration::from_secs(2))
         .expect("robot info");
-    let mut chk = StrangerCheck::new(info);
     let mut jobs = JobClient::connect(&prefix).expect("job services");
-    let mut log: Vec<JointCommand> = Vec::new();
-    let mut pump = |client: &mut motiongen_client::Client, log: &mut Vec<JointCommand>| {
-        client
-            .drain_commands(|c| {
-                chk.check(c);
-                log.push(*c);
-            })
-            .expect("receive");
-        client.latest_status().map(|s| {
-            (
-                JobState::from_u32(s.job_state).unwrap_or(JobState::None),
-                s.job_result,
-            )
-        })
-    };
-    let until = |want: JobState,
-                 limit: Duration,
-                 client: &mut motiongen_client::Client,
-                 log: &mut Vec<JointCommand>,
-                 pump: &mut dyn FnMut(
-        &mut motiongen_client::Client,
-        &mut Vec<JointCommand>,
-    ) -> Option<(JobState, u32)>| {
-        let t0 = Instant::now();
-        loop {
-            let st = pump(client, log);
-            if st.is_some_and(|s| s.0 == want) {
-                return;
-            }
-            assert!(
-                t0.elapsed() < limit,
-                "job state {want:?} not reached: {st:?}"
-            );
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    };
-    // A submit blocks while the daemon plans (a second or so): it runs on its own thread with
-    // its own job client while this one drains every command (none may be lost: the checks
-    // compare consecutive commands).
-    let submit = |id: u64,
-                  spec: &JobSpec,
-                  client: &mut motiongen_client::Client,
-                  log: &mut Vec<JointCommand>,
-                  pump: &mut dyn FnMut(
-        &mut motiongen_client::Client,
-        &mut Vec<JointCommand>,
-    ) -> Option<(JobState, u32)>| {
-        let (prefix, spec) = (prefix.clone(), spec.clone());
-        let h = std::thread::spawn(move || {
-            JobClient::connect(&prefix)
-                .expect("job services")
-                .submit(id, &spec, PLAN_WAIT)
-                .expect("answer")
-        });
-        while !h.is_finished() {
-            pump(client, log);
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        h.join().expect("submit thread")
+    let mut w = ArmWatch {
+        client,
+        chk: StrangerCheck::new(info),
+        log: Vec::new(),
     };
     let t0 = Instant::now();
-    while log.is_empty() {
+    while w.log.is_empty() {
         assert!(t0.elapsed() < Duration::from_secs(5), "no commands");
         std::thread::sleep(Duration::from_millis(10));
-        pump(&mut client, &mut log);
+        w.pump();
     }
     let lap: Vec<[f64; 5]> = motiongen::cli_bench::ur5_waypoints(&model, 1)
         .iter()
@@ -410,32 +352,26 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
     // A waypoint 2 m away: refused by name, no motion.
     let mut far = spec.clone();
     far.waypoints[3][0] += 2.0;
-    let r = submit(9, &far, &mut client, &mut log, &mut pump);
+    let r = w.submit(&prefix, 9, &far);
     assert_eq!(r.result, codes::JOB_UNREACHABLE, "{r:?}");
 
     // 1. The lap from where the arm stands.
-    let r = submit(1, &spec, &mut client, &mut log, &mut pump);
+    let r = w.submit(&prefix, 1, &spec);
     assert_eq!(r.result, 0, "refused: {r:?}");
     assert_eq!(r.n_segments as usize, lap.len() - 1);
-    let from = log.len();
+    let from = w.log.len();
     let started = jobs
         .simple(JobRequestKind::Start, 1, ANSWER_WAIT)
         .expect("answer");
     assert_eq!(started.result, 0);
-    until(
-        JobState::Done,
-        Duration::from_secs(120),
-        &mut client,
-        &mut log,
-        &mut pump,
-    );
-    pump(&mut client, &mut log);
-    let run = &log[from..];
+    w.until(JobState::Done, Duration::from_secs(120));
+    w.pump();
+    let run = &w.log[from..];
     let job_state = motiongen_client::DaemonState::Job as u32;
     let on_job: Vec<&JointCommand> = run.iter().filter(|c| c.daemon_state == job_state).collect();
     let on_path = on_job.iter().map(|c| off_path(&lap, c)).fold(0.0, f64::max);
     let cond_max = on_job.iter().map(|c| cond_of(c)).fold(0.0, f64::max);
-    let last = *log.last().expect("commands");
+    let last = *w.log.last().expect("commands");
     report(format!(
         "arm job: planned {:.2} s in {:.2} s, predicted max cond {:.2}, commanded max cond \
          {cond_max:.2}, {} job commands, off the path <= {on_path:.1e}",
@@ -467,7 +403,7 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
         waypoints: lap[4..=6].to_vec(),
         ..spec.clone()
     };
-    let r = submit(2, &part, &mut client, &mut log, &mut pump);
+    let r = w.submit(&prefix, 2, &part);
     assert_eq!(r.result, 0, "refused: {r:?}");
     assert_eq!(
         r.n_segments, 2,
@@ -479,16 +415,10 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
             .result,
         0
     );
-    until(
-        JobState::Running,
-        Duration::from_secs(30),
-        &mut client,
-        &mut log,
-        &mut pump,
-    );
+    w.until(JobState::Running, Duration::from_secs(30));
     let t_run = Instant::now();
     while t_run.elapsed() < Duration::from_millis(1500) {
-        pump(&mut client, &mut log);
+        w.pump();
         std::thread::sleep(Duration::from_millis(5));
     }
     assert_eq!(
@@ -497,17 +427,11 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
             .result,
         0
     );
-    until(
-        JobState::Aborted,
-        Duration::from_secs(5),
-        &mut client,
-        &mut log,
-        &mut pump,
-    );
+    w.until(JobState::Aborted, Duration::from_secs(5));
     let t0 = Instant::now();
     loop {
-        pump(&mut client, &mut log);
-        let c = log.last().expect("commands");
+        w.pump();
+        let c = w.log.last().expect("commands");
         if c.qd[..6].iter().all(|v| *v == 0.0) && c.daemon_state == DaemonState::Idle as u32 {
             break;
         }
@@ -519,8 +443,9 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
     }
 
     // Every command: the stranger's rules and the arm's FK.
-    assert!(chk.problems.is_empty(), "{:#?}", chk.problems);
-    let worst_fk = log
+    assert!(w.chk.problems.is_empty(), "{:#?}", w.chk.problems);
+    let worst_fk = w
+        .log
         .iter()
         .map(|c| {
             let q = Vector6::from_column_slice(&c.q[..6]);
@@ -536,10 +461,79 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
     assert!(worst_fk <= 1e-9, "FK residual {worst_fk:e}");
     report(format!(
         "arm jobs: {} commands, statuses {:?}, FK residual {worst_fk:.1e}",
-        log.len(),
-        chk.by_status
+        w.log.len(),
+        w.chk.by_status
     ));
     d.signal(libc::SIGTERM);
     let exit = d.wait_exit(Duration::from_secs(20));
     assert!(exit.success(), "daemon exit {exit}\n{}", d.stderr_text());
+}
+
+const PLAN_WAIT: Duration = Duration::from_secs(60);
+const ANSWER_WAIT: Duration = Duration::from_secs(5);
+
+/// The job test's client: every command drained, checked and kept.
+struct ArmWatch {
+    client: motiongen_client::Client,
+    chk: StrangerCheck,
+    log: Vec<JointCommand>,
+}
+
+impl ArmWatch {
+    /// Drain and check the commands; the job's state and result as the status record has them.
+    fn pump(&mut self) -> Option<(motiongen_client::JobState, u32)> {
+        let (chk, log) = (&mut self.chk, &mut self.log);
+        self.client
+            .drain_commands(|c| {
+                chk.check(c);
+                log.push(*c);
+            })
+            .expect("receive");
+        self.client.latest_status().map(|s| {
+            (
+                motiongen_client::JobState::from_u32(s.job_state)
+                    .unwrap_or(motiongen_client::JobState::None),
+                s.job_result,
+            )
+        })
+    }
+
+    /// Pump until the job is in `want` (or panic after `limit`).
+    fn until(&mut self, want: motiongen_client::JobState, limit: Duration) {
+        let t0 = Instant::now();
+        loop {
+            let st = self.pump();
+            if st.is_some_and(|s| s.0 == want) {
+                return;
+            }
+            assert!(
+                t0.elapsed() < limit,
+                "job state {want:?} not reached: {st:?}"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Submit `spec` as job `id`: the submit blocks while the daemon plans (a second or so), so
+    /// it runs on its own thread with its own job client while this one drains every command
+    /// (none may be lost: the checks compare consecutive commands).
+    fn submit(
+        &mut self,
+        prefix: &str,
+        id: u64,
+        spec: &motiongen_client::JobSpec,
+    ) -> motiongen_client::JobReply {
+        let (prefix, spec) = (prefix.to_string(), spec.clone());
+        let h = std::thread::spawn(move || {
+            motiongen_client::JobClient::connect(&prefix)
+                .expect("job services")
+                .submit(id, &spec, PLAN_WAIT)
+                .expect("answer")
+        });
+        while !h.is_finished() {
+            self.pump();
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        h.join().expect("submit thread")
+    }
 }
