@@ -1700,14 +1700,16 @@ pub const WORST_CYCLE_GOAL_US: f64 = 250.0;
 
 /// `motiongen bench worst [--reps N] [--json]` (see `src/cli_bench.rs`, module docs).
 pub fn bench_worst(reps: usize, robot: &str, json_out: bool) -> Result<(), String> {
-    let (runs, what) = match robot {
+    let (runs, mut job_start, what) = match robot {
         "hexapod" => {
             let (cfg, traj) = default_config_and_30ms_path()?;
             let mut ctl = MotionController::new(cfg.hexapod()?, &cfg.motion)?;
+            let fresh = ctl.clone();
             // 2 m up: no φz reaches it.
             let outside = [0.0, 0.0, 2.0, 0.0, 0.0];
             (
                 worst_runs(&mut ctl, &traj, cfg.motion.controller.dt_s, outside, reps)?,
+                job_start_runs(&fresh, cfg.hexapod()?, None, reps)?,
                 "default config, 30 ms milling path",
             )
         }
@@ -1722,11 +1724,13 @@ pub fn bench_worst(reps: usize, robot: &str, json_out: bool) -> Result<(), Strin
             let (model, q0) = crate::cli_arm::arm_of(&cfg)?;
             let traj = crate::cli_arm::ur5_task_trajectory(&model, 1)?;
             let mut ctl = ArmMotion::new_seeded(&model, &cfg.motion, &q0)?;
+            let fresh = ctl.clone();
             let x0 = cfg.motion.initial_x;
             // 3 m away: beyond the UR5's reach (the IK from the current joints runs its cap).
             let outside = [x0[0] + 3.0, x0[1], x0[2], x0[3], x0[4]];
             (
                 worst_runs(&mut ctl, &traj, cfg.motion.controller.dt_s, outside, reps)?,
+                job_start_runs(&fresh, &model, Some(q0), reps)?,
                 "UR5 arm config, one lap of the UR5 path",
             )
         }
@@ -1742,6 +1746,7 @@ pub fn bench_worst(reps: usize, robot: &str, json_out: bool) -> Result<(), Strin
     } = runs;
     let nom = cli_bench::StepStats::from_ns(&mut nominal);
     let wst = cli_bench::StepStats::from_ns(&mut worst);
+    let js = cli_bench::StepStats::from_ns(&mut job_start);
     let met = wst.median_us <= WORST_CYCLE_GOAL_US;
     if json_out {
         println!(
@@ -1750,6 +1755,7 @@ pub fn bench_worst(reps: usize, robot: &str, json_out: bool) -> Result<(), Strin
                 "robot": robot, "states": states, "reps": reps,
                 "nominal": nom.json(cli_bench::PAPER_STEP_US), "worst": wst.json(cli_bench::PAPER_STEP_US),
                 "worst_controller_steps": {"min": steps_min, "max": steps_max},
+                "job_start_slowest_cycle": js.json(cli_bench::PAPER_STEP_US),
                 "worst_status": worst_status,
                 "goal_worst_median_us": WORST_CYCLE_GOAL_US, "goal_met": met,
             })
@@ -1764,6 +1770,7 @@ pub fn bench_worst(reps: usize, robot: &str, json_out: bool) -> Result<(), Strin
     for (label, st) in [
         ("nominal tracking (next sample)", nom),
         ("worst: target outside + every gate refused", wst),
+        ("job start, slowest cycle (180 deg route)", js),
     ] {
         println!(
             "{label:<44} {:>7} {:>8.1} {:>8.1} {:>8.1}",
@@ -1777,6 +1784,88 @@ pub fn bench_worst(reps: usize, robot: &str, json_out: bool) -> Result<(), Strin
         if met { "met" } else { "missed" }
     );
     Ok(())
+}
+
+/// A path job's start timed cycle by cycle (`bench worst`): a two-waypoint job (5 mm along x
+/// from the robot's pose) with a fixed start φz half a turn from the robot's, planned once
+/// (`start_q`: an arm's start joints), then per rep loaded into a copy of `fresh` (at rest at
+/// its initial pose) and started; every cycle until the job runs is timed and the slowest kept
+/// — the one that checks the φz route at the first pose (the half turn sampled every 5°: ≤ 37
+/// IK evaluations, 74 if that way is blocked; an arm's IK continued along it).
+fn job_start_runs<K: motiongen_planning::PlanModel<N>, const N: usize>(
+    fresh: &motiongen_motion::PointingMotion<K, N>,
+    model: &K,
+    start_q: Option<nalgebra::SVector<f64, N>>,
+    reps: usize,
+) -> Result<Vec<u64>, String> {
+    use motiongen_daemon::{CycleController, CycleInfo, JobAction};
+    use motiongen_ipc::JobState;
+    let x0 = fresh.task_y();
+    let phi_now = fresh.phi_z_rad();
+    let w0 = nalgebra::Vector5::new(x0[0], x0[1], x0[2], x0[3], x0[4]);
+    let w1 = w0 + nalgebra::Vector5::new(0.005, 0.0, 0.0, 0.0, 0.0);
+    let path = motiongen_planning::PathSpec {
+        waypoints: vec![w0, w1],
+        phi_z_hints_rad: vec![0.0; 2],
+        v_max_m_s: 0.01,
+        v_max_rad_s: 0.1,
+        t_acc_s: 0.1,
+        t_jerk_s: 0.05,
+        dt_s: 1e-3,
+    };
+    let joints = start_q.map(|q| motiongen_planning::StartJoints {
+        q,
+        phi_z_rad: phi_now,
+    });
+    let start = phi_now + core::f64::consts::PI;
+    let start = start.sin().atan2(start.cos());
+    let plan = motiongen_planning::plan_from(
+        model,
+        &path,
+        Some(start),
+        joints.as_ref(),
+        &crate::job_planner::job_plan_options(),
+    )
+    .map_err(|e| format!("bench worst: the job start's plan: {e}"))?;
+    let job = motiongen_motion::JobPlan {
+        plan,
+        from_current_pose: false,
+        approach_segment: false,
+    };
+    let mut slowest = Vec::with_capacity(reps);
+    let mut cmd = motiongen_ipc::messages::JointCommand::EMPTY;
+    for _ in 0..reps {
+        let mut c = fresh.clone();
+        let loaded = c.job(JobAction::Load {
+            job_id: 1,
+            plan: Box::new(job.clone()),
+        });
+        if loaded.result != 0 || c.job(JobAction::Start { job_id: 1 }).result != 0 {
+            return Err("bench worst: the job start's plan was refused".into());
+        }
+        let mut worst = 0u64;
+        for cycle in 0..20_000u64 {
+            let info = CycleInfo {
+                cycle,
+                release_ns: cycle * 1_000_000,
+                period_ns: 1_000_000,
+            };
+            let t0 = Instant::now();
+            c.step(None, &info, &mut cmd);
+            worst = worst.max(t0.elapsed().as_nanos() as u64);
+            if c.job_progress().state != JobState::Approaching {
+                break;
+            }
+        }
+        if c.job_progress().state != JobState::Running {
+            return Err(format!(
+                "bench worst: the job did not start: {:?}",
+                c.job_progress()
+            ));
+        }
+        slowest.push(worst);
+    }
+    Ok(slowest)
 }
 
 /// What [`worst_runs`] measured.

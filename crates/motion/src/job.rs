@@ -36,8 +36,8 @@
 //! Real time: `job` and the per-cycle path step allocate nothing (counted:
 //! `tests/faults_fuzz.rs::path_job_cycles_do_not_allocate`); a plan arrives boxed from the job
 //! thread and leaves the same way ([`JobAnswer::retired`]), never dropped here. The φz route
-//! check at the start costs up to 74 IK evaluations in one cycle (the bound of a target's
-//! workspace check). Per cycle:
+//! check at the first pose (up to 74 IK evaluations) is spread over the cycles at rest there,
+//! at most [`ROUTE_SAMPLES_PER_CYCLE`] per cycle. Per cycle:
 //! one rate-generator step, two Hermite evaluations and one controller attempt (the stop ladder
 //! on failure, as for a tracked sample).
 
@@ -70,6 +70,12 @@ pub const START_RATE_TOL: f64 = 1e-3;
 pub const START_WAIT_S: f64 = 2.0;
 /// Sample spacing of the approach's φz route check at the first pose, rad (5°).
 pub const ROUTE_STEP_RAD: f64 = 5.0 * core::f64::consts::PI / 180.0;
+/// Route samples checked per cycle: the check is spread over the cycles at rest on the first
+/// pose (the task holds it meanwhile), at most this many IK evaluations per cycle (a half turn:
+/// 36 samples, 5 cycles; both ways: 74, 10 cycles). In one cycle the check took a median 204 µs
+/// on the UR5 (`bench worst --robot ur5`, each sample a seeded Newton IK), 48–61 µs on the
+/// hexapod.
+pub const ROUTE_SAMPLES_PER_CYCLE: usize = 8;
 /// The reference law without its feedback (ω → 0): φ̈z = φ̈z*, the first fallback of a path
 /// sample the gate refuses.
 const FEEDFORWARD_ONLY: ReferenceGains = ReferenceGains {
@@ -95,6 +101,20 @@ pub struct JobPlan {
     pub approach_segment: bool,
 }
 
+/// The φz route check at a job's first pose, spread over cycles (`route_step`).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct RouteCheck {
+    /// A check is under way.
+    active: bool,
+    /// φz at its start and the end of the way being checked, rad.
+    from: f64,
+    to: f64,
+    /// The way being checked is the longer one.
+    far: bool,
+    /// Samples of it checked so far.
+    k: usize,
+}
+
 /// The job held by the motion layer.
 #[derive(Clone)]
 pub(crate) struct JobRun {
@@ -118,6 +138,8 @@ pub(crate) struct JobRun {
     phi_offset: f64,
     /// Approach: the task has arrived on the first pose and φz is moving (second part).
     phi_phase: bool,
+    /// Approach: the φz route check at the first pose, spread over cycles.
+    pub(crate) route: RouteCheck,
     /// Approach: φz at its start, the target φz*(0) + offset, ramp length and time into it.
     ramp_from: f64,
     ramp_to: f64,
@@ -145,6 +167,7 @@ impl JobRun {
             fallbacks: 0,
             phi_offset: 0.0,
             phi_phase: false,
+            route: RouteCheck::default(),
             ramp_from: 0.0,
             ramp_to: 0.0,
             ramp_s: 0.0,
@@ -345,14 +368,12 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                     if (self.y - y0).amax() > START_POSE_TOL_M || !self.at_rest_task() {
                         return ok(codes::JOB_WRONG_STATE);
                     }
-                    if !self.begin_phi_phase(&y0, first.phi_z) {
-                        return ok(codes::JOB_UNREACHABLE);
-                    }
-                    // The task holds its pose while φz moves (no approach generated).
+                    // The task holds its pose while the φz route is checked and φz moves
+                    // (no approach generated).
                     self.mode = TaskMode::Holding;
-                } else {
-                    self.job.phi_phase = false;
                 }
+                self.job.phi_phase = false;
+                self.job.route = RouteCheck::default();
                 self.job.tau_s = 0.0;
                 self.job.result = 0;
                 self.job.state = JobState::Approaching;
@@ -459,36 +480,66 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         }
     }
 
-    /// The φz route at the path's first pose `y0` from the current φz to φz*(0) (`phi0`, any
-    /// multiple of 2π): the shorter way round, else the longer one, each sampled every
-    /// [`ROUTE_STEP_RAD`] with every joint inside its position limits (an arm's IK continued
-    /// from the current joints along the route: the branch the turn keeps). At most
-    /// 2π / ROUTE_STEP_RAD + 2 IK evaluations (the bound of a target's workspace check).
-    fn phi_route(&self, y0: &Vector5<f64>, phi0: f64) -> Option<f64> {
-        let from = self.ctrl.phi_z_rad();
-        let near = from + wrap_pi(phi0 - from);
-        let far = if near >= from {
-            near - core::f64::consts::TAU
-        } else {
-            near + core::f64::consts::TAU
-        };
-        [near, far].into_iter().find(|to| {
-            let n = ((to - from).abs() / ROUTE_STEP_RAD).ceil().max(1.0) as usize;
-            let mut seed = self.out.q;
-            (1..=n).all(|k| {
-                let phi = from + (to - from) * k as f64 / n as f64;
+    /// One cycle's share of the φz route check at the path's first pose `y0`, from the φz at
+    /// its first cycle to φz*(0) (`phi0`, any multiple of 2π): the shorter way round, else the
+    /// longer one, each sampled every [`ROUTE_STEP_RAD`] with every joint inside its position
+    /// limits (an arm's IK continued from the current joints along the route: the branch the
+    /// turn keeps); at most [`ROUTE_SAMPLES_PER_CYCLE`] IK evaluations per call. None while the
+    /// check goes on; then the end φz of the route, or None if neither way keeps the joints
+    /// inside their limits.
+    fn route_step(&mut self, y0: &Vector5<f64>, phi0: f64) -> Option<Option<f64>> {
+        if !self.job.route.active {
+            let from = self.ctrl.phi_z_rad();
+            self.job.route = RouteCheck {
+                active: true,
+                from,
+                to: from + wrap_pi(phi0 - from),
+                far: false,
+                k: 0,
+            };
+            self.route_seed = self.out.q;
+        }
+        let mut budget = ROUTE_SAMPLES_PER_CYCLE;
+        loop {
+            let r = self.job.route;
+            let n = ((r.to - r.from).abs() / ROUTE_STEP_RAD).ceil().max(1.0) as usize;
+            let mut inside = true;
+            while self.job.route.k < n {
+                if budget == 0 {
+                    return None;
+                }
+                budget -= 1;
+                self.job.route.k += 1;
+                let phi = r.from + (r.to - r.from) * self.job.route.k as f64 / n as f64;
                 let x = Vector6::new(y0[0], y0[1], y0[2], y0[3], y0[4], phi);
-                self.model.inside_along(&x, &mut seed)
-            })
-        })
+                if !self.model.inside_along(&x, &mut self.route_seed) {
+                    inside = false;
+                    break;
+                }
+            }
+            if inside || r.far {
+                self.job.route.active = false;
+                return Some(inside.then_some(r.to));
+            }
+            let far = if r.to >= r.from {
+                r.to - core::f64::consts::TAU
+            } else {
+                r.to + core::f64::consts::TAU
+            };
+            self.job.route = RouteCheck {
+                active: true,
+                from: r.from,
+                to: far,
+                far: true,
+                k: 0,
+            };
+            self.route_seed = self.out.q;
+        }
     }
 
-    /// At rest on the first pose `y0`: the φz move to the plan's start `phi0` (route checked,
-    /// quintic set up). False if no route keeps the joints inside their position limits.
-    fn begin_phi_phase(&mut self, y0: &Vector5<f64>, phi0: f64) -> bool {
-        let Some(to) = self.phi_route(y0, phi0) else {
-            return false;
-        };
+    /// At rest on the first pose: the φz move to `to` (the checked route's end, the plan's start
+    /// `phi0` + 2πk) on a quintic.
+    fn begin_phi_phase(&mut self, to: f64, phi0: f64) {
         let from = self.ctrl.phi_z_rad();
         let d = (to - from).abs();
         self.job.phi_offset = to - phi0;
@@ -503,7 +554,6 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         };
         self.job.ramp_t = 0.0;
         self.job.phi_phase = true;
-        true
     }
 
     fn job_approach_cycle(&mut self) -> u32 {
@@ -530,9 +580,15 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             }
             let arrived =
                 matches!(self.mode, TaskMode::Holding) && self.y == y0 && self.at_rest_task();
-            if arrived && !self.begin_phi_phase(&y0, phi_start.0) {
-                self.end_job(JobState::Failed, codes::JOB_UNREACHABLE);
-                return codes::REJECT_WORKSPACE_PHI_Z;
+            if arrived {
+                match self.route_step(&y0, phi_start.0) {
+                    None => {}
+                    Some(Some(to)) => self.begin_phi_phase(to, phi_start.0),
+                    Some(None) => {
+                        self.end_job(JobState::Failed, codes::JOB_UNREACHABLE);
+                        return codes::REJECT_WORKSPACE_PHI_Z;
+                    }
+                }
             }
             return if code == codes::TARGET_REACHED || code == codes::HOLDING {
                 codes::OK

@@ -290,6 +290,8 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     steps_run: u64,
     /// The path job held (`job.rs`).
     job: job::JobRun,
+    /// The joints the φz route check at a job's first pose continues its IK from (`job.rs`).
+    route_seed: SVector<f64, N>,
 }
 
 /// See [`MotionController::spare`].
@@ -390,6 +392,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             forced_lookahead: core::cell::Cell::new(0),
             steps_run: 0,
             job: job::JobRun::new(p.controller.dt_s),
+            route_seed: SVector::zeros(),
         };
         me.out = me
             .rest_command(y0)
