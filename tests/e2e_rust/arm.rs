@@ -19,24 +19,17 @@ use std::time::{Duration, Instant};
 #[test]
 fn an_arm_streams_its_path_through_the_real_daemon() {
     let _g = shared();
-    let dir = TestDir::new("arm");
-    let prefix = unique_prefix("arm");
-    let cfg_path = motiongen::cli_arm::write_arm_config(
-        dir.path(),
-        &prefix,
-        false,
-        &[
-            ("motion", "stream_delay_ms", "30"),
-            ("logging", "level", "\"info\""),
-        ],
-    )
-    .expect("arm config");
-    let cfg = motiongen::app_config::load(&cfg_path).expect("arm config loads");
-    let (model, q0) = motiongen::cli_arm::arm_of(&cfg).expect("an arm");
+    let ArmDaemon {
+        _dir,
+        cfg,
+        model,
+        q0,
+        mut d,
+        client,
+        ..
+    } = ArmDaemon::start("arm", ("motion", "stream_delay_ms", "30"));
     let traj = motiongen::cli_arm::ur5_task_trajectory(&model, 1).expect("path");
     let dt = cfg.motion.controller.dt_s;
-    let mut d = DaemonProc::start(dir.path(), &cfg_path, &prefix, "arm");
-    let client = d.connect(Duration::from_secs(10));
 
     // The robot info says what an arm's command holds (docs/ABI.md, "Joint order").
     let info = client
@@ -141,19 +134,7 @@ fn an_arm_streams_its_path_through_the_real_daemon() {
 
     // Every command: the stranger's rules and the arm's FK.
     assert!(chk.problems.is_empty(), "{:#?}", chk.problems);
-    let worst_fk = log
-        .iter()
-        .map(|c| {
-            let q = Vector6::from_column_slice(&c.q[..6]);
-            let x = Vector6::from_column_slice(&c.x);
-            let r = model.phi(&q, &x).amax();
-            if r.is_nan() {
-                f64::INFINITY
-            } else {
-                r
-            }
-        })
-        .fold(0.0, f64::max);
+    let worst_fk = worst_fk_residual(&model, &log);
     assert!(worst_fk <= 1e-9, "FK residual {worst_fk:e}");
     // Every tracking command on the client's path (the stream clock plays the samples as sent,
     // between two of them while a time warp works off a lag, or extrapolates a late client).
@@ -286,22 +267,14 @@ fn client_status(d: &mut DaemonProc) -> (u64, u64) {
 fn an_arm_runs_path_jobs_through_the_real_daemon() {
     use motiongen_client::{JobClient, JobRequestKind, JobSpec, JobState};
     let _g = shared();
-    let dir = TestDir::new("arm-jobs");
-    let prefix = unique_prefix("armjobs");
-    let cfg_path = motiongen::cli_arm::write_arm_config(
-        dir.path(),
-        &prefix,
-        false,
-        &[
-            ("telemetry", "status_rate_hz", "50.0"),
-            ("logging", "level", "\"info\""),
-        ],
-    )
-    .expect("arm config");
-    let cfg = motiongen::app_config::load(&cfg_path).expect("arm config loads");
-    let (model, _) = motiongen::cli_arm::arm_of(&cfg).expect("an arm");
-    let mut d = DaemonProc::start(dir.path(), &cfg_path, &prefix, "armjobs");
-    let client = d.connect(Duration::from_secs(10));
+    let ArmDaemon {
+        _dir,
+        prefix,
+        model,
+        mut d,
+        client,
+        ..
+    } = ArmDaemon::start("armjobs", ("telemetry", "status_rate_hz", "50.0"));
     let info = client
         .robot_info(Duration::from_secs(2))
         .expect("robot info");
@@ -444,20 +417,7 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
 
     // Every command: the stranger's rules and the arm's FK.
     assert!(w.chk.problems.is_empty(), "{:#?}", w.chk.problems);
-    let worst_fk = w
-        .log
-        .iter()
-        .map(|c| {
-            let q = Vector6::from_column_slice(&c.q[..6]);
-            let x = Vector6::from_column_slice(&c.x);
-            let r = model.phi(&q, &x).amax();
-            if r.is_nan() {
-                f64::INFINITY
-            } else {
-                r
-            }
-        })
-        .fold(0.0, f64::max);
+    let worst_fk = worst_fk_residual(&model, &w.log);
     assert!(worst_fk <= 1e-9, "FK residual {worst_fk:e}");
     report(format!(
         "arm jobs: {} commands, statuses {:?}, FK residual {worst_fk:.1e}",
@@ -536,4 +496,62 @@ impl ArmWatch {
         }
         h.join().expect("submit thread")
     }
+}
+
+/// The arm daemon of a test: `motiongen run` on the embedded arm config (one extra key, info
+/// logging), connected.
+struct ArmDaemon {
+    _dir: TestDir,
+    prefix: String,
+    cfg: motiongen::app_config::AppConfig,
+    model: motiongen_kinematics::serial::SerialModel,
+    q0: Vector6<f64>,
+    d: DaemonProc,
+    client: motiongen_client::Client,
+}
+
+impl ArmDaemon {
+    fn start(name: &str, extra: (&str, &str, &str)) -> Self {
+        let dir = TestDir::new(name);
+        let prefix = unique_prefix(name);
+        let cfg_path = motiongen::cli_arm::write_arm_config(
+            dir.path(),
+            &prefix,
+            false,
+            &[extra, ("logging", "level", "\"info\"")],
+        )
+        .expect("arm config");
+        let cfg = motiongen::app_config::load(&cfg_path).expect("arm config loads");
+        let (model, q0) = motiongen::cli_arm::arm_of(&cfg).expect("an arm");
+        let mut d = DaemonProc::start(dir.path(), &cfg_path, &prefix, name);
+        let client = d.connect(Duration::from_secs(10));
+        Self {
+            _dir: dir,
+            prefix,
+            cfg,
+            model,
+            q0,
+            d,
+            client,
+        }
+    }
+}
+
+/// The largest |Φ(q, x)|∞ of the commands by the arm's FK (NaN counts as infinite).
+fn worst_fk_residual(
+    model: &motiongen_kinematics::serial::SerialModel,
+    log: &[JointCommand],
+) -> f64 {
+    log.iter()
+        .map(|c| {
+            let q = Vector6::from_column_slice(&c.q[..6]);
+            let x = Vector6::from_column_slice(&c.x);
+            let r = model.phi(&q, &x).amax();
+            if r.is_nan() {
+                f64::INFINITY
+            } else {
+                r
+            }
+        })
+        .fold(0.0, f64::max)
 }
