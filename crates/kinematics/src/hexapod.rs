@@ -504,6 +504,29 @@ impl HexapodModel {
         Ok(out)
     }
 
+    /// q̇ = J̃x⁻¹·ẋ alone: per leg one LU and one right-hand side, the coupling-point twist
+    /// (ṙ + ω × R·b, ω = T·φ̇), without forming J̃x⁻¹ (the gate's look-ahead). Equal to
+    /// `jtilde_inv(pose) * xd` up to rounding (tested).
+    pub fn joint_velocity(
+        &self,
+        pose: &HexapodPose,
+        xd: &Vector6<f64>,
+    ) -> Result<Vector36, KinError> {
+        let omega = pose.t_rate * Vector3::new(xd[3], xd[4], xd[5]);
+        let rd = Vector3::new(xd[0], xd[1], xd[2]);
+        let mut out = Vector36::zeros();
+        for leg in 0..N_LEGS {
+            let v = rd + omega.cross(&pose.rb_m[leg]);
+            let rhs = Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z);
+            let sol = pose.leg_jac[leg]
+                .lu()
+                .solve(&rhs)
+                .ok_or(KinError::LegSingular)?;
+            out.fixed_rows_mut::<6>(6 * leg).copy_from(&sol);
+        }
+        Ok(out)
+    }
+
     /// Only the 6th column of J̃x⁻¹ (∂q/∂φz): the direction of the task nullspace in joint space.
     pub fn jtilde_inv_phiz(&self, pose: &HexapodPose) -> Result<Vector36, KinError> {
         let mut out = Vector36::zeros();

@@ -50,6 +50,15 @@ pub trait PointingModel<const N: usize>: Copy + core::fmt::Debug + Send + Sync +
     fn joint_rates(&self, pose: &Self::Pose, xd: &Vector6<f64>) -> Result<JointRates<N>, KinError>;
     /// J̃x⁻¹ alone.
     fn jtilde_inv_of(&self, pose: &Self::Pose) -> Result<SMatrix<f64, N, 6>, KinError>;
+    /// q̇ = J̃x⁻¹·ẋ alone (equal to `jtilde_inv_of(pose)? * xd` up to rounding; a model may
+    /// compute it without forming J̃x⁻¹).
+    fn joint_velocity_of(
+        &self,
+        pose: &Self::Pose,
+        xd: &Vector6<f64>,
+    ) -> Result<SVector<f64, N>, KinError> {
+        self.jtilde_inv_of(pose).map(|j| j * xd)
+    }
     /// The 6 × 6 matrix whose 2-norm condition number is the criterion h (hexapod: J_x⁻¹; arm:
     /// J_x — the same number).
     fn criterion_matrix(&self, pose: &Self::Pose) -> Matrix6<f64>;
@@ -148,6 +157,13 @@ impl PointingModel<HEX_NQ> for HexapodModel {
     }
     fn jtilde_inv_of(&self, pose: &HexapodPose) -> Result<SMatrix<f64, HEX_NQ, 6>, KinError> {
         self.jtilde_inv(pose)
+    }
+    fn joint_velocity_of(
+        &self,
+        pose: &HexapodPose,
+        xd: &Vector6<f64>,
+    ) -> Result<SVector<f64, HEX_NQ>, KinError> {
+        self.joint_velocity(pose, xd)
     }
     fn criterion_matrix(&self, pose: &HexapodPose) -> Matrix6<f64> {
         self.jx_inv(pose)

@@ -298,6 +298,8 @@ fn one_pass_rates_equal_the_separate_functions() {
         assert!((qd3 - r.qd).amax() < 1e-12);
         assert!((vp3 - r.qdd_vp).amax() < 1e-10);
         assert!((qdd3 - (r.jtilde_inv * xdd + r.qdd_vp)).amax() < 1e-10);
+        // The gate's look-ahead form: q̇ alone, one right-hand side per leg.
+        assert!((m.joint_velocity(&p, &xd).unwrap() - r.qd).amax() < 1e-12);
     }
 }
 

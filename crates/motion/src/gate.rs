@@ -117,7 +117,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
 
     /// The exact look-ahead: the state this command leads to one sample later — the platform
     /// pose x + ẋ·dt + ½ẍ·dt² and rate ẋ + ẍ·dt (constant acceleration, as the controller
-    /// integrates), its joints by IK and J̃x⁻¹ — is inside the position limits, within
+    /// integrates), its joints by IK and q̇ = J̃x⁻¹·ẋ — is inside the position limits, within
     /// [`NEXT_VELOCITY_MARGIN`] of the velocity limits and consistent with this command (the
     /// rule of the module docs). That state is what the next cycle's continuation publishes,
     /// whatever it then chooses for the acceleration.
@@ -129,11 +129,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let Ok(pose) = self.model.ik_near(&x, &c.q) else {
             return false;
         };
-        let Ok(jt) = self.model.jtilde_inv_of(&pose) else {
+        let Ok(qd_next) = self.model.joint_velocity_of(&pose, &xd) else {
             return false;
         };
         let q_next = K::pose_q(&pose);
-        let qd_next = jt * xd;
         // Not deeper into a passive joint's representation singularity (see
         // [`PASSIVE_GUARD_SIN`]); moving out of the band is always allowed.
         let toward_singular = (0..N).any(|i| {
