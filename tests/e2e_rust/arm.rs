@@ -290,10 +290,15 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
         std::thread::sleep(Duration::from_millis(10));
         w.pump();
     }
-    let lap: Vec<[f64; 5]> = motiongen::cli_bench::ur5_waypoints(&model, 1)
+    let mut lap: Vec<[f64; 5]> = motiongen::cli_bench::ur5_waypoints(&model, 1)
         .iter()
         .map(|w| [w[0], w[1], w[2], w[3], w[4]])
         .collect();
+    // The lap from where the arm stands: the config's start joints are given to 1e-6°, so its
+    // pose is a few nm from the FK of the path's nominal start joints; a first waypoint that
+    // far away would be planned with a (nanometre) approach segment and a fixed φz.
+    let here = w.log.last().expect("commands").x;
+    lap[0] = [here[0], here[1], here[2], here[3], here[4]];
     let spec = JobSpec {
         waypoints: lap.clone(),
         v_max_m_s: 0.05,
@@ -357,7 +362,7 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
         on_job.len() as f64 >= r.planned_duration_s / 1e-3,
         "the whole plan played"
     );
-    assert!(on_path <= 1e-6, "a job command off the path by {on_path:e}");
+    assert!(on_path <= 1e-9, "a job command off the path by {on_path:e}");
     assert!(
         cond_max <= 1.05 * r.predicted_max_cond,
         "commanded cond {cond_max} vs predicted {}",
