@@ -589,6 +589,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                         return codes::REJECT_WORKSPACE_PHI_Z;
                     }
                 }
+            } else {
+                // Not (or no longer) at rest on the first pose: a check under way starts over
+                // from the φz of the next arrival.
+                self.job.route = RouteCheck::default();
             }
             return if code == codes::TARGET_REACHED || code == codes::HOLDING {
                 codes::OK

@@ -443,3 +443,54 @@ fn an_arm_runs_planned_jobs_on_its_path_inside_the_invariant() {
         );
     }
 }
+
+/// A job whose start φz is half a turn from the arm's: the φz route at the first pose (36
+/// samples of 5°, checked ≤ `ROUTE_SAMPLES_PER_CYCLE` per cycle while the task holds the pose,
+/// the IK continued along it) is found, φz turned there at rest, and the path started at φz*(0)
+/// (mod 2π); every command inside the arm's invariant.
+#[test]
+fn an_arm_job_turns_half_a_turn_at_its_first_pose_before_the_path() {
+    let m = arm();
+    let mut path = arm_job_path(&m);
+    path.waypoints.truncate(2);
+    path.phi_z_hints_rad.truncate(2);
+    let q0 = Vector6::from_row_slice(&Q0);
+    let phi0 = m.fk_x(&q0)[5];
+    let st = StartJoints {
+        q: q0,
+        phi_z_rad: phi0,
+    };
+    let start = phi0 + std::f64::consts::PI;
+    let start = start.sin().atan2(start.cos());
+    let opts = PlanOptions {
+        limit_margin: 0.9,
+        ..PlanOptions::default()
+    };
+    let p = plan_from(&m, &path, Some(start), Some(&st), &opts).expect("plans");
+    assert_eq!(p.limit_violations, 0);
+    let mut rig = ArmRig::new(true);
+    let plan = Box::new(JobPlan {
+        plan: p.clone(),
+        from_current_pose: false,
+        approach_segment: false,
+    });
+    assert_eq!(rig.ctl.job(JobAction::Load { job_id: 5, plan }).result, 0);
+    assert_eq!(rig.ctl.job(JobAction::Start { job_id: 5 }).result, 0);
+    let mut cycles = 0u64;
+    while rig.ctl.job_progress().state == JobState::Approaching {
+        let code = rig.step(None);
+        assert!(!(1..=11).contains(&code), "cycle {cycles}: status {code}");
+        cycles += 1;
+        assert!(cycles < 20_000, "no start: {:?}", rig.ctl.job_progress());
+    }
+    assert_eq!(rig.ctl.job_progress().state, JobState::Running);
+    let d = rig.ctl.phi_z_rad() - p.start_phi_z_rad;
+    let off = (d.sin().atan2(d.cos())).abs();
+    assert!(off < 1e-3, "phi_z at the start {off} rad from phi_z*(0)");
+    eprintln!(
+        "half-turn job start: {cycles} cycles from phi_z {:.1} deg to {:.1} deg",
+        phi0.to_degrees(),
+        rig.ctl.phi_z_rad().to_degrees()
+    );
+    assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
+}
