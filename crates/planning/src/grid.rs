@@ -419,13 +419,16 @@ fn seeded_grid<M: PlanModel<N>, const N: usize>(
             j += dir;
         }
     }
-    // Along s, row by row.
-    let column0: Vec<SVector<f64, N>> = seeds.q[..n_phi].to_vec();
+    // Along s, row by row, each from its own first cell, else the nearest one in the first
+    // column that has joints.
+    let starts: Vec<Option<SVector<f64, N>>> = (0..n_phi)
+        .map(|j| seeds.nearest_in_column(0, j, n_phi).copied())
+        .collect();
     let out = std::sync::Mutex::new((h, &mut seeds.q));
     let next_block = std::sync::atomic::AtomicUsize::new(0);
     std::thread::scope(|sc| {
         for _ in 0..threads.max(1).min(n_phi.div_ceil(ROW_BLOCK)) {
-            let (out, next_block, column0) = (&out, &next_block, &column0);
+            let (out, next_block, starts) = (&out, &next_block, &starts);
             sc.spawn(move || {
                 let mut wc = WarmCond::new();
                 let mut row: Vec<(f64, SVector<f64, N>)> = Vec::with_capacity(n_s);
@@ -435,13 +438,7 @@ fn seeded_grid<M: PlanModel<N>, const N: usize>(
                         break;
                     }
                     for j in b * ROW_BLOCK..((b + 1) * ROW_BLOCK).min(n_phi) {
-                        // The row's own first cell, else the nearest one in the first column.
-                        let Some(mut seed) = (0..n_phi)
-                            .flat_map(|d| [j.checked_sub(d), (j + d < n_phi).then_some(j + d)])
-                            .flatten()
-                            .map(|jj| column0[jj])
-                            .find(|q| q.iter().all(|v| v.is_finite()))
-                        else {
+                        let Some(mut seed) = starts[j] else {
                             continue;
                         };
                         row.clear();

@@ -19,7 +19,7 @@
 
 use crate::grid::{CellEvaluator, WarmCond};
 use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose, NQ as HEX_NQ};
-use motiongen_kinematics::pointing::{ArmPose, JointLimitArrays, PointingModel};
+use motiongen_kinematics::pointing::{ArmPose, PointingModel};
 use motiongen_kinematics::serial::{SerialModel, N_JOINTS};
 use motiongen_kinematics::KinError;
 use nalgebra::{SVector, Vector6};
@@ -107,23 +107,14 @@ impl PlanModel<HEX_NQ> for HexapodModel {
     }
 }
 
-/// The arm's map evaluator: its joint limits.
-#[derive(Clone, Copy, Debug)]
-pub struct ArmCells {
-    limits: JointLimitArrays<N_JOINTS>,
-}
-
 impl PlanModel<N_JOINTS> for SerialModel {
     const SEEDED: bool = true;
-    type Cells = ArmCells;
-    fn cells(&self, _passive_margin_rad: f64) -> ArmCells {
-        ArmCells {
-            limits: self.limits_of(),
-        }
-    }
+    /// Nothing: the arm's limits are the model's own (`SerialModel::q_inside_limits`).
+    type Cells = ();
+    fn cells(&self, _passive_margin_rad: f64) {}
     fn cell(
         &self,
-        cells: &ArmCells,
+        _cells: &(),
         x: &Vector6<f64>,
         seed: &Vector6<f64>,
         wc: &mut WarmCond,
@@ -134,9 +125,7 @@ impl PlanModel<N_JOINTS> for SerialModel {
         if !Self::same_branch(&pose.q, seed) {
             return (f64::INFINITY, None);
         }
-        let l = &cells.limits;
-        let inside = (0..N_JOINTS).all(|i| pose.q[i] >= l.q_min[i] && pose.q[i] <= l.q_max[i]);
-        let h = if inside {
+        let h = if self.q_inside_limits(&pose.q) {
             wc.cond(&pose.jx)
         } else {
             f64::INFINITY
@@ -218,6 +207,15 @@ impl<const N: usize> SeedMap<N> {
             .filter(|q| q.iter().all(|v| v.is_finite()))
     }
 
+    /// The joints of the cell of column `i` nearest row `j` (within `reach` rows either way)
+    /// that has any.
+    pub fn nearest_in_column(&self, i: usize, j: usize, reach: usize) -> Option<&SVector<f64, N>> {
+        (0..=reach)
+            .flat_map(|d| [j.checked_sub(d), (j + d < self.n_phi).then_some(j + d)])
+            .flatten()
+            .find_map(|jj| self.at(i, jj))
+    }
+
     /// The seed of a sample at path coordinate `s` and φz `phi_rad`: the joints of the nearest
     /// cell that has any (nearest column, then the nearest row within [`SEED_SEARCH_ROWS`],
     /// then the neighbouring columns); zeros for an empty map (an unseeded model ignores them),
@@ -240,22 +238,12 @@ impl<const N: usize> SeedMap<N> {
         } else {
             0
         };
-        for ii in [Some(i), i.checked_sub(1), (i + 1 < n_s).then_some(i + 1)]
+        [Some(i), i.checked_sub(1), (i + 1 < n_s).then_some(i + 1)]
             .into_iter()
             .flatten()
-        {
-            for d in 0..=SEED_SEARCH_ROWS {
-                for jj in [j.checked_sub(d), (j + d < self.n_phi).then_some(j + d)]
-                    .into_iter()
-                    .flatten()
-                {
-                    if let Some(q) = self.at(ii, jj) {
-                        return *q;
-                    }
-                }
-            }
-        }
-        SVector::from_element(f64::NAN)
+            .find_map(|ii| self.nearest_in_column(ii, j, SEED_SEARCH_ROWS))
+            .copied()
+            .unwrap_or(SVector::from_element(f64::NAN))
     }
 }
 
