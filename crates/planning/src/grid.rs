@@ -437,8 +437,9 @@ fn seeded_grid<M: PlanModel<N>, const N: usize>(
                     if b * ROW_BLOCK >= n_phi {
                         break;
                     }
-                    for j in b * ROW_BLOCK..((b + 1) * ROW_BLOCK).min(n_phi) {
-                        let Some(mut seed) = starts[j] else {
+                    let rows = b * ROW_BLOCK..((b + 1) * ROW_BLOCK).min(n_phi);
+                    for (j, start) in rows.clone().zip(&starts[rows]) {
+                        let Some(mut seed) = *start else {
                             continue;
                         };
                         row.clear();
