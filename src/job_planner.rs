@@ -119,8 +119,8 @@ impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
 
     /// A seeded model's (an arm's) joints at `w0` with the robot's φz: its joints at submit
     /// (θ = q) continued along the straight line from its pose (module docs). None for an
-    /// unseeded model, and where the continuation fails (`plan_from` then refuses the path:
-    /// `NoStartJoints`).
+    /// unseeded model, and where the continuation fails (`plan_from` then refuses an arm's path
+    /// without joints: `NoStartJoints`).
     pub fn start_joints(&self, now: &JobContext, w0: &Vector5<f64>) -> Option<StartJoints<N>> {
         if !M::SEEDED || N != 6 || M::ACTUATED != [0, 1, 2, 3, 4, 5] {
             return None;
@@ -135,8 +135,7 @@ impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
             &x0,
             CONTINUE_STEP_M,
             CONTINUE_STEP_RAD,
-        )
-        .unwrap_or(SVector::from_element(f64::NAN));
+        )?;
         Some(StartJoints {
             q,
             phi_z_rad: now.x[5],

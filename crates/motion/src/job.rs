@@ -101,11 +101,9 @@ pub struct JobPlan {
     pub approach_segment: bool,
 }
 
-/// The φz route check at a job's first pose, spread over cycles (`route_step`).
-#[derive(Clone, Copy, Debug, Default)]
+/// A φz route check under way at a job's first pose, spread over cycles (`route_step`).
+#[derive(Clone, Copy, Debug)]
 pub(crate) struct RouteCheck {
-    /// A check is under way.
-    active: bool,
     /// φz at its start and the end of the way being checked, rad.
     from: f64,
     to: f64,
@@ -138,8 +136,8 @@ pub(crate) struct JobRun {
     phi_offset: f64,
     /// Approach: the task has arrived on the first pose and φz is moving (second part).
     phi_phase: bool,
-    /// Approach: the φz route check at the first pose, spread over cycles.
-    pub(crate) route: RouteCheck,
+    /// Approach: the φz route check under way at the first pose (None: none).
+    pub(crate) route: Option<RouteCheck>,
     /// Approach: φz at its start, the target φz*(0) + offset, ramp length and time into it.
     ramp_from: f64,
     ramp_to: f64,
@@ -167,7 +165,7 @@ impl JobRun {
             fallbacks: 0,
             phi_offset: 0.0,
             phi_phase: false,
-            route: RouteCheck::default(),
+            route: None,
             ramp_from: 0.0,
             ramp_to: 0.0,
             ramp_s: 0.0,
@@ -373,7 +371,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                     self.mode = TaskMode::Holding;
                 }
                 self.job.phi_phase = false;
-                self.job.route = RouteCheck::default();
+                self.job.route = None;
                 self.job.tau_s = 0.0;
                 self.job.result = 0;
                 self.job.state = JobState::Approaching;
@@ -488,29 +486,31 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// check goes on; then the end φz of the route, or None if neither way keeps the joints
     /// inside their limits.
     fn route_step(&mut self, y0: &Vector5<f64>, phi0: f64) -> Option<Option<f64>> {
-        if !self.job.route.active {
-            let from = self.ctrl.phi_z_rad();
-            self.job.route = RouteCheck {
-                active: true,
-                from,
-                to: from + wrap_pi(phi0 - from),
-                far: false,
-                k: 0,
-            };
-            self.route_seed = self.out.q;
-        }
+        let mut r = match self.job.route {
+            Some(r) => r,
+            None => {
+                let from = self.ctrl.phi_z_rad();
+                self.route_seed = self.out.q;
+                RouteCheck {
+                    from,
+                    to: from + wrap_pi(phi0 - from),
+                    far: false,
+                    k: 0,
+                }
+            }
+        };
         let mut budget = ROUTE_SAMPLES_PER_CYCLE;
         loop {
-            let r = self.job.route;
             let n = ((r.to - r.from).abs() / ROUTE_STEP_RAD).ceil().max(1.0) as usize;
             let mut inside = true;
-            while self.job.route.k < n {
+            while r.k < n {
                 if budget == 0 {
+                    self.job.route = Some(r);
                     return None;
                 }
                 budget -= 1;
-                self.job.route.k += 1;
-                let phi = r.from + (r.to - r.from) * self.job.route.k as f64 / n as f64;
+                r.k += 1;
+                let phi = r.from + (r.to - r.from) * r.k as f64 / n as f64;
                 let x = Vector6::new(y0[0], y0[1], y0[2], y0[3], y0[4], phi);
                 if !self.model.inside_along(&x, &mut self.route_seed) {
                     inside = false;
@@ -518,7 +518,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 }
             }
             if inside || r.far {
-                self.job.route.active = false;
+                self.job.route = None;
                 return Some(inside.then_some(r.to));
             }
             let far = if r.to >= r.from {
@@ -526,12 +526,11 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             } else {
                 r.to + core::f64::consts::TAU
             };
-            self.job.route = RouteCheck {
-                active: true,
-                from: r.from,
+            r = RouteCheck {
                 to: far,
                 far: true,
                 k: 0,
+                ..r
             };
             self.route_seed = self.out.q;
         }
@@ -592,7 +591,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             } else {
                 // Not (or no longer) at rest on the first pose: a check under way starts over
                 // from the φz of the next arrival.
-                self.job.route = RouteCheck::default();
+                self.job.route = None;
             }
             return if code == codes::TARGET_REACHED || code == codes::HOLDING {
                 codes::OK
