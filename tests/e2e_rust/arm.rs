@@ -308,17 +308,6 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
         start_phi_z: None,
         phi_z_hints: None,
     };
-    let off_path = |wps: &[[f64; 5]], c: &JointCommand| -> f64 {
-        wps.windows(2)
-            .map(|w| {
-                let (a, b) = (nalgebra::Vector5::from(w[0]), nalgebra::Vector5::from(w[1]));
-                let y = nalgebra::Vector5::new(c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]);
-                let dv = b - a;
-                let t = ((y - a).dot(&dv) / dv.norm_squared()).clamp(0.0, 1.0);
-                (y - (a + dv * t)).norm()
-            })
-            .fold(f64::INFINITY, f64::min)
-    };
     let cond_of = |c: &JointCommand| {
         let q = Vector6::from_column_slice(&c.q[..6]);
         model
@@ -347,7 +336,12 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
     let run = &w.log[from..];
     let job_state = motiongen_client::DaemonState::Job as u32;
     let on_job: Vec<&JointCommand> = run.iter().filter(|c| c.daemon_state == job_state).collect();
-    let on_path = on_job.iter().map(|c| off_path(&lap, c)).fold(0.0, f64::max);
+    let lap_y: Vec<nalgebra::Vector5<f64>> =
+        lap.iter().map(|w| nalgebra::Vector5::from(*w)).collect();
+    let on_path = on_job
+        .iter()
+        .map(|c| super::jobs::off_path(&lap_y, c))
+        .fold(0.0, f64::max);
     let cond_max = on_job.iter().map(|c| cond_of(c)).fold(0.0, f64::max);
     let last = *w.log.last().expect("commands");
     report(format!(

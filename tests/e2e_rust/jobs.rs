@@ -49,9 +49,9 @@ fn milling_part(first: usize, n_segments: usize) -> (JobSpec, PathSpec) {
 }
 
 /// Distance of a command's task pose from the polyline of the waypoints (m and rad as one).
-fn off_path(path: &PathSpec, c: &JointCommand) -> f64 {
+pub(super) fn off_path(waypoints: &[Vector5<f64>], c: &JointCommand) -> f64 {
     let y = Vector5::new(c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]);
-    path.waypoints
+    waypoints
         .windows(2)
         .map(|w| {
             let d = w[1] - w[0];
@@ -255,7 +255,7 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
     let end = run.iter().position(|c| at(c, &y1)).expect("at the end");
     let on_path = run[start..=end]
         .iter()
-        .map(|c| off_path(&path1, c))
+        .map(|c| off_path(&path1.waypoints, c))
         .fold(0.0, f64::max);
     let took = (end - start) as f64 * dt;
     report(format!(
@@ -291,7 +291,10 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
     w.pump();
     let paused = *w.cmds.last().unwrap();
     assert!(paused.qd.iter().all(|v| v.abs() < 1e-12) || paused.status == codes::HOLDING);
-    assert!(off_path(&path2, &paused) < 1e-6, "paused off the path");
+    assert!(
+        off_path(&path2.waypoints, &paused) < 1e-6,
+        "paused off the path"
+    );
     let (_, _, s_paused) = w.job_state().unwrap();
     assert!(s_paused > 0.0 && s_paused < 2.0, "paused at s = {s_paused}");
     assert_eq!(
@@ -317,7 +320,7 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
         .expect("at the start");
     let on_path = run[start..]
         .iter()
-        .map(|c| off_path(&path2, c))
+        .map(|c| off_path(&path2.waypoints, c))
         .fold(0.0, f64::max);
     assert!(on_path <= 1e-6, "pose off the path by {on_path}");
     assert!(at(w.cmds.last().unwrap(), &path2.waypoints[2]));
