@@ -10,7 +10,7 @@ use motiongen_control::nullspace::{
 use motiongen_daemon::config::{RawDaemonConfig, RawLoop, RawRt, RawService, RawTelemetry};
 use motiongen_daemon::DaemonConfig;
 use motiongen_kinematics::config::{parse_robot_in, RobotModel, RobotSpec};
-use motiongen_kinematics::hexapod::HexapodModel;
+use motiongen_kinematics::hexapod::{HexapodModel, NQ as HEX_NQ};
 use motiongen_kinematics::pointing::PointingModel;
 use motiongen_kinematics::serial::SerialModel;
 use motiongen_motion::MotionParams;
@@ -693,6 +693,13 @@ pub fn robot_info(
             let k = 6 * leg + j;
             info.joint_kind[k] = if j == 2 {
                 JointKind::PRISMATIC
+            } else if PointingModel::<HEX_NQ>::in_ball_joint(model, k) {
+                // The ball joint's |ω| and |α| limits in each of its three entries (docs/ABI.md
+                // "Ball joints").
+                let (w, a) = PointingModel::<HEX_NQ>::ball_limits(model);
+                info.qd_max[k] = w;
+                info.qdd_max[k] = a;
+                JointKind::BALL
             } else {
                 JointKind::REVOLUTE
             };

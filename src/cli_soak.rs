@@ -47,6 +47,7 @@ use motiongen_ipc::messages::{
     DaemonState, DaemonStatus, JointCommand, SetpointMode, TaskSetpoint, ABI_VERSION,
 };
 use motiongen_ipc::qos;
+use motiongen_kinematics::ball;
 use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, Vector36, NQ};
 use motiongen_kinematics::pointing::PointingModel;
 use motiongen_kinematics::serial::SerialModel;
@@ -364,6 +365,13 @@ impl InvariantStats {
 /// previous one (when their sequences are consecutive): the position step within what q̇_{k−1}
 /// and q̈_max allow over one sample, the velocity step within q̈_max·dt (tolerance 1e-9
 /// relative, no exception). The one checker of the fuzz, the daemon soak and the fault tests.
+///
+/// A ball joint (a hexapod's spherical joint, `SphericalJoint::Ball`) is checked on its
+/// rotation B, angular velocity ω and acceleration α (`motiongen_kinematics::ball`, from the
+/// command's three angles, rates and accelerations) against the ball limits (ω_max, α_max) its
+/// angles' limits imply (`ball::limits_from_angles`): |ω| ≤ ω_max, |α| ≤ α_max,
+/// |turn(B_{k−1} → B_k) − ω_{k−1}·dt| ≤ ½α_max·dt², |ω_k − ω_{k−1}| ≤ α_max·dt; its angles' own
+/// rates are not limited.
 pub struct Invariant {
     robot: CheckedModel,
     /// Joint coordinates of the robot (36 for the hexapod, 6 for an arm).
@@ -372,6 +380,16 @@ pub struct Invariant {
     lim: JointLimitArrays<NQ>,
     /// Joint i is prismatic (its Δq is not wrapped).
     prismatic: [bool; NQ],
+    /// The first angle of each ball joint.
+    balls: &'static [usize],
+    /// Joint i is one of a ball joint's angles.
+    in_ball: [bool; NQ],
+    /// (|ω| max, |α| max) of the ball joints.
+    ball_lim: (f64, f64),
+    /// `MOTIONGEN_FUZZ_TRACE_CYCLES=a-b`: print every command of cycles a..=b checked (status,
+    /// pose, each ball joint's q5, |ω|, |α|, each leg's stroke q/q̇/q̈, the universal joints' q̇)
+    /// to stderr — the replay aid for a block a report names (docs/faults.md).
+    trace: Option<(u64, u64)>,
     dt_s: f64,
     prev: Option<JointCommand>,
     /// The statistics.
@@ -387,6 +405,25 @@ enum CheckedModel {
     Arm(SerialModel),
 }
 
+/// Entries b..b+3 of a joint array.
+fn tri(v: &[f64], b: usize) -> [f64; 3] {
+    [v[b], v[b + 1], v[b + 2]]
+}
+
+/// (|ω|/q̇_max, |α|/q̈_max) of the ball joint that joint i belongs to.
+fn ball_ratios(balls: &[usize], (wl, al): (f64, f64), c: &JointCommand, i: usize) -> (f64, f64) {
+    let b = balls
+        .iter()
+        .copied()
+        .find(|&b| (b..b + 3).contains(&i))
+        .unwrap_or(i);
+    let (q, qd, qdd) = (tri(&c.q, b), tri(&c.qd, b), tri(&c.qdd, b));
+    (
+        ball::omega(q, qd).norm() / wl,
+        ball::alpha(q, qd, qdd).norm() / al,
+    )
+}
+
 fn wrap_pi(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
     a - t * (a / t).round()
@@ -398,13 +435,19 @@ const STEP_TOL: f64 = 1.0 + 1e-9;
 impl Invariant {
     /// For `model` at sample time `dt_s`.
     pub fn new(model: &HexapodModel, dt_s: f64) -> Self {
-        Self::with(
+        let mut inv = Self::with(
             CheckedModel::Hexapod(*model),
             NQ,
             model.joint_limits(),
             core::array::from_fn(<HexapodModel as PointingModel<NQ>>::is_prismatic),
             dt_s,
-        )
+        );
+        inv.balls = PointingModel::<NQ>::ball_joints(model);
+        inv.ball_lim = PointingModel::<NQ>::ball_limits(model);
+        for &b in inv.balls {
+            inv.in_ball[b..b + 3].fill(true);
+        }
+        inv
     }
 
     /// For a 6R arm `model` at sample time `dt_s` (6 joints, all revolute: Δq wrapped).
@@ -448,6 +491,15 @@ impl Invariant {
             n,
             lim,
             prismatic,
+            balls: &[],
+            in_ball: [false; NQ],
+            ball_lim: (f64::INFINITY, f64::INFINITY),
+            trace: std::env::var("MOTIONGEN_FUZZ_TRACE_CYCLES")
+                .ok()
+                .and_then(|v| {
+                    let (a, b) = v.split_once('-')?;
+                    Some((a.parse().ok()?, b.parse().ok()?))
+                }),
             dt_s,
             prev: None,
             s: InvariantStats {
@@ -473,6 +525,35 @@ impl Invariant {
 
     /// Check one command. Returns false on a violation.
     pub fn check(&mut self, c: &JointCommand) -> bool {
+        if let Some((a, b)) = self.trace {
+            if c.cycle >= a && c.cycle <= b {
+                let mut line = format!(
+                    "TRACE cycle {} status {} state {} x {:.6?} |",
+                    c.cycle, c.status, c.daemon_state, &c.x
+                );
+                for &bj in self.balls {
+                    let (q, qd, qdd) = (tri(&c.q, bj), tri(&c.qd, bj), tri(&c.qdd, bj));
+                    line += &format!(
+                        " b{bj}: q5 {:.4} w {:.4} a {:.3}",
+                        q[1],
+                        ball::omega(q, qd).norm(),
+                        ball::alpha(q, qd, qdd).norm()
+                    );
+                }
+                let lv = (0..6)
+                    .map(|k| {
+                        let j = 6 * k + 2;
+                        format!("{:.7}/{:.3}/{:.2}", c.q[j], c.qd[j], c.qdd[j])
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" ");
+                let uv = (0..6)
+                    .map(|k| format!("{:.3}/{:.3}", c.qd[6 * k], c.qd[6 * k + 1]))
+                    .collect::<Vec<_>>()
+                    .join(" ");
+                eprintln!("{line} | legs {lv} | U {uv}");
+            }
+        }
         let s = &mut self.s;
         s.commands += 1;
         s.status[(c.status as usize).min(63)] += 1;
@@ -507,8 +588,11 @@ impl Invariant {
         let l = self.lim;
         let mut worst = String::new();
         for i in 0..self.n {
-            let rq = c.qd[i].abs() / l.qd_max[i];
-            let ra = c.qdd[i].abs() / l.qdd_max[i];
+            let (rq, ra) = if self.in_ball[i] {
+                ball_ratios(self.balls, self.ball_lim, c, i)
+            } else {
+                (c.qd[i].abs() / l.qd_max[i], c.qdd[i].abs() / l.qdd_max[i])
+            };
             s.max_qd_ratio = s.max_qd_ratio.max(rq);
             s.max_qdd_ratio = s.max_qdd_ratio.max(ra);
             if c.q[i] < l.q_min[i] || c.q[i] > l.q_max[i] || rq > 1.0 + 1e-9 || ra > 1.0 + 1e-9 {
@@ -573,7 +657,27 @@ impl Invariant {
         // position-step ratios (violations above 1 + 1e-9), and the worst joint of each.
         let (mut rv, mut ra, mut rp) = (0.0f64, 0.0f64, 0.0f64);
         let (mut ja, mut jp) = (0usize, 0usize);
+        let (wl, al) = self.ball_lim;
+        for &b in self.balls {
+            let (q, qd) = (tri(&c.q, b), tri(&c.qd, b));
+            let (pq, pqd) = (tri(&p.q, b), tri(&p.qd, b));
+            let w = ball::omega(q, qd);
+            let wp = ball::omega(pq, pqd);
+            let turn = ball::turn(&ball::rotation(pq), &ball::rotation(q));
+            rv = rv.max(turn.norm() / (wl * dt));
+            let a = (w - wp).norm() / (al * dt);
+            if a > ra {
+                (ra, ja) = (a, b);
+            }
+            let d = (turn - wp * dt).norm() / (0.5 * al * dt * dt);
+            if d > rp {
+                (rp, jp) = (d, b);
+            }
+        }
         for i in 0..self.n {
+            if self.in_ball[i] {
+                continue;
+            }
             let dq = if self.prismatic[i] {
                 c.q[i] - p.q[i]
             } else {

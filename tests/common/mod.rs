@@ -12,6 +12,7 @@ use motiongen_client::{
 };
 use motiongen_control::scenario::TaskTrajectory;
 use motiongen_daemon::clock::{monotonic_ns, sleep_until_ns};
+use motiongen_kinematics::ball;
 use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, Vector36};
 use nalgebra::Vector5;
 use std::collections::BTreeMap;
@@ -549,9 +550,21 @@ impl Checker {
         }
         let l = self.lim;
         let mut bad = None;
+        // A ball joint's three angles (docs/ABI.md "Ball joints"): |ω|, |α| against the limits
+        // the per-angle ones imply, in each of its entries.
+        let balls = motiongen_kinematics::pointing::PointingModel::<36>::ball_joints(&self.model);
+        let (wl, al) =
+            motiongen_kinematics::pointing::PointingModel::<36>::ball_limits(&self.model);
+        let ball_of = |i: usize| balls.iter().copied().find(|&b| (b..b + 3).contains(&i));
+        let tri = |v: &[f64], b: usize| [v[b], v[b + 1], v[b + 2]];
         for i in 0..36 {
-            let rq = c.qd[i].abs() / l.qd_max[i];
-            let ra = c.qdd[i].abs() / l.qdd_max[i];
+            let (rq, ra) = match ball_of(i) {
+                Some(b) => (
+                    ball::omega(tri(&c.q, b), tri(&c.qd, b)).norm() / wl,
+                    ball::alpha(tri(&c.q, b), tri(&c.qd, b), tri(&c.qdd, b)).norm() / al,
+                ),
+                None => (c.qd[i].abs() / l.qd_max[i], c.qdd[i].abs() / l.qdd_max[i]),
+            };
             self.stats.max_qd_ratio = self.stats.max_qd_ratio.max(rq);
             self.stats.max_qdd_ratio = self.stats.max_qdd_ratio.max(ra);
             if c.q[i] < l.q_min[i] || c.q[i] > l.q_max[i] {
@@ -593,8 +606,25 @@ impl Checker {
                     self.stats.angle_wraps += 1;
                     dq -= (dq / (2.0 * PI)).round() * 2.0 * PI;
                 }
-                let rq = dq.abs() / (l.qd_max[i] * self.dt * n);
-                let ra = (c.qd[i] - p.qd[i]).abs() / (l.qdd_max[i] * self.dt * n);
+                let (rq, ra) = match ball_of(i) {
+                    // The joint's turn and the change of its ω (not its angles').
+                    Some(b) => {
+                        let turn = ball::turn(
+                            &ball::rotation(tri(&p.q, b)),
+                            &ball::rotation(tri(&c.q, b)),
+                        );
+                        let dw = ball::omega(tri(&c.q, b), tri(&c.qd, b))
+                            - ball::omega(tri(&p.q, b), tri(&p.qd, b));
+                        (
+                            turn.norm() / (wl * self.dt * n),
+                            dw.norm() / (al * self.dt * n),
+                        )
+                    }
+                    None => (
+                        dq.abs() / (l.qd_max[i] * self.dt * n),
+                        (c.qd[i] - p.qd[i]).abs() / (l.qdd_max[i] * self.dt * n),
+                    ),
+                };
                 if rq > self.stats.max_step_ratio {
                     self.stats.max_step_ratio = rq;
                     self.stats.max_step_at = format!(

@@ -56,16 +56,28 @@ impl StrangerCheck {
             );
         }
         let slack = |lim: f64| lim * (1.0 + 1e-9) + 1e-12;
+        let ball = |k: usize| i.joint_kind[k] == motiongen_ipc::JointKind::BALL;
         for k in 0..n {
             let (q, qd, qdd) = (c.q[k], c.qd[k], c.qdd[k]);
             if !(q.is_finite() && qd.is_finite() && qdd.is_finite()) {
                 self.problem(c, format!("joint {k} not finite"));
             } else if q < i.q_min[k] - 1e-12
                 || q > i.q_max[k] + 1e-12
-                || qd.abs() > slack(i.qd_max[k])
-                || qdd.abs() > slack(i.qdd_max[k])
+                || (!ball(k) && (qd.abs() > slack(i.qd_max[k]) || qdd.abs() > slack(i.qdd_max[k])))
             {
                 self.problem(c, format!("joint {k} outside its limits: {q} {qd} {qdd}"));
+            }
+        }
+        // Ball joints: three consecutive entries of kind 3, |ω| and |α| limited (docs/ABI.md
+        // "Ball joints").
+        let starts = (0..n).filter(|&k| ball(k) && (k == 0 || !ball(k - 1)));
+        for k in starts.clone() {
+            let (w, a) = (BallAbi::omega(c, k), BallAbi::alpha(c, k));
+            if w.norm() > slack(i.qd_max[k]) || a.norm() > slack(i.qdd_max[k]) {
+                self.problem(
+                    c,
+                    format!("ball joint {k}: |w| {} |a| {}", w.norm(), a.norm()),
+                );
             }
         }
         for (a, &k) in i.actuated_index[..i.n_actuated as usize].iter().enumerate() {
@@ -81,7 +93,22 @@ impl StrangerCheck {
             // also across skipped periods: the velocity changes by what the acceleration limit
             // allows over one sample; the position continues the previous velocity.
             let h = self.dt;
+            for k in starts {
+                let wp = BallAbi::omega(&p, k);
+                let dw = (BallAbi::omega(c, k) - wp).norm();
+                if dw > slack(i.qdd_max[k] * h) {
+                    self.problem(c, format!("ball joint {k}: |dw| {dw:e} in {h} s"));
+                }
+                let r = BallAbi::rotvec(&(BallAbi::b(c, k) * BallAbi::b(&p, k).transpose()));
+                let dr = (r - wp * h).norm();
+                if dr > slack(0.5 * i.qdd_max[k] * h * h) + 1e-9 {
+                    self.problem(c, format!("ball joint {k}: rotation step {dr:e} in {h} s"));
+                }
+            }
             for k in 0..n {
+                if ball(k) {
+                    continue;
+                }
                 let dqd = (c.qd[k] - p.qd[k]).abs();
                 if dqd > slack(i.qdd_max[k] * h) {
                     self.problem(c, format!("joint {k}: velocity step {dqd:e} in {h} s"));
@@ -97,6 +124,46 @@ impl StrangerCheck {
             }
         }
         self.last = Some(*c);
+    }
+}
+
+/// The formulas of docs/ABI.md "Ball joints" (written from the document, not from the
+/// daemon's code): B, ω, α of the ball joint whose angles start at entry k.
+struct BallAbi;
+
+impl BallAbi {
+    fn z(c: &JointCommand, k: usize) -> [nalgebra::Vector3<f64>; 3] {
+        let (a, b) = (c.q[k], c.q[k + 1]);
+        [
+            nalgebra::Vector3::new(0.0, 0.0, 1.0),
+            nalgebra::Vector3::new(a.sin(), -a.cos(), 0.0),
+            nalgebra::Vector3::new(a.cos() * b.sin(), a.sin() * b.sin(), -b.cos()),
+        ]
+    }
+    fn omega(c: &JointCommand, k: usize) -> nalgebra::Vector3<f64> {
+        let z = Self::z(c, k);
+        z[0] * c.qd[k] + z[1] * c.qd[k + 1] + z[2] * c.qd[k + 2]
+    }
+    fn alpha(c: &JointCommand, k: usize) -> nalgebra::Vector3<f64> {
+        let z = Self::z(c, k);
+        let wa = z[0] * c.qd[k];
+        let wb = wa + z[1] * c.qd[k + 1];
+        z[0] * c.qdd[k]
+            + z[1] * c.qdd[k + 1]
+            + z[2] * c.qdd[k + 2]
+            + wa.cross(&z[1]) * c.qd[k + 1]
+            + wb.cross(&z[2]) * c.qd[k + 2]
+    }
+    fn b(c: &JointCommand, k: usize) -> nalgebra::Matrix3<f64> {
+        let rz = |t: f64| nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), t);
+        let rx = nalgebra::Rotation3::from_axis_angle(
+            &nalgebra::Vector3::x_axis(),
+            std::f64::consts::FRAC_PI_2,
+        );
+        (rz(c.q[k]) * rx * rz(c.q[k + 1]) * rx * rz(c.q[k + 2])).into_inner()
+    }
+    fn rotvec(r: &nalgebra::Matrix3<f64>) -> nalgebra::Vector3<f64> {
+        nalgebra::Rotation3::from_matrix_unchecked(*r).scaled_axis()
     }
 }
 
@@ -223,7 +290,18 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     let (model, _, _) = milling();
     let l = model.joint_limits();
     assert_eq!((info.q_min, info.q_max), (l.q_min, l.q_max));
-    assert_eq!((info.qd_max, info.qdd_max), (l.qd_max, l.qdd_max));
+    // Ball joints (kind 3, the spherical joints' angles) carry the |ω|, |α| limits that the
+    // per-angle ones imply (docs/ABI.md "Ball joints"); every other joint its own.
+    for k in 0..36 {
+        let (v, a) = if k % 6 >= 3 {
+            assert_eq!(info.joint_kind[k], motiongen_ipc::JointKind::BALL);
+            let v = l.qd_max[k];
+            (5f64.sqrt() * v, 5f64.sqrt() * l.qdd_max[k] + 3.0 * v * v)
+        } else {
+            (l.qd_max[k], l.qdd_max[k])
+        };
+        assert_eq!((info.qd_max[k], info.qdd_max[k]), (v, a), "joint {k}");
+    }
     let robot_bytes = std::fs::read(repo(ROBOT)).unwrap();
     assert_eq!(info.robot_file_hash, motiongen_ipc::fnv1a64(&robot_bytes));
     let mut chk = StrangerCheck::new(info);

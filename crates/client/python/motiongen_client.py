@@ -34,7 +34,7 @@ except ImportError as _e:  # the layout part works without it
     iox2 = None
     _IMPORT_ERROR = _e
 
-ABI_VERSION = 5
+ABI_VERSION = 6
 ABI_ATTRIBUTE_KEY = "motiongen.abi_version"
 IOX2_VERSION = "0.10.0"
 
@@ -47,7 +47,7 @@ NAME_BYTES = 16
 FLAG_END_OF_STREAM = 1
 
 ROBOT_HEXAPOD_6UPS, ROBOT_SERIAL_6R = 1, 2
-JOINT_REVOLUTE, JOINT_PRISMATIC = 1, 2
+JOINT_REVOLUTE, JOINT_PRISMATIC, JOINT_BALL = 1, 2, 3
 
 # Status codes (docs/ABI.md "Status codes"; the ones a client acts on).
 STATUS_OK, STATUS_REJECT_STREAM_START, STATUS_REJECT_JUMP = 0, 7, 10
@@ -209,9 +209,10 @@ class RobotInfo(ctypes.Structure):
         return [bytes(self.joint_names[i]).split(b"\0")[0].decode() for i in range(self.n_joints)]
 
     def limits(self) -> dict:
-        """``{"q_min", "q_max", "qd_max", "qdd_max"}`` -> lists of MAX_JOINTS values (what
-        :class:`CommandChecker` takes)."""
-        return {k: list(getattr(self, k)) for k in ("q_min", "q_max", "qd_max", "qdd_max")}
+        """``{"q_min", "q_max", "qd_max", "qdd_max", "joint_kind"}`` -> lists of MAX_JOINTS
+        values (what :class:`CommandChecker` takes)."""
+        return {k: list(getattr(self, k))
+                for k in ("q_min", "q_max", "qd_max", "qdd_max", "joint_kind")}
 
     def as_dict(self) -> dict:
         n = self.n_joints
@@ -688,10 +689,29 @@ class JobClient:
                 setattr(self, attr, None)
 
 
+def ball_omega_alpha(q, qd, qdd):
+    """|omega| and |alpha| of a ball joint from its three angles, rates and accelerations
+    (docs/ABI.md "Ball joints")."""
+    s4, c4, s5, c5 = math.sin(q[0]), math.cos(q[0]), math.sin(q[1]), math.cos(q[1])
+    za, zb, zc = (0.0, 0.0, 1.0), (s4, -c4, 0.0), (c4 * s5, s4 * s5, -c5)
+
+    def cross(u, v):
+        return (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+
+    wa = tuple(z * qd[0] for z in za)
+    wb = tuple(wa[k] + zb[k] * qd[1] for k in range(3))
+    w = [wb[k] + zc[k] * qd[2] for k in range(3)]
+    c1, c2 = cross(wa, zb), cross(wb, zc)
+    a = [za[k] * qdd[0] + zb[k] * qdd[1] + zc[k] * qdd[2] + c1[k] * qd[1] + c2[k] * qd[2]
+         for k in range(3)]
+    return math.sqrt(sum(v * v for v in w)), math.sqrt(sum(v * v for v in a))
+
+
 class CommandChecker:
     """Per-command checks a client can do without the kinematics: header, finiteness, joint
-    limits (if given: lists q_min, q_max, qd_max, qdd_max of 36 values), sequence strictly
-    increasing, answered setpoint sequence monotone within a stream."""
+    limits (if given: lists q_min, q_max, qd_max, qdd_max and optionally joint_kind of 36
+    values; a ball joint's three angles by |omega| and |alpha|), sequence strictly increasing,
+    answered setpoint sequence monotone within a stream."""
 
     def __init__(self, limits=None, slack=1e-9):
         self.limits, self.slack = limits, slack
@@ -732,13 +752,26 @@ class CommandChecker:
             return
         if self.limits is not None:
             lim, s = self.limits, 1.0 + self.slack
-            for i in range(n):
-                if (c.q[i] < lim["q_min"][i] or c.q[i] > lim["q_max"][i]
-                        or abs(c.qd[i]) > lim["qd_max"][i] * s
-                        or abs(c.qdd[i]) > lim["qdd_max"][i] * s):
+            kind = lim.get("joint_kind", [JOINT_REVOLUTE] * MAX_JOINTS)
+            i = 0
+            while i < n:
+                if c.q[i] < lim["q_min"][i] or c.q[i] > lim["q_max"][i]:
+                    bad = True
+                elif kind[i] == JOINT_BALL and i + 2 < n:
+                    # Three consecutive angles of one ball joint: |omega|, |alpha| limited.
+                    w, a = ball_omega_alpha(c.q[i:i + 3], c.qd[i:i + 3], c.qdd[i:i + 3])
+                    bad = w > lim["qd_max"][i] * s or a > lim["qdd_max"][i] * s
+                    bad = bad or any(c.q[k] < lim["q_min"][k] or c.q[k] > lim["q_max"][k]
+                                     for k in (i + 1, i + 2))
+                    i += 2
+                else:
+                    bad = (abs(c.qd[i]) > lim["qd_max"][i] * s
+                           or abs(c.qdd[i]) > lim["qdd_max"][i] * s)
+                if bad:
                     self.limit_violations += 1
                     self._problem(c, f"joint {i} outside its limits")
                     break
+                i += 1
 
     def problems(self) -> int:
         return (self.bad_header + self.non_finite + self.limit_violations + self.sequence_errors

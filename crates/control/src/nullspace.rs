@@ -105,6 +105,7 @@
 //! stays the offline reference for arms.
 
 use crate::interval::Interval;
+use motiongen_kinematics::ball;
 use motiongen_kinematics::criteria::{cond6, cond6_with_derivative, limit_potential};
 use motiongen_kinematics::hexapod::{HexapodModel, NQ as HEX_NQ};
 use motiongen_kinematics::pointing::{JointLimitArrays, PointingModel};
@@ -493,6 +494,12 @@ pub struct PointingController<K: PointingModel<N>, const N: usize> {
     /// Fraction of the q̈ limits φ̈z is planned within when below `params.limit_margin`
     /// (1 outside [`Self::brake_step`]).
     acc_margin: f64,
+    /// This step limits a ball joint ([`PointingModel::ball_joints`]) by |ω| and |α| of its
+    /// rotation instead of by its three angles' rates (the brake and hold steps of the motion
+    /// layer, whose gate checks ball joints so; the paper's `step` plans per angle).
+    ball_rows: bool,
+    /// φ̈z prescribed for this step ([`Self::continue_step`]; None outside it).
+    phi_acc_override: Option<f64>,
     /// The plan's φz* at the coming sample and how to follow it (None: the paper's law).
     reference: Option<(PhiZReference, ReferenceGains)>,
 }
@@ -540,6 +547,8 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             has_last: false,
             steps: 0,
             acc_margin: 1.0,
+            ball_rows: false,
+            phi_acc_override: None,
             reference: None,
         })
     }
@@ -795,12 +804,36 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         let mut pos = Interval::ALL;
         let mut task_ok = true;
         let m_acc = m.min(self.acc_margin);
+        let ball_rows = self.ball_rows;
         for i in 0..N {
+            if ball_rows && self.model.in_ball_joint(i) {
+                continue;
+            }
             let d = te.j6[i];
             let amax = m_acc * self.limits.qdd_max[i];
             task_ok &= acc.constrain(te.a0[i], d, -amax, amax);
             let vmax = m * self.limits.qd_max[i];
             task_ok &= vel.constrain(te.qd[i] + te.a0[i] * dt, d * dt, -vmax, vmax);
+        }
+        if ball_rows {
+            // A ball joint's |α| and next |ω| (= |ω + α·dt|) within its limits: α and ω are
+            // affine in φ̈z through the three angles' q̈ = a₀ + J̃₆·φ̈z (`motiongen_kinematics::ball`).
+            let (wl, al) = self.model.ball_limits();
+            for &b in self.model.ball_joints() {
+                let z = ball::axes(q[b], q[b + 1]);
+                let (qd, a0, j6) = (&te.qd, &te.a0, &te.j6);
+                let w4 = z[0] * qd[b];
+                let w5 = w4 + z[1] * qd[b + 1];
+                let w = w5 + z[2] * qd[b + 2];
+                let a_off = z[0] * a0[b]
+                    + z[1] * a0[b + 1]
+                    + z[2] * a0[b + 2]
+                    + w4.cross(&z[1]) * qd[b + 1]
+                    + w5.cross(&z[2]) * qd[b + 2];
+                let a_dir = z[0] * j6[b] + z[1] * j6[b + 1] + z[2] * j6[b + 2];
+                task_ok &= acc.constrain_norm(&a_off, &a_dir, m_acc * al);
+                task_ok &= vel.constrain_norm(&(w + a_off * dt), &(a_dir * dt), m * wl);
+            }
         }
         // φ̈z the acceleration limits of all joints leave in each direction here (at least 0).
         let (phi_acc_down, phi_acc_up) = ((-acc.lo).max(0.0), acc.hi.max(0.0));
@@ -871,6 +904,8 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             let v = nearest(&vel, desired);
             nearest(&acc, v)
         };
+        // A prescribed φ̈z (`continue_step`): the constant-acceleration continuation.
+        let alpha = self.phi_acc_override.unwrap_or(alpha);
         if !task_ok {
             flags_out |= flags::TASK_INFEASIBLE;
         }
@@ -1003,7 +1038,9 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     ) -> Result<StepStatus, StepError> {
         let saved = self.params.redundancy_enabled;
         self.params.redundancy_enabled = false;
+        self.ball_rows = true;
         let r = self.step(sp, out);
+        self.ball_rows = false;
         self.params.redundancy_enabled = saved;
         r
     }
@@ -1021,8 +1058,34 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         let saved = self.params.redundancy_enabled;
         self.params.redundancy_enabled = false;
         self.acc_margin = acc_margin;
+        self.ball_rows = true;
         let r = self.step(sp, out);
+        self.ball_rows = false;
         self.acc_margin = 1.0;
+        self.params.redundancy_enabled = saved;
+        r
+    }
+
+    /// A step with φ̈z prescribed (`phi_acc_rad_s2`, finite) instead of chosen by the law and the
+    /// limits: with the previous command's task and φz accelerations this is its exact
+    /// constant-acceleration continuation — the state the motion layer's look-ahead checked
+    /// (its brake's last rung).
+    pub fn continue_step(
+        &mut self,
+        sp: &TaskSetpoint,
+        out: &mut JointCommandOf<N>,
+        phi_acc_rad_s2: f64,
+    ) -> Result<StepStatus, StepError> {
+        if !phi_acc_rad_s2.is_finite() {
+            return Err(StepError::NonFinite);
+        }
+        let saved = self.params.redundancy_enabled;
+        self.params.redundancy_enabled = false;
+        self.phi_acc_override = Some(phi_acc_rad_s2);
+        self.ball_rows = true;
+        let r = self.step(sp, out);
+        self.ball_rows = false;
+        self.phi_acc_override = None;
         self.params.redundancy_enabled = saved;
         r
     }

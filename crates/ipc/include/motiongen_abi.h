@@ -16,7 +16,7 @@ extern "C" {
 #define MOTIONGEN_ALIGNOF(t) _Alignof(t)
 #endif
 
-#define MOTIONGEN_ABI_VERSION 5u
+#define MOTIONGEN_ABI_VERSION 6u
 #define MOTIONGEN_ABI_ATTRIBUTE_KEY "motiongen.abi_version"
 #define MOTIONGEN_MAX_JOINTS 36
 #define MOTIONGEN_N_ACTUATED_MAX 6
@@ -75,6 +75,7 @@ extern "C" {
 
 #define MOTIONGEN_JOINT_REVOLUTE 1u
 #define MOTIONGEN_JOINT_PRISMATIC 2u
+#define MOTIONGEN_JOINT_BALL 3u
 
 #define MOTIONGEN_LIMIT_POSITION 1u
 #define MOTIONGEN_LIMIT_VELOCITY 2u
@@ -127,7 +128,7 @@ extern "C" {
 
 /** iceoryx2 type name "motiongen.TaskSetpoint", 152 bytes, alignment 8. */
 typedef struct motiongen_TaskSetpoint {
-    uint32_t abi_version; /**< must equal ABI_VERSION (5) [-] */
+    uint32_t abi_version; /**< must equal ABI_VERSION (6) [-] */
     uint32_t mode; /**< 1 track, 2 target, 3 hold, 4 stop [enum] */
     uint64_t sequence; /**< strictly increasing per stream, never 0 [count] */
     uint64_t timestamp_ns; /**< client send time, CLOCK_MONOTONIC (informational) [ns] */
@@ -152,7 +153,7 @@ MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_TaskSetpoint, reserved) == 148, "moti
 
 /** iceoryx2 type name "motiongen.JointCommand", 1144 bytes, alignment 8. */
 typedef struct motiongen_JointCommand {
-    uint32_t abi_version; /**< equals ABI_VERSION (5) [-] */
+    uint32_t abi_version; /**< equals ABI_VERSION (6) [-] */
     uint32_t status; /**< controller status/fault code of this step, 0 = ok [code] */
     uint64_t sequence; /**< +1 per command produced; a gap = a dropped command [count] */
     uint64_t cycle; /**< period index the command was computed in [count] */
@@ -203,7 +204,7 @@ MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JointCommand, played_sequence) == 113
 
 /** iceoryx2 type name "motiongen.DaemonStatus", 344 bytes, alignment 8. */
 typedef struct motiongen_DaemonStatus {
-    uint32_t abi_version; /**< equals ABI_VERSION (5) [-] */
+    uint32_t abi_version; /**< equals ABI_VERSION (6) [-] */
     uint32_t state; /**< DaemonState (see JointCommand.daemon_state) [enum] */
     uint32_t rt_flags; /**< granted: 1 SCHED_FIFO, 2 CPU affinity, 4 mlockall [bits] */
     uint32_t controller_status; /**< status code of the most recent step [code] */
@@ -302,7 +303,7 @@ MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_DaemonStatus, job_feed) == 336, "moti
 
 /** iceoryx2 type name "motiongen.RobotInfo", 2152 bytes, alignment 8. */
 typedef struct motiongen_RobotInfo {
-    uint32_t abi_version; /**< equals ABI_VERSION (5) [-] */
+    uint32_t abi_version; /**< equals ABI_VERSION (6) [-] */
     uint32_t kind; /**< RobotKind: 1 hexapod 6-UPS (36 joints), 2 serial 6R (6 joints) [enum] */
     uint32_t n_joints; /**< valid entries of the per-joint arrays (= JointCommand.n_joints) [count] */
     uint32_t n_actuated; /**< valid entries of actuated_index (= JointCommand.n_actuated) [count] */
@@ -310,7 +311,7 @@ typedef struct motiongen_RobotInfo {
     uint64_t robot_file_hash; /**< FNV-1a 64 of the robot file's bytes [-] */
     uint64_t period_ns; /**< loop period = sample time of a track stream [ns] */
     uint32_t actuated_index[6]; /**< theta[i] = q[actuated_index[i]] [index] */
-    uint32_t joint_kind[36]; /**< per joint: 1 revolute (rad), 2 prismatic (m) [enum] */
+    uint32_t joint_kind[36]; /**< per joint: 1 revolute (rad), 2 prismatic (m), 3 ball-joint angle (rad) [enum] */
     double q_min[36]; /**< lower position limit per joint (-inf = none) [rad or m] */
     double q_max[36]; /**< upper position limit per joint (+inf = none) [rad or m] */
     double qd_max[36]; /**< velocity limit per joint [rad/s or m/s] */
@@ -347,7 +348,7 @@ MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_RobotInfo, joint_names) == 1576, "mot
 
 /** iceoryx2 type name "motiongen.JobRequest", 3152 bytes, alignment 8. */
 typedef struct motiongen_JobRequest {
-    uint32_t abi_version; /**< must equal ABI_VERSION (5) [-] */
+    uint32_t abi_version; /**< must equal ABI_VERSION (6) [-] */
     uint32_t kind; /**< JobRequestKind: 1 submit, 2 start, 3 feed, 4 pause, 5 resume, 6 abort [enum] */
     uint64_t request_id; /**< client's number of the request, echoed in the reply [count] */
     uint64_t job_id; /**< the job (chosen by the client at submit), never 0 [count] */
@@ -382,7 +383,7 @@ MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobRequest, phi_z_hints) == 2640, "mo
 
 /** iceoryx2 type name "motiongen.JobReply", 560 bytes, alignment 8. */
 typedef struct motiongen_JobReply {
-    uint32_t abi_version; /**< equals ABI_VERSION (5) [-] */
+    uint32_t abi_version; /**< equals ABI_VERSION (6) [-] */
     uint32_t kind; /**< the request kind answered [enum] */
     uint64_t request_id; /**< request_id of the request answered [count] */
     uint64_t job_id; /**< job_id of the request answered [count] */
@@ -409,7 +410,7 @@ MOTIONGEN_STATIC_ASSERT(offsetof(motiongen_JobReply, max_cond_per_segment) == 56
 
 /** iceoryx2 type name "motiongen.ActuatorState", 72 bytes, alignment 8. */
 typedef struct motiongen_ActuatorState {
-    uint32_t abi_version; /**< must equal ABI_VERSION (5) [-] */
+    uint32_t abi_version; /**< must equal ABI_VERSION (6) [-] */
     uint32_t n_actuated; /**< valid entries in theta; must be 6 (the hexapod's legs) [count] */
     uint64_t sequence; /**< +1 per sample (informational) [count] */
     uint64_t timestamp_ns; /**< measurement time, publisher's CLOCK_MONOTONIC (informational) [ns] */

@@ -165,6 +165,7 @@ pub fn render() -> String {
             &[
                 ("REVOLUTE", JointKind::REVOLUTE),
                 ("PRISMATIC", JointKind::PRISMATIC),
+                ("BALL", JointKind::BALL),
             ],
         ),
         (

@@ -72,7 +72,7 @@ macro_rules! message {
 /// The three messages of the daemon's services.
 pub const MESSAGES: [Message; 3] = [
     message!(TaskSetpoint, "motiongen.TaskSetpoint", {
-        abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (5)";
+        abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (6)";
         mode: u32 => "uint32_t", "enum", "1 track, 2 target, 3 hold, 4 stop";
         sequence: u64 => "uint64_t", "count", "strictly increasing per stream, never 0";
         timestamp_ns: u64 => "uint64_t", "ns", "client send time, CLOCK_MONOTONIC (informational)";
@@ -83,7 +83,7 @@ pub const MESSAGES: [Message; 3] = [
         reserved: u32 => "uint32_t", "-", "must be 0 (ABI 4)";
     }),
     message!(JointCommand, "motiongen.JointCommand", {
-        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (5)";
+        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (6)";
         status: u32 => "uint32_t", "code", "controller status/fault code of this step, 0 = ok";
         sequence: u64 => "uint64_t", "count", "+1 per command produced; a gap = a dropped command";
         cycle: u64 => "uint64_t", "count", "period index the command was computed in";
@@ -107,7 +107,7 @@ pub const MESSAGES: [Message; 3] = [
         played_sequence: u64 => "uint64_t", "count", "sequence of the track sample this command plays, 0 = none (ABI 4)";
     }),
     message!(DaemonStatus, "motiongen.DaemonStatus", {
-        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (5)";
+        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (6)";
         state: u32 => "uint32_t", "enum", "DaemonState (see JointCommand.daemon_state)";
         rt_flags: u32 => "uint32_t", "bits", "granted: 1 SCHED_FIFO, 2 CPU affinity, 4 mlockall";
         controller_status: u32 => "uint32_t", "code", "status code of the most recent step";
@@ -159,7 +159,7 @@ pub const MESSAGES: [Message; 3] = [
 /// The path-job messages (ABI 5): requests client → daemon, answers daemon → clients.
 pub const JOB_MESSAGES: [Message; 2] = [
     message!(JobRequest, "motiongen.JobRequest", {
-        abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (5)";
+        abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (6)";
         kind: u32 => "uint32_t", "enum", "JobRequestKind: 1 submit, 2 start, 3 feed, 4 pause, 5 resume, 6 abort";
         request_id: u64 => "uint64_t", "count", "client's number of the request, echoed in the reply";
         job_id: u64 => "uint64_t", "count", "the job (chosen by the client at submit), never 0";
@@ -175,7 +175,7 @@ pub const JOB_MESSAGES: [Message; 2] = [
         phi_z_hints: [f64; 64] => "double[64]", "rad", "phi_z per waypoint, segment timing only, if flags bit 2 (submit)";
     }),
     message!(JobReply, "motiongen.JobReply", {
-        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (5)";
+        abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (6)";
         kind: u32 => "uint32_t", "enum", "the request kind answered";
         request_id: u64 => "uint64_t", "count", "request_id of the request answered";
         job_id: u64 => "uint64_t", "count", "job_id of the request answered";
@@ -190,7 +190,7 @@ pub const JOB_MESSAGES: [Message; 2] = [
 
 /// The robot-info message (daemon → clients, once at start and on change; ABI 4).
 pub const ROBOT_INFO: Message = message!(RobotInfo, "motiongen.RobotInfo", {
-    abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (5)";
+    abi_version: u32 => "uint32_t", "-", "equals ABI_VERSION (6)";
     kind: u32 => "uint32_t", "enum", "RobotKind: 1 hexapod 6-UPS (36 joints), 2 serial 6R (6 joints)";
     n_joints: u32 => "uint32_t", "count", "valid entries of the per-joint arrays (= JointCommand.n_joints)";
     n_actuated: u32 => "uint32_t", "count", "valid entries of actuated_index (= JointCommand.n_actuated)";
@@ -198,7 +198,7 @@ pub const ROBOT_INFO: Message = message!(RobotInfo, "motiongen.RobotInfo", {
     robot_file_hash: u64 => "uint64_t", "-", "FNV-1a 64 of the robot file's bytes";
     period_ns: u64 => "uint64_t", "ns", "loop period = sample time of a track stream";
     actuated_index: [u32; 6] => "uint32_t[6]", "index", "theta[i] = q[actuated_index[i]]";
-    joint_kind: [u32; 36] => "uint32_t[36]", "enum", "per joint: 1 revolute (rad), 2 prismatic (m)";
+    joint_kind: [u32; 36] => "uint32_t[36]", "enum", "per joint: 1 revolute (rad), 2 prismatic (m), 3 ball-joint angle (rad)";
     q_min: [f64; 36] => "double[36]", "rad or m", "lower position limit per joint (-inf = none)";
     q_max: [f64; 36] => "double[36]", "rad or m", "upper position limit per joint (+inf = none)";
     qd_max: [f64; 36] => "double[36]", "rad/s or m/s", "velocity limit per joint";
@@ -213,7 +213,7 @@ pub const ROBOT_INFO: Message = message!(RobotInfo, "motiongen.RobotInfo", {
 
 /// The joint-state message (robot → daemon, read once at start-up).
 pub const ACTUATOR_STATE: Message = message!(ActuatorState, "motiongen.ActuatorState", {
-    abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (5)";
+    abi_version: u32 => "uint32_t", "-", "must equal ABI_VERSION (6)";
     n_actuated: u32 => "uint32_t", "count", "valid entries in theta; must be 6 (the hexapod's legs)";
     sequence: u64 => "uint64_t", "count", "+1 per sample (informational)";
     timestamp_ns: u64 => "uint64_t", "ns", "measurement time, publisher's CLOCK_MONOTONIC (informational)";

@@ -21,7 +21,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// 7 and 24, stale only in track mode).
 /// The daemon stamps it into every message and into the `motiongen.abi_version` attribute of
 /// every service; clients refuse a daemon with another version.
-pub const ABI_VERSION: u32 = 5;
+pub const ABI_VERSION: u32 = 6;
 
 /// Capacity of the all-joints arrays (`q`, `qd`, `qdd`): 36 = 6 legs × 6 joints of a 6-UPS
 /// hexapod. Only the first `n_joints` entries are valid; the rest are zero.
@@ -158,6 +158,11 @@ impl JointKind {
     pub const REVOLUTE: u32 = 1;
     /// Prismatic: m, m/s, m/s².
     pub const PRISMATIC: u32 = 2;
+    /// One of a ball joint's three consecutive chain angles (rad, rad/s, rad/s², like a
+    /// revolute joint): coordinates of one rotation B = Rz(q_a)·Rx(90°)·Rz(q_b)·Rx(90°)·Rz(q_c),
+    /// not three pins. The limits in its three entries bound |ω| and |α| of the joint's rotation,
+    /// not the angles' rates, and continuity is of B (docs/ABI.md, "Ball joints").
+    pub const BALL: u32 = 3;
 }
 
 /// Bits of [`DaemonStatus::rt_flags`]: which real-time settings the OS granted.

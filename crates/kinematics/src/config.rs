@@ -57,6 +57,9 @@
 //! # universal_deflection_max_deg, spherical_deflection_max_deg (or _rad): optional tilt limits
 //! #   of the middle angles q2, q5 from 90° (the joints' centre): q in [90 - d, 90 + d] deg; the
 //! #   joint models are singular at 0 and 180 deg (see HexapodLimits)
+//! # spherical_joint = "ball"         # optional, default "ball": the passive limits bound the
+//! #   spherical joints' angular velocity and acceleration |w|, |a| (no pins; see `ball`);
+//! #   "gimbal": each of the three angles' rates, as for pins in series
 //!
 //! # --- kind = "serial_6r" ---------------------------------------------------------------
 //! [dh]
@@ -101,7 +104,7 @@ use serde::Deserialize;
 use toml::de::{DeTable, DeValue};
 use toml::Spanned;
 
-use crate::hexapod::{HexapodLimits, HexapodModel, N_LEGS};
+use crate::hexapod::{HexapodLimits, HexapodModel, SphericalJoint, N_LEGS};
 use crate::rotation::{cardan_xyz_to_matrix, rot_z};
 use crate::serial::{DhConvention, SerialLimits, SerialModel, N_JOINTS};
 
@@ -400,6 +403,7 @@ struct RawHexLimits {
     universal_deflection_max_rad: Option<SF>,
     spherical_deflection_max_deg: Option<SF>,
     spherical_deflection_max_rad: Option<SF>,
+    spherical_joint: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -947,7 +951,22 @@ fn validate_hex_limits(
             format!("must be < limits.stroke_max_m = {stroke_max_m} (got {stroke_min_m})"),
         ));
     }
+    let spherical_joint = match &l.spherical_joint {
+        None => SphericalJoint::Ball,
+        Some(v) => match v.get_ref().as_str() {
+            "ball" => SphericalJoint::Ball,
+            "gimbal" => SphericalJoint::Gimbal,
+            other => {
+                return Err(ctx.invalid(
+                    v.span(),
+                    "limits.spherical_joint",
+                    format!("must be \"ball\" or \"gimbal\" (got \"{other}\")"),
+                ))
+            }
+        },
+    };
     Ok(HexapodLimits {
+        spherical_joint,
         stroke_min_m,
         stroke_max_m,
         stroke_qd_max_m_s: positive(ctx, &l.stroke_qd_max_m_s, "limits.stroke_qd_max_m_s")?,

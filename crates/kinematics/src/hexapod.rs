@@ -74,6 +74,23 @@ pub struct HexapodLimits {
     /// (the leg along the platform normal: q4 and q6 defined only up to their sum or difference,
     /// their Euler rates unbounded); a real joint's housing cone stops it before that.
     pub spherical_deflection_max_rad: f64,
+    /// What the spherical joints are, which decides what their q̇ and q̈ limits bound.
+    pub spherical_joint: SphericalJoint,
+}
+
+/// How a spherical joint is built, and so what `passive_qd_max` / `passive_qdd_max` bound at it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SphericalJoint {
+    /// A ball joint (no pins): the three chain angles q4..q6 are coordinates of one relative
+    /// rotation. The limits bound the norm of its angular velocity |ω| and acceleration |α|
+    /// relative to the leg ([`crate::ball`]), and continuity is of the rotation; the three
+    /// angles' own rates are unbounded near q5 = 0/π (their representation singularity), which
+    /// is no physical motion. The safety layer (gate, invariant) reads the limits so; the paper's
+    /// analyses count per angle (Table 1 as the authors apply it).
+    Ball,
+    /// Three pins in series (a gimbal): each angle's rate and acceleration is limited — the
+    /// reading of Table 1 for a serial chain, singular at q5 = 0/π.
+    Gimbal,
 }
 
 impl HexapodLimits {
@@ -89,6 +106,7 @@ impl HexapodLimits {
         spherical_q_max_rad: f64::INFINITY,
         universal_deflection_max_rad: f64::INFINITY,
         spherical_deflection_max_rad: f64::INFINITY,
+        spherical_joint: SphericalJoint::Ball,
     };
 }
 

@@ -7,6 +7,7 @@
 //! robot TOML files, [`urdf`] for URDF chains) are the exceptions: cold start-up code that
 //! allocates and reads one file each.
 
+pub mod ball;
 pub mod config;
 pub mod criteria;
 pub mod hexapod;

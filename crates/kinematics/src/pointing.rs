@@ -11,7 +11,7 @@
 //! panics; every iteration has a cap. May not hold state (the seed is the caller's).
 
 use crate::criteria::cond6;
-use crate::hexapod::{HexapodModel, HexapodPose, ACTUATED_IN_LEG, NQ as HEX_NQ};
+use crate::hexapod::{HexapodModel, HexapodPose, SphericalJoint, ACTUATED_IN_LEG, NQ as HEX_NQ};
 use crate::serial::{SerialModel, N_JOINTS};
 use crate::KinError;
 use nalgebra::{Matrix6, SMatrix, SVector, Vector5, Vector6};
@@ -79,6 +79,23 @@ pub trait PointingModel<const N: usize>: Copy + core::fmt::Debug + Send + Sync +
     /// Joint `i` is the middle angle of a passive joint's Euler representation (universal q2,
     /// spherical q5 of the hexapod): its outer angles are undefined where sin q_i = 0.
     fn is_euler_middle(i: usize) -> bool;
+    /// The spherical joints read as ball joints ([`crate::ball`]): the index of each one's first
+    /// chain angle (its angles are i, i + 1, i + 2). At a ball joint the q̇ and q̈ limits of
+    /// index i bound |ω| and |α| of its rotation, and continuity is of the rotation, not of the
+    /// three angles (the gate, the invariant). Empty for a serial arm and for a hexapod whose
+    /// spherical joints are gimbals.
+    fn ball_joints(&self) -> &'static [usize] {
+        &[]
+    }
+    /// Joint `i` is one of a ball joint's three angles (see [`Self::ball_joints`]).
+    fn in_ball_joint(&self, _i: usize) -> bool {
+        false
+    }
+    /// (|ω| max, |α| max) of the ball joints, rad/s and rad/s² ([`crate::ball::limits_from_angles`]
+    /// of the passive limits); unused where there are none.
+    fn ball_limits(&self) -> (f64, f64) {
+        (f64::INFINITY, f64::INFINITY)
+    }
     /// `q` is on the same IK branch as `q_ref` (no joint re-labelled on the way).
     fn same_branch(q: &SVector<f64, N>, q_ref: &SVector<f64, N>) -> bool;
     /// Whether every joint is inside its position limits at x (the workspace check of goals),
@@ -100,6 +117,9 @@ pub trait PointingModel<const N: usize>: Copy + core::fmt::Debug + Send + Sync +
 fn x_of(y: &Vector5<f64>, phi_z: f64) -> Vector6<f64> {
     Vector6::new(y[0], y[1], y[2], y[3], y[4], phi_z)
 }
+
+/// The first chain angle (q4) of each leg's spherical joint.
+const HEX_BALL_JOINTS: [usize; 6] = [3, 9, 15, 21, 27, 33];
 
 /// φz samples of the hexapod's goal check (over the full turn, besides the current φz).
 pub const HEXAPOD_GOAL_PHI_SAMPLES: usize = 72;
@@ -195,6 +215,21 @@ impl PointingModel<HEX_NQ> for HexapodModel {
     }
     fn is_euler_middle(i: usize) -> bool {
         i % 6 == 1 || i % 6 == 4
+    }
+    fn ball_joints(&self) -> &'static [usize] {
+        match self.limits.spherical_joint {
+            SphericalJoint::Ball => &HEX_BALL_JOINTS,
+            SphericalJoint::Gimbal => &[],
+        }
+    }
+    fn in_ball_joint(&self, i: usize) -> bool {
+        self.limits.spherical_joint == SphericalJoint::Ball && (3..=5).contains(&(i % 6))
+    }
+    fn ball_limits(&self) -> (f64, f64) {
+        crate::ball::limits_from_angles(
+            self.limits.passive_qd_max_rad_s,
+            self.limits.passive_qdd_max_rad_s2,
+        )
     }
     fn same_branch(q: &SVector<f64, HEX_NQ>, q_ref: &SVector<f64, HEX_NQ>) -> bool {
         // No passive joint flips by ~π (the universal and spherical joints' own singularity);

@@ -17,10 +17,41 @@
 //! admissible. Normal operation publishes only safe candidates; the brake's last rungs may
 //! publish an admissible one that is not ([`Verdict::Lookahead`], counted).
 //!
+//! **Ball joints** (a hexapod's spherical joints, `SphericalJoint::Ball`, the default): their
+//! three chain angles are coordinates of one rotation B, so the rule applies to the joint's
+//! physical motion instead of to each angle: |ω| ≤ ω_max and |α| ≤ α_max (ω, α of the rotation
+//! relative to the leg, `motiongen_kinematics::ball`; the limits are those the per-angle limits
+//! imply, `PointingModel::ball_limits`), and consistency |turn(B_p → B_c) − ω_p·dt| ≤
+//! ½·α_max·dt², |ω_c − ω_p| ≤ α_max·dt; the look-ahead likewise. Their angles' own rates
+//! (unbounded near q5 = 0/π) and the IK's re-labelling by π as a joint passes through are then
+//! no motion and pass; no guard band is kept at their singularity.
+//!
 //! The gate and the checkers of the fuzz, the soak and the e2e tests are separate code that
 //! state the same rule; this one is the one that acts.
 
 use super::*;
+use motiongen_kinematics::ball;
+use nalgebra::{Matrix3, Vector3};
+
+/// A ball joint's three angles (or their rates) starting at index `b`.
+#[inline]
+fn triple<const N: usize>(v: &SVector<f64, N>, b: usize) -> [f64; 3] {
+    [v[b], v[b + 1], v[b + 2]]
+}
+
+/// A ball joint's rotation, angular velocity and acceleration in a command.
+#[inline]
+fn ball_state<const N: usize>(
+    c: &CtrlCommand<N>,
+    b: usize,
+) -> (Matrix3<f64>, Vector3<f64>, Vector3<f64>) {
+    let (q, qd, qdd) = (triple(&c.q, b), triple(&c.qd, b), triple(&c.qdd, b));
+    (
+        ball::rotation(q),
+        ball::omega(q, qd),
+        ball::alpha(q, qd, qdd),
+    )
+}
 
 /// Largest |Φ(q, x)|∞ the gate accepts.
 pub(crate) const MANIFOLD_TOL: f64 = 1e-9;
@@ -37,8 +68,9 @@ pub(crate) const LOOKAHEAD_STEP_MARGIN: f64 = 0.99;
 /// Fraction of the q̈ limits a safe command may use: the next sample's velocity step is q̈·dt
 /// plus O(dt²) manifold curvature, which must stay within q̈_max·dt.
 pub(crate) const ACCEL_MARGIN: f64 = 0.99;
-/// A safe command's continuation does not move a passive joint's middle angle (universal q2,
-/// spherical q5) closer to 0 or π once |sin| is below this (≈ 1.1°). There the IK's branch
+/// A safe command's continuation does not move a passive joint's middle angle (universal q2;
+/// spherical q5 only where the spherical joints are gimbals — a ball joint is checked on its
+/// rotation and passes) closer to 0 or π once |sin| is below this (≈ 1.1°). There the IK's branch
 /// (q2, q5 ∈ (0, π)) re-labels the outer angles by π as the joint passes through, which the
 /// invariant refuses like any other step, and their Euler rates grow as 1/|sin|: the motion is
 /// braked before, moving out of the band is always allowed. A stopgap: IK branch continuity
@@ -65,6 +97,25 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         (0..N).all(|i| q[i] >= l.q_min[i] && q[i] <= l.q_max[i])
     }
 
+    /// (max |q̇ᵢ|/q̇_max,ᵢ, max |q̈ᵢ|/q̈_max,ᵢ) of a command, a ball joint by |ω| and |α|.
+    pub(crate) fn rate_fractions(&self, c: &CtrlCommand<N>) -> (f64, f64) {
+        let l = &self.limits;
+        let (mut v, mut a) = (0.0f64, 0.0f64);
+        for i in 0..N {
+            if !self.model.in_ball_joint(i) {
+                v = v.max(c.qd[i].abs() / l.qd_max[i]);
+                a = a.max(c.qdd[i].abs() / l.qdd_max[i]);
+            }
+        }
+        let (wl, al) = self.model.ball_limits();
+        for &b in self.model.ball_joints() {
+            let (_, w, acc) = ball_state(c, b);
+            v = v.max(w.norm() / wl);
+            a = a.max(acc.norm() / al);
+        }
+        (v, a)
+    }
+
     /// The gate (see the module docs).
     pub(crate) fn verdict(&self, c: &CtrlCommand<N>) -> Verdict {
         let l = &self.limits;
@@ -77,9 +128,14 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             if !(q.is_finite() && qd.is_finite() && qdd.is_finite())
                 || q < l.q_min[i]
                 || q > l.q_max[i]
-                || qd.abs() > l.qd_max[i] * s
-                || qdd.abs() > l.qdd_max[i] * s
             {
+                return Verdict::Fail;
+            }
+            if self.model.in_ball_joint(i) {
+                // Checked on the joint's rotation below.
+                continue;
+            }
+            if qd.abs() > l.qd_max[i] * s || qdd.abs() > l.qdd_max[i] * s {
                 return Verdict::Fail;
             }
             if let Some(p) = prev {
@@ -95,6 +151,23 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 }
             }
             lookahead_ok &= qdd.abs() <= l.qdd_max[i] * ACCEL_MARGIN;
+        }
+        let (wl, al) = self.model.ball_limits();
+        for &b in self.model.ball_joints() {
+            let (r, w, a) = ball_state(c, b);
+            let (wn, an) = (w.norm(), a.norm());
+            if wn > wl * s || an > al * s {
+                return Verdict::Fail;
+            }
+            if let Some(p) = prev {
+                let (rp, wp, _) = ball_state(p, b);
+                if (ball::turn(&rp, &r) - wp * dt).norm() > 0.5 * al * dt * dt
+                    || (w - wp).norm() > al * dt
+                {
+                    return Verdict::Fail;
+                }
+            }
+            lookahead_ok &= an <= al * ACCEL_MARGIN;
         }
         if !(c.x.iter().chain(c.xd.iter()).chain(c.xdd.iter())).all(|v| v.is_finite()) {
             return Verdict::Fail;
@@ -136,26 +209,41 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         // Not deeper into a passive joint's representation singularity (see
         // [`PASSIVE_GUARD_SIN`]); moving out of the band is always allowed.
         let toward_singular = (0..N).any(|i| {
-            let m = K::is_euler_middle(i);
+            let m = K::is_euler_middle(i) && !self.model.in_ball_joint(i);
             let s_next = q_next[i].sin().abs();
             m && s_next < PASSIVE_GUARD_SIN && s_next < c.q[i].sin().abs()
         });
         if toward_singular {
             return false;
         }
-        (0..N).all(|i| {
-            let q = q_next[i];
-            let d = if K::is_prismatic(i) {
-                q - c.q[i]
-            } else {
-                wrap_pi(q - c.q[i])
-            };
-            q >= l.q_min[i]
-                && q <= l.q_max[i]
-                && qd_next[i].abs() <= l.qd_max[i] * NEXT_VELOCITY_MARGIN
-                && (d - c.qd[i] * dt).abs() <= LOOKAHEAD_STEP_MARGIN * 0.5 * l.qdd_max[i] * dt * dt
-                && (qd_next[i] - c.qd[i]).abs() <= LOOKAHEAD_STEP_MARGIN * l.qdd_max[i] * dt
-        })
+        let (wl, al) = self.model.ball_limits();
+        let balls_ok = self.model.ball_joints().iter().all(|&b| {
+            let (r, w, _) = ball_state(c, b);
+            let qn = triple(q_next, b);
+            let wn = ball::omega(qn, triple(&qd_next, b));
+            wn.norm() <= wl * NEXT_VELOCITY_MARGIN
+                && (ball::turn(&r, &ball::rotation(qn)) - w * dt).norm()
+                    <= LOOKAHEAD_STEP_MARGIN * 0.5 * al * dt * dt
+                && (wn - w).norm() <= LOOKAHEAD_STEP_MARGIN * al * dt
+        });
+        balls_ok
+            && (0..N).all(|i| {
+                let q = q_next[i];
+                if self.model.in_ball_joint(i) {
+                    return q >= l.q_min[i] && q <= l.q_max[i];
+                }
+                let d = if K::is_prismatic(i) {
+                    q - c.q[i]
+                } else {
+                    wrap_pi(q - c.q[i])
+                };
+                q >= l.q_min[i]
+                    && q <= l.q_max[i]
+                    && qd_next[i].abs() <= l.qd_max[i] * NEXT_VELOCITY_MARGIN
+                    && (d - c.qd[i] * dt).abs()
+                        <= LOOKAHEAD_STEP_MARGIN * 0.5 * l.qdd_max[i] * dt * dt
+                    && (qd_next[i] - c.qd[i]).abs() <= LOOKAHEAD_STEP_MARGIN * l.qdd_max[i] * dt
+            })
     }
 
     /// Whether the stopping point of a task moving at ẏ from y (each axis braking at

@@ -292,6 +292,9 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     job: job::JobRun,
     /// The joints the φz route check at a job's first pose continues its IK from (`job.rs`).
     route_seed: SVector<f64, N>,
+    /// φ̈z the next [`Self::attempt`] keeps instead of the controller's choice (the brake's
+    /// last rung, `stop.rs`); taken by it.
+    continue_phi_acc: Option<f64>,
 }
 
 /// See [`MotionController::spare`].
@@ -393,6 +396,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             steps_run: 0,
             job: job::JobRun::new(p.controller.dt_s),
             route_seed: SVector::zeros(),
+            continue_phi_acc: None,
         };
         me.out = me
             .rest_command(y0)
@@ -502,14 +506,16 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         self.rejections[(code as usize).min(15)] += 1;
     }
 
-    /// max_i |q̇_i| / q̇_max,i of the last command.
+    /// max_i |q̇_i| / q̇_max,i of the last command, per angle (also at a ball joint): the
+    /// headroom the controller plans within (its limits are per angle), for the stream clock's
+    /// warp and the approach's feed — not the gate's rule.
     pub(crate) fn velocity_fraction(&self) -> f64 {
         (0..N)
             .map(|i| self.out.qd[i].abs() / self.limits.qd_max[i])
             .fold(0.0, f64::max)
     }
 
-    /// max_i |q̈_i| / q̈_max,i of the last command.
+    /// max_i |q̈_i| / q̈_max,i of the last command, per angle (see [`Self::velocity_fraction`]).
     pub(crate) fn accel_fraction(&self) -> f64 {
         (0..N)
             .map(|i| self.out.qdd[i].abs() / self.limits.qdd_max[i])
@@ -579,7 +585,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         self.steps_run += 1;
         self.backup.clone_from(&self.ctrl);
         let mut out = CtrlCommand::<N>::default();
-        let r = if nullspace {
+        let r = if let Some(a) = self.continue_phi_acc.take() {
+            self.ctrl.continue_step(&sp, &mut out, a)
+        } else if nullspace {
             self.ctrl.step(&sp, &mut out)
         } else {
             self.ctrl

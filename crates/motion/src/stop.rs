@@ -13,8 +13,9 @@
 //! 2. f = 1 with φz braked;
 //! 3. f = 1/4;
 //! 4. f = 0 (coast);
-//! 5. the previous task acceleration kept (ÿ unchanged: the joint accelerations change by
-//!    O(dt) from the last safe command) — φz braked from rung 2 on.
+//! 5. the previous task and φz accelerations kept (ÿ and φ̈z unchanged: the exact
+//!    constant-acceleration continuation of the last command, the state its look-ahead
+//!    checked, so the joint accelerations change by O(dt) from it) — φz braked on rungs 2-4.
 //!
 //! (The fuzz publishes rungs 1-3 only: 240 000 cycles before this ladder was cut from seven
 //! rungs — f = 1/16 and 1/64 between 1/4 and the coast — published rungs 1-3 and, 43 times,
@@ -88,6 +89,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 continue;
             }
             let ydd = self.brake_accel(rung, &v0);
+            if rung == RUNGS - 1 {
+                // The last rung keeps φ̈z too: the exact continuation of the last command.
+                self.continue_phi_acc = Some(self.out.xdd[5]);
+            }
             let had_spare = self.spare.valid;
             match self.attempt((y0, v0, ydd), nullspace, false) {
                 Ok(()) => {
@@ -147,7 +152,6 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         // Published only if finite everywhere and inside every limit (the continuity bounds are
         // what could not be met); otherwise the previous pose at rest: a velocity step, but
         // finite and inside the limits.
-        let l = &self.limits;
         match self.ctrl.hold_step(&sp, &mut out) {
             Ok(st)
                 if out
@@ -160,9 +164,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                     .chain(out.xdd.iter())
                     .all(|v| v.is_finite())
                     && self.q_inside(&out.q)
-                    && (0..N).all(|i| {
-                        out.qd[i].abs() <= l.qd_max[i] && out.qdd[i].abs() <= l.qdd_max[i]
-                    }) =>
+                    && {
+                        let (v, a) = self.rate_fractions(&out);
+                        v <= 1.0 && a <= 1.0
+                    } =>
             {
                 self.out = out;
                 self.have_out = true;

@@ -4,8 +4,10 @@
 use motiongen_control::nullspace::ControllerParams;
 use motiongen_daemon::{CycleController, CycleInfo};
 use motiongen_ipc::messages::{JointCommand, SetpointMode, TaskSetpoint};
+use motiongen_kinematics::ball;
 use motiongen_kinematics::config::load_robot;
 use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, Vector36, NQ};
+use motiongen_kinematics::pointing::PointingModel;
 use motiongen_motion::{JumpPolicy, MotionController, MotionParams};
 use nalgebra::{Vector5, Vector6};
 
@@ -153,16 +155,33 @@ impl Checker {
     pub fn check(&mut self, c: &JointCommand) {
         let l = self.lim;
         let tol = 1.0 + 1e-9;
+        // A ball joint (a spherical joint's three angles, from b): its |ω| and |α| are limited,
+        // not its angles' rates (docs/ABI.md, "Ball joints").
+        let balls = PointingModel::<NQ>::ball_joints(&self.model);
+        let (wl, al) = PointingModel::<NQ>::ball_limits(&self.model);
+        let in_ball = |i: usize| balls.iter().any(|&b| (b..b + 3).contains(&i));
         for i in 0..NQ {
+            let rates_ok = in_ball(i)
+                || (c.qd[i].abs() <= l.qd_max[i] * tol && c.qdd[i].abs() <= l.qdd_max[i] * tol);
             let ok = c.q[i].is_finite()
                 && c.qd[i].is_finite()
                 && c.qdd[i].is_finite()
                 && c.q[i] >= l.q_min[i]
                 && c.q[i] <= l.q_max[i]
-                && c.qd[i].abs() <= l.qd_max[i] * tol
-                && c.qdd[i].abs() <= l.qdd_max[i] * tol;
+                && rates_ok;
             if !ok {
                 self.bad(format!("status {}: joint {i} outside a limit", c.status));
+            }
+        }
+        for &b in balls {
+            let (w, a) = (ball_omega(c, b), ball_alpha(c, b));
+            if w.norm() > wl * tol || a.norm() > al * tol {
+                self.bad(format!(
+                    "status {}: ball joint {b} |w| {:.4} |a| {:.4} outside a limit",
+                    c.status,
+                    w.norm(),
+                    a.norm()
+                ));
             }
         }
         let q = Vector36::from_column_slice(&c.q);
@@ -172,7 +191,24 @@ impl Checker {
             self.bad(format!("status {}: residual {res:e}", c.status));
         }
         if let Some(p) = self.prev {
+            for &b in balls {
+                let turn = ball::turn(&ball_rot(&p, b), &ball_rot(c, b));
+                let wp = ball_omega(&p, b);
+                let rp = (turn - wp * DT).norm() / (0.5 * al * DT * DT);
+                let rv = (ball_omega(c, b) - wp).norm() / (al * DT);
+                self.max_pos_ratio = self.max_pos_ratio.max(rp);
+                self.max_vel_ratio = self.max_vel_ratio.max(rv);
+                if rp > tol || rv > tol {
+                    self.bad(format!(
+                        "status {} (previous {}): ball joint {b} step ratios {rp:.4} / {rv:.4}",
+                        c.status, p.status
+                    ));
+                }
+            }
             for i in 0..NQ {
+                if in_ball(i) {
+                    continue;
+                }
                 let mut d = c.q[i] - p.q[i];
                 if i % 6 != 2 {
                     d = d.sin().atan2(d.cos());
@@ -191,4 +227,23 @@ impl Checker {
         }
         self.prev = Some(*c);
     }
+}
+
+fn tri(v: &[f64], b: usize) -> [f64; 3] {
+    [v[b], v[b + 1], v[b + 2]]
+}
+
+/// The rotation of the ball joint starting at joint b in command c.
+pub fn ball_rot(c: &JointCommand, b: usize) -> nalgebra::Matrix3<f64> {
+    ball::rotation(tri(&c.q, b))
+}
+
+/// ω of the ball joint starting at joint b in command c.
+pub fn ball_omega(c: &JointCommand, b: usize) -> nalgebra::Vector3<f64> {
+    ball::omega(tri(&c.q, b), tri(&c.qd, b))
+}
+
+/// α of the ball joint starting at joint b in command c.
+pub fn ball_alpha(c: &JointCommand, b: usize) -> nalgebra::Vector3<f64> {
+    ball::alpha(tri(&c.q, b), tri(&c.qd, b), tri(&c.qdd, b))
 }

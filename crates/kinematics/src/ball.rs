@@ -1,0 +1,220 @@
+//! A spherical joint read as a **ball joint**: the three chain angles (q4, q5, q6) of a 6-UPS
+//! leg's spherical joint are coordinates of one relative rotation, not three pins. This module
+//! turns them (and their rates) into the physical quantities the safety layer limits and
+//! compares: the joint's relative rotation B, its angular velocity ω and its angular
+//! acceleration α, all in the leg frame before the joint (frame 3 of the leg chain, which moves
+//! with the leg): B = Rz(q4)·Rx(90°)·Rz(q5)·Rx(90°)·Rz(q6) (the chain's modified-DH
+//! α = (0, 90°, 90°)), [ω]× = Ḃ·Bᵀ, α = dω/dt.
+//!
+//! Why: the three angles are singular at q5 = 0 and π (q4 and q6 defined only up to their sum
+//! or difference, their rates growing as 1/|sin q5|, the closed-form IK re-labelling them by π
+//! as the joint passes through). ω and α are smooth there and do not depend on the labelling,
+//! so a limit on |ω| and |α| and a continuity check on B hold through the singularity where the
+//! per-angle ones cannot (issue 13, item 3; docs/faults.md).
+//!
+//! Pure functions on fixed-size types; may not allocate or panic.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::rotation::{rot_x, rot_z};
+
+/// The ball joint's limits implied by per-angle limits: (|ω| max, |α| max) for chain angles
+/// whose rates are within `qd_max` and accelerations within `qdd_max` (the robot file's passive
+/// limits, Table 1 as the authors apply them to the leg's serial chain). Since z5 ⊥ z4 and
+/// z5 ⊥ z6 at every q, |ω|² = |z4·q̇4 + z6·q̇6|² + q̇5² ≤ 5·q̇_max², and α (see [`alpha`]) is at
+/// most √5·q̈_max plus the three cross terms, each ≤ q̇_max²: the smallest bounds of this form
+/// that every motion inside the per-angle limits satisfies, at any q. So the physical check
+/// passes everything the per-angle one passed, and also the motions near q5 = 0/π that the
+/// per-angle one refused only because the angles' rates grow there.
+pub fn limits_from_angles(qd_max: f64, qdd_max: f64) -> (f64, f64) {
+    let r5 = 5f64.sqrt();
+    (r5 * qd_max, r5 * qdd_max + 3.0 * qd_max * qd_max)
+}
+
+/// The joint axes in the leg frame before the joint: z4 = e_z, z5 = Rz(q4)·Rx(90°)·e_z,
+/// z6 = Rz(q4)·Rx(90°)·Rz(q5)·Rx(90°)·e_z (unit vectors; z4 ∥ z6 at sin q5 = 0).
+pub fn axes(q4_rad: f64, q5_rad: f64) -> [Vector3<f64>; 3] {
+    let (s4, c4) = q4_rad.sin_cos();
+    let (s5, c5) = q5_rad.sin_cos();
+    [
+        Vector3::z(),
+        Vector3::new(s4, -c4, 0.0),
+        Vector3::new(c4 * s5, s4 * s5, -c5),
+    ]
+}
+
+/// The relative rotation B(q4, q5, q6) of the joint (leg frame before it → frame after it).
+pub fn rotation(q: [f64; 3]) -> Matrix3<f64> {
+    let x = rot_x(core::f64::consts::FRAC_PI_2);
+    rot_z(q[0]) * x * rot_z(q[1]) * x * rot_z(q[2])
+}
+
+/// Angular velocity ω = z4·q̇4 + z5·q̇5 + z6·q̇6 of the joint (rad/s, leg frame).
+pub fn omega(q: [f64; 3], qd: [f64; 3]) -> Vector3<f64> {
+    let z = axes(q[0], q[1]);
+    z[0] * qd[0] + z[1] * qd[1] + z[2] * qd[2]
+}
+
+/// Angular acceleration α = dω/dt = Σ zₖ·q̈ₖ + ż5·q̇5 + ż6·q̇6 with ż5 = (z4·q̇4) × z5 and
+/// ż6 = (z4·q̇4 + z5·q̇5) × z6 (rad/s², leg frame).
+pub fn alpha(q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> Vector3<f64> {
+    let z = axes(q[0], q[1]);
+    let w4 = z[0] * qd[0];
+    let w5 = w4 + z[1] * qd[1];
+    z[0] * qdd[0]
+        + z[1] * qdd[1]
+        + z[2] * qdd[2]
+        + w4.cross(&z[1]) * qd[1]
+        + w5.cross(&z[2]) * qd[2]
+}
+
+/// The rotation vector r of B_to·B_fromᵀ (|r| ≤ π, rad, leg frame): the turn from `from` to
+/// `to`, which for consecutive samples is ω·dt + ½α·dt² + O(dt³).
+pub fn turn(from: &Matrix3<f64>, to: &Matrix3<f64>) -> Vector3<f64> {
+    log_so3(&(to * from.transpose()))
+}
+
+/// The rotation vector of a rotation matrix (axis × angle, angle in [0, π]).
+pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
+    let v = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    ) * 0.5;
+    let s = v.norm();
+    let c = 0.5 * (r.trace() - 1.0);
+    let angle = s.atan2(c);
+    if s < 1e-300 {
+        // Identity (or a half turn, never seen between consecutive samples).
+        return Vector3::zeros();
+    }
+    v * (angle / s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn traj(t: f64) -> [f64; 3] {
+        [
+            0.3 + 0.7 * t - 0.4 * t * t,
+            0.02 + 0.1 * t * t,
+            -1.1 + 0.5 * t + 0.9 * t * t,
+        ]
+    }
+
+    #[test]
+    fn omega_and_alpha_are_the_derivatives_of_the_rotation() {
+        // A trajectory of the angles that passes close to the singularity (q5 small).
+        for &t in &[0.0, 0.3, 0.8] {
+            let h = 1e-5;
+            let (q, qp, qm) = (traj(t), traj(t + h), traj(t - h));
+            let qd = [
+                (qp[0] - qm[0]) / (2.0 * h),
+                (qp[1] - qm[1]) / (2.0 * h),
+                (qp[2] - qm[2]) / (2.0 * h),
+            ];
+            let qdd = [
+                (qp[0] - 2.0 * q[0] + qm[0]) / (h * h),
+                (qp[1] - 2.0 * q[1] + qm[1]) / (h * h),
+                (qp[2] - 2.0 * q[2] + qm[2]) / (h * h),
+            ];
+            let (b, bp, bm) = (rotation(q), rotation(qp), rotation(qm));
+            // [ω]× = Ḃ·Bᵀ by a central difference of B.
+            let bd = (bp - bm) / (2.0 * h);
+            let w = bd * b.transpose();
+            let w_fd = Vector3::new(w[(2, 1)], w[(0, 2)], w[(1, 0)]);
+            let w_an = omega(q, qd);
+            assert!((w_an - w_fd).norm() < 1e-7, "{w_an} vs {w_fd}");
+            // The turn over ±h is ±ω·h to first order.
+            assert!((turn(&bm, &bp) / (2.0 * h) - w_an).norm() < 1e-5);
+            // α by a central difference of ω along the trajectory.
+            let qd_at = |s: f64| {
+                let (a, c) = (traj(s + h), traj(s - h));
+                [
+                    (a[0] - c[0]) / (2.0 * h),
+                    (a[1] - c[1]) / (2.0 * h),
+                    (a[2] - c[2]) / (2.0 * h),
+                ]
+            };
+            let a_fd =
+                (omega(traj(t + h), qd_at(t + h)) - omega(traj(t - h), qd_at(t - h))) / (2.0 * h);
+            let a_an = alpha(q, qd, qdd);
+            assert!(
+                (a_an - a_fd).norm() < 1e-4 * (1.0 + a_an.norm()),
+                "{a_an} vs {a_fd}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_relabelled_angles_are_the_same_rotation_and_no_turn() {
+        // (q4, q5, q6) and (q4 + π, −q5, q6 + π) are the same joint rotation: the closed-form
+        // IK's re-labelling as the joint passes through q5 = 0 is no motion at all.
+        let q = [0.4, 0.01, -2.0];
+        let r = [
+            q[0] + core::f64::consts::PI,
+            -q[1],
+            q[2] + core::f64::consts::PI,
+        ];
+        let (a, b) = (rotation(q), rotation(r));
+        assert!((a - b).abs().max() < 1e-15);
+        assert!(turn(&a, &b).norm() < 1e-15);
+        // The per-angle view sees a step of π in q4 and q6.
+        // The axes match the chain of `HexapodModel` (MDH α = 0, 90°, 90°): B·e_z = z6.
+        let z = axes(q[0], q[1]);
+        assert!((rotation(q) * Vector3::z() - z[2]).norm() < 1e-15);
+    }
+
+    #[test]
+    fn the_implied_limits_bound_every_motion_inside_the_per_angle_limits() {
+        // Random angles (near the singularity too) and rates/accelerations on the corners and
+        // inside of the per-angle box: |ω| and |α| never exceed the implied limits, and the
+        // velocity bound is reached (axes z4 ∥ z6 near q5 = 0, all rates at the limit).
+        let (vm, am) = (0.785, 20.0);
+        let (wl, al) = limits_from_angles(vm, am);
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let (mut wmax, mut amax) = (0.0f64, 0.0f64);
+        for k in 0..20000 {
+            let q5 = if k % 2 == 0 {
+                1e-4 * rnd()
+            } else {
+                3.0 * rnd()
+            };
+            let q = [3.0 * rnd(), q5, 3.0 * rnd()];
+            let pick = |r: f64, m: f64| if k % 3 == 0 { m * r.signum() } else { m * r };
+            let qd = [pick(rnd(), vm), pick(rnd(), vm), pick(rnd(), vm)];
+            let qdd = [pick(rnd(), am), pick(rnd(), am), pick(rnd(), am)];
+            wmax = wmax.max(omega(q, qd).norm());
+            amax = amax.max(alpha(q, qd, qdd).norm());
+        }
+        assert!(
+            wmax <= wl * (1.0 + 1e-12) && wmax > 0.999 * wl,
+            "{wmax} vs {wl}"
+        );
+        assert!(
+            amax <= al * (1.0 + 1e-12) && amax > 0.95 * 5f64.sqrt() * am,
+            "{amax} vs {al}"
+        );
+    }
+
+    #[test]
+    fn log_so3_inverts_the_exponential() {
+        let axis = Vector3::new(0.2, -0.5, 0.84).normalize();
+        for &angle in &[1e-9, 1e-3, 0.5, 2.0, 3.1] {
+            let r =
+                nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle);
+            let v = log_so3(r.matrix());
+            assert!(
+                (v - axis * angle).norm() < 1e-12 * (1.0 + angle),
+                "{angle}: {v}"
+            );
+        }
+    }
+}
