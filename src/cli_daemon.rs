@@ -566,9 +566,25 @@ fn watch_screen(
             if let Some(i) = info {
                 let n = (c.n_joints as usize).min(i.n_joints as usize);
                 let (mut v, mut a, mut jv, mut ja) = (0.0f64, 0.0f64, 0, 0);
+                let ball = |k: usize| i.joint_kind[k] == motiongen_ipc::JointKind::BALL;
                 for k in 0..n {
-                    let fv = c.qd[k].abs() / i.qd_max[k];
-                    let fa = c.qdd[k].abs() / i.qdd_max[k];
+                    let (fv, fa) = if ball(k) {
+                        // A ball joint's |ω|, |α| (its three entries, from the first one).
+                        let b = (k - 2..=k)
+                            .rev()
+                            .find(|&j| j == 0 || !ball(j - 1))
+                            .unwrap_or(k);
+                        let b = if ball(b) { b } else { k };
+                        let t = |v: &[f64; 36]| [v[b], v[b + 1], v[b + 2]];
+                        (
+                            motiongen_kinematics::ball::omega(t(&c.q), t(&c.qd)).norm()
+                                / i.qd_max[k],
+                            motiongen_kinematics::ball::alpha(t(&c.q), t(&c.qd), t(&c.qdd)).norm()
+                                / i.qdd_max[k],
+                        )
+                    } else {
+                        (c.qd[k].abs() / i.qd_max[k], c.qdd[k].abs() / i.qdd_max[k])
+                    };
                     if fv > v {
                         (v, jv) = (fv, k);
                     }
@@ -705,11 +721,29 @@ impl<'a> Checker<'a> {
             return;
         }
         let l = &self.lim;
+        // A ball joint's angles (a hexapod's spherical joints, docs/ABI.md "Ball joints"): its
+        // |ω| and |α| are limited, and consecutive commands are compared on its rotation.
+        use motiongen_kinematics::ball;
+        use motiongen_kinematics::pointing::PointingModel;
+        let (balls, (wl, al)) = match self.robot {
+            CheckedRobot::Hexapod(m) => (
+                PointingModel::<36>::ball_joints(m),
+                PointingModel::<36>::ball_limits(m),
+            ),
+            CheckedRobot::Arm(_) => (&[][..], (f64::INFINITY, f64::INFINITY)),
+        };
+        let in_ball = |i: usize| balls.iter().any(|&b| (b..b + 3).contains(&i));
+        let tri = |v: &[f64; 36], b: usize| [v[b], v[b + 1], v[b + 2]];
         let bad = (0..n).any(|i| {
             c.q[i] < l.q_min[i]
                 || c.q[i] > l.q_max[i]
-                || c.qd[i].abs() > l.qd_max[i] * (1.0 + 1e-9)
-                || c.qdd[i].abs() > l.qdd_max[i] * (1.0 + 1e-9)
+                || (!in_ball(i)
+                    && (c.qd[i].abs() > l.qd_max[i] * (1.0 + 1e-9)
+                        || c.qdd[i].abs() > l.qdd_max[i] * (1.0 + 1e-9)))
+        }) || balls.iter().any(|&b| {
+            ball::omega(tri(&c.q, b), tri(&c.qd, b)).norm() > wl * (1.0 + 1e-9)
+                || ball::alpha(tri(&c.q, b), tri(&c.qd, b), tri(&c.qdd, b)).norm()
+                    > al * (1.0 + 1e-9)
         });
         r.limit_violations += bad as u64;
         let y = Vector5::new(c.x[0], c.x[1], c.x[2], c.x[3], c.x[4]);
@@ -729,7 +763,12 @@ impl<'a> Checker<'a> {
             .max(if res.is_nan() { f64::INFINITY } else { res });
         if let Some(p) = self.prev.filter(|p| p.sequence + 1 == c.sequence) {
             let (dt, tol) = (self.dt_s, 1.0 + 1e-9);
-            let step_bad = (0..n).any(|i| {
+            let step_bad = balls.iter().any(|&b| {
+                let wp = ball::omega(tri(&p.q, b), tri(&p.qd, b));
+                let turn = ball::turn(&ball::rotation(tri(&p.q, b)), &ball::rotation(tri(&c.q, b)));
+                (turn - wp * dt).norm() > 0.5 * al * dt * dt * tol
+                    || (ball::omega(tri(&c.q, b), tri(&c.qd, b)) - wp).norm() > al * dt * tol
+            }) || (0..n).filter(|&i| !in_ball(i)).any(|i| {
                 let mut d = c.q[i] - p.q[i];
                 if !self.prismatic(i) {
                     d = d.sin().atan2(d.cos());

@@ -177,8 +177,32 @@ impl Rig {
     /// Consecutive commands: no joint moved farther than its velocity limit allows in a sample.
     fn assert_no_jump_in_q(&self, from: usize) {
         let dt = self.dt();
+        let balls = motiongen_kinematics::pointing::PointingModel::<36>::ball_joints(
+            self.cfg.hexapod().expect("hexapod"),
+        );
+        let (wl, al) = motiongen_kinematics::pointing::PointingModel::<36>::ball_limits(
+            self.cfg.hexapod().expect("hexapod"),
+        );
+        let tri = |v: &[f64; 36], b: usize| [v[b], v[b + 1], v[b + 2]];
         for w in self.log[from..].windows(2) {
+            // A ball joint (the spherical joints): its rotation turns by at most what its |ω|
+            // and |α| limits allow in a sample (its angles may re-label by π: no motion).
+            for &b in balls {
+                let turn = motiongen_kinematics::ball::turn(
+                    &motiongen_kinematics::ball::rotation(tri(&w[0].q, b)),
+                    &motiongen_kinematics::ball::rotation(tri(&w[1].q, b)),
+                );
+                let bound = (wl * dt + 0.5 * al * dt * dt) * (1.0 + 1e-6);
+                assert!(
+                    turn.norm() <= bound,
+                    "ball joint {b} turns {} (bound {bound})",
+                    turn.norm()
+                );
+            }
             for i in 0..36 {
+                if balls.iter().any(|&b| (b..b + 3).contains(&i)) {
+                    continue;
+                }
                 let d = if i % 6 == 2 {
                     w[1].q[i] - w[0].q[i]
                 } else {

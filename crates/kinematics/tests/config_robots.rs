@@ -785,3 +785,51 @@ fn bad_urdf_robot_files_name_the_field() {
     assert!(e.message.contains("load_robot"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn spherical_joints_are_ball_joints_unless_the_file_says_gimbal() {
+    use motiongen_kinematics::hexapod::SphericalJoint;
+    use motiongen_kinematics::pointing::PointingModel;
+    let of = |text: &str| match parse_robot(text, "t.toml").unwrap().model {
+        RobotModel::Hexapod(m) => m,
+        _ => panic!("not a hexapod"),
+    };
+    // Absent: ball joints, the spherical angles 6i+3..6i+5 checked on their rotation.
+    let m = of(HEX);
+    assert_eq!(m.limits.spherical_joint, SphericalJoint::Ball);
+    assert_eq!(
+        PointingModel::<36>::ball_joints(&m),
+        &[3, 9, 15, 21, 27, 33]
+    );
+    assert!(
+        PointingModel::<36>::in_ball_joint(&m, 17) && !PointingModel::<36>::in_ball_joint(&m, 14)
+    );
+    let (w, a) = PointingModel::<36>::ball_limits(&m);
+    let v = 45f64.to_radians();
+    assert!(
+        (w - 5f64.sqrt() * v).abs() < 1e-12
+            && (a - (5f64.sqrt() * 20.0 + 3.0 * v * v)).abs() < 1e-12
+    );
+    // "gimbal": per angle, no ball joints.
+    let (t, _) = edit(
+        HEX,
+        "stroke_min_m",
+        "stroke_min_m = 0.6\nspherical_joint = \"gimbal\"",
+    );
+    let g = of(&t);
+    assert_eq!(g.limits.spherical_joint, SphericalJoint::Gimbal);
+    assert!(PointingModel::<36>::ball_joints(&g).is_empty());
+    // Anything else is refused with its line and field.
+    let (t, l) = edit(
+        HEX,
+        "stroke_min_m",
+        "stroke_min_m = 0.6\nspherical_joint = \"pins\"",
+    );
+    check(
+        &refuse(&t),
+        Invalid,
+        l + 1,
+        "limits.spherical_joint",
+        "must be \"ball\" or \"gimbal\"",
+    );
+}

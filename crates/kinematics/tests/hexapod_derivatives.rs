@@ -341,3 +341,35 @@ fn jx_inverse_phi_z_derivative_matches_finite_differences() {
         }
     }
 }
+
+#[test]
+fn ball_joint_rates_match_the_rotation_the_ik_produces() {
+    // A spherical joint read as a ball joint: ω and α from the published angles' q̇, q̈
+    // (J̃x⁻¹ẋ, J̃x⁻¹ẍ + J̃̇x⁻¹ẋ) against central differences of its rotation B = R(q4, q5, q6)
+    // along x(t) — the turn B(t−h) → B(t+h) over 2h, and the change of that turn rate.
+    use motiongen_kinematics::ball;
+    let mut rng = Rng(11);
+    let m = HexapodModel::icinco2021();
+    let tri = |v: &Vector36, b: usize| [v[b], v[b + 1], v[b + 2]];
+    for _ in 0..30 {
+        let x0 = random_pose(&mut rng);
+        let xd = random_vec::<6>(&mut rng, 0.4);
+        let xdd = random_vec::<6>(&mut rng, 2.0);
+        let xt = |t: f64| x0 + xd * t + xdd * (0.5 * t * t);
+        let p = m.ik(&x0).unwrap();
+        let (qd, qdd0) = m.joint_rates(&p, &xd).unwrap();
+        let qdd = m.jtilde_inv(&p).unwrap() * xdd + qdd0;
+        let h = 1e-4;
+        let b_at = |t: f64, b: usize| ball::rotation(tri(&m.ik(&xt(t)).unwrap().q, b));
+        for b in [3, 9, 15, 21, 27, 33] {
+            let w = ball::omega(tri(&p.q, b), tri(&qd, b));
+            let w_fd = ball::turn(&b_at(-h, b), &b_at(h, b)) / (2.0 * h);
+            assert!((w - w_fd).norm() < 1e-6 * (1.0 + w.norm()), "{w} vs {w_fd}");
+            let a = ball::alpha(tri(&p.q, b), tri(&qd, b), tri(&qdd, b));
+            let w_ahead = ball::turn(&b_at(0.0, b), &b_at(2.0 * h, b)) / (2.0 * h);
+            let w_behind = ball::turn(&b_at(-2.0 * h, b), &b_at(0.0, b)) / (2.0 * h);
+            let a_fd = (w_ahead - w_behind) / (2.0 * h);
+            assert!((a - a_fd).norm() < 1e-3 * (1.0 + a.norm()), "{a} vs {a_fd}");
+        }
+    }
+}
