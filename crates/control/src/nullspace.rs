@@ -23,16 +23,18 @@
 //! ∂h/∂φz (y held) is computed one of two ways, [`ControllerParams::gradient`]
 //! (the step's phase `criterion_and_gradient`, exposed as
 //! [`NullspaceController::criterion_gradient_at`]):
-//! - [`GradientMethod::Quotient`] (the default, the authors'): the two-evaluation forward
+//! - [`GradientMethod::Quotient`] (the authors'): the two-evaluation forward
 //!   quotient (h(x + Δx) − h(x))/Δφz with Δx = Δφz·e6, Δφz = `gradient_step_rad`: a second
 //!   IK-light evaluation and SVD per step. Its truncation error is ½h''Δφz — up to 2.5·10⁻⁴ of
 //!   max(|h'|, h) on the milling path at cond < 10⁴ (near optima, where h' → 0, that is most of
 //!   h'), growing like Δφz/distance towards a singularity. Where h(x) or h(x + Δx) is infinite
 //!   (numerically exactly singular) it takes a central difference over ±10³Δφz, or ∓10⁶/w
 //!   (w = 10³Δφz) from the one finite side, or 0 if both are infinite.
-//! - [`GradientMethod::Analytic`]: from the one SVD of M = J_x⁻¹ (U and V accumulated):
-//!   ∂h/∂φz = (∂σ₁·σ₆ − σ₁·∂σ₆)/σ₆² with ∂σᵢ = uᵢᵀ(∂M/∂φz)vᵢ
-//!   ([`cond6_with_derivative`]), and ∂M/∂φz in closed form from the leg geometry
+//! - [`GradientMethod::Analytic`] (the default): from the one SVD of M = J_x⁻¹ (U and V: a one-sided
+//!   Jacobi warm-started from the previous step's V, [`WarmCond::cond_with_derivative`]; the
+//!   same rules as [`motiongen_kinematics::criteria::cond6_with_derivative`]):
+//!   ∂h/∂φz = (∂σ₁·σ₆ − σ₁·∂σ₆)/σ₆² with ∂σᵢ = uᵢᵀ(∂M/∂φz)vᵢ, and ∂M/∂φz in closed form from
+//!   the leg geometry
 //!   ([`HexapodModel::jx_inv_dphiz`]: ∂R/∂φz = [R e_z]×R, so ṗᵢ = R e_z × R bᵢ,
 //!   u̇ᵢ = (I − uᵢuᵢᵀ)ṗᵢ/|lᵢ|, row i = (u̇ᵢᵀ, (ṗᵢ × uᵢ + R bᵢ × u̇ᵢ)ᵀT(φ)); T(φ) of the Cardan
 //!   rates does not depend on φz). It agrees with a central difference of h to ≤ 10⁻⁶ (relative
@@ -49,13 +51,12 @@
 //!   differently in the last bits).
 //!
 //! The two trajectories agree to the printed figures of the paper tests (sweeps, Sec. 6.1
-//! cases, the Table 3 milling runs: same max cond per window, durations and final φz), but
-//! the analytic setting is not the default: on the un-scaled milling path with set3 it ends one
-//! velocity-limit recovery one sample later, so that one sample (q̇ 0.38 % over a passive joint's
-//! limit, inherited from the infeasible samples before it) is not flagged
-//! [`flags::TASK_INFEASIBLE`] and `milling_reference_and_settings` fails its exact count. The
-//! quotient with Δφz = 10⁻⁷, 5·10⁻⁷ or 2·10⁻⁶ moves the same count too (329, 329, 331 instead of
-//! 328 violations), all flagged.
+//! cases, the Table 3 milling runs: same max cond per window, durations and final φz), and the
+//! analytic setting is the default. (On the un-scaled milling path with set3 it ends one
+//! velocity-limit recovery one sample later than the quotient; that sample's q̇ is 0.38 % over a
+//! passive joint's limit, inherited from the infeasible samples before it, and is flagged
+//! [`flags::TASK_INFEASIBLE`] like them: a q̇ already beyond its limit makes a sample infeasible
+//! whatever its φ̈z.)
 //!
 //! The joint-space gradient is
 //! `gradient_scale`·(∂h/∂φz)·J̃₆/‖J̃₆‖²: with [`GradientScale::Authors`] the factor is n_q (36),
@@ -106,7 +107,7 @@
 
 use crate::interval::Interval;
 use motiongen_kinematics::ball;
-use motiongen_kinematics::criteria::{cond6, cond6_with_derivative, limit_potential};
+use motiongen_kinematics::criteria::{cond6, limit_potential, WarmCond};
 use motiongen_kinematics::hexapod::{HexapodModel, NQ as HEX_NQ};
 use motiongen_kinematics::pointing::{JointLimitArrays, PointingModel};
 use motiongen_kinematics::KinError;
@@ -200,10 +201,10 @@ pub enum GradientScale {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GradientMethod {
     /// The authors' two-evaluation forward quotient (h(x + Δx) − h(x))/Δφz (eq. 28): a second
-    /// IK-light evaluation and SVD per step; O(Δφz) bias. The default.
+    /// IK-light evaluation and SVD per step; O(Δφz) bias.
     Quotient,
     /// (∂σ₁σ₆ − σ₁∂σ₆)/σ₆² with ∂σᵢ = uᵢᵀ(∂J_x⁻¹/∂φz)vᵢ from the one SVD of J_x⁻¹ and the
-    /// closed-form ∂J_x⁻¹/∂φz; the quotient where the derivative is not defined.
+    /// closed-form ∂J_x⁻¹/∂φz; the quotient where the derivative is not defined. The default.
     Analytic,
 }
 
@@ -275,7 +276,7 @@ impl Default for ControllerParams {
             k_p_lim: 0.0,
             k_d_lim: 0.0,
             gradient_step_rad: 1e-6,
-            gradient: GradientMethod::Quotient,
+            gradient: GradientMethod::Analytic,
             gradient_scale: GradientScale::Authors,
             space: NullspaceSpace::FullJoint,
             d_term_start: DTermStart::Current,
@@ -382,7 +383,8 @@ pub mod flags {
     pub const VEL_LIMIT: u32 = 2;
     /// The position limits (with braking distance) cut the nullspace acceleration.
     pub const POS_LIMIT: u32 = 4;
-    /// The task alone needs more than the limits allow (best effort applied).
+    /// The task alone needs more than the limits allow (best effort applied), or the sample's
+    /// q̇ is already beyond a velocity limit (what an earlier infeasible sample left).
     pub const TASK_INFEASIBLE: u32 = 8;
     /// The nullspace motion was computed in actuator space this step.
     pub const ACTUATOR_SPACE: u32 = 16;
@@ -487,8 +489,12 @@ pub struct PointingController<K: PointingModel<N>, const N: usize> {
     /// The last command (what the robot was told), for stops and holds.
     last: JointCommandOf<N>,
     /// The joints the IK starts from (an iterative IK stays on their branch): the last
-    /// command's, or the configured start. Not changed by [`Self::reset`].
+    /// command's continued over one sample, or the configured start. Not changed by
+    /// [`Self::reset`].
     seed_q: SVector<f64, N>,
+    /// Right singular vectors of the last step's J_x⁻¹: the warm start of the analytic
+    /// gradient's Jacobi SVD (changes its cost, not its result beyond rounding).
+    warm_svd: WarmCond,
     has_last: bool,
     steps: u64,
     /// Fraction of the q̈ limits φ̈z is planned within when below `params.limit_margin`
@@ -522,7 +528,6 @@ struct TaskEval<P, const N: usize> {
     qd: SVector<f64, N>,
     /// q̈ with φ̈z = 0.
     a0: SVector<f64, N>,
-    jt: SMatrix<f64, N, 6>,
 }
 
 impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
@@ -544,6 +549,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             nvd_valid: params.d_term_start == DTermStart::Zero,
             last: JointCommandOf::default(),
             seed_q: SVector::zeros(),
+            warm_svd: WarmCond::new(),
             has_last: false,
             steps: 0,
             acc_margin: 1.0,
@@ -559,7 +565,8 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     }
 
     /// Set the joints the IK starts from (an arm's start configuration: its IK stays on this
-    /// branch). Every step sets it to its command's joints.
+    /// branch). Every step sets it to its command's joints continued over one sample
+    /// (q + q̇·dt + ½q̈·dt²).
     pub fn set_seed(&mut self, q: &SVector<f64, N>) {
         self.seed_q = *q;
     }
@@ -625,6 +632,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         self.nvd_prev = SVector::zeros();
         self.nvd_valid = self.params.d_term_start == DTermStart::Zero;
         self.has_last = false;
+        self.warm_svd = WarmCond::new();
     }
 
     fn eval_task(
@@ -636,20 +644,16 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         let x = Vector6::new(sp.y[0], sp.y[1], sp.y[2], sp.y[3], sp.y[4], phi_z);
         let pose = self.model.ik_near(&x, &self.seed_q)?;
         let xd = Vector6::new(sp.yd[0], sp.yd[1], sp.yd[2], sp.yd[3], sp.yd[4], phi_zd);
-        let rates = self.model.joint_rates(&pose, &xd)?;
-        let (jt, qd, qdd0) = (rates.jtilde_inv, rates.qd, rates.qdd_vp);
         let xdd_task = Vector6::new(sp.ydd[0], sp.ydd[1], sp.ydd[2], sp.ydd[3], sp.ydd[4], 0.0);
-        let a0 = jt * xdd_task + qdd0;
-        let j6: SVector<f64, N> = jt.column(5).into_owned();
-        let nn = j6.norm_squared();
+        let m = self.model.task_motion(&pose, &xd, &xdd_task)?;
+        let nn = m.j6.norm_squared();
         Ok(TaskEval {
             pose,
-            j6,
+            j6: m.j6,
             nn,
             xd,
-            qd,
-            a0,
-            jt,
+            qd: m.qd,
+            a0: m.qdd,
         })
     }
 
@@ -668,14 +672,21 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     /// Phase "gradient": h = cond(J_x⁻¹) at `pose` and ∂h/∂φz by `params.gradient` (see the
     /// module docs): analytic from the one SVD where the derivative is defined and
     /// h < [`ANALYTIC_COND_MAX`], else the quotient with its fallbacks.
-    fn criterion_and_gradient(&self, pose: &K::Pose) -> (f64, f64) {
+    ///
+    /// The analytic SVD is a one-sided Jacobi warm-started from the previous step's right
+    /// singular vectors (`wc`, [`WarmCond`]): consecutive samples' J_x⁻¹ are close, so one or
+    /// two sweeps give U, Σ and V.
+    fn criterion_and_gradient(&self, pose: &K::Pose, wc: &mut WarmCond) -> (f64, f64) {
         let jinv = self.model.criterion_matrix(pose);
         let h0 = match self.params.gradient {
             GradientMethod::Analytic => {
                 let djinv = self.model.criterion_matrix_dphiz(pose);
-                match cond6_with_derivative(&jinv, &djinv) {
+                match wc.cond_with_derivative(&jinv, &djinv) {
                     (h0, Some(dh)) if h0 < ANALYTIC_COND_MAX => return (h0, dh),
-                    (h0, _) => h0,
+                    // Where the derivative is not defined: the quotient exactly as the
+                    // authors' setting takes it, from the same h (near σ₆ = 0 the Jacobi and
+                    // the bidiagonal SVD differ in what they call singular: 1.8e18 vs ∞).
+                    _ => cond6(&jinv),
                 }
             }
             GradientMethod::Quotient => cond6(&jinv),
@@ -710,10 +721,13 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     }
 
     /// h and ∂h/∂φz at the platform pose `x` exactly as [`Self::step`] computes them with the
-    /// configured [`GradientMethod`] (cold path: for tests, sweeps and diagnostics).
+    /// configured [`GradientMethod`] (cold path: for tests, sweeps and diagnostics; the
+    /// analytic SVD cold-started, as the first step after [`Self::reset`] takes it, so the two
+    /// agree to the bit).
     pub fn criterion_gradient_at(&self, x: &Vector6<f64>) -> Result<(f64, f64), StepError> {
         let pose = self.model.ik_near(x, &self.seed_q)?;
-        Ok(self.criterion_and_gradient(&pose))
+        let mut wc = WarmCond::new();
+        Ok(self.criterion_and_gradient(&pose, &mut wc))
     }
 
     /// One sample: setpoint in, command out. On error nothing is written and the state is kept.
@@ -747,7 +761,8 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
                 return Err(StepError::OutsideWorkspace);
             }
         }
-        let (h0, dh) = self.criterion_and_gradient(&te.pose);
+        let mut warm_svd = self.warm_svd;
+        let (h0, dh) = self.criterion_and_gradient(&te.pose, &mut warm_svd);
         let (h_lim, g_lim) = self.limit_potential(&q);
         let mut flags_out = 0u32;
         if h0 > 1e4 {
@@ -812,6 +827,9 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             let d = te.j6[i];
             let amax = m_acc * self.limits.qdd_max[i];
             task_ok &= acc.constrain(te.a0[i], d, -amax, amax);
+            // A q̇ already beyond its limit (the previous sample's φ̈z could not keep it) is
+            // beyond it whatever this sample's φ̈z: this sample is infeasible too.
+            task_ok &= te.qd[i].abs() <= self.limits.qd_max[i];
             let vmax = m * self.limits.qd_max[i];
             task_ok &= vel.constrain(te.qd[i] + te.a0[i] * dt, d * dt, -vmax, vmax);
         }
@@ -831,6 +849,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
                     + w4.cross(&z[1]) * qd[b + 1]
                     + w5.cross(&z[2]) * qd[b + 2];
                 let a_dir = z[0] * j6[b] + z[1] * j6[b + 1] + z[2] * j6[b + 2];
+                task_ok &= w.norm() <= wl;
                 task_ok &= acc.constrain_norm(&a_off, &a_dir, m_acc * al);
                 task_ok &= vel.constrain_norm(&(w + a_off * dt), &(a_dir * dt), m * wl);
             }
@@ -944,7 +963,6 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         out.x = *K::pose_x(&te.pose);
         out.xd = te.xd;
         out.xdd = Vector6::new(sp.ydd[0], sp.ydd[1], sp.ydd[2], sp.ydd[3], sp.ydd[4], alpha);
-        let _ = &te.jt;
         let status = StepStatus {
             h: h0,
             h_lim,
@@ -959,7 +977,10 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         self.phi_z_rad += self.phi_z_rate_rad_s * dt + 0.5 * alpha * dt * dt;
         self.phi_z_rate_rad_s += alpha * dt;
         self.last = *out;
-        self.seed_q = out.q;
+        // The next sample's joints to O(dt³): an iterative IK (the arm's Newton) converges from
+        // there in one iteration; the hexapod's closed form does not use a seed.
+        self.seed_q = out.q + out.qd * dt + out.qdd * (0.5 * dt * dt);
+        self.warm_svd = warm_svd;
         self.has_last = true;
         self.steps += 1;
         Ok(status)
@@ -1011,7 +1032,11 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         // The platform acceleration this implies: ẍ = J_x·(θ̈ − J̇_x⁻¹ẋ); its φz component.
         let alpha_task = (jx * (theta_dd_t - qdd0_theta))[5];
         // q̇ = J̃x⁻¹·J_x·θ̇ (eq. 24).
-        let map: SMatrix<f64, N, 6> = te.jt * jx;
+        // J̃x⁻¹ (the full-joint-space step does not form it).
+        let Ok(jt) = self.model.jtilde_inv_of(&te.pose) else {
+            return (0.0, 0.0, SVector::zeros());
+        };
+        let map: SMatrix<f64, N, 6> = jt * jx;
         let kprime = two_norm_nx6(&map).unwrap_or_else(|| map.norm()).max(1e-300);
         let grad_theta: Vector6<f64> = jx.row(5).transpose() * dh;
         let thetad = Vector6::from_fn(|i, _| te.qd[K::ACTUATED[i]]);

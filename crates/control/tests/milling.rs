@@ -166,8 +166,9 @@ fn analytic_gradient_matches_quotient_and_central_difference_on_the_milling_path
         }
         n += 1;
         let (hq, gq) = cq.criterion_gradient_at(&x).unwrap();
-        // The same h up to rounding (the SVD with U and V rounds differently in the last bits).
-        assert!((ha - hq).abs() <= 1e-13 * ha, "{ha} {hq}");
+        // The same h up to rounding: σ₆ from a one-sided Jacobi vs the bidiagonal SVD, each
+        // with a relative error of a few ε·σ₁/σ₆ = ε·h, so h agrees to a few ε·h².
+        assert!((ha - hq).abs() <= 4.0 * f64::EPSILON * ha * ha, "{ha} {hq}");
         // Central difference of h with δ = 1e-6 rad: truncation O(δ²·h'''), rounding
         // ≈ ε·h²/δ, both far below 1e-6 relative here. The scale is max(|∂h/∂φz|, h·1/rad)
         // so that a stationary point (h' = 0) does not turn rounding into a relative error.

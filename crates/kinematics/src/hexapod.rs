@@ -708,6 +708,65 @@ impl HexapodModel {
         Ok((qd, qdd, qdd_vp))
     }
 
+    /// What the full-joint-space controller step needs of J̃x⁻¹ without forming it: returns
+    /// (q̇ = J̃x⁻¹ẋ, q̈ = J̃x⁻¹ẍ + J̃̇x⁻¹ẋ, ∂q/∂φz = the 6th column of J̃x⁻¹). One LU
+    /// factorisation per leg and three right-hand sides (the twist; then the twist acceleration
+    /// minus J̇_leg·q̇_leg, and the φz column, solved together) instead of [`Self::rates`'] eight.
+    /// Equal to `rates` (q̈ = J̃x⁻¹·ẍ + J̃̇x⁻¹·ẋ) up to rounding (tested).
+    pub fn task_motion(
+        &self,
+        pose: &HexapodPose,
+        xd: &Vector6<f64>,
+        xdd: &Vector6<f64>,
+    ) -> Result<(Vector36, Vector36, Vector36), KinError> {
+        let phi = Vector3::new(pose.x[3], pose.x[4], pose.x[5]);
+        let phid = Vector3::new(xd[3], xd[4], xd[5]);
+        let rd = Vector3::new(xd[0], xd[1], xd[2]);
+        let omega = pose.t_rate * phid;
+        let tdot_phid = cardan_rate_matrix_dot(&phi, &phid) * phid;
+        let rdd = Vector3::new(xdd[0], xdd[1], xdd[2]);
+        // Angular acceleration of the platform: T·φ̈ + Ṫ·φ̇.
+        let w_dd = pose.t_rate * Vector3::new(xdd[3], xdd[4], xdd[5]) + tdot_phid;
+        let tz = pose.t_rate.column(2).into_owned();
+        let mut qd = Vector36::zeros();
+        let mut qdd = Vector36::zeros();
+        let mut j6 = Vector36::zeros();
+        for leg in 0..N_LEGS {
+            let rb = pose.rb_m[leg];
+            let lu = pose.leg_jac[leg].lu();
+            let v = rd + omega.cross(&rb);
+            let mut tw = Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z);
+            if !lu.solve_mut(&mut tw) {
+                return Err(KinError::LegSingular);
+            }
+            let qdl = [tw[0], tw[1], tw[2], tw[3], tw[4], tw[5]];
+            let fr = LegFrames {
+                z: pose.leg_axes[leg],
+                l: pose.u[leg] * pose.q[6 * leg + ACTUATED_IN_LEG],
+                r_end: Matrix3::identity(),
+            };
+            let jdqd = Self::leg_jdot_qdot(&fr, &qdl);
+            // Coupling-point acceleration: r̈ + ω̇×Rb + ω×(ω×Rb).
+            let a = rdd + w_dd.cross(&rb) + omega.cross(&omega.cross(&rb));
+            let mut rhs = SMatrix::<f64, 6, 2>::zeros();
+            rhs.set_column(
+                0,
+                &(Vector6::new(a.x, a.y, a.z, w_dd.x, w_dd.y, w_dd.z) - jdqd),
+            );
+            let vz = tz.cross(&rb);
+            rhs.set_column(1, &Vector6::new(vz.x, vz.y, vz.z, tz.x, tz.y, tz.z));
+            if !lu.solve_mut(&mut rhs) {
+                return Err(KinError::LegSingular);
+            }
+            for j in 0..6 {
+                qd[6 * leg + j] = tw[j];
+                qdd[6 * leg + j] = rhs[(j, 0)];
+                j6[6 * leg + j] = rhs[(j, 1)];
+            }
+        }
+        Ok((qd, qdd, j6))
+    }
+
     /// Criterion h = cond(J_x⁻¹) (2-norm, Cardan rates). Infinite where J_x⁻¹ is singular.
     pub fn cond(&self, pose: &HexapodPose) -> f64 {
         crate::criteria::cond6(&self.jx_inv(pose))

@@ -29,6 +29,18 @@ pub struct JointRates<const N: usize> {
     pub qdd_vp: SVector<f64, N>,
 }
 
+/// q̇ = J̃x⁻¹·ẋ, q̈ = J̃x⁻¹·ẍ + J̃̇x⁻¹·ẋ and ∂q/∂φz (the 6th column of J̃x⁻¹, the task nullspace's
+/// direction in joint space) at one state: what the controller's step needs of J̃x⁻¹.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TaskMotion<const N: usize> {
+    /// q̇ = J̃x⁻¹·ẋ.
+    pub qd: SVector<f64, N>,
+    /// q̈ = J̃x⁻¹·ẍ + J̃̇x⁻¹·ẋ.
+    pub qdd: SVector<f64, N>,
+    /// ∂q/∂φz.
+    pub j6: SVector<f64, N>,
+}
+
 /// A robot in a pointing task as the x-space controller and the motion layer see it (see the
 /// module docs). `N`: joint coordinates (all joints, passive ones included).
 pub trait PointingModel<const N: usize>: Copy + core::fmt::Debug + Send + Sync + 'static {
@@ -48,6 +60,21 @@ pub trait PointingModel<const N: usize>: Copy + core::fmt::Debug + Send + Sync +
     fn pose_x(pose: &Self::Pose) -> &Vector6<f64>;
     /// J̃x⁻¹, q̇ and the velocity-product term for the platform/tool rate `xd`.
     fn joint_rates(&self, pose: &Self::Pose, xd: &Vector6<f64>) -> Result<JointRates<N>, KinError>;
+    /// [`TaskMotion`] for (ẋ, ẍ) (equal to [`Self::joint_rates`]' q̇, J̃x⁻¹ẍ + J̃̇x⁻¹ẋ and column 6
+    /// of J̃x⁻¹ up to rounding; a model may compute it without forming J̃x⁻¹).
+    fn task_motion(
+        &self,
+        pose: &Self::Pose,
+        xd: &Vector6<f64>,
+        xdd: &Vector6<f64>,
+    ) -> Result<TaskMotion<N>, KinError> {
+        let r = self.joint_rates(pose, xd)?;
+        Ok(TaskMotion {
+            qd: r.qd,
+            qdd: r.jtilde_inv * xdd + r.qdd_vp,
+            j6: r.jtilde_inv.column(5).into_owned(),
+        })
+    }
     /// J̃x⁻¹ alone.
     fn jtilde_inv_of(&self, pose: &Self::Pose) -> Result<SMatrix<f64, N, 6>, KinError>;
     /// q̇ = J̃x⁻¹·ẋ alone (equal to `jtilde_inv_of(pose)? * xd` up to rounding; a model may
@@ -174,6 +201,15 @@ impl PointingModel<HEX_NQ> for HexapodModel {
         xd: &Vector6<f64>,
     ) -> Result<JointRates<HEX_NQ>, KinError> {
         self.rates(pose, xd)
+    }
+    fn task_motion(
+        &self,
+        pose: &HexapodPose,
+        xd: &Vector6<f64>,
+        xdd: &Vector6<f64>,
+    ) -> Result<TaskMotion<HEX_NQ>, KinError> {
+        let (qd, qdd, j6) = HexapodModel::task_motion(self, pose, xd, xdd)?;
+        Ok(TaskMotion { qd, qdd, j6 })
     }
     fn jtilde_inv_of(&self, pose: &HexapodPose) -> Result<SMatrix<f64, HEX_NQ, 6>, KinError> {
         self.jtilde_inv(pose)
@@ -312,6 +348,9 @@ pub struct ArmPose {
     pub q: Vector6<f64>,
     /// Analytic Jacobian J_x(q) (Cardan rates).
     pub jx: Matrix6<f64>,
+    /// Joint axes and tool frame at q (what J_x and its derivatives are computed from: the
+    /// rates and the criterion derivative reuse them instead of running the chain again).
+    pub frames: crate::serial::JointFrames,
 }
 
 impl SerialModel {
@@ -332,28 +371,36 @@ impl SerialModel {
         }
         let mut q = *seed;
         // At most `max_iter` Newton steps; the residual after the last one is checked below.
+        // One pass along the chain per iterate: Φ, Φ_q and, at the last, J_x from its frames.
+        let mut f = self.joint_frames(&q);
         for _ in 0..max_iter {
-            let r = self.phi(&q, x);
+            let r = SerialModel::phi_of(&f, x);
             if !r.iter().all(|v| v.is_finite()) {
                 return Err(KinError::NonFinite);
             }
             if r.amax() <= ARM_IK_TOL {
                 break;
             }
-            let jq = self.phi_q(&q, x).map_err(|_| KinError::GimbalLock)?;
+            let jq = SerialModel::phi_q_of(&f, x).map_err(|_| KinError::GimbalLock)?;
             let dq = jq.lu().solve(&r).ok_or(KinError::Singular)?;
             let scale = (ARM_IK_MAX_STEP_RAD / dq.amax()).min(1.0);
             q -= dq * scale;
+            f = self.joint_frames(&q);
         }
-        let r = self.phi(&q, x);
+        let r = SerialModel::phi_of(&f, x);
         if !r.iter().all(|v| v.is_finite()) {
             return Err(KinError::NonFinite);
         }
         if r.amax() > ARM_IK_ACCEPT {
             return Err(KinError::NoConvergence);
         }
-        let jx = self.jacobian_x(&q).map_err(|_| KinError::GimbalLock)?;
-        Ok(ArmPose { x: *x, q, jx })
+        let jx = SerialModel::jacobian_x_of(&f).map_err(|_| KinError::GimbalLock)?;
+        Ok(ArmPose {
+            x: *x,
+            q,
+            jx,
+            frames: f,
+        })
     }
 }
 
@@ -376,14 +423,36 @@ impl PointingModel<N_JOINTS> for SerialModel {
         let lu = pose.jx.lu();
         let jtilde_inv = lu.try_inverse().ok_or(KinError::Singular)?;
         let qd = jtilde_inv * xd;
-        let jdqd = self
-            .jdot_x_qdot(&pose.q, &qd)
-            .map_err(|_| KinError::GimbalLock)?;
+        let jdqd =
+            SerialModel::jdot_x_qdot_of(&pose.frames, &qd).map_err(|_| KinError::GimbalLock)?;
         let qdd_vp = -(jtilde_inv * jdqd);
         Ok(JointRates {
             jtilde_inv,
             qd,
             qdd_vp,
+        })
+    }
+    fn task_motion(
+        &self,
+        pose: &ArmPose,
+        xd: &Vector6<f64>,
+        xdd: &Vector6<f64>,
+    ) -> Result<TaskMotion<6>, KinError> {
+        // One LU of J_x: q̇ = J_x⁻¹ẋ, then [q̈ ∂q/∂φz] = J_x⁻¹[ẍ − J̇_x q̇, e6].
+        let lu = pose.jx.lu();
+        let qd = lu.solve(xd).ok_or(KinError::Singular)?;
+        let jdqd =
+            SerialModel::jdot_x_qdot_of(&pose.frames, &qd).map_err(|_| KinError::GimbalLock)?;
+        let mut rhs = nalgebra::Matrix6x2::zeros();
+        rhs.set_column(0, &(xdd - jdqd));
+        rhs[(5, 1)] = 1.0;
+        if !lu.solve_mut(&mut rhs) {
+            return Err(KinError::Singular);
+        }
+        Ok(TaskMotion {
+            qd,
+            qdd: rhs.column(0).into_owned(),
+            j6: rhs.column(1).into_owned(),
         })
     }
     fn jtilde_inv_of(&self, pose: &ArmPose) -> Result<Matrix6<f64>, KinError> {
@@ -407,7 +476,7 @@ impl PointingModel<N_JOINTS> for SerialModel {
         else {
             return Matrix6::from_element(f64::NAN);
         };
-        match self.jacobian_x_and_dot(&pose.q, &j6) {
+        match SerialModel::jacobian_x_and_dot_of(&pose.frames, &j6) {
             Ok((_, jd)) => jd,
             Err(_) => Matrix6::from_element(f64::NAN),
         }

@@ -446,9 +446,13 @@ impl SerialModel {
 
     /// Analytic Jacobian for x = (r, Cardan X-Y-Z angles): J_x = blockdiag(I, T(φ)⁻¹)·J_geo.
     pub fn jacobian_x(&self, q: &Vector6<f64>) -> Result<Matrix6<f64>, SerialError> {
-        let f = self.joint_frames(q);
+        Self::jacobian_x_of(&self.joint_frames(q))
+    }
+
+    /// [`jacobian_x`](Self::jacobian_x) from precomputed frames.
+    pub fn jacobian_x_of(f: &JointFrames) -> Result<Matrix6<f64>, SerialError> {
         let t_inv = cardan_rate_matrix_inv(&matrix_to_cardan_xyz(&f.rot_tool))?;
-        let mut j = Self::jacobian_geo_of(&f);
+        let mut j = Self::jacobian_geo_of(f);
         let jw = t_inv * j.fixed_view::<3, 6>(3, 0);
         j.fixed_view_mut::<3, 6>(3, 0).copy_from(&jw);
         Ok(j)
@@ -464,13 +468,20 @@ impl SerialModel {
         q: &Vector6<f64>,
         qd: &Vector6<f64>,
     ) -> Result<(Matrix6<f64>, Matrix6<f64>), SerialError> {
-        let f = self.joint_frames(q);
+        Self::jacobian_x_and_dot_of(&self.joint_frames(q), qd)
+    }
+
+    /// [`jacobian_x_and_dot`](Self::jacobian_x_and_dot) from precomputed frames.
+    pub fn jacobian_x_and_dot_of(
+        f: &JointFrames,
+        qd: &Vector6<f64>,
+    ) -> Result<(Matrix6<f64>, Matrix6<f64>), SerialError> {
         let phi = matrix_to_cardan_xyz(&f.rot_tool);
         let t_inv = cardan_rate_matrix_inv(&phi)?;
-        let mut j = Self::jacobian_geo_of(&f);
+        let mut j = Self::jacobian_geo_of(f);
         let jw = t_inv * j.fixed_view::<3, 6>(3, 0);
         j.fixed_view_mut::<3, 6>(3, 0).copy_from(&jw);
-        let mut jd = Self::jacobian_geo_dot_of(&f, qd);
+        let mut jd = Self::jacobian_geo_dot_of(f, qd);
         let phid = jw * qd;
         let td = cardan_rate_matrix_dot(&phi, &phid);
         let jwd = t_inv * (jd.fixed_view::<3, 6>(3, 0) - td * jw);
@@ -485,11 +496,15 @@ impl SerialModel {
         q: &Vector6<f64>,
         qd: &Vector6<f64>,
     ) -> Result<Vector6<f64>, SerialError> {
-        let f = self.joint_frames(q);
+        Self::jdot_x_qdot_of(&self.joint_frames(q), qd)
+    }
+
+    /// [`jdot_x_qdot`](Self::jdot_x_qdot) from precomputed frames.
+    pub fn jdot_x_qdot_of(f: &JointFrames, qd: &Vector6<f64>) -> Result<Vector6<f64>, SerialError> {
         let phi = matrix_to_cardan_xyz(&f.rot_tool);
         let t_inv = cardan_rate_matrix_inv(&phi)?;
-        let j = Self::jacobian_geo_of(&f);
-        let a = Self::jacobian_geo_dot_of(&f, qd) * qd;
+        let j = Self::jacobian_geo_of(f);
+        let a = Self::jacobian_geo_dot_of(f, qd) * qd;
         let w = j.fixed_view::<3, 6>(3, 0) * qd;
         let phid = t_inv * w;
         let wd = a.fixed_rows::<3>(3).into_owned();
@@ -500,7 +515,12 @@ impl SerialModel {
     /// Full residual Φ(q, x) (paper eq. 2): (r_E(q) − r_x, θz, θy, θx) with θ the Z-Y-X angles
     /// of R(x)ᵀ·R_E(q), R(x) = Rx(φx)·Ry(φy)·Rz(φz).
     pub fn phi(&self, q: &Vector6<f64>, x: &Vector6<f64>) -> Vector6<f64> {
-        let (r_e, p_e) = self.fk_rot_pos(q);
+        Self::phi_of(&self.joint_frames(q), x)
+    }
+
+    /// [`phi`](Self::phi) from precomputed frames.
+    pub fn phi_of(f: &JointFrames, x: &Vector6<f64>) -> Vector6<f64> {
+        let (r_e, p_e) = (f.rot_tool, f.pos_tool_m);
         let phi_d = Vector3::new(x[3], x[4], x[5]);
         let th = matrix_to_zyx(&(cardan_xyz_to_matrix(&phi_d).transpose() * r_e));
         Vector6::new(p_e.x - x[0], p_e.y - x[1], p_e.z - x[2], th.x, th.y, th.z)
@@ -516,9 +536,13 @@ impl SerialModel {
 
     /// ∂Φ/∂q (6 × 6).
     pub fn phi_q(&self, q: &Vector6<f64>, x: &Vector6<f64>) -> Result<Matrix6<f64>, SerialError> {
-        let f = self.joint_frames(q);
+        Self::phi_q_of(&self.joint_frames(q), x)
+    }
+
+    /// [`phi_q`](Self::phi_q) from precomputed frames.
+    pub fn phi_q_of(f: &JointFrames, x: &Vector6<f64>) -> Result<Matrix6<f64>, SerialError> {
         let rr = RotResidual::new(&f.rot_tool, &Vector3::new(x[3], x[4], x[5]))?;
-        let mut out = Self::jacobian_geo_of(&f);
+        let mut out = Self::jacobian_geo_of(f);
         let rot = rr.d_q(&out.fixed_view::<3, 6>(3, 0).into_owned());
         out.fixed_view_mut::<3, 6>(3, 0).copy_from(&rot);
         Ok(out)

@@ -298,6 +298,11 @@ fn one_pass_rates_equal_the_separate_functions() {
         assert!((qd3 - r.qd).amax() < 1e-12);
         assert!((vp3 - r.qdd_vp).amax() < 1e-10);
         assert!((qdd3 - (r.jtilde_inv * xdd + r.qdd_vp)).amax() < 1e-10);
+        // The controller step's form: q̇, q̈ and the φz column of J̃x⁻¹, three right-hand sides.
+        let (qd4, qdd4, j6) = m.task_motion(&p, &xd, &xdd).unwrap();
+        assert!((qd4 - r.qd).amax() < 1e-12);
+        assert!((qdd4 - (r.jtilde_inv * xdd + r.qdd_vp)).amax() < 1e-10);
+        assert!((j6 - r.jtilde_inv.column(5)).amax() < 1e-12);
         // The gate's look-ahead form: q̇ alone, one right-hand side per leg.
         assert!((m.joint_velocity(&p, &xd).unwrap() - r.qd).amax() < 1e-12);
     }

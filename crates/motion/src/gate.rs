@@ -248,10 +248,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
 
     /// Whether the stopping point of a task moving at ẏ from y (each axis braking at
     /// [`STOPPING_POINT_DECEL`]·`task_a_max`) is inside the joint position limits, on the same IK
-    /// branch, at the φz the stop leaves: φz + ½·φ̇z·T, the nullspace motion braked to rest
-    /// uniformly over the task's stopping time T (a stop brakes both; at the current φz the
-    /// check missed a stroke limit that φz's own motion reached during the stop — the type-II
-    /// block 106 of the 10⁷ fuzz, docs/faults.md).
+    /// branch, at the current φz. (Taking φz where the stop would leave it instead,
+    /// φz + ½·φ̇z·T over the task's stopping time T, cleared the 10⁷ fuzz's block 106, but blocks 338 (a
+    /// blend) and 496 (a stream start) then moved next to a stroke limit and had no admissible
+    /// brake rung: 3 breaches instead of 1, docs/faults.md; reverted.)
     pub(crate) fn stopping_point_inside(&self, y: &Vector5<f64>, yd: &Vector5<f64>) -> bool {
         if yd.iter().all(|v| *v == 0.0) {
             return true;
@@ -260,11 +260,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let yb = Vector5::from_fn(|i, _| {
             y[i] + yd[i] * yd[i].abs() / (2.0 * STOPPING_POINT_DECEL * a[i])
         });
-        let t_stop = (0..5)
-            .map(|i| yd[i].abs() / (STOPPING_POINT_DECEL * a[i]))
-            .fold(0.0, f64::max);
-        let phi_z = self.ctrl.phi_z_rad() + 0.5 * self.ctrl.phi_z_rate_rad_s() * t_stop;
-        let x = Vector6::new(yb[0], yb[1], yb[2], yb[3], yb[4], phi_z);
+        let x = Vector6::new(yb[0], yb[1], yb[2], yb[3], yb[4], self.ctrl.phi_z_rad());
         match self.model.ik_near(&x, &self.out.q) {
             // Inside the limits, and on the same IK branch (no passive joint flips by ~π on
             // the way: the spherical joints' own singularity; `PointingModel::same_branch`).
