@@ -676,11 +676,19 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     /// The analytic SVD is a one-sided Jacobi warm-started from the previous step's right
     /// singular vectors (`wc`, [`WarmCond`]): consecutive samples' J_x⁻¹ are close, so one or
     /// two sweeps give U, Σ and V.
-    fn criterion_and_gradient(&self, pose: &K::Pose, wc: &mut WarmCond) -> (f64, f64) {
+    fn criterion_and_gradient(
+        &self,
+        pose: &K::Pose,
+        j6: Option<&SVector<f64, N>>,
+        wc: &mut WarmCond,
+    ) -> (f64, f64) {
         let jinv = self.model.criterion_matrix(pose);
         let h0 = match self.params.gradient {
             GradientMethod::Analytic => {
-                let djinv = self.model.criterion_matrix_dphiz(pose);
+                let djinv = match j6 {
+                    Some(j6) => self.model.criterion_matrix_dphiz_given(pose, j6),
+                    None => self.model.criterion_matrix_dphiz(pose),
+                };
                 match wc.cond_with_derivative(&jinv, &djinv) {
                     (h0, Some(dh)) if h0 < ANALYTIC_COND_MAX => return (h0, dh),
                     // Where the derivative is not defined: the quotient exactly as the
@@ -727,7 +735,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     pub fn criterion_gradient_at(&self, x: &Vector6<f64>) -> Result<(f64, f64), StepError> {
         let pose = self.model.ik_near(x, &self.seed_q)?;
         let mut wc = WarmCond::new();
-        Ok(self.criterion_and_gradient(&pose, &mut wc))
+        Ok(self.criterion_and_gradient(&pose, None, &mut wc))
     }
 
     /// One sample: setpoint in, command out. On error nothing is written and the state is kept.
@@ -762,7 +770,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             }
         }
         let mut warm_svd = self.warm_svd;
-        let (h0, dh) = self.criterion_and_gradient(&te.pose, &mut warm_svd);
+        let (h0, dh) = self.criterion_and_gradient(&te.pose, Some(&te.j6), &mut warm_svd);
         let (h_lim, g_lim) = self.limit_potential(&q);
         let mut flags_out = 0u32;
         if h0 > 1e4 {

@@ -93,6 +93,16 @@ pub trait PointingModel<const N: usize>: Copy + core::fmt::Debug + Send + Sync +
     fn actuated_jx_inv(&self, pose: &Self::Pose) -> Matrix6<f64>;
     /// ∂(criterion matrix)/∂φz with y held (the analytic gradient of h).
     fn criterion_matrix_dphiz(&self, pose: &Self::Pose) -> Matrix6<f64>;
+    /// [`Self::criterion_matrix_dphiz`] given ∂q/∂φz (`j6`, the column of J̃x⁻¹ the step has
+    /// already): a model whose derivative needs it does not solve for it again.
+    fn criterion_matrix_dphiz_given(
+        &self,
+        pose: &Self::Pose,
+        j6: &SVector<f64, N>,
+    ) -> Matrix6<f64> {
+        let _ = j6;
+        self.criterion_matrix_dphiz(pose)
+    }
     /// h at x (IK seeded with `seed`): the second evaluation of the gradient quotient.
     fn criterion_near(&self, x: &Vector6<f64>, seed: &SVector<f64, N>) -> Result<f64, KinError>;
     /// Per-joint limits.
@@ -476,10 +486,11 @@ impl PointingModel<N_JOINTS> for SerialModel {
         else {
             return Matrix6::from_element(f64::NAN);
         };
-        match SerialModel::jacobian_x_and_dot_of(&pose.frames, &j6) {
-            Ok((_, jd)) => jd,
-            Err(_) => Matrix6::from_element(f64::NAN),
-        }
+        self.criterion_matrix_dphiz_given(pose, &j6)
+    }
+    fn criterion_matrix_dphiz_given(&self, pose: &ArmPose, j6: &Vector6<f64>) -> Matrix6<f64> {
+        SerialModel::jacobian_x_dot_of(&pose.frames, j6)
+            .unwrap_or_else(|_| Matrix6::from_element(f64::NAN))
     }
     fn criterion_near(&self, x: &Vector6<f64>, seed: &Vector6<f64>) -> Result<f64, KinError> {
         self.ik_seeded(x, seed, ARM_IK_MAX_ITER)

@@ -489,6 +489,24 @@ impl SerialModel {
         Ok((j, jd))
     }
 
+    /// J̇_x alone along `qd` from precomputed frames (the second matrix of
+    /// [`jacobian_x_and_dot_of`](Self::jacobian_x_and_dot_of), the same arithmetic).
+    pub fn jacobian_x_dot_of(
+        f: &JointFrames,
+        qd: &Vector6<f64>,
+    ) -> Result<Matrix6<f64>, SerialError> {
+        let phi = matrix_to_cardan_xyz(&f.rot_tool);
+        let t_inv = cardan_rate_matrix_inv(&phi)?;
+        let j_w = Matrix3x6::from_columns(&f.axis);
+        let jw = t_inv * j_w;
+        let mut jd = Self::jacobian_geo_dot_of(f, qd);
+        let phid = jw * qd;
+        let td = cardan_rate_matrix_dot(&phi, &phid);
+        let jwd = t_inv * (jd.fixed_view::<3, 6>(3, 0) - td * jw);
+        jd.fixed_view_mut::<3, 6>(3, 0).copy_from(&jwd);
+        Ok(jd)
+    }
+
     /// J̇_x·q̇ in closed form: the linear part of J̇_geo·q̇, and for the angles
     /// d/dt(T⁻¹ω) = T⁻¹·(ω̇ − Ṫ(φ, φ̇)·φ̇) with φ̇ = T⁻¹ω and ω̇ = J̇_ω·q̇ (at q̈ = 0).
     pub fn jdot_x_qdot(

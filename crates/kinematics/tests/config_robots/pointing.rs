@@ -285,6 +285,10 @@ fn arm_criterion_derivative_matches_finite_differences() {
         let jm = <Arm as PointingModel<6>>::criterion_matrix(&m, &p);
         assert_eq!(jm, p.jx);
         let dm = <Arm as PointingModel<6>>::criterion_matrix_dphiz(&m, &p);
+        // The step's form, given ∂q/∂φz = J_x⁻¹e6: the same matrix.
+        let j6 = p.jx.lu().solve(&e6(1.0)).unwrap();
+        let dm_given = <Arm as PointingModel<6>>::criterion_matrix_dphiz_given(&m, &p, &j6);
+        assert_eq!(dm_given, dm);
         // ∂J_x/∂φz (y held) against the central difference of J_x(IK(x ± h·e6)).
         let h = 1e-6;
         let (pp, pm) = (ik(&m, &(x + e6(h)), &q), ik(&m, &(x - e6(h)), &q));
