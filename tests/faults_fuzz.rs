@@ -101,12 +101,15 @@ fn every_command_is_finite_limited_on_the_manifold_sequenced_and_continuous() {
 /// stalls/catch-up 248 (2), and singular-start 364 (4 on 0b99359) — replayed exactly (same block
 /// kind and seed as the long run): the brake's φz planned within 90 % of the q̈ limits and the
 /// coupled braking distance of the nullspace motion (`NullspaceController::step`) leave none.
-/// (Singular-start 190, clean on 0b99359, breaches again since the stream clock's slow-down
-/// changed its history; it and the other open blocks are in docs/faults.md.)
+/// Later runs' breach blocks too (docs/faults.md): milling 108, 228 (the spherical joints'
+/// representation singularity, sessions 6–7), singular-start 190 and 454 (type II), 106 (ball
+/// joints, session 14), milling-alt-gains 338 (a blend next to a stroke limit, session 16).
 #[test]
 fn the_long_runs_former_breach_blocks_are_clean() {
     let seed = 1u64;
-    for b in [12u64, 136, 146, 248, 364, 438, 472, 496] {
+    for b in [
+        12u64, 106, 108, 136, 146, 190, 228, 248, 338, 364, 438, 454, 472, 496,
+    ] {
         let block = ROTATION[b as usize % ROTATION.len()];
         let r = fuzz_block(
             block,

@@ -353,9 +353,11 @@ impl HexapodModel {
     /// [`Self::ik`] with the joint axes in closed form from the atan2 arguments (cos q1 =
     /// l_x/ρ, sin q1 = l_y/ρ, …; z2 and z5 as columns of the chain's rotations): no sin/cos and
     /// no second pass over the leg chain per leg. Equal to `ik` to rounding (tested), about a
-    /// tenth of a controller step cheaper. The planner's sample check uses it; the daemon keeps
-    /// `ik`: its fuzz replays are sensitive to rounding (with this IK in the daemon a replayed
-    /// former breach block braked with velocity steps again, docs/faults.md).
+    /// tenth of a controller step cheaper. The controllers' and the motion layer's IK
+    /// (`PointingModel::ik_near`) and the planner's sample check use it. (Session 11 kept `ik`
+    /// in the daemon because a replayed former breach block braked with velocity steps again with
+    /// this one; on the ball-joint brake of session 14 the 10⁷ fuzz is clean with it,
+    /// docs/faults.md.)
     pub fn ik_closed_axes(&self, x: &Vector6<f64>) -> Result<HexapodPose, KinError> {
         self.ik_inner::<true>(x)
     }

@@ -197,7 +197,7 @@ impl PointingModel<HEX_NQ> for HexapodModel {
         x: &Vector6<f64>,
         _seed: &SVector<f64, HEX_NQ>,
     ) -> Result<HexapodPose, KinError> {
-        self.ik(x)
+        self.ik_closed_axes(x)
     }
     fn pose_q(pose: &HexapodPose) -> &SVector<f64, HEX_NQ> {
         &pose.q

@@ -469,8 +469,8 @@ fn hexapod_pointing_model_delegates() {
     }
     let (mut e_qd, mut e_dm) = (0.0f64, 0.0f64);
     for x in hex_poses() {
-        let want = m.ik(&x).unwrap();
-        // The seed is ignored by the closed-form IK.
+        let want = m.ik_closed_axes(&x).unwrap();
+        // The seed is ignored by the closed-form IK (the joint axes in closed form).
         let seed = rng.vec::<NQ>(1.0);
         let p = <Hex as PointingModel<NQ>>::ik_near(&m, &x, &seed).unwrap();
         assert_eq!(p, want);
