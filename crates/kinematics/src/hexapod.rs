@@ -188,6 +188,71 @@ fn rot_x_half_pi() -> Matrix3<f64> {
     Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0)
 }
 
+/// Closed-form solve of one UPS leg's J_leg·q̇_leg = (v, ω) (the twist of its coupling point),
+/// without a 6 × 6 factorisation. With the leg's structure — J_leg = [z₁×l z₂×l z₃ 0 0 0;
+/// z₁ z₂ 0 z₄ z₅ z₆], z₃ = z₄ = l/|l| —: q̇₃ = z₃·v (z₁×l and z₂×l are ⟂ l); the universal
+/// joint's two rates by Cramer's rule in the plane ⟂ l, q̇₁ = ((v×a₂)·n)/|n|²,
+/// q̇₂ = ((a₁×v)·n)/|n|² with aᵢ = zᵢ×l, n = a₁×a₂ (∥ l, so v's z₃ part drops out); the
+/// spherical joint's three by Cramer's rule on ω − z₁q̇₁ − z₂q̇₂ = [z₄ z₅ z₆]·(q̇₄, q̇₅, q̇₆).
+/// Equal to the LU solve of the leg Jacobian up to rounding (tested against
+/// [`HexapodModel::rates`], which factorises it).
+#[derive(Clone, Copy, Debug)]
+struct LegSolver {
+    z1: Vector3<f64>,
+    z2: Vector3<f64>,
+    z3: Vector3<f64>,
+    a1: Vector3<f64>,
+    a2: Vector3<f64>,
+    n_over_nn: Vector3<f64>,
+    /// (z₅×z₆, z₆×z₄, z₄×z₅)/(z₄·(z₅×z₆)).
+    c: [Vector3<f64>; 3],
+}
+
+impl LegSolver {
+    #[inline]
+    fn new(fr: &LegFrames) -> Result<Self, KinError> {
+        let z = &fr.z;
+        let a1 = z[0].cross(&fr.l);
+        let a2 = z[1].cross(&fr.l);
+        let n = a1.cross(&a2);
+        let nn = n.norm_squared();
+        let c56 = z[4].cross(&z[5]);
+        let det = z[3].dot(&c56);
+        if !(nn > 0.0 && det != 0.0 && nn.is_finite() && det.is_finite()) {
+            return Err(KinError::LegSingular);
+        }
+        let inv = 1.0 / det;
+        Ok(Self {
+            z1: z[0],
+            z2: z[1],
+            z3: z[2],
+            a1,
+            a2,
+            n_over_nn: n / nn,
+            c: [c56 * inv, z[5].cross(&z[3]) * inv, z[3].cross(&z[4]) * inv],
+        })
+    }
+
+    /// q̇_leg for the coupling-point twist (v, ω) = (rhs[0..3], rhs[3..6]).
+    #[inline]
+    fn solve(&self, rhs: &Vector6<f64>) -> [f64; 6] {
+        let v = Vector3::new(rhs[0], rhs[1], rhs[2]);
+        let w = Vector3::new(rhs[3], rhs[4], rhs[5]);
+        let q1 = v.cross(&self.a2).dot(&self.n_over_nn);
+        let q2 = self.a1.cross(&v).dot(&self.n_over_nn);
+        let q3 = self.z3.dot(&v);
+        let ws = w - self.z1 * q1 - self.z2 * q2;
+        [
+            q1,
+            q2,
+            q3,
+            self.c[0].dot(&ws),
+            self.c[1].dot(&ws),
+            self.c[2].dot(&ws),
+        ]
+    }
+}
+
 impl HexapodModel {
     /// Parametric model: base joints on a circle of `base_radius_m` (single joints, leg i at
     /// (i−1)·60°), platform joints in pairs k = 0..2 at Rz(k·120°)·(r_p, ∓d/2, 0), leg base frames
@@ -524,8 +589,9 @@ impl HexapodModel {
         Ok(out)
     }
 
-    /// q̇ = J̃x⁻¹·ẋ alone: per leg one LU and one right-hand side, the coupling-point twist
-    /// (ṙ + ω × R·b, ω = T·φ̇), without forming J̃x⁻¹ (the gate's look-ahead). Equal to
+    /// q̇ = J̃x⁻¹·ẋ alone: per leg the closed-form solve (`LegSolver`) of one right-hand side,
+    /// the coupling-point twist (ṙ + ω × R·b, ω = T·φ̇), without forming J̃x⁻¹ (the gate's
+    /// look-ahead). Equal to
     /// `jtilde_inv(pose) * xd` up to rounding (tested).
     pub fn joint_velocity(
         &self,
@@ -536,13 +602,17 @@ impl HexapodModel {
         let rd = Vector3::new(xd[0], xd[1], xd[2]);
         let mut out = Vector36::zeros();
         for leg in 0..N_LEGS {
+            let fr = LegFrames {
+                z: pose.leg_axes[leg],
+                l: pose.u[leg] * pose.q[6 * leg + ACTUATED_IN_LEG],
+                r_end: Matrix3::identity(),
+            };
             let v = rd + omega.cross(&pose.rb_m[leg]);
             let rhs = Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z);
-            let sol = pose.leg_jac[leg]
-                .lu()
-                .solve(&rhs)
-                .ok_or(KinError::LegSingular)?;
-            out.fixed_rows_mut::<6>(6 * leg).copy_from(&sol);
+            let sol = LegSolver::new(&fr)?.solve(&rhs);
+            for (j, x) in sol.iter().enumerate() {
+                out[6 * leg + j] = *x;
+            }
         }
         Ok(out)
     }
@@ -711,9 +781,9 @@ impl HexapodModel {
     }
 
     /// What the full-joint-space controller step needs of J̃x⁻¹ without forming it: returns
-    /// (q̇ = J̃x⁻¹ẋ, q̈ = J̃x⁻¹ẍ + J̃̇x⁻¹ẋ, ∂q/∂φz = the 6th column of J̃x⁻¹). One LU
-    /// factorisation per leg and three right-hand sides (the twist; then the twist acceleration
-    /// minus J̇_leg·q̇_leg, and the φz column, solved together) instead of [`Self::rates`'] eight.
+    /// (q̇ = J̃x⁻¹ẋ, q̈ = J̃x⁻¹ẍ + J̃̇x⁻¹ẋ, ∂q/∂φz = the 6th column of J̃x⁻¹). Per leg the
+    /// closed-form solve (`LegSolver`) of three right-hand sides (the twist; the twist
+    /// acceleration minus J̇_leg·q̇_leg; the φz column) instead of the LU and eight solves of [`Self::rates`].
     /// Equal to `rates` (q̈ = J̃x⁻¹·ẍ + J̃̇x⁻¹·ẋ) up to rounding (tested).
     pub fn task_motion(
         &self,
@@ -735,35 +805,24 @@ impl HexapodModel {
         let mut j6 = Vector36::zeros();
         for leg in 0..N_LEGS {
             let rb = pose.rb_m[leg];
-            let lu = pose.leg_jac[leg].lu();
-            let v = rd + omega.cross(&rb);
-            let mut tw = Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z);
-            if !lu.solve_mut(&mut tw) {
-                return Err(KinError::LegSingular);
-            }
-            let qdl = [tw[0], tw[1], tw[2], tw[3], tw[4], tw[5]];
             let fr = LegFrames {
                 z: pose.leg_axes[leg],
                 l: pose.u[leg] * pose.q[6 * leg + ACTUATED_IN_LEG],
                 r_end: Matrix3::identity(),
             };
+            let ls = LegSolver::new(&fr)?;
+            let v = rd + omega.cross(&rb);
+            let qdl = ls.solve(&Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z));
             let jdqd = Self::leg_jdot_qdot(&fr, &qdl);
             // Coupling-point acceleration: r̈ + ω̇×Rb + ω×(ω×Rb).
             let a = rdd + w_dd.cross(&rb) + omega.cross(&omega.cross(&rb));
-            let mut rhs = SMatrix::<f64, 6, 2>::zeros();
-            rhs.set_column(
-                0,
-                &(Vector6::new(a.x, a.y, a.z, w_dd.x, w_dd.y, w_dd.z) - jdqd),
-            );
+            let qddl = ls.solve(&(Vector6::new(a.x, a.y, a.z, w_dd.x, w_dd.y, w_dd.z) - jdqd));
             let vz = tz.cross(&rb);
-            rhs.set_column(1, &Vector6::new(vz.x, vz.y, vz.z, tz.x, tz.y, tz.z));
-            if !lu.solve_mut(&mut rhs) {
-                return Err(KinError::LegSingular);
-            }
+            let j6l = ls.solve(&Vector6::new(vz.x, vz.y, vz.z, tz.x, tz.y, tz.z));
             for j in 0..6 {
-                qd[6 * leg + j] = tw[j];
-                qdd[6 * leg + j] = rhs[(j, 0)];
-                j6[6 * leg + j] = rhs[(j, 1)];
+                qd[6 * leg + j] = qdl[j];
+                qdd[6 * leg + j] = qddl[j];
+                j6[6 * leg + j] = j6l[j];
             }
         }
         Ok((qd, qdd, j6))
