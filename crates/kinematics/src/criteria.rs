@@ -322,16 +322,20 @@ mod tests {
         assert_eq!(cond6(&Matrix6::zeros()), f64::INFINITY);
     }
 
-    #[test]
-    fn cond_derivative_matches_central_differences() {
-        // Random well-conditioned matrices and directions (seeded LCG).
-        let mut seed = 7u64;
-        let mut rnd = || {
+    /// Seeded LCG in [−1, 1).
+    fn lcg(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
             seed = seed
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        }
+    }
+
+    #[test]
+    fn cond_derivative_matches_central_differences() {
+        // Random well-conditioned matrices and directions (seeded LCG).
+        let mut rnd = lcg(7);
         let mut n = 0;
         while n < 200 {
             let m = Matrix6::from_fn(|_, _| rnd()) + Matrix6::identity() * 0.5;
@@ -386,13 +390,7 @@ mod tests {
     fn jacobi_derivative_matches_the_svd_and_central_differences_cold_and_warm() {
         // The same matrices as above, each taken cold and after a warm start from a nearby
         // matrix (what consecutive samples do): h and ∂h equal cond6_with_derivative's.
-        let mut seed = 11u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        let mut rnd = lcg(11);
         let mut n = 0;
         while n < 200 {
             let m = Matrix6::from_fn(|_, _| rnd()) + Matrix6::identity() * 0.5;

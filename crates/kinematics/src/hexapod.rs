@@ -640,11 +640,7 @@ impl HexapodModel {
         pose: &HexapodPose,
         xd: &Vector6<f64>,
     ) -> Result<(Vector36, Vector36), KinError> {
-        let phi = Vector3::new(pose.x[3], pose.x[4], pose.x[5]);
-        let phid = Vector3::new(xd[3], xd[4], xd[5]);
-        let rd = Vector3::new(xd[0], xd[1], xd[2]);
-        let omega = pose.t_rate * phid;
-        let tdot_phid = cardan_rate_matrix_dot(&phi, &phid) * phid;
+        let (rd, omega, tdot_phid) = Self::platform_rates(pose, xd);
         let mut qd = Vector36::zeros();
         let mut qdd0 = Vector36::zeros();
         for leg in 0..N_LEGS {
@@ -672,11 +668,7 @@ impl HexapodModel {
     /// taken from the IK. Equal to [`Self::jtilde_inv`] and [`Self::joint_rates`] (tested);
     /// this is the controller's hot path.
     pub fn rates(&self, pose: &HexapodPose, xd: &Vector6<f64>) -> Result<HexapodRates, KinError> {
-        let phi = Vector3::new(pose.x[3], pose.x[4], pose.x[5]);
-        let phid = Vector3::new(xd[3], xd[4], xd[5]);
-        let rd = Vector3::new(xd[0], xd[1], xd[2]);
-        let omega = pose.t_rate * phid;
-        let tdot_phid = cardan_rate_matrix_dot(&phi, &phid) * phid;
+        let (rd, omega, tdot_phid) = Self::platform_rates(pose, xd);
         let mut out = HexapodRates {
             jtilde_inv: Matrix36x6::zeros(),
             qd: Vector36::zeros(),
@@ -725,6 +717,22 @@ impl HexapodModel {
         Ok(out)
     }
 
+    /// The platform's ṙ, ω = T·φ̇ and Ṫ·φ̇ for ẋ = (ṙ, φ̇).
+    #[inline]
+    fn platform_rates(
+        pose: &HexapodPose,
+        xd: &Vector6<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let phi = Vector3::new(pose.x[3], pose.x[4], pose.x[5]);
+        let phid = Vector3::new(xd[3], xd[4], xd[5]);
+        let rd = Vector3::new(xd[0], xd[1], xd[2]);
+        (
+            rd,
+            pose.t_rate * phid,
+            cardan_rate_matrix_dot(&phi, &phid) * phid,
+        )
+    }
+
     /// Joint motion of a platform motion (ẋ, ẍ) without J̃x⁻¹: returns (q̇, q̈, J̃̇x⁻¹ẋ) with
     /// q̈ = J̃x⁻¹ẍ + J̃̇x⁻¹ẋ. One LU factorisation per leg and three right-hand sides (the
     /// twist, then the twist acceleration at ẍ = 0 minus J̇_leg·q̇_leg, and the ẍ part) instead
@@ -736,11 +744,7 @@ impl HexapodModel {
         xd: &Vector6<f64>,
         xdd: &Vector6<f64>,
     ) -> Result<(Vector36, Vector36, Vector36), KinError> {
-        let phi = Vector3::new(pose.x[3], pose.x[4], pose.x[5]);
-        let phid = Vector3::new(xd[3], xd[4], xd[5]);
-        let rd = Vector3::new(xd[0], xd[1], xd[2]);
-        let omega = pose.t_rate * phid;
-        let tdot_phid = cardan_rate_matrix_dot(&phi, &phid) * phid;
+        let (rd, omega, tdot_phid) = Self::platform_rates(pose, xd);
         // The ẍ part of the twist acceleration: (r̈ + (T·φ̈)×Rb, T·φ̈).
         let rdd = Vector3::new(xdd[0], xdd[1], xdd[2]);
         let w_dd = pose.t_rate * Vector3::new(xdd[3], xdd[4], xdd[5]);
@@ -791,11 +795,7 @@ impl HexapodModel {
         xd: &Vector6<f64>,
         xdd: &Vector6<f64>,
     ) -> Result<(Vector36, Vector36, Vector36), KinError> {
-        let phi = Vector3::new(pose.x[3], pose.x[4], pose.x[5]);
-        let phid = Vector3::new(xd[3], xd[4], xd[5]);
-        let rd = Vector3::new(xd[0], xd[1], xd[2]);
-        let omega = pose.t_rate * phid;
-        let tdot_phid = cardan_rate_matrix_dot(&phi, &phid) * phid;
+        let (rd, omega, tdot_phid) = Self::platform_rates(pose, xd);
         let rdd = Vector3::new(xdd[0], xdd[1], xdd[2]);
         // Angular acceleration of the platform: T·φ̈ + Ṫ·φ̇.
         let w_dd = pose.t_rate * Vector3::new(xdd[3], xdd[4], xdd[5]) + tdot_phid;
