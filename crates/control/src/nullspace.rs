@@ -510,6 +510,27 @@ pub struct PointingController<K: PointingModel<N>, const N: usize> {
     reference: Option<(PhiZReference, ReferenceGains)>,
 }
 
+/// What a step may change in a [`PointingController`]: everything but its model, limits and
+/// parameters (about a third of the controller's bytes for the hexapod). A caller that undoes
+/// a refused step keeps this instead of a clone of the controller
+/// ([`PointingController::step_state`], [`PointingController::set_step_state`]).
+#[derive(Clone, Copy, Debug)]
+pub struct StepState<const N: usize> {
+    phi_z_rad: f64,
+    phi_z_rate_rad_s: f64,
+    nvd_prev: SVector<f64, N>,
+    nvd_valid: bool,
+    last: JointCommandOf<N>,
+    seed_q: SVector<f64, N>,
+    warm_svd: WarmCond,
+    has_last: bool,
+    steps: u64,
+    acc_margin: f64,
+    ball_rows: bool,
+    phi_acc_override: Option<f64>,
+    reference: Option<(PhiZReference, ReferenceGains)>,
+}
+
 /// The nullspace controller of the 6-UPS hexapod (the paper's robot).
 pub type NullspaceController = PointingController<HexapodModel, HEX_NQ>;
 
@@ -557,6 +578,43 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             phi_acc_override: None,
             reference: None,
         })
+    }
+
+    /// The state a step changes (see [`StepState`]).
+    pub fn step_state(&self) -> StepState<N> {
+        StepState {
+            phi_z_rad: self.phi_z_rad,
+            phi_z_rate_rad_s: self.phi_z_rate_rad_s,
+            nvd_prev: self.nvd_prev,
+            nvd_valid: self.nvd_valid,
+            last: self.last,
+            seed_q: self.seed_q,
+            warm_svd: self.warm_svd,
+            has_last: self.has_last,
+            steps: self.steps,
+            acc_margin: self.acc_margin,
+            ball_rows: self.ball_rows,
+            phi_acc_override: self.phi_acc_override,
+            reference: self.reference,
+        }
+    }
+
+    /// Put back a state taken by [`Self::step_state`] (of this controller, with the same model,
+    /// limits and parameters): the controller is then as it was when the state was taken.
+    pub fn set_step_state(&mut self, s: &StepState<N>) {
+        self.phi_z_rad = s.phi_z_rad;
+        self.phi_z_rate_rad_s = s.phi_z_rate_rad_s;
+        self.nvd_prev = s.nvd_prev;
+        self.nvd_valid = s.nvd_valid;
+        self.last = s.last;
+        self.seed_q = s.seed_q;
+        self.warm_svd = s.warm_svd;
+        self.has_last = s.has_last;
+        self.steps = s.steps;
+        self.acc_margin = s.acc_margin;
+        self.ball_rows = s.ball_rows;
+        self.phi_acc_override = s.phi_acc_override;
+        self.reference = s.reference;
     }
 
     /// The joints the IK starts from (see [`Self::set_seed`]).

@@ -77,8 +77,8 @@
 //!   q̇ = q̈ = 0 and `controlled_stop` reports `at_rest`.
 
 use motiongen_control::nullspace::{
-    flags, ControllerParams, JointCommandOf as CtrlCommand, PointingController, StepStatus,
-    TaskSetpoint as CtrlSetpoint,
+    flags, ControllerParams, JointCommandOf as CtrlCommand, PointingController, StepState,
+    StepStatus, TaskSetpoint as CtrlSetpoint,
 };
 use motiongen_control::trajectory::{OnlineSCurve, SCurveParams};
 use motiongen_daemon::{
@@ -233,7 +233,8 @@ fn wrap_pi(a: f64) -> f64 {
 #[derive(Clone)]
 pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     ctrl: PointingController<K, N>,
-    backup: PointingController<K, N>,
+    /// The controller's state before the current attempt (what a refused step puts back).
+    backup: StepState<N>,
     /// The brake's first admissible-but-not-safe candidate of this stop cycle (controller state
     /// after its step, its output and task), kept so that publishing it needs no re-run.
     spare: Spare<K, N>,
@@ -304,7 +305,7 @@ struct Spare<K: PointingModel<N>, const N: usize> {
     collect: bool,
     /// A candidate is held.
     valid: bool,
-    ctrl: PointingController<K, N>,
+    state: StepState<N>,
     out: CtrlCommand<N>,
     status: Option<StepStatus>,
     task: TaskState,
@@ -354,11 +355,11 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         .map_err(|e| format!("task limits: {e:?}"))?;
         let gen = OnlineSCurve::new(y0, &gen_params).map_err(|e| format!("task limits: {e:?}"))?;
         let mut me = Self {
-            backup: ctrl.clone(),
+            backup: ctrl.step_state(),
             spare: Spare {
                 collect: false,
                 valid: false,
-                ctrl: ctrl.clone(),
+                state: ctrl.step_state(),
                 out: CtrlCommand::<N>::default(),
                 status: None,
                 task: (Vector5::zeros(), Vector5::zeros(), Vector5::zeros()),
@@ -583,7 +584,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         }
         let sp = CtrlSetpoint { y, yd, ydd };
         self.steps_run += 1;
-        self.backup.clone_from(&self.ctrl);
+        self.backup = self.ctrl.step_state();
         let mut out = CtrlCommand::<N>::default();
         let r = if let Some(a) = self.continue_phi_acc.take() {
             self.ctrl.continue_step(&sp, &mut out, a)
@@ -609,13 +610,13 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 if verdict == Verdict::Lookahead && self.spare.collect && !self.spare.valid {
                     // Keep the brake's first admissible candidate (stop.rs): its step's state
                     // moves to the spare, the pre-step state comes back from the backup.
-                    core::mem::swap(&mut self.spare.ctrl, &mut self.ctrl);
+                    self.spare.state = self.ctrl.step_state();
                     self.spare.out = out;
                     self.spare.status = Some(st);
                     self.spare.task = task;
                     self.spare.valid = true;
                 }
-                self.ctrl.clone_from(&self.backup);
+                self.ctrl.set_step_state(&self.backup);
                 self.events.gate_refusals += 1;
                 Err(if verdict == Verdict::Lookahead {
                     stop::LOOKAHEAD_ONLY
@@ -624,7 +625,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 })
             }
             Err(e) => {
-                self.ctrl.clone_from(&self.backup);
+                self.ctrl.set_step_state(&self.backup);
                 Err(e.code() as u32)
             }
         }

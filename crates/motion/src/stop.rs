@@ -107,7 +107,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let fallback = done.is_none() && self.spare.valid;
         if fallback {
             // No rung was safe: the first admissible one, as its attempt left it.
-            core::mem::swap(&mut self.ctrl, &mut self.spare.ctrl);
+            self.ctrl.set_step_state(&self.spare.state);
             self.out = self.spare.out;
             self.have_out = true;
             self.status = self.spare.status;
@@ -147,7 +147,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             yd: v0,
             ydd: Vector5::zeros(),
         };
-        self.backup.clone_from(&self.ctrl);
+        self.backup = self.ctrl.step_state();
         let mut out = CtrlCommand::<N>::default();
         // Published only if finite everywhere and inside every limit (the continuity bounds are
         // what could not be met); otherwise the previous pose at rest: a velocity step, but
@@ -175,7 +175,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 (self.y, self.yd, self.ydd) = (y0, v0, Vector5::zeros());
             }
             _ => {
-                self.ctrl.clone_from(&self.backup);
+                self.ctrl.set_step_state(&self.backup);
                 let x = self.out.x;
                 self.out.qd = SVector::zeros();
                 self.out.qdd = SVector::zeros();
