@@ -26,7 +26,8 @@
 //! 4. **Gradient** of h = cond(J_x) ([`cond6`]), as [`ControllerParams::gradient`] says
 //!    ([`GradientMethod`], the same two as the hexapod's, see [`crate::nullspace`]): by the
 //!    two-evaluation quotient (eq. 16/28) ∂h/∂φz ≈ (h(q + J_x⁻¹Δx) − h(q))/Δφz with
-//!    Δx = Δφz·e6; or analytically from the one SVD of J_x, ∂σᵢ = uᵢᵀ(∂J_x/∂φz)vᵢ with
+//!    Δx = Δφz·e6; or analytically from the one SVD of J_x (a one-sided Jacobi warm-started
+//!    from the previous step's V, [`WarmCond`]), ∂σᵢ = uᵢᵀ(∂J_x/∂φz)vᵢ with
 //!    ∂J_x/∂φz = J̇_x(q, J₆) ([`SerialModel::jacobian_x_and_dot`]: along the self-motion φ̇ = e6,
 //!    so the Cardan-rate matrix has no derivative there), falling back to the quotient where
 //!    the derivative is not defined (repeated σ₁ or σ₆, h = ∞ or ≥
@@ -86,8 +87,8 @@
 //! something to optimise.
 
 use crate::interval::Interval;
-use motiongen_kinematics::criteria::{cond6, cond6_with_derivative, limit_potential};
-use motiongen_kinematics::serial::{SerialError, SerialModel, N_JOINTS};
+use motiongen_kinematics::criteria::{cond6, limit_potential, WarmCond};
+use motiongen_kinematics::serial::{JointFrames, SerialError, SerialModel, N_JOINTS};
 use nalgebra::{Cholesky, Matrix5, Matrix5x6, Matrix6, Vector5, Vector6, U5};
 
 use crate::nullspace::{
@@ -179,6 +180,9 @@ pub struct SerialNullspaceController {
     /// Normalised self-motion curvature κ of the previous sample (see `step`).
     kappa_c_prev: f64,
     kappa_c_valid: bool,
+    /// Right singular vectors of the last step's J_x: the warm start of the analytic
+    /// gradient's Jacobi SVD ([`WarmCond`]).
+    warm_svd: WarmCond,
     /// false until the first successful step after construction or reset.
     settled: bool,
     last: SerialCommand,
@@ -229,6 +233,7 @@ impl SerialNullspaceController {
             n_prev: Vector6::zeros(),
             kappa_c_prev: 0.0,
             kappa_c_valid: false,
+            warm_svd: WarmCond::new(),
             settled: false,
             last: SerialCommand::default(),
             has_last: false,
@@ -283,21 +288,25 @@ impl SerialNullspaceController {
         self.nvd_valid = self.params.d_term_start == DTermStart::Zero;
         self.n_prev = Vector6::zeros();
         self.kappa_c_valid = false;
+        self.warm_svd = WarmCond::new();
         self.settled = false;
         self.has_last = false;
         Ok(())
     }
 
-    /// Newton correction of `q` onto Ψ(q, y) = 0; returns Ψ_q (with Ψ_q^#) at the result.
+    /// Newton correction of `q` onto Ψ(q, y) = 0; returns Ψ_q (with Ψ_q^#) and the chain's
+    /// frames at the result (everything else of the step is computed from them).
     fn correct(
         &self,
         q: &mut Vector6<f64>,
         y: &Vector5<f64>,
         max_iter: usize,
-    ) -> Result<TaskJacobian, StepError> {
+    ) -> Result<(TaskJacobian, JointFrames), StepError> {
         let mut res = f64::INFINITY;
+        // One pass along the chain per iterate: Ψ and Ψ_q from the same frames.
+        let mut f = self.model.joint_frames(q);
         for it in 0..=max_iter {
-            let psi = self.model.psi(q, y);
+            let psi = SerialModel::psi_of(&f, y);
             res = psi.amax();
             if !res.is_finite() {
                 return Err(StepError::Kinematics);
@@ -305,18 +314,22 @@ impl SerialNullspaceController {
             if res <= NEWTON_TOL || it == max_iter {
                 break;
             }
-            let tj = TaskJacobian::new(self.model.psi_q(q, y).map_err(kin)?)?;
+            let tj = TaskJacobian::new(SerialModel::psi_q_of(&f, y).map_err(kin)?)?;
             let mut dq = tj.pinv_mul(&psi);
             let big = dq.amax();
             if big > NEWTON_MAX_STEP_RAD {
                 dq *= NEWTON_MAX_STEP_RAD / big;
             }
             *q -= dq;
+            f = self.model.joint_frames(q);
         }
         if res > NEWTON_ACCEPT {
             return Err(StepError::Kinematics);
         }
-        TaskJacobian::new(self.model.psi_q(q, y).map_err(kin)?)
+        Ok((
+            TaskJacobian::new(SerialModel::psi_q_of(&f, y).map_err(kin)?)?,
+            f,
+        ))
     }
 
     /// Unit nullspace vector n and ‖J₆‖ (None in the SVD fallback).
@@ -367,14 +380,25 @@ impl SerialNullspaceController {
     }
 
     /// h = cond(J_x) and, with [`GradientMethod::Analytic`], ∂h/∂φz from the same SVD along
-    /// J₆ = J_x⁻¹e6 ([`cond6_with_derivative`] with ∂J_x/∂φz = J̇_x(q, J₆)); None where that is
-    /// not defined (see [`crate::nullspace`]), J₆ does not exist or h ≥ [`ANALYTIC_COND_MAX`].
-    fn criterion(&self, q: &Vector6<f64>, jx: &Matrix6<f64>) -> (f64, Option<f64>) {
+    /// J₆ = J_x⁻¹e6 ([`WarmCond::cond_with_derivative`], a one-sided Jacobi warm-started from
+    /// `wc`, with ∂J_x/∂φz = J̇_x(q, J₆) from the step's frames); None (and h from [`cond6`])
+    /// where that is not defined (see [`crate::nullspace`]), J₆ does not exist or
+    /// h ≥ [`ANALYTIC_COND_MAX`].
+    fn criterion(
+        &self,
+        f: &JointFrames,
+        jx: &Matrix6<f64>,
+        wc: &mut WarmCond,
+    ) -> (f64, Option<f64>) {
         if self.params.gradient == GradientMethod::Analytic {
             let j6 = jx.lu().solve(&Vector6::ith(5, 1.0));
-            if let Some(Ok((_, djx))) = j6.map(|j6| self.model.jacobian_x_and_dot(q, &j6)) {
-                let (h, d) = cond6_with_derivative(jx, &djx);
-                return (h, d.filter(|_| h < ANALYTIC_COND_MAX));
+            if let Some(Ok(djx)) = j6.map(|j6| SerialModel::jacobian_x_dot_of(f, &j6)) {
+                if let (h, Some(d)) = wc.cond_with_derivative(jx, &djx) {
+                    if h < ANALYTIC_COND_MAX {
+                        return (h, Some(d));
+                    }
+                }
+                // Not defined here: the quotient's h, exactly as the authors' setting.
             }
         }
         (cond6(jx), None)
@@ -411,9 +435,10 @@ impl SerialNullspaceController {
         q: &Vector6<f64>,
         y: &Vector5<f64>,
     ) -> Result<(f64, f64), StepError> {
-        let jx = self.model.jacobian_x(q).map_err(kin)?;
-        let tj = TaskJacobian::new(self.model.psi_q(q, y).map_err(kin)?)?;
-        let (h0, dh_analytic) = self.criterion(q, &jx);
+        let f = self.model.joint_frames(q);
+        let jx = SerialModel::jacobian_x_of(&f).map_err(kin)?;
+        let tj = TaskJacobian::new(SerialModel::psi_q_of(&f, y).map_err(kin)?)?;
+        let (h0, dh_analytic) = self.criterion(&f, &jx, &mut WarmCond::new());
         let (n, j6_norm) = self.nullspace_direction(&jx, &tj.psi_q, h0)?;
         Ok(match (dh_analytic, j6_norm) {
             (Some(d), Some(_)) => (h0, d),
@@ -445,30 +470,29 @@ impl SerialNullspaceController {
         } else {
             NEWTON_MAX_ITER_FIRST
         };
-        let tj = self.correct(&mut q, y, max_iter)?;
+        let (tj, f) = self.correct(&mut q, y, max_iter)?;
         for i in 0..N_JOINTS {
             if q[i] < lim.q_min_rad[i] || q[i] > lim.q_max_rad[i] {
                 return Err(StepError::OutsideWorkspace);
             }
         }
-        let psi_y = self.model.psi_y(&q, y).map_err(kin)?;
+        let psi_y = SerialModel::psi_y_of(&f, y).map_err(kin)?;
         let mut qd = self.qd;
         qd -= tj.pinv_mul(&(tj.psi_q * qd + psi_y * yd));
 
         // 2. Task acceleration (eq. 20).
-        let psi_q_dot = self.model.psi_q_dot(&q, &qd, y, yd).map_err(kin)?;
-        let psi_y_dot = self.model.psi_y_dot(&q, &qd, y, yd).map_err(kin)?;
+        let (psi_q_dot, psi_y_dot) = SerialModel::psi_dots_of(&f, &qd, y, yd).map_err(kin)?;
         let qdd_t = -tj.pinv_mul(&(psi_q_dot * qd + psi_y_dot * yd + psi_y * ydd));
 
         // 3. Criterion, nullspace direction, gradient (eq. 16/28).
-        let jx = self.model.jacobian_x(&q).map_err(kin)?;
-        let jdx_qd = self.model.jdot_x_qdot(&q, &qd).map_err(kin)?;
-        let (h0, dh_analytic) = self.criterion(&q, &jx);
+        let jx = SerialModel::jacobian_x_of(&f).map_err(kin)?;
+        let jdx_qd = SerialModel::jdot_x_qdot_of(&f, &qd).map_err(kin)?;
+        let mut warm_svd = self.warm_svd;
+        let (h0, dh_analytic) = self.criterion(&f, &jx, &mut warm_svd);
         let (n, j6_norm) = self.nullspace_direction(&jx, &tj.psi_q, h0)?;
-        let psi_q_dot_n = self
-            .model
-            .psi_q_dot(&q, &n, y, &Vector5::zeros())
-            .map_err(kin)?;
+        let psi_q_dot_n = SerialModel::psi_dots_of(&f, &n, y, &Vector5::zeros())
+            .map_err(kin)?
+            .0;
         let mut flags_out = 0u32;
         if h0 >= COND_NEAR_SINGULAR || j6_norm.is_none() {
             flags_out |= flags::NEAR_SINGULAR;
@@ -599,9 +623,7 @@ impl SerialNullspaceController {
         let qdd = qdd_t + n * alpha;
 
         // Output (all values finite by construction; checked once more to keep the promise).
-        let phi_z = self
-            .model
-            .phi(&q, &Vector6::new(y[0], y[1], y[2], y[3], y[4], 0.0))[3];
+        let phi_z = SerialModel::phi_of(&f, &Vector6::new(y[0], y[1], y[2], y[3], y[4], 0.0))[3];
         let phi_zd = jx.row(5).transpose().dot(&qd);
         let phi_zdd = jx.row(5).transpose().dot(&qdd) + jdx_qd[5];
         let phi_zdd_demand = jx.row(5).transpose().dot(&(qdd_t + n * alpha_n)) + jdx_qd[5];
@@ -628,6 +650,7 @@ impl SerialNullspaceController {
         self.n_prev = n;
         self.kappa_c_prev = kappa_c;
         self.kappa_c_valid = true;
+        self.warm_svd = warm_svd;
         self.q = q + qd * dt + qdd * (0.5 * dt * dt);
         self.qd = qd + qdd * dt;
         self.settled = true;

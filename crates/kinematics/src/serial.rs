@@ -547,9 +547,44 @@ impl SerialModel {
     /// Reduced residual Ψ(q, y) (paper eq. 3–4): (r_E(q) − r_y, θy, θx) with θ the Z-Y-X angles
     /// of R(y)ᵀ·R_E(q), R(y) = Rx(φx)·Ry(φy). It does not depend on φz.
     pub fn psi(&self, q: &Vector6<f64>, y: &Vector5<f64>) -> Vector5<f64> {
+        Self::psi_of(&self.joint_frames(q), y)
+    }
+
+    /// [`psi`](Self::psi) from precomputed frames.
+    pub fn psi_of(f: &JointFrames, y: &Vector5<f64>) -> Vector5<f64> {
         let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], 0.0);
-        let f = self.phi(q, &x);
+        let f = Self::phi_of(f, &x);
         Vector5::new(f[0], f[1], f[2], f[4], f[5])
+    }
+
+    /// [`psi_q`](Self::psi_q) from precomputed frames.
+    pub fn psi_q_of(f: &JointFrames, y: &Vector5<f64>) -> Result<Matrix5x6<f64>, SerialError> {
+        let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], 0.0);
+        Ok(drop_row_3(&Self::phi_q_of(f, &x)?))
+    }
+
+    /// [`psi_y`](Self::psi_y) from precomputed frames.
+    pub fn psi_y_of(f: &JointFrames, y: &Vector5<f64>) -> Result<Matrix5<f64>, SerialError> {
+        let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], 0.0);
+        Ok(drop_row_3(&Self::phi_x_of(f, &x)?)
+            .fixed_view::<5, 5>(0, 0)
+            .into_owned())
+    }
+
+    /// ([`psi_q_dot`](Self::psi_q_dot), [`psi_y_dot`](Self::psi_y_dot)) from precomputed frames,
+    /// in one pass.
+    pub fn psi_dots_of(
+        f: &JointFrames,
+        qd: &Vector6<f64>,
+        y: &Vector5<f64>,
+        yd: &Vector5<f64>,
+    ) -> Result<(Matrix5x6<f64>, Matrix5<f64>), SerialError> {
+        let (x, xd) = y_to_x(y, yd);
+        let (dq, dx) = Self::phi_dots_of(f, qd, &x, &xd)?;
+        Ok((
+            drop_row_3(&dq),
+            drop_row_3(&dx).fixed_view::<5, 5>(0, 0).into_owned(),
+        ))
     }
 
     /// ∂Φ/∂q (6 × 6).
@@ -568,8 +603,12 @@ impl SerialModel {
 
     /// ∂Φ/∂x (6 × 6): −I for the translation, −T_zyx(θ)⁻¹·R(x)ᵀ·T(φ) for the angles.
     pub fn phi_x(&self, q: &Vector6<f64>, x: &Vector6<f64>) -> Result<Matrix6<f64>, SerialError> {
-        let (r_e, _) = self.fk_rot_pos(q);
-        let rr = RotResidual::new(&r_e, &Vector3::new(x[3], x[4], x[5]))?;
+        Self::phi_x_of(&self.joint_frames(q), x)
+    }
+
+    /// [`phi_x`](Self::phi_x) from precomputed frames.
+    pub fn phi_x_of(f: &JointFrames, x: &Vector6<f64>) -> Result<Matrix6<f64>, SerialError> {
+        let rr = RotResidual::new(&f.rot_tool, &Vector3::new(x[3], x[4], x[5]))?;
         let mut out = Matrix6::zeros();
         out.fixed_view_mut::<3, 3>(0, 0).fill_diagonal(-1.0);
         out.fixed_view_mut::<3, 3>(3, 3).copy_from(&rr.d_phi());
@@ -646,12 +685,21 @@ impl SerialModel {
         x: &Vector6<f64>,
         xd: &Vector6<f64>,
     ) -> Result<(Matrix6<f64>, Matrix6<f64>), SerialError> {
-        let f = self.joint_frames(q);
+        Self::phi_dots_of(&self.joint_frames(q), qd, x, xd)
+    }
+
+    /// `phi_dots` from precomputed frames.
+    fn phi_dots_of(
+        f: &JointFrames,
+        qd: &Vector6<f64>,
+        x: &Vector6<f64>,
+        xd: &Vector6<f64>,
+    ) -> Result<(Matrix6<f64>, Matrix6<f64>), SerialError> {
         let phi_d = Vector3::new(x[3], x[4], x[5]);
         let phid_d = Vector3::new(xd[3], xd[4], xd[5]);
         let rr = RotResidual::new(&f.rot_tool, &phi_d)?;
-        let j = Self::jacobian_geo_of(&f);
-        let mut jd = Self::jacobian_geo_dot_of(&f, qd);
+        let j = Self::jacobian_geo_of(f);
+        let mut jd = Self::jacobian_geo_dot_of(f, qd);
         let j_w = j.fixed_view::<3, 6>(3, 0).into_owned();
         let jd_w = jd.fixed_view::<3, 6>(3, 0).into_owned();
         let (dq_dot, dphi_dot) = rr.d_dot(&j_w, &jd_w, qd, &phi_d, &phid_d);
