@@ -237,7 +237,7 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     backup: StepState<N>,
     /// The brake's first admissible-but-not-safe candidate of this stop cycle (controller state
     /// after its step, its output and task), kept so that publishing it needs no re-run.
-    spare: Spare<K, N>,
+    spare: Spare<N>,
     model: K,
     limits: JointLimitArrays<N>,
     p: MotionParams,
@@ -300,7 +300,7 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
 
 /// See [`MotionController::spare`].
 #[derive(Clone)]
-struct Spare<K: PointingModel<N>, const N: usize> {
+struct Spare<const N: usize> {
     /// Collect the next look-ahead-only candidate (set by the brake for its rungs).
     collect: bool,
     /// A candidate is held.
