@@ -499,7 +499,9 @@ fn analytic_gradient_matches_quotient_and_central_difference() {
         let y = task_of(&x);
         let (ha, ga) = ca.criterion_gradient_at(&q, &y).unwrap();
         let (hq, gq) = cq.criterion_gradient_at(&q, &y).unwrap();
-        assert!((ha - hq).abs() <= 1e-13 * ha);
+        // The same h to rounding: σ₆ from a one-sided Jacobi vs the bidiagonal SVD, each with a
+        // relative error of a few ε·σ₁/σ₆ = ε·h.
+        assert!((ha - hq).abs() <= 4.0 * f64::EPSILON * ha * ha, "{ha} {hq}");
         let j6 = jx.lu().solve(&Vector6::ith(5, 1.0)).unwrap();
         // Central difference with one Richardson step (the arm comes within ~1e-3 rad of a
         // singularity along phi_z at cond < 1e4, where the plain central difference's own
