@@ -332,15 +332,16 @@ impl SerialNullspaceController {
         ))
     }
 
-    /// Unit nullspace vector n and ‖J₆‖ (None in the SVD fallback).
+    /// Unit nullspace vector n and ‖J₆‖ (None in the SVD fallback), from J₆ = J_x⁻¹e6 (`j6`; None
+    /// where that solve failed).
     fn nullspace_direction(
         &self,
-        jx: &Matrix6<f64>,
+        j6: Option<&Vector6<f64>>,
         psi_q: &Matrix5x6<f64>,
         h: f64,
     ) -> Result<(Vector6<f64>, Option<f64>), StepError> {
         if h < COND_FALLBACK {
-            if let Some(j6) = jx.lu().solve(&Vector6::ith(5, 1.0)) {
+            if let Some(j6) = j6 {
                 let nrm = j6.norm();
                 if nrm > 0.0 && nrm.is_finite() {
                     return Ok((j6 / nrm, Some(nrm)));
@@ -388,11 +389,11 @@ impl SerialNullspaceController {
         &self,
         f: &JointFrames,
         jx: &Matrix6<f64>,
+        j6: Option<&Vector6<f64>>,
         wc: &mut WarmCond,
     ) -> (f64, Option<f64>) {
         if self.params.gradient == GradientMethod::Analytic {
-            let j6 = jx.lu().solve(&Vector6::ith(5, 1.0));
-            if let Some(Ok(djx)) = j6.map(|j6| SerialModel::jacobian_x_dot_of(f, &j6)) {
+            if let Some(Ok(djx)) = j6.map(|j6| SerialModel::jacobian_x_dot_of(f, j6)) {
                 if let (h, Some(d)) = wc.cond_with_derivative(jx, &djx) {
                     if h < ANALYTIC_COND_MAX {
                         return (h, Some(d));
@@ -438,8 +439,9 @@ impl SerialNullspaceController {
         let f = self.model.joint_frames(q);
         let jx = SerialModel::jacobian_x_of(&f).map_err(kin)?;
         let tj = TaskJacobian::new(SerialModel::psi_q_of(&f, y).map_err(kin)?)?;
-        let (h0, dh_analytic) = self.criterion(&f, &jx, &mut WarmCond::new());
-        let (n, j6_norm) = self.nullspace_direction(&jx, &tj.psi_q, h0)?;
+        let j6 = jx.lu().solve(&Vector6::ith(5, 1.0));
+        let (h0, dh_analytic) = self.criterion(&f, &jx, j6.as_ref(), &mut WarmCond::new());
+        let (n, j6_norm) = self.nullspace_direction(j6.as_ref(), &tj.psi_q, h0)?;
         Ok(match (dh_analytic, j6_norm) {
             (Some(d), Some(_)) => (h0, d),
             _ => (h0, self.quotient_gradient(q, &n, j6_norm, h0)),
@@ -488,8 +490,10 @@ impl SerialNullspaceController {
         let jx = SerialModel::jacobian_x_of(&f).map_err(kin)?;
         let jdx_qd = SerialModel::jdot_x_qdot_of(&f, &qd).map_err(kin)?;
         let mut warm_svd = self.warm_svd;
-        let (h0, dh_analytic) = self.criterion(&f, &jx, &mut warm_svd);
-        let (n, j6_norm) = self.nullspace_direction(&jx, &tj.psi_q, h0)?;
+        // J₆ = J_x⁻¹e6, once for the gradient and the nullspace direction.
+        let j6 = jx.lu().solve(&Vector6::ith(5, 1.0));
+        let (h0, dh_analytic) = self.criterion(&f, &jx, j6.as_ref(), &mut warm_svd);
+        let (n, j6_norm) = self.nullspace_direction(j6.as_ref(), &tj.psi_q, h0)?;
         let psi_q_dot_n = SerialModel::psi_dots_of(&f, &n, y, &Vector5::zeros())
             .map_err(kin)?
             .0;
@@ -712,9 +716,10 @@ mod tests {
             let jx = m.jacobian_x(&q).map_err(kin)?;
             let psi_q = m.psi_q(&q, &y).map_err(kin)?;
             let h = cond6(&jx);
-            let (n_lu, nrm) = c.nullspace_direction(&jx, &psi_q, h)?;
+            let j6 = jx.lu().solve(&Vector6::ith(5, 1.0));
+            let (n_lu, nrm) = c.nullspace_direction(j6.as_ref(), &psi_q, h)?;
             assert!(nrm.is_some());
-            let (n_svd, none) = c.nullspace_direction(&jx, &psi_q, f64::INFINITY)?;
+            let (n_svd, none) = c.nullspace_direction(j6.as_ref(), &psi_q, f64::INFINITY)?;
             assert!(none.is_none());
             assert!((n_lu.dot(&n_svd).abs() - 1.0).abs() < 1e-10);
             assert!((psi_q * n_svd).amax() < 1e-12);
