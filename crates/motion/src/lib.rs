@@ -509,7 +509,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
 
     /// max_i |q̇_i| / q̇_max,i of the last command, per angle (also at a ball joint): the
     /// headroom the controller plans within (its limits are per angle), for the stream clock's
-    /// warp and the approach's feed — not the gate's rule.
+    /// warp — not the gate's rule (the approach's feed uses the gate's, `rate_fractions`).
     pub(crate) fn velocity_fraction(&self) -> f64 {
         (0..N)
             .map(|i| self.out.qd[i].abs() / self.limits.qd_max[i])
