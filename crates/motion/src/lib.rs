@@ -509,7 +509,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
 
     /// max_i |q̇_i| / q̇_max,i of the last command, per angle (also at a ball joint): the
     /// headroom the controller plans within (its limits are per angle), for the stream clock's
-    /// warp — not the gate's rule (the approach's feed uses the gate's, `rate_fractions`).
+    /// warp and the approach's feed — not the gate's rule. (A feed on the gate's measure — a
+    /// ball joint's |ω| — ran the approaches faster than the per-angle planning can follow: 98
+    /// brake breaches in the 10⁷ fuzz instead of 0, session 16; reverted.)
     pub(crate) fn velocity_fraction(&self) -> f64 {
         (0..N)
             .map(|i| self.out.qd[i].abs() / self.limits.qd_max[i])

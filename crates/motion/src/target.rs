@@ -1,7 +1,6 @@
 //! `target` mode: goal checks (workspace over φz) and the jerk-limited rest-to-rest approach
 //! generated on the loop thread, run at a feed (generator time per real time) that drops where
-//! the joints near their velocity limits (a ball joint: its rotation's |ω| limit, as the gate
-//! counts it) and recovers where they are free again; a gate refusal
+//! the joints near their velocity limits and recovers where they are free again; a gate refusal
 //! stops the approach and restarts it at a lower feed.
 
 use super::*;
@@ -72,9 +71,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     pub(crate) fn target_cycle(&mut self) -> u32 {
         let dt = self.p.controller.dt_s;
         let saved = self.gen.clone();
-        // The joints' headroom as the gate sees it: a ball joint on its rotation's |ω| (not
-        // its Euler-angle rates, which grow without a physical cause near q5 = 0, π).
-        let vf = self.rate_fractions(&self.out).0;
+        let vf = self.velocity_fraction();
         let feed = self.next_feed(vf);
         let g = self.gen.step(feed * dt);
         let feed_dot = (feed - self.feed) / dt;
@@ -94,7 +91,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                     self.reset_approach_retries();
                 } else if feed <= MIN_TARGET_SCALE
                     && self.target_scale > MIN_TARGET_SCALE
-                    && vf > TARGET_VELOCITY_FRACTION
+                    && self.velocity_fraction() > TARGET_VELOCITY_FRACTION
                 {
                     // The joints at their velocity limits even at the slowest feed: stop while
                     // there is room and retry slower, before the gate has to refuse.
