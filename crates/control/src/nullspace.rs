@@ -481,33 +481,8 @@ pub struct PointingController<K: PointingModel<N>, const N: usize> {
     model: K,
     limits: JointLimitArrays<N>,
     params: ControllerParams,
-    phi_z_rad: f64,
-    phi_z_rate_rad_s: f64,
-    /// Stored N·v_D of the previous sample (joint space).
-    nvd_prev: SVector<f64, N>,
-    nvd_valid: bool,
-    /// The last command (what the robot was told), for stops and holds.
-    last: JointCommandOf<N>,
-    /// The joints the IK starts from (an iterative IK stays on their branch): the last
-    /// command's continued over one sample, or the configured start. Not changed by
-    /// [`Self::reset`].
-    seed_q: SVector<f64, N>,
-    /// Right singular vectors of the last step's J_x⁻¹: the warm start of the analytic
-    /// gradient's Jacobi SVD (changes its cost, not its result beyond rounding).
-    warm_svd: WarmCond,
-    has_last: bool,
-    steps: u64,
-    /// Fraction of the q̈ limits φ̈z is planned within when below `params.limit_margin`
-    /// (1 outside [`Self::brake_step`]).
-    acc_margin: f64,
-    /// This step limits a ball joint ([`PointingModel::ball_joints`]) by |ω| and |α| of its
-    /// rotation instead of by its three angles' rates (the brake and hold steps of the motion
-    /// layer, whose gate checks ball joints so; the paper's `step` plans per angle).
-    ball_rows: bool,
-    /// φ̈z prescribed for this step ([`Self::continue_step`]; None outside it).
-    phi_acc_override: Option<f64>,
-    /// The plan's φz* at the coming sample and how to follow it (None: the paper's law).
-    reference: Option<(PhiZReference, ReferenceGains)>,
+    /// Everything a step changes (see [`StepState`]).
+    s: StepState<N>,
 }
 
 /// What a step may change in a [`PointingController`]: everything but its model, limits and
@@ -518,16 +493,30 @@ pub struct PointingController<K: PointingModel<N>, const N: usize> {
 pub struct StepState<const N: usize> {
     phi_z_rad: f64,
     phi_z_rate_rad_s: f64,
+    /// Stored N·v_D of the previous sample (joint space).
     nvd_prev: SVector<f64, N>,
     nvd_valid: bool,
+    /// The last command (what the robot was told), for stops and holds.
     last: JointCommandOf<N>,
+    /// The joints the IK starts from (an iterative IK stays on their branch): the last
+    /// command's continued over one sample, or the configured start. Not changed by
+    /// [`PointingController::reset`].
     seed_q: SVector<f64, N>,
+    /// Right singular vectors of the last step's J_x⁻¹: the warm start of the analytic
+    /// gradient's Jacobi SVD (changes its cost, not its result beyond rounding).
     warm_svd: WarmCond,
     has_last: bool,
     steps: u64,
+    /// Fraction of the q̈ limits φ̈z is planned within when below `params.limit_margin`
+    /// (1 outside [`PointingController::brake_step`]).
     acc_margin: f64,
+    /// This step limits a ball joint ([`PointingModel::ball_joints`]) by |ω| and |α| of its
+    /// rotation instead of by its three angles' rates (the brake and hold steps of the motion
+    /// layer, whose gate checks ball joints so; the paper's `step` plans per angle).
     ball_rows: bool,
+    /// φ̈z prescribed for this step ([`PointingController::continue_step`]; None outside it).
     phi_acc_override: Option<f64>,
+    /// The plan's φz* at the coming sample and how to follow it (None: the paper's law).
     reference: Option<(PhiZReference, ReferenceGains)>,
 }
 
@@ -564,69 +553,45 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             model: *model,
             limits: model.limits_of(),
             params: *params,
-            phi_z_rad: phi_z0_rad,
-            phi_z_rate_rad_s: 0.0,
-            nvd_prev: SVector::zeros(),
-            nvd_valid: params.d_term_start == DTermStart::Zero,
-            last: JointCommandOf::default(),
-            seed_q: SVector::zeros(),
-            warm_svd: WarmCond::new(),
-            has_last: false,
-            steps: 0,
-            acc_margin: 1.0,
-            ball_rows: false,
-            phi_acc_override: None,
-            reference: None,
+            s: StepState {
+                phi_z_rad: phi_z0_rad,
+                phi_z_rate_rad_s: 0.0,
+                nvd_prev: SVector::zeros(),
+                nvd_valid: params.d_term_start == DTermStart::Zero,
+                last: JointCommandOf::default(),
+                seed_q: SVector::zeros(),
+                warm_svd: WarmCond::new(),
+                has_last: false,
+                steps: 0,
+                acc_margin: 1.0,
+                ball_rows: false,
+                phi_acc_override: None,
+                reference: None,
+            },
         })
     }
 
     /// The state a step changes (see [`StepState`]).
     pub fn step_state(&self) -> StepState<N> {
-        StepState {
-            phi_z_rad: self.phi_z_rad,
-            phi_z_rate_rad_s: self.phi_z_rate_rad_s,
-            nvd_prev: self.nvd_prev,
-            nvd_valid: self.nvd_valid,
-            last: self.last,
-            seed_q: self.seed_q,
-            warm_svd: self.warm_svd,
-            has_last: self.has_last,
-            steps: self.steps,
-            acc_margin: self.acc_margin,
-            ball_rows: self.ball_rows,
-            phi_acc_override: self.phi_acc_override,
-            reference: self.reference,
-        }
+        self.s
     }
 
     /// Put back a state taken by [`Self::step_state`] (of this controller, with the same model,
     /// limits and parameters): the controller is then as it was when the state was taken.
     pub fn set_step_state(&mut self, s: &StepState<N>) {
-        self.phi_z_rad = s.phi_z_rad;
-        self.phi_z_rate_rad_s = s.phi_z_rate_rad_s;
-        self.nvd_prev = s.nvd_prev;
-        self.nvd_valid = s.nvd_valid;
-        self.last = s.last;
-        self.seed_q = s.seed_q;
-        self.warm_svd = s.warm_svd;
-        self.has_last = s.has_last;
-        self.steps = s.steps;
-        self.acc_margin = s.acc_margin;
-        self.ball_rows = s.ball_rows;
-        self.phi_acc_override = s.phi_acc_override;
-        self.reference = s.reference;
+        self.s = *s;
     }
 
     /// The joints the IK starts from (see [`Self::set_seed`]).
     pub fn seed(&self) -> &SVector<f64, N> {
-        &self.seed_q
+        &self.s.seed_q
     }
 
     /// Set the joints the IK starts from (an arm's start configuration: its IK stays on this
     /// branch). Every step sets it to its command's joints continued over one sample
     /// (q + q̇·dt + ½q̈·dt²).
     pub fn set_seed(&mut self, q: &SVector<f64, N>) {
-        self.seed_q = *q;
+        self.s.seed_q = *q;
     }
 
     /// The model.
@@ -645,26 +610,26 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     }
     /// Current φz, rad.
     pub fn phi_z_rad(&self) -> f64 {
-        self.phi_z_rad
+        self.s.phi_z_rad
     }
     /// Current φ̇z, rad/s.
     pub fn phi_z_rate_rad_s(&self) -> f64 {
-        self.phi_z_rate_rad_s
+        self.s.phi_z_rate_rad_s
     }
     /// The last command produced (valid once a step succeeded).
     pub fn last_command(&self) -> Option<&JointCommandOf<N>> {
-        self.has_last.then_some(&self.last)
+        self.s.has_last.then_some(&self.s.last)
     }
     /// Number of successful steps.
     pub fn steps(&self) -> u64 {
-        self.steps
+        self.s.steps
     }
 
     /// Follow a planned φz* from the next [`Self::step`] on (see the module docs); set it before
     /// every sample (a stale reference is followed as it is), `None` for the paper's law.
     /// A reference that is not finite, or gains that are not valid, clear it.
     pub fn set_reference(&mut self, reference: Option<PhiZReference>, gains: ReferenceGains) {
-        self.reference = reference
+        self.s.reference = reference
             .filter(|r| {
                 r.phi_z_rad.is_finite()
                     && r.rate_rad_s.is_finite()
@@ -678,19 +643,19 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
 
     /// The reference in use, if any.
     pub fn reference(&self) -> Option<PhiZReference> {
-        self.reference.map(|r| r.0)
+        self.s.reference.map(|r| r.0)
     }
 
     /// Reset the redundant coordinate to (φz, φ̇z) and forget the D-term memory and the
     /// reference.
     pub fn reset(&mut self, phi_z_rad: f64, phi_z_rate_rad_s: f64) {
-        self.reference = None;
-        self.phi_z_rad = phi_z_rad;
-        self.phi_z_rate_rad_s = phi_z_rate_rad_s;
-        self.nvd_prev = SVector::zeros();
-        self.nvd_valid = self.params.d_term_start == DTermStart::Zero;
-        self.has_last = false;
-        self.warm_svd = WarmCond::new();
+        self.s.reference = None;
+        self.s.phi_z_rad = phi_z_rad;
+        self.s.phi_z_rate_rad_s = phi_z_rate_rad_s;
+        self.s.nvd_prev = SVector::zeros();
+        self.s.nvd_valid = self.params.d_term_start == DTermStart::Zero;
+        self.s.has_last = false;
+        self.s.warm_svd = WarmCond::new();
     }
 
     fn eval_task(
@@ -700,7 +665,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         phi_zd: f64,
     ) -> Result<TaskEval<K::Pose, N>, StepError> {
         let x = Vector6::new(sp.y[0], sp.y[1], sp.y[2], sp.y[3], sp.y[4], phi_z);
-        let pose = self.model.ik_near(&x, &self.seed_q)?;
+        let pose = self.model.ik_near(&x, &self.s.seed_q)?;
         let xd = Vector6::new(sp.yd[0], sp.yd[1], sp.yd[2], sp.yd[3], sp.yd[4], phi_zd);
         let xdd_task = Vector6::new(sp.ydd[0], sp.ydd[1], sp.ydd[2], sp.ydd[3], sp.ydd[4], 0.0);
         let m = self.model.task_motion(&pose, &xd, &xdd_task)?;
@@ -767,7 +732,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             let mut xx = *x;
             xx[5] = phi_z;
             self.model
-                .criterion_near(&xx, &self.seed_q)
+                .criterion_near(&xx, &self.s.seed_q)
                 .unwrap_or(f64::INFINITY)
         };
         let dh = (h_at(x[5] + step) - h0) / step;
@@ -791,7 +756,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     /// analytic SVD cold-started, as the first step after [`Self::reset`] takes it, so the two
     /// agree to the bit).
     pub fn criterion_gradient_at(&self, x: &Vector6<f64>) -> Result<(f64, f64), StepError> {
-        let pose = self.model.ik_near(x, &self.seed_q)?;
+        let pose = self.model.ik_near(x, &self.s.seed_q)?;
         let mut wc = WarmCond::new();
         Ok(self.criterion_and_gradient(&pose, None, &mut wc))
     }
@@ -807,9 +772,9 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         }
         let p = self.params;
         let dt = p.dt_s;
-        let te = self.eval_task(sp, self.phi_z_rad, self.phi_z_rate_rad_s)?;
+        let te = self.eval_task(sp, self.s.phi_z_rad, self.s.phi_z_rate_rad_s)?;
         let mut q = *K::pose_q(&te.pose);
-        if self.has_last {
+        if self.s.has_last {
             // Keep unlimited revolute joints continuous: the closed-form IK returns atan2
             // angles in (−π, π]; add the multiple of 2π nearest to the last command.
             for i in 0..N {
@@ -818,7 +783,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
                     && !self.limits.q_max[i].is_finite()
                 {
                     let tau = core::f64::consts::TAU;
-                    q[i] += ((self.last.q[i] - q[i]) / tau).round() * tau;
+                    q[i] += ((self.s.last.q[i] - q[i]) / tau).round() * tau;
                 }
             }
         }
@@ -827,7 +792,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
                 return Err(StepError::OutsideWorkspace);
             }
         }
-        let mut warm_svd = self.warm_svd;
+        let mut warm_svd = self.s.warm_svd;
         let (h0, dh) = self.criterion_and_gradient(&te.pose, Some(&te.j6), &mut warm_svd);
         let (h_lim, g_lim) = self.limit_potential(&q);
         let mut flags_out = 0u32;
@@ -865,16 +830,16 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             let d = -p.k_d * s_h - p.k_d_lim * s_lim;
             (alpha_p, te.j6 * d)
         };
-        if !self.nvd_valid {
-            self.nvd_prev = nvd;
-            self.nvd_valid = true;
+        if !self.s.nvd_valid {
+            self.s.nvd_prev = nvd;
+            self.s.nvd_valid = true;
         }
-        let alpha_d = coord(&(nvd - self.nvd_prev)) / dt;
+        let alpha_d = coord(&(nvd - self.s.nvd_prev)) / dt;
         let alpha_n = if p.redundancy_enabled {
             alpha_p + alpha_d
         } else {
             // Reference: φz held, φ̇z brought to (and kept at) zero.
-            -self.phi_z_rate_rad_s / dt
+            -self.s.phi_z_rate_rad_s / dt
         };
         let alpha_n = if alpha_n.is_finite() { alpha_n } else { 0.0 };
 
@@ -884,8 +849,8 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         let mut vel = Interval::ALL;
         let mut pos = Interval::ALL;
         let mut task_ok = true;
-        let m_acc = m.min(self.acc_margin);
-        let ball_rows = self.ball_rows;
+        let m_acc = m.min(self.s.acc_margin);
+        let ball_rows = self.s.ball_rows;
         for i in 0..N {
             if ball_rows && self.model.in_ball_joint(i) {
                 continue;
@@ -950,12 +915,12 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
                 task_ok &= pos.constrain(te.qd[i] + te.a0[i] * dt, d * dt, v_lo, v_hi);
             }
         }
-        let desired = match (p.redundancy_enabled, self.reference) {
+        let desired = match (p.redundancy_enabled, self.s.reference) {
             (true, Some((r, g))) => {
                 let w = g.omega_rad_s;
-                let e = wrap_angle(r.phi_z_rad - self.phi_z_rad);
+                let e = wrap_angle(r.phi_z_rad - self.s.phi_z_rad);
                 let a_ref =
-                    r.acc_rad_s2 + 2.0 * w * (r.rate_rad_s - self.phi_z_rate_rad_s) + w * w * e;
+                    r.acc_rad_s2 + 2.0 * w * (r.rate_rad_s - self.s.phi_z_rate_rad_s) + w * w * e;
                 let blend = ((h0 / r.cond - 1.0) / g.avoid_band).clamp(0.0, 1.0);
                 let blend = if blend.is_finite() { blend } else { 1.0 };
                 (1.0 - blend) * a_ref + blend * (alpha_task + alpha_n)
@@ -990,7 +955,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             nearest(&acc, v)
         };
         // A prescribed φ̈z (`continue_step`): the constant-acceleration continuation.
-        let alpha = self.phi_acc_override.unwrap_or(alpha);
+        let alpha = self.s.phi_acc_override.unwrap_or(alpha);
         if !task_ok {
             flags_out |= flags::TASK_INFEASIBLE;
         }
@@ -1013,14 +978,14 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         };
         // (While a plan is followed the memory just follows: the local law blends in without a
         // D kick.)
-        let kappa = if p.redundancy_enabled && self.reference.is_some() {
+        let kappa = if p.redundancy_enabled && self.s.reference.is_some() {
             1.0
         } else if alpha_n.abs() > 1e-300 {
             (applied_n / alpha_n).clamp(0.0, 1.0)
         } else {
             1.0
         };
-        self.nvd_prev += (nvd - self.nvd_prev) * kappa;
+        self.s.nvd_prev += (nvd - self.s.nvd_prev) * kappa;
 
         // Command of this sample (on the manifold at (y_k, φz_k)).
         out.q = q;
@@ -1033,22 +998,22 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             h: h0,
             h_lim,
             dh_dphiz: dh,
-            phi_z_rad: self.phi_z_rad,
-            phi_z_rate_rad_s: self.phi_z_rate_rad_s,
+            phi_z_rad: self.s.phi_z_rad,
+            phi_z_rate_rad_s: self.s.phi_z_rate_rad_s,
             phi_z_acc_rad_s2: alpha,
             phi_z_acc_demand_rad_s2: desired,
             active_limits: flags_out,
         };
         // Integrate with constant acceleration over the sample.
-        self.phi_z_rad += self.phi_z_rate_rad_s * dt + 0.5 * alpha * dt * dt;
-        self.phi_z_rate_rad_s += alpha * dt;
-        self.last = *out;
+        self.s.phi_z_rad += self.s.phi_z_rate_rad_s * dt + 0.5 * alpha * dt * dt;
+        self.s.phi_z_rate_rad_s += alpha * dt;
+        self.s.last = *out;
         // The next sample's joints to O(dt³): an iterative IK (the arm's Newton) converges from
         // there in one iteration; the hexapod's closed form does not use a seed.
-        self.seed_q = out.q + out.qd * dt + out.qdd * (0.5 * dt * dt);
-        self.warm_svd = warm_svd;
-        self.has_last = true;
-        self.steps += 1;
+        self.s.seed_q = out.q + out.qd * dt + out.qdd * (0.5 * dt * dt);
+        self.s.warm_svd = warm_svd;
+        self.s.has_last = true;
+        self.s.steps += 1;
         Ok(status)
     }
 
@@ -1129,9 +1094,9 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     ) -> Result<StepStatus, StepError> {
         let saved = self.params.redundancy_enabled;
         self.params.redundancy_enabled = false;
-        self.ball_rows = true;
+        self.s.ball_rows = true;
         let r = self.step(sp, out);
-        self.ball_rows = false;
+        self.s.ball_rows = false;
         self.params.redundancy_enabled = saved;
         r
     }
@@ -1148,11 +1113,11 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     ) -> Result<StepStatus, StepError> {
         let saved = self.params.redundancy_enabled;
         self.params.redundancy_enabled = false;
-        self.acc_margin = acc_margin;
-        self.ball_rows = true;
+        self.s.acc_margin = acc_margin;
+        self.s.ball_rows = true;
         let r = self.step(sp, out);
-        self.ball_rows = false;
-        self.acc_margin = 1.0;
+        self.s.ball_rows = false;
+        self.s.acc_margin = 1.0;
         self.params.redundancy_enabled = saved;
         r
     }
@@ -1172,11 +1137,11 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         }
         let saved = self.params.redundancy_enabled;
         self.params.redundancy_enabled = false;
-        self.phi_acc_override = Some(phi_acc_rad_s2);
-        self.ball_rows = true;
+        self.s.phi_acc_override = Some(phi_acc_rad_s2);
+        self.s.ball_rows = true;
         let r = self.step(sp, out);
-        self.ball_rows = false;
-        self.phi_acc_override = None;
+        self.s.ball_rows = false;
+        self.s.phi_acc_override = None;
         self.params.redundancy_enabled = saved;
         r
     }
