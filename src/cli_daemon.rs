@@ -570,7 +570,7 @@ fn watch_screen(
                 for k in 0..n {
                     let (fv, fa) = if ball(k) {
                         // A ball joint's |ω|, |α| (its three entries, from the first one).
-                        let b = (k - 2..=k)
+                        let b = (k.saturating_sub(2)..=k)
                             .rev()
                             .find(|&j| j == 0 || !ball(j - 1))
                             .unwrap_or(k);

@@ -32,6 +32,34 @@ pub fn cond6(m: &Matrix6<f64>) -> f64 {
 /// pair carry errors of about ε/gap.
 pub const SINGULAR_GAP_MIN: f64 = 1e-9;
 
+/// Indices of σ_max and σ_min in `s` (the first of equal values) and whether both stand apart
+/// from the other four by at least [`SINGULAR_GAP_MIN`]·σ_max (where ∂h/∂s exists): the rule of
+/// [`cond6_with_derivative`] and [`WarmCond::cond_with_derivative`].
+fn extreme_singular_values(s: &[f64; 6]) -> (usize, usize, bool) {
+    let (mut i1, mut i6) = (0, 0);
+    for k in 1..6 {
+        if s[k] > s[i1] {
+            i1 = k;
+        }
+        if s[k] < s[i6] {
+            i6 = k;
+        }
+    }
+    // Second largest and second smallest (the values may come unordered).
+    let (mut s2, mut s5) = (f64::NEG_INFINITY, f64::INFINITY);
+    for (k, &sk) in s.iter().enumerate() {
+        if k != i1 {
+            s2 = s2.max(sk);
+        }
+        if k != i6 {
+            s5 = s5.min(sk);
+        }
+    }
+    let (s1, s6) = (s[i1], s[i6]);
+    let repeated = s1 - s2 < SINGULAR_GAP_MIN * s1 || s5 - s6 < SINGULAR_GAP_MIN * s1;
+    (i1, i6, !repeated)
+}
+
 /// h = cond(M) and its derivative along a direction from one SVD (U and V): for M(s) with
 /// ∂M/∂s = `dm`, ∂σᵢ/∂s = uᵢᵀ·dm·vᵢ and ∂h/∂s = (∂σ₁·σ₆ − σ₁·∂σ₆)/σ₆².
 ///
@@ -47,7 +75,7 @@ pub fn cond6_with_derivative(m: &Matrix6<f64>, dm: &Matrix6<f64>) -> (f64, Optio
         return (f64::INFINITY, None);
     };
     let s = svd.singular_values;
-    let (i1, i6) = (s.imax(), s.imin());
+    let (i1, i6, separated) = extreme_singular_values(&s.into());
     let (s1, s6) = (s[i1], s[i6]);
     if s6 <= 0.0 || !s6.is_finite() {
         return (f64::INFINITY, None);
@@ -56,17 +84,7 @@ pub fn cond6_with_derivative(m: &Matrix6<f64>, dm: &Matrix6<f64>) -> (f64, Optio
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
         return (h, None);
     };
-    // Second largest and second smallest singular values (the SVD may return them unordered).
-    let (mut s2, mut s5) = (f64::NEG_INFINITY, f64::INFINITY);
-    for k in 0..6 {
-        if k != i1 {
-            s2 = s2.max(s[k]);
-        }
-        if k != i6 {
-            s5 = s5.min(s[k]);
-        }
-    }
-    if s1 - s2 < SINGULAR_GAP_MIN * s1 || s5 - s6 < SINGULAR_GAP_MIN * s1 {
+    if !separated {
         return (h, None);
     }
     let dsigma = |i: usize| {
@@ -165,35 +183,19 @@ impl WarmCond {
             *self = Self::new();
             return (f64::INFINITY, None);
         };
-        let mut n = [0.0f64; 6];
-        for (nk, col) in n.iter_mut().zip(&a) {
-            *nk = dot6(col, col);
+        // σᵢ = |(J·V)ᵢ|.
+        let mut sv = [0.0f64; 6];
+        for (sk, col) in sv.iter_mut().zip(&a) {
+            *sk = dot6(col, col).sqrt();
         }
-        let (mut i1, mut i6) = (0, 0);
-        for k in 1..6 {
-            if n[k] > n[i1] {
-                i1 = k;
-            }
-            if n[k] < n[i6] {
-                i6 = k;
-            }
-        }
-        if !(n[i6] > 0.0 && n[i1].is_finite()) {
+        let (i1, i6, separated) = extreme_singular_values(&sv);
+        let (s1, s6) = (sv[i1], sv[i6]);
+        if !(s6 > 0.0 && s1.is_finite()) {
             *self = Self::new();
             return (f64::INFINITY, None);
         }
-        let (s1, s6) = (n[i1].sqrt(), n[i6].sqrt());
         let h = s1 / s6;
-        let (mut s2, mut s5) = (f64::NEG_INFINITY, f64::INFINITY);
-        for (k, nk) in n.iter().enumerate() {
-            if k != i1 {
-                s2 = s2.max(nk.sqrt());
-            }
-            if k != i6 {
-                s5 = s5.min(nk.sqrt());
-            }
-        }
-        if s1 - s2 < SINGULAR_GAP_MIN * s1 || s5 - s6 < SINGULAR_GAP_MIN * s1 {
+        if !separated {
             return (h, None);
         }
         // ∂σᵢ·σᵢ = (J·V)ᵢᵀ·dm·vᵢ.

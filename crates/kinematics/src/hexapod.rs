@@ -602,11 +602,7 @@ impl HexapodModel {
         let rd = Vector3::new(xd[0], xd[1], xd[2]);
         let mut out = Vector36::zeros();
         for leg in 0..N_LEGS {
-            let fr = LegFrames {
-                z: pose.leg_axes[leg],
-                l: pose.u[leg] * pose.q[6 * leg + ACTUATED_IN_LEG],
-                r_end: Matrix3::identity(),
-            };
+            let fr = Self::pose_leg_frames(pose, leg);
             let v = rd + omega.cross(&pose.rb_m[leg]);
             let rhs = Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z);
             let sol = LegSolver::new(&fr)?.solve(&rhs);
@@ -695,11 +691,7 @@ impl HexapodModel {
                 rhs[(4, 6)],
                 rhs[(5, 6)],
             ];
-            let fr = LegFrames {
-                z: pose.leg_axes[leg],
-                l: pose.u[leg] * pose.q[6 * leg + ACTUATED_IN_LEG],
-                r_end: Matrix3::identity(),
-            };
+            let fr = Self::pose_leg_frames(pose, leg);
             let jdqd = Self::leg_jdot_qdot(&fr, &qdl);
             let a = tdot_phid.cross(&rb) + omega.cross(&omega.cross(&rb));
             let mut acc = Vector6::new(a.x, a.y, a.z, tdot_phid.x, tdot_phid.y, tdot_phid.z) - jdqd;
@@ -715,6 +707,17 @@ impl HexapodModel {
             out.qdd_vp.fixed_rows_mut::<6>(6 * leg).copy_from(&acc);
         }
         Ok(out)
+    }
+
+    /// Leg `leg`'s joint axes and leg vector as the IK left them in `pose` (what the leg's
+    /// Jacobian and its time derivative are built from; the end frame is not needed there).
+    #[inline]
+    fn pose_leg_frames(pose: &HexapodPose, leg: usize) -> LegFrames {
+        LegFrames {
+            z: pose.leg_axes[leg],
+            l: pose.u[leg] * pose.q[6 * leg + ACTUATED_IN_LEG],
+            r_end: Matrix3::identity(),
+        }
     }
 
     /// The platform's ṙ, ω = T·φ̇ and Ṫ·φ̇ for ẋ = (ṙ, φ̇).
@@ -760,11 +763,7 @@ impl HexapodModel {
                 return Err(KinError::LegSingular);
             }
             let qdl = [tw[0], tw[1], tw[2], tw[3], tw[4], tw[5]];
-            let fr = LegFrames {
-                z: pose.leg_axes[leg],
-                l: pose.u[leg] * pose.q[6 * leg + ACTUATED_IN_LEG],
-                r_end: Matrix3::identity(),
-            };
+            let fr = Self::pose_leg_frames(pose, leg);
             let jdqd = Self::leg_jdot_qdot(&fr, &qdl);
             let a = tdot_phid.cross(&rb) + omega.cross(&omega.cross(&rb));
             let ax = rdd + w_dd.cross(&rb);
@@ -805,11 +804,7 @@ impl HexapodModel {
         let mut j6 = Vector36::zeros();
         for leg in 0..N_LEGS {
             let rb = pose.rb_m[leg];
-            let fr = LegFrames {
-                z: pose.leg_axes[leg],
-                l: pose.u[leg] * pose.q[6 * leg + ACTUATED_IN_LEG],
-                r_end: Matrix3::identity(),
-            };
+            let fr = Self::pose_leg_frames(pose, leg);
             let ls = LegSolver::new(&fr)?;
             let v = rd + omega.cross(&rb);
             let qdl = ls.solve(&Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z));

@@ -468,29 +468,12 @@ impl SerialModel {
         q: &Vector6<f64>,
         qd: &Vector6<f64>,
     ) -> Result<(Matrix6<f64>, Matrix6<f64>), SerialError> {
-        Self::jacobian_x_and_dot_of(&self.joint_frames(q), qd)
-    }
-
-    /// [`jacobian_x_and_dot`](Self::jacobian_x_and_dot) from precomputed frames.
-    pub fn jacobian_x_and_dot_of(
-        f: &JointFrames,
-        qd: &Vector6<f64>,
-    ) -> Result<(Matrix6<f64>, Matrix6<f64>), SerialError> {
-        let phi = matrix_to_cardan_xyz(&f.rot_tool);
-        let t_inv = cardan_rate_matrix_inv(&phi)?;
-        let mut j = Self::jacobian_geo_of(f);
-        let jw = t_inv * j.fixed_view::<3, 6>(3, 0);
-        j.fixed_view_mut::<3, 6>(3, 0).copy_from(&jw);
-        let mut jd = Self::jacobian_geo_dot_of(f, qd);
-        let phid = jw * qd;
-        let td = cardan_rate_matrix_dot(&phi, &phid);
-        let jwd = t_inv * (jd.fixed_view::<3, 6>(3, 0) - td * jw);
-        jd.fixed_view_mut::<3, 6>(3, 0).copy_from(&jwd);
-        Ok((j, jd))
+        let f = self.joint_frames(q);
+        Ok((Self::jacobian_x_of(&f)?, Self::jacobian_x_dot_of(&f, qd)?))
     }
 
     /// J̇_x alone along `qd` from precomputed frames (the second matrix of
-    /// [`jacobian_x_and_dot_of`](Self::jacobian_x_and_dot_of), the same arithmetic).
+    /// [`jacobian_x_and_dot`](Self::jacobian_x_and_dot)).
     pub fn jacobian_x_dot_of(
         f: &JointFrames,
         qd: &Vector6<f64>,
@@ -617,17 +600,13 @@ impl SerialModel {
 
     /// ∂Ψ/∂q (5 × 6).
     pub fn psi_q(&self, q: &Vector6<f64>, y: &Vector5<f64>) -> Result<Matrix5x6<f64>, SerialError> {
-        let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], 0.0);
-        Ok(drop_row_3(&self.phi_q(q, &x)?))
+        Self::psi_q_of(&self.joint_frames(q), y)
     }
 
     /// ∂Ψ/∂y (5 × 5): −I for the translation, the (θy, θx) rows of −T_zyx⁻¹·R(y)ᵀ·T(φ)'s φx, φy
     /// columns for the angles.
     pub fn psi_y(&self, q: &Vector6<f64>, y: &Vector5<f64>) -> Result<Matrix5<f64>, SerialError> {
-        let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], 0.0);
-        Ok(drop_row_3(&self.phi_x(q, &x)?)
-            .fixed_view::<5, 5>(0, 0)
-            .into_owned())
+        Self::psi_y_of(&self.joint_frames(q), y)
     }
 
     /// d/dt ∂Φ/∂q along (q̇, ẋ).
@@ -660,8 +639,7 @@ impl SerialModel {
         y: &Vector5<f64>,
         yd: &Vector5<f64>,
     ) -> Result<Matrix5x6<f64>, SerialError> {
-        let (x, xd) = y_to_x(y, yd);
-        Ok(drop_row_3(&self.phi_dots(q, qd, &x, &xd)?.0))
+        Ok(Self::psi_dots_of(&self.joint_frames(q), qd, y, yd)?.0)
     }
 
     /// d/dt ∂Ψ/∂y along (q̇, ẏ) (5 × 5).
@@ -672,9 +650,7 @@ impl SerialModel {
         y: &Vector5<f64>,
         yd: &Vector5<f64>,
     ) -> Result<Matrix5<f64>, SerialError> {
-        let (x, xd) = y_to_x(y, yd);
-        let d = drop_row_3(&self.phi_dots(q, qd, &x, &xd)?.1);
-        Ok(d.fixed_view::<5, 5>(0, 0).into_owned())
+        Ok(Self::psi_dots_of(&self.joint_frames(q), qd, y, yd)?.1)
     }
 
     /// (d/dt Φ_q, d/dt Φ_x).
