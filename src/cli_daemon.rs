@@ -764,10 +764,13 @@ impl<'a> Checker<'a> {
         if let Some(p) = self.prev.filter(|p| p.sequence + 1 == c.sequence) {
             let (dt, tol) = (self.dt_s, 1.0 + 1e-9);
             let step_bad = balls.iter().any(|&b| {
-                let wp = ball::omega(tri(&p.q, b), tri(&p.qd, b));
-                let turn = ball::turn(&ball::rotation(tri(&p.q, b)), &ball::rotation(tri(&c.q, b)));
-                (turn - wp * dt).norm() > 0.5 * al * dt * dt * tol
-                    || (ball::omega(tri(&c.q, b), tri(&c.qd, b)) - wp).norm() > al * dt * tol
+                let r = ball::step_ratios(
+                    (tri(&p.q, b), tri(&p.qd, b)),
+                    (tri(&c.q, b), tri(&c.qd, b)),
+                    dt,
+                    al,
+                );
+                r.position > tol || r.velocity > tol
             }) || (0..n).filter(|&i| !in_ball(i)).any(|i| {
                 let mut d = c.q[i] - p.q[i];
                 if !self.prismatic(i) {

@@ -659,19 +659,18 @@ impl Invariant {
         let (mut ja, mut jp) = (0usize, 0usize);
         let (wl, al) = self.ball_lim;
         for &b in self.balls {
-            let (q, qd) = (tri(&c.q, b), tri(&c.qd, b));
-            let (pq, pqd) = (tri(&p.q, b), tri(&p.qd, b));
-            let w = ball::omega(q, qd);
-            let wp = ball::omega(pq, pqd);
-            let turn = ball::turn(&ball::rotation(pq), &ball::rotation(q));
-            rv = rv.max(turn.norm() / (wl * dt));
-            let a = (w - wp).norm() / (al * dt);
-            if a > ra {
-                (ra, ja) = (a, b);
+            let r = ball::step_ratios(
+                (tri(&p.q, b), tri(&p.qd, b)),
+                (tri(&c.q, b), tri(&c.qd, b)),
+                dt,
+                al,
+            );
+            rv = rv.max(r.turn.norm() / (wl * dt));
+            if r.velocity > ra {
+                (ra, ja) = (r.velocity, b);
             }
-            let d = (turn - wp * dt).norm() / (0.5 * al * dt * dt);
-            if d > rp {
-                (rp, jp) = (d, b);
+            if r.position > rp {
+                (rp, jp) = (r.position, b);
             }
         }
         for i in 0..self.n {

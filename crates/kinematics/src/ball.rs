@@ -74,6 +74,36 @@ pub fn turn(from: &Matrix3<f64>, to: &Matrix3<f64>) -> Vector3<f64> {
     log_so3(&(to * from.transpose()))
 }
 
+/// Two consecutive commands of one ball joint, `dt_s` apart, against the consistency rule of
+/// docs/ABI.md "Ball joints": the turn r = [`turn`] between their rotations and the ratios
+/// |r − ω_prev·dt| / (½·α_max·dt²) (position) and |ω − ω_prev| / (α_max·dt) (velocity), each
+/// ≤ 1 where the rule holds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepRatios {
+    /// r, rad (leg frame).
+    pub turn: Vector3<f64>,
+    /// |r − ω_prev·dt| / (½·α_max·dt²).
+    pub position: f64,
+    /// |ω − ω_prev| / (α_max·dt).
+    pub velocity: f64,
+}
+
+/// [`StepRatios`] from `prev` = (q, q̇) to `cur` = (q, q̇) of the joint's three angles.
+pub fn step_ratios(
+    prev: ([f64; 3], [f64; 3]),
+    cur: ([f64; 3], [f64; 3]),
+    dt_s: f64,
+    alpha_max: f64,
+) -> StepRatios {
+    let wp = omega(prev.0, prev.1);
+    let r = turn(&rotation(prev.0), &rotation(cur.0));
+    StepRatios {
+        turn: r,
+        position: (r - wp * dt_s).norm() / (0.5 * alpha_max * dt_s * dt_s),
+        velocity: (omega(cur.0, cur.1) - wp).norm() / (alpha_max * dt_s),
+    }
+}
+
 /// The rotation vector of a rotation matrix (axis × angle, angle in [0, π]).
 pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
     let v = Vector3::new(
@@ -145,6 +175,23 @@ mod tests {
                 "{a_an} vs {a_fd}"
             );
         }
+    }
+
+    #[test]
+    fn step_ratios_of_a_smooth_motion_are_its_acceleration_over_the_limit() {
+        // Consecutive 1 ms samples of the angle trajectory above: r − ω_prev·dt = ½α·dt² + O(dt³)
+        // and ω − ω_prev = α·dt + O(dt²), so with α_max = |α| both ratios are 1 to O(dt).
+        let (t, dt) = (0.3, 1e-3);
+        let qd = |s: f64| [0.7 - 0.8 * s, 0.2 * s, 0.5 + 1.8 * s];
+        let qdd = [-0.8, 0.2, 1.8];
+        let a = alpha(traj(t), qd(t), qdd).norm();
+        let r = step_ratios((traj(t), qd(t)), (traj(t + dt), qd(t + dt)), dt, a);
+        assert!((r.position - 1.0).abs() < 1e-2, "{r:?}");
+        assert!((r.velocity - 1.0).abs() < 1e-2, "{r:?}");
+        assert_eq!(r.turn, turn(&rotation(traj(t)), &rotation(traj(t + dt))));
+        // A jump in the angles' rates alone is a velocity step of the rotation.
+        let jump = step_ratios((traj(t), qd(t)), (traj(t + dt), [0.0; 3]), dt, a);
+        assert!(jump.velocity > 100.0, "{jump:?}");
     }
 
     #[test]
