@@ -16,7 +16,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::rotation::{rot_x, rot_z};
+use crate::rotation::rot_z;
 
 /// The ball joint's limits implied by per-angle limits: (|ω| max, |α| max) for chain angles
 /// whose rates are within `qd_max` and accelerations within `qdd_max` (the robot file's passive
@@ -45,20 +45,97 @@ pub fn axes(q4_rad: f64, q5_rad: f64) -> [Vector3<f64>; 3] {
 
 /// The relative rotation B(q4, q5, q6) of the joint (leg frame before it → frame after it).
 pub fn rotation(q: [f64; 3]) -> Matrix3<f64> {
-    let x = rot_x(core::f64::consts::FRAC_PI_2);
+    let x = rx_90();
     rot_z(q[0]) * x * rot_z(q[1]) * x * rot_z(q[2])
+}
+
+/// cos(π/2) as `f64::cos` gives it (not 0: π/2 is not exact in binary); sin(π/2) is exactly 1.
+const COS_FRAC_PI_2: f64 = 6.123_233_995_736_766e-17;
+
+/// Rx(90°) with the entries `rot_x(FRAC_PI_2)` computes (bit for bit: a unit test checks), without
+/// the sin/cos.
+#[inline]
+fn rx_90() -> Matrix3<f64> {
+    Matrix3::new(
+        1.0,
+        0.0,
+        0.0,
+        0.0,
+        COS_FRAC_PI_2,
+        -1.0,
+        0.0,
+        1.0,
+        COS_FRAC_PI_2,
+    )
+}
+
+/// A ball joint's rotation B, angular velocity ω and angular acceleration α in one.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Motion {
+    /// B, the relative rotation ([`rotation`]).
+    pub rotation: Matrix3<f64>,
+    /// ω, rad/s ([`omega`]).
+    pub omega: Vector3<f64>,
+    /// α, rad/s² ([`alpha`]).
+    pub alpha: Vector3<f64>,
+}
+
+/// [`rotation`], [`omega`] and [`alpha`] of one joint state from one sin/cos per angle (the
+/// three functions each take their own): the same values, bit for bit (a unit test checks). The
+/// output gate's form, which evaluates them for every ball joint of every candidate.
+#[inline]
+pub fn motion(q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> Motion {
+    let (rotation, z) = rotation_and_axes(q);
+    Motion {
+        rotation,
+        omega: omega_of(&z, qd),
+        alpha: alpha_of(&z, qd, qdd),
+    }
+}
+
+/// ([`rotation`], [`omega`]) from one sin/cos per angle, bit for bit.
+#[inline]
+pub fn rotation_and_omega(q: [f64; 3], qd: [f64; 3]) -> (Matrix3<f64>, Vector3<f64>) {
+    let (rotation, z) = rotation_and_axes(q);
+    (rotation, omega_of(&z, qd))
+}
+
+/// B and the joint's axes ([`axes`]) from one sin/cos per angle.
+#[inline]
+fn rotation_and_axes(q: [f64; 3]) -> (Matrix3<f64>, [Vector3<f64>; 3]) {
+    let (s4, c4) = q[0].sin_cos();
+    let (s5, c5) = q[1].sin_cos();
+    let (s6, c6) = q[2].sin_cos();
+    let rz = |s: f64, c: f64| Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+    let x = rx_90();
+    let z = [
+        Vector3::z(),
+        Vector3::new(s4, -c4, 0.0),
+        Vector3::new(c4 * s5, s4 * s5, -c5),
+    ];
+    (rz(s4, c4) * x * rz(s5, c5) * x * rz(s6, c6), z)
 }
 
 /// Angular velocity ω = z4·q̇4 + z5·q̇5 + z6·q̇6 of the joint (rad/s, leg frame).
 pub fn omega(q: [f64; 3], qd: [f64; 3]) -> Vector3<f64> {
-    let z = axes(q[0], q[1]);
+    omega_of(&axes(q[0], q[1]), qd)
+}
+
+/// ω from the joint's axes ([`axes`]).
+#[inline]
+fn omega_of(z: &[Vector3<f64>; 3], qd: [f64; 3]) -> Vector3<f64> {
     z[0] * qd[0] + z[1] * qd[1] + z[2] * qd[2]
 }
 
 /// Angular acceleration α = dω/dt = Σ zₖ·q̈ₖ + ż5·q̇5 + ż6·q̇6 with ż5 = (z4·q̇4) × z5 and
 /// ż6 = (z4·q̇4 + z5·q̇5) × z6 (rad/s², leg frame).
 pub fn alpha(q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> Vector3<f64> {
-    let z = axes(q[0], q[1]);
+    alpha_of(&axes(q[0], q[1]), qd, qdd)
+}
+
+/// α from the joint's axes ([`axes`]).
+#[inline]
+fn alpha_of(z: &[Vector3<f64>; 3], qd: [f64; 3], qdd: [f64; 3]) -> Vector3<f64> {
     let w4 = z[0] * qd[0];
     let w5 = w4 + z[1] * qd[1];
     z[0] * qdd[0]
@@ -124,6 +201,43 @@ pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rotation::rot_x;
+
+    #[test]
+    fn rx_90_is_rot_x_of_a_right_angle_bit_for_bit() {
+        let (a, b) = (rx_90(), rot_x(core::f64::consts::FRAC_PI_2));
+        for i in 0..9 {
+            assert_eq!(a[i].to_bits(), b[i].to_bits(), "entry {i}");
+        }
+    }
+
+    #[test]
+    fn motion_equals_rotation_omega_alpha_bit_for_bit() {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut r = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 8.0 - 4.0
+        };
+        for _ in 0..2000 {
+            let (q, qd, qdd) = ([r(), r(), r()], [r(), r(), r()], [r(), r(), r()]);
+            let m = motion(q, qd, qdd);
+            assert_eq!(bits(m.rotation.as_slice()), bits(rotation(q).as_slice()));
+            assert_eq!(bits(m.omega.as_slice()), bits(omega(q, qd).as_slice()));
+            assert_eq!(bits(m.alpha.as_slice()), bits(alpha(q, qd, qdd).as_slice()));
+            let (r2, w2) = rotation_and_omega(q, qd);
+            assert_eq!(bits(r2.as_slice()), bits(rotation(q).as_slice()));
+            assert_eq!(bits(w2.as_slice()), bits(omega(q, qd).as_slice()));
+        }
+        // And the singular middle angles themselves.
+        for q5 in [0.0, core::f64::consts::PI, -core::f64::consts::PI] {
+            let q = [0.3, q5, -1.2];
+            let m = motion(q, [0.1, 0.2, 0.3], [1.0, -2.0, 0.5]);
+            assert_eq!(bits(m.rotation.as_slice()), bits(rotation(q).as_slice()));
+        }
+    }
 
     fn traj(t: f64) -> [f64; 3] {
         [

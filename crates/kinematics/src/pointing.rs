@@ -120,7 +120,7 @@ pub trait PointingModel<const N: usize>: Copy + core::fmt::Debug + Send + Sync +
     /// chain angle (its angles are i, i + 1, i + 2). At a ball joint the q̇ and q̈ limits of
     /// index i bound |ω| and |α| of its rotation, and continuity is of the rotation, not of the
     /// three angles (the gate, the invariant). Empty for a serial arm and for a hexapod whose
-    /// spherical joints are gimbals.
+    /// spherical joints are gimbals. At most [`MAX_BALL_JOINTS`].
     fn ball_joints(&self) -> &'static [usize] {
         &[]
     }
@@ -156,7 +156,11 @@ fn x_of(y: &Vector5<f64>, phi_z: f64) -> Vector6<f64> {
 }
 
 /// The first chain angle (q4) of each leg's spherical joint.
-const HEX_BALL_JOINTS: [usize; 6] = [3, 9, 15, 21, 27, 33];
+const HEX_BALL_JOINTS: [usize; MAX_BALL_JOINTS] = [3, 9, 15, 21, 27, 33];
+
+/// The most ball joints a model has ([`PointingModel::ball_joints`]): the hexapod's six (the
+/// output gate keeps per-joint scratch of this size).
+pub const MAX_BALL_JOINTS: usize = 6;
 
 /// φz samples of the hexapod's goal check (over the full turn, besides the current φz).
 pub const HEXAPOD_GOAL_PHI_SAMPLES: usize = 72;

@@ -31,6 +31,7 @@
 
 use super::*;
 use motiongen_kinematics::ball;
+use motiongen_kinematics::pointing::MAX_BALL_JOINTS;
 use nalgebra::{Matrix3, Vector3};
 
 /// A ball joint's three angles (or their rates) starting at index `b`.
@@ -39,18 +40,62 @@ fn triple<const N: usize>(v: &SVector<f64, N>, b: usize) -> [f64; 3] {
     [v[b], v[b + 1], v[b + 2]]
 }
 
-/// A ball joint's rotation, angular velocity and acceleration in a command.
-#[inline]
-fn ball_state<const N: usize>(
-    c: &CtrlCommand<N>,
-    b: usize,
-) -> (Matrix3<f64>, Vector3<f64>, Vector3<f64>) {
-    let (q, qd, qdd) = (triple(&c.q, b), triple(&c.qd, b), triple(&c.qdd, b));
-    (
-        ball::rotation(q),
-        ball::omega(q, qd),
-        ball::alpha(q, qd, qdd),
-    )
+/// A ball joint's rotation and angular velocity in a command: what its consistency rule
+/// compares.
+#[derive(Clone, Copy)]
+pub(crate) struct BallPose {
+    rotation: Matrix3<f64>,
+    omega: Vector3<f64>,
+}
+
+impl BallPose {
+    const ZERO: Self = Self {
+        rotation: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        omega: Vector3::new(0.0, 0.0, 0.0),
+    };
+
+    fn of<const N: usize>(c: &CtrlCommand<N>, b: usize) -> Self {
+        let (rotation, omega) = ball::rotation_and_omega(triple(&c.q, b), triple(&c.qd, b));
+        Self { rotation, omega }
+    }
+}
+
+/// The bits of a ball joint's angles and rates in a command: the memo's key.
+fn ball_key<const N: usize>(c: &CtrlCommand<N>, b: usize) -> [u64; 6] {
+    [
+        c.q[b].to_bits(),
+        c.q[b + 1].to_bits(),
+        c.q[b + 2].to_bits(),
+        c.qd[b].to_bits(),
+        c.qd[b + 1].to_bits(),
+        c.qd[b + 2].to_bits(),
+    ]
+}
+
+/// The ball joints' [`BallPose`]s of the gate's last candidate, keyed by the bits of their
+/// angles and rates. The next cycle's previous command is usually that candidate (the one a
+/// tracking cycle published), so its rotations are not evaluated twice; on any other command
+/// the key differs and they are evaluated afresh — the memo changes no verdict, only its cost.
+#[derive(Clone, Copy)]
+pub(crate) struct BallMemo {
+    key: [Option<[u64; 6]>; MAX_BALL_JOINTS],
+    pose: [BallPose; MAX_BALL_JOINTS],
+}
+
+impl BallMemo {
+    pub(crate) const EMPTY: Self = Self {
+        key: [None; MAX_BALL_JOINTS],
+        pose: [BallPose::ZERO; MAX_BALL_JOINTS],
+    };
+
+    /// Ball joint number `j` (starting at angle `b`) of `c`, from the memo where its key matches.
+    fn pose_of<const N: usize>(&self, j: usize, c: &CtrlCommand<N>, b: usize) -> BallPose {
+        if self.key[j] == Some(ball_key(c, b)) {
+            self.pose[j]
+        } else {
+            BallPose::of(c, b)
+        }
+    }
 }
 
 /// Largest |Φ(q, x)|∞ the gate accepts.
@@ -109,9 +154,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         }
         let (wl, al) = self.model.ball_limits();
         for &b in self.model.ball_joints() {
-            let (_, w, acc) = ball_state(c, b);
-            v = v.max(w.norm() / wl);
-            a = a.max(acc.norm() / al);
+            let m = ball::motion(triple(&c.q, b), triple(&c.qd, b), triple(&c.qdd, b));
+            v = v.max(m.omega.norm() / wl);
+            a = a.max(m.alpha.norm() / al);
         }
         (v, a)
     }
@@ -153,21 +198,39 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             lookahead_ok &= qdd.abs() <= l.qdd_max[i] * ACCEL_MARGIN;
         }
         let (wl, al) = self.model.ball_limits();
-        for &b in self.model.ball_joints() {
-            let (r, w, a) = ball_state(c, b);
-            let (wn, an) = (w.norm(), a.norm());
-            if wn > wl * s || an > al * s {
-                return Verdict::Fail;
-            }
-            if let Some(p) = prev {
-                let (rp, wp, _) = ball_state(p, b);
-                if (ball::turn(&rp, &r) - wp * dt).norm() > 0.5 * al * dt * dt
-                    || (w - wp).norm() > al * dt
-                {
+        let balls = self.model.ball_joints();
+        if balls.len() > MAX_BALL_JOINTS {
+            // Not a model this gate was built for (`PointingModel::ball_joints`): publish nothing.
+            return Verdict::Fail;
+        }
+        let mut cand = [BallPose::ZERO; MAX_BALL_JOINTS];
+        {
+            let mut memo = self.ball_memo.borrow_mut();
+            for (j, &b) in balls.iter().enumerate() {
+                let m = ball::motion(triple(&c.q, b), triple(&c.qd, b), triple(&c.qdd, b));
+                let (r, w) = (m.rotation, m.omega);
+                let (wn, an) = (w.norm(), m.alpha.norm());
+                if wn > wl * s || an > al * s {
                     return Verdict::Fail;
                 }
+                if let Some(p) = prev {
+                    let bp = memo.pose_of(j, p, b);
+                    if (ball::turn(&bp.rotation, &r) - bp.omega * dt).norm() > 0.5 * al * dt * dt
+                        || (w - bp.omega).norm() > al * dt
+                    {
+                        return Verdict::Fail;
+                    }
+                }
+                lookahead_ok &= an <= al * ACCEL_MARGIN;
+                cand[j] = BallPose {
+                    rotation: r,
+                    omega: w,
+                };
             }
-            lookahead_ok &= an <= al * ACCEL_MARGIN;
+            for (j, &b) in balls.iter().enumerate() {
+                memo.key[j] = Some(ball_key(c, b));
+                memo.pose[j] = cand[j];
+            }
         }
         if !(c.x.iter().chain(c.xd.iter()).chain(c.xdd.iter())).all(|v| v.is_finite()) {
             return Verdict::Fail;
@@ -175,7 +238,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         if self.model.residual_amax(&c.q, &c.x) > MANIFOLD_TOL {
             return Verdict::Fail;
         }
-        if lookahead_ok && self.continuation_admissible(c) {
+        if lookahead_ok && self.continuation_admissible(c, &cand) {
             let forced = self.forced_lookahead.get();
             if forced > 0 {
                 // The benchmark hook (`InjectedFault::ForceGateLookahead`).
@@ -194,7 +257,11 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// [`NEXT_VELOCITY_MARGIN`] of the velocity limits and consistent with this command (the
     /// rule of the module docs). That state is what the next cycle's continuation publishes,
     /// whatever it then chooses for the acceleration.
-    fn continuation_admissible(&self, c: &CtrlCommand<N>) -> bool {
+    fn continuation_admissible(
+        &self,
+        c: &CtrlCommand<N>,
+        balls: &[BallPose; MAX_BALL_JOINTS],
+    ) -> bool {
         let l = &self.limits;
         let dt = self.p.controller.dt_s;
         let x = c.x + c.xd * dt + c.xdd * (0.5 * dt * dt);
@@ -217,14 +284,12 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             return false;
         }
         let (wl, al) = self.model.ball_limits();
-        let balls_ok = self.model.ball_joints().iter().all(|&b| {
-            let (r, w, _) = ball_state(c, b);
-            let qn = triple(q_next, b);
-            let wn = ball::omega(qn, triple(&qd_next, b));
+        let balls_ok = self.model.ball_joints().iter().zip(balls).all(|(&b, bc)| {
+            let (rn, wn) = ball::rotation_and_omega(triple(q_next, b), triple(&qd_next, b));
             wn.norm() <= wl * NEXT_VELOCITY_MARGIN
-                && (ball::turn(&r, &ball::rotation(qn)) - w * dt).norm()
+                && (ball::turn(&bc.rotation, &rn) - bc.omega * dt).norm()
                     <= LOOKAHEAD_STEP_MARGIN * 0.5 * al * dt * dt
-                && (wn - w).norm() <= LOOKAHEAD_STEP_MARGIN * al * dt
+                && (wn - bc.omega).norm() <= LOOKAHEAD_STEP_MARGIN * al * dt
         });
         balls_ok
             && (0..N).all(|i| {

@@ -287,6 +287,9 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     /// Benchmark hook ([`InjectedFault::ForceGateLookahead`]): gate verdicts still to turn
     /// from pass into look-ahead-only.
     forced_lookahead: core::cell::Cell<u32>,
+    /// The ball joints' rotations and angular velocities of the gate's last candidate, keyed by
+    /// its angles (`gate.rs`: the next cycle's previous command is usually that candidate).
+    ball_memo: core::cell::RefCell<gate::BallMemo>,
     /// Controller steps run (every attempt, kept or discarded).
     steps_run: u64,
     /// The path job held (`job.rs`).
@@ -394,6 +397,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             rejections: [0; 16],
             events: MotionEvents::default(),
             forced_lookahead: core::cell::Cell::new(0),
+            ball_memo: core::cell::RefCell::new(gate::BallMemo::EMPTY),
             steps_run: 0,
             job: job::JobRun::new(p.controller.dt_s),
             route_seed: SVector::zeros(),
