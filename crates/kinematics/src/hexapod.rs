@@ -428,59 +428,27 @@ impl HexapodModel {
     }
 
     fn ik_inner<const CLOSED_AXES: bool>(&self, x: &Vector6<f64>) -> Result<HexapodPose, KinError> {
-        if !x.iter().all(|v| v.is_finite()) {
-            return Err(KinError::NonFinite);
-        }
-        let phi = Vector3::new(x[3], x[4], x[5]);
-        if phi.y.cos().abs() < 1e-6 {
-            return Err(KinError::GimbalLock);
-        }
-        let r = Vector3::new(x[0], x[1], x[2]);
-        let rp = cardan_xyz_to_matrix(&phi);
+        let (r, phi, rp) = Self::ik_platform(x)?;
         let mut q = Vector36::zeros();
         let mut u = [Vector3::zeros(); N_LEGS];
         let mut rb_m = [Vector3::zeros(); N_LEGS];
         let mut leg_jac = [Matrix6::zeros(); N_LEGS];
         let mut leg_axes = [[Vector3::zeros(); 6]; N_LEGS];
-        let rx = rot_x_half_pi();
         for leg in 0..N_LEGS {
-            let rbi = rp * self.platform_points_m[leg];
-            let l = r + rbi - self.base_points_m[leg];
-            let len = l.norm();
-            if len < 1e-9 {
-                return Err(KinError::DegenerateLeg);
-            }
-            let bf = &self.base_frames[leg];
-            let lb = bf.transpose() * l;
-            let rho = (lb.x * lb.x + lb.y * lb.y).sqrt();
-            if rho < 1e-12 {
-                // Joint axes aligned: the leg chain itself is singular (type I).
-                return Err(KinError::LegSingular);
-            }
-            let q1 = lb.y.atan2(lb.x);
-            let q2 = rho.atan2(-lb.z);
-            let (rz1, rz2) = if CLOSED_AXES {
-                // From the atan2 arguments (no sin/cos of the angles): cos q1 = l_x/ρ,
-                // sin q1 = l_y/ρ, cos q2 = −l_z/|l|, sin q2 = ρ/|l|.
-                let rz = |c: f64, s: f64| Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
-                (rz(lb.x / rho, lb.y / rho), rz(-lb.z / len, rho / len))
-            } else {
-                (rot_z(q1), rot_z(q2))
-            };
-            let r1 = bf * rz1;
-            let r3 = r1 * rx * rz2 * rx;
-            let m = r3.transpose() * rp * self.platform_frames[leg];
-            let s5 = (m[(0, 2)] * m[(0, 2)] + m[(1, 2)] * m[(1, 2)]).sqrt();
-            if s5 < 1e-9 {
-                return Err(KinError::LegSingular);
-            }
-            let q4 = m[(1, 2)].atan2(m[(0, 2)]);
-            let q5 = s5.atan2(-m[(2, 2)]);
-            let q6 = (-m[(2, 1)]).atan2(m[(2, 0)]);
-            let ql = [q1, q2, len, q4, q5, q6];
+            let LegIk {
+                rbi,
+                l,
+                len,
+                r1,
+                r3,
+                m,
+                s5,
+                q: ql,
+            } = self.leg_ik::<CLOSED_AXES>(leg, &r, &rp)?;
             for (j, v) in ql.iter().enumerate() {
                 q[6 * leg + j] = *v;
             }
+            let bf = &self.base_frames[leg];
             let fr = if CLOSED_AXES {
                 // The joint axes of `leg_frames` in closed form: z1 = B·e_z,
                 // z2 = r1·(0, −1, 0) (α2 = π/2), z3 = z4 = the leg's direction (r3's z axis),
@@ -518,6 +486,96 @@ impl HexapodModel {
             leg_jac,
             leg_axes,
         })
+    }
+
+    /// The platform position, Cardan angles and rotation of a pose x, checked (the IK's
+    /// preamble).
+    #[inline]
+    fn ik_platform(
+        x: &Vector6<f64>,
+    ) -> Result<(Vector3<f64>, Vector3<f64>, Matrix3<f64>), KinError> {
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(KinError::NonFinite);
+        }
+        let phi = Vector3::new(x[3], x[4], x[5]);
+        if phi.y.cos().abs() < 1e-6 {
+            return Err(KinError::GimbalLock);
+        }
+        Ok((
+            Vector3::new(x[0], x[1], x[2]),
+            phi,
+            cardan_xyz_to_matrix(&phi),
+        ))
+    }
+
+    /// One leg's joint angles by the closed-form IK, with the intermediate frames the full IK
+    /// goes on from.
+    #[inline]
+    fn leg_ik<const CLOSED_AXES: bool>(
+        &self,
+        leg: usize,
+        r: &Vector3<f64>,
+        rp: &Matrix3<f64>,
+    ) -> Result<LegIk, KinError> {
+        let rbi = rp * self.platform_points_m[leg];
+        let l = r + rbi - self.base_points_m[leg];
+        let len = l.norm();
+        if len < 1e-9 {
+            return Err(KinError::DegenerateLeg);
+        }
+        let bf = &self.base_frames[leg];
+        let lb = bf.transpose() * l;
+        let rho = (lb.x * lb.x + lb.y * lb.y).sqrt();
+        if rho < 1e-12 {
+            // Joint axes aligned: the leg chain itself is singular (type I).
+            return Err(KinError::LegSingular);
+        }
+        let q1 = lb.y.atan2(lb.x);
+        let q2 = rho.atan2(-lb.z);
+        let (rz1, rz2) = if CLOSED_AXES {
+            // From the atan2 arguments (no sin/cos of the angles): cos q1 = l_x/ρ,
+            // sin q1 = l_y/ρ, cos q2 = −l_z/|l|, sin q2 = ρ/|l|.
+            let rz = |c: f64, s: f64| Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+            (rz(lb.x / rho, lb.y / rho), rz(-lb.z / len, rho / len))
+        } else {
+            (rot_z(q1), rot_z(q2))
+        };
+        let rx = rot_x_half_pi();
+        let r1 = bf * rz1;
+        let r3 = r1 * rx * rz2 * rx;
+        let m = r3.transpose() * rp * self.platform_frames[leg];
+        let s5 = (m[(0, 2)] * m[(0, 2)] + m[(1, 2)] * m[(1, 2)]).sqrt();
+        if s5 < 1e-9 {
+            return Err(KinError::LegSingular);
+        }
+        let q4 = m[(1, 2)].atan2(m[(0, 2)]);
+        let q5 = s5.atan2(-m[(2, 2)]);
+        let q6 = (-m[(2, 1)]).atan2(m[(2, 0)]);
+        Ok(LegIk {
+            rbi,
+            l,
+            len,
+            r1,
+            r3,
+            m,
+            s5,
+            q: [q1, q2, len, q4, q5, q6],
+        })
+    }
+
+    /// The joints of [`Self::ik_closed_axes`] alone (the same values, bit for bit), without the
+    /// leg frames and Jacobians: for checks that need only where the joints are (the output
+    /// gate's stopping point).
+    pub fn ik_joints(&self, x: &Vector6<f64>) -> Result<Vector36, KinError> {
+        let (r, _, rp) = Self::ik_platform(x)?;
+        let mut q = Vector36::zeros();
+        for leg in 0..N_LEGS {
+            let ql = self.leg_ik::<true>(leg, &r, &rp)?.q;
+            for (j, v) in ql.iter().enumerate() {
+                q[6 * leg + j] = *v;
+            }
+        }
+        Ok(q)
     }
 
     /// Leg lengths θ only (cheaper than the full IK), m.
@@ -1320,4 +1378,16 @@ impl HexapodModel {
 /// The rotation used by a leg frame: exposed for tests of the leg chain convention.
 pub fn mdh_rotation(alpha_rad: f64, theta_rad: f64) -> Matrix3<f64> {
     rot_x(alpha_rad) * rot_z(theta_rad)
+}
+/// One leg's closed-form IK ([`HexapodModel::leg_ik`]): its joint angles and the frames on the
+/// way.
+struct LegIk {
+    rbi: Vector3<f64>,
+    l: Vector3<f64>,
+    len: f64,
+    r1: Matrix3<f64>,
+    r3: Matrix3<f64>,
+    m: Matrix3<f64>,
+    s5: f64,
+    q: [f64; 6],
 }

@@ -54,6 +54,15 @@ pub trait PointingModel<const N: usize>: Copy + core::fmt::Debug + Send + Sync +
     /// IK of x. `seed`: the joints of a nearby pose (the previous command); a closed-form model
     /// ignores it, an iterative one starts there and stays on its branch.
     fn ik_near(&self, x: &Vector6<f64>, seed: &SVector<f64, N>) -> Result<Self::Pose, KinError>;
+    /// The joints of [`Self::ik_near`] alone (the same values; a model may skip what only the
+    /// rates need: the hexapod's leg frames and Jacobians).
+    fn ik_joints_near(
+        &self,
+        x: &Vector6<f64>,
+        seed: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>, KinError> {
+        self.ik_near(x, seed).map(|p| *Self::pose_q(&p))
+    }
     /// The joints of a pose.
     fn pose_q(pose: &Self::Pose) -> &SVector<f64, N>;
     /// The pose x of a pose.
@@ -203,6 +212,13 @@ impl PointingModel<HEX_NQ> for HexapodModel {
     ) -> Result<HexapodPose, KinError> {
         self.ik_closed_axes(x)
     }
+    fn ik_joints_near(
+        &self,
+        x: &Vector6<f64>,
+        _seed: &SVector<f64, HEX_NQ>,
+    ) -> Result<SVector<f64, HEX_NQ>, KinError> {
+        self.ik_joints(x)
+    }
     fn pose_q(pose: &HexapodPose) -> &SVector<f64, HEX_NQ> {
         &pose.q
     }
@@ -287,14 +303,16 @@ impl PointingModel<HEX_NQ> for HexapodModel {
         let deg = |m: usize| {
             q[m].sin().abs() < PASSIVE_SINGULAR_SIN || q_ref[m].sin().abs() < PASSIVE_SINGULAR_SIN
         };
+        // The angle's own comparison first: the sines only where it fails (the same verdict).
         (0..HEX_NQ).all(|i| {
             let leg = 6 * (i / 6);
-            match i % 6 {
-                2 => true,
-                0 if deg(leg + 1) => true,
-                3 | 5 if deg(leg + 4) => true,
-                _ => wrap_pi(q[i] - q_ref[i]).abs() < 1.0,
-            }
+            i % 6 == 2
+                || wrap_pi(q[i] - q_ref[i]).abs() < 1.0
+                || match i % 6 {
+                    0 => deg(leg + 1),
+                    3 | 5 => deg(leg + 4),
+                    _ => false,
+                }
         })
     }
     fn inside_at(&self, x: &Vector6<f64>, _seed: &SVector<f64, HEX_NQ>) -> bool {

@@ -289,6 +289,12 @@ fn one_pass_rates_equal_the_separate_functions() {
         // The closed-form axes of the planner's IK: the same pose to rounding.
         let pc = m.ik_closed_axes(&x).unwrap();
         assert!((pc.q - p.q).amax() < 1e-12);
+        // The joints-only IK of the gate's stopping point: the same joints, bit for bit.
+        let qj = m.ik_joints(&x).unwrap();
+        assert!(qj
+            .iter()
+            .zip(pc.q.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
         let rc = m.rates(&pc, &xd).unwrap();
         assert!((rc.jtilde_inv - r.jtilde_inv).amax() < 1e-10);
         assert!((rc.qdd_vp - r.qdd_vp).amax() < 1e-9);

@@ -326,13 +326,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             y[i] + yd[i] * yd[i].abs() / (2.0 * STOPPING_POINT_DECEL * a[i])
         });
         let x = Vector6::new(yb[0], yb[1], yb[2], yb[3], yb[4], self.ctrl.phi_z_rad());
-        match self.model.ik_near(&x, &self.out.q) {
+        match self.model.ik_joints_near(&x, &self.out.q) {
             // Inside the limits, and on the same IK branch (no passive joint flips by ~π on
             // the way: the spherical joints' own singularity; `PointingModel::same_branch`).
-            Ok(pose) => {
-                let q = K::pose_q(&pose);
-                self.q_inside(q) && K::same_branch(q, &self.out.q)
-            }
+            Ok(q) => self.q_inside(&q) && K::same_branch(&q, &self.out.q),
             Err(_) => false,
         }
     }
