@@ -154,8 +154,9 @@ pub struct HexapodPose {
     pub u: [Vector3<f64>; N_LEGS],
     /// R·b_i: platform coupling points relative to the platform origin, base frame, m.
     pub rb_m: [Vector3<f64>; N_LEGS],
-    /// Leg geometric Jacobians at the coupling point (rows: v_B, ω), base frame.
-    pub leg_jac: [Matrix6<f64>; N_LEGS],
+    /// Each leg's vector from its base joint to its coupling point as its chain gives it
+    /// (z₃·θ), base frame, m: with the axes, what [`Self::leg_jacobian`] is formed from.
+    leg_l: [Vector3<f64>; N_LEGS],
     /// Joint axes z_1..z_6 of every leg (base frame), for the time derivatives.
     leg_axes: [[Vector3<f64>; 6]; N_LEGS],
 }
@@ -165,6 +166,18 @@ pub struct HexapodPose {
 pub type HexapodRates = crate::pointing::JointRates<NQ>;
 
 impl HexapodPose {
+    /// Leg `leg`'s geometric Jacobian at the coupling point (rows: v_B, ω), base frame — formed
+    /// on demand (the factorising rate functions and the planner need it; the step's closed-form
+    /// leg rates do not, so the IK does not form it).
+    #[inline]
+    pub fn leg_jacobian(&self, leg: usize) -> Matrix6<f64> {
+        HexapodModel::leg_jacobian(&LegFrames {
+            z: self.leg_axes[leg],
+            l: self.leg_l[leg],
+            r_end: Matrix3::identity(),
+        })
+    }
+
     /// Actuated joint positions θ (leg lengths), m.
     #[inline]
     pub fn theta_m(&self) -> Vector6<f64> {
@@ -432,7 +445,7 @@ impl HexapodModel {
         let mut q = Vector36::zeros();
         let mut u = [Vector3::zeros(); N_LEGS];
         let mut rb_m = [Vector3::zeros(); N_LEGS];
-        let mut leg_jac = [Matrix6::zeros(); N_LEGS];
+        let mut leg_l = [Vector3::zeros(); N_LEGS];
         let mut leg_axes = [[Vector3::zeros(); 6]; N_LEGS];
         for leg in 0..N_LEGS {
             let LegIk {
@@ -473,7 +486,7 @@ impl HexapodModel {
             };
             u[leg] = l / len;
             rb_m[leg] = rbi;
-            leg_jac[leg] = Self::leg_jacobian(&fr);
+            leg_l[leg] = fr.l;
             leg_axes[leg] = fr.z;
         }
         Ok(HexapodPose {
@@ -483,7 +496,7 @@ impl HexapodModel {
             q,
             u,
             rb_m,
-            leg_jac,
+            leg_l,
             leg_axes,
         })
     }
@@ -639,7 +652,7 @@ impl HexapodModel {
     pub fn jtilde_inv(&self, pose: &HexapodPose) -> Result<Matrix36x6, KinError> {
         let mut out = Matrix36x6::zeros();
         for leg in 0..N_LEGS {
-            let lu = pose.leg_jac[leg].lu();
+            let lu = pose.leg_jacobian(leg).lu();
             let rhs = Self::twist_map(pose, leg);
             let sol = lu.solve(&rhs).ok_or(KinError::LegSingular)?;
             out.fixed_view_mut::<6, 6>(6 * leg, 0).copy_from(&sol);
@@ -678,7 +691,7 @@ impl HexapodModel {
         for leg in 0..N_LEGS {
             let v = -skew(&pose.rb_m[leg]) * tz;
             let rhs = Vector6::new(v.x, v.y, v.z, tz.x, tz.y, tz.z);
-            let sol = pose.leg_jac[leg]
+            let sol = pose.leg_jacobian(leg)
                 .lu()
                 .solve(&rhs)
                 .ok_or(KinError::LegSingular)?;
@@ -700,7 +713,7 @@ impl HexapodModel {
         for leg in 0..N_LEGS {
             let rb = pose.rb_m[leg];
             let v = rd + omega.cross(&rb);
-            let lu = pose.leg_jac[leg].lu();
+            let lu = pose.leg_jacobian(leg).lu();
             let qdl = lu
                 .solve(&Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z))
                 .ok_or(KinError::LegSingular)?;
@@ -730,7 +743,7 @@ impl HexapodModel {
         };
         for leg in 0..N_LEGS {
             let rb = pose.rb_m[leg];
-            let lu = pose.leg_jac[leg].lu();
+            let lu = pose.leg_jacobian(leg).lu();
             // Right-hand sides: the twist map (6 columns), the twist, the twist acceleration.
             let mut rhs = SMatrix::<f64, 6, 8>::zeros();
             rhs.fixed_view_mut::<6, 6>(0, 0)
@@ -814,7 +827,7 @@ impl HexapodModel {
         let mut qdd_vp = Vector36::zeros();
         for leg in 0..N_LEGS {
             let rb = pose.rb_m[leg];
-            let lu = pose.leg_jac[leg].lu();
+            let lu = pose.leg_jacobian(leg).lu();
             let v = rd + omega.cross(&rb);
             let mut tw = Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z);
             if !lu.solve_mut(&mut tw) {

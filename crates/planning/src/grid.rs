@@ -363,7 +363,7 @@ pub(crate) fn hexapod_qd_and_phiz_column(
         let mut rhs = nalgebra::SMatrix::<f64, 6, 2>::new(
             v.x, top.x, v.y, top.y, v.z, top.z, omega.x, tz.x, omega.y, tz.y, omega.z, tz.z,
         );
-        if !pose.leg_jac[leg].lu().solve_mut(&mut rhs) {
+        if !pose.leg_jacobian(leg).lu().solve_mut(&mut rhs) {
             return None;
         }
         for r in 0..6 {
