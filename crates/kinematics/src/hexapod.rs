@@ -691,7 +691,8 @@ impl HexapodModel {
         for leg in 0..N_LEGS {
             let v = -skew(&pose.rb_m[leg]) * tz;
             let rhs = Vector6::new(v.x, v.y, v.z, tz.x, tz.y, tz.z);
-            let sol = pose.leg_jacobian(leg)
+            let sol = pose
+                .leg_jacobian(leg)
                 .lu()
                 .solve(&rhs)
                 .ok_or(KinError::LegSingular)?;
@@ -966,6 +967,57 @@ impl HexapodModel {
             }
         }
         out
+    }
+
+    /// |Φ(q, x)|∞ ([`Self::phi`]'s entries, the same values bit for bit; +∞ if any is NaN) without
+    /// forming the legs' joint axes or evaluating leg 1's chain twice: the output gate's
+    /// manifold check of every candidate.
+    pub fn phi_amax(&self, q: &Vector36, x: &Vector6<f64>) -> f64 {
+        let r = Vector3::new(x[0], x[1], x[2]);
+        let ry = cardan_xyz_to_matrix(&Vector3::new(x[3], x[4], 0.0));
+        let (mut amax, mut nan) = (0.0f64, false);
+        let mut take = |v: f64| {
+            nan |= v.is_nan();
+            amax = amax.max(v.abs());
+        };
+        let mut r1 = Matrix3::identity();
+        for leg in 0..N_LEGS {
+            let (l, r_end) = self.leg_end(leg, &Self::leg_q(q, leg));
+            let r_pl = r_end * self.platform_frames[leg].transpose();
+            let p = self.base_points_m[leg] + l - r_pl * self.platform_points_m[leg];
+            (p - r).iter().for_each(|v| take(*v));
+            if leg == 0 {
+                r1 = r_pl;
+                let th = matrix_to_zyx(&(ry.transpose() * r_pl));
+                take(th.y);
+                take(th.z);
+                let rx = cardan_xyz_to_matrix(&Vector3::new(x[3], x[4], x[5]));
+                take(matrix_to_zyx(&(rx.transpose() * r_pl)).x);
+            } else {
+                matrix_to_zyx(&(r1.transpose() * r_pl))
+                    .iter()
+                    .for_each(|v| take(*v));
+            }
+        }
+        if nan {
+            f64::INFINITY
+        } else {
+            amax
+        }
+    }
+
+    /// A leg's chain vector z₃·θ and end frame, computed as [`Self::leg_frames`] computes them
+    /// (the same products in the same order) without the joint axes.
+    #[inline]
+    fn leg_end(&self, leg: usize, ql: &[f64; 6]) -> (Vector3<f64>, Matrix3<f64>) {
+        let rx = rot_x_half_pi();
+        let r1 = self.base_frames[leg] * rot_z(ql[0]);
+        let r2 = r1 * rx * rot_z(ql[1]);
+        let r3 = r2 * rx;
+        let r4 = r3 * rot_z(ql[3]);
+        let r5 = r4 * rx * rot_z(ql[4]);
+        let r6 = r5 * rx * rot_z(ql[5]);
+        ((r3 * Vector3::z()) * ql[2], r6)
     }
 
     /// Full constraints Φ(q, x) ∈ R³⁶: Ψ with leg 1's Z residual (φz,actual − φz) appended as row 35.

@@ -271,7 +271,7 @@ impl PointingModel<HEX_NQ> for HexapodModel {
         self.joint_limits()
     }
     fn residual_amax(&self, q: &SVector<f64, HEX_NQ>, x: &Vector6<f64>) -> f64 {
-        amax_nan_inf(&self.phi(q, x))
+        self.phi_amax(q, x)
     }
     fn check(&self) -> Result<(), &'static str> {
         self.validate()

@@ -289,6 +289,14 @@ fn one_pass_rates_equal_the_separate_functions() {
         // The closed-form axes of the planner's IK: the same pose to rounding.
         let pc = m.ik_closed_axes(&x).unwrap();
         assert!((pc.q - p.q).amax() < 1e-12);
+        // The gate's |Φ|∞: the amax of phi's entries, bit for bit, on and off the manifold.
+        for qq in [pc.q, pc.q + random_vec::<36>(&mut rng, 1e-6)] {
+            let amax = m.phi(&qq, &x).iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            assert_eq!(m.phi_amax(&qq, &x).to_bits(), amax.to_bits());
+        }
+        let mut qn = pc.q;
+        qn[7] = f64::NAN;
+        assert_eq!(m.phi_amax(&qn, &x), f64::INFINITY);
         // The joints-only IK of the gate's stopping point: the same joints, bit for bit.
         let qj = m.ik_joints(&x).unwrap();
         assert!(qj
