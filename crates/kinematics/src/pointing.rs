@@ -12,6 +12,7 @@
 
 use crate::criteria::cond6;
 use crate::hexapod::{HexapodModel, HexapodPose, SphericalJoint, ACTUATED_IN_LEG, NQ as HEX_NQ};
+use crate::rotation::wrap_pi;
 use crate::serial::{SerialModel, N_JOINTS};
 use crate::KinError;
 use nalgebra::{Matrix6, SMatrix, SVector, Vector5, Vector6};
@@ -182,11 +183,6 @@ fn amax_nan_inf<const R: usize>(v: &SVector<f64, R>) -> f64 {
     } else {
         v.amax()
     }
-}
-
-fn wrap_pi(a: f64) -> f64 {
-    let t = core::f64::consts::TAU;
-    a - t * (a / t).round()
 }
 
 /// |sin| of a passive middle angle below which [`PointingModel::same_branch`] does not compare

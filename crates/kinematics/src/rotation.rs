@@ -27,6 +27,17 @@ pub fn rot_z(a_rad: f64) -> Matrix3<f64> {
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 
+/// An angle difference wrapped to [−π, π] (rad): `a − 2π·round(a/2π)`, with the arithmetic
+/// skipped where |a| < π already (then it would return `a` itself; a −0.0 stays −0.0).
+#[inline]
+pub fn wrap_pi(a_rad: f64) -> f64 {
+    if a_rad.abs() < core::f64::consts::PI {
+        return a_rad;
+    }
+    let t = core::f64::consts::TAU;
+    a_rad - t * (a_rad / t).round()
+}
+
 /// Rotation about the unit axis `u` by `a_rad` (Rodrigues: `c·I + s·[u]× + (1 − c)·u·uᵀ`). `u`
 /// must have unit length; the result is not re-orthonormalised.
 #[inline]
@@ -164,6 +175,22 @@ pub fn wrap_angle(a_rad: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wrap_pi_is_the_rounding_formula_with_a_shortcut() {
+        let t = core::f64::consts::TAU;
+        let pi = core::f64::consts::PI;
+        let mut a = -20.0;
+        while a < 20.0 {
+            for v in [a, pi, -pi, pi.next_down(), (-pi).next_up(), 3.0 * pi, 0.0, -0.0] {
+                let full = v - t * (v / t).round();
+                assert_eq!(wrap_pi(v), full, "{v}");
+                assert!(wrap_pi(v) >= -pi && wrap_pi(v) < pi + 1e-15, "{v}");
+            }
+            a += 0.001_234_567;
+        }
+        assert!(wrap_pi(f64::NAN).is_nan());
+    }
 
     fn fd_omega(r: impl Fn(f64) -> Matrix3<f64>, t: f64) -> Vector3<f64> {
         // ω from Ṙ·Rᵀ (base frame), central difference.

@@ -46,6 +46,7 @@ use motiongen_control::nullspace::{PhiZReference, ReferenceGains};
 use motiongen_control::trajectory::{OnlineSCurve, SCurveParams};
 use motiongen_daemon::{JobAction, JobAnswer, JobProgress, PlanBox};
 use motiongen_ipc::{JobState, SetpointMode, TaskSetpoint};
+use motiongen_kinematics::rotation::wrap_pi;
 use motiongen_planning::{Plan, PlanSample};
 
 use nalgebra::{Vector1, Vector5, Vector6};
@@ -277,11 +278,6 @@ fn task_of(s: &PlanSample) -> TaskState {
         Vector5::from(s.yd),
         Vector5::from(s.ydd),
     )
-}
-
-fn wrap_pi(a: f64) -> f64 {
-    let t = core::f64::consts::TAU;
-    a - t * (a / t).round()
 }
 
 /// Quintic rest-to-rest blend from `a` to `b` over `len` s at time `t`: (φ, φ̇, φ̈).

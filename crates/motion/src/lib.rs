@@ -87,6 +87,7 @@ use motiongen_daemon::{
 use motiongen_ipc::messages::{ActiveLimits, JointCommand, SetpointMode, TaskSetpoint};
 use motiongen_kinematics::hexapod::{HexapodModel, NQ as HEX_NQ};
 use motiongen_kinematics::pointing::{JointLimitArrays, PointingModel};
+use motiongen_kinematics::rotation::wrap_pi;
 use motiongen_kinematics::serial::{SerialModel, N_JOINTS};
 use nalgebra::{SVector, Vector5, Vector6};
 
@@ -221,11 +222,6 @@ const MIN_TARGET_SCALE: f64 = 1.0 / 16.0;
 /// A target approach whose joints reach this fraction of a velocity limit despite the feed is
 /// stopped and retried slower.
 const TARGET_VELOCITY_FRACTION: f64 = 0.97;
-
-fn wrap_pi(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    a - t * (a / t).round()
-}
 
 /// The motion layer of a pointing robot `K` with `N` joint coordinates: owns the controller, the
 /// task state and every buffer. `Clone` for the benchmarks and tests that replay one state
