@@ -2629,6 +2629,8 @@ fn add_events(e: &mut MotionEvents, f: &MotionEvents) {
     for (a, b) in e.brake_rungs.iter_mut().zip(&f.brake_rungs) {
         *a += b;
     }
+    e.continuation_probes += f.continuation_probes;
+    e.continuation_refused += f.continuation_refused;
 }
 
 /// Cycles per block of [`fuzz`] (each block: a fresh controller and loop, the next [`Block`]).
@@ -2685,6 +2687,10 @@ fn run_block<K: PointingModel<N>, const N: usize>(
         time: &time,
     };
     ctl.warm_up();
+    // Every cycle also checks that a safe command's continuation is admissible (gate.rs): one
+    // more controller step per cycle, the same commands (MOTIONGEN_FUZZ_PROBE=0 turns it off).
+    ctl.ctl
+        .set_continuation_probe(std::env::var("MOTIONGEN_FUZZ_PROBE").as_deref() != Ok("0"));
     let shared = sim_shared(&lc);
     let inbox = RefCell::new(Inbox::new());
     let (num, den) = block.timing.rate();
@@ -2945,6 +2951,8 @@ pub fn fuzz_json(r: &FuzzReport) -> serde_json::Value {
             "invariant_breaches": e.invariant_breaches, "slowed_retries": e.slowed_retries,
             "gate_refusals": e.gate_refusals, "jumps_blended": e.jumps_blended,
             "track_partial": e.track_partial, "brake_rungs": e.brake_rungs,
+            "continuation_probes": e.continuation_probes,
+            "continuation_refused": e.continuation_refused,
         },
     })
 }

@@ -93,6 +93,11 @@ fn every_command_is_finite_limited_on_the_manifold_sequenced_and_continuous() {
         r.shutdowns_incomplete, 0,
         "a shutdown stop did not reach rest"
     );
+    // Every cycle after a safe command probed that command's continuation (the brake's last
+    // rung, run and discarded): the gate admitted every one — the successor the look-ahead
+    // promised exists (gate.rs, "Why a safe command has an admissible successor").
+    assert!(r.events.continuation_probes > cycles / 2, "{:?}", r.events);
+    assert_eq!(r.events.continuation_refused, 0, "{:?}", r.events);
 }
 
 /// Blocks of the 10⁷-cycle run (`motiongen soak --cycles 10000000`, seed 1) that published
@@ -132,6 +137,12 @@ fn the_long_runs_former_breach_blocks_are_clean() {
             (0, 0),
             "block {b}: first violation {:?}",
             r.inv.first_violation
+        );
+        assert!(r.events.continuation_probes > 0);
+        assert_eq!(
+            r.events.continuation_refused, 0,
+            "block {b}: {:?}",
+            r.events
         );
     }
 }
@@ -208,6 +219,7 @@ fn the_ur5_world_keeps_the_invariant_at_every_client_rate() {
         if r.violations() > 0
             || i.velocity_steps > 0
             || r.events.invariant_breaches > 0
+            || r.events.continuation_refused > 0
             || r.shutdowns_incomplete > 0
             || i.max_residual > 1e-9
         {

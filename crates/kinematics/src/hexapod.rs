@@ -866,6 +866,28 @@ impl HexapodModel {
         xd: &Vector6<f64>,
         xdd: &Vector6<f64>,
     ) -> Result<(Vector36, Vector36, Vector36), KinError> {
+        self.task_motion_inner::<true>(pose, xd, xdd)
+    }
+
+    /// q̇ and q̈ of [`Self::task_motion`] alone (the same values, bit for bit; two right-hand
+    /// sides per leg, not three): the output gate's look-ahead of a candidate's continuation.
+    pub fn velocity_and_acceleration(
+        &self,
+        pose: &HexapodPose,
+        xd: &Vector6<f64>,
+        xdd: &Vector6<f64>,
+    ) -> Result<(Vector36, Vector36), KinError> {
+        self.task_motion_inner::<false>(pose, xd, xdd)
+            .map(|(qd, qdd, _)| (qd, qdd))
+    }
+
+    #[inline]
+    fn task_motion_inner<const J6: bool>(
+        &self,
+        pose: &HexapodPose,
+        xd: &Vector6<f64>,
+        xdd: &Vector6<f64>,
+    ) -> Result<(Vector36, Vector36, Vector36), KinError> {
         let (rd, omega, tdot_phid) = Self::platform_rates(pose, xd);
         let rdd = Vector3::new(xdd[0], xdd[1], xdd[2]);
         // Angular acceleration of the platform: T·φ̈ + Ṫ·φ̇.
@@ -884,12 +906,16 @@ impl HexapodModel {
             // Coupling-point acceleration: r̈ + ω̇×Rb + ω×(ω×Rb).
             let a = rdd + w_dd.cross(&rb) + omega.cross(&omega.cross(&rb));
             let qddl = ls.solve(&(Vector6::new(a.x, a.y, a.z, w_dd.x, w_dd.y, w_dd.z) - jdqd));
-            let vz = tz.cross(&rb);
-            let j6l = ls.solve(&Vector6::new(vz.x, vz.y, vz.z, tz.x, tz.y, tz.z));
             for j in 0..6 {
                 qd[6 * leg + j] = qdl[j];
                 qdd[6 * leg + j] = qddl[j];
-                j6[6 * leg + j] = j6l[j];
+            }
+            if J6 {
+                let vz = tz.cross(&rb);
+                let j6l = ls.solve(&Vector6::new(vz.x, vz.y, vz.z, tz.x, tz.y, tz.z));
+                for j in 0..6 {
+                    j6[6 * leg + j] = j6l[j];
+                }
             }
         }
         Ok((qd, qdd, j6))

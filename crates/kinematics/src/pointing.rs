@@ -96,6 +96,16 @@ pub trait PointingModel<const N: usize>: Copy + core::fmt::Debug + Send + Sync +
     ) -> Result<SVector<f64, N>, KinError> {
         self.jtilde_inv_of(pose).map(|j| j * xd)
     }
+    /// q̇ and q̈ of [`Self::task_motion`] alone (the same values; a model may skip the φz
+    /// column).
+    fn velocity_and_acceleration(
+        &self,
+        pose: &Self::Pose,
+        xd: &Vector6<f64>,
+        xdd: &Vector6<f64>,
+    ) -> Result<(SVector<f64, N>, SVector<f64, N>), KinError> {
+        self.task_motion(pose, xd, xdd).map(|m| (m.qd, m.qdd))
+    }
     /// The 6 × 6 matrix whose 2-norm condition number is the criterion h (hexapod: J_x⁻¹; arm:
     /// J_x — the same number).
     fn criterion_matrix(&self, pose: &Self::Pose) -> Matrix6<f64>;
@@ -246,6 +256,14 @@ impl PointingModel<HEX_NQ> for HexapodModel {
         xd: &Vector6<f64>,
     ) -> Result<SVector<f64, HEX_NQ>, KinError> {
         self.joint_velocity(pose, xd)
+    }
+    fn velocity_and_acceleration(
+        &self,
+        pose: &HexapodPose,
+        xd: &Vector6<f64>,
+        xdd: &Vector6<f64>,
+    ) -> Result<(SVector<f64, HEX_NQ>, SVector<f64, HEX_NQ>), KinError> {
+        HexapodModel::velocity_and_acceleration(self, pose, xd, xdd)
     }
     fn criterion_matrix(&self, pose: &HexapodPose) -> Matrix6<f64> {
         self.jx_inv(pose)

@@ -182,7 +182,16 @@ mod tests {
         let pi = core::f64::consts::PI;
         let mut a = -20.0;
         while a < 20.0 {
-            for v in [a, pi, -pi, pi.next_down(), (-pi).next_up(), 3.0 * pi, 0.0, -0.0] {
+            for v in [
+                a,
+                pi,
+                -pi,
+                pi.next_down(),
+                (-pi).next_up(),
+                3.0 * pi,
+                0.0,
+                -0.0,
+            ] {
                 let full = v - t * (v / t).round();
                 assert_eq!(wrap_pi(v), full, "{v}");
                 assert!(wrap_pi(v) >= -pi && wrap_pi(v) < pi + 1e-15, "{v}");

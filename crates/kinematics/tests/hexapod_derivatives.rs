@@ -317,6 +317,16 @@ fn one_pass_rates_equal_the_separate_functions() {
         assert!((qd4 - r.qd).amax() < 1e-12);
         assert!((qdd4 - (r.jtilde_inv * xdd + r.qdd_vp)).amax() < 1e-10);
         assert!((j6 - r.jtilde_inv.column(5)).amax() < 1e-12);
+        // The gate's look-ahead form: q̇ and q̈ alone, bit for bit the step's.
+        let (qd5, qdd5) = m.velocity_and_acceleration(&p, &xd, &xdd).unwrap();
+        assert!(qd5
+            .iter()
+            .zip(qd4.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(qdd5
+            .iter()
+            .zip(qdd4.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
         // The gate's look-ahead form: q̇ alone, one right-hand side per leg.
         assert!((m.joint_velocity(&p, &xd).unwrap() - r.qd).amax() < 1e-12);
     }

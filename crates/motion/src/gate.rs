@@ -17,6 +17,28 @@
 //! admissible. Normal operation publishes only safe candidates; the brake's last rungs may
 //! publish an admissible one that is not ([`Verdict::Lookahead`], counted).
 //!
+//! # Why a safe command has an admissible successor
+//! The look-ahead is exact, not a Taylor estimate: it evaluates the state the brake's last rung
+//! (`stop.rs`, rung 5: the task and φz accelerations kept) publishes one sample later — the
+//! pose x' = x + ẋ·dt + ½ẍ·dt² by the same IK, q̇' and q̈' by the same rate function from
+//! (ẋ + ẍ·dt, ẍ) the controller's step uses — and requires of it what admissibility requires,
+//! with 1 % to spare: q' inside the position limits, |q̇'| ≤ 0.995·q̇_max, |q̈'| ≤ 0.99·q̈_max
+//! (a ball joint: |ω'|, |α'|), the position and velocity steps from this command within
+//! 0.99 of their bounds; q' is on the manifold because the IK put it there. So after a safe
+//! command the ladder always has an admissible rung, whatever the next setpoint: the
+//! published sequence can leave the safe set only through a cycle in which no rung is safe
+//! ([`MotionEvents::lookahead_fallbacks`]), and an invariant breach
+//! ([`MotionEvents::invariant_breaches`]) needs such a cycle right before it. (The spare 1 %
+//! covers the rounding between the look-ahead's evaluation and the rung's: the same
+//! functions on inputs that differ in the last bits.) The fuzz checks the argument itself:
+//! every cycle after a safe command runs that rung on the controller's state and discards it
+//! ([`PointingMotion::set_continuation_probe`]) and counts any the gate refuses
+//! ([`MotionEvents::continuation_refused`], asserted 0).
+//!
+//! What is **not** proven: that a cycle without a safe rung never comes (0 in every 10⁷-cycle
+//! fuzz since session 16, docs/faults.md, but measured) — a stop from such a state has no
+//! admissible continuation guaranteed.
+//!
 //! **Ball joints** (a hexapod's spherical joints, `SphericalJoint::Ball`, the default): their
 //! three chain angles are coordinates of one rotation B, so the rule applies to the joint's
 //! physical motion instead of to each angle: |ω| ≤ ω_max and |α| ≤ α_max (ω, α of the rotation
@@ -269,7 +291,8 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let Ok(pose) = self.model.ik_near(&x, &c.q) else {
             return false;
         };
-        let Ok(qd_next) = self.model.joint_velocity_of(&pose, &xd) else {
+        let Ok((qd_next, qdd_next)) = self.model.velocity_and_acceleration(&pose, &xd, &c.xdd)
+        else {
             return false;
         };
         let q_next = K::pose_q(&pose);
@@ -285,9 +308,11 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         }
         let (wl, al) = self.model.ball_limits();
         let balls_ok = self.model.ball_joints().iter().zip(balls).all(|(&b, bc)| {
-            let (rn, wn) = ball::rotation_and_omega(triple(q_next, b), triple(&qd_next, b));
+            let n = ball::motion(triple(q_next, b), triple(&qd_next, b), triple(&qdd_next, b));
+            let wn = n.omega;
             wn.norm() <= wl * NEXT_VELOCITY_MARGIN
-                && (ball::turn(&bc.rotation, &rn) - bc.omega * dt).norm()
+                && n.alpha.norm() <= LOOKAHEAD_STEP_MARGIN * al
+                && (ball::turn(&bc.rotation, &n.rotation) - bc.omega * dt).norm()
                     <= LOOKAHEAD_STEP_MARGIN * 0.5 * al * dt * dt
                 && (wn - bc.omega).norm() <= LOOKAHEAD_STEP_MARGIN * al * dt
         });
@@ -305,6 +330,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 q >= l.q_min[i]
                     && q <= l.q_max[i]
                     && qd_next[i].abs() <= l.qd_max[i] * NEXT_VELOCITY_MARGIN
+                    && qdd_next[i].abs() <= l.qdd_max[i] * LOOKAHEAD_STEP_MARGIN
                     && (d - c.qd[i] * dt).abs()
                         <= LOOKAHEAD_STEP_MARGIN * 0.5 * l.qdd_max[i] * dt * dt
                     && (qd_next[i] - c.qd[i]).abs() <= LOOKAHEAD_STEP_MARGIN * l.qdd_max[i] * dt

@@ -192,6 +192,12 @@ pub struct MotionEvents {
     /// Stop cycles by the brake rung that was published (`stop.rs`; index = rung, the last
     /// entry counts the admissible-only fallback).
     pub brake_rungs: [u64; stop::RUNG_SLOTS],
+    /// Cycles that checked the continuation of a safe previous command (the fuzz's probe,
+    /// [`PointingMotion::set_continuation_probe`]).
+    pub continuation_probes: u64,
+    /// Of those, continuations the gate did not admit. 0 by construction (`gate.rs`, "Why a
+    /// safe command always has an admissible successor"); the fuzz asserts it.
+    pub continuation_refused: u64,
 }
 
 /// What the task is doing.
@@ -295,6 +301,11 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     /// φ̈z the next [`Self::attempt`] keeps instead of the controller's choice (the brake's
     /// last rung, `stop.rs`); taken by it.
     continue_phi_acc: Option<f64>,
+    /// The last published command passed the gate as safe (its continuation checked).
+    out_safe: bool,
+    /// Check, at the start of every cycle, that the last command's continuation is admissible
+    /// when that command was safe ([`Self::set_continuation_probe`]).
+    probe_continuation: bool,
 }
 
 /// See [`MotionController::spare`].
@@ -398,6 +409,8 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             job: job::JobRun::new(p.controller.dt_s),
             route_seed: SVector::zeros(),
             continue_phi_acc: None,
+            out_safe: false,
+            probe_continuation: false,
         };
         me.out = me
             .rest_command(y0)
@@ -604,6 +617,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             Ok(st) if verdict == Verdict::Pass => {
                 self.out = out;
                 self.have_out = true;
+                self.out_safe = true;
                 self.status = Some(st);
                 (self.y, self.yd, self.ydd) = task;
                 Ok(())
@@ -763,6 +777,41 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         self.blending = false;
     }
 
+    /// Check at the start of every cycle that the last published command's continuation — the
+    /// brake's last rung, run on the controller's state and restored — is admissible whenever
+    /// that command was safe, counting [`MotionEvents::continuation_probes`] and
+    /// [`MotionEvents::continuation_refused`] (the fuzz's check of `gate.rs`' argument; one more
+    /// controller step per cycle, no other effect: the published commands are the same).
+    #[doc(hidden)]
+    pub fn set_continuation_probe(&mut self, on: bool) {
+        self.probe_continuation = on;
+    }
+
+    /// See [`Self::set_continuation_probe`]. Runs after `sync_state`: the state is then the
+    /// last command's own.
+    fn continuation_probe(&mut self) {
+        if !(self.have_out && self.out_safe) || self.forced_lookahead.get() > 0 {
+            return;
+        }
+        let (y0, v0) = stop::continuation_task(self.predicted());
+        let sp = CtrlSetpoint {
+            y: y0,
+            yd: v0,
+            ydd: self.ydd,
+        };
+        let saved = self.ctrl.step_state();
+        let mut out = CtrlCommand::<N>::default();
+        let admitted = match self.ctrl.continue_step(&sp, &mut out, self.out.xdd[5]) {
+            Ok(_) => self.verdict(&out) != Verdict::Fail,
+            Err(_) => false,
+        };
+        self.ctrl.set_step_state(&saved);
+        self.events.continuation_probes += 1;
+        if !admitted {
+            self.events.continuation_refused += 1;
+        }
+    }
+
     /// Inject a state perturbation (tests only).
     #[doc(hidden)]
     pub fn inject_fault(&mut self, f: InjectedFault) {
@@ -802,6 +851,9 @@ impl<K: PointingModel<N>, const N: usize> CycleController for PointingMotion<K, 
         cmd: &mut JointCommand,
     ) -> StatusCode {
         let drift = self.sync_state();
+        if self.probe_continuation {
+            self.continuation_probe();
+        }
         self.played = 0;
         if self.job.state.is_active() {
             let code = self.job_cycle(setpoint);

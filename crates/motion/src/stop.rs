@@ -15,7 +15,8 @@
 //! 4. f = 0 (coast);
 //! 5. the previous task and φz accelerations kept (ÿ and φ̈z unchanged: the exact
 //!    constant-acceleration continuation of the last command, the state its look-ahead
-//!    checked, so the joint accelerations change by O(dt) from it) — φz braked on rungs 2-4.
+//!    checked — q, q̇ and q̈ — so after a safe command this rung is admissible by construction,
+//!    `gate.rs` "Why a safe command has an admissible successor") — φz braked on rungs 2-4.
 //!
 //! (The fuzz publishes rungs 1-3 only: 240 000 cycles before this ladder was cut from seven
 //! rungs — f = 1/16 and 1/64 between 1/4 and the coast — published rungs 1-3 and, 43 times,
@@ -52,6 +53,19 @@ pub const RUNG_SLOTS: usize = RUNGS + 1;
 /// Internal: the attempt's output was admissible but not safe (look-ahead).
 pub(crate) const LOOKAHEAD_ONLY: u32 = u32::MAX - 1;
 
+/// The task state a stop cycle starts from: the last command's continuation
+/// ([`PointingMotion::predicted`]) with velocities below 1e-12 set to 0.
+pub(crate) fn continuation_task(
+    (y0, mut v0): (Vector5<f64>, Vector5<f64>),
+) -> (Vector5<f64>, Vector5<f64>) {
+    for v in v0.iter_mut() {
+        if v.abs() < 1e-12 {
+            *v = 0.0;
+        }
+    }
+    (y0, v0)
+}
+
 impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// The task acceleration of brake rung `rung` from task velocity `v0` (see the module docs).
     fn brake_accel(&self, rung: usize, v0: &Vector5<f64>) -> Vector5<f64> {
@@ -73,12 +87,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
 
     /// One cycle of a controlled stop (see the module docs). Returns the cycle's code.
     pub(crate) fn stop_cycle(&mut self, stop_nullspace: bool) -> u32 {
-        let (y0, mut v0) = self.predicted();
-        for v in v0.iter_mut() {
-            if v.abs() < 1e-12 {
-                *v = 0.0;
-            }
-        }
+        let (y0, v0) = continuation_task(self.predicted());
         let mut done = None;
         let mut spare_rung = 0;
         self.spare.valid = false;
@@ -110,6 +119,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             self.ctrl.set_step_state(&self.spare.state);
             self.out = self.spare.out;
             self.have_out = true;
+            self.out_safe = false;
             self.status = self.spare.status;
             (self.y, self.yd, self.ydd) = self.spare.task;
             self.events.lookahead_fallbacks += 1;
@@ -141,6 +151,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// produced it, else the previous command's pose again — and count the breach.
     fn brake_beyond_limits(&mut self, y0: Vector5<f64>, v0: Vector5<f64>) -> u32 {
         self.events.invariant_breaches += 1;
+        self.out_safe = false;
         self.steps_run += 1;
         let sp = CtrlSetpoint {
             y: y0,
