@@ -504,9 +504,7 @@ impl HexapodModel {
     /// The platform position, Cardan angles and rotation of a pose x, checked (the IK's
     /// preamble).
     #[inline]
-    fn ik_platform(
-        x: &Vector6<f64>,
-    ) -> Result<(Vector3<f64>, Vector3<f64>, Matrix3<f64>), KinError> {
+    fn ik_platform(x: &Vector6<f64>) -> Result<PlatformPose, KinError> {
         if !x.iter().all(|v| v.is_finite()) {
             return Err(KinError::NonFinite);
         }
@@ -1470,6 +1468,9 @@ impl HexapodModel {
 pub fn mdh_rotation(alpha_rad: f64, theta_rad: f64) -> Matrix3<f64> {
     rot_x(alpha_rad) * rot_z(theta_rad)
 }
+/// A pose's platform position (m), Cardan angles (rad) and rotation (the IK's preamble).
+type PlatformPose = (Vector3<f64>, Vector3<f64>, Matrix3<f64>);
+
 /// One leg's closed-form IK ([`HexapodModel::leg_ik`]): its joint angles and the frames on the
 /// way.
 struct LegIk {
