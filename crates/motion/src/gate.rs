@@ -299,9 +299,11 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         // Not deeper into a passive joint's representation singularity (see
         // [`PASSIVE_GUARD_SIN`]); moving out of the band is always allowed.
         let toward_singular = (0..N).any(|i| {
-            let m = K::is_euler_middle(i) && !self.model.in_ball_joint(i);
+            if !K::is_euler_middle(i) || self.model.in_ball_joint(i) {
+                return false;
+            }
             let s_next = q_next[i].sin().abs();
-            m && s_next < PASSIVE_GUARD_SIN && s_next < c.q[i].sin().abs()
+            s_next < PASSIVE_GUARD_SIN && s_next < c.q[i].sin().abs()
         });
         if toward_singular {
             return false;
