@@ -12,7 +12,7 @@
 
 use crate::criteria::cond6;
 use crate::hexapod::{HexapodModel, HexapodPose, SphericalJoint, ACTUATED_IN_LEG, NQ as HEX_NQ};
-use crate::rotation::wrap_pi;
+use crate::rotation::{cardan_xyz_to_matrix, wrap_pi};
 use crate::serial::{SerialModel, N_JOINTS};
 use crate::KinError;
 use nalgebra::{Matrix6, SMatrix, SVector, Vector5, Vector6};
@@ -417,23 +417,25 @@ impl SerialModel {
         }
         let mut q = *seed;
         // At most `max_iter` Newton steps; the residual after the last one is checked below.
-        // One pass along the chain per iterate: Φ, Φ_q and, at the last, J_x from its frames.
+        // One pass along the chain per iterate: Φ, Φ_q and, at the last, J_x from its frames;
+        // R(x) formed once, Φ_q from Φ's residual angles (the values of `phi_of`/`phi_q_of`).
+        let r_d = cardan_xyz_to_matrix(&nalgebra::Vector3::new(x[3], x[4], x[5]));
         let mut f = self.joint_frames(&q);
+        let (mut r, mut theta) = SerialModel::phi_at(&f, x, &r_d);
         for _ in 0..max_iter {
-            let r = SerialModel::phi_of(&f, x);
             if !r.iter().all(|v| v.is_finite()) {
                 return Err(KinError::NonFinite);
             }
             if r.amax() <= ARM_IK_TOL {
                 break;
             }
-            let jq = SerialModel::phi_q_of(&f, x).map_err(|_| KinError::GimbalLock)?;
+            let jq = SerialModel::phi_q_at(&f, &r_d, &theta).map_err(|_| KinError::GimbalLock)?;
             let dq = jq.lu().solve(&r).ok_or(KinError::Singular)?;
             let scale = (ARM_IK_MAX_STEP_RAD / dq.amax()).min(1.0);
             q -= dq * scale;
             f = self.joint_frames(&q);
+            (r, theta) = SerialModel::phi_at(&f, x, &r_d);
         }
-        let r = SerialModel::phi_of(&f, x);
         if !r.iter().all(|v| v.is_finite()) {
             return Err(KinError::NonFinite);
         }

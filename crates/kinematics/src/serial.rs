@@ -584,6 +584,36 @@ impl SerialModel {
         Ok(out)
     }
 
+    /// [`phi_of`](Self::phi_of) with the desired rotation R(x) = `r_d` already formed (the IK's
+    /// iterates share one), and the residual's angles θ ([`phi_q_at`](Self::phi_q_at) goes on
+    /// from them): the same values, bit for bit.
+    pub(crate) fn phi_at(
+        f: &JointFrames,
+        x: &Vector6<f64>,
+        r_d: &Matrix3<f64>,
+    ) -> (Vector6<f64>, Vector3<f64>) {
+        let (r_e, p_e) = (f.rot_tool, f.pos_tool_m);
+        let th = matrix_to_zyx(&(r_d.transpose() * r_e));
+        (
+            Vector6::new(p_e.x - x[0], p_e.y - x[1], p_e.z - x[2], th.x, th.y, th.z),
+            th,
+        )
+    }
+
+    /// [`phi_q_of`](Self::phi_q_of) from `r_d` and the residual's angles θ of
+    /// [`phi_at`](Self::phi_at) at the same frames: the same values, bit for bit.
+    pub(crate) fn phi_q_at(
+        f: &JointFrames,
+        r_d: &Matrix3<f64>,
+        theta: &Vector3<f64>,
+    ) -> Result<Matrix6<f64>, SerialError> {
+        let a = zyx_rate_matrix_inv(theta)? * r_d.transpose();
+        let mut out = Self::jacobian_geo_of(f);
+        let rot = a * out.fixed_view::<3, 6>(3, 0).into_owned();
+        out.fixed_view_mut::<3, 6>(3, 0).copy_from(&rot);
+        Ok(out)
+    }
+
     /// ∂Φ/∂x (6 × 6): −I for the translation, −T_zyx(θ)⁻¹·R(x)ᵀ·T(φ) for the angles.
     pub fn phi_x(&self, q: &Vector6<f64>, x: &Vector6<f64>) -> Result<Matrix6<f64>, SerialError> {
         Self::phi_x_of(&self.joint_frames(q), x)
