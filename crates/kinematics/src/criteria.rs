@@ -249,11 +249,15 @@ impl WarmCond {
                         continue;
                     }
                     rotated = true;
-                    let zeta = (beta - alpha) / (2.0 * gamma);
-                    let t = if zeta == 0.0 {
+                    // t = tan of the rotation angle, the smaller root of t² + 2ζt − 1 = 0 with
+                    // ζ = (β − α)/(2γ), written as 2γ·sgn(d)/(|d| + √(d² + 4γ²)), d = β − α:
+                    // one division fewer than through ζ (γ ≠ 0 here).
+                    let d = beta - alpha;
+                    let t = if d == 0.0 {
                         1.0
                     } else {
-                        zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt())
+                        let num = if d > 0.0 { 2.0 * gamma } else { -2.0 * gamma };
+                        num / (d.abs() + (d * d + 4.0 * gamma * gamma).sqrt())
                     };
                     let c = 1.0 / (1.0 + t * t).sqrt();
                     let s = c * t;
