@@ -122,6 +122,12 @@ impl BallMemo {
 
 /// Largest |Φ(q, x)|∞ the gate accepts.
 pub(crate) const MANIFOLD_TOL: f64 = 1e-9;
+/// |sin q5| of a ball joint below which the look-ahead evaluates the continuation's Φ
+/// ([`PointingMotion::continuation_admissible`]).
+pub(crate) const BALL_IK_CHECK_SIN: f64 = 1e-4;
+/// Share of [`MANIFOLD_TOL`] the look-ahead allows the continuation's Φ where it checks it (the
+/// next cycle's evaluation of the same pose may round differently by as much again).
+pub(crate) const LOOKAHEAD_MANIFOLD_SHARE: f64 = 0.5;
 /// Relative slack of the q̇ and q̈ limits (rounding only).
 pub(crate) const LIMIT_SLACK: f64 = 1e-12;
 /// Fraction of the q̇ limits the look-ahead allows for q̇ + q̈·dt (the manifold velocity one
@@ -306,6 +312,20 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             s_next < PASSIVE_GUARD_SIN && s_next < c.q[i].sin().abs()
         });
         if toward_singular {
+            return false;
+        }
+        // Near a ball joint's representation singularity the IK's outer angles carry rounding
+        // of about ε/|sin q5| (their sum is what the rotation fixes there): its joints miss the
+        // manifold by that much (1.3e-9 at |sin q5| ≈ 1e-7, the fuzz's block 2 of session 17).
+        // There the continuation's own Φ is checked; elsewhere that error is below 1e-12.
+        let near_ball_singular = self
+            .model
+            .ball_joints()
+            .iter()
+            .any(|&b| q_next[b + 1].sin().abs() < BALL_IK_CHECK_SIN);
+        if near_ball_singular
+            && !(self.model.residual_amax(q_next, &x) <= LOOKAHEAD_MANIFOLD_SHARE * MANIFOLD_TOL)
+        {
             return false;
         }
         let (wl, al) = self.model.ball_limits();

@@ -160,9 +160,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         };
         self.backup = self.ctrl.step_state();
         let mut out = CtrlCommand::<N>::default();
-        // Published only if finite everywhere and inside every limit (the continuity bounds are
-        // what could not be met); otherwise the previous pose at rest: a velocity step, but
-        // finite and inside the limits.
+        // Published only if finite everywhere, inside every limit and on the manifold (the
+        // continuity bounds are what could not be met); otherwise the previous pose at rest: a
+        // velocity step, but finite, inside the limits and on the manifold.
         match self.ctrl.hold_step(&sp, &mut out) {
             Ok(st)
                 if out
@@ -175,6 +175,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                     .chain(out.xdd.iter())
                     .all(|v| v.is_finite())
                     && self.q_inside(&out.q)
+                    && self.model.residual_amax(&out.q, &out.x) <= gate::MANIFOLD_TOL
                     && {
                         let (v, a) = self.rate_fractions(&out);
                         v <= 1.0 && a <= 1.0
