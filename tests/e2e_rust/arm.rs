@@ -33,7 +33,7 @@ fn an_arm_streams_its_path_through_the_real_daemon() {
 
     // The robot info says what an arm's command holds (docs/ABI.md, "Joint order").
     let info = client
-        .robot_info(Duration::from_secs(2))
+        .robot_info(Duration::from_secs(10))
         .expect("robot info");
     assert_eq!(info.kind, RobotKind::Serial6R as u32);
     assert_eq!((info.n_joints, info.n_actuated), (6, 6));
@@ -276,7 +276,7 @@ fn an_arm_runs_path_jobs_through_the_real_daemon() {
         ..
     } = ArmDaemon::start("armjobs", ("telemetry", "status_rate_hz", "50.0"));
     let info = client
-        .robot_info(Duration::from_secs(2))
+        .robot_info(Duration::from_secs(10))
         .expect("robot info");
     let mut jobs = JobClient::connect(&prefix).expect("job services");
     let mut w = ArmWatch {

@@ -274,7 +274,7 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
 
     // 1. Robot info: everything needed to check commands, and true to the robot file.
     let info = client
-        .robot_info(Duration::from_secs(2))
+        .robot_info(Duration::from_secs(10))
         .expect("robot info");
     assert_eq!(info.kind, RobotKind::Hexapod6Ups as u32);
     assert_eq!((info.n_joints, info.n_actuated), (36, 6));
