@@ -24,7 +24,10 @@
 //! (ẋ + ẍ·dt, ẍ) the controller's step uses — and requires of it what admissibility requires,
 //! with 1 % to spare: q' inside the position limits, |q̇'| ≤ 0.995·q̇_max, |q̈'| ≤ 0.99·q̈_max
 //! (a ball joint: |ω'|, |α'|), the position and velocity steps from this command within
-//! 0.99 of their bounds; q' is on the manifold because the IK put it there. So after a safe
+//! 0.99 of their bounds. q' is on the manifold because the IK put it there — to rounding, which
+//! grows as ε/|sin q5| near a ball joint's representation singularity, so within
+//! |sin q5| < [`BALL_IK_CHECK_SIN`] its Φ is evaluated too (≤ ½ of the tolerance; session 17
+//! found a continuation 1.3e-9 off at |sin q5| ≈ 1e-7 this way). So after a safe
 //! command the ladder always has an admissible rung, whatever the next setpoint: the
 //! published sequence can leave the safe set only through a cycle in which no rung is safe
 //! ([`MotionEvents::lookahead_fallbacks`]), and an invariant breach
@@ -323,8 +326,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             .ball_joints()
             .iter()
             .any(|&b| q_next[b + 1].sin().abs() < BALL_IK_CHECK_SIN);
+        // (`residual_amax` is +∞ for a NaN residual, never NaN.)
         if near_ball_singular
-            && !(self.model.residual_amax(q_next, &x) <= LOOKAHEAD_MANIFOLD_SHARE * MANIFOLD_TOL)
+            && self.model.residual_amax(q_next, &x) > LOOKAHEAD_MANIFOLD_SHARE * MANIFOLD_TOL
         {
             return false;
         }
