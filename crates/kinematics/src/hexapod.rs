@@ -355,8 +355,9 @@ impl HexapodModel {
         out
     }
 
-    /// Leg chain frames for the leg joint coordinates `ql` (6 values).
-    fn leg_frames(&self, leg: usize, ql: &[f64; 6]) -> LegFrames {
+    /// The rotations of a leg's chain frames 1..6 for the leg joint coordinates `ql`.
+    #[inline]
+    fn leg_chain(&self, leg: usize, ql: &[f64; 6]) -> [Matrix3<f64>; 6] {
         let rx = rot_x_half_pi();
         let r1 = self.base_frames[leg] * rot_z(ql[0]);
         let r2 = r1 * rx * rot_z(ql[1]);
@@ -364,6 +365,12 @@ impl HexapodModel {
         let r4 = r3 * rot_z(ql[3]);
         let r5 = r4 * rx * rot_z(ql[4]);
         let r6 = r5 * rx * rot_z(ql[5]);
+        [r1, r2, r3, r4, r5, r6]
+    }
+
+    /// Leg chain frames for the leg joint coordinates `ql` (6 values).
+    fn leg_frames(&self, leg: usize, ql: &[f64; 6]) -> LegFrames {
+        let [r1, r2, r3, r4, r5, r6] = self.leg_chain(leg, ql);
         let ez = Vector3::z();
         let z3 = r3 * ez;
         LegFrames {
@@ -1030,18 +1037,12 @@ impl HexapodModel {
         }
     }
 
-    /// A leg's chain vector z₃·θ and end frame, computed as [`Self::leg_frames`] computes them
-    /// (the same products in the same order) without the joint axes.
+    /// A leg's chain vector z₃·θ and end frame, as [`Self::leg_frames`] computes them (the same
+    /// chain, [`Self::leg_chain`]) without the joint axes.
     #[inline]
     fn leg_end(&self, leg: usize, ql: &[f64; 6]) -> (Vector3<f64>, Matrix3<f64>) {
-        let rx = rot_x_half_pi();
-        let r1 = self.base_frames[leg] * rot_z(ql[0]);
-        let r2 = r1 * rx * rot_z(ql[1]);
-        let r3 = r2 * rx;
-        let r4 = r3 * rot_z(ql[3]);
-        let r5 = r4 * rx * rot_z(ql[4]);
-        let r6 = r5 * rx * rot_z(ql[5]);
-        ((r3 * Vector3::z()) * ql[2], r6)
+        let r = self.leg_chain(leg, ql);
+        ((r[2] * Vector3::z()) * ql[2], r[5])
     }
 
     /// Full constraints Φ(q, x) ∈ R³⁶: Ψ with leg 1's Z residual (φz,actual − φz) appended as row 35.
