@@ -16,7 +16,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::rotation::rot_z;
+use crate::rotation::rot_z_sc;
 
 /// The ball joint's limits implied by per-angle limits: (|ω| max, |α| max) for chain angles
 /// whose rates are within `qd_max` and accelerations within `qdd_max` (the robot file's passive
@@ -36,6 +36,12 @@ pub fn limits_from_angles(qd_max: f64, qdd_max: f64) -> (f64, f64) {
 pub fn axes(q4_rad: f64, q5_rad: f64) -> [Vector3<f64>; 3] {
     let (s4, c4) = q4_rad.sin_cos();
     let (s5, c5) = q5_rad.sin_cos();
+    axes_sc(s4, c4, s5, c5)
+}
+
+/// [`axes`] from the sines and cosines of q4 and q5.
+#[inline]
+fn axes_sc(s4: f64, c4: f64, s5: f64, c5: f64) -> [Vector3<f64>; 3] {
     [
         Vector3::z(),
         Vector3::new(s4, -c4, 0.0),
@@ -45,8 +51,7 @@ pub fn axes(q4_rad: f64, q5_rad: f64) -> [Vector3<f64>; 3] {
 
 /// The relative rotation B(q4, q5, q6) of the joint (leg frame before it → frame after it).
 pub fn rotation(q: [f64; 3]) -> Matrix3<f64> {
-    let x = rx_90();
-    rot_z(q[0]) * x * rot_z(q[1]) * x * rot_z(q[2])
+    rotation_and_axes(q).0
 }
 
 /// cos(π/2) as `f64::cos` gives it (not 0: π/2 is not exact in binary); sin(π/2) is exactly 1.
@@ -106,14 +111,11 @@ fn rotation_and_axes(q: [f64; 3]) -> (Matrix3<f64>, [Vector3<f64>; 3]) {
     let (s4, c4) = q[0].sin_cos();
     let (s5, c5) = q[1].sin_cos();
     let (s6, c6) = q[2].sin_cos();
-    let rz = |s: f64, c: f64| Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
     let x = rx_90();
-    let z = [
-        Vector3::z(),
-        Vector3::new(s4, -c4, 0.0),
-        Vector3::new(c4 * s5, s4 * s5, -c5),
-    ];
-    (rz(s4, c4) * x * rz(s5, c5) * x * rz(s6, c6), z)
+    (
+        rot_z_sc(s4, c4) * x * rot_z_sc(s5, c5) * x * rot_z_sc(s6, c6),
+        axes_sc(s4, c4, s5, c5),
+    )
 }
 
 /// Angular velocity ω = z4·q̇4 + z5·q̇5 + z6·q̇6 of the joint (rad/s, leg frame).
@@ -201,7 +203,7 @@ pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rotation::rot_x;
+    use crate::rotation::{rot_x, rot_z};
 
     #[test]
     fn rx_90_is_rot_x_of_a_right_angle_bit_for_bit() {
@@ -225,6 +227,10 @@ mod tests {
             let (q, qd, qdd) = ([r(), r(), r()], [r(), r(), r()], [r(), r(), r()]);
             let m = motion(q, qd, qdd);
             assert_eq!(bits(m.rotation.as_slice()), bits(rotation(q).as_slice()));
+            // The chain of elementary rotations B is defined as, bit for bit.
+            let x = rot_x(core::f64::consts::FRAC_PI_2);
+            let chain = rot_z(q[0]) * x * rot_z(q[1]) * x * rot_z(q[2]);
+            assert_eq!(bits(rotation(q).as_slice()), bits(chain.as_slice()));
             assert_eq!(bits(m.omega.as_slice()), bits(omega(q, qd).as_slice()));
             assert_eq!(bits(m.alpha.as_slice()), bits(alpha(q, qd, qdd).as_slice()));
             let (r2, w2) = rotation_and_omega(q, qd);

@@ -18,7 +18,7 @@
 
 use crate::rotation::{
     cardan_rate_matrix, cardan_rate_matrix_dot, cardan_xyz_to_matrix, matrix_to_cardan_xyz,
-    matrix_to_zyx, rot_x, rot_z, skew, zyx_rate_matrix, zyx_rate_matrix_dot,
+    matrix_to_zyx, rot_x, rot_z, rot_z_sc, skew, zyx_rate_matrix, zyx_rate_matrix_dot,
 };
 use crate::KinError;
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector5, Vector6};
@@ -553,8 +553,10 @@ impl HexapodModel {
         let (rz1, rz2) = if CLOSED_AXES {
             // From the atan2 arguments (no sin/cos of the angles): cos q1 = l_x/ρ,
             // sin q1 = l_y/ρ, cos q2 = −l_z/|l|, sin q2 = ρ/|l|.
-            let rz = |c: f64, s: f64| Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
-            (rz(lb.x / rho, lb.y / rho), rz(-lb.z / len, rho / len))
+            (
+                rot_z_sc(lb.y / rho, lb.x / rho),
+                rot_z_sc(rho / len, -lb.z / len),
+            )
         } else {
             (rot_z(q1), rot_z(q2))
         };
@@ -969,8 +971,19 @@ impl HexapodModel {
 
     /// Platform pose implied by leg `leg`'s joints: (position of the platform origin, rotation).
     fn platform_from_leg(&self, leg: usize, fr: &LegFrames) -> (Vector3<f64>, Matrix3<f64>) {
-        let r_pl = fr.r_end * self.platform_frames[leg].transpose();
-        let p_b = self.base_points_m[leg] + fr.l;
+        self.platform_from_leg_end(leg, &fr.l, &fr.r_end)
+    }
+
+    /// [`Self::platform_from_leg`] from the leg's chain vector and end frame alone.
+    #[inline]
+    fn platform_from_leg_end(
+        &self,
+        leg: usize,
+        l: &Vector3<f64>,
+        r_end: &Matrix3<f64>,
+    ) -> (Vector3<f64>, Matrix3<f64>) {
+        let r_pl = r_end * self.platform_frames[leg].transpose();
+        let p_b = self.base_points_m[leg] + l;
         (p_b - r_pl * self.platform_points_m[leg], r_pl)
     }
 
@@ -980,56 +993,56 @@ impl HexapodModel {
     /// rotation relative to leg 1's (legs 2..6). Independent of φz by construction.
     pub fn psi(&self, q: &Vector36, y: &Vector5<f64>) -> Vector35 {
         let mut out = Vector35::zeros();
-        let r = Vector3::new(y[0], y[1], y[2]);
-        let ry = cardan_xyz_to_matrix(&Vector3::new(y[3], y[4], 0.0));
-        let mut r1 = Matrix3::identity();
-        for leg in 0..N_LEGS {
-            let fr = self.leg_frames(leg, &Self::leg_q(q, leg));
-            let (p, rpl) = self.platform_from_leg(leg, &fr);
-            out.fixed_rows_mut::<3>(3 * leg).copy_from(&(p - r));
-            if leg == 0 {
-                r1 = rpl;
-                let th = matrix_to_zyx(&(ry.transpose() * rpl));
-                out[18] = th.y;
-                out[19] = th.z;
-            } else {
-                let th = matrix_to_zyx(&(r1.transpose() * rpl));
-                out.fixed_rows_mut::<3>(20 + 3 * (leg - 1)).copy_from(&th);
-            }
-        }
+        let x = Vector6::new(y[0], y[1], y[2], y[3], y[4], 0.0);
+        self.phi_rows(q, &x, false, |i, v| out[i] = v);
         out
     }
 
-    /// |Φ(q, x)|∞ ([`Self::phi`]'s entries, the same values bit for bit; +∞ if any is NaN) without
-    /// forming the legs' joint axes or evaluating leg 1's chain twice: the output gate's
-    /// manifold check of every candidate.
-    pub fn phi_amax(&self, q: &Vector36, x: &Vector6<f64>) -> f64 {
+    /// Φ(q, x)'s rows in order, each handed to `row` (index, value): Ψ(q, y)'s 35 ([`Self::psi`];
+    /// y = x without φz), then, with `phi_z_row`, row 35 — leg 1's Z residual against R(x). One
+    /// pass along each leg's chain ([`Self::leg_end`]: no joint axes).
+    fn phi_rows(
+        &self,
+        q: &Vector36,
+        x: &Vector6<f64>,
+        phi_z_row: bool,
+        mut row: impl FnMut(usize, f64),
+    ) {
         let r = Vector3::new(x[0], x[1], x[2]);
         let ry = cardan_xyz_to_matrix(&Vector3::new(x[3], x[4], 0.0));
-        let (mut amax, mut nan) = (0.0f64, false);
-        let mut take = |v: f64| {
-            nan |= v.is_nan();
-            amax = amax.max(v.abs());
-        };
         let mut r1 = Matrix3::identity();
         for leg in 0..N_LEGS {
             let (l, r_end) = self.leg_end(leg, &Self::leg_q(q, leg));
-            let r_pl = r_end * self.platform_frames[leg].transpose();
-            let p = self.base_points_m[leg] + l - r_pl * self.platform_points_m[leg];
-            (p - r).iter().for_each(|v| take(*v));
+            let (p, rpl) = self.platform_from_leg_end(leg, &l, &r_end);
+            for (k, v) in (p - r).iter().enumerate() {
+                row(3 * leg + k, *v);
+            }
             if leg == 0 {
-                r1 = r_pl;
-                let th = matrix_to_zyx(&(ry.transpose() * r_pl));
-                take(th.y);
-                take(th.z);
-                let rx = cardan_xyz_to_matrix(&Vector3::new(x[3], x[4], x[5]));
-                take(matrix_to_zyx(&(rx.transpose() * r_pl)).x);
+                r1 = rpl;
+                let th = matrix_to_zyx(&(ry.transpose() * rpl));
+                row(18, th.y);
+                row(19, th.z);
+                if phi_z_row {
+                    let rx = cardan_xyz_to_matrix(&Vector3::new(x[3], x[4], x[5]));
+                    row(35, matrix_to_zyx(&(rx.transpose() * rpl)).x);
+                }
             } else {
-                matrix_to_zyx(&(r1.transpose() * r_pl))
-                    .iter()
-                    .for_each(|v| take(*v));
+                let th = matrix_to_zyx(&(r1.transpose() * rpl));
+                for (k, v) in th.iter().enumerate() {
+                    row(20 + 3 * (leg - 1) + k, *v);
+                }
             }
         }
+    }
+
+    /// |Φ(q, x)|∞ ([`Self::phi`]'s entries, the same values; +∞ if any is NaN) without forming
+    /// Φ: the output gate's manifold check of every candidate.
+    pub fn phi_amax(&self, q: &Vector36, x: &Vector6<f64>) -> f64 {
+        let (mut amax, mut nan) = (0.0f64, false);
+        self.phi_rows(q, x, true, |_, v| {
+            nan |= v.is_nan();
+            amax = amax.max(v.abs());
+        });
         if nan {
             f64::INFINITY
         } else {
@@ -1047,14 +1060,8 @@ impl HexapodModel {
 
     /// Full constraints Φ(q, x) ∈ R³⁶: Ψ with leg 1's Z residual (φz,actual − φz) appended as row 35.
     pub fn phi(&self, q: &Vector36, x: &Vector6<f64>) -> SVector<f64, NQ> {
-        let y = Vector5::new(x[0], x[1], x[2], x[3], x[4]);
-        let psi = self.psi(q, &y);
         let mut out = SVector::<f64, NQ>::zeros();
-        out.fixed_rows_mut::<35>(0).copy_from(&psi);
-        let fr = self.leg_frames(0, &Self::leg_q(q, 0));
-        let (_, rpl) = self.platform_from_leg(0, &fr);
-        let rx = cardan_xyz_to_matrix(&Vector3::new(x[3], x[4], x[5]));
-        out[35] = matrix_to_zyx(&(rx.transpose() * rpl)).x;
+        self.phi_rows(q, x, true, |i, v| out[i] = v);
         out
     }
 

@@ -24,6 +24,12 @@ pub fn rot_y(a_rad: f64) -> Matrix3<f64> {
 #[inline]
 pub fn rot_z(a_rad: f64) -> Matrix3<f64> {
     let (s, c) = a_rad.sin_cos();
+    rot_z_sc(s, c)
+}
+
+/// Elementary rotation about z by the angle whose sine and cosine are `s` and `c`.
+#[inline]
+pub fn rot_z_sc(s: f64, c: f64) -> Matrix3<f64> {
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 

@@ -237,11 +237,6 @@ impl RotResidual {
         })
     }
 
-    /// ∂θ/∂q (3 × 6).
-    fn d_q(&self, j_w: &Matrix3x6<f64>) -> Matrix3x6<f64> {
-        self.a * j_w
-    }
-
     /// ∂θ/∂φ_d (3 × 3, columns φx, φy, φz).
     fn d_phi(&self) -> Matrix3<f64> {
         -self.a * self.t_xyz
@@ -521,10 +516,7 @@ impl SerialModel {
 
     /// [`phi`](Self::phi) from precomputed frames.
     pub fn phi_of(f: &JointFrames, x: &Vector6<f64>) -> Vector6<f64> {
-        let (r_e, p_e) = (f.rot_tool, f.pos_tool_m);
-        let phi_d = Vector3::new(x[3], x[4], x[5]);
-        let th = matrix_to_zyx(&(cardan_xyz_to_matrix(&phi_d).transpose() * r_e));
-        Vector6::new(p_e.x - x[0], p_e.y - x[1], p_e.z - x[2], th.x, th.y, th.z)
+        Self::phi_at(f, x, &cardan_xyz_to_matrix(&Vector3::new(x[3], x[4], x[5]))).0
     }
 
     /// Reduced residual Ψ(q, y) (paper eq. 3–4): (r_E(q) − r_y, θy, θx) with θ the Z-Y-X angles
@@ -577,11 +569,9 @@ impl SerialModel {
 
     /// [`phi_q`](Self::phi_q) from precomputed frames.
     pub fn phi_q_of(f: &JointFrames, x: &Vector6<f64>) -> Result<Matrix6<f64>, SerialError> {
-        let rr = RotResidual::new(&f.rot_tool, &Vector3::new(x[3], x[4], x[5]))?;
-        let mut out = Self::jacobian_geo_of(f);
-        let rot = rr.d_q(&out.fixed_view::<3, 6>(3, 0).into_owned());
-        out.fixed_view_mut::<3, 6>(3, 0).copy_from(&rot);
-        Ok(out)
+        let r_d = cardan_xyz_to_matrix(&Vector3::new(x[3], x[4], x[5]));
+        let (_, theta) = Self::phi_at(f, x, &r_d);
+        Self::phi_q_at(f, &r_d, &theta)
     }
 
     /// [`phi_of`](Self::phi_of) with the desired rotation R(x) = `r_d` already formed (the IK's
@@ -609,6 +599,7 @@ impl SerialModel {
     ) -> Result<Matrix6<f64>, SerialError> {
         let a = zyx_rate_matrix_inv(theta)? * r_d.transpose();
         let mut out = Self::jacobian_geo_of(f);
+        // ∂θ/∂q = T_zyx⁻¹·R_dᵀ·J_ω.
         let rot = a * out.fixed_view::<3, 6>(3, 0).into_owned();
         out.fixed_view_mut::<3, 6>(3, 0).copy_from(&rot);
         Ok(out)

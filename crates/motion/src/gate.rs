@@ -257,8 +257,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                     rotation: r,
                     omega: w,
                 };
-            }
-            for (j, &b) in balls.iter().enumerate() {
+                // Entry j was read above (for the previous command); now it is this one's.
                 memo.key[j] = Some(ball_key(c, b));
                 memo.pose[j] = cand[j];
             }
@@ -284,9 +283,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
 
     /// The exact look-ahead: the state this command leads to one sample later — the platform
     /// pose x + ẋ·dt + ½ẍ·dt² and rate ẋ + ẍ·dt (constant acceleration, as the controller
-    /// integrates), its joints by IK and q̇ = J̃x⁻¹·ẋ — is inside the position limits, within
-    /// [`NEXT_VELOCITY_MARGIN`] of the velocity limits and consistent with this command (the
-    /// rule of the module docs). That state is what the next cycle's continuation publishes,
+    /// integrates), its joints by IK, q̇ and q̈ (ẍ kept) by the step's rate function — is inside
+    /// the position limits, within [`NEXT_VELOCITY_MARGIN`] of the velocity limits and
+    /// [`LOOKAHEAD_STEP_MARGIN`] of the acceleration limits, consistent with this command (the
+    /// rule of the module docs) and, near a ball joint's singularity, on the manifold. That state is what the next cycle's continuation publishes,
     /// whatever it then chooses for the acceleration.
     fn continuation_admissible(
         &self,

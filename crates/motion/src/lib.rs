@@ -196,7 +196,7 @@ pub struct MotionEvents {
     /// [`PointingMotion::set_continuation_probe`]).
     pub continuation_probes: u64,
     /// Of those, continuations the gate did not admit. 0 by construction (`gate.rs`, "Why a
-    /// safe command always has an admissible successor"); the fuzz asserts it.
+    /// safe command has an admissible successor"); the fuzz asserts it.
     pub continuation_refused: u64,
 }
 
