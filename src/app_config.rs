@@ -435,6 +435,29 @@ pub fn parse(
     let (v, w) = (m.v_max_mm_s * 1e-3, m.v_max_deg_s * DEG);
     let (a, al) = (m.a_max_mm_s2 * 1e-3, m.a_max_deg_s2 * DEG);
     let (jt, jr) = (m.jump_tolerance_mm * 1e-3, m.jump_tolerance_deg * DEG);
+    // A stop from the task's v_max must fit the gate's brake budget (motiongen_motion's
+    // brake.rs: a command is published only with its brake to rest verified, at most
+    // BRAKE_SAMPLES_PER_CYCLE samples; 4 kept for the ramp's last samples).
+    let brake_s = f64::from(motiongen_motion::BRAKE_SAMPLES_PER_CYCLE - 4)
+        * daemon.loop_.period_ns as f64
+        * 1e-9;
+    for (k, v_max, a_max, unit) in [
+        ("a_max_mm_s2", m.v_max_mm_s, m.a_max_mm_s2, "mm/s^2"),
+        ("a_max_deg_s2", m.v_max_deg_s, m.a_max_deg_s2, "deg/s^2"),
+    ] {
+        if v_max / a_max > brake_s {
+            return Err(err(
+                "motion",
+                k,
+                format!(
+                    "a stop from v_max takes {:.0} ms at {a_max} {unit}: it must fit the brake the gate verifies, {:.0} ms (a_max >= {:.0} {unit} at this v_max and loop period)",
+                    1e3 * v_max / a_max,
+                    1e3 * brake_s,
+                    (v_max / brake_s).ceil()
+                ),
+            ));
+        }
+    }
     // The stream delay in whole loop periods, kept well inside the stream ring.
     let period_ns = daemon.loop_.period_ns.max(1);
     let delay_ns = u64::from(m.stream_delay_ms) * 1_000_000;

@@ -52,7 +52,7 @@ use motiongen_kinematics::hexapod::{HexapodModel, JointLimitArrays, Vector36, NQ
 use motiongen_kinematics::pointing::PointingModel;
 use motiongen_kinematics::serial::SerialModel;
 use motiongen_motion::{
-    codes, ArmMotion, InjectedFault, MotionController, MotionEvents, PointingMotion,
+    codes, ArmMotion, BrakeStats, InjectedFault, MotionController, MotionEvents, PointingMotion,
 };
 use nalgebra::{Vector5, Vector6};
 use serde_json::json;
@@ -2521,6 +2521,8 @@ pub struct FuzzReport {
     pub max_shutdown_cycles: u64,
     /// Motion-layer fault handling (all blocks).
     pub events: MotionEvents,
+    /// The gate's brake verification (all blocks).
+    pub brakes: BrakeStats,
     /// Blocks whose motion layer published a brake that breaks the invariant:
     /// (block, kind, count).
     pub breach_blocks: Vec<(u64, String, u64)>,
@@ -2620,7 +2622,6 @@ fn add_timing(a: &mut TimingCounts, b: &TimingCounts) {
 fn add_events(e: &mut MotionEvents, f: &MotionEvents) {
     e.drift_corrections += f.drift_corrections;
     e.stop_fallbacks += f.stop_fallbacks;
-    e.lookahead_fallbacks += f.lookahead_fallbacks;
     e.invariant_breaches += f.invariant_breaches;
     e.slowed_retries += f.slowed_retries;
     e.gate_refusals += f.gate_refusals;
@@ -2687,8 +2688,9 @@ fn run_block<K: PointingModel<N>, const N: usize>(
         time: &time,
     };
     ctl.warm_up();
-    // Every cycle also checks that a safe command's continuation is admissible (gate.rs): one
-    // more controller step per cycle, the same commands (MOTIONGEN_FUZZ_PROBE=0 turns it off).
+    // Every cycle also checks that the next sample of the last command's verified brake is
+    // admissible (brake.rs): one more brake sample per cycle, the same commands
+    // (MOTIONGEN_FUZZ_PROBE=0 turns it off).
     ctl.ctl
         .set_continuation_probe(std::env::var("MOTIONGEN_FUZZ_PROBE").as_deref() != Ok("0"));
     let shared = sim_shared(&lc);
@@ -2788,6 +2790,7 @@ fn run_block<K: PointingModel<N>, const N: usize>(
         shutdowns_incomplete: (!rest) as u64,
         max_shutdown_cycles: status.steps.saturating_sub(cycles),
         events: *ctl.ctl.events(),
+        brakes: ctl.ctl.brake_stats(),
         jobs: world.jobs.map(|j| j.counts).unwrap_or_default(),
         ..Default::default()
     })
@@ -2816,6 +2819,11 @@ fn add_block(total: &mut FuzzReport, b: u64, name: &str, mut r: FuzzReport) {
     }
     total.shutdowns_incomplete += r.shutdowns_incomplete;
     add_events(&mut total.events, &r.events);
+    for (a, b) in total.brakes.verified.iter_mut().zip(&r.brakes.verified) {
+        *a += b;
+    }
+    total.brakes.longest = total.brakes.longest.max(r.brakes.longest);
+    total.brakes.budget_exhausted += r.brakes.budget_exhausted;
     total.jobs.add(&r.jobs);
     total.max_shutdown_cycles = total.max_shutdown_cycles.max(r.max_shutdown_cycles);
     match total.blocks.iter_mut().find(|(w, _)| w == name) {
@@ -2947,12 +2955,16 @@ pub fn fuzz_json(r: &FuzzReport) -> serde_json::Value {
         "breach_blocks": r.breach_blocks.iter().map(|(b, w, n)| json!({"block": b, "kind": w, "invariant_breaches": n})).collect::<Vec<_>>(),
         "motion_events": {
             "drift_corrections": e.drift_corrections, "stop_fallbacks": e.stop_fallbacks,
-            "lookahead_fallbacks": e.lookahead_fallbacks,
             "invariant_breaches": e.invariant_breaches, "slowed_retries": e.slowed_retries,
             "gate_refusals": e.gate_refusals, "jumps_blended": e.jumps_blended,
             "track_partial": e.track_partial, "brake_rungs": e.brake_rungs,
             "continuation_probes": e.continuation_probes,
             "continuation_refused": e.continuation_refused,
+        },
+        "brake_verification": {
+            "verified": r.brakes.verified, "longest_samples": r.brakes.longest,
+            "budget_exhausted": r.brakes.budget_exhausted,
+            "budget_samples_per_cycle": motiongen_motion::BRAKE_SAMPLES_PER_CYCLE,
         },
     })
 }
@@ -2995,6 +3007,7 @@ fn print_fuzz(r: &FuzzReport) {
         r.gen.messages, r.gen.episodes, r.gen.targets, r.gen.corruptions, r.gen.jitter, r.gen.injections
     );
     println!("  motion layer: {:?}", r.events);
+    println!("  brake verification: {:?}", r.brakes);
     println!(
         "  shutdown stops: {} incomplete, longest {} cycles",
         r.shutdowns_incomplete, r.max_shutdown_cycles

@@ -481,6 +481,8 @@ pub struct PointingController<K: PointingModel<N>, const N: usize> {
     model: K,
     limits: JointLimitArrays<N>,
     params: ControllerParams,
+    /// Bound on |φ̇z| of the nullspace motion, rad/s ([`Self::set_phi_z_rate_max`]; ∞ unless set).
+    phi_z_rate_max: f64,
     /// Everything a step changes (see [`StepState`]).
     s: StepState<N>,
 }
@@ -553,6 +555,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             model: *model,
             limits: model.limits_of(),
             params: *params,
+            phi_z_rate_max: f64::INFINITY,
             s: StepState {
                 phi_z_rad: phi_z0_rad,
                 phi_z_rate_rad_s: 0.0,
@@ -644,6 +647,31 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
     /// The reference in use, if any.
     pub fn reference(&self) -> Option<PhiZReference> {
         self.s.reference.map(|r| r.0)
+    }
+
+    /// Bound the redundant coordinate's rate: each step plans φ̈z so that |φ̇z| of the next
+    /// sample stays within `rad_s` (positive; ∞ — the default — for none), as a velocity limit
+    /// below the joints' acceleration and velocity limits (where those leave no φ̈z inside it,
+    /// it is not applied). Not a parameter of the paper's method: the motion layer sets it so
+    /// that its brake can stop the nullspace motion within its budget (`motiongen_motion`).
+    pub fn set_phi_z_rate_max(&mut self, rad_s: f64) {
+        if rad_s > 0.0 {
+            self.phi_z_rate_max = rad_s;
+        }
+    }
+
+    /// Take `cmd` — a command on this controller's manifold that some other code computed (the
+    /// motion layer's verified brake) — as if a step had produced it: (φz, φ̇z) become its φz
+    /// and φ̇z integrated over one sample with its φ̈z (what a step leaves), it becomes the last
+    /// command and the IK's seed its joints continued over one sample. The D-term memory, the
+    /// reference and the SVD's warm start are kept (the next step continues from them).
+    pub fn adopt(&mut self, cmd: &JointCommandOf<N>) {
+        let dt = self.params.dt_s;
+        self.s.phi_z_rad = cmd.x[5] + cmd.xd[5] * dt + 0.5 * cmd.xdd[5] * dt * dt;
+        self.s.phi_z_rate_rad_s = cmd.xd[5] + cmd.xdd[5] * dt;
+        self.s.last = *cmd;
+        self.s.seed_q = cmd.q + cmd.qd * dt + cmd.qdd * (0.5 * dt * dt);
+        self.s.has_last = true;
     }
 
     /// Reset the redundant coordinate to (φz, φ̇z) and forget the D-term memory and the
@@ -883,6 +911,14 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
                 task_ok &= w.norm() <= wl;
                 task_ok &= acc.constrain_norm(&a_off, &a_dir, m_acc * al);
                 task_ok &= vel.constrain_norm(&(w + a_off * dt), &(a_dir * dt), m * wl);
+            }
+        }
+        if self.phi_z_rate_max.is_finite() {
+            let w = self.phi_z_rate_max;
+            let mut vz = vel;
+            vz.constrain(self.s.phi_z_rate_rad_s, dt, -w, w);
+            if vz.lo.max(acc.lo) <= vz.hi.min(acc.hi) {
+                vel = vz;
             }
         }
         // φ̈z the acceleration limits of all joints leave in each direction here (at least 0).

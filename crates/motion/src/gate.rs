@@ -74,12 +74,12 @@ pub(crate) struct BallPose {
 }
 
 impl BallPose {
-    const ZERO: Self = Self {
+    pub(crate) const ZERO: Self = Self {
         rotation: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
         omega: Vector3::new(0.0, 0.0, 0.0),
     };
 
-    fn of<const N: usize>(c: &CtrlCommand<N>, b: usize) -> Self {
+    pub(crate) fn of<const N: usize>(c: &CtrlCommand<N>, b: usize) -> Self {
         let (rotation, omega) = ball::rotation_and_omega(triple(&c.q, b), triple(&c.qd, b));
         Self { rotation, omega }
     }
@@ -125,26 +125,20 @@ impl BallMemo {
 
 /// Largest |Φ(q, x)|∞ the gate accepts.
 pub(crate) const MANIFOLD_TOL: f64 = 1e-9;
-/// |sin q5| of a ball joint below which the look-ahead evaluates the continuation's Φ
-/// ([`PointingMotion::continuation_admissible`]).
-pub(crate) const BALL_IK_CHECK_SIN: f64 = 1e-4;
-/// Share of [`MANIFOLD_TOL`] the look-ahead allows the continuation's Φ where it checks it (the
-/// next cycle's evaluation of the same pose may round differently by as much again).
-pub(crate) const LOOKAHEAD_MANIFOLD_SHARE: f64 = 0.5;
+/// Distance (rad) of a passive joint's middle Euler angle (universal q2, spherical q5) from 0
+/// or ±π below which the gate evaluates Φ of a brake sample too (there |sin q| < this;
+/// see [`PointingMotion::admissible`]).
+pub(crate) const IK_CHECK_RAD: f64 = 1e-4;
+
+/// `q` is within [`IK_CHECK_RAD`] of a multiple of π (no sine: the test runs on 12 angles of
+/// every brake sample).
+fn near_k_pi(q: f64) -> bool {
+    let pi = core::f64::consts::PI;
+    (q - pi * (q / pi).round()).abs() < IK_CHECK_RAD
+}
 /// Relative slack of the q̇ and q̈ limits (rounding only).
 pub(crate) const LIMIT_SLACK: f64 = 1e-12;
-/// Fraction of the q̇ limits the look-ahead allows for q̇ + q̈·dt (the manifold velocity one
-/// sample later differs from it by O(dt²)).
-pub(crate) const NEXT_VELOCITY_MARGIN: f64 = 0.995;
-/// Fraction of the one-sample step bounds the exact look-ahead allows: the step after the next
-/// one, with the acceleration kept, differs from it by the change of the manifold's curvature
-/// over a sample (large near a passive joint's representation singularity). Above the
-/// controller's `limit_margin` (0.98 by default), which its planned accelerations stay within.
-pub(crate) const LOOKAHEAD_STEP_MARGIN: f64 = 0.99;
-/// Fraction of the q̈ limits a safe command may use: the next sample's velocity step is q̈·dt
-/// plus O(dt²) manifold curvature, which must stay within q̈_max·dt.
-pub(crate) const ACCEL_MARGIN: f64 = 0.99;
-/// A safe command's continuation does not move a passive joint's middle angle (universal q2;
+/// A safe command's brake does not move a passive joint's middle angle (universal q2;
 /// spherical q5 only where the spherical joints are gimbals — a ball joint is checked on its
 /// rotation and passes) closer to 0 or π once |sin| is below this (≈ 1.1°). There the IK's branch
 /// (q2, q5 ∈ (0, π)) re-labels the outer angles by π as the joint passes through, which the
@@ -159,10 +153,10 @@ pub(crate) const STOPPING_POINT_DECEL: f64 = 0.5;
 /// What the gate says of a candidate command.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Verdict {
-    /// Admissible and its look-ahead inside the limits: publish.
+    /// Admissible and its brake verified to rest (safe): publish.
     Pass,
-    /// Admissible, but its one-sample look-ahead leaves a limit.
-    Lookahead,
+    /// Admissible, but its brake is not verified (`brake.rs`): not published.
+    Unsafe,
     /// Not admissible: never published.
     Fail,
 }
@@ -173,31 +167,20 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         (0..N).all(|i| q[i] >= l.q_min[i] && q[i] <= l.q_max[i])
     }
 
-    /// (max |q̇ᵢ|/q̇_max,ᵢ, max |q̈ᵢ|/q̈_max,ᵢ) of a command, a ball joint by |ω| and |α|.
-    pub(crate) fn rate_fractions(&self, c: &CtrlCommand<N>) -> (f64, f64) {
-        let l = &self.limits;
-        let (mut v, mut a) = (0.0f64, 0.0f64);
-        for i in 0..N {
-            if !self.model.in_ball_joint(i) {
-                v = v.max(c.qd[i].abs() / l.qd_max[i]);
-                a = a.max(c.qdd[i].abs() / l.qdd_max[i]);
-            }
-        }
-        let (wl, al) = self.model.ball_limits();
-        for &b in self.model.ball_joints() {
-            let m = ball::motion(triple(&c.q, b), triple(&c.qd, b), triple(&c.qdd, b));
-            v = v.max(m.omega.norm() / wl);
-            a = a.max(m.alpha.norm() / al);
-        }
-        (v, a)
-    }
-
-    /// The gate (see the module docs).
-    pub(crate) fn verdict(&self, c: &CtrlCommand<N>) -> Verdict {
+    /// The rule of the module docs: `c` is admissible after `prev` (the previous command and
+    /// its ball joints; `None`: the first command, no consistency to check). Writes `c`'s ball
+    /// joints to `cand`. `from_ik`: `c`'s joints are the IK's of its pose (a brake sample), so
+    /// Φ is evaluated only near a passive joint's representation singularity
+    /// ([`IK_CHECK_RAD`]); otherwise always.
+    pub(crate) fn admissible(
+        &self,
+        c: &CtrlCommand<N>,
+        prev: Option<(&CtrlCommand<N>, &[BallPose; MAX_BALL_JOINTS])>,
+        cand: &mut [BallPose; MAX_BALL_JOINTS],
+        from_ik: bool,
+    ) -> bool {
         let l = &self.limits;
         let dt = self.p.controller.dt_s;
-        let prev = self.have_out.then_some(&self.out);
-        let mut lookahead_ok = true;
         let s = 1.0 + LIMIT_SLACK;
         for i in 0..N {
             let (q, qd, qdd) = (c.q[i], c.qd[i], c.qdd[i]);
@@ -205,16 +188,16 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 || q < l.q_min[i]
                 || q > l.q_max[i]
             {
-                return Verdict::Fail;
+                return false;
             }
             if self.model.in_ball_joint(i) {
                 // Checked on the joint's rotation below.
                 continue;
             }
             if qd.abs() > l.qd_max[i] * s || qdd.abs() > l.qdd_max[i] * s {
-                return Verdict::Fail;
+                return false;
             }
-            if let Some(p) = prev {
+            if let Some((p, _)) = prev {
                 let d = if K::is_prismatic(i) {
                     q - p.q[i]
                 } else {
@@ -223,144 +206,87 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 if (d - p.qd[i] * dt).abs() > 0.5 * l.qdd_max[i] * dt * dt
                     || (qd - p.qd[i]).abs() > l.qdd_max[i] * dt
                 {
-                    return Verdict::Fail;
+                    return false;
                 }
             }
-            lookahead_ok &= qdd.abs() <= l.qdd_max[i] * ACCEL_MARGIN;
         }
         let (wl, al) = self.model.ball_limits();
         let balls = self.model.ball_joints();
         if balls.len() > MAX_BALL_JOINTS {
             // Not a model this gate was built for (`PointingModel::ball_joints`): publish nothing.
+            return false;
+        }
+        for (j, &b) in balls.iter().enumerate() {
+            let m = ball::motion(triple(&c.q, b), triple(&c.qd, b), triple(&c.qdd, b));
+            let (r, w) = (m.rotation, m.omega);
+            if w.norm() > wl * s || m.alpha.norm() > al * s {
+                return false;
+            }
+            if let Some((_, pb)) = prev {
+                let bp = &pb[j];
+                if (ball::turn(&bp.rotation, &r) - bp.omega * dt).norm() > 0.5 * al * dt * dt
+                    || (w - bp.omega).norm() > al * dt
+                {
+                    return false;
+                }
+            }
+            cand[j] = BallPose {
+                rotation: r,
+                omega: w,
+            };
+        }
+        if !(c.x.iter().chain(c.xd.iter()).chain(c.xdd.iter())).all(|v| v.is_finite()) {
+            return false;
+        }
+        // Near a passive joint's representation singularity the IK's outer angles carry
+        // rounding of about ε/|sin q| (their sum is what the rotation fixes there): its joints
+        // miss the manifold by that much (1.3e-9 at |sin q5| ≈ 1e-7, the fuzz's block 2 of
+        // session 17). Elsewhere the IK's error is below 1e-12.
+        let check_phi = !from_ik || (0..N).any(|i| K::is_euler_middle(i) && near_k_pi(c.q[i]));
+        // (`residual_amax` is +∞ for a NaN residual, never NaN.)
+        !(check_phi && self.model.residual_amax(&c.q, &c.x) > MANIFOLD_TOL)
+    }
+
+    /// The gate (see the module docs).
+    pub(crate) fn verdict(&self, c: &CtrlCommand<N>) -> Verdict {
+        let mut prev_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
+        let prev = if self.have_out {
+            let memo = self.ball_memo.borrow();
+            for (j, &b) in self
+                .model
+                .ball_joints()
+                .iter()
+                .take(MAX_BALL_JOINTS)
+                .enumerate()
+            {
+                prev_balls[j] = memo.pose_of(j, &self.out, b);
+            }
+            Some((&self.out, &prev_balls))
+        } else {
+            None
+        };
+        let mut cand = [BallPose::ZERO; MAX_BALL_JOINTS];
+        if !self.admissible(c, prev, &mut cand, false) {
             return Verdict::Fail;
         }
-        let mut cand = [BallPose::ZERO; MAX_BALL_JOINTS];
         {
             let mut memo = self.ball_memo.borrow_mut();
-            for (j, &b) in balls.iter().enumerate() {
-                let m = ball::motion(triple(&c.q, b), triple(&c.qd, b), triple(&c.qdd, b));
-                let (r, w) = (m.rotation, m.omega);
-                let (wn, an) = (w.norm(), m.alpha.norm());
-                if wn > wl * s || an > al * s {
-                    return Verdict::Fail;
-                }
-                if let Some(p) = prev {
-                    let bp = memo.pose_of(j, p, b);
-                    if (ball::turn(&bp.rotation, &r) - bp.omega * dt).norm() > 0.5 * al * dt * dt
-                        || (w - bp.omega).norm() > al * dt
-                    {
-                        return Verdict::Fail;
-                    }
-                }
-                lookahead_ok &= an <= al * ACCEL_MARGIN;
-                cand[j] = BallPose {
-                    rotation: r,
-                    omega: w,
-                };
-                // Entry j was read above (for the previous command); now it is this one's.
+            for (j, &b) in self.model.ball_joints().iter().enumerate() {
                 memo.key[j] = Some(ball_key(c, b));
                 memo.pose[j] = cand[j];
             }
         }
-        if !(c.x.iter().chain(c.xd.iter()).chain(c.xdd.iter())).all(|v| v.is_finite()) {
-            return Verdict::Fail;
-        }
-        if self.model.residual_amax(&c.q, &c.x) > MANIFOLD_TOL {
-            return Verdict::Fail;
-        }
-        if lookahead_ok && self.continuation_admissible(c, &cand) {
-            let forced = self.forced_lookahead.get();
-            if forced > 0 {
-                // The benchmark hook (`InjectedFault::ForceGateLookahead`).
-                self.forced_lookahead.set(forced - 1);
-                return Verdict::Lookahead;
-            }
-            Verdict::Pass
-        } else {
-            Verdict::Lookahead
-        }
-    }
-
-    /// The exact look-ahead: the state this command leads to one sample later — the platform
-    /// pose x + ẋ·dt + ½ẍ·dt² and rate ẋ + ẍ·dt (constant acceleration, as the controller
-    /// integrates), its joints by IK, q̇ and q̈ (ẍ kept) by the step's rate function — is inside
-    /// the position limits, within [`NEXT_VELOCITY_MARGIN`] of the velocity limits and
-    /// [`LOOKAHEAD_STEP_MARGIN`] of the acceleration limits, consistent with this command (the
-    /// rule of the module docs) and, near a ball joint's singularity, on the manifold. That state is what the next cycle's continuation publishes,
-    /// whatever it then chooses for the acceleration.
-    fn continuation_admissible(
-        &self,
-        c: &CtrlCommand<N>,
-        balls: &[BallPose; MAX_BALL_JOINTS],
-    ) -> bool {
-        let l = &self.limits;
-        let dt = self.p.controller.dt_s;
-        let x = c.x + c.xd * dt + c.xdd * (0.5 * dt * dt);
-        let xd = c.xd + c.xdd * dt;
-        let Ok(pose) = self.model.ik_near(&x, &c.q) else {
-            return false;
+        let Some(kind) = self.brake_verified(c, &cand) else {
+            return Verdict::Unsafe;
         };
-        let Ok((qd_next, qdd_next)) = self.model.velocity_and_acceleration(&pose, &xd, &c.xdd)
-        else {
-            return false;
-        };
-        let q_next = K::pose_q(&pose);
-        // Not deeper into a passive joint's representation singularity (see
-        // [`PASSIVE_GUARD_SIN`]); moving out of the band is always allowed.
-        let toward_singular = (0..N).any(|i| {
-            if !K::is_euler_middle(i) || self.model.in_ball_joint(i) {
-                return false;
-            }
-            let s_next = q_next[i].sin().abs();
-            s_next < PASSIVE_GUARD_SIN && s_next < c.q[i].sin().abs()
-        });
-        if toward_singular {
-            return false;
+        self.cand_brake.set(kind);
+        let forced = self.forced_lookahead.get();
+        if forced > 0 {
+            // The benchmark hook (`InjectedFault::ForceGateLookahead`).
+            self.forced_lookahead.set(forced - 1);
+            return Verdict::Unsafe;
         }
-        // Near a ball joint's representation singularity the IK's outer angles carry rounding
-        // of about ε/|sin q5| (their sum is what the rotation fixes there): its joints miss the
-        // manifold by that much (1.3e-9 at |sin q5| ≈ 1e-7, the fuzz's block 2 of session 17).
-        // There the continuation's own Φ is checked; elsewhere that error is below 1e-12.
-        let near_ball_singular = self
-            .model
-            .ball_joints()
-            .iter()
-            .any(|&b| q_next[b + 1].sin().abs() < BALL_IK_CHECK_SIN);
-        // (`residual_amax` is +∞ for a NaN residual, never NaN.)
-        if near_ball_singular
-            && self.model.residual_amax(q_next, &x) > LOOKAHEAD_MANIFOLD_SHARE * MANIFOLD_TOL
-        {
-            return false;
-        }
-        let (wl, al) = self.model.ball_limits();
-        let balls_ok = self.model.ball_joints().iter().zip(balls).all(|(&b, bc)| {
-            let n = ball::motion(triple(q_next, b), triple(&qd_next, b), triple(&qdd_next, b));
-            let wn = n.omega;
-            wn.norm() <= wl * NEXT_VELOCITY_MARGIN
-                && n.alpha.norm() <= LOOKAHEAD_STEP_MARGIN * al
-                && (ball::turn(&bc.rotation, &n.rotation) - bc.omega * dt).norm()
-                    <= LOOKAHEAD_STEP_MARGIN * 0.5 * al * dt * dt
-                && (wn - bc.omega).norm() <= LOOKAHEAD_STEP_MARGIN * al * dt
-        });
-        balls_ok
-            && (0..N).all(|i| {
-                let q = q_next[i];
-                if self.model.in_ball_joint(i) {
-                    return q >= l.q_min[i] && q <= l.q_max[i];
-                }
-                let d = if K::is_prismatic(i) {
-                    q - c.q[i]
-                } else {
-                    wrap_pi(q - c.q[i])
-                };
-                q >= l.q_min[i]
-                    && q <= l.q_max[i]
-                    && qd_next[i].abs() <= l.qd_max[i] * NEXT_VELOCITY_MARGIN
-                    && qdd_next[i].abs() <= l.qdd_max[i] * LOOKAHEAD_STEP_MARGIN
-                    && (d - c.qd[i] * dt).abs()
-                        <= LOOKAHEAD_STEP_MARGIN * 0.5 * l.qdd_max[i] * dt * dt
-                    && (qd_next[i] - c.qd[i]).abs() <= LOOKAHEAD_STEP_MARGIN * l.qdd_max[i] * dt
-            })
+        Verdict::Pass
     }
 
     /// Whether the stopping point of a task moving at ẏ from y (each axis braking at

@@ -86,14 +86,16 @@ use motiongen_daemon::{
 };
 use motiongen_ipc::messages::{ActiveLimits, JointCommand, SetpointMode, TaskSetpoint};
 use motiongen_kinematics::hexapod::{HexapodModel, NQ as HEX_NQ};
-use motiongen_kinematics::pointing::{JointLimitArrays, PointingModel};
+use motiongen_kinematics::pointing::{JointLimitArrays, PointingModel, MAX_BALL_JOINTS};
 use motiongen_kinematics::rotation::wrap_pi;
 use motiongen_kinematics::serial::{SerialModel, N_JOINTS};
 use nalgebra::{SVector, Vector5, Vector6};
 
+pub use brake::{BrakeStats, BRAKE_SAMPLES_PER_CYCLE};
 use gate::Verdict;
 pub use job::JobPlan;
 
+mod brake;
 mod clock;
 mod gate;
 mod job;
@@ -175,11 +177,8 @@ pub struct MotionEvents {
     pub drift_corrections: u64,
     /// Stop cycles that needed a deceleration other than the nominal one.
     pub stop_fallbacks: u64,
-    /// Cycles in which no candidate was safe and an admissible one whose one-sample
-    /// look-ahead leaves a limit was published (the brake's last rung; see `gate`).
-    pub lookahead_fallbacks: u64,
-    /// Cycles in which no candidate was admissible: the brake along the current motion was
-    /// published although it breaks the output invariant. Must stay 0 (the fuzz counts it).
+    /// Cycles whose command broke the output invariant: the last command's verified brake had
+    /// no admissible next sample (`brake.rs`). 0 by construction; the fuzz asserts it.
     pub invariant_breaches: u64,
     /// Target approaches restarted at reduced velocity.
     pub slowed_retries: u64,
@@ -190,13 +189,13 @@ pub struct MotionEvents {
     /// Tracked samples approached only partially ([`codes::TRACK_PARTIAL`]).
     pub track_partial: u64,
     /// Stop cycles by the brake rung that was published (`stop.rs`; index = rung, the last
-    /// entry counts the admissible-only fallback).
+    /// entry counts the verified brake's samples).
     pub brake_rungs: [u64; stop::RUNG_SLOTS],
-    /// Cycles that checked the continuation of a safe previous command (the fuzz's probe,
-    /// [`PointingMotion::set_continuation_probe`]).
+    /// Cycles that checked the next sample of the last command's verified brake (the fuzz's
+    /// probe, [`PointingMotion::set_continuation_probe`]).
     pub continuation_probes: u64,
-    /// Of those, continuations the gate did not admit. 0 by construction (`gate.rs`, "Why a
-    /// safe command has an admissible successor"); the fuzz asserts it.
+    /// Of those, brake samples the gate did not admit. 0 by construction (`brake.rs`, "Why a
+    /// stop always exists"); the fuzz asserts it.
     pub continuation_refused: u64,
 }
 
@@ -237,9 +236,6 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     ctrl: PointingController<K, N>,
     /// The controller's state before the current attempt (what a refused step puts back).
     backup: StepState<N>,
-    /// The brake's first admissible-but-not-safe candidate of this stop cycle (controller state
-    /// after its step, its output and task), kept so that publishing it needs no re-run.
-    spare: Spare<N>,
     model: K,
     limits: JointLimitArrays<N>,
     p: MotionParams,
@@ -298,27 +294,19 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     job: job::JobRun,
     /// The joints the φz route check at a job's first pose continues its IK from (`job.rs`).
     route_seed: SVector<f64, N>,
-    /// φ̈z the next [`Self::attempt`] keeps instead of the controller's choice (the brake's
-    /// last rung, `stop.rs`); taken by it.
-    continue_phi_acc: Option<f64>,
-    /// The last published command passed the gate as safe (its continuation checked).
+    /// The last published command is safe (its brake verified, `brake.rs`).
     out_safe: bool,
-    /// Check, at the start of every cycle, that the last command's continuation is admissible
-    /// when that command was safe ([`Self::set_continuation_probe`]).
+    /// Check, at the start of every cycle, that the next sample of the last command's brake is
+    /// admissible ([`Self::set_continuation_probe`]).
     probe_continuation: bool,
-}
-
-/// See [`MotionController::spare`].
-#[derive(Clone)]
-struct Spare<const N: usize> {
-    /// Collect the next look-ahead-only candidate (set by the brake for its rungs).
-    collect: bool,
-    /// A candidate is held.
-    valid: bool,
-    state: StepState<N>,
-    out: CtrlCommand<N>,
-    status: Option<StepStatus>,
-    task: TaskState,
+    /// The kind of the last published command's verified brake (`brake.rs`).
+    out_brake: usize,
+    /// The kind of the brake the gate verified for its last safe candidate.
+    cand_brake: core::cell::Cell<usize>,
+    /// Brake samples the gate may still verify in this cycle (`brake.rs`).
+    brake_budget: core::cell::Cell<u32>,
+    /// What the brake verification did ([`Self::brake_stats`]).
+    brake_stats: core::cell::Cell<brake::BrakeStats>,
 }
 
 /// The hexapod's motion layer (the paper's robot, 36 joints).
@@ -352,6 +340,12 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let mut ctrl = PointingController::new(model, &p.controller, p.initial_x[5])
             .map_err(|e| e.describe().to_string())?;
         ctrl.set_seed(seed_q);
+        ctrl.set_phi_z_rate_max(
+            brake::PHI_Z_RATE_SHARE
+                * p.task_a_max[3]
+                * f64::from(brake::BRAKE_SAMPLES_PER_CYCLE)
+                * p.controller.dt_s,
+        );
         let y0 = y_of(&p.initial_x);
         model
             .ik_near(&p.initial_x, seed_q)
@@ -366,14 +360,6 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let gen = OnlineSCurve::new(y0, &gen_params).map_err(|e| format!("task limits: {e:?}"))?;
         let mut me = Self {
             backup: ctrl.step_state(),
-            spare: Spare {
-                collect: false,
-                valid: false,
-                state: ctrl.step_state(),
-                out: CtrlCommand::<N>::default(),
-                status: None,
-                task: (Vector5::zeros(), Vector5::zeros(), Vector5::zeros()),
-            },
             ctrl,
             model: *model,
             limits: model.limits_of(),
@@ -408,9 +394,12 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             steps_run: 0,
             job: job::JobRun::new(p.controller.dt_s),
             route_seed: SVector::zeros(),
-            continue_phi_acc: None,
             out_safe: false,
+            out_brake: 0,
+            cand_brake: core::cell::Cell::new(0),
             probe_continuation: false,
+            brake_budget: core::cell::Cell::new(brake::BRAKE_SAMPLES_PER_CYCLE),
+            brake_stats: core::cell::Cell::new(brake::BrakeStats::default()),
         };
         me.out = me
             .rest_command(y0)
@@ -425,6 +414,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         probe
             .hold_step(&CtrlSetpoint::at_rest(y), &mut out)
             .map_err(|e| e.describe().to_string())?;
+        self.brake_budget.set(brake::BRAKE_SAMPLES_PER_CYCLE);
         if self.verdict(&out) != Verdict::Pass {
             return Err("a joint limit is violated there".into());
         }
@@ -488,6 +478,11 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// Counts of drift corrections, stop fallbacks, freezes, slowed retries, gate refusals.
     pub fn events(&self) -> &MotionEvents {
         &self.events
+    }
+
+    /// What the gate's brake verification did so far (`brake.rs`).
+    pub fn brake_stats(&self) -> BrakeStats {
+        self.brake_stats.get()
     }
 
     /// The last controller status.
@@ -584,9 +579,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
 
     /// One controller step for `task`; on success (the gate passes the output and, if
     /// `check_stop_point`, the stopping point is inside the limits) it becomes the command. On
-    /// failure the controller state is restored and the reason returned; while the brake
-    /// collects one (`spare.collect`), the first admissible-but-not-safe output is kept in the
-    /// spare slot.
+    /// failure the controller state is restored and the reason returned.
     pub(crate) fn attempt(
         &mut self,
         task: TaskState,
@@ -601,9 +594,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         self.steps_run += 1;
         self.backup = self.ctrl.step_state();
         let mut out = CtrlCommand::<N>::default();
-        let r = if let Some(a) = self.continue_phi_acc.take() {
-            self.ctrl.continue_step(&sp, &mut out, a)
-        } else if nullspace {
+        let r = if nullspace {
             self.ctrl.step(&sp, &mut out)
         } else {
             self.ctrl
@@ -618,24 +609,16 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 self.out = out;
                 self.have_out = true;
                 self.out_safe = true;
+                self.out_brake = self.cand_brake.get();
                 self.status = Some(st);
                 (self.y, self.yd, self.ydd) = task;
                 Ok(())
             }
-            Ok(st) => {
-                if verdict == Verdict::Lookahead && self.spare.collect && !self.spare.valid {
-                    // Keep the brake's first admissible candidate (stop.rs): its step's state
-                    // moves to the spare, the pre-step state comes back from the backup.
-                    self.spare.state = self.ctrl.step_state();
-                    self.spare.out = out;
-                    self.spare.status = Some(st);
-                    self.spare.task = task;
-                    self.spare.valid = true;
-                }
+            Ok(_) => {
                 self.ctrl.set_step_state(&self.backup);
                 self.events.gate_refusals += 1;
-                Err(if verdict == Verdict::Lookahead {
-                    stop::LOOKAHEAD_ONLY
+                Err(if verdict == Verdict::Unsafe {
+                    stop::NOT_SAFE
                 } else {
                     codes::REJECT_UNSAFE
                 })
@@ -777,35 +760,32 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         self.blending = false;
     }
 
-    /// Check at the start of every cycle that the last published command's continuation — the
-    /// brake's last rung, run on the controller's state and restored — is admissible whenever
-    /// that command was safe, counting [`MotionEvents::continuation_probes`] and
-    /// [`MotionEvents::continuation_refused`] (the fuzz's check of `gate.rs`' argument; one more
-    /// controller step per cycle, no other effect: the published commands are the same).
+    /// Check at the start of every cycle that the next sample of the last published command's
+    /// verified brake — what the brake's last rung would publish — is admissible, counting
+    /// [`MotionEvents::continuation_probes`] and [`MotionEvents::continuation_refused`] (the
+    /// fuzz's check of `brake.rs`' argument; one brake sample per cycle, no other effect: the
+    /// published commands are the same).
     #[doc(hidden)]
     pub fn set_continuation_probe(&mut self, on: bool) {
         self.probe_continuation = on;
     }
 
-    /// See [`Self::set_continuation_probe`]. Runs after `sync_state`: the state is then the
-    /// last command's own.
+    /// See [`Self::set_continuation_probe`].
     fn continuation_probe(&mut self) {
-        if !(self.have_out && self.out_safe) || self.forced_lookahead.get() > 0 {
+        if !(self.have_out && self.out_safe) {
             return;
         }
-        let (y0, v0) = stop::continuation_task(self.predicted());
-        let sp = CtrlSetpoint {
-            y: y0,
-            yd: v0,
-            ydd: self.ydd,
+        let admitted = match self.brake_next(&self.out, self.out_brake) {
+            Ok(next) => {
+                let mut prev_balls = [gate::BallPose::ZERO; MAX_BALL_JOINTS];
+                let mut next_balls = prev_balls;
+                for (j, &b) in self.model.ball_joints().iter().enumerate() {
+                    prev_balls[j] = gate::BallPose::of(&self.out, b);
+                }
+                self.admissible(&next, Some((&self.out, &prev_balls)), &mut next_balls, true)
+            }
+            Err(()) => false,
         };
-        let saved = self.ctrl.step_state();
-        let mut out = CtrlCommand::<N>::default();
-        let admitted = match self.ctrl.continue_step(&sp, &mut out, self.out.xdd[5]) {
-            Ok(_) => self.verdict(&out) != Verdict::Fail,
-            Err(_) => false,
-        };
-        self.ctrl.set_step_state(&saved);
         self.events.continuation_probes += 1;
         if !admitted {
             self.events.continuation_refused += 1;
@@ -841,6 +821,7 @@ impl<K: PointingModel<N>, const N: usize> CycleController for PointingMotion<K, 
             let _ = probe.hold_step(&sp, &mut out);
         }
         let _ = self.reachable_any_phi_z(&self.y);
+        self.brake_budget.set(brake::BRAKE_SAMPLES_PER_CYCLE);
         let _ = self.verdict(&self.out);
     }
 
@@ -850,6 +831,7 @@ impl<K: PointingModel<N>, const N: usize> CycleController for PointingMotion<K, 
         _info: &CycleInfo,
         cmd: &mut JointCommand,
     ) -> StatusCode {
+        self.brake_budget.set(brake::BRAKE_SAMPLES_PER_CYCLE);
         let drift = self.sync_state();
         if self.probe_continuation {
             self.continuation_probe();
@@ -913,6 +895,7 @@ impl<K: PointingModel<N>, const N: usize> CycleController for PointingMotion<K, 
     }
 
     fn controlled_stop(&mut self, _info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
+        self.brake_budget.set(brake::BRAKE_SAMPLES_PER_CYCLE);
         let drift = self.sync_state();
         if self.job.state.is_active() {
             self.end_job(motiongen_ipc::JobState::Aborted, 0);

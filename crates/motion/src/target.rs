@@ -116,7 +116,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 // current φz.
                 let code = match code {
                     codes::REJECT_WORKSPACE => codes::REJECT_WORKSPACE_PHI_Z,
-                    stop::LOOKAHEAD_ONLY => codes::REJECT_UNSAFE,
+                    stop::NOT_SAFE => codes::REJECT_UNSAFE,
                     c => c,
                 };
                 if code == codes::REJECT_UNSAFE && !self.target_gentlest {

@@ -135,7 +135,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             Ok(task) => {
                 let mut r = self.attempt(task, true, true);
                 let mut code = codes::OK;
-                if matches!(r, Err(codes::REJECT_UNSAFE | stop::LOOKAHEAD_ONLY)) {
+                if matches!(r, Err(codes::REJECT_UNSAFE | stop::NOT_SAFE)) {
                     // The sample is not consistent with the last command within the joint
                     // limits (stream jitter, a step inside the jump tolerance, a corner the
                     // joints cannot take): approach it partially this sample.
@@ -183,7 +183,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                         };
                         self.refuse_and_stop(c)
                     }
-                    Err(stop::LOOKAHEAD_ONLY) => self.refuse_and_stop(codes::REJECT_UNSAFE),
+                    Err(stop::NOT_SAFE) => self.refuse_and_stop(codes::REJECT_UNSAFE),
                     Err(code) => self.refuse_and_stop(code),
                 }
             }

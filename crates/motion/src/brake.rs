@@ -1,0 +1,329 @@
+//! The verified brake: the stop that always exists. Every published command carries one — its
+//! samples to rest were checked by the gate before the command went out — and the last resort
+//! of a stop cycle publishes that brake's next sample. May not change any state except where it
+//! publishes ([`PointingMotion::publish_brake_sample`]).
+//!
+//! # The brake of a command
+//! A fixed law of the state, applied sample by sample from the command c₀ (no controller, no
+//! optimisation, no choice): sample k+1 of the brake is
+//! - the task and φz continued over one sample with c_k's accelerations (the state c_k already
+//!   promised): x_{k+1} = x_k + ẋ_k·dt + ½ẍ_k·dt², ẋ_{k+1} = ẋ_k + ẍ_k·dt (components below
+//!   1e-12 set to 0);
+//! - its acceleration the brake law of ẋ_{k+1}: the task on its tangent,
+//!   ÿ = −ẏ·min(1/dt, minᵢ a_max,ᵢ/|ẏᵢ|) (every axis decelerates together, within
+//!   `task_a_max`, the pose stays on the line it was moving along), and φz on its own,
+//!   φ̈z = −φ̇z·min(1/dt, a_φ/|φ̇z|) with a_φ the task's angular a_max (`a_max_deg_s2`);
+//! - its joints by the IK of x_{k+1} seeded with c_k's (the branch kept; unlimited revolute
+//!   joints continued by whole turns as the controller does) and q̇, q̈ by the model's rate
+//!   function of (ẋ_{k+1}, ẍ_{k+1}) — the functions the controller's step uses.
+//!
+//! The law depends on the state only, so the brake of c₁ is the brake of c₀ without its first
+//! sample. It ends exactly at rest (ẋ = ẍ = 0, hence q̇ = q̈ = 0) after at most
+//! max(|ẏᵢ|/a_max,ᵢ, |φ̇z|/a_φ)/dt + 2 samples; a rest command's brake is itself.
+//!
+//! # Why a stop always exists (DESIGN.md §6)
+//! A candidate is **safe** ([`super::gate`]) when it is admissible and every sample of its
+//! brake is admissible after the one before it (the gate's rule, checked here sample by sample
+//! with the same code), up to rest. Only safe commands are published, and a brake sample is
+//! one: its own brake is the rest of the brake that was verified. So after any published
+//! command its brake's next sample exists and is admissible — the same function on the same
+//! bits gives the same sample — and a stop cycle in which no controller candidate is safe
+//! publishes it ([`PointingMotion::publish_brake_sample`]; counted in the last slot of
+//! [`MotionEvents::brake_rungs`]). By induction every published sequence stays admissible,
+//! whatever arrives; there is no relaxed pass and no velocity step. (The fuzz re-checks the
+//! next sample's admissibility on every cycle: [`MotionEvents::continuation_refused`].)
+//!
+//! On the manifold: the brake's joints are the IK's, on the manifold to rounding (the arm's
+//! Newton IK accepts |Φ|∞ ≤ 1e-11); near a passive joint's representation singularity
+//! (|sin q| of a middle Euler angle below [`super::gate::IK_CHECK_SIN`]) the IK's outer angles
+//! carry ε/|sin q|, and there each sample's Φ is evaluated too.
+//!
+//! # Bound
+//! The gate verifies at most [`BRAKE_SAMPLES_PER_CYCLE`] brake samples per cycle in all (each an
+//! IK, the rate function and the admissibility rule); a candidate whose brake is not verified
+//! within what is left is not safe. So a brake longer than that budget is never published, and
+//! the cycle's work stays bounded whatever its candidates do. Publishing a brake sample costs one
+//! more sample (no verification: it was verified).
+
+use super::*;
+use gate::BallPose;
+use motiongen_kinematics::pointing::MAX_BALL_JOINTS;
+
+/// Brake samples the gate verifies per cycle, over all its candidates (see the module docs):
+/// also the longest brake a safe command may have. At the default limits the task's brake from
+/// v_max takes 51 samples (100 mm/s at 2 m/s², 20°/s at 400°/s²; the UR5 file 101).
+pub const BRAKE_SAMPLES_PER_CYCLE: u32 = 96;
+
+/// Bound on the nullspace motion's |φ̇z| the motion layer gives its controller
+/// ([`PointingController::set_phi_z_rate_max`]), as a fraction of the rate the slowest brake
+/// kind (1× `a_max_deg_s2`) stops within [`BRAKE_SAMPLES_PER_CYCLE`] samples: at the bound it
+/// takes 91 of them. (Without it the UR5 world's nullspace motion ran φz up to 1.07 rad/s,
+/// accelerating at 13 rad/s², which no brake inside the wrist's 15 rad/s² stops within the
+/// budget: its tracking was refused as unsafe.) 0.63 rad/s (36°/s) on the hexapod at the
+/// default limits, 0.32 rad/s on the UR5 file.
+pub const PHI_Z_RATE_SHARE: f64 = 0.5;
+
+/// What the brake verification did (cumulative; [`PointingMotion::brake_stats`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BrakeStats {
+    /// Brakes verified to rest (the gate's safe candidates), by kind ([`PHI_BRAKE_FACTORS`]).
+    pub verified: [u64; PHI_BRAKE_KINDS],
+    /// The most samples a verified brake had.
+    pub longest: u32,
+    /// Verifications cut short by the cycle's budget ([`BRAKE_SAMPLES_PER_CYCLE`]): the
+    /// candidate was taken as not safe.
+    pub budget_exhausted: u64,
+}
+
+/// The brake's φz deceleration a_φ, as multiples of the task's angular a_max
+/// (`a_max_deg_s2`), one per brake kind (fastest first). The gate verifies a candidate's brake
+/// kind by kind — from one kind faster than the last command's, then the slower ones, then the
+/// faster ones — takes the first it verifies, and the published command carries its kind
+/// (its brake samples keep it). Why a family: the nullspace motion runs φz at up to ≈ 50°/s with
+/// |φ̈z| up to ≈ 30 rad/s² inside the joints' limits (the fuzz's milling worlds; the UR5 world
+/// accelerates φz at 11 rad/s² where its wrist cannot brake at 14); braked at 1× (7 rad/s² on
+/// the hexapod) that is a brake of 130 samples, beyond the budget, while near a joint's
+/// acceleration limit only a gentler brake stays inside it. A kind that fails usually fails at
+/// its first sample (the acceleration limits), so the search costs about one sample per kind.
+pub const PHI_BRAKE_FACTORS: [f64; PHI_BRAKE_KINDS] = [
+    16.0,
+    11.313_708_498_984_761,
+    8.0,
+    5.656_854_249_492_381,
+    4.0,
+    2.828_427_124_746_190_3,
+    2.0,
+    1.414_213_562_373_095,
+    1.0,
+];
+/// Brake kinds ([`PHI_BRAKE_FACTORS`]: 16 down to 1 in steps of √2).
+pub const PHI_BRAKE_KINDS: usize = 9;
+
+/// Velocities (m/s, rad/s) below which the brake sets a component to 0.
+const REST_SNAP: f64 = 1e-12;
+
+/// A command at rest: every rate exactly zero (its brake is itself).
+pub(crate) fn at_rest<const N: usize>(c: &CtrlCommand<N>) -> bool {
+    c.xd.iter()
+        .chain(c.xdd.iter())
+        .chain(c.qd.iter())
+        .chain(c.qdd.iter())
+        .all(|v| *v == 0.0)
+}
+
+impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
+    /// The brake law's acceleration at velocity `xd` (see the module docs), φz at brake `kind`.
+    fn brake_law(&self, xd: &Vector6<f64>, kind: usize) -> Vector6<f64> {
+        let dt = self.p.controller.dt_s;
+        let a = &self.p.task_a_max;
+        let mut lambda = 1.0 / dt;
+        for i in 0..5 {
+            if xd[i] != 0.0 {
+                lambda = lambda.min(a[i] / xd[i].abs());
+            }
+        }
+        let mut lambda_z = 1.0 / dt;
+        if xd[5] != 0.0 {
+            lambda_z = lambda_z.min(PHI_BRAKE_FACTORS[kind] * a[3] / xd[5].abs());
+        }
+        Vector6::new(
+            -xd[0] * lambda,
+            -xd[1] * lambda,
+            -xd[2] * lambda,
+            -xd[3] * lambda,
+            -xd[4] * lambda,
+            -xd[5] * lambda_z,
+        )
+    }
+
+    /// The sample after `c` on `c`'s brake of kind `kind` (see the module docs); `c` itself if
+    /// it is at rest. `Err` where the IK or the rates fail there (no such brake).
+    pub(crate) fn brake_next(&self, c: &CtrlCommand<N>, kind: usize) -> Result<CtrlCommand<N>, ()> {
+        let mut next = CtrlCommand::<N>::default();
+        self.brake_next_into(c, kind, &mut next).map(|()| next)
+    }
+
+    /// [`Self::brake_next`] written into `next` (no copy of the command; the verification's
+    /// loop).
+    fn brake_next_into(
+        &self,
+        c: &CtrlCommand<N>,
+        kind: usize,
+        next: &mut CtrlCommand<N>,
+    ) -> Result<(), ()> {
+        if at_rest(c) {
+            *next = *c;
+            return Ok(());
+        }
+        let dt = self.p.controller.dt_s;
+        let x = c.x + c.xd * dt + c.xdd * (0.5 * dt * dt);
+        let mut xd = c.xd + c.xdd * dt;
+        for v in xd.iter_mut() {
+            if v.abs() < REST_SNAP {
+                *v = 0.0;
+            }
+        }
+        let xdd = self.brake_law(&xd, kind);
+        let pose = self.model.ik_near(&x, &c.q).map_err(|_| ())?;
+        (next.qd, next.qdd) = self
+            .model
+            .velocity_and_acceleration(&pose, &xd, &xdd)
+            .map_err(|_| ())?;
+        next.q = *K::pose_q(&pose);
+        let l = &self.limits;
+        for i in 0..N {
+            if !K::is_prismatic(i) && !l.q_min[i].is_finite() && !l.q_max[i].is_finite() {
+                // As the controller's step: the multiple of 2π nearest to the last command.
+                let tau = core::f64::consts::TAU;
+                next.q[i] += ((c.q[i] - next.q[i]) / tau).round() * tau;
+            }
+        }
+        next.x = *K::pose_x(&pose);
+        next.xd = xd;
+        next.xdd = xdd;
+        Ok(())
+    }
+
+    /// The first brake kind ([`PHI_BRAKE_FACTORS`]) of which every sample of `c`'s brake is
+    /// admissible after the one before it, up to rest, within what is left of this cycle's
+    /// budget ([`BRAKE_SAMPLES_PER_CYCLE`]); `None` if there is none (`c` is not safe).
+    /// `balls`: `c`'s ball joints ([`BallPose`]s), as the gate computed them.
+    pub(crate) fn brake_verified(
+        &self,
+        c: &CtrlCommand<N>,
+        balls: &[BallPose; MAX_BALL_JOINTS],
+    ) -> Option<usize> {
+        // From the last command's kind (consecutive commands usually verify with the same
+        // kind), slower ones next, then the faster ones.
+        let k0 = self.out_brake;
+        (k0..PHI_BRAKE_KINDS)
+            .chain(0..k0)
+            .find(|&kind| self.brake_verified_as(c, balls, kind))
+    }
+
+    /// [`Self::brake_verified`] for brake `kind`.
+    fn brake_verified_as(
+        &self,
+        c: &CtrlCommand<N>,
+        balls: &[BallPose; MAX_BALL_JOINTS],
+        kind: usize,
+    ) -> bool {
+        if self.brake_samples_lower_bound(c, kind) > self.brake_budget.get() {
+            // Cannot end within the budget: not tried.
+            let mut st = self.brake_stats.get();
+            st.budget_exhausted += 1;
+            self.brake_stats.set(st);
+            return false;
+        }
+        let mut prev = *c;
+        let mut next = CtrlCommand::<N>::default();
+        let mut prev_balls = *balls;
+        let mut next_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
+        let mut samples = 0u32;
+        let ok = loop {
+            if at_rest(&prev) {
+                break true;
+            }
+            if self.brake_budget.get() == 0 {
+                let mut st = self.brake_stats.get();
+                st.budget_exhausted += 1;
+                self.brake_stats.set(st);
+                break false;
+            }
+            self.brake_budget.set(self.brake_budget.get() - 1);
+            samples += 1;
+            if self.brake_next_into(&prev, kind, &mut next).is_err() {
+                break false;
+            }
+            if samples == 1 && self.toward_singular(c, &next) {
+                break false;
+            }
+            if !self.admissible(&next, Some((&prev, &prev_balls)), &mut next_balls, true) {
+                break false;
+            }
+            core::mem::swap(&mut prev, &mut next);
+            prev_balls = next_balls;
+        };
+        if ok {
+            let mut st = self.brake_stats.get();
+            st.verified[kind] += 1;
+            st.longest = st.longest.max(samples);
+            self.brake_stats.set(st);
+        }
+        ok
+    }
+
+    /// A lower bound on the samples `c`'s brake of kind `kind` takes to rest: its first
+    /// sample's velocity over the law's decelerations.
+    fn brake_samples_lower_bound(&self, c: &CtrlCommand<N>, kind: usize) -> u32 {
+        let dt = self.p.controller.dt_s;
+        let a = &self.p.task_a_max;
+        let v = c.xd + c.xdd * dt;
+        let mut t = (v[5].abs() / (PHI_BRAKE_FACTORS[kind] * a[3])).max(0.0);
+        for i in 0..5 {
+            t = t.max(v[i].abs() / a[i]);
+        }
+        let n = (t / dt).floor();
+        if n.is_finite() && n < u32::MAX as f64 {
+            n as u32
+        } else {
+            u32::MAX
+        }
+    }
+
+    /// Whether the brake's first sample `next` moves a passive joint's middle angle (not a
+    /// ball joint's) deeper into the band of its representation singularity than `c`
+    /// ([`gate::PASSIVE_GUARD_SIN`]); moving out of the band is always allowed. A condition on
+    /// candidates, not on brake samples: a brake, once verified, may pass through.
+    fn toward_singular(&self, c: &CtrlCommand<N>, next: &CtrlCommand<N>) -> bool {
+        (0..N).any(|i| {
+            if !K::is_euler_middle(i) || self.model.in_ball_joint(i) {
+                return false;
+            }
+            let s_next = next.q[i].sin().abs();
+            s_next < gate::PASSIVE_GUARD_SIN && s_next < c.q[i].sin().abs()
+        })
+    }
+
+    /// The last resort of a stop cycle: publish the next sample of the last command's verified
+    /// brake (admissible by construction; see the module docs). Its admissibility is checked
+    /// once more; should it fail — it cannot while every published command is safe — the
+    /// command is published anyway and counted as a breach ([`codes::BRAKE_BEYOND_LIMITS`]).
+    pub(crate) fn publish_brake_sample(&mut self) -> u32 {
+        let Ok(next) = self.brake_next(&self.out, self.out_brake) else {
+            return self.breach_hold();
+        };
+        let mut prev_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
+        let mut next_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
+        for (j, &b) in self.model.ball_joints().iter().enumerate() {
+            prev_balls[j] = BallPose::of(&self.out, b);
+        }
+        let ok = self.admissible(&next, Some((&self.out, &prev_balls)), &mut next_balls, true);
+        self.out = next;
+        self.have_out = true;
+        self.out_safe = ok;
+        (self.y, self.yd, self.ydd) = (y_of(&next.x), head5(&next.xd), head5(&next.xdd));
+        self.ctrl.adopt(&next);
+        if ok {
+            codes::STOPPING
+        } else {
+            self.events.invariant_breaches += 1;
+            codes::BRAKE_BEYOND_LIMITS
+        }
+    }
+
+    /// No brake sample exists (the IK or the rates failed on the last command's brake: not
+    /// possible after a safe command): the last command's pose at rest — a velocity step, but
+    /// finite, inside the position limits and on the manifold — counted as a breach.
+    fn breach_hold(&mut self) -> u32 {
+        self.events.invariant_breaches += 1;
+        self.out.qd = SVector::zeros();
+        self.out.qdd = SVector::zeros();
+        self.out.xd = Vector6::zeros();
+        self.out.xdd = Vector6::zeros();
+        self.out_safe = true;
+        (self.y, self.yd, self.ydd) = (y_of(&self.out.x), Vector5::zeros(), Vector5::zeros());
+        self.ctrl.reset(self.out.x[5], 0.0);
+        codes::BRAKE_BEYOND_LIMITS
+    }
+}
