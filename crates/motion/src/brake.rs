@@ -46,7 +46,8 @@
 //! more sample (no verification: it was verified).
 
 use super::*;
-use gate::BallPose;
+use gate::{triple, BallPose};
+use motiongen_kinematics::ball;
 use motiongen_kinematics::pointing::MAX_BALL_JOINTS;
 
 /// Brake samples the gate verifies per cycle, over all its candidates (see the module docs):
@@ -54,20 +55,24 @@ use motiongen_kinematics::pointing::MAX_BALL_JOINTS;
 /// v_max takes 51 samples (100 mm/s at 2 m/s², 20°/s at 400°/s²; the UR5 file 101).
 pub const BRAKE_SAMPLES_PER_CYCLE: u32 = 96;
 
-/// Bound on the nullspace motion's |φ̇z| the motion layer gives its controller
-/// ([`PointingController::set_phi_z_rate_max`]), as a fraction of the rate the slowest brake
-/// kind (1× `a_max_deg_s2`) stops within [`BRAKE_SAMPLES_PER_CYCLE`] samples: at the bound it
-/// takes 91 of them. (Without it the UR5 world's nullspace motion ran φz up to 1.07 rad/s,
-/// accelerating at 13 rad/s², which no brake inside the wrist's 15 rad/s² stops within the
-/// budget: its tracking was refused as unsafe.) 0.63 rad/s (36°/s) on the hexapod at the
-/// default limits, 0.32 rad/s on the UR5 file.
+/// Bound on |φ̇z| the motion layer gives its controller before each step
+/// ([`PointingController::set_phi_z_rate_max`], [`PointingMotion::phi_z_rate_bound`]), as a
+/// fraction of the rate the last command's brake deceleration a_φ stops within
+/// [`BRAKE_SAMPLES_PER_CYCLE`] samples. Where the joints brake φz hard (the hexapod: a_φ up to
+/// 16 × 400°/s²) it does not bind; where they brake it gently it keeps the nullspace motion
+/// stoppable within the budget. (Without it the UR5 world's nullspace motion ran φz up to
+/// 1.07 rad/s, accelerating at 13 rad/s², which no brake inside the wrist's 15 rad/s² stops
+/// within the budget: its tracking was refused as unsafe; a fixed bound of 19°/s on the
+/// hexapod changed the paper's milling path.)
 pub const PHI_Z_RATE_SHARE: f64 = 0.5;
 
 /// What the brake verification did (cumulative; [`PointingMotion::brake_stats`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct BrakeStats {
-    /// Brakes verified to rest (the gate's safe candidates), by kind ([`PHI_BRAKE_FACTORS`]).
-    pub verified: [u64; PHI_BRAKE_KINDS],
+    /// Brakes verified to rest (the gate's safe candidates).
+    pub verified: u64,
+    /// Of those, verified at the retry's gentler a_φ.
+    pub verified_gentler: u64,
     /// The most samples a verified brake had.
     pub longest: u32,
     /// Verifications cut short by the cycle's budget ([`BRAKE_SAMPLES_PER_CYCLE`]): the
@@ -75,29 +80,15 @@ pub struct BrakeStats {
     pub budget_exhausted: u64,
 }
 
-/// The brake's φz deceleration a_φ, as multiples of the task's angular a_max
-/// (`a_max_deg_s2`), one per brake kind (fastest first). The gate verifies a candidate's brake
-/// kind by kind — from one kind faster than the last command's, then the slower ones, then the
-/// faster ones — takes the first it verifies, and the published command carries its kind
-/// (its brake samples keep it). Why a family: the nullspace motion runs φz at up to ≈ 50°/s with
-/// |φ̈z| up to ≈ 30 rad/s² inside the joints' limits (the fuzz's milling worlds; the UR5 world
-/// accelerates φz at 11 rad/s² where its wrist cannot brake at 14); braked at 1× (7 rad/s² on
-/// the hexapod) that is a brake of 130 samples, beyond the budget, while near a joint's
-/// acceleration limit only a gentler brake stays inside it. A kind that fails usually fails at
-/// its first sample (the acceleration limits), so the search costs about one sample per kind.
-pub const PHI_BRAKE_FACTORS: [f64; PHI_BRAKE_KINDS] = [
-    16.0,
-    11.313_708_498_984_761,
-    8.0,
-    5.656_854_249_492_381,
-    4.0,
-    2.828_427_124_746_190_3,
-    2.0,
-    1.414_213_562_373_095,
-    1.0,
-];
-/// Brake kinds ([`PHI_BRAKE_FACTORS`]: 16 down to 1 in steps of √2).
-pub const PHI_BRAKE_KINDS: usize = 9;
+/// Fraction of the joints' acceleration limits the brake's φz deceleration a_φ is chosen
+/// within at its first sample (see the module docs): the rest covers the change of the
+/// manifold's curvature over the brake (the UR5 world's wrist, braked at a fixed a_φ that took
+/// it to 99.8 % of its limit at the first sample, passed 100 % twenty samples later).
+pub const PHI_BRAKE_ACCEL_SHARE: f64 = 0.8;
+/// If the brake at a_φ is not verified, it is tried once more at a_φ times this.
+const PHI_BRAKE_RETRY: f64 = 0.5;
+/// Largest a_φ, as a multiple of the task's angular a_max.
+const PHI_BRAKE_MAX_FACTOR: f64 = 16.0;
 
 /// Velocities (m/s, rad/s) below which the brake sets a component to 0.
 const REST_SNAP: f64 = 1e-12;
@@ -112,8 +103,9 @@ pub(crate) fn at_rest<const N: usize>(c: &CtrlCommand<N>) -> bool {
 }
 
 impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
-    /// The brake law's acceleration at velocity `xd` (see the module docs), φz at brake `kind`.
-    fn brake_law(&self, xd: &Vector6<f64>, kind: usize) -> Vector6<f64> {
+    /// The brake law's acceleration at velocity `xd` (see the module docs), φz braked at
+    /// `a_phi` (rad/s²).
+    fn brake_law(&self, xd: &Vector6<f64>, a_phi: f64) -> Vector6<f64> {
         let dt = self.p.controller.dt_s;
         let a = &self.p.task_a_max;
         let mut lambda = 1.0 / dt;
@@ -124,7 +116,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         }
         let mut lambda_z = 1.0 / dt;
         if xd[5] != 0.0 {
-            lambda_z = lambda_z.min(PHI_BRAKE_FACTORS[kind] * a[3] / xd[5].abs());
+            lambda_z = lambda_z.min(a_phi / xd[5].abs());
         }
         Vector6::new(
             -xd[0] * lambda,
@@ -136,11 +128,11 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         )
     }
 
-    /// The sample after `c` on `c`'s brake of kind `kind` (see the module docs); `c` itself if
-    /// it is at rest. `Err` where the IK or the rates fail there (no such brake).
-    pub(crate) fn brake_next(&self, c: &CtrlCommand<N>, kind: usize) -> Result<CtrlCommand<N>, ()> {
+    /// The sample after `c` on `c`'s brake with φz deceleration `a_phi` (see the module docs);
+    /// `c` itself if it is at rest. `Err` where the IK or the rates fail there (no such brake).
+    pub(crate) fn brake_next(&self, c: &CtrlCommand<N>, a_phi: f64) -> Result<CtrlCommand<N>, ()> {
         let mut next = CtrlCommand::<N>::default();
-        self.brake_next_into(c, kind, &mut next).map(|()| next)
+        self.brake_next_into(c, a_phi, &mut next).map(|()| next)
     }
 
     /// [`Self::brake_next`] written into `next` (no copy of the command; the verification's
@@ -148,7 +140,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     fn brake_next_into(
         &self,
         c: &CtrlCommand<N>,
-        kind: usize,
+        a_phi: f64,
         next: &mut CtrlCommand<N>,
     ) -> Result<(), ()> {
         if at_rest(c) {
@@ -163,7 +155,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 *v = 0.0;
             }
         }
-        let xdd = self.brake_law(&xd, kind);
+        let xdd = self.brake_law(&xd, a_phi);
         let pose = self.model.ik_near(&x, &c.q).map_err(|_| ())?;
         (next.qd, next.qdd) = self
             .model
@@ -184,31 +176,117 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         Ok(())
     }
 
-    /// The first brake kind ([`PHI_BRAKE_FACTORS`]) of which every sample of `c`'s brake is
-    /// admissible after the one before it, up to rest, within what is left of this cycle's
-    /// budget ([`BRAKE_SAMPLES_PER_CYCLE`]); `None` if there is none (`c` is not safe).
-    /// `balls`: `c`'s ball joints ([`BallPose`]s), as the gate computed them.
+    /// The φz deceleration a_φ of `c`'s brake if every sample of it is admissible after the one
+    /// before it, up to rest, within what is left of this cycle's budget
+    /// ([`BRAKE_SAMPLES_PER_CYCLE`]): a_φ chosen at the brake's first sample
+    /// ([`Self::brake_phi_decel`]), then once more at half of it; `None` if neither is verified
+    /// (`c` is not safe). `balls`: `c`'s ball joints ([`BallPose`]s), as the gate computed them.
     pub(crate) fn brake_verified(
         &self,
         c: &CtrlCommand<N>,
         balls: &[BallPose; MAX_BALL_JOINTS],
-    ) -> Option<usize> {
-        // From the last command's kind (consecutive commands usually verify with the same
-        // kind), slower ones next, then the faster ones.
-        let k0 = self.out_brake;
-        (k0..PHI_BRAKE_KINDS)
-            .chain(0..k0)
-            .find(|&kind| self.brake_verified_as(c, balls, kind))
+    ) -> Option<f64> {
+        if at_rest(c) {
+            return Some(self.out_brake);
+        }
+        let a1 = self.brake_phi_decel(c)?;
+        if self.brake_verified_as(c, balls, a1) {
+            return Some(a1);
+        }
+        let a2 = a1 * PHI_BRAKE_RETRY;
+        let moving_phi = (c.xd[5] + c.xdd[5] * self.p.controller.dt_s).abs() >= REST_SNAP;
+        if moving_phi && self.brake_verified_as(c, balls, a2) {
+            let mut st = self.brake_stats.get();
+            st.verified_gentler += 1;
+            self.brake_stats.set(st);
+            return Some(a2);
+        }
+        None
     }
 
-    /// [`Self::brake_verified`] for brake `kind`.
+    /// The φz deceleration of `c`'s brake: at its first sample, the largest |φ̈z| in the
+    /// braking direction that keeps every joint within [`PHI_BRAKE_ACCEL_SHARE`] of its
+    /// acceleration limit (a ball joint: |α|) given the task's brake there — q̈ is affine in φ̈z
+    /// (q̈ = a₀ + J̃₆·φ̈z) — at most [`PHI_BRAKE_MAX_FACTOR`] × the task's angular a_max. `None`
+    /// where the first sample cannot be computed or no deceleration is left.
+    fn brake_phi_decel(&self, c: &CtrlCommand<N>) -> Option<f64> {
+        let dt = self.p.controller.dt_s;
+        let a_cap = PHI_BRAKE_MAX_FACTOR * self.p.task_a_max[3];
+        let x = c.x + c.xd * dt + c.xdd * (0.5 * dt * dt);
+        let mut xd = c.xd + c.xdd * dt;
+        for v in xd.iter_mut() {
+            if v.abs() < REST_SNAP {
+                *v = 0.0;
+            }
+        }
+        if xd[5] == 0.0 {
+            return Some(a_cap);
+        }
+        let mut xdd = self.brake_law(&xd, a_cap);
+        xdd[5] = 0.0;
+        let pose = self.model.ik_near(&x, &c.q).ok()?;
+        let m = self.model.task_motion(&pose, &xd, &xdd).ok()?;
+        let q = K::pose_q(&pose);
+        let l = &self.limits;
+        let share = PHI_BRAKE_ACCEL_SHARE;
+        // The interval of φ̈z (lo, hi) inside every joint's share of its limit.
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for i in 0..N {
+            if self.model.in_ball_joint(i) {
+                continue;
+            }
+            let (a0, d, amax) = (m.qdd[i], m.j6[i], share * l.qdd_max[i]);
+            if d.abs() < 1e-12 {
+                if a0.abs() > amax {
+                    return None;
+                }
+                continue;
+            }
+            let (u, v) = ((-amax - a0) / d, (amax - a0) / d);
+            let (u, v) = if d > 0.0 { (u, v) } else { (v, u) };
+            lo = lo.max(u);
+            hi = hi.min(v);
+        }
+        let (_, al) = self.model.ball_limits();
+        for &b in self.model.ball_joints() {
+            // α is affine in q̈: α(φ̈z) = p + r·φ̈z.
+            let (qb, qdb) = (triple(q, b), triple(&m.qd, b));
+            let a0 = triple(&m.qdd, b);
+            let a1 = [a0[0] + m.j6[b], a0[1] + m.j6[b + 1], a0[2] + m.j6[b + 2]];
+            let p = ball::motion(qb, qdb, a0).alpha;
+            let r = ball::motion(qb, qdb, a1).alpha - p;
+            // |p + r·t| ≤ R ⇔ rr·t² + 2·pr·t + pp − R² ≤ 0.
+            let (rr, pr, pp, big_r) = (r.norm_squared(), p.dot(&r), p.norm_squared(), share * al);
+            if rr < 1e-24 {
+                if pp > big_r * big_r {
+                    return None;
+                }
+                continue;
+            }
+            let disc = pr * pr - rr * (pp - big_r * big_r);
+            if disc < 0.0 {
+                return None;
+            }
+            let sq = disc.sqrt();
+            lo = lo.max((-pr - sq) / rr);
+            hi = hi.min((-pr + sq) / rr);
+        }
+        if !(lo <= hi) {
+            return None;
+        }
+        // Braking: φ̈z of the sign opposite to φ̇z.
+        let a = if xd[5] > 0.0 { -lo } else { hi };
+        (a > 0.0).then_some(a.min(a_cap))
+    }
+
+    /// [`Self::brake_verified`] for φz deceleration `a_phi`.
     fn brake_verified_as(
         &self,
         c: &CtrlCommand<N>,
         balls: &[BallPose; MAX_BALL_JOINTS],
-        kind: usize,
+        a_phi: f64,
     ) -> bool {
-        if self.brake_samples_lower_bound(c, kind) > self.brake_budget.get() {
+        if self.brake_samples_lower_bound(c, a_phi) > self.brake_budget.get() {
             // Cannot end within the budget: not tried.
             let mut st = self.brake_stats.get();
             st.budget_exhausted += 1;
@@ -232,7 +310,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             }
             self.brake_budget.set(self.brake_budget.get() - 1);
             samples += 1;
-            if self.brake_next_into(&prev, kind, &mut next).is_err() {
+            if self.brake_next_into(&prev, a_phi, &mut next).is_err() {
                 break false;
             }
             if samples == 1 && self.toward_singular(c, &next) {
@@ -246,20 +324,28 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         };
         if ok {
             let mut st = self.brake_stats.get();
-            st.verified[kind] += 1;
+            st.verified += 1;
             st.longest = st.longest.max(samples);
             self.brake_stats.set(st);
         }
         ok
     }
 
-    /// A lower bound on the samples `c`'s brake of kind `kind` takes to rest: its first
-    /// sample's velocity over the law's decelerations.
-    fn brake_samples_lower_bound(&self, c: &CtrlCommand<N>, kind: usize) -> u32 {
+    /// The bound on |φ̇z| of the next controller step (see [`PHI_Z_RATE_SHARE`]).
+    pub(crate) fn phi_z_rate_bound(&self) -> f64 {
+        PHI_Z_RATE_SHARE
+            * self.out_brake
+            * f64::from(BRAKE_SAMPLES_PER_CYCLE)
+            * self.p.controller.dt_s
+    }
+
+    /// A lower bound on the samples `c`'s brake with φz deceleration `a_phi` takes to rest: its
+    /// first sample's velocity over the law's decelerations.
+    fn brake_samples_lower_bound(&self, c: &CtrlCommand<N>, a_phi: f64) -> u32 {
         let dt = self.p.controller.dt_s;
         let a = &self.p.task_a_max;
         let v = c.xd + c.xdd * dt;
-        let mut t = (v[5].abs() / (PHI_BRAKE_FACTORS[kind] * a[3])).max(0.0);
+        let mut t = (v[5].abs() / a_phi).max(0.0);
         for i in 0..5 {
             t = t.max(v[i].abs() / a[i]);
         }

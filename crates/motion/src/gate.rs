@@ -61,7 +61,7 @@ use nalgebra::{Matrix3, Vector3};
 
 /// A ball joint's three angles (or their rates) starting at index `b`.
 #[inline]
-fn triple<const N: usize>(v: &SVector<f64, N>, b: usize) -> [f64; 3] {
+pub(crate) fn triple<const N: usize>(v: &SVector<f64, N>, b: usize) -> [f64; 3] {
     [v[b], v[b + 1], v[b + 2]]
 }
 
@@ -276,10 +276,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 memo.pose[j] = cand[j];
             }
         }
-        let Some(kind) = self.brake_verified(c, &cand) else {
+        let Some(a_phi) = self.brake_verified(c, &cand) else {
             return Verdict::Unsafe;
         };
-        self.cand_brake.set(kind);
+        self.cand_brake.set(a_phi);
         let forced = self.forced_lookahead.get();
         if forced > 0 {
             // The benchmark hook (`InjectedFault::ForceGateLookahead`).

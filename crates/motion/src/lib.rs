@@ -299,10 +299,11 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     /// Check, at the start of every cycle, that the next sample of the last command's brake is
     /// admissible ([`Self::set_continuation_probe`]).
     probe_continuation: bool,
-    /// The kind of the last published command's verified brake (`brake.rs`).
-    out_brake: usize,
-    /// The kind of the brake the gate verified for its last safe candidate.
-    cand_brake: core::cell::Cell<usize>,
+    /// The φz deceleration (rad/s²) of the last published command's verified brake
+    /// (`brake.rs`).
+    out_brake: f64,
+    /// The φz deceleration of the brake the gate verified for its last safe candidate.
+    cand_brake: core::cell::Cell<f64>,
     /// Brake samples the gate may still verify in this cycle (`brake.rs`).
     brake_budget: core::cell::Cell<u32>,
     /// What the brake verification did ([`Self::brake_stats`]).
@@ -340,12 +341,6 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let mut ctrl = PointingController::new(model, &p.controller, p.initial_x[5])
             .map_err(|e| e.describe().to_string())?;
         ctrl.set_seed(seed_q);
-        ctrl.set_phi_z_rate_max(
-            brake::PHI_Z_RATE_SHARE
-                * p.task_a_max[3]
-                * f64::from(brake::BRAKE_SAMPLES_PER_CYCLE)
-                * p.controller.dt_s,
-        );
         let y0 = y_of(&p.initial_x);
         model
             .ik_near(&p.initial_x, seed_q)
@@ -395,8 +390,8 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             job: job::JobRun::new(p.controller.dt_s),
             route_seed: SVector::zeros(),
             out_safe: false,
-            out_brake: 0,
-            cand_brake: core::cell::Cell::new(0),
+            out_brake: p.task_a_max[3],
+            cand_brake: core::cell::Cell::new(p.task_a_max[3]),
             probe_continuation: false,
             brake_budget: core::cell::Cell::new(brake::BRAKE_SAMPLES_PER_CYCLE),
             brake_stats: core::cell::Cell::new(brake::BrakeStats::default()),
@@ -592,6 +587,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         }
         let sp = CtrlSetpoint { y, yd, ydd };
         self.steps_run += 1;
+        self.ctrl.set_phi_z_rate_max(self.phi_z_rate_bound());
         self.backup = self.ctrl.step_state();
         let mut out = CtrlCommand::<N>::default();
         let r = if nullspace {
