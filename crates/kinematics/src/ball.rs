@@ -107,6 +107,21 @@ pub fn rotation_and_omega(q: [f64; 3], qd: [f64; 3]) -> (Matrix3<f64>, Vector3<f
 
 /// B and the joint's axes ([`axes`]) from one sin/cos per angle.
 #[inline]
+/// The angular acceleration α of the joint, affine in a parameter t along which the angles'
+/// second derivatives are `qdd0 + dqdd·t`: α(t) = p + r·t, returned as (p, r) (one evaluation
+/// of the axes; the motion layer's brake chooses t = φ̈z with it).
+pub fn alpha_affine(
+    q: [f64; 3],
+    qd: [f64; 3],
+    qdd0: [f64; 3],
+    dqdd: [f64; 3],
+) -> (Vector3<f64>, Vector3<f64>) {
+    let z = axes(q[0], q[1]);
+    let p = alpha_of(&z, qd, qdd0);
+    let r = z[0] * dqdd[0] + z[1] * dqdd[1] + z[2] * dqdd[2];
+    (p, r)
+}
+
 fn rotation_and_axes(q: [f64; 3]) -> (Matrix3<f64>, [Vector3<f64>; 3]) {
     let (s4, c4) = q[0].sin_cos();
     let (s5, c5) = q[1].sin_cos();

@@ -85,8 +85,6 @@ pub struct BrakeStats {
 /// manifold's curvature over the brake (the UR5 world's wrist, braked at a fixed a_φ that took
 /// it to 99.8 % of its limit at the first sample, passed 100 % twenty samples later).
 pub const PHI_BRAKE_ACCEL_SHARE: f64 = 0.8;
-/// If the brake at a_φ is not verified, it is tried once more at a_φ times this.
-const PHI_BRAKE_RETRY: f64 = 0.5;
 /// Largest a_φ, as a multiple of the task's angular a_max.
 const PHI_BRAKE_MAX_FACTOR: f64 = 16.0;
 
@@ -155,12 +153,25 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 *v = 0.0;
             }
         }
-        let xdd = self.brake_law(&xd, a_phi);
+        let mut xdd = self.brake_law(&xd, a_phi);
         let pose = self.model.ik_near(&x, &c.q).map_err(|_| ())?;
-        (next.qd, next.qdd) = self
-            .model
-            .velocity_and_acceleration(&pose, &xd, &xdd)
-            .map_err(|_| ())?;
+        if xd[5] == 0.0 {
+            (next.qd, next.qdd) = self
+                .model
+                .velocity_and_acceleration(&pose, &xd, &xdd)
+                .map_err(|_| ())?;
+        } else {
+            // φ̈z of this sample: toward rest (at most −φ̇z/dt) as hard as the joints take it
+            // here, inside PHI_BRAKE_ACCEL_SHARE of their limits (q̈ is affine in φ̈z).
+            xdd[5] = 0.0;
+            let m = self.model.task_motion(&pose, &xd, &xdd).map_err(|_| ())?;
+            let (lo, hi) = self.phi_acc_interval(K::pose_q(&pose), &m);
+            let want = -xd[5] / dt;
+            let a = if lo <= hi { want.clamp(lo, hi) } else { 0.0 };
+            xdd[5] = a;
+            next.qd = m.qd;
+            next.qdd = m.qdd + m.j6 * a;
+        }
         next.q = *K::pose_q(&pose);
         let l = &self.limits;
         for i in 0..N {
@@ -176,11 +187,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         Ok(())
     }
 
-    /// The φz deceleration a_φ of `c`'s brake if every sample of it is admissible after the one
-    /// before it, up to rest, within what is left of this cycle's budget
-    /// ([`BRAKE_SAMPLES_PER_CYCLE`]): a_φ chosen at the brake's first sample
-    /// ([`Self::brake_phi_decel`]), then once more at half of it; `None` if neither is verified
-    /// (`c` is not safe). `balls`: `c`'s ball joints ([`BallPose`]s), as the gate computed them.
+    /// Whether every sample of `c`'s brake is admissible after the one before it, up to rest,
+    /// within what is left of this cycle's budget ([`BRAKE_SAMPLES_PER_CYCLE`]); `Some` of
+    /// φz's mean deceleration over the brake if so (the φ̇z bound follows it). `balls`: `c`'s ball joints
+    /// ([`BallPose`]s), as the gate computed them.
     pub(crate) fn brake_verified(
         &self,
         c: &CtrlCommand<N>,
@@ -189,47 +199,20 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         if at_rest(c) {
             return Some(self.out_brake);
         }
-        let a1 = self.brake_phi_decel(c)?;
-        if self.brake_verified_as(c, balls, a1) {
-            return Some(a1);
-        }
-        let a2 = a1 * PHI_BRAKE_RETRY;
-        let moving_phi = (c.xd[5] + c.xdd[5] * self.p.controller.dt_s).abs() >= REST_SNAP;
-        if moving_phi && self.brake_verified_as(c, balls, a2) {
-            let mut st = self.brake_stats.get();
-            st.verified_gentler += 1;
-            self.brake_stats.set(st);
-            return Some(a2);
-        }
-        None
+        self.brake_verified_as(c, balls, 0.0)
     }
 
-    /// The φz deceleration of `c`'s brake: at its first sample, the largest |φ̈z| in the
-    /// braking direction that keeps every joint within [`PHI_BRAKE_ACCEL_SHARE`] of its
-    /// acceleration limit (a ball joint: |α|) given the task's brake there — q̈ is affine in φ̈z
-    /// (q̈ = a₀ + J̃₆·φ̈z) — at most [`PHI_BRAKE_MAX_FACTOR`] × the task's angular a_max. `None`
-    /// where the first sample cannot be computed or no deceleration is left.
-    fn brake_phi_decel(&self, c: &CtrlCommand<N>) -> Option<f64> {
-        let dt = self.p.controller.dt_s;
-        let a_cap = PHI_BRAKE_MAX_FACTOR * self.p.task_a_max[3];
-        let x = c.x + c.xd * dt + c.xdd * (0.5 * dt * dt);
-        let mut xd = c.xd + c.xdd * dt;
-        for v in xd.iter_mut() {
-            if v.abs() < REST_SNAP {
-                *v = 0.0;
-            }
-        }
-        if xd[5] == 0.0 {
-            return Some(a_cap);
-        }
-        let mut xdd = self.brake_law(&xd, a_cap);
-        xdd[5] = 0.0;
-        let pose = self.model.ik_near(&x, &c.q).ok()?;
-        let m = self.model.task_motion(&pose, &xd, &xdd).ok()?;
-        let q = K::pose_q(&pose);
+    /// The interval (lo, hi) of φ̈z at a brake sample (joints `q`, task motion `m` with φ̈z = 0)
+    /// inside which every joint stays within [`PHI_BRAKE_ACCEL_SHARE`] of its acceleration
+    /// limit (a ball joint: |α|): q̈ = a₀ + J̃₆·φ̈z is affine in φ̈z. Empty (lo > hi) where the
+    /// task's brake alone leaves a limit.
+    fn phi_acc_interval(
+        &self,
+        q: &SVector<f64, N>,
+        m: &motiongen_kinematics::pointing::TaskMotion<N>,
+    ) -> (f64, f64) {
         let l = &self.limits;
         let share = PHI_BRAKE_ACCEL_SHARE;
-        // The interval of φ̈z (lo, hi) inside every joint's share of its limit.
         let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
         for i in 0..N {
             if self.model.in_ball_joint(i) {
@@ -238,7 +221,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             let (a0, d, amax) = (m.qdd[i], m.j6[i], share * l.qdd_max[i]);
             if d.abs() < 1e-12 {
                 if a0.abs() > amax {
-                    return None;
+                    return (1.0, -1.0);
                 }
                 continue;
             }
@@ -249,49 +232,46 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         }
         let (_, al) = self.model.ball_limits();
         for &b in self.model.ball_joints() {
-            // α is affine in q̈: α(φ̈z) = p + r·φ̈z.
-            let (qb, qdb) = (triple(q, b), triple(&m.qd, b));
-            let a0 = triple(&m.qdd, b);
-            let a1 = [a0[0] + m.j6[b], a0[1] + m.j6[b + 1], a0[2] + m.j6[b + 2]];
-            let p = ball::motion(qb, qdb, a0).alpha;
-            let r = ball::motion(qb, qdb, a1).alpha - p;
+            let (p, r) = ball::alpha_affine(
+                triple(q, b),
+                triple(&m.qd, b),
+                triple(&m.qdd, b),
+                triple(&m.j6, b),
+            );
             // |p + r·t| ≤ R ⇔ rr·t² + 2·pr·t + pp − R² ≤ 0.
             let (rr, pr, pp, big_r) = (r.norm_squared(), p.dot(&r), p.norm_squared(), share * al);
             if rr < 1e-24 {
                 if pp > big_r * big_r {
-                    return None;
+                    return (1.0, -1.0);
                 }
                 continue;
             }
             let disc = pr * pr - rr * (pp - big_r * big_r);
             if disc < 0.0 {
-                return None;
+                return (1.0, -1.0);
             }
             let sq = disc.sqrt();
             lo = lo.max((-pr - sq) / rr);
             hi = hi.min((-pr + sq) / rr);
         }
-        if !(lo <= hi) {
-            return None;
-        }
-        // Braking: φ̈z of the sign opposite to φ̇z.
-        let a = if xd[5] > 0.0 { -lo } else { hi };
-        (a > 0.0).then_some(a.min(a_cap))
+        (lo, hi)
     }
 
-    /// [`Self::brake_verified`] for φz deceleration `a_phi`.
+    /// See [`Self::brake_verified`] (`_unused`: kept for the call's shape).
     fn brake_verified_as(
         &self,
         c: &CtrlCommand<N>,
         balls: &[BallPose; MAX_BALL_JOINTS],
-        a_phi: f64,
-    ) -> bool {
-        if self.brake_samples_lower_bound(c, a_phi) > self.brake_budget.get() {
+        _unused: f64,
+    ) -> Option<f64> {
+        // φz's mean deceleration over the brake (the φ̇z bound follows it).
+        let (mut phi_rate_1, mut phi_rest_at) = (0.0f64, 0u32);
+        if self.brake_samples_lower_bound(c) > self.brake_budget.get() {
             // Cannot end within the budget: not tried.
             let mut st = self.brake_stats.get();
             st.budget_exhausted += 1;
             self.brake_stats.set(st);
-            return false;
+            return None;
         }
         let mut prev = *c;
         let mut next = CtrlCommand::<N>::default();
@@ -310,7 +290,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             }
             self.brake_budget.set(self.brake_budget.get() - 1);
             samples += 1;
-            if self.brake_next_into(&prev, a_phi, &mut next).is_err() {
+            if self.brake_next_into(&prev, 0.0, &mut next).is_err() {
                 break false;
             }
             if samples == 1 && self.toward_singular(c, &next) {
@@ -318,6 +298,12 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             }
             if !self.admissible(&next, Some((&prev, &prev_balls)), &mut next_balls, true) {
                 break false;
+            }
+            if samples == 1 {
+                phi_rate_1 = next.xd[5].abs();
+            }
+            if phi_rate_1 > 0.0 && next.xd[5] == 0.0 && phi_rest_at == 0 {
+                phi_rest_at = samples;
             }
             core::mem::swap(&mut prev, &mut next);
             prev_balls = next_balls;
@@ -328,7 +314,12 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             st.longest = st.longest.max(samples);
             self.brake_stats.set(st);
         }
-        ok
+        let mean_phi_decel = if phi_rest_at > 1 {
+            phi_rate_1 / (f64::from(phi_rest_at - 1) * self.p.controller.dt_s)
+        } else {
+            self.out_brake
+        };
+        ok.then_some(mean_phi_decel)
     }
 
     /// The bound on |φ̇z| of the next controller step (see [`PHI_Z_RATE_SHARE`]).
@@ -341,11 +332,11 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
 
     /// A lower bound on the samples `c`'s brake with φz deceleration `a_phi` takes to rest: its
     /// first sample's velocity over the law's decelerations.
-    fn brake_samples_lower_bound(&self, c: &CtrlCommand<N>, a_phi: f64) -> u32 {
+    fn brake_samples_lower_bound(&self, c: &CtrlCommand<N>) -> u32 {
         let dt = self.p.controller.dt_s;
         let a = &self.p.task_a_max;
         let v = c.xd + c.xdd * dt;
-        let mut t = (v[5].abs() / a_phi).max(0.0);
+        let mut t = (v[5].abs() * dt / (PHI_BRAKE_MAX_FACTOR * a[3] * dt)).max(0.0);
         for i in 0..5 {
             t = t.max(v[i].abs() / a[i]);
         }
@@ -376,7 +367,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// once more; should it fail — it cannot while every published command is safe — the
     /// command is published anyway and counted as a breach ([`codes::BRAKE_BEYOND_LIMITS`]).
     pub(crate) fn publish_brake_sample(&mut self) -> u32 {
-        let Ok(next) = self.brake_next(&self.out, self.out_brake) else {
+        let Ok(next) = self.brake_next(&self.out, 0.0) else {
             return self.breach_hold();
         };
         let mut prev_balls = [BallPose::ZERO; MAX_BALL_JOINTS];

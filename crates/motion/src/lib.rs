@@ -771,7 +771,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         if !(self.have_out && self.out_safe) {
             return;
         }
-        let admitted = match self.brake_next(&self.out, self.out_brake) {
+        let admitted = match self.brake_next(&self.out, 0.0) {
             Ok(next) => {
                 let mut prev_balls = [gate::BallPose::ZERO; MAX_BALL_JOINTS];
                 let mut next_balls = prev_balls;
