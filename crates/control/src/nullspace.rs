@@ -465,6 +465,10 @@ impl JointCommand {
 /// Distance kept from position limits when planning, m or rad.
 pub const POSITION_MARGIN: f64 = 1e-6;
 
+/// Share of the braking φ̈z the joints leave that [`PointingController::set_phi_z_stop_time`]
+/// counts on.
+pub const PHI_Z_STOP_SHARE: f64 = 0.8;
+
 /// Above this cond(J_x⁻¹) the actuator-space scheme has no J_x to work with.
 pub const ACTUATOR_COND_MAX: f64 = 1e12;
 
@@ -481,8 +485,9 @@ pub struct PointingController<K: PointingModel<N>, const N: usize> {
     model: K,
     limits: JointLimitArrays<N>,
     params: ControllerParams,
-    /// Bound on |φ̇z| of the nullspace motion, rad/s ([`Self::set_phi_z_rate_max`]; ∞ unless set).
-    phi_z_rate_max: f64,
+    /// Time within which φz must be able to stop, s ([`Self::set_phi_z_stop_time`]; ∞ unless
+    /// set).
+    phi_z_stop_time_s: f64,
     /// Everything a step changes (see [`StepState`]).
     s: StepState<N>,
 }
@@ -555,7 +560,7 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             model: *model,
             limits: model.limits_of(),
             params: *params,
-            phi_z_rate_max: f64::INFINITY,
+            phi_z_stop_time_s: f64::INFINITY,
             s: StepState {
                 phi_z_rad: phi_z0_rad,
                 phi_z_rate_rad_s: 0.0,
@@ -649,14 +654,16 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
         self.s.reference.map(|r| r.0)
     }
 
-    /// Bound the redundant coordinate's rate: each step plans φ̈z so that |φ̇z| of the next
-    /// sample stays within `rad_s` (positive; ∞ — the default — for none), as a velocity limit
-    /// below the joints' acceleration and velocity limits (where those leave no φ̈z inside it,
-    /// it is not applied). Not a parameter of the paper's method: the motion layer sets it so
-    /// that its brake can stop the nullspace motion within its budget (`motiongen_motion`).
-    pub fn set_phi_z_rate_max(&mut self, rad_s: f64) {
-        if rad_s > 0.0 {
-            self.phi_z_rate_max = rad_s;
+    /// Keep the redundant coordinate stoppable: each step plans φ̈z so that |φ̇z| of the next
+    /// sample is at most what [`PHI_Z_STOP_SHARE`] of the φ̈z the joints' acceleration limits
+    /// leave here in the braking direction stops within `seconds` (positive; ∞ — the default —
+    /// for no bound): a velocity limit below the joints' acceleration and velocity limits
+    /// (where those leave no φ̈z inside it, it is not applied). Not a parameter of the paper's
+    /// method: the motion layer sets it so that its brake can stop the nullspace motion within
+    /// its budget (`motiongen_motion`).
+    pub fn set_phi_z_stop_time(&mut self, seconds: f64) {
+        if seconds > 0.0 {
+            self.phi_z_stop_time_s = seconds;
         }
     }
 
@@ -913,10 +920,12 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
                 task_ok &= vel.constrain_norm(&(w + a_off * dt), &(a_dir * dt), m * wl);
             }
         }
-        if self.phi_z_rate_max.is_finite() {
-            let w = self.phi_z_rate_max;
+        if self.phi_z_stop_time_s.is_finite() {
+            // A positive φ̇z is braked by a negative φ̈z (acc.lo), a negative one by acc.hi.
+            let k = PHI_Z_STOP_SHARE * self.phi_z_stop_time_s;
+            let (w_pos, w_neg) = (k * (-acc.lo).max(0.0), k * acc.hi.max(0.0));
             let mut vz = vel;
-            vz.constrain(self.s.phi_z_rate_rad_s, dt, -w, w);
+            vz.constrain(self.s.phi_z_rate_rad_s, dt, -w_neg, w_pos);
             if vz.lo.max(acc.lo) <= vz.hi.min(acc.hi) {
                 vel = vz;
             }

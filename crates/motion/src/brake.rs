@@ -55,16 +55,13 @@ use motiongen_kinematics::pointing::MAX_BALL_JOINTS;
 /// v_max takes 51 samples (100 mm/s at 2 m/s², 20°/s at 400°/s²; the UR5 file 101).
 pub const BRAKE_SAMPLES_PER_CYCLE: u32 = 96;
 
-/// Bound on |φ̇z| the motion layer gives its controller before each step
-/// ([`PointingController::set_phi_z_rate_max`], [`PointingMotion::phi_z_rate_bound`]), as a
-/// fraction of the rate the last command's brake deceleration a_φ stops within
-/// [`BRAKE_SAMPLES_PER_CYCLE`] samples. Where the joints brake φz hard (the hexapod: a_φ up to
-/// 16 × 400°/s²) it does not bind; where they brake it gently it keeps the nullspace motion
-/// stoppable within the budget. (Without it the UR5 world's nullspace motion ran φz up to
-/// 1.07 rad/s, accelerating at 13 rad/s², which no brake inside the wrist's 15 rad/s² stops
-/// within the budget: its tracking was refused as unsafe; a fixed bound of 19°/s on the
-/// hexapod changed the paper's milling path.)
-pub const PHI_Z_RATE_SHARE: f64 = 0.5;
+/// Share of the brake budget's time within which the controller keeps φz able to stop
+/// ([`PointingController::set_phi_z_stop_time`]: |φ̇z| at most what 80 % of the φ̈z the joints
+/// leave in the braking direction stops in that time). Without it the UR5 world's nullspace
+/// motion ran φz up to 1.07 rad/s, accelerating at 13 rad/s², which no brake inside the wrist's
+/// 15 rad/s² stops within the budget (its tracking refused as unsafe); a fixed bound of 19°/s
+/// changed the hexapod's milling path; a bound from the last brake's φz deceleration lags.
+pub const PHI_Z_STOP_BUDGET_SHARE: f64 = 0.5;
 
 /// What the brake verification did (cumulative; [`PointingMotion::brake_stats`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -320,14 +317,6 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             self.out_brake
         };
         ok.then_some(mean_phi_decel)
-    }
-
-    /// The bound on |φ̇z| of the next controller step (see [`PHI_Z_RATE_SHARE`]).
-    pub(crate) fn phi_z_rate_bound(&self) -> f64 {
-        PHI_Z_RATE_SHARE
-            * self.out_brake
-            * f64::from(BRAKE_SAMPLES_PER_CYCLE)
-            * self.p.controller.dt_s
     }
 
     /// A lower bound on the samples `c`'s brake with φz deceleration `a_phi` takes to rest: its

@@ -341,6 +341,11 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let mut ctrl = PointingController::new(model, &p.controller, p.initial_x[5])
             .map_err(|e| e.describe().to_string())?;
         ctrl.set_seed(seed_q);
+        ctrl.set_phi_z_stop_time(
+            brake::PHI_Z_STOP_BUDGET_SHARE
+                * f64::from(brake::BRAKE_SAMPLES_PER_CYCLE)
+                * p.controller.dt_s,
+        );
         let y0 = y_of(&p.initial_x);
         model
             .ik_near(&p.initial_x, seed_q)
@@ -587,7 +592,6 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         }
         let sp = CtrlSetpoint { y, yd, ydd };
         self.steps_run += 1;
-        self.ctrl.set_phi_z_rate_max(self.phi_z_rate_bound());
         self.backup = self.ctrl.step_state();
         let mut out = CtrlCommand::<N>::default();
         let r = if nullspace {
