@@ -467,7 +467,7 @@ pub const POSITION_MARGIN: f64 = 1e-6;
 
 /// Share of the braking φ̈z the joints leave that [`PointingController::set_phi_z_stop_time`]
 /// counts on.
-pub const PHI_Z_STOP_SHARE: f64 = 0.8;
+pub const PHI_Z_STOP_SHARE: f64 = 0.5;
 
 /// Above this cond(J_x⁻¹) the actuator-space scheme has no J_x to work with.
 pub const ACTUATOR_COND_MAX: f64 = 1e12;
