@@ -926,6 +926,11 @@ impl<K: PointingModel<N>, const N: usize> PointingController<K, N> {
             let (w_pos, w_neg) = (k * (-acc.lo).max(0.0), k * acc.hi.max(0.0));
             let mut vz = vel;
             vz.constrain(self.s.phi_z_rate_rad_s, dt, -w_neg, w_pos);
+            // Where |φ̇z| is further beyond the bound than one sample at the acceleration
+            // limits undoes (the bound just set), brake toward it as hard as they allow —
+            // never outside the other velocity limits.
+            vz.hi = vz.hi.max(acc.lo.min(vel.hi));
+            vz.lo = vz.lo.min(acc.hi.max(vel.lo));
             if vz.lo.max(acc.lo) <= vz.hi.min(acc.hi) {
                 vel = vz;
             }

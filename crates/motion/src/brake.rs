@@ -11,15 +11,19 @@
 //!   1e-12 set to 0);
 //! - its acceleration the brake law of ẋ_{k+1}: the task on its tangent,
 //!   ÿ = −ẏ·min(1/dt, minᵢ a_max,ᵢ/|ẏᵢ|) (every axis decelerates together, within
-//!   `task_a_max`, the pose stays on the line it was moving along), and φz on its own,
-//!   φ̈z = −φ̇z·min(1/dt, a_φ/|φ̇z|) with a_φ the task's angular a_max (`a_max_deg_s2`);
+//!   `task_a_max`, the pose stays on the line it was moving along), and φz toward rest as hard
+//!   as the joints take it at this sample: φ̈z = −φ̇z/dt (at most [`PHI_BRAKE_MAX_FACTOR`] times
+//!   the task's angular a_max) clamped to the interval in which every joint's q̈ — affine in
+//!   φ̈z, q̈ = q̈₀ + J̃₆·φ̈z — stays inside [`PHI_BRAKE_ACCEL_SHARE`] of its limit (a ball joint:
+//!   its |α|, `motiongen_kinematics::ball::alpha_affine`); 0 where that interval is empty;
 //! - its joints by the IK of x_{k+1} seeded with c_k's (the branch kept; unlimited revolute
 //!   joints continued by whole turns as the controller does) and q̇, q̈ by the model's rate
 //!   function of (ẋ_{k+1}, ẍ_{k+1}) — the functions the controller's step uses.
 //!
 //! The law depends on the state only, so the brake of c₁ is the brake of c₀ without its first
-//! sample. It ends exactly at rest (ẋ = ẍ = 0, hence q̇ = q̈ = 0) after at most
-//! max(|ẏᵢ|/a_max,ᵢ, |φ̇z|/a_φ)/dt + 2 samples; a rest command's brake is itself.
+//! sample. The task part ends exactly at rest after |ẏᵢ|/a_max,ᵢ/dt + 2 samples at most; φz's
+//! depends on what the joints leave along the way — a brake that does not reach rest within
+//! the budget is simply not verified (below). A rest command's brake is itself.
 //!
 //! # Why a stop always exists (DESIGN.md §6)
 //! A candidate is **safe** ([`super::gate`]) when it is admissible and every sample of its
@@ -35,7 +39,7 @@
 //!
 //! On the manifold: the brake's joints are the IK's, on the manifold to rounding (the arm's
 //! Newton IK accepts |Φ|∞ ≤ 1e-11); near a passive joint's representation singularity
-//! (|sin q| of a middle Euler angle below [`super::gate::IK_CHECK_SIN`]) the IK's outer angles
+//! (a middle Euler angle within [`super::gate::IK_CHECK_RAD`] of 0 or ±π) the IK's outer angles
 //! carry ε/|sin q|, and there each sample's Φ is evaluated too.
 //!
 //! # Bound
@@ -55,21 +59,31 @@ use motiongen_kinematics::pointing::MAX_BALL_JOINTS;
 /// v_max takes 51 samples (100 mm/s at 2 m/s², 20°/s at 400°/s²; the UR5 file 101).
 pub const BRAKE_SAMPLES_PER_CYCLE: u32 = 96;
 
-/// Share of the brake budget's time within which the controller keeps φz able to stop
-/// ([`PointingController::set_phi_z_stop_time`]: |φ̇z| at most what 80 % of the φ̈z the joints
-/// leave in the braking direction stops in that time). Without it the UR5 world's nullspace
-/// motion ran φz up to 1.07 rad/s, accelerating at 13 rad/s², which no brake inside the wrist's
-/// 15 rad/s² stops within the budget (its tracking refused as unsafe); a fixed bound of 19°/s
-/// changed the hexapod's milling path; a bound from the last brake's φz deceleration lags.
+/// Share of the brake budget's time within which the controller keeps φz able to stop while
+/// its bound is engaged ([`PointingController::set_phi_z_stop_time`]: |φ̇z| at most what
+/// `PHI_Z_STOP_SHARE` (½) of the braking φ̈z the joints leave at the current pose stops in
+/// that time, 48 ms).
+///
+/// Why a bound, and why engaged by the brake's length: the UR5's nullspace motion runs φz up
+/// to 1.3 rad/s where its wrist brakes φz at ≈ 10 rad/s² along the brake — 130 samples,
+/// beyond the budget, so its tracking was refused as unsafe — while the hexapod's milling path
+/// needs no bound (its brakes stay short) and any bound that binds there changes the paper's φz
+/// (a fixed 19°/s, or this one always on: φz 6.2° at the path's end instead of 11.0°). The
+/// length of the brake just published measures the braking ability along the brake, which the
+/// pose's own φ̈z overstates (34 rad/s² at the UR5's pose above): the bound engages once a
+/// published brake reaches [`PHI_Z_BOUND_ENGAGE`] of the budget (48 samples left in reserve
+/// while it takes hold) and is released below [`PHI_Z_BOUND_RELEASE`].
 pub const PHI_Z_STOP_BUDGET_SHARE: f64 = 0.5;
+/// The φz bound engages once a published brake is this share of the budget long.
+pub const PHI_Z_BOUND_ENGAGE: f64 = 0.5;
+/// The φz bound is released once a published brake is shorter than this share of the budget.
+pub const PHI_Z_BOUND_RELEASE: f64 = 0.25;
 
 /// What the brake verification did (cumulative; [`PointingMotion::brake_stats`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct BrakeStats {
     /// Brakes verified to rest (the gate's safe candidates).
     pub verified: u64,
-    /// Of those, verified at the retry's gentler a_φ.
-    pub verified_gentler: u64,
     /// The most samples a verified brake had.
     pub longest: u32,
     /// Verifications cut short by the cycle's budget ([`BRAKE_SAMPLES_PER_CYCLE`]): the
@@ -77,12 +91,14 @@ pub struct BrakeStats {
     pub budget_exhausted: u64,
 }
 
-/// Fraction of the joints' acceleration limits the brake's φz deceleration a_φ is chosen
-/// within at its first sample (see the module docs): the rest covers the change of the
-/// manifold's curvature over the brake (the UR5 world's wrist, braked at a fixed a_φ that took
-/// it to 99.8 % of its limit at the first sample, passed 100 % twenty samples later).
+/// Fraction of the joints' acceleration limits within which each brake sample's φz
+/// deceleration is chosen (see the module docs): the rest covers the change of the manifold's
+/// curvature over one sample and the rounding (the UR5 world's wrist, braked at a fixed
+/// deceleration that took it to 99.8 % of its limit at the first sample, passed 100 % twenty
+/// samples later).
 pub const PHI_BRAKE_ACCEL_SHARE: f64 = 0.8;
-/// Largest a_φ, as a multiple of the task's angular a_max.
+/// Largest φz deceleration of the brake, as a multiple of the task's angular a_max (what
+/// [`PointingMotion::brake_samples_lower_bound`] counts on).
 const PHI_BRAKE_MAX_FACTOR: f64 = 16.0;
 
 /// Velocities (m/s, rad/s) below which the brake sets a component to 0.
@@ -98,9 +114,10 @@ pub(crate) fn at_rest<const N: usize>(c: &CtrlCommand<N>) -> bool {
 }
 
 impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
-    /// The brake law's acceleration at velocity `xd` (see the module docs), φz braked at
-    /// `a_phi` (rad/s²).
-    fn brake_law(&self, xd: &Vector6<f64>, a_phi: f64) -> Vector6<f64> {
+    /// The brake law's task acceleration at velocity `xd` (see the module docs): every task axis
+    /// decelerated together on its tangent within `task_a_max`; φ̈z 0 (chosen per sample from
+    /// the joints, [`Self::brake_next_into`]).
+    fn brake_law(&self, xd: &Vector6<f64>) -> Vector6<f64> {
         let dt = self.p.controller.dt_s;
         let a = &self.p.task_a_max;
         let mut lambda = 1.0 / dt;
@@ -109,35 +126,26 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 lambda = lambda.min(a[i] / xd[i].abs());
             }
         }
-        let mut lambda_z = 1.0 / dt;
-        if xd[5] != 0.0 {
-            lambda_z = lambda_z.min(a_phi / xd[5].abs());
-        }
         Vector6::new(
             -xd[0] * lambda,
             -xd[1] * lambda,
             -xd[2] * lambda,
             -xd[3] * lambda,
             -xd[4] * lambda,
-            -xd[5] * lambda_z,
+            0.0,
         )
     }
 
-    /// The sample after `c` on `c`'s brake with φz deceleration `a_phi` (see the module docs);
+    /// The sample after `c` on `c`'s brake (see the module docs);
     /// `c` itself if it is at rest. `Err` where the IK or the rates fail there (no such brake).
-    pub(crate) fn brake_next(&self, c: &CtrlCommand<N>, a_phi: f64) -> Result<CtrlCommand<N>, ()> {
+    pub(crate) fn brake_next(&self, c: &CtrlCommand<N>) -> Result<CtrlCommand<N>, ()> {
         let mut next = CtrlCommand::<N>::default();
-        self.brake_next_into(c, a_phi, &mut next).map(|()| next)
+        self.brake_next_into(c, &mut next).map(|()| next)
     }
 
     /// [`Self::brake_next`] written into `next` (no copy of the command; the verification's
     /// loop).
-    fn brake_next_into(
-        &self,
-        c: &CtrlCommand<N>,
-        a_phi: f64,
-        next: &mut CtrlCommand<N>,
-    ) -> Result<(), ()> {
+    fn brake_next_into(&self, c: &CtrlCommand<N>, next: &mut CtrlCommand<N>) -> Result<(), ()> {
         if at_rest(c) {
             *next = *c;
             return Ok(());
@@ -150,7 +158,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 *v = 0.0;
             }
         }
-        let mut xdd = self.brake_law(&xd, a_phi);
+        let mut xdd = self.brake_law(&xd);
         let pose = self.model.ik_near(&x, &c.q).map_err(|_| ())?;
         if xd[5] == 0.0 {
             (next.qd, next.qdd) = self
@@ -160,10 +168,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         } else {
             // φ̈z of this sample: toward rest (at most −φ̇z/dt) as hard as the joints take it
             // here, inside PHI_BRAKE_ACCEL_SHARE of their limits (q̈ is affine in φ̈z).
-            xdd[5] = 0.0;
             let m = self.model.task_motion(&pose, &xd, &xdd).map_err(|_| ())?;
             let (lo, hi) = self.phi_acc_interval(K::pose_q(&pose), &m);
-            let want = -xd[5] / dt;
+            let cap = PHI_BRAKE_MAX_FACTOR * self.p.task_a_max[3];
+            let want = (-xd[5] / dt).clamp(-cap, cap);
             let a = if lo <= hi { want.clamp(lo, hi) } else { 0.0 };
             xdd[5] = a;
             next.qd = m.qd;
@@ -174,8 +182,11 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         for i in 0..N {
             if !K::is_prismatic(i) && !l.q_min[i].is_finite() && !l.q_max[i].is_finite() {
                 // As the controller's step: the multiple of 2π nearest to the last command.
-                let tau = core::f64::consts::TAU;
-                next.q[i] += ((c.q[i] - next.q[i]) / tau).round() * tau;
+                // (Within half a turn the multiple is 0: no rounding.)
+                let (d, tau) = (c.q[i] - next.q[i], core::f64::consts::TAU);
+                if d.abs() > core::f64::consts::PI {
+                    next.q[i] += (d / tau).round() * tau;
+                }
             }
         }
         next.x = *K::pose_x(&pose);
@@ -185,18 +196,78 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     }
 
     /// Whether every sample of `c`'s brake is admissible after the one before it, up to rest,
-    /// within what is left of this cycle's budget ([`BRAKE_SAMPLES_PER_CYCLE`]); `Some` of
-    /// φz's mean deceleration over the brake if so (the φ̇z bound follows it). `balls`: `c`'s ball joints
+    /// within what is left of this cycle's budget ([`BRAKE_SAMPLES_PER_CYCLE`]); `Some` of the
+    /// brake's length in samples if so (0: `c` is at rest). `balls`: `c`'s ball joints
     /// ([`BallPose`]s), as the gate computed them.
     pub(crate) fn brake_verified(
         &self,
         c: &CtrlCommand<N>,
         balls: &[BallPose; MAX_BALL_JOINTS],
-    ) -> Option<f64> {
+    ) -> Option<u32> {
         if at_rest(c) {
-            return Some(self.out_brake);
+            return Some(0);
         }
-        self.brake_verified_as(c, balls, 0.0)
+        if self.brake_samples_lower_bound(c) > self.brake_budget.get() {
+            // Cannot end within the budget: not tried.
+            self.count_budget_exhausted();
+            return None;
+        }
+        let mut prev = *c;
+        let mut next = CtrlCommand::<N>::default();
+        let mut prev_balls = *balls;
+        let mut next_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
+        let mut samples = 0u32;
+        let ok = loop {
+            if at_rest(&prev) {
+                break true;
+            }
+            let left = self.brake_budget.get();
+            if left == 0 {
+                self.count_budget_exhausted();
+                break false;
+            }
+            self.brake_budget.set(left - 1);
+            samples += 1;
+            if self.brake_next_into(&prev, &mut next).is_err()
+                || (samples == 1 && self.toward_singular(c, &next))
+                || !self.admissible(&next, Some((&prev, &prev_balls)), &mut next_balls, true)
+            {
+                break false;
+            }
+            core::mem::swap(&mut prev, &mut next);
+            prev_balls = next_balls;
+        };
+        if ok {
+            let mut st = self.brake_stats.get();
+            st.verified += 1;
+            st.longest = st.longest.max(samples);
+            self.brake_stats.set(st);
+        }
+        ok.then_some(samples)
+    }
+
+    fn count_budget_exhausted(&self) {
+        let mut st = self.brake_stats.get();
+        st.budget_exhausted += 1;
+        self.brake_stats.set(st);
+    }
+
+    /// Engage or release the controller's φz stop bound
+    /// ([`PointingController::set_phi_z_stop_time`]) from the length of the brake just
+    /// published (`samples`): engaged once a brake reaches [`PHI_Z_BOUND_ENGAGE`] of the budget,
+    /// released when one is back below [`PHI_Z_BOUND_RELEASE`] (see [`PHI_Z_STOP_BUDGET_SHARE`]).
+    pub(crate) fn follow_brake_length(&mut self, samples: u32) {
+        self.out_brake_samples = samples;
+        let budget = f64::from(BRAKE_SAMPLES_PER_CYCLE);
+        let len = f64::from(samples);
+        if !self.phi_z_bound_on && len >= PHI_Z_BOUND_ENGAGE * budget {
+            self.phi_z_bound_on = true;
+            self.ctrl
+                .set_phi_z_stop_time(PHI_Z_STOP_BUDGET_SHARE * budget * self.p.controller.dt_s);
+        } else if self.phi_z_bound_on && len < PHI_Z_BOUND_RELEASE * budget {
+            self.phi_z_bound_on = false;
+            self.ctrl.set_phi_z_stop_time(f64::INFINITY);
+        }
     }
 
     /// The interval (lo, hi) of φ̈z at a brake sample (joints `q`, task motion `m` with φ̈z = 0)
@@ -254,73 +325,8 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         (lo, hi)
     }
 
-    /// See [`Self::brake_verified`] (`_unused`: kept for the call's shape).
-    fn brake_verified_as(
-        &self,
-        c: &CtrlCommand<N>,
-        balls: &[BallPose; MAX_BALL_JOINTS],
-        _unused: f64,
-    ) -> Option<f64> {
-        // φz's mean deceleration over the brake (the φ̇z bound follows it).
-        let (mut phi_rate_1, mut phi_rest_at) = (0.0f64, 0u32);
-        if self.brake_samples_lower_bound(c) > self.brake_budget.get() {
-            // Cannot end within the budget: not tried.
-            let mut st = self.brake_stats.get();
-            st.budget_exhausted += 1;
-            self.brake_stats.set(st);
-            return None;
-        }
-        let mut prev = *c;
-        let mut next = CtrlCommand::<N>::default();
-        let mut prev_balls = *balls;
-        let mut next_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
-        let mut samples = 0u32;
-        let ok = loop {
-            if at_rest(&prev) {
-                break true;
-            }
-            if self.brake_budget.get() == 0 {
-                let mut st = self.brake_stats.get();
-                st.budget_exhausted += 1;
-                self.brake_stats.set(st);
-                break false;
-            }
-            self.brake_budget.set(self.brake_budget.get() - 1);
-            samples += 1;
-            if self.brake_next_into(&prev, 0.0, &mut next).is_err() {
-                break false;
-            }
-            if samples == 1 && self.toward_singular(c, &next) {
-                break false;
-            }
-            if !self.admissible(&next, Some((&prev, &prev_balls)), &mut next_balls, true) {
-                break false;
-            }
-            if samples == 1 {
-                phi_rate_1 = next.xd[5].abs();
-            }
-            if phi_rate_1 > 0.0 && next.xd[5] == 0.0 && phi_rest_at == 0 {
-                phi_rest_at = samples;
-            }
-            core::mem::swap(&mut prev, &mut next);
-            prev_balls = next_balls;
-        };
-        if ok {
-            let mut st = self.brake_stats.get();
-            st.verified += 1;
-            st.longest = st.longest.max(samples);
-            self.brake_stats.set(st);
-        }
-        let mean_phi_decel = if phi_rest_at > 1 {
-            phi_rate_1 / (f64::from(phi_rest_at - 1) * self.p.controller.dt_s)
-        } else {
-            self.out_brake
-        };
-        ok.then_some(mean_phi_decel)
-    }
-
-    /// A lower bound on the samples `c`'s brake with φz deceleration `a_phi` takes to rest: its
-    /// first sample's velocity over the law's decelerations.
+    /// A lower bound on the samples `c`'s brake takes to rest: its first sample's velocity over
+    /// the law's largest decelerations.
     fn brake_samples_lower_bound(&self, c: &CtrlCommand<N>) -> u32 {
         let dt = self.p.controller.dt_s;
         let a = &self.p.task_a_max;
@@ -356,7 +362,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// once more; should it fail — it cannot while every published command is safe — the
     /// command is published anyway and counted as a breach ([`codes::BRAKE_BEYOND_LIMITS`]).
     pub(crate) fn publish_brake_sample(&mut self) -> u32 {
-        let Ok(next) = self.brake_next(&self.out, 0.0) else {
+        let Ok(next) = self.brake_next(&self.out) else {
             return self.breach_hold();
         };
         let mut prev_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
@@ -368,6 +374,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         self.out = next;
         self.have_out = true;
         self.out_safe = ok;
+        self.follow_brake_length(self.out_brake_samples.saturating_sub(1));
         (self.y, self.yd, self.ydd) = (y_of(&next.x), head5(&next.xd), head5(&next.xdd));
         self.ctrl.adopt(&next);
         if ok {

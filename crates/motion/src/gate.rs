@@ -276,10 +276,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 memo.pose[j] = cand[j];
             }
         }
-        let Some(a_phi) = self.brake_verified(c, &cand) else {
+        let Some(samples) = self.brake_verified(c, &cand) else {
             return Verdict::Unsafe;
         };
-        self.cand_brake.set(a_phi);
+        self.cand_brake_samples.set(samples);
         let forced = self.forced_lookahead.get();
         if forced > 0 {
             // The benchmark hook (`InjectedFault::ForceGateLookahead`).

@@ -299,11 +299,12 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     /// Check, at the start of every cycle, that the next sample of the last command's brake is
     /// admissible ([`Self::set_continuation_probe`]).
     probe_continuation: bool,
-    /// The φz deceleration (rad/s²) of the last published command's verified brake
-    /// (`brake.rs`).
-    out_brake: f64,
-    /// The φz deceleration of the brake the gate verified for its last safe candidate.
-    cand_brake: core::cell::Cell<f64>,
+    /// Samples of the last published command's verified brake (`brake.rs`; 0 at rest).
+    out_brake_samples: u32,
+    /// Samples of the brake the gate verified for its last safe candidate.
+    cand_brake_samples: core::cell::Cell<u32>,
+    /// The controller's φz stop bound is engaged ([`Self::follow_brake_length`]).
+    phi_z_bound_on: bool,
     /// Brake samples the gate may still verify in this cycle (`brake.rs`).
     brake_budget: core::cell::Cell<u32>,
     /// What the brake verification did ([`Self::brake_stats`]).
@@ -341,11 +342,6 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let mut ctrl = PointingController::new(model, &p.controller, p.initial_x[5])
             .map_err(|e| e.describe().to_string())?;
         ctrl.set_seed(seed_q);
-        ctrl.set_phi_z_stop_time(
-            brake::PHI_Z_STOP_BUDGET_SHARE
-                * f64::from(brake::BRAKE_SAMPLES_PER_CYCLE)
-                * p.controller.dt_s,
-        );
         let y0 = y_of(&p.initial_x);
         model
             .ik_near(&p.initial_x, seed_q)
@@ -395,8 +391,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             job: job::JobRun::new(p.controller.dt_s),
             route_seed: SVector::zeros(),
             out_safe: false,
-            out_brake: p.task_a_max[3],
-            cand_brake: core::cell::Cell::new(p.task_a_max[3]),
+            out_brake_samples: 0,
+            cand_brake_samples: core::cell::Cell::new(0),
+            phi_z_bound_on: false,
             probe_continuation: false,
             brake_budget: core::cell::Cell::new(brake::BRAKE_SAMPLES_PER_CYCLE),
             brake_stats: core::cell::Cell::new(brake::BrakeStats::default()),
@@ -609,7 +606,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 self.out = out;
                 self.have_out = true;
                 self.out_safe = true;
-                self.out_brake = self.cand_brake.get();
+                self.follow_brake_length(self.cand_brake_samples.get());
                 self.status = Some(st);
                 (self.y, self.yd, self.ydd) = task;
                 Ok(())
@@ -775,7 +772,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         if !(self.have_out && self.out_safe) {
             return;
         }
-        let admitted = match self.brake_next(&self.out, 0.0) {
+        let admitted = match self.brake_next(&self.out) {
             Ok(next) => {
                 let mut prev_balls = [gate::BallPose::ZERO; MAX_BALL_JOINTS];
                 let mut next_balls = prev_balls;
