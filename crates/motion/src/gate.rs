@@ -286,8 +286,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// integrates), its joints by IK, q̇ and q̈ (ẍ kept) by the step's rate function — is inside
     /// the position limits, within [`NEXT_VELOCITY_MARGIN`] of the velocity limits and
     /// [`LOOKAHEAD_STEP_MARGIN`] of the acceleration limits, consistent with this command (the
-    /// rule of the module docs) and, near a ball joint's singularity, on the manifold. That state is what the next cycle's continuation publishes,
-    /// whatever it then chooses for the acceleration.
+    /// rule of the module docs) and, near a ball joint's singularity, on the manifold. That
+    /// state is what the next cycle's continuation publishes, whatever it then chooses for the
+    /// acceleration.
     fn continuation_admissible(
         &self,
         c: &CtrlCommand<N>,
