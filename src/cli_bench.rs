@@ -49,11 +49,12 @@
 //! from its start; at 30 states along the path (every 2 s) the state is cloned and one cycle is
 //! timed two ways, each `reps` times: the nominal tracking cycle (next sample); and the worst
 //! cycle — a `target` setpoint outside the workspace (every φz sample of the workspace check
-//! fails) arriving while tracking, with every gate verdict forced to "look-ahead only"
-//! (`InjectedFault::ForceGateLookahead`, the real verdict still computed): the tracking attempt,
-//! both partial approaches and all five brake rungs are refused and the first admissible rung
-//! (kept from its attempt) is published — 8 controller steps, 8 gate verdicts with their
-//! look-ahead IK, 3 stopping-point IKs and the 73-sample workspace check. Reported: median / p99 / max of each,
+//! fails) arriving while tracking, with every gate verdict that would pass forced to "brake not
+//! verified" (`InjectedFault::ForceGateUnsafe`; the real verdict, brake verification included,
+//! still computed): the tracking attempt, both partial approaches and the four controller rungs
+//! of the stop are refused and the verified brake's next sample is published — 8 controller
+//! steps, 8 gate verdicts, brake samples verified up to the cycle's budget (96; counted), 3
+//! stopping-point IKs and the 73-sample workspace check. Reported: median / p99 / max of each,
 //! the controller steps per cycle (counted), and the goal (worst-case median ≤ 250 µs).
 
 use motiongen_control::nullspace::{

@@ -1783,6 +1783,8 @@ pub fn bench_worst(reps: usize, robot: &str, json_out: bool) -> Result<(), Strin
         mut worst,
         steps_min,
         steps_max,
+        brake_min,
+        brake_max,
         worst_status,
         states,
     } = runs;
@@ -1797,6 +1799,7 @@ pub fn bench_worst(reps: usize, robot: &str, json_out: bool) -> Result<(), Strin
                 "robot": robot, "states": states, "reps": reps,
                 "nominal": nom.json(cli_bench::PAPER_STEP_US), "worst": wst.json(cli_bench::PAPER_STEP_US),
                 "worst_controller_steps": {"min": steps_min, "max": steps_max},
+                "worst_brake_samples": {"min": brake_min, "max": brake_max},
                 "job_start_slowest_cycle": js.json(cli_bench::PAPER_STEP_US),
                 "worst_status": worst_status,
                 "goal_worst_median_us": WORST_CYCLE_GOAL_US, "goal_met": met,
@@ -1820,7 +1823,8 @@ pub fn bench_worst(reps: usize, robot: &str, json_out: bool) -> Result<(), Strin
         );
     }
     println!(
-        "worst cycle: {steps_min}..{steps_max} controller steps, status {worst_status:?}; \
+        "worst cycle: {steps_min}..{steps_max} controller steps, {brake_min}..{brake_max} brake \
+         samples verified, status {worst_status:?}; \
          worst/nominal median {:.1}x; goal worst median <= {WORST_CYCLE_GOAL_US} us: {}",
         wst.median_us / nom.median_us,
         if met { "met" } else { "missed" }
@@ -1916,6 +1920,9 @@ struct WorstRuns {
     worst: Vec<u64>,
     steps_min: u64,
     steps_max: u64,
+    /// Brake samples verified per worst cycle.
+    brake_min: u64,
+    brake_max: u64,
     worst_status: std::collections::BTreeMap<u32, u64>,
     states: usize,
 }
@@ -1923,7 +1930,7 @@ struct WorstRuns {
 /// `bench worst` on one robot's motion layer: to the path's start (target), then along the
 /// path; at every 2000th sample `reps` times the next cycle from a copy of that state, once
 /// nominal (the next sample) and once the worst path (a target `outside` the workspace with
-/// every gate verdict forced to look-ahead-only: failed attempt, whole brake ladder, new
+/// every gate verdict forced to "brake not verified": failed attempt, whole brake ladder, new
 /// target's workspace check).
 fn worst_runs<K: motiongen_kinematics::pointing::PointingModel<N>, const N: usize>(
     ctl: &mut motiongen_motion::PointingMotion<K, N>,
@@ -1981,6 +1988,8 @@ fn worst_runs<K: motiongen_kinematics::pointing::PointingModel<N>, const N: usiz
         worst: Vec::new(),
         steps_min: u64::MAX,
         steps_max: 0,
+        brake_min: u64::MAX,
+        brake_max: 0,
         worst_status: Default::default(),
         states: 0,
     };
@@ -2007,7 +2016,7 @@ fn worst_runs<K: motiongen_kinematics::pointing::PointingModel<N>, const N: usiz
 
             let mut c = ctl.clone();
             let mut out = cmd;
-            c.inject_fault(InjectedFault::ForceGateLookahead(u32::MAX));
+            c.inject_fault(InjectedFault::ForceGateUnsafe(u32::MAX));
             let target = Sp::new(
                 seq + 1,
                 0,
@@ -2016,13 +2025,16 @@ fn worst_runs<K: motiongen_kinematics::pointing::PointingModel<N>, const N: usiz
                 [0.0; 5],
                 [0.0; 5],
             );
-            let s0 = c.controller_steps();
+            let (s0, b0) = (c.controller_steps(), c.brake_stats().samples);
             let t0 = Instant::now();
             let code = step(&mut c, Some(&target), &mut out);
             r.worst.push(t0.elapsed().as_nanos() as u64);
             let steps = c.controller_steps() - s0;
             r.steps_min = r.steps_min.min(steps);
             r.steps_max = r.steps_max.max(steps);
+            let brake = c.brake_stats().samples - b0;
+            r.brake_min = r.brake_min.min(brake);
+            r.brake_max = r.brake_max.max(brake);
             *r.worst_status.entry(code).or_insert(0u64) += 1;
         }
     }

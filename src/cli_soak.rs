@@ -2820,6 +2820,7 @@ fn add_block(total: &mut FuzzReport, b: u64, name: &str, mut r: FuzzReport) {
     total.shutdowns_incomplete += r.shutdowns_incomplete;
     add_events(&mut total.events, &r.events);
     total.brakes.verified += r.brakes.verified;
+    total.brakes.samples += r.brakes.samples;
     total.brakes.longest = total.brakes.longest.max(r.brakes.longest);
     total.brakes.budget_exhausted += r.brakes.budget_exhausted;
     total.jobs.add(&r.jobs);
@@ -2960,7 +2961,7 @@ pub fn fuzz_json(r: &FuzzReport) -> serde_json::Value {
             "continuation_refused": e.continuation_refused,
         },
         "brake_verification": {
-            "verified": r.brakes.verified, "longest_samples": r.brakes.longest,
+            "verified": r.brakes.verified, "samples": r.brakes.samples, "longest_samples": r.brakes.longest,
             "budget_exhausted": r.brakes.budget_exhausted,
             "budget_samples_per_cycle": motiongen_motion::BRAKE_SAMPLES_PER_CYCLE,
         },

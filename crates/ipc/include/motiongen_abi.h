@@ -99,7 +99,7 @@ extern "C" {
 #define MOTIONGEN_STATUS_STOPPING 20u /**< controlled stop in progress (task decelerating along its motion) */
 #define MOTIONGEN_STATUS_HOLDING 21u /**< task at rest (phi_z may still move until the nullspace motion settles) */
 #define MOTIONGEN_STATUS_RETIRED_22 22u /**< retired (was FROZEN); never sent */
-#define MOTIONGEN_STATUS_BRAKE_BEYOND_LIMITS 23u /**< no candidate met the output invariant: the brake along the current motion was sent anyway */
+#define MOTIONGEN_STATUS_BRAKE_BEYOND_LIMITS 23u /**< the next sample of the last command's verified brake failed its re-check (not possible while every published command is safe; never seen): sent anyway and counted */
 #define MOTIONGEN_STATUS_TARGET_REACHED 24u /**< the target is reached: task pose = goal exactly, at rest (phi_z may still settle); replaces 21 while a reached target is held */
 #define MOTIONGEN_STATUS_DEGRADED_SINGULAR 30u /**< near a type-II singularity: outputs finite and inside the limits, quality degraded */
 #define MOTIONGEN_STATUS_SLOWED 31u /**< a target approach runs below the configured task velocity (the joints could not follow it) */

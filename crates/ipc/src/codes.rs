@@ -43,8 +43,9 @@ pub const STOPPING: u32 = 20;
 pub const HOLDING: u32 = 21;
 /// Retired (was FROZEN: the last pose held with zero rates, a velocity step). Never sent.
 pub const RETIRED_22: u32 = 22;
-/// No candidate met the output invariant: the brake along the current motion was published
-/// anyway (counted in the motion layer's `invariant_breaches`).
+/// The next sample of the last command's verified brake — the stop that always exists — failed
+/// its re-check (not possible while every published command is safe; never seen in the fuzz):
+/// published anyway, counted in the motion layer's `invariant_breaches`.
 pub const BRAKE_BEYOND_LIMITS: u32 = 23;
 /// A `target` is reached: the task pose equals the goal exactly and is at rest. Sent every
 /// period while the goal is held (φz may still move until the nullspace motion settles; q̇ = 0
@@ -108,7 +109,7 @@ pub const CODES: &[Code] = &[
     Code { code: STOPPING, name: "STOPPING", class: Class::Stop, meaning: "controlled stop in progress (task decelerating along its motion)" },
     Code { code: HOLDING, name: "HOLDING", class: Class::Stop, meaning: "task at rest (phi_z may still move until the nullspace motion settles)" },
     Code { code: RETIRED_22, name: "RETIRED_22", class: Class::Retired, meaning: "retired (was FROZEN); never sent" },
-    Code { code: BRAKE_BEYOND_LIMITS, name: "BRAKE_BEYOND_LIMITS", class: Class::Stop, meaning: "no candidate met the output invariant: the brake along the current motion was sent anyway" },
+    Code { code: BRAKE_BEYOND_LIMITS, name: "BRAKE_BEYOND_LIMITS", class: Class::Stop, meaning: "the next sample of the last command's verified brake failed its re-check (not possible while every published command is safe; never seen): sent anyway and counted" },
     Code { code: TARGET_REACHED, name: "TARGET_REACHED", class: Class::Stop, meaning: "the target is reached: task pose = goal exactly, at rest (phi_z may still settle); replaces 21 while a reached target is held" },
     Code { code: DEGRADED_SINGULAR, name: "DEGRADED_SINGULAR", class: Class::Degraded, meaning: "near a type-II singularity: outputs finite and inside the limits, quality degraded" },
     Code { code: SLOWED, name: "SLOWED", class: Class::Degraded, meaning: "a target approach runs below the configured task velocity (the joints could not follow it)" },

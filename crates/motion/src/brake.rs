@@ -86,6 +86,8 @@ pub struct BrakeStats {
     pub verified: u64,
     /// The most samples a verified brake had.
     pub longest: u32,
+    /// Brake samples evaluated, verified or not (each an IK, the rates and the rule).
+    pub samples: u64,
     /// Verifications cut short by the cycle's budget ([`BRAKE_SAMPLES_PER_CYCLE`]): the
     /// candidate was taken as not safe.
     pub budget_exhausted: u64,
@@ -212,13 +214,17 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             self.count_budget_exhausted();
             return None;
         }
-        let mut prev = *c;
-        let mut next = CtrlCommand::<N>::default();
-        let mut prev_balls = *balls;
-        let mut next_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
+        // Two buffers used in turn (sample k in one, k+1 written into the other): no copy of
+        // the command or its ball joints per sample. The first sample's predecessor is `c`.
+        let mut cmds = [CtrlCommand::<N>::default(), CtrlCommand::<N>::default()];
+        let mut bps = [[BallPose::ZERO; MAX_BALL_JOINTS]; 2];
         let mut samples = 0u32;
         let ok = loop {
-            if at_rest(&prev) {
+            let cur = samples % 2;
+            let [b0, b1] = &mut cmds;
+            let (prev, next) = if cur == 0 { (&*b0, b1) } else { (&*b1, b0) };
+            let prev = if samples == 0 { c } else { prev };
+            if at_rest(prev) {
                 break true;
             }
             let left = self.brake_budget.get();
@@ -227,22 +233,24 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 break false;
             }
             self.brake_budget.set(left - 1);
+            let [p0, p1] = &mut bps;
+            let (prev_balls, next_balls) = if cur == 0 { (&*p0, p1) } else { (&*p1, p0) };
+            let prev_balls = if samples == 0 { balls } else { prev_balls };
             samples += 1;
-            if self.brake_next_into(&prev, &mut next).is_err()
-                || (samples == 1 && self.toward_singular(c, &next))
-                || !self.admissible(&next, Some((&prev, &prev_balls)), &mut next_balls, true)
+            if self.brake_next_into(prev, next).is_err()
+                || (samples == 1 && self.toward_singular(c, next))
+                || !self.admissible(next, Some((prev, prev_balls)), next_balls, true)
             {
                 break false;
             }
-            core::mem::swap(&mut prev, &mut next);
-            prev_balls = next_balls;
         };
+        let mut st = self.brake_stats.get();
+        st.samples += u64::from(samples);
         if ok {
-            let mut st = self.brake_stats.get();
             st.verified += 1;
             st.longest = st.longest.max(samples);
-            self.brake_stats.set(st);
         }
+        self.brake_stats.set(st);
         ok.then_some(samples)
     }
 

@@ -1,5 +1,6 @@
 //! The output gate: the one place that decides whether a controller output may be published,
-//! and the stopping-point check of a moving task. May not change any state.
+//! and the stopping-point check of a moving task. May not change any state (its brake budget
+//! and counters excepted).
 //!
 //! # The rule (DESIGN.md §6, the output invariant)
 //! A candidate command c is **admissible** after the last published command p when
@@ -11,45 +12,29 @@
 //!   and an acceleration within q̈_max give over one sample, the velocity step what q̈_max
 //!   allows. A candidate that is not admissible is never published ([`Verdict::Fail`]).
 //!
-//! A candidate is **safe** when it is admissible and its one-sample look-ahead is inside the
-//! limits too: q + q̇·dt + ½q̈·dt² inside [q_min, q_max] and |q̇ + q̈·dt| within
-//! [`NEXT_VELOCITY_MARGIN`] of q̇_max — so that the next sample's continuation of it is
-//! admissible. Normal operation publishes only safe candidates; the brake's last rungs may
-//! publish an admissible one that is not ([`Verdict::Lookahead`], counted).
-//!
-//! # Why a safe command has an admissible successor
-//! The look-ahead is exact, not a Taylor estimate: it evaluates the state the brake's last rung
-//! (`stop.rs`, rung 5: the task and φz accelerations kept) publishes one sample later — the
-//! pose x' = x + ẋ·dt + ½ẍ·dt² by the same IK, q̇' and q̈' by the same rate function from
-//! (ẋ + ẍ·dt, ẍ) the controller's step uses — and requires of it what admissibility requires,
-//! with 1 % to spare: q' inside the position limits, |q̇'| ≤ 0.995·q̇_max, |q̈'| ≤ 0.99·q̈_max
-//! (a ball joint: |ω'|, |α'|), the position and velocity steps from this command within
-//! 0.99 of their bounds. q' is on the manifold because the IK put it there — to rounding, which
-//! grows as ε/|sin q5| near a ball joint's representation singularity, so within
-//! |sin q5| < [`BALL_IK_CHECK_SIN`] its Φ is evaluated too (≤ ½ of the tolerance; session 17
-//! found a continuation 1.3e-9 off at |sin q5| ≈ 1e-7 this way). So after a safe
-//! command the ladder always has an admissible rung, whatever the next setpoint: the
-//! published sequence can leave the safe set only through a cycle in which no rung is safe
-//! ([`MotionEvents::lookahead_fallbacks`]), and an invariant breach
-//! ([`MotionEvents::invariant_breaches`]) needs such a cycle right before it. (The spare 1 %
-//! covers the rounding between the look-ahead's evaluation and the rung's: the same
-//! functions on inputs that differ in the last bits.) The fuzz checks the argument itself:
-//! every cycle after a safe command runs that rung on the controller's state and discards it
-//! ([`PointingMotion::set_continuation_probe`]) and counts any the gate refuses
+//! A candidate is **safe** when it is admissible and its brake is verified: every sample of the
+//! brake to rest that the state law of `brake.rs` gives from it is admissible after the one
+//! before it — this same rule, sample by sample, up to rest, within the cycle's budget of
+//! [`super::BRAKE_SAMPLES_PER_CYCLE`] brake samples. Only safe candidates are published
+//! ([`Verdict::Pass`]; an admissible one whose brake is not verified is [`Verdict::Unsafe`]).
+//! Why that makes a stop always exist — the brake's next sample is itself safe, and a stop
+//! cycle without a safe rung publishes it — is argued in `brake.rs`: no margins, no spare, no
+//! relaxed pass, no velocity step. The fuzz checks the argument on every cycle
 //! ([`MotionEvents::continuation_refused`], asserted 0).
 //!
-//! What is **not** proven: that a cycle without a safe rung never comes (0 in every 10⁷-cycle
-//! fuzz since session 16, docs/faults.md, but measured) — a stop from such a state has no
-//! admissible continuation guaranteed.
+//! On the manifold, a brake sample's joints are the IK's of its pose: Φ is evaluated only near a
+//! passive joint's representation singularity (a middle Euler angle within [`IK_CHECK_RAD`] of
+//! 0 or ±π), where the IK's outer angles carry rounding of about ε/|sin q| (session 17 found a
+//! sample 1.3e-9 off at |sin q5| ≈ 1e-7); a controller output's Φ is always evaluated.
 //!
 //! **Ball joints** (a hexapod's spherical joints, `SphericalJoint::Ball`, the default): their
 //! three chain angles are coordinates of one rotation B, so the rule applies to the joint's
 //! physical motion instead of to each angle: |ω| ≤ ω_max and |α| ≤ α_max (ω, α of the rotation
 //! relative to the leg, `motiongen_kinematics::ball`; the limits are those the per-angle limits
 //! imply, `PointingModel::ball_limits`), and consistency |turn(B_p → B_c) − ω_p·dt| ≤
-//! ½·α_max·dt², |ω_c − ω_p| ≤ α_max·dt; the look-ahead likewise. Their angles' own rates
-//! (unbounded near q5 = 0/π) and the IK's re-labelling by π as a joint passes through are then
-//! no motion and pass; no guard band is kept at their singularity.
+//! ½·α_max·dt², |ω_c − ω_p| ≤ α_max·dt. Their angles' own rates (unbounded near q5 = 0/π) and
+//! the IK's re-labelling by π as a joint passes through are then no motion and pass; no guard
+//! band is kept at their singularity.
 //!
 //! The gate and the checkers of the fuzz, the soak and the e2e tests are separate code that
 //! state the same rule; this one is the one that acts.
@@ -280,10 +265,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             return Verdict::Unsafe;
         };
         self.cand_brake_samples.set(samples);
-        let forced = self.forced_lookahead.get();
+        let forced = self.forced_unsafe.get();
         if forced > 0 {
-            // The benchmark hook (`InjectedFault::ForceGateLookahead`).
-            self.forced_lookahead.set(forced - 1);
+            // The benchmark hook (`InjectedFault::ForceGateUnsafe`).
+            self.forced_unsafe.set(forced - 1);
             return Verdict::Unsafe;
         }
         Verdict::Pass

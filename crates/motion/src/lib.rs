@@ -8,30 +8,33 @@
 //! The fault model it implements is documented, row by row with its tests, in `docs/faults.md`.
 //!
 //! One file per concern: `clock.rs` (stream clock and time warp), `track.rs`,
-//! `target.rs` (approaches and their feed), `stop.rs` (the brake), `gate.rs` (the output
-//! invariant). This file holds the state, the per-cycle dispatch and the command writer.
+//! `target.rs` (approaches and their feed), `stop.rs` (controlled stops), `brake.rs` (the
+//! verified brake), `gate.rs` (the output invariant). This file holds the state, the per-cycle dispatch and the command writer.
 //!
 //! Rules (DESIGN.md §6): after construction nothing here allocates, locks, logs or does I/O
 //! (proven by the counting-allocator tests over every fuzz world and over a path job's cycles,
 //! `tests/faults_fuzz.rs`), and
 //! the work per cycle is bounded: at most **8 controller steps**, each followed by one gate
-//! verdict (Φ, plus the look-ahead's IK and J̃x⁻¹), 3 stopping-point IKs and one workspace
-//! check of 73 φz samples (a failed tracking attempt and its two partial approaches, then the
-//! five rungs of the brake in `stop.rs`, whose admissible-only fallback is kept from its attempt,
-//! never re-run). `motiongen bench worst` forces that path (a target outside the workspace
-//! while tracking, every gate verdict forced to look-ahead-only; counted: 8 controller steps)
-//! and reports its time (BENCHMARKS.md: 236 µs median on the project's VM, goal ≤ 250 µs).
+//! verdict (Φ and the rule), at most [`BRAKE_SAMPLES_PER_CYCLE`] (96) brake samples verified
+//! over all of them (each an IK, the rate function and the rule: `brake.rs`), 3
+//! stopping-point IKs, one workspace check of 73 φz samples (a failed tracking attempt and its
+//! two partial approaches, then the four controller rungs of the brake in `stop.rs`) and one
+//! brake sample published. `motiongen bench worst` forces that path (a target outside the
+//! workspace while tracking, every gate verdict that would pass forced to "brake not
+//! verified", so the budget is spent; counted: 8 controller steps) and reports its time
+//! (BENCHMARKS.md; goal ≤ 250 µs median on the project's VM).
 //!
 //! # The output invariant
 //! Every command written is finite, inside the q, q̇ and q̈ limits, on the constraint manifold
 //! (|Φ(q, x)|∞ ≤ 1e-9, φz included) and consistent with the previous command
 //! (|Δq − q̇·dt| ≤ ½q̈_max·dt², |Δq̇| ≤ q̈_max·dt): the gate (`gate.rs`) checks each controller
-//! output before it is taken, and checks that its exact one-sample continuation is admissible
-//! too; an output that fails is discarded (the controller state is restored from a copy) and
-//! the next fallback is tried. There is no relaxed pass and no freeze: the last resort is the
-//! brake along the current motion (`stop.rs`), whose position and velocity the previous command
-//! already promised. Should no brake rung be admissible, the coast is published and counted
-//! ([`codes::BRAKE_BEYOND_LIMITS`], [`MotionEvents::invariant_breaches`]; 0 in the fuzz).
+//! output before it is taken, and publishes it only if its brake to rest — a fixed law of the
+//! state (`brake.rs`) — is admissible sample by sample; an output that fails is discarded (the
+//! controller state is restored from a copy) and the next fallback is tried. There is no
+//! relaxed pass and no freeze: the last resort is the next sample of the last command's
+//! verified brake, which exists and is admissible by construction (`brake.rs`). Should its
+//! re-check fail all the same, it is published and counted ([`codes::BRAKE_BEYOND_LIMITS`],
+//! [`MotionEvents::invariant_breaches`]; 0 in the fuzz).
 //!
 //! # State
 //! The task state (y, ẏ, ÿ) is always that of the last command written, and the controller's
@@ -282,9 +285,9 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     /// Counters of rejections by code (read from outside through [`Self::rejections`]).
     rejections: [u64; 16],
     events: MotionEvents,
-    /// Benchmark hook ([`InjectedFault::ForceGateLookahead`]): gate verdicts still to turn
-    /// from pass into look-ahead-only.
-    forced_lookahead: core::cell::Cell<u32>,
+    /// Benchmark hook ([`InjectedFault::ForceGateUnsafe`]): gate verdicts still to turn
+    /// from pass into "brake not verified".
+    forced_unsafe: core::cell::Cell<u32>,
     /// The ball joints' rotations and angular velocities of the gate's last candidate, keyed by
     /// its angles (`gate.rs`: the next cycle's previous command is usually that candidate).
     ball_memo: core::cell::RefCell<gate::BallMemo>,
@@ -385,7 +388,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             blending: false,
             rejections: [0; 16],
             events: MotionEvents::default(),
-            forced_lookahead: core::cell::Cell::new(0),
+            forced_unsafe: core::cell::Cell::new(0),
             ball_memo: core::cell::RefCell::new(gate::BallMemo::EMPTY),
             steps_run: 0,
             job: job::JobRun::new(p.controller.dt_s),
@@ -731,11 +734,12 @@ pub enum InjectedFault {
     PhiZRate(f64),
     /// Overwrite the task state's x coordinate, m.
     TaskState(f64),
-    /// The next n gate verdicts that would pass report "admissible, look-ahead outside a limit"
-    /// instead (the real verdict is still computed, so the cost is the real one): every
-    /// tracking attempt, partial approach and brake rung is refused and the brake's last
-    /// resort runs — the worst case `motiongen bench worst` times.
-    ForceGateLookahead(u32),
+    /// The next n gate verdicts that would pass report "admissible, brake not verified"
+    /// instead (the real verdict, brake verification included, is still computed, so the cost
+    /// is the real one): every tracking attempt, partial approach and brake rung is refused and
+    /// the last resort (the verified brake's next sample) runs — the worst case
+    /// `motiongen bench worst` times.
+    ForceGateUnsafe(u32),
 }
 
 impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
@@ -802,7 +806,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 self.ctrl.reset(p, r);
             }
             InjectedFault::TaskState(v) => self.y[0] = v,
-            InjectedFault::ForceGateLookahead(n) => self.forced_lookahead.set(n),
+            InjectedFault::ForceGateUnsafe(n) => self.forced_unsafe.set(n),
         }
     }
 }
