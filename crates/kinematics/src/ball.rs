@@ -105,8 +105,6 @@ pub fn rotation_and_omega(q: [f64; 3], qd: [f64; 3]) -> (Matrix3<f64>, Vector3<f
     (rotation, omega_of(&z, qd))
 }
 
-/// B and the joint's axes ([`axes`]) from one sin/cos per angle.
-#[inline]
 /// The angular acceleration α of the joint, affine in a parameter t along which the angles'
 /// second derivatives are `qdd0 + dqdd·t`: α(t) = p + r·t, returned as (p, r) (one evaluation
 /// of the axes; the motion layer's brake chooses t = φ̈z with it).
@@ -116,13 +114,41 @@ pub fn alpha_affine(
     qdd0: [f64; 3],
     dqdd: [f64; 3],
 ) -> (Vector3<f64>, Vector3<f64>) {
-    let z = axes(q[0], q[1]);
-    let p = alpha_of(&z, qd, qdd0);
+    alpha_affine_of(&axes(q[0], q[1]), qd, qdd0, dqdd)
+}
+
+/// [`alpha_affine`] from the joint's axes ([`rotation_and_axes`]): the same values, bit for bit.
+#[inline]
+pub fn alpha_affine_of(
+    z: &[Vector3<f64>; 3],
+    qd: [f64; 3],
+    qdd0: [f64; 3],
+    dqdd: [f64; 3],
+) -> (Vector3<f64>, Vector3<f64>) {
+    let p = alpha_of(z, qd, qdd0);
     let r = z[0] * dqdd[0] + z[1] * dqdd[1] + z[2] * dqdd[2];
     (p, r)
 }
 
-fn rotation_and_axes(q: [f64; 3]) -> (Matrix3<f64>, [Vector3<f64>; 3]) {
+/// [`motion`] from the joint's rotation and axes ([`rotation_and_axes`] of its angles): the
+/// same values, bit for bit — for a caller that needs the axes before the rates are known.
+#[inline]
+pub fn motion_of(
+    rotation: &Matrix3<f64>,
+    z: &[Vector3<f64>; 3],
+    qd: [f64; 3],
+    qdd: [f64; 3],
+) -> Motion {
+    Motion {
+        rotation: *rotation,
+        omega: omega_of(z, qd),
+        alpha: alpha_of(z, qd, qdd),
+    }
+}
+
+/// B ([`rotation`]) and the joint's axes ([`axes`]) from one sin/cos per angle, bit for bit.
+#[inline]
+pub fn rotation_and_axes(q: [f64; 3]) -> (Matrix3<f64>, [Vector3<f64>; 3]) {
     let (s4, c4) = q[0].sin_cos();
     let (s5, c5) = q[1].sin_cos();
     let (s6, c6) = q[2].sin_cos();
@@ -198,6 +224,9 @@ pub fn step_ratios(
     }
 }
 
+/// tan of the largest turn [`log_so3`] evaluates by its series instead of atan2.
+const SMALL_TURN_TAN: f64 = 0.01;
+
 /// The rotation vector of a rotation matrix (axis × angle, angle in [0, π]).
 pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
     let v = Vector3::new(
@@ -207,12 +236,19 @@ pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
     ) * 0.5;
     let s = v.norm();
     let c = 0.5 * (r.trace() - 1.0);
-    let angle = s.atan2(c);
     if s < 1e-300 {
         // Identity (or a half turn, never seen between consecutive samples).
         return Vector3::zeros();
     }
-    v * (angle / s)
+    if c > 0.0 && s < SMALL_TURN_TAN * c {
+        // A small turn (consecutive samples: |r| ≈ |ω|·dt): angle/s = atan(t)/(t·c) with
+        // t = s/c ≤ 0.01 by its series to t⁸ (truncation below t¹⁰/11 ≈ 1e-21 relative) —
+        // no atan2 (the output gate runs this for every ball joint of every brake sample).
+        let t2 = (s / c) * (s / c);
+        let series = 1.0 - t2 * (1.0 / 3.0 - t2 * (1.0 / 5.0 - t2 * (1.0 / 7.0 - t2 / 9.0)));
+        return v * (series / c);
+    }
+    v * (s.atan2(c) / s)
 }
 
 #[cfg(test)]
@@ -396,6 +432,30 @@ mod tests {
             assert!(
                 (v - axis * angle).norm() < 1e-12 * (1.0 + angle),
                 "{angle}: {v}"
+            );
+        }
+    }
+
+    #[test]
+    fn log_so3_small_turn_series_agrees_with_atan2() {
+        // Either side of the series' threshold and down to rounding: the series equals the
+        // atan2 form to a few ulp of the angle.
+        let axis = Vector3::new(-0.3, 0.7, 0.2).normalize();
+        let unit = nalgebra::Unit::new_normalize(axis);
+        for &angle in &[1e-12, 1e-6, 1e-4, 3e-3, 9.9e-3, 1.0001e-2, 0.02] {
+            let r = nalgebra::Rotation3::from_axis_angle(&unit, angle);
+            let m = r.matrix();
+            let v = log_so3(m);
+            let w = Vector3::new(
+                m[(2, 1)] - m[(1, 2)],
+                m[(0, 2)] - m[(2, 0)],
+                m[(1, 0)] - m[(0, 1)],
+            ) * 0.5;
+            let (sn, c) = (w.norm(), 0.5 * (m.trace() - 1.0));
+            let exact = w * (sn.atan2(c) / sn);
+            assert!(
+                (v - exact).norm() <= 8.0 * f64::EPSILON * angle,
+                "{angle}: {v} vs {exact}"
             );
         }
     }

@@ -50,7 +50,7 @@
 //! more sample (no verification: it was verified).
 
 use super::*;
-use gate::{triple, BallPose};
+use gate::{triple, BallFrames, BallPose, NO_BALL_FRAMES};
 use motiongen_kinematics::ball;
 use motiongen_kinematics::pointing::MAX_BALL_JOINTS;
 
@@ -140,16 +140,26 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
 
     /// The sample after `c` on `c`'s brake (see the module docs);
     /// `c` itself if it is at rest. `Err` where the IK or the rates fail there (no such brake).
-    pub(crate) fn brake_next(&self, c: &CtrlCommand<N>) -> Result<CtrlCommand<N>, ()> {
+    pub(crate) fn brake_next(
+        &self,
+        c: &CtrlCommand<N>,
+        frames: &mut BallFrames,
+    ) -> Result<CtrlCommand<N>, ()> {
         let mut next = CtrlCommand::<N>::default();
-        self.brake_next_into(c, &mut next).map(|()| next)
+        self.brake_next_into(c, &mut next, frames).map(|()| next)
     }
 
     /// [`Self::brake_next`] written into `next` (no copy of the command; the verification's
     /// loop).
-    fn brake_next_into(&self, c: &CtrlCommand<N>, next: &mut CtrlCommand<N>) -> Result<(), ()> {
+    fn brake_next_into(
+        &self,
+        c: &CtrlCommand<N>,
+        next: &mut CtrlCommand<N>,
+        frames: &mut BallFrames,
+    ) -> Result<(), ()> {
         if at_rest(c) {
             *next = *c;
+            self.ball_frames(&next.q, frames);
             return Ok(());
         }
         let dt = self.p.controller.dt_s;
@@ -162,23 +172,6 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         }
         let mut xdd = self.brake_law(&xd);
         let pose = self.model.ik_near(&x, &c.q).map_err(|_| ())?;
-        if xd[5] == 0.0 {
-            (next.qd, next.qdd) = self
-                .model
-                .velocity_and_acceleration(&pose, &xd, &xdd)
-                .map_err(|_| ())?;
-        } else {
-            // φ̈z of this sample: toward rest (at most −φ̇z/dt) as hard as the joints take it
-            // here, inside PHI_BRAKE_ACCEL_SHARE of their limits (q̈ is affine in φ̈z).
-            let m = self.model.task_motion(&pose, &xd, &xdd).map_err(|_| ())?;
-            let (lo, hi) = self.phi_acc_interval(K::pose_q(&pose), &m);
-            let cap = PHI_BRAKE_MAX_FACTOR * self.p.task_a_max[3];
-            let want = (-xd[5] / dt).clamp(-cap, cap);
-            let a = if lo <= hi { want.clamp(lo, hi) } else { 0.0 };
-            xdd[5] = a;
-            next.qd = m.qd;
-            next.qdd = m.qdd + m.j6 * a;
-        }
         next.q = *K::pose_q(&pose);
         let l = &self.limits;
         for i in 0..N {
@@ -191,10 +184,37 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 }
             }
         }
+        // The ball joints' rotations and axes of this sample, once: for φ̈z's interval here and
+        // for the rule after (the gate's `admissible`).
+        self.ball_frames(&next.q, frames);
+        if xd[5] == 0.0 {
+            (next.qd, next.qdd) = self
+                .model
+                .velocity_and_acceleration(&pose, &xd, &xdd)
+                .map_err(|_| ())?;
+        } else {
+            // φ̈z of this sample: toward rest (at most −φ̇z/dt) as hard as the joints take it
+            // here, inside PHI_BRAKE_ACCEL_SHARE of their limits (q̈ is affine in φ̈z).
+            let m = self.model.task_motion(&pose, &xd, &xdd).map_err(|_| ())?;
+            let (lo, hi) = self.phi_acc_interval(frames, &m);
+            let cap = PHI_BRAKE_MAX_FACTOR * self.p.task_a_max[3];
+            let want = (-xd[5] / dt).clamp(-cap, cap);
+            let a = if lo <= hi { want.clamp(lo, hi) } else { 0.0 };
+            xdd[5] = a;
+            next.qd = m.qd;
+            next.qdd = m.qdd + m.j6 * a;
+        }
         next.x = *K::pose_x(&pose);
         next.xd = xd;
         next.xdd = xdd;
         Ok(())
+    }
+
+    /// The ball joints' [`BallFrames`] of joints `q`.
+    fn ball_frames(&self, q: &SVector<f64, N>, frames: &mut BallFrames) {
+        for (f, &b) in frames.iter_mut().zip(self.model.ball_joints()) {
+            *f = ball::rotation_and_axes(triple(q, b));
+        }
     }
 
     /// Whether every sample of `c`'s brake is admissible after the one before it, up to rest,
@@ -218,6 +238,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         // the command or its ball joints per sample. The first sample's predecessor is `c`.
         let mut cmds = [CtrlCommand::<N>::default(), CtrlCommand::<N>::default()];
         let mut bps = [[BallPose::ZERO; MAX_BALL_JOINTS]; 2];
+        let mut frames = NO_BALL_FRAMES;
         let mut samples = 0u32;
         let ok = loop {
             let cur = samples % 2;
@@ -237,9 +258,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             let (prev_balls, next_balls) = if cur == 0 { (&*p0, p1) } else { (&*p1, p0) };
             let prev_balls = if samples == 0 { balls } else { prev_balls };
             samples += 1;
-            if self.brake_next_into(prev, next).is_err()
+            if self.brake_next_into(prev, next, &mut frames).is_err()
                 || (samples == 1 && self.toward_singular(c, next))
-                || !self.admissible(next, Some((prev, prev_balls)), next_balls, true)
+                || !self.admissible(next, Some((prev, prev_balls)), next_balls, Some(&frames))
             {
                 break false;
             }
@@ -284,7 +305,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// task's brake alone leaves a limit.
     fn phi_acc_interval(
         &self,
-        q: &SVector<f64, N>,
+        frames: &BallFrames,
         m: &motiongen_kinematics::pointing::TaskMotion<N>,
     ) -> (f64, f64) {
         let l = &self.limits;
@@ -307,13 +328,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             hi = hi.min(v);
         }
         let (_, al) = self.model.ball_limits();
-        for &b in self.model.ball_joints() {
-            let (p, r) = ball::alpha_affine(
-                triple(q, b),
-                triple(&m.qd, b),
-                triple(&m.qdd, b),
-                triple(&m.j6, b),
-            );
+        for (f, &b) in frames.iter().zip(self.model.ball_joints()) {
+            let (p, r) =
+                ball::alpha_affine_of(&f.1, triple(&m.qd, b), triple(&m.qdd, b), triple(&m.j6, b));
             // |p + r·t| ≤ R ⇔ rr·t² + 2·pr·t + pp − R² ≤ 0.
             let (rr, pr, pp, big_r) = (r.norm_squared(), p.dot(&r), p.norm_squared(), share * al);
             if rr < 1e-24 {
@@ -370,15 +387,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// once more; should it fail — it cannot while every published command is safe — the
     /// command is published anyway and counted as a breach ([`codes::BRAKE_BEYOND_LIMITS`]).
     pub(crate) fn publish_brake_sample(&mut self) -> u32 {
-        let Ok(next) = self.brake_next(&self.out) else {
+        let Ok((next, ok)) = self.checked_brake_sample() else {
             return self.breach_hold();
         };
-        let mut prev_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
-        let mut next_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
-        for (j, &b) in self.model.ball_joints().iter().enumerate() {
-            prev_balls[j] = BallPose::of(&self.out, b);
-        }
-        let ok = self.admissible(&next, Some((&self.out, &prev_balls)), &mut next_balls, true);
         self.out = next;
         self.have_out = true;
         self.out_safe = ok;
@@ -391,6 +402,26 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             self.events.invariant_breaches += 1;
             codes::BRAKE_BEYOND_LIMITS
         }
+    }
+
+    /// The next sample of the last command's brake and whether the rule admits it after that
+    /// command (the last rung's re-check and the fuzz's probe); `Err` where the IK or the rates
+    /// fail there.
+    pub(crate) fn checked_brake_sample(&self) -> Result<(CtrlCommand<N>, bool), ()> {
+        let mut frames = NO_BALL_FRAMES;
+        let next = self.brake_next(&self.out, &mut frames)?;
+        let mut prev_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
+        let mut next_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
+        for (j, &b) in self.model.ball_joints().iter().enumerate() {
+            prev_balls[j] = BallPose::of(&self.out, b);
+        }
+        let ok = self.admissible(
+            &next,
+            Some((&self.out, &prev_balls)),
+            &mut next_balls,
+            Some(&frames),
+        );
+        Ok((next, ok))
     }
 
     /// No brake sample exists (the IK or the rates failed on the last command's brake: not

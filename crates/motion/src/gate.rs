@@ -70,6 +70,17 @@ impl BallPose {
     }
 }
 
+/// The ball joints' rotations and axes of one command's angles
+/// (`motiongen_kinematics::ball::rotation_and_axes`), as a brake sample computes them once for
+/// its φ̈z and for the rule.
+pub(crate) type BallFrames = [(Matrix3<f64>, [Vector3<f64>; 3]); MAX_BALL_JOINTS];
+
+/// [`BallFrames`] before any is computed.
+pub(crate) const NO_BALL_FRAMES: BallFrames = [(
+    Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    [Vector3::new(0.0, 0.0, 0.0); 3],
+); MAX_BALL_JOINTS];
+
 /// The bits of a ball joint's angles and rates in a command: the memo's key.
 fn ball_key<const N: usize>(c: &CtrlCommand<N>, b: usize) -> [u64; 6] {
     [
@@ -154,15 +165,16 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
 
     /// The rule of the module docs: `c` is admissible after `prev` (the previous command and
     /// its ball joints; `None`: the first command, no consistency to check). Writes `c`'s ball
-    /// joints to `cand`. `from_ik`: `c`'s joints are the IK's of its pose (a brake sample), so
-    /// Φ is evaluated only near a passive joint's representation singularity
-    /// ([`IK_CHECK_RAD`]); otherwise always.
+    /// joints to `cand`. `from_ik`: `c` is a brake sample — its joints are the IK's of its pose,
+    /// so Φ is evaluated only near a passive joint's representation singularity
+    /// ([`IK_CHECK_RAD`]), otherwise always — with its ball joints' [`BallFrames`] (the same
+    /// function of the same angles the check would evaluate: the same verdict).
     pub(crate) fn admissible(
         &self,
         c: &CtrlCommand<N>,
         prev: Option<(&CtrlCommand<N>, &[BallPose; MAX_BALL_JOINTS])>,
         cand: &mut [BallPose; MAX_BALL_JOINTS],
-        from_ik: bool,
+        from_ik: Option<&BallFrames>,
     ) -> bool {
         let l = &self.limits;
         let dt = self.p.controller.dt_s;
@@ -202,7 +214,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             return false;
         }
         for (j, &b) in balls.iter().enumerate() {
-            let m = ball::motion(triple(&c.q, b), triple(&c.qd, b), triple(&c.qdd, b));
+            let m = match from_ik {
+                Some(f) => ball::motion_of(&f[j].0, &f[j].1, triple(&c.qd, b), triple(&c.qdd, b)),
+                None => ball::motion(triple(&c.q, b), triple(&c.qd, b), triple(&c.qdd, b)),
+            };
             let (r, w) = (m.rotation, m.omega);
             if w.norm() > wl * s || m.alpha.norm() > al * s {
                 return false;
@@ -227,7 +242,8 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         // rounding of about ε/|sin q| (their sum is what the rotation fixes there): its joints
         // miss the manifold by that much (1.3e-9 at |sin q5| ≈ 1e-7, the fuzz's block 2 of
         // session 17). Elsewhere the IK's error is below 1e-12.
-        let check_phi = !from_ik || (0..N).any(|i| K::is_euler_middle(i) && near_k_pi(c.q[i]));
+        let check_phi =
+            from_ik.is_none() || (0..N).any(|i| K::is_euler_middle(i) && near_k_pi(c.q[i]));
         // (`residual_amax` is +∞ for a NaN residual, never NaN.)
         !(check_phi && self.model.residual_amax(&c.q, &c.x) > MANIFOLD_TOL)
     }
@@ -251,7 +267,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             None
         };
         let mut cand = [BallPose::ZERO; MAX_BALL_JOINTS];
-        if !self.admissible(c, prev, &mut cand, false) {
+        if !self.admissible(c, prev, &mut cand, None) {
             return Verdict::Fail;
         }
         {

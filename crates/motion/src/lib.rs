@@ -89,7 +89,7 @@ use motiongen_daemon::{
 };
 use motiongen_ipc::messages::{ActiveLimits, JointCommand, SetpointMode, TaskSetpoint};
 use motiongen_kinematics::hexapod::{HexapodModel, NQ as HEX_NQ};
-use motiongen_kinematics::pointing::{JointLimitArrays, PointingModel, MAX_BALL_JOINTS};
+use motiongen_kinematics::pointing::{JointLimitArrays, PointingModel};
 use motiongen_kinematics::rotation::wrap_pi;
 use motiongen_kinematics::serial::{SerialModel, N_JOINTS};
 use nalgebra::{SVector, Vector5, Vector6};
@@ -776,17 +776,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         if !(self.have_out && self.out_safe) {
             return;
         }
-        let admitted = match self.brake_next(&self.out) {
-            Ok(next) => {
-                let mut prev_balls = [gate::BallPose::ZERO; MAX_BALL_JOINTS];
-                let mut next_balls = prev_balls;
-                for (j, &b) in self.model.ball_joints().iter().enumerate() {
-                    prev_balls[j] = gate::BallPose::of(&self.out, b);
-                }
-                self.admissible(&next, Some((&self.out, &prev_balls)), &mut next_balls, true)
-            }
-            Err(()) => false,
-        };
+        let admitted = matches!(self.checked_brake_sample(), Ok((_, true)));
         self.events.continuation_probes += 1;
         if !admitted {
             self.events.continuation_refused += 1;
