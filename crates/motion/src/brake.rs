@@ -56,13 +56,17 @@ use motiongen_kinematics::pointing::MAX_BALL_JOINTS;
 
 /// Brake samples the gate verifies per cycle, over all its candidates (see the module docs):
 /// also the longest brake a safe command may have. At the default limits the task's brake from
-/// v_max takes 51 samples (100 mm/s at 2 m/s², 20°/s at 400°/s²; the UR5 file 101).
-pub const BRAKE_SAMPLES_PER_CYCLE: u32 = 96;
+/// v_max takes 51 samples (100 mm/s at 2 m/s², 20°/s at 400°/s²; the UR5 file 72); the longest
+/// verified in the fuzz was 52 on the hexapod. The config check keeps a stop from v_max within
+/// it, 4 samples to spare (`v_max / a_max ≤ 76 ms`). 80 rather than 96: the worst cycle's time
+/// (`motiongen bench worst`, BENCHMARKS.md), at one IK, the rates and the rule per sample
+/// (≈ 1.5–2 µs).
+pub const BRAKE_SAMPLES_PER_CYCLE: u32 = 80;
 
 /// Share of the brake budget's time within which the controller keeps φz able to stop while
 /// its bound is engaged ([`PointingController::set_phi_z_stop_time`]: |φ̇z| at most what
 /// `PHI_Z_STOP_SHARE` (½) of the braking φ̈z the joints leave at the current pose stops in
-/// that time, 48 ms).
+/// that time, 40 ms).
 ///
 /// Why a bound, and why engaged by the brake's length: the UR5's nullspace motion runs φz up
 /// to 1.3 rad/s where its wrist brakes φz at ≈ 10 rad/s² along the brake — 130 samples,
@@ -71,7 +75,7 @@ pub const BRAKE_SAMPLES_PER_CYCLE: u32 = 96;
 /// (a fixed 19°/s, or this one always on: φz 6.2° at the path's end instead of 11.0°). The
 /// length of the brake just published measures the braking ability along the brake, which the
 /// pose's own φ̈z overstates (34 rad/s² at the UR5's pose above): the bound engages once a
-/// published brake reaches [`PHI_Z_BOUND_ENGAGE`] of the budget (48 samples left in reserve
+/// published brake reaches [`PHI_Z_BOUND_ENGAGE`] of the budget (40 samples left in reserve
 /// while it takes hold) and is released below [`PHI_Z_BOUND_RELEASE`].
 pub const PHI_Z_STOP_BUDGET_SHARE: f64 = 0.5;
 /// The φz bound engages once a published brake is this share of the budget long.

@@ -15,7 +15,7 @@
 //! (proven by the counting-allocator tests over every fuzz world and over a path job's cycles,
 //! `tests/faults_fuzz.rs`), and
 //! the work per cycle is bounded: at most **8 controller steps**, each followed by one gate
-//! verdict (Φ and the rule), at most [`BRAKE_SAMPLES_PER_CYCLE`] (96) brake samples verified
+//! verdict (Φ and the rule), at most [`BRAKE_SAMPLES_PER_CYCLE`] (80) brake samples verified
 //! over all of them (each an IK, the rate function and the rule: `brake.rs`), 3
 //! stopping-point IKs, one workspace check of 73 φz samples (a failed tracking attempt and its
 //! two partial approaches, then the four controller rungs of the brake in `stop.rs`) and one

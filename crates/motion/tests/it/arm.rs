@@ -38,7 +38,7 @@ pub fn arm() -> SerialModel {
 
 /// `config/motiongen_ur5.toml`'s motion parameters.
 pub fn arm_params(m: &SerialModel, redundancy: bool) -> MotionParams {
-    let (v, w, a, al) = (0.1, 20.0 * DEG, 1.1, 220.0 * DEG);
+    let (v, w, a, al) = (0.1, 20.0 * DEG, 1.4, 280.0 * DEG);
     MotionParams {
         controller: ControllerParams {
             k_p: 1.0,
