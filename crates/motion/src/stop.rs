@@ -1,4 +1,6 @@
-//! Controlled stops: the brake along the current motion, and the refusal that starts one.
+//! Controlled stops: the brake along the current motion, and the refusal that starts one. May
+//! not publish anything the gate has not passed, except rung 5 (the verified brake's next
+//! sample, `brake.rs`), and may not brake above the task limits.
 //!
 //! # The brake
 //! A stop cycle never chooses where the joints are in this sample: the task state is the last
