@@ -2821,6 +2821,7 @@ fn add_block(total: &mut FuzzReport, b: u64, name: &str, mut r: FuzzReport) {
     add_events(&mut total.events, &r.events);
     total.brakes.verified += r.brakes.verified;
     total.brakes.samples += r.brakes.samples;
+    total.brakes.phi_z_bound_engaged += r.brakes.phi_z_bound_engaged;
     total.brakes.longest = total.brakes.longest.max(r.brakes.longest);
     total.brakes.budget_exhausted += r.brakes.budget_exhausted;
     total.jobs.add(&r.jobs);
@@ -2961,7 +2962,7 @@ pub fn fuzz_json(r: &FuzzReport) -> serde_json::Value {
             "continuation_refused": e.continuation_refused,
         },
         "brake_verification": {
-            "verified": r.brakes.verified, "samples": r.brakes.samples, "longest_samples": r.brakes.longest,
+            "verified": r.brakes.verified, "samples": r.brakes.samples, "phi_z_bound_engaged": r.brakes.phi_z_bound_engaged, "longest_samples": r.brakes.longest,
             "budget_exhausted": r.brakes.budget_exhausted,
             "budget_samples_per_cycle": motiongen_motion::BRAKE_SAMPLES_PER_CYCLE,
         },

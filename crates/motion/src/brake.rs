@@ -92,6 +92,9 @@ pub struct BrakeStats {
     pub longest: u32,
     /// Brake samples evaluated, verified or not (each an IK, the rates and the rule).
     pub samples: u64,
+    /// Times the controller's φz stop bound was engaged by a long brake
+    /// ([`PHI_Z_BOUND_ENGAGE`]; the hexapod's milling path never engages it).
+    pub phi_z_bound_engaged: u64,
     /// Verifications cut short by the cycle's budget ([`BRAKE_SAMPLES_PER_CYCLE`]): the
     /// candidate was taken as not safe.
     pub budget_exhausted: u64,
@@ -295,6 +298,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let len = f64::from(samples);
         if !self.phi_z_bound_on && len >= PHI_Z_BOUND_ENGAGE * budget {
             self.phi_z_bound_on = true;
+            let mut st = self.brake_stats.get();
+            st.phi_z_bound_engaged += 1;
+            self.brake_stats.set(st);
             self.ctrl
                 .set_phi_z_stop_time(PHI_Z_STOP_BUDGET_SHARE * budget * self.p.controller.dt_s);
         } else if self.phi_z_bound_on && len < PHI_Z_BOUND_RELEASE * budget {

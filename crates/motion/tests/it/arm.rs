@@ -264,6 +264,11 @@ fn an_arm_tracks_a_stream_inside_the_invariant_and_its_redundancy_lowers_cond() 
     let (rig, err_on, max_on, mean_on, not_ok_on) = stream(true);
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
     assert_eq!(not_ok_on, 0, "every sample tracked");
+    // The arm's nullspace motion runs φz fast enough for its brake to grow past half the
+    // budget: the φz stop bound engages (and every sample is still tracked).
+    let st = rig.ctl.brake_stats();
+    assert!(st.phi_z_bound_engaged > 0, "{st:?}");
+    eprintln!("UR5 stream: {st:?}");
     assert!(err_on <= 1e-9, "task error {err_on:e}");
     // The stream ends at rest at the start pose.
     let traj = arm_path(&rig.check.m);

@@ -112,6 +112,15 @@ fn the_milling_path_streamed_after_a_target_approach_is_tracked() {
     }
     assert_eq!(rig.check.violations, 0, "{:?}", rig.check.first);
     assert_eq!(bad, 0, "{bad} samples not tracked");
+    // Every command's brake was verified within the budget, and none was long enough to engage
+    // the φz stop bound: the paper's local law runs the path unchanged.
+    let st = rig.ctl.brake_stats();
+    assert!(st.verified > n && st.budget_exhausted == 0, "{st:?}");
+    assert!(
+        st.longest <= motiongen_motion::BRAKE_SAMPLES_PER_CYCLE,
+        "{st:?}"
+    );
+    assert_eq!(st.phi_z_bound_engaged, 0, "{st:?}");
 }
 
 /// The same path delivered with jitter — late, early, two or three setpoints in one period, none
