@@ -52,8 +52,8 @@
 //! fails) arriving while tracking, with every gate verdict that would pass forced to "brake not
 //! verified" (`InjectedFault::ForceGateUnsafe`; the real verdict, brake verification included,
 //! still computed): the tracking attempt, both partial approaches and the four controller rungs
-//! of the stop are refused and the verified brake's next sample is published — 8 controller
-//! steps, 8 gate verdicts, brake samples verified up to the cycle's budget (80; counted), 3
+//! of the stop are refused and the verified brake's next sample is published — 7 controller
+//! steps, 7 gate verdicts, brake samples verified up to the cycle's budget (80; counted), 3
 //! stopping-point IKs and the 73-sample workspace check. Reported: median / p99 / max of each,
 //! the controller steps per cycle (counted), and the goal (worst-case median ≤ 250 µs).
 

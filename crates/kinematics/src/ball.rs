@@ -91,11 +91,7 @@ pub struct Motion {
 #[inline]
 pub fn motion(q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> Motion {
     let (rotation, z) = rotation_and_axes(q);
-    Motion {
-        rotation,
-        omega: omega_of(&z, qd),
-        alpha: alpha_of(&z, qd, qdd),
-    }
+    motion_of(&rotation, &z, qd, qdd)
 }
 
 /// ([`rotation`], [`omega`]) from one sin/cos per angle, bit for bit.

@@ -127,14 +127,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// decelerated together on its tangent within `task_a_max`; φ̈z 0 (chosen per sample from
     /// the joints, [`Self::brake_next_into`]).
     fn brake_law(&self, xd: &Vector6<f64>) -> Vector6<f64> {
-        let dt = self.p.controller.dt_s;
-        let a = &self.p.task_a_max;
-        let mut lambda = 1.0 / dt;
-        for i in 0..5 {
-            if xd[i] != 0.0 {
-                lambda = lambda.min(a[i] / xd[i].abs());
-            }
-        }
+        let lambda = self.tangent_lambda(&xd.as_slice()[..5]);
         Vector6::new(
             -xd[0] * lambda,
             -xd[1] * lambda,
@@ -145,8 +138,9 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         )
     }
 
-    /// The sample after `c` on `c`'s brake (see the module docs);
-    /// `c` itself if it is at rest. `Err` where the IK or the rates fail there (no such brake).
+    /// The sample after `c` on `c`'s brake (see the module docs), `c` itself if it is at rest,
+    /// and its ball joints' [`BallFrames`] in `frames`. `Err` where the IK or the rates fail
+    /// there (no such brake).
     pub(crate) fn brake_next(
         &self,
         c: &CtrlCommand<N>,
@@ -309,7 +303,8 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         }
     }
 
-    /// The interval (lo, hi) of φ̈z at a brake sample (joints `q`, task motion `m` with φ̈z = 0)
+    /// The interval (lo, hi) of φ̈z at a brake sample (its ball joints' `frames`, task motion `m`
+    /// with φ̈z = 0)
     /// inside which every joint stays within [`PHI_BRAKE_ACCEL_SHARE`] of its acceleration
     /// limit (a ball joint: |α|): q̈ = a₀ + J̃₆·φ̈z is affine in φ̈z. Empty (lo > hi) where the
     /// task's brake alone leaves a limit.
@@ -366,7 +361,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let dt = self.p.controller.dt_s;
         let a = &self.p.task_a_max;
         let v = c.xd + c.xdd * dt;
-        let mut t = (v[5].abs() * dt / (PHI_BRAKE_MAX_FACTOR * a[3] * dt)).max(0.0);
+        let mut t = v[5].abs() / (PHI_BRAKE_MAX_FACTOR * a[3]);
         for i in 0..5 {
             t = t.max(v[i].abs() / a[i]);
         }
@@ -420,11 +415,8 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     pub(crate) fn checked_brake_sample(&self) -> Result<(CtrlCommand<N>, bool), ()> {
         let mut frames = NO_BALL_FRAMES;
         let next = self.brake_next(&self.out, &mut frames)?;
-        let mut prev_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
+        let prev_balls = self.out_ball_poses();
         let mut next_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
-        for (j, &b) in self.model.ball_joints().iter().enumerate() {
-            prev_balls[j] = BallPose::of(&self.out, b);
-        }
         let ok = self.admissible(
             &next,
             Some((&self.out, &prev_balls)),

@@ -248,24 +248,27 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         !(check_phi && self.model.residual_amax(&c.q, &c.x) > MANIFOLD_TOL)
     }
 
+    /// The last published command's ball joints ([`BallPose`]s), from the memo where it holds
+    /// them: what the rule compares a next command with.
+    pub(crate) fn out_ball_poses(&self) -> [BallPose; MAX_BALL_JOINTS] {
+        let mut poses = [BallPose::ZERO; MAX_BALL_JOINTS];
+        let memo = self.ball_memo.borrow();
+        for (j, &b) in self
+            .model
+            .ball_joints()
+            .iter()
+            .take(MAX_BALL_JOINTS)
+            .enumerate()
+        {
+            poses[j] = memo.pose_of(j, &self.out, b);
+        }
+        poses
+    }
+
     /// The gate (see the module docs).
     pub(crate) fn verdict(&self, c: &CtrlCommand<N>) -> Verdict {
-        let mut prev_balls = [BallPose::ZERO; MAX_BALL_JOINTS];
-        let prev = if self.have_out {
-            let memo = self.ball_memo.borrow();
-            for (j, &b) in self
-                .model
-                .ball_joints()
-                .iter()
-                .take(MAX_BALL_JOINTS)
-                .enumerate()
-            {
-                prev_balls[j] = memo.pose_of(j, &self.out, b);
-            }
-            Some((&self.out, &prev_balls))
-        } else {
-            None
-        };
+        let prev_balls = self.out_ball_poses();
+        let prev = self.have_out.then_some((&self.out, &prev_balls));
         let mut cand = [BallPose::ZERO; MAX_BALL_JOINTS];
         if !self.admissible(c, prev, &mut cand, None) {
             return Verdict::Fail;

@@ -21,7 +21,7 @@
 //! two partial approaches, then the four controller rungs of the brake in `stop.rs`) and one
 //! brake sample published. `motiongen bench worst` forces that path (a target outside the
 //! workspace while tracking, every gate verdict that would pass forced to "brake not
-//! verified", so the budget is spent; counted: 8 controller steps) and reports its time
+//! verified", so the budget is spent; counted: 7 controller steps) and reports its time
 //! (BENCHMARKS.md; goal ≤ 250 µs median on the project's VM).
 //!
 //! # The output invariant

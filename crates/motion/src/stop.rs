@@ -56,15 +56,22 @@ pub(crate) fn continuation_task(
 }
 
 impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
-    /// The task acceleration of brake rung `rung` from task velocity `v0` (see the module docs).
-    fn brake_accel(&self, rung: usize, v0: &Vector5<f64>) -> Vector5<f64> {
-        let dt = self.p.controller.dt_s;
-        let mut lambda = 1.0 / dt;
-        for i in 0..5 {
-            if v0[i] != 0.0 {
-                lambda = lambda.min(self.p.task_a_max[i] / v0[i].abs());
+    /// λ of the tangent brake at task velocity `v` (its five axes): min(1/dt, minᵢ a_max,ᵢ/|vᵢ|)
+    /// over the axes that move — every axis decelerated together within `task_a_max` (the stop
+    /// rungs' law and the verified brake's, `brake.rs`).
+    pub(crate) fn tangent_lambda(&self, v: &[f64]) -> f64 {
+        let mut lambda = 1.0 / self.p.controller.dt_s;
+        for (vi, ai) in v.iter().zip(self.p.task_a_max.iter()) {
+            if *vi != 0.0 {
+                lambda = lambda.min(ai / vi.abs());
             }
         }
+        lambda
+    }
+
+    /// The task acceleration of brake rung `rung` from task velocity `v0` (see the module docs).
+    fn brake_accel(&self, rung: usize, v0: &Vector5<f64>) -> Vector5<f64> {
+        let lambda = self.tangent_lambda(v0.as_slice());
         let f = match rung {
             0 | 1 => 1.0,
             2 => 1.0 / 4.0,
