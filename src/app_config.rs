@@ -40,6 +40,12 @@ struct RawRobot {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawInitial {
+    /// Where the start comes from: "joint_state" (default: the robot's measured state from
+    /// `joint_state_service`, required) or "static" (`pose_mm_deg`/`phi_z_deg`,
+    /// `measured_theta_mm` or `joints_deg` as written: offline and explicitly simulated set-ups
+    /// only).
+    #[serde(default)]
+    source: Option<String>,
     /// Start task pose (x_mm, y_mm, z_mm, φx_deg, φy_deg) of a hexapod.
     #[serde(default)]
     pose_mm_deg: Option<[f64; 5]>,
@@ -61,7 +67,8 @@ struct RawInitial {
     /// kinematics and `motiongen run` refuses to start without one.
     #[serde(default)]
     joint_state_service: Option<String>,
-    /// How long start-up waits for a valid joint-state sample, ms.
+    /// How long start-up waits for a valid joint-state sample at rest (docs/ABI.md
+    /// "Joint-state service"), ms.
     #[serde(default = "d_joint_state_timeout")]
     joint_state_timeout_ms: u64,
 }
@@ -75,8 +82,17 @@ fn d_joint_state_timeout() -> u64 {
 pub struct JointStateSource {
     /// Full iceoryx2 service name (`{prefix}` already replaced).
     pub service: String,
-    /// How long start-up waits for one valid sample, ms.
+    /// How long start-up waits for a valid sample at rest, ms.
     pub timeout_ms: u64,
+}
+
+/// Where the daemon's start comes from (`[initial] source`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InitialSource {
+    /// The robot's measured state (`joint_state_service`): the service configuration.
+    JointState,
+    /// The configured pose or joints: offline and explicitly simulated set-ups only.
+    Static,
 }
 
 #[derive(Debug, Deserialize)]
@@ -190,9 +206,13 @@ pub struct AppConfig {
     pub motion: MotionParams,
     /// Measured actuator positions to start from (m), if configured.
     pub measured_theta_m: Option<Vector6<f64>>,
-    /// Joint-state service to start from, if configured (takes precedence over
-    /// `measured_theta_m`).
+    /// Joint-state service to start from: `Some` exactly when `[initial] source` is
+    /// `joint_state` (then it takes precedence over `measured_theta_m`).
     pub joint_state: Option<JointStateSource>,
+    /// `[initial] source`.
+    pub initial_source: InitialSource,
+    /// A `joint_state_service` that `source = "static"` leaves unread (for a warning at run).
+    pub unused_joint_state_service: Option<String>,
     /// The daemon's own settings.
     pub daemon: DaemonConfig,
     /// Log filter.
@@ -606,7 +626,32 @@ pub fn parse(
             ));
         }
     }
-    let joint_state = match &raw.initial.joint_state_service {
+    let initial_source = match raw.initial.source.as_deref() {
+        None | Some("joint_state") => InitialSource::JointState,
+        Some("static") => InitialSource::Static,
+        Some(o) => {
+            return Err(err(
+                "initial",
+                "source",
+                format!("expected \"joint_state\" or \"static\", got \"{o}\""),
+            ))
+        }
+    };
+    let unused_joint_state_service = match initial_source {
+        InitialSource::Static => raw.initial.joint_state_service.clone(),
+        InitialSource::JointState => None,
+    };
+    let js_name = match initial_source {
+        InitialSource::Static => None,
+        InitialSource::JointState => Some(raw.initial.joint_state_service.as_ref().ok_or_else(|| {
+            err(
+                "initial",
+                "joint_state_service",
+                "required: the service starts only from the robot's measured state (e.g. \"{prefix}/actuator_state\", docs/ABI.md \"Joint-state service\"); set [initial] source = \"static\" only for offline and explicitly simulated set-ups".into(),
+            )
+        })?),
+    };
+    let joint_state = match js_name {
         None => None,
         Some(name) => {
             let service = name.replace("{prefix}", &daemon.service_prefix);
@@ -677,6 +722,8 @@ pub fn parse(
         motion,
         measured_theta_m,
         joint_state,
+        initial_source,
+        unused_joint_state_service,
         daemon,
         log_level: raw.logging.map(|l| l.level).unwrap_or_else(d_level),
     })

@@ -5,6 +5,7 @@
 use crate::app_config::{self, AppConfig, DaemonModel, DEFAULT_CONFIG, DEFAULT_ROBOT};
 use crate::cli_bench;
 use crate::cli_offline::{load_scenario, CliResult};
+use crate::joint_state::ActuatorRange;
 use motiongen_client::Client;
 use motiongen_control::scenario::{parse_scenario, TaskTrajectory};
 use motiongen_daemon::clock::{monotonic_ns, sleep_until_ns};
@@ -55,219 +56,125 @@ fn init_logging(level: &str) {
         .try_init();
 }
 
-/// Read one valid [`ActuatorState`] from the joint-state service `src` (cold path, start-up
-/// only): its own short-lived iceoryx2 node, the service opened or created with the ABI's QoS
-/// and ABI attribute, then wait up to the timeout for a sample with the right ABI version and
-/// `n_actuated`, finite and inside the stroke limits; the newest valid one received wins.
-/// Returns θ in m and the sample's sequence; the error names the reason (the caller adds the
-/// service).
-fn read_joint_state(
-    src: &crate::app_config::JointStateSource,
-    limits: &ActuatorRange,
-) -> Result<(nalgebra::Vector6<f64>, u64), String> {
-    use iceoryx2::prelude::*;
-    use iceoryx2::service::builder::publish_subscribe::{
-        PublishSubscribeOpenError as O, PublishSubscribeOpenOrCreateError as E,
-    };
-    use motiongen_ipc::{qos, ActuatorState, ABI_VERSION, N_ACTUATED_MAX};
-    let deadline = Instant::now() + Duration::from_millis(src.timeout_ms);
-    let name = ServiceName::new(&src.service).map_err(|e| format!("invalid name: {e:?}"))?;
-    let node = NodeName::new("motiongen-joint-state")
-        .ok()
-        .and_then(|n| {
-            NodeBuilder::new()
-                .name(&n)
-                .signal_handling_mode(SignalHandlingMode::Disabled)
-                .create::<ipc::Service>()
-                .ok()
-        })
-        .ok_or("cannot create an iceoryx2 node")?;
-    let q = qos::ACTUATOR_STATE;
-    // The robot's publisher may be creating the service right now: retry until the deadline.
-    let service = loop {
-        let r = node
-            .service_builder(&name)
-            .publish_subscribe::<ActuatorState>()
-            .history_size(q.history_size)
-            .subscriber_max_buffer_size(q.subscriber_max_buffer_size)
-            .subscriber_max_borrowed_samples(q.subscriber_max_borrowed_samples)
-            .max_publishers(q.max_publishers)
-            .max_subscribers(q.max_subscribers)
-            .max_nodes(q.max_nodes)
-            .enable_safe_overflow(q.safe_overflow)
-            .open_or_create_with_attributes(&motiongen_ipc::abi_attribute());
-        match r {
-            Ok(s) => break s,
-            Err(E::PublishSubscribeOpenError(O::IncompatibleTypes)) => {
-                return Err(format!(
-                    "the service exists with another payload type than 'motiongen.ActuatorState' \
-                     ({} bytes)",
-                    core::mem::size_of::<ActuatorState>()
-                ))
-            }
-            Err(E::PublishSubscribeOpenError(O::IncompatibleAttributes)) => {
-                return Err(format!(
-                    "the service lacks the attribute motiongen.abi_version = {ABI_VERSION}"
-                ))
-            }
-            Err(e) if Instant::now() >= deadline => {
-                return Err(format!("cannot open or create the service: {e:?}"))
-            }
-            Err(_) => std::thread::sleep(Duration::from_millis(10)),
-        }
-    };
-    let sub = service
-        .subscriber_builder()
-        .buffer_size(q.subscriber_buffer_size)
-        .create()
-        .map_err(|e| format!("cannot create a subscriber: {e:?}"))?;
-    let lim = limits;
-    let check = |s: &ActuatorState| -> Result<nalgebra::Vector6<f64>, String> {
-        if s.abi_version != ABI_VERSION {
-            return Err(format!(
-                "abi_version {} (expected {ABI_VERSION})",
-                s.abi_version
-            ));
-        }
-        if s.n_actuated as usize != N_ACTUATED_MAX {
-            return Err(format!(
-                "n_actuated {} (the robot has {N_ACTUATED_MAX})",
-                s.n_actuated
-            ));
-        }
-        for (i, &t) in s.theta.iter().enumerate() {
-            if !t.is_finite() {
-                return Err(format!("theta[{i}] = {t} is not finite"));
-            }
-            if t < lim.min[i] || t > lim.max[i] {
-                return Err(format!(
-                    "theta[{i}] = {t} {} is outside the {} limits [{}, {}] {}",
-                    lim.unit, lim.what, lim.min[i], lim.max[i], lim.unit
-                ));
-            }
-        }
-        Ok(nalgebra::Vector6::from_column_slice(&s.theta))
-    };
-    let (mut received, mut last_reject) = (0u64, None::<String>);
-    loop {
-        let mut newest = None;
-        loop {
-            match sub.receive() {
-                Ok(Some(sample)) => {
-                    received += 1;
-                    let s = sample.payload();
-                    match check(s) {
-                        Ok(theta) => newest = Some((theta, s.sequence)),
-                        Err(e) => last_reject = Some(format!("sample {}: {e}", s.sequence)),
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    last_reject = Some(format!("receive error {e:?}"));
-                    break;
-                }
-            }
-        }
-        if let Some(v) = newest {
-            return Ok(v);
-        }
-        if Instant::now() >= deadline {
-            let publishers = service.dynamic_config().number_of_publishers();
-            return Err(match last_reject {
-                None => format!(
-                    "no sample received within {} ms ({publishers} publisher(s) connected; the \
-                     robot side must publish motiongen.ActuatorState periodically)",
-                    src.timeout_ms
-                ),
-                Some(r) => format!(
-                    "no valid sample within {} ms ({received} received; last rejected: {r})",
-                    src.timeout_ms
-                ),
-            });
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
-/// Build the motion controller for a config (cold path). The start pose comes, in this order
-/// of precedence, from the joint-state service (`[initial] joint_state_service`: one valid
-/// measured sample, forward kinematics; no sample or failed FK = error), the static
-/// `measured_theta_mm` (forward kinematics), or `pose_mm_deg`/`phi_z_deg`. Both FK cases use
-/// `pose_mm_deg`/`phi_z_deg` as the first guess.
-pub fn build_controller(cfg: &AppConfig) -> Result<MotionController, String> {
-    let model = cfg.hexapod()?;
-    let mut c = MotionController::new(model, &cfg.motion)?;
-    if let Some(src) = &cfg.joint_state {
-        if cfg.measured_theta_m.is_some() {
-            tracing::warn!(
-                service = %src.service,
-                "[initial] measured_theta_mm ignored: joint_state_service takes precedence"
-            );
-        }
-        let refuse = |why: String| {
-            format!(
-                "start-up from joint-state service '{}' failed: {why}; refusing to start",
-                src.service
-            )
-        };
-        let range = ActuatorRange {
-            min: [model.limits.stroke_min_m; 6],
-            max: [model.limits.stroke_max_m; 6],
+/// The actuators' position limits a joint-state sample is checked against: the hexapod's
+/// strokes (m), an arm's joints (rad).
+pub fn actuator_range(cfg: &AppConfig) -> ActuatorRange {
+    match &cfg.model {
+        DaemonModel::Hexapod(m) => ActuatorRange {
+            min: [m.limits.stroke_min_m; 6],
+            max: [m.limits.stroke_max_m; 6],
             unit: "m",
             what: "stroke",
-        };
-        let (theta, seq) = read_joint_state(src, &range).map_err(refuse)?;
-        c.start_from_theta(model, &theta).map_err(refuse)?;
-        tracing::info!(
-            service = %src.service,
-            sample = seq,
-            theta_mm = ?(theta * 1e3).as_slice(),
-            "start pose from the joint-state service (forward kinematics)"
-        );
-    } else if let Some(theta) = cfg.measured_theta_m {
-        c.start_from_theta(model, &theta)?;
-        tracing::info!("start pose from measured actuator positions (forward kinematics)");
-    }
-    Ok(c)
-}
-
-/// What a joint-state sample's six values may be (the actuators' position limits).
-struct ActuatorRange {
-    min: [f64; 6],
-    max: [f64; 6],
-    unit: &'static str,
-    what: &'static str,
-}
-
-/// Build the motion layer of an arm config (cold path): from `[initial] joints_deg`, or from
-/// one sample of the joint-state service (the six joint angles, rad, in `theta`).
-pub fn build_arm_controller(cfg: &AppConfig) -> Result<ArmMotion, String> {
-    let DaemonModel::Arm { model, q0_rad } = &cfg.model else {
-        return Err(format!("{}: not an arm config", cfg.path.display()));
-    };
-    let mut c = ArmMotion::new_seeded(model, &cfg.motion, q0_rad)?;
-    if let Some(src) = &cfg.joint_state {
-        let refuse = |why: String| {
-            format!(
-                "start-up from joint-state service '{}' failed: {why}; refusing to start",
-                src.service
-            )
-        };
-        let range = ActuatorRange {
+        },
+        DaemonModel::Arm { model, .. } => ActuatorRange {
             min: model.limits.q_min_rad,
             max: model.limits.q_max_rad,
             unit: "rad",
             what: "joint",
-        };
-        let (q, seq) = read_joint_state(src, &range).map_err(refuse)?;
-        c.start_from_q(&q).map_err(refuse)?;
-        tracing::info!(
+        },
+    }
+}
+
+/// Build the motion controller of a hexapod config (cold path), at rest at the measured
+/// actuator positions `measured` (m; forward kinematics with `pose_mm_deg`/`phi_z_deg` as the
+/// first guess) or, without them, as `[initial] source = "static"` says: `measured_theta_mm`
+/// (the same forward kinematics) or `pose_mm_deg`/`phi_z_deg`. A config whose source is the
+/// joint-state service needs `measured` (`motiongen run` reads it).
+pub fn build_controller_at(
+    cfg: &AppConfig,
+    measured: Option<&nalgebra::Vector6<f64>>,
+) -> Result<MotionController, String> {
+    let model = cfg.hexapod()?;
+    let mut c = MotionController::new(model, &cfg.motion)?;
+    match (measured, &cfg.joint_state) {
+        (Some(theta), _) => c.start_from_theta(model, theta)?,
+        (None, Some(src)) => return Err(needs_robot(cfg, src)),
+        (None, None) => {
+            if let Some(theta) = cfg.measured_theta_m {
+                c.start_from_theta(model, &theta)?;
+                tracing::info!("start pose from [initial] measured_theta_mm (forward kinematics)");
+            }
+        }
+    }
+    Ok(c)
+}
+
+/// [`build_controller_at`] of a `source = "static"` config.
+pub fn build_controller(cfg: &AppConfig) -> Result<MotionController, String> {
+    build_controller_at(cfg, None)
+}
+
+fn needs_robot(cfg: &AppConfig, src: &crate::app_config::JointStateSource) -> String {
+    format!(
+        "{}: [initial] source = \"joint_state\": the start is read from '{}' by `motiongen run`",
+        cfg.path.display(),
+        src.service
+    )
+}
+
+/// Build the motion layer of an arm config (cold path): at rest at the measured joints
+/// `measured` (rad, on the IK branch of `[initial] joints_deg`), or at `joints_deg` for
+/// `source = "static"`.
+pub fn build_arm_controller_at(
+    cfg: &AppConfig,
+    measured: Option<&nalgebra::Vector6<f64>>,
+) -> Result<ArmMotion, String> {
+    let DaemonModel::Arm { model, q0_rad } = &cfg.model else {
+        return Err(format!("{}: not an arm config", cfg.path.display()));
+    };
+    let mut c = ArmMotion::new_seeded(model, &cfg.motion, q0_rad)?;
+    match (measured, &cfg.joint_state) {
+        (Some(q), _) => c.start_from_q(q)?,
+        (None, Some(src)) => return Err(needs_robot(cfg, src)),
+        (None, None) => {}
+    }
+    Ok(c)
+}
+
+/// [`build_arm_controller_at`] of a `source = "static"` config.
+pub fn build_arm_controller(cfg: &AppConfig) -> Result<ArmMotion, String> {
+    build_arm_controller_at(cfg, None)
+}
+
+/// The daemon's start-up step for `cfg` (inside [`motiongen_daemon::run_prepared`], the status
+/// service up): from the joint-state service, read until the robot is at rest (status
+/// `waiting-for-robot` meanwhile) and build the controller there; refused by name. A static
+/// config builds at once.
+fn prepared<C>(
+    cfg: &AppConfig,
+    wait: &motiongen_daemon::StartupWait<'_>,
+    build: impl FnOnce(&AppConfig, Option<&nalgebra::Vector6<f64>>) -> Result<C, String>,
+) -> Result<C, String> {
+    let Some(src) = &cfg.joint_state else {
+        if let Some(name) = &cfg.unused_joint_state_service {
+            tracing::warn!(
+                service = %name,
+                "[initial] source = \"static\": the joint-state service is not read; the daemon starts at the configured pose (offline and simulated set-ups only)"
+            );
+        }
+        return build(cfg, None);
+    };
+    let refuse = |why: String| {
+        format!(
+            "start-up from joint-state service '{}' failed: {why}; refusing to start",
+            src.service
+        )
+    };
+    if cfg.measured_theta_m.is_some() {
+        tracing::warn!(
             service = %src.service,
-            sample = seq,
-            q_rad = ?q.as_slice(),
-            "start joints from the joint-state service"
+            "[initial] measured_theta_mm ignored: joint_state_service takes precedence"
         );
     }
+    let (theta, seq) =
+        crate::joint_state::read_at_rest(src, &actuator_range(cfg), wait).map_err(refuse)?;
+    let c = build(cfg, Some(&theta)).map_err(refuse)?;
+    tracing::info!(
+        service = %src.service,
+        sample = seq,
+        theta = ?theta.as_slice(),
+        "start pose from the joint-state service (measured, at rest)"
+    );
     Ok(c)
 }
 
@@ -292,17 +199,21 @@ pub fn run(config: &Path) -> CliResult {
         prefix = %cfg.daemon.service_prefix,
         "starting"
     );
+    let planner = Some(job_planner(&cfg)?);
+    let refused = |e: motiongen_daemon::PrepareError<String>| match e {
+        motiongen_daemon::PrepareError::Prepare(why) => why,
+        motiongen_daemon::PrepareError::Start(e) => format!("daemon: {e}"),
+    };
     let st = match cfg.model {
-        DaemonModel::Hexapod(_) => {
-            let ctl = build_controller(&cfg)?;
-            motiongen_daemon::run_with_planner(&cfg.daemon, ctl, Some(job_planner(&cfg)?))
-        }
-        DaemonModel::Arm { .. } => {
-            let ctl = build_arm_controller(&cfg)?;
-            motiongen_daemon::run_with_planner(&cfg.daemon, ctl, Some(job_planner(&cfg)?))
-        }
-    }
-    .map_err(|e| format!("daemon: {e}"))?;
+        DaemonModel::Hexapod(_) => motiongen_daemon::run_prepared(&cfg.daemon, planner, |w| {
+            prepared(&cfg, w, build_controller_at)
+        })
+        .map_err(refused)?,
+        DaemonModel::Arm { .. } => motiongen_daemon::run_prepared(&cfg.daemon, planner, |w| {
+            prepared(&cfg, w, build_arm_controller_at)
+        })
+        .map_err(refused)?,
+    };
     print_status(&st, false);
     Ok(())
 }
@@ -1430,6 +1341,8 @@ pub fn deadline_daemon_side(
         ),
         ("rt", "loop_cpus", format!("[{}]", opts.cpu)),
         ("logging", "level", "\"warn\"".to_string()),
+        // A benchmark beside a streaming client, no robot: the configured start, explicitly.
+        ("initial", "source", "\"static\"".to_string()),
     ] {
         text = set_key(&text, t, k, &v);
     }
@@ -1758,8 +1671,12 @@ pub fn bench_worst(reps: usize, robot: &str, json_out: bool) -> Result<(), Strin
         "ur5" => {
             let dir =
                 std::env::temp_dir().join(format!("motiongen-bench-ur5-{}", std::process::id()));
-            let cfg_path =
-                crate::cli_arm::write_arm_config(&dir, "motiongen/bench-ur5", false, &[])?;
+            let cfg_path = crate::cli_arm::write_arm_config(
+                &dir,
+                "motiongen/bench-ur5",
+                false,
+                &[("initial", "source", "\"static\"")],
+            )?;
             let cfg = app_config::load(&cfg_path);
             let _ = std::fs::remove_dir_all(&dir);
             let cfg = cfg?;

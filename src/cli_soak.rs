@@ -175,11 +175,15 @@ impl World {
     pub fn texts(self) -> (String, &'static str) {
         if self == World::Ur5 {
             let t = set_key(crate::cli_arm::UR5_CONFIG, "logging", "level", "\"warn\"");
+            // A simulated world: the configured start, explicitly.
+            let t = set_key(&t, "initial", "source", "\"static\"");
             return (t, crate::cli_arm::UR5_ROBOT);
         }
         let mut t = DEFAULT_CONFIG.to_string();
         let mut set = |tab: &str, k: &str, v: &str| t = set_key(&t, tab, k, v);
         set("logging", "level", "\"warn\"");
+        // A simulated world: the configured start, explicitly.
+        set("initial", "source", "\"static\"");
         match self {
             World::Milling => {}
             World::MillingAltGains => {
@@ -262,7 +266,10 @@ fn ur5_config() -> Result<AppConfig, String> {
         &dir,
         &format!("motiongen/fuzz-ur5-{pid}"),
         false,
-        &[("logging", "level", "\"warn\"")],
+        &[
+            ("logging", "level", "\"warn\""),
+            ("initial", "source", "\"static\""),
+        ],
     )
     .and_then(|p| app_config::load(&p));
     let _ = std::fs::remove_dir_all(&dir);
@@ -3062,6 +3069,7 @@ pub fn write_soak_config(dir: &Path, prefix: &str, world: World) -> Result<PathB
         ("rt", "publisher_priority", "0".into()),
         ("rt", "mlockall", "false".into()),
         ("telemetry", "status_rate_hz", "20.0".into()),
+        ("initial", "source", "\"static\"".into()),
     ];
     if world == World::Ur5 {
         let extra: Vec<(&str, &str, &str)> = common

@@ -15,4 +15,5 @@ pub mod cli_ik;
 pub mod cli_offline;
 pub mod cli_soak;
 pub mod job_planner;
+pub mod joint_state;
 pub mod plot;

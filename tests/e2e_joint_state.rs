@@ -49,7 +49,8 @@ fn unique_prefix(tag: &str) -> String {
 }
 
 /// A temp dir with `motiongen.toml` (copied from config/motiongen.toml: unique prefix, no RT
-/// requests, `[initial]` joint-state lines added) and the robot file next to it.
+/// requests, the `[initial]` joint-state lines replaced by `initial_extra`) and the robot file
+/// next to it.
 struct TestDir(PathBuf);
 
 impl TestDir {
@@ -81,6 +82,9 @@ impl TestDir {
                 continue;
             }
             let key = t.split_once('=').map(|(k, _)| k.trim()).unwrap_or("");
+            if table == "initial" && key.starts_with("joint_state_") {
+                continue;
+            }
             let replaced = match (table.as_str(), key) {
                 ("service", "prefix") => Some(format!("prefix = \"{prefix}\"")),
                 ("rt", "loop_priority") => Some("loop_priority = 0".into()),

@@ -255,6 +255,35 @@ fn cases(d: &Dir) -> Vec<Case> {
         "initial.joints_deg",
         true,
     );
+    // Issue 25: the service starts from the robot; without a joint-state service a config
+    // must say that it is an offline / simulated set-up (`source = "static"`).
+    for (name, base) in [
+        ("service-without-joint-state", CONFIG),
+        ("arm-service-without-joint-state", ARM_CONFIG),
+    ] {
+        let t = edit(
+            base,
+            "joint_state_service =",
+            "# joint_state_service removed",
+        );
+        put(
+            name,
+            t.clone(),
+            PathBuf::new(),
+            line_of(&t, "[initial]"),
+            "initial.joint_state_service",
+            true,
+        );
+    }
+    let t = edit(CONFIG, "source =", "source = \"simulated\"");
+    put(
+        "unknown-initial-source",
+        t.clone(),
+        PathBuf::new(),
+        line_of(&t, "source ="),
+        "initial.source",
+        true,
+    );
     let robot = edit(ROBOT, "platform_radius_m =", "platform_radius_m = -0.15");
     let rp = d.0.join("robots/bad_geometry.toml");
     std::fs::write(&rp, &robot).unwrap();

@@ -130,6 +130,9 @@ pub fn write_config(dir: &Path, prefix: &str, extra: &[(&str, &str, &str)]) -> P
         ("rt", "mlockall", "false".into()),
         ("rt", "loop_cpus", "[]".into()),
         ("logging", "level", "\"info\"".into()),
+        // The tests' daemons start at the configured pose unless a test runs them against
+        // `motiongen sim-drive` (`write_drive_config`).
+        ("initial", "source", "\"static\"".into()),
     ] {
         text = set_key(&text, t, k, &v);
     }

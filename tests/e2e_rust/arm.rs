@@ -517,7 +517,11 @@ impl ArmDaemon {
             dir.path(),
             &prefix,
             false,
-            &[extra, ("logging", "level", "\"info\"")],
+            &[
+                extra,
+                ("logging", "level", "\"info\""),
+                ("initial", "source", "\"static\""),
+            ],
         )
         .expect("arm config");
         let cfg = motiongen::app_config::load(&cfg_path).expect("arm config loads");

@@ -59,8 +59,11 @@ MODE_NAMES = {1: "track", 2: "target", 3: "hold", 4: "stop"}
 STATE_STARTING, STATE_IDLE, STATE_TRACKING, STATE_STALE, STATE_SHUTTING_DOWN, STATE_STOPPED = (
     1, 2, 3, 4, 5, 6)
 STATE_JOB = 7
+# Status only, before the loop starts: waiting for the robot's measured state at rest
+# (controller_status = the reason, 40..42).
+STATE_WAITING_FOR_ROBOT = 8
 STATE_NAMES = {1: "starting", 2: "idle", 3: "tracking", 4: "stale", 5: "shutting-down",
-               6: "stopped", 7: "job"}
+               6: "stopped", 7: "job", 8: "waiting-for-robot"}
 
 # Path jobs (ABI 5, docs/ABI.md "Path jobs").
 MAX_JOB_WAYPOINTS = 64

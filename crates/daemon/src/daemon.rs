@@ -4,6 +4,9 @@
 //! memory, cleans up iceoryx2 resources of dead nodes (a daemon killed with SIGKILL leaves
 //! them), creates the three services, spawns the publisher, telemetry and loop threads (each
 //! creates its own node and port) and returns once the loop has executed its first period.
+//! [`Daemon::start_prepared`] builds the controller in between — after the status service is up,
+//! before the loop exists — so that a daemon waiting for the robot's measured state says so in
+//! its status record (`waiting-for-robot`) and publishes no command meanwhile.
 //! [`Daemon::shutdown`] requests the controlled stop and joins everything, releasing all iceoryx2
 //! resources. [`run`] adds what the binary needs: signals, sd_notify READY/WATCHDOG/STOPPING.
 
@@ -130,6 +133,29 @@ impl<C: CycleController + Send + 'static> Daemon<C> {
         controller: C,
         planner: Option<Box<dyn JobPlanner>>,
     ) -> Result<Self, StartError> {
+        Self::start_prepared(cfg, planner, None, |_| {
+            Ok::<_, core::convert::Infallible>(controller)
+        })
+        .map_err(|e| match e {
+            PrepareError::Start(e) => e,
+            PrepareError::Prepare(never) => match never {},
+        })
+    }
+
+    /// Start the daemon whose controller `prepare` builds while the status service is already
+    /// up: services, publisher, telemetry and job threads first, then `prepare` (it may wait —
+    /// for the robot's measured state — and say why through the [`StartupWait`]: the status
+    /// record then shows `waiting-for-robot` with the reason), then the loop. No command is
+    /// published before `prepare` returns. An `Err` from it stops the threads (final status
+    /// record, state `stopped`, the last reason kept) and is returned as
+    /// [`PrepareError::Prepare`]. `signals`, if given, lets `prepare` notice SIGTERM/SIGINT
+    /// ([`StartupWait::sleep`]).
+    pub fn start_prepared<E>(
+        cfg: &DaemonConfig,
+        planner: Option<Box<dyn JobPlanner>>,
+        signals: Option<&TerminationSignals>,
+        prepare: impl FnOnce(&StartupWait<'_>) -> Result<C, E>,
+    ) -> Result<Self, PrepareError<E>> {
         let names = ServiceNames::new(&cfg.service_prefix).map_err(StartError::Prefix)?;
         let shared = Arc::new(Shared::new(&cfg.loop_));
         let c = &shared.counters;
@@ -161,7 +187,7 @@ impl<C: CycleController + Send + 'static> Daemon<C> {
         let jobs: Factory<JobRequest> = open_or_create(&node, &names, ServiceKind::Job)?;
         let replies: Factory<JobReply> = open_or_create(&node, &names, ServiceKind::JobReply)?;
         if cmd.dynamic_config().number_of_publishers() > 0 {
-            return Err(StartError::AnotherDaemon);
+            return Err(StartError::AnotherDaemon.into());
         }
 
         let mut daemon = Self {
@@ -211,6 +237,19 @@ impl<C: CycleController + Send + 'static> Daemon<C> {
         );
         wait_ready(&rx)?;
 
+        // The controller (e.g. from the robot's measured state), with the status service up.
+        let wait = StartupWait {
+            shared: &shared,
+            signals,
+        };
+        let controller = match prepare(&wait) {
+            Ok(c) => c,
+            // Dropping the daemon stops the threads and publishes the final status.
+            Err(e) => return Err(PrepareError::Prepare(e)),
+        };
+        c.state
+            .store(motiongen_ipc::DaemonState::Starting as u32, Relaxed);
+
         // Loop thread.
         let (tx, rx) = mpsc::sync_channel(1);
         let (s, n, lc, rtc) = (shared.clone(), names, cfg.loop_.clone(), cfg.rt.clone());
@@ -225,11 +264,66 @@ impl<C: CycleController + Send + 'static> Daemon<C> {
         let t0 = Instant::now();
         while daemon.shared.counters.steps.load(Relaxed) == 0 {
             if t0.elapsed() > START_TIMEOUT || daemon.shared.counters.loop_done.load(Acquire) {
-                return Err(StartError::LoopNotRunning);
+                return Err(StartError::LoopNotRunning.into());
             }
             std::thread::sleep(Duration::from_millis(1));
         }
         Ok(daemon)
+    }
+}
+
+/// Why [`Daemon::start_prepared`] failed: the daemon's own start-up, or the caller's `prepare`.
+#[derive(Debug)]
+pub enum PrepareError<E> {
+    /// Services, threads or the loop's first period failed.
+    Start(StartError),
+    /// `prepare` refused (e.g. no valid measured state in time); the daemon published its final
+    /// status and released everything.
+    Prepare(E),
+}
+
+impl<E> From<StartError> for PrepareError<E> {
+    fn from(e: StartError) -> Self {
+        Self::Start(e)
+    }
+}
+
+impl<E: core::fmt::Display> core::fmt::Display for PrepareError<E> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Start(e) => write!(f, "{e}"),
+            Self::Prepare(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+/// What the start-up's `prepare` step sees of the starting daemon: it reports why it waits (the
+/// status record shows state `waiting-for-robot` and the reason as `controller_status`) and
+/// sleeps in a way that notices SIGTERM/SIGINT. Cold path (before the loop exists).
+pub struct StartupWait<'a> {
+    shared: &'a Shared,
+    signals: Option<&'a TerminationSignals>,
+}
+
+impl StartupWait<'_> {
+    /// The daemon waits for the robot because of `reason` (a `codes::WAITING_*` code): the
+    /// next status record says so.
+    pub fn waiting(&self, reason: u32) {
+        let c = &self.shared.counters;
+        c.controller_status.store(reason, Relaxed);
+        c.state
+            .store(motiongen_ipc::DaemonState::WaitingForRobot as u32, Release);
+    }
+
+    /// Sleep for `d`; `Err(signal)` as soon as SIGTERM or SIGINT arrives (then stop waiting).
+    pub fn sleep(&self, d: Duration) -> Result<(), i32> {
+        match self.signals {
+            Some(s) => s.wait(d).map_or(Ok(()), Err),
+            None => {
+                std::thread::sleep(d);
+                Ok(())
+            }
+        }
     }
 }
 
@@ -505,9 +599,29 @@ pub fn run_with_planner<C: CycleController + Send + 'static>(
     controller: C,
     planner: Option<Box<dyn JobPlanner>>,
 ) -> Result<DaemonStatus, StartError> {
+    run_prepared(cfg, planner, |_| {
+        Ok::<_, core::convert::Infallible>(controller)
+    })
+    .map_err(|e| match e {
+        PrepareError::Start(e) => e,
+        PrepareError::Prepare(never) => match never {},
+    })
+}
+
+/// As [`run_with_planner`], the controller built by `prepare` with the status service up
+/// ([`Daemon::start_prepared`]; SIGTERM/SIGINT while it waits are seen by
+/// [`StartupWait::sleep`]). systemd hears `STATUS=waiting for the robot` meanwhile and
+/// `READY=1` only once the loop runs.
+pub fn run_prepared<C: CycleController + Send + 'static, E>(
+    cfg: &DaemonConfig,
+    planner: Option<Box<dyn JobPlanner>>,
+    prepare: impl FnOnce(&StartupWait<'_>) -> Result<C, E>,
+) -> Result<DaemonStatus, PrepareError<E>> {
     let signals = TerminationSignals::block().map_err(|_| StartError::Thread)?;
     let notifier = Notifier::from_env();
-    let daemon = Daemon::start_with_planner(cfg, controller, planner)?;
+    notifier.notify("STATUS=waiting for the robot's measured state");
+    let daemon = Daemon::start_prepared(cfg, planner, Some(&signals), prepare)?;
+    notifier.notify("STATUS=running");
     tracing::info!(prefix = daemon.names().prefix(), "daemon ready");
     notifier.notify("READY=1");
 
@@ -551,7 +665,7 @@ pub fn run_with_planner<C: CycleController + Send + 'static>(
     );
     if loop_died {
         // Exit non-zero so that systemd's Restart=on-failure restarts the service.
-        return Err(StartError::LoopEnded);
+        return Err(StartError::LoopEnded.into());
     }
     Ok(status)
 }

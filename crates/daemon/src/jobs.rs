@@ -178,8 +178,13 @@ impl<'a> JobDesk<'a> {
         }
         // A submit that arrives before the loop's first command (a client that connected as the
         // daemon started) waits for it: the pose to plan from is not known before.
-        let t0 = Instant::now();
+        // A daemon still waiting for the robot's measured state (no loop yet) counts the
+        // timeout from the loop's start.
+        let mut t0 = Instant::now();
         while !c.cmd_valid.load(Acquire) {
+            if c.state.load(Relaxed) == motiongen_ipc::DaemonState::WaitingForRobot as u32 {
+                t0 = Instant::now();
+            }
             if self.shutting_down() || t0.elapsed() > ANSWER_TIMEOUT {
                 return JobReply::to(req, JOB_SHUTTING_DOWN);
             }

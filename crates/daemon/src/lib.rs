@@ -35,6 +35,6 @@ pub use config::DaemonConfig;
 pub use controller::{
     CycleController, CycleInfo, JobAction, JobAnswer, JobProgress, PlanBox, StatusCode, StopStatus,
 };
-pub use daemon::{run, run_with_planner, Daemon, Shared};
+pub use daemon::{run, run_prepared, run_with_planner, Daemon, PrepareError, Shared, StartupWait};
 pub use error::StartError;
 pub use jobs::{JobContext, JobPlanner, Planned};

@@ -48,6 +48,7 @@ extern "C" {
 #define MOTIONGEN_STATE_SHUTTING_DOWN 5u
 #define MOTIONGEN_STATE_STOPPED 6u
 #define MOTIONGEN_STATE_JOB 7u
+#define MOTIONGEN_STATE_WAITING_FOR_ROBOT 8u
 
 #define MOTIONGEN_JOB_REQUEST_SUBMIT 1u
 #define MOTIONGEN_JOB_REQUEST_START 2u
@@ -105,6 +106,9 @@ extern "C" {
 #define MOTIONGEN_STATUS_SLOWED 31u /**< a target approach runs below the configured task velocity (the joints could not follow it) */
 #define MOTIONGEN_STATUS_BLENDING 32u /**< on_jump = blend: a jumped track sample is approached with the jerk-limited generator */
 #define MOTIONGEN_STATUS_TRACK_PARTIAL 33u /**< a track sample not reachable within the joint limits this sample: the command moved part of the way */
+#define MOTIONGEN_STATUS_WAITING_NO_JOINT_STATE 40u /**< state waiting-for-robot (status only, no command yet): no joint-state sample received */
+#define MOTIONGEN_STATUS_WAITING_INVALID_JOINT_STATE 41u /**< state waiting-for-robot: the joint-state samples are not valid (abi_version, n_actuated, not finite, outside the position limits) */
+#define MOTIONGEN_STATUS_WAITING_ROBOT_MOVING 42u /**< state waiting-for-robot: the measured actuators still move (not at rest, see "Drive side") */
 
 /* Job result codes (JobReply.result, DaemonStatus.job_result). */
 #define MOTIONGEN_JOB_OK 0u /**< accepted / done */
@@ -159,7 +163,7 @@ typedef struct motiongen_JointCommand {
     uint64_t cycle; /**< period index the command was computed in [count] */
     uint64_t setpoint_sequence; /**< sequence of the newest accepted setpoint, 0 = none [count] */
     uint64_t timestamp_ns; /**< release time of the period, CLOCK_MONOTONIC [ns] */
-    uint32_t daemon_state; /**< DaemonState: 1 starting, 2 idle, 3 tracking, 4 stale, 5 shutting-down, 6 stopped, 7 job (ABI 5) [enum] */
+    uint32_t daemon_state; /**< DaemonState: 1 starting, 2 idle, 3 tracking, 4 stale, 5 shutting-down, 6 stopped, 7 job (ABI 5), 8 waiting-for-robot (status only) [enum] */
     uint32_t n_joints; /**< valid entries in q, qd, qdd [count] */
     uint32_t n_actuated; /**< valid entries in theta, thetad, thetadd [count] */
     uint32_t active_limits; /**< 1 position, 2 velocity, 4 acceleration, 8 limit potential, 16 task clipped [bits] */

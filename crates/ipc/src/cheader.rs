@@ -118,6 +118,7 @@ pub fn render() -> String {
                 ("SHUTTING_DOWN", DaemonState::ShuttingDown as u32),
                 ("STOPPED", DaemonState::Stopped as u32),
                 ("JOB", DaemonState::Job as u32),
+                ("WAITING_FOR_ROBOT", DaemonState::WaitingForRobot as u32),
             ],
         ),
         (

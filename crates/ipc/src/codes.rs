@@ -63,6 +63,16 @@ pub const BLENDING: u32 = 32;
 /// or a step inside the jump tolerance, a corner the joints cannot take at this speed): the
 /// command moved part of the way towards it this sample.
 pub const TRACK_PARTIAL: u32 = 33;
+/// Waiting for the robot (state `waiting-for-robot`, before the loop starts; in
+/// `DaemonStatus.controller_status` only, never in a command): no joint-state sample received
+/// yet.
+pub const WAITING_NO_JOINT_STATE: u32 = 40;
+/// Waiting for the robot: the joint-state samples received are not valid (wrong
+/// `abi_version` or `n_actuated`, not finite, outside the actuators' position limits).
+pub const WAITING_INVALID_JOINT_STATE: u32 = 41;
+/// Waiting for the robot: the measured actuators still move (not at rest by the rule of
+/// `crate::drive`, e.g. a drive finishing its quick stop).
+pub const WAITING_ROBOT_MOVING: u32 = 42;
 
 /// What a client does with a command carrying the code.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -77,6 +87,8 @@ pub enum Class {
     Stop,
     /// Never sent.
     Retired,
+    /// The daemon waits for the robot before its loop starts (status record only).
+    Waiting,
 }
 
 /// One row of the code table.
@@ -115,6 +127,9 @@ pub const CODES: &[Code] = &[
     Code { code: SLOWED, name: "SLOWED", class: Class::Degraded, meaning: "a target approach runs below the configured task velocity (the joints could not follow it)" },
     Code { code: BLENDING, name: "BLENDING", class: Class::Degraded, meaning: "on_jump = blend: a jumped track sample is approached with the jerk-limited generator" },
     Code { code: TRACK_PARTIAL, name: "TRACK_PARTIAL", class: Class::Degraded, meaning: "a track sample not reachable within the joint limits this sample: the command moved part of the way" },
+    Code { code: WAITING_NO_JOINT_STATE, name: "WAITING_NO_JOINT_STATE", class: Class::Waiting, meaning: "state waiting-for-robot (status only, no command yet): no joint-state sample received" },
+    Code { code: WAITING_INVALID_JOINT_STATE, name: "WAITING_INVALID_JOINT_STATE", class: Class::Waiting, meaning: "state waiting-for-robot: the joint-state samples are not valid (abi_version, n_actuated, not finite, outside the position limits)" },
+    Code { code: WAITING_ROBOT_MOVING, name: "WAITING_ROBOT_MOVING", class: Class::Waiting, meaning: "state waiting-for-robot: the measured actuators still move (not at rest, see \"Drive side\")" },
 ];
 
 /// The row of `code`, `None` for an unknown one.
@@ -135,6 +150,7 @@ pub fn markdown() -> String {
             Class::Refused => "refused",
             Class::Stop => "stop / hold",
             Class::Retired => "retired",
+            Class::Waiting => "waiting",
         };
         out.push_str(&format!(
             "| {} | `{}` | {class} | {} |\n",

@@ -89,7 +89,7 @@ pub const MESSAGES: [Message; 3] = [
         cycle: u64 => "uint64_t", "count", "period index the command was computed in";
         setpoint_sequence: u64 => "uint64_t", "count", "sequence of the newest accepted setpoint, 0 = none";
         timestamp_ns: u64 => "uint64_t", "ns", "release time of the period, CLOCK_MONOTONIC";
-        daemon_state: u32 => "uint32_t", "enum", "DaemonState: 1 starting, 2 idle, 3 tracking, 4 stale, 5 shutting-down, 6 stopped, 7 job (ABI 5)";
+        daemon_state: u32 => "uint32_t", "enum", "DaemonState: 1 starting, 2 idle, 3 tracking, 4 stale, 5 shutting-down, 6 stopped, 7 job (ABI 5), 8 waiting-for-robot (status only)";
         n_joints: u32 => "uint32_t", "count", "valid entries in q, qd, qdd";
         n_actuated: u32 => "uint32_t", "count", "valid entries in theta, thetad, thetadd";
         active_limits: u32 => "uint32_t", "bits", "1 position, 2 velocity, 4 acceleration, 8 limit potential, 16 task clipped";
@@ -260,7 +260,7 @@ pub fn markdown() -> String {
     .chain([(
         crate::ACTUATOR_STATE_SUFFIX,
         ACTUATOR_STATE.name,
-        "robot → daemon (start-up only; name from `[initial] joint_state_service`)",
+        "robot → daemon (start-up, read until at rest; name from `[initial] joint_state_service`)",
         qos::ACTUATOR_STATE,
     )]) {
         out.push_str(&format!(

@@ -4,13 +4,15 @@
 //! [`DaemonStatus`], [`RobotInfo`], and the start-up input [`ActuatorState`]) with their stable iceoryx2 type names and the ABI version, the numeric
 //! codes carried inside them, the service names derived from a per-robot prefix
 //! ([`ServiceNames`]), the quality-of-service settings both sides must agree on ([`qos`]) and a
-//! machine-readable description of every field ([`layout`]) from which `docs/ABI.md` is checked.
+//! machine-readable description of every field ([`layout`]) from which `docs/ABI.md` is checked,
+//! and the robot side's numbers ([`drive`]: the at-rest rule, the drive bridge's timeouts).
 //!
 //! What may not live here: math, clocks, threads, I/O or anything that allocates on a hot path.
 //! The daemon and the clients depend on this crate; it depends on nothing of theirs.
 
 pub mod cheader;
 pub mod codes;
+pub mod drive;
 pub mod layout;
 pub mod messages;
 pub mod names;

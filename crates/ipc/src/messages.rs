@@ -81,6 +81,10 @@ pub enum DaemonState {
     /// Running a path job (approach, path, pause): setpoints other than `stop` are refused
     /// (ABI 5).
     Job = 7,
+    /// Before the loop starts: the daemon reads the robot's joint-state service and waits for a
+    /// valid measured state at rest (`DaemonStatus.controller_status` holds the reason:
+    /// `codes::WAITING_*`). No command is published in this state (ABI 6, no layout change).
+    WaitingForRobot = 8,
 }
 
 impl DaemonState {
@@ -94,6 +98,7 @@ impl DaemonState {
             5 => Some(Self::ShuttingDown),
             6 => Some(Self::Stopped),
             7 => Some(Self::Job),
+            8 => Some(Self::WaitingForRobot),
             _ => None,
         }
     }
@@ -108,6 +113,7 @@ impl DaemonState {
             Self::ShuttingDown => "shutting-down",
             Self::Stopped => "stopped",
             Self::Job => "job",
+            Self::WaitingForRobot => "waiting-for-robot",
         }
     }
 }

@@ -70,6 +70,39 @@ fn abi_doc_contains_the_generated_tables() {
     }
 }
 
+/// The generated block `name` of docs/ABI.md (between `<!-- BEGIN GENERATED {name} ... -->` and
+/// `<!-- END GENERATED {name} -->`) equals `generated`; `MOTIONGEN_BLESS=1` rewrites it.
+fn check_block(name: &str, generated: &str) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/ABI.md");
+    let doc = std::fs::read_to_string(path).expect("docs/ABI.md exists");
+    let begin = format!("<!-- BEGIN GENERATED {name} (crates/ipc/tests/abi.rs) -->\n");
+    let end = format!("<!-- END GENERATED {name} -->");
+    let (Some(b), Some(e)) = (doc.find(&begin), doc.find(&end)) else {
+        panic!("docs/ABI.md lacks the markers {begin:?} / {end:?}");
+    };
+    if &doc[b + begin.len()..e] != generated {
+        if std::env::var_os("MOTIONGEN_BLESS").is_some() {
+            let new = format!("{}{}{}{}", &doc[..b], begin, generated, &doc[e..]);
+            std::fs::write(path, new).expect("write docs/ABI.md");
+            return;
+        }
+        println!("{generated}");
+        panic!("docs/ABI.md block {name} is out of date; rerun with MOTIONGEN_BLESS=1");
+    }
+}
+
+/// The joint-state writer's numbers (its `abi_version` among them) and the at-rest rule.
+#[test]
+fn abi_doc_contains_the_generated_joint_state_numbers() {
+    check_block("JOINT STATE", &motiongen_ipc::drive::joint_state_markdown());
+}
+
+/// The drive side's timeouts and instance rules.
+#[test]
+fn abi_doc_contains_the_generated_drive_side_numbers() {
+    check_block("DRIVE SIDE", &motiongen_ipc::drive::markdown());
+}
+
 const HEADER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/include/motiongen_abi.h");
 
 #[test]
