@@ -211,7 +211,8 @@ pub struct AppConfig {
     pub joint_state: Option<JointStateSource>,
     /// `[initial] source`.
     pub initial_source: InitialSource,
-    /// A `joint_state_service` that `source = "static"` leaves unread (for a warning at run).
+    /// A `joint_state_service` that `source = "static"` leaves unread (for a warning at run;
+    /// `{prefix}` replaced).
     pub unused_joint_state_service: Option<String>,
     /// The daemon's own settings.
     pub daemon: DaemonConfig,
@@ -638,7 +639,11 @@ pub fn parse(
         }
     };
     let unused_joint_state_service = match initial_source {
-        InitialSource::Static => raw.initial.joint_state_service.clone(),
+        InitialSource::Static => raw
+            .initial
+            .joint_state_service
+            .as_ref()
+            .map(|n| n.replace("{prefix}", &daemon.service_prefix)),
         InitialSource::JointState => None,
     };
     let js_name = match initial_source {

@@ -552,8 +552,9 @@ pub enum CheckedRobot<'a> {
 
 /// The client's statement of the output invariant (DESIGN.md §6) on every received command:
 /// finite, the robot's joint count, inside the q, q̇, q̈ limits, on the task manifold (|Ψ(q, y)|
-/// reported), and consistent with the previous command where the two are consecutive.
-struct Checker<'a> {
+/// reported), and consistent with the previous command where the two are consecutive. The
+/// one checker of the demos, `motiongen stream` and `motiongen sim-drive`.
+pub struct Checker<'a> {
     robot: CheckedRobot<'a>,
     n: usize,
     lim: motiongen_kinematics::hexapod::JointLimitArrays<36>,
@@ -564,7 +565,8 @@ struct Checker<'a> {
 }
 
 impl<'a> Checker<'a> {
-    fn new(robot: CheckedRobot<'a>, dt_s: f64) -> Self {
+    /// A checker for `robot`'s commands at the loop period `dt_s`.
+    pub fn new(robot: CheckedRobot<'a>, dt_s: f64) -> Self {
         use motiongen_kinematics::pointing::PointingModel;
         let (n, lim) = match robot {
             CheckedRobot::Hexapod(m) => (36, m.joint_limits()),
@@ -598,7 +600,8 @@ impl<'a> Checker<'a> {
         matches!(self.robot, CheckedRobot::Hexapod(_)) && i % 6 == 2
     }
 
-    fn check(&mut self, c: &JointCommand, r: &mut StreamReport) {
+    /// Check `c` (after the previous one) and count what it breaks in `r`.
+    pub fn check(&mut self, c: &JointCommand, r: &mut StreamReport) {
         r.commands_received += 1;
         if c.sequence <= self.last_seq {
             r.sequence_errors += 1;

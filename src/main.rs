@@ -3,7 +3,7 @@
 //! else is done by motiongen-kinematics / motiongen-control (and the daemon crate for `run`).
 
 use clap::{Parser, Subcommand};
-use motiongen::{cli_arm, cli_bench, cli_daemon, cli_offline, cli_soak};
+use motiongen::{cli_arm, cli_bench, cli_daemon, cli_drive, cli_offline, cli_soak};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -178,6 +178,36 @@ enum Cmd {
         /// Stream the 30 ms substitute path from this process instead of the path job.
         #[arg(long)]
         stream: bool,
+    },
+    /// The simulated drive beside a daemon (docs/ABI.md "Drive side"): follows the commands of
+    /// the config's prefix, publishes ActuatorState every period on its joint-state service,
+    /// checks every command, quick-stops by itself when commands stop or another daemon
+    /// instance sends. SIGTERM/SIGINT: exit with its report.
+    SimDrive {
+        /// Daemon config (robot, service prefix, joint-state service, period).
+        #[arg(long)]
+        config: PathBuf,
+        /// First-order lag per actuator, time constant in ms (0: ideal following, the default).
+        #[arg(long)]
+        tau_ms: Option<f64>,
+        /// Quick stop after this long without a command, ms (default: the contract's 20 periods).
+        #[arg(long)]
+        timeout_ms: Option<f64>,
+        /// Quick-stop deceleration as a fraction of each actuator's q-ddot limit (default 1).
+        #[arg(long)]
+        quick_stop_decel: Option<f64>,
+        /// Start leg lengths (hexapod), mm: l1,..,l6 (default: the config's static pose).
+        #[arg(long, allow_hyphen_values = true)]
+        theta_mm: Option<String>,
+        /// Start joints (arm), deg: q1,..,q6 (default: the config's joints_deg).
+        #[arg(long, allow_hyphen_values = true)]
+        q_deg: Option<String>,
+        /// Exit by itself after this many seconds.
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Print the final report as one JSON object.
+        #[arg(long)]
+        json: bool,
     },
     /// Benchmarks (see BENCHMARKS.md).
     Bench {
@@ -400,6 +430,25 @@ fn main() -> ExitCode {
             "ur5" => cli_arm::demo_arm(&out, rt),
             o => Err(format!("--robot: expected hexapod or ur5, got '{o}'")),
         },
+        Cmd::SimDrive {
+            config,
+            tau_ms,
+            timeout_ms,
+            quick_stop_decel,
+            theta_mm,
+            q_deg,
+            duration_s,
+            json,
+        } => cli_drive::sim_drive(&cli_drive::DriveArgs {
+            config: &config,
+            tau_ms,
+            timeout_ms,
+            quick_stop_fraction: quick_stop_decel,
+            theta_mm: theta_mm.as_deref(),
+            q_deg: q_deg.as_deref(),
+            duration_s,
+            json,
+        }),
         Cmd::Bench { what } => match what {
             BenchCmd::Step { json } => cli_bench::bench_step(json),
             BenchCmd::Worst { reps, robot, json } => cli_daemon::bench_worst(reps, &robot, json),
