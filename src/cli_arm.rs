@@ -238,6 +238,7 @@ pub fn demo_arm(out_dir: &Path, keep_rt: bool) -> CliResult {
         c.k_v,
         prefix
     );
+    let drive = crate::cli_daemon::DemoDrive::start(&cfg_path, keep_rt)?;
     let child = spawn_daemon(&cfg_path)?;
     let (r, exit) = stream_demo(
         child,
@@ -265,6 +266,7 @@ pub fn demo_arm(out_dir: &Path, keep_rt: bool) -> CliResult {
             )
         },
     )?;
+    drive.finish()?;
     let on = simulate_arm_stream(&model, &q0, &cfg.motion, &traj, true, 0)?;
     let off = simulate_arm_stream(&model, &q0, &cfg.motion, &traj, false, 0)?;
     let followed = |a: &ArmRun| match a.first_not_ok {

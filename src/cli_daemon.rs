@@ -986,6 +986,74 @@ pub fn spawn_daemon(cfg_path: &Path) -> Result<std::process::Child, String> {
         .map_err(|e| format!("starting the daemon: {e}"))
 }
 
+/// The demos' simulated drive: `motiongen sim-drive --config cfg_path --json` as a child
+/// process, started before the daemon so that the daemon starts from its measured state (the
+/// deployment shape: daemon beside a drive). Without `--rt` the demo's daemon runs without
+/// SCHED_FIFO on a shared machine, so its drive allows [`DEMO_DRIVE_TIMEOUT_MS`] without a
+/// command instead of the contract's `motiongen_ipc::drive::COMMAND_TIMEOUT_PERIODS`.
+pub struct DemoDrive {
+    child: Option<std::process::Child>,
+}
+
+/// The demo drive's command timeout without `--rt`, ms.
+pub const DEMO_DRIVE_TIMEOUT_MS: u32 = 100;
+
+impl DemoDrive {
+    /// Start the drive of the daemon config `cfg_path`.
+    pub fn start(cfg_path: &Path, keep_rt: bool) -> Result<Self, String> {
+        let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+        let mut cmd = std::process::Command::new(exe);
+        cmd.args(["sim-drive", "--json", "--config"]).arg(cfg_path);
+        if !keep_rt {
+            cmd.args(["--timeout-ms", &DEMO_DRIVE_TIMEOUT_MS.to_string()]);
+        }
+        let child = cmd
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("starting the simulated drive: {e}"))?;
+        Ok(Self { child: Some(child) })
+    }
+
+    /// Stop the drive (SIGTERM), print its report, and `Err` if it saw a violation or stopped
+    /// following the daemon (a quick stop other than the one after the daemon's exit).
+    pub fn finish(mut self) -> Result<(), String> {
+        let Some(child) = self.child.take() else {
+            return Ok(());
+        };
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(child.id() as i32, libc::SIGTERM);
+        }
+        let out = child.wait_with_output().map_err(|e| e.to_string())?;
+        let text = String::from_utf8_lossy(&out.stdout);
+        let rep: serde_json::Value = serde_json::from_str(text.trim())
+            .map_err(|e| format!("the simulated drive's report: {e}: {text}"))?;
+        let n = |k: &str| rep[k].as_u64().unwrap_or(u64::MAX);
+        println!(
+            "simulated drive: {} commands followed from {} daemon instance(s), {} violations, {} refused, {} quick stop(s), max gap between commands {:.1} ms",
+            n("followed"),
+            n("instances"),
+            n("violations"),
+            n("refused"),
+            n("quick_stops"),
+            rep["max_gap_ms"].as_f64().unwrap_or(f64::NAN)
+        );
+        if n("violations") + n("refused") > 0 || n("instances") != 1 {
+            return Err(format!("the simulated drive saw problems: {rep}"));
+        }
+        Ok(())
+    }
+}
+
+impl Drop for DemoDrive {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
 /// The path job of `path` as a client submits it: its waypoints, limits and φz timing hints,
 /// start φz free.
 fn job_spec(path: &motiongen_planning::PathSpec) -> motiongen_client::JobSpec {
@@ -1035,12 +1103,22 @@ fn demo_job(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         st.k_v,
         prefix
     );
+    let drive = DemoDrive::start(&cfg_path, keep_rt)?;
     let child = spawn_daemon(&cfg_path)?;
     let n_seg = path.waypoints.len() - 1;
     let result = (|| {
         let mut client = connect_as(&prefix, Duration::from_secs(10), false)?;
         let mut jobs = JobClient::connect(&prefix).map_err(|e| e.to_string())?;
         let spec = job_spec(&path);
+        // Submit once the daemon commands (it waits for the drive's state at rest first, and a
+        // request sent before its job thread subscribed would be lost: no history).
+        let t_up = Instant::now();
+        while client.latest_command().is_none() {
+            if t_up.elapsed() > Duration::from_secs(10) {
+                return Err("the daemon published no command within 10 s".into());
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
         println!(
             "daemon running (pid {}); submitting the job ...",
             child.id()
@@ -1141,8 +1219,10 @@ fn demo_job(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         libc::kill(child.id() as i32, libc::SIGTERM);
     }
     let output = child.wait_with_output().map_err(|e| e.to_string())?;
+    let drive_ok = drive.finish();
     let _ = std::fs::remove_dir_all(&dir);
     let (r, per_seg, reply, status) = result?;
+    drive_ok?;
     println!(
         "received {} commands: {} invalid, {} outside a limit, max constraint residual {:.1e}, sequence errors {}",
         r.commands_received, r.invalid_commands, r.limit_violations, r.max_residual, r.sequence_errors
@@ -1233,6 +1313,7 @@ fn demo_stream(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         st.phi_z0_deg,
         prefix
     );
+    let drive = DemoDrive::start(&cfg_path, keep_rt)?;
     let child = spawn_daemon(&cfg_path)?;
     let (r, exit) = stream_demo(
         child,
@@ -1247,6 +1328,7 @@ fn demo_stream(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         },
         &mut |t, c, s| live_line(t, c, s),
     )?;
+    drive.finish()?;
     std::fs::create_dir_all(out_dir).map_err(|e| e.to_string())?;
     let png: PathBuf = out_dir.join("demo.png");
     crate::plot::plot_time_series(

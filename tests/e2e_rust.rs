@@ -15,6 +15,8 @@
 //!   contract (docs/ABI.md + robot info only): target to status 24, a stream with a 100 ms
 //!   stall resumed at the current time and ended by its flag (no stale event), two clients
 //!   SIGKILLed and a third connecting at once, a restarted daemon refusing an old stream (7).
+//! - `drive::*`: the daemon beside `motiongen sim-drive` (issue 25): the drive's quick stop
+//!   after a SIGKILL mid-motion, a daemon waiting for a moving drive, a second instance refused.
 //! - `jobs::path_jobs_through_the_real_daemon_from_the_rust_client`: path jobs (ABI 5) —
 //!   refusals by name without motion, feed 50 %, pause/resume, restart and abort.
 //! - `arm::an_arm_streams_its_path_through_the_real_daemon`: a 6R arm (the UR5 of its URDF with
@@ -24,6 +26,8 @@
 #[path = "e2e_rust/arm.rs"]
 mod arm;
 mod common;
+#[path = "e2e_rust/drive.rs"]
+mod drive;
 #[path = "e2e_rust/jobs.rs"]
 mod jobs;
 #[path = "e2e_rust/stranger.rs"]

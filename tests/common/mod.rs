@@ -144,6 +144,120 @@ pub fn write_config(dir: &Path, prefix: &str, extra: &[(&str, &str, &str)]) -> P
     p
 }
 
+/// As [`write_config`], but the service configuration's start: `[initial] source =
+/// "joint_state"` on `{prefix}/actuator_state`, for a daemon beside `motiongen sim-drive`
+/// ([`DriveProc`]).
+pub fn write_drive_config(dir: &Path, prefix: &str, extra: &[(&str, &str, &str)]) -> PathBuf {
+    let mut all = vec![("initial", "source", "\"joint_state\"")];
+    all.extend_from_slice(extra);
+    write_config(dir, prefix, &all)
+}
+
+/// `motiongen sim-drive --config FILE --json ARGS` as a child process (stdout, stderr to files
+/// in `dir`); [`DriveProc::finish`] ends it with SIGTERM and returns its JSON report.
+pub struct DriveProc {
+    pub child: Child,
+    pub stdout: PathBuf,
+    pub stderr: PathBuf,
+}
+
+impl DriveProc {
+    pub fn start(dir: &Path, config: &Path, args: &[&str], tag: &str) -> Self {
+        let stdout = dir.join(format!("{tag}.stdout"));
+        let stderr = dir.join(format!("{tag}.stderr"));
+        let child = Command::new(BIN)
+            .args(["sim-drive", "--json", "--config"])
+            .arg(config)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(std::fs::File::create(&stdout).unwrap())
+            .stderr(std::fs::File::create(&stderr).unwrap())
+            .spawn()
+            .expect("spawn motiongen sim-drive");
+        Self {
+            child,
+            stdout,
+            stderr,
+        }
+    }
+
+    /// SIGTERM, wait (10 s at most), the report.
+    pub fn finish(mut self) -> serde_json::Value {
+        // SAFETY: plain kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(self.child.id() as i32, libc::SIGTERM);
+        }
+        let t0 = Instant::now();
+        let status = loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(10),
+                "sim-drive did not exit"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        let out = std::fs::read_to_string(&self.stdout).unwrap_or_default();
+        let err = std::fs::read_to_string(&self.stderr).unwrap_or_default();
+        assert!(status.success(), "sim-drive exit {status}: {out}\n{err}");
+        serde_json::from_str(out.trim())
+            .unwrap_or_else(|e| panic!("sim-drive report {e}: {out}\n{err}"))
+    }
+}
+
+impl Drop for DriveProc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// A thread that records every `ActuatorState` sample the drive publishes on `service`
+/// (sequence, receive time, θ) until [`JointStateLog::stop`].
+pub struct JointStateLog {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<Vec<(u64, u64, [f64; 6])>>>,
+}
+
+impl JointStateLog {
+    pub fn start(service: &str) -> Self {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (flag, name) = (stop.clone(), service.to_string());
+        let (tx, rx) = std::sync::mpsc::channel();
+        let thread = std::thread::spawn(move || {
+            let node = motiongen::joint_state::node("e2e-joint-state-log").unwrap();
+            let svc = motiongen::joint_state::open_service(&node, &name).unwrap();
+            let sub = svc
+                .subscriber_builder()
+                .buffer_size(motiongen_ipc::qos::ACTUATOR_STATE.subscriber_buffer_size)
+                .create()
+                .unwrap();
+            tx.send(()).unwrap();
+            let mut log = Vec::new();
+            while !flag.load(Ordering::Relaxed) {
+                while let Ok(Some(s)) = sub.receive() {
+                    log.push((s.payload().sequence, monotonic_ns(), s.payload().theta));
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            log
+        });
+        rx.recv_timeout(Duration::from_secs(10)).unwrap();
+        Self {
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    pub fn stop(mut self) -> Vec<(u64, u64, [f64; 6])> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.take().unwrap().join().unwrap()
+    }
+}
+
 /// The daemon config values the tests need.
 pub fn setpoint_timeout_s() -> f64 {
     let cfg = motiongen::app_config::load(&repo("config/motiongen.toml")).unwrap();
