@@ -1158,12 +1158,16 @@ fn demo_job(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         let mut chk = Checker::new(CheckedRobot::Hexapod(&model), path.dt_s);
         let mut last: Option<JointCommand> = None;
         let mut per_seg = vec![0.0f64; n_seg];
-        let mut state = JobState::Approaching;
+        // docs/ABI.md "Replies and the status record": the status read after the start reply
+        // shows the job started (or later), so the job is over when it is no longer active.
+        let mut status = client.latest_status();
+        let mut state = status.map_or(JobState::None, |s| {
+            JobState::from_u32(s.job_state).unwrap_or(JobState::None)
+        });
         let mut s_now = 0.0f64;
-        let mut status = None;
         let t0 = Instant::now();
         let mut last_progress = Instant::now();
-        while state.is_active() || state == JobState::Ready {
+        while state.is_active() {
             std::thread::sleep(Duration::from_millis(5));
             let _ = client.drain_commands(|c| {
                 chk.check(c, &mut r);

@@ -17,6 +17,9 @@
 //!   SIGKILLed and a third connecting at once, a restarted daemon refusing an old stream (7).
 //! - `jobs::path_jobs_through_the_real_daemon_from_the_rust_client`: path jobs (ABI 5) —
 //!   refusals by name without motion, feed 50 %, pause/resume, restart and abort.
+//! - `demo::the_readme_demo_runs_to_done_beside_a_two_core_load` and `demo::the_readme_arm_demo_…`:
+//!   the README's main command (`motiongen demo`, `demo --robot ur5`) as a process beside two
+//!   busy threads: exit 0, the job done / the stream followed, 0 invalid commands.
 //! - `arm::an_arm_streams_its_path_through_the_real_daemon`: a 6R arm (the UR5 of its URDF with
 //!   a spindle) streamed one lap of its path; every command checked by the stranger's rules and
 //!   the arm's FK, on the client's path, ending where the offline simulation ends.
@@ -24,6 +27,8 @@
 #[path = "e2e_rust/arm.rs"]
 mod arm;
 mod common;
+#[path = "e2e_rust/demo.rs"]
+mod demo;
 #[path = "e2e_rust/jobs.rs"]
 mod jobs;
 #[path = "e2e_rust/stranger.rs"]

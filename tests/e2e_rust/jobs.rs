@@ -93,6 +93,21 @@ impl Watch {
         })
     }
 
+    /// The status record read right after an accepted reply (docs/ABI.md "Replies and the
+    /// status record"): it must already show `job_id` in one of `allowed` (the state the
+    /// request leads to, or a later one). Before the rule existed the newest record still said
+    /// `planning` after a submit's reply (the README's `demo` failed on it on a slower VM).
+    fn after_reply(&mut self, job_id: u64, what: &str, allowed: &[JobState]) {
+        let s = self.client.latest_status().expect("a status record");
+        let state = JobState::from_u32(s.job_state).unwrap_or(JobState::None);
+        assert!(
+            s.job_id == job_id && allowed.contains(&state),
+            "{what}: the status record after the reply shows job {} {state:?} (sequence {})",
+            s.job_id,
+            s.sequence
+        );
+    }
+
     /// Pump until the status shows `want` (or panic after `limit`).
     fn until(&mut self, want: JobState, limit: Duration) {
         let t0 = Instant::now();
@@ -116,6 +131,22 @@ fn refused(jobs: &mut JobClient, req: JobRequest, code: u32, what: &str) {
     assert_eq!(r.result, code, "{what}: {r:?}");
 }
 
+use JobState::{Aborted, Approaching, Done, Failed, Paused, Pausing, Ready, Running};
+/// What the status may show after an accepted submit / start / pause / resume or abort.
+const AFTER_SUBMIT: &[JobState] = &[
+    Ready,
+    Approaching,
+    Running,
+    Pausing,
+    Paused,
+    Done,
+    Aborted,
+    Failed,
+];
+const AFTER_START: &[JobState] = &[Approaching, Running, Pausing, Paused, Done, Aborted, Failed];
+const AFTER_PAUSE: &[JobState] = &[Pausing, Paused, Done, Aborted, Failed];
+const AFTER_ABORT: &[JobState] = &[Aborted, Failed];
+
 fn accepted(r: &JobReply) {
     assert_eq!(r.result, 0, "refused: {r:?}");
     assert!(r.planned_duration_s > 0.0 && r.predicted_max_cond.is_finite());
@@ -129,7 +160,8 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
     let cfg = write_config(
         dir.path(),
         &prefix,
-        &[("telemetry", "status_rate_hz", "50.0")],
+        // Slow on purpose: a reply must not outrun the status record at any rate.
+        &[("telemetry", "status_rate_hz", "2.0")],
     );
     let mut d = DaemonProc::start(dir.path(), &cfg, &prefix, "daemon");
     let client = d.connect(Duration::from_secs(20));
@@ -222,6 +254,7 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
     // --- One segment at feed 50 %: the path of feed 100 %, twice the planned time.
     let r = jobs.submit(1, &good, PLAN_WAIT).expect("answer");
     accepted(&r);
+    w.after_reply(1, "submit 1", AFTER_SUBMIT);
     report(format!(
         "1 segment: planned {:.3} s, max cond {:.1}, planning {:.2} s",
         r.planned_duration_s, r.predicted_max_cond, r.planning_time_s
@@ -230,6 +263,7 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
     assert_eq!(jobs.feed(1, 0.5, ANSWER_WAIT).unwrap().result, 0);
     let second = jobs.submit(2, &good, PLAN_WAIT).unwrap();
     accepted(&second); // replaces the ready job 1
+    w.after_reply(2, "submit 2", AFTER_SUBMIT);
     assert_eq!(
         jobs.simple(JobRequestKind::Start, 1, ANSWER_WAIT)
             .unwrap()
@@ -244,6 +278,7 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
             .result,
         0
     );
+    w.after_reply(2, "start 2", AFTER_START);
     let busy = jobs.submit(3, &good, PLAN_WAIT).unwrap();
     assert_eq!(busy.result, codes::JOB_BUSY, "a job while another runs");
     w.until(JobState::Done, Duration::from_secs(120));
@@ -270,6 +305,7 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
     let (two, path2) = milling_job(2);
     let r = jobs.submit(4, &two, PLAN_WAIT).unwrap();
     accepted(&r);
+    w.after_reply(4, "submit 4", AFTER_SUBMIT);
     assert_eq!(r.n_segments, 2);
     let from = w.cmds.len();
     assert_eq!(
@@ -278,6 +314,7 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
             .result,
         0
     );
+    w.after_reply(4, "start 4", AFTER_START);
     w.until(JobState::Running, Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(2500));
     assert_eq!(
@@ -286,6 +323,7 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
             .result,
         0
     );
+    w.after_reply(4, "pause 4", AFTER_PAUSE);
     w.until(JobState::Paused, Duration::from_secs(10));
     std::thread::sleep(Duration::from_millis(300));
     w.pump();
@@ -303,6 +341,7 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
             .result,
         0
     );
+    w.after_reply(4, "resume 4", AFTER_START);
     assert_eq!(
         jobs.simple(JobRequestKind::Resume, 4, ANSWER_WAIT)
             .unwrap()
@@ -331,6 +370,7 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
     let (next, _) = milling_part(2, 1);
     let r = jobs.submit(5, &next, PLAN_WAIT).unwrap();
     accepted(&r);
+    w.after_reply(5, "submit 5", AFTER_SUBMIT);
     assert_eq!(r.n_segments, 1);
     assert_eq!(
         jobs.simple(JobRequestKind::Start, 5, ANSWER_WAIT)
@@ -346,6 +386,7 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
             .result,
         0
     );
+    w.after_reply(5, "abort 5", AFTER_ABORT);
     w.until(JobState::Aborted, Duration::from_secs(5));
     let t0 = Instant::now();
     loop {

@@ -615,7 +615,11 @@ class JobClient:
         self._next = 1
 
     def request(self, req: JobRequest, timeout_s: float = 5.0) -> JobReply:
-        """Send ``req`` (``request_id`` replaced by the next number) and wait for its answer."""
+        """Send ``req`` (``request_id`` replaced by the next number) and wait for its answer.
+
+        The daemon sends a reply only after a status record that shows its effect (docs/ABI.md
+        "Replies and the status record"): ``Client.latest_status()`` called after this returns
+        shows the job in the state the reply leads to, or a later one."""
         req.abi_version = req.abi_version or ABI_VERSION
         req.request_id = self._next
         self._next += 1

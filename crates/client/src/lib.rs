@@ -437,6 +437,10 @@ impl JobClient {
 
     /// Send `req` (its `request_id` replaced by this client's next number) and wait up to
     /// `timeout` for its answer. Answers to other requests are skipped.
+    ///
+    /// Ordering (docs/ABI.md "Replies and the status record"): the daemon sends a reply only
+    /// after a status record showing its effect, so [`Client::latest_status`] called after this
+    /// returns shows the job in the state the reply leads to, or a later one.
     pub fn request(
         &mut self,
         mut req: JobRequest,

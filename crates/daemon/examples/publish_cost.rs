@@ -65,6 +65,7 @@ fn main() {
         telemetry_stop: AtomicBool::new(false),
         jobs_in: ArrayQueue::new(1),
         jobs_out: ArrayQueue::new(1),
+        status_barrier: Default::default(),
     });
 
     // Publisher thread: the daemon's own code.

@@ -59,6 +59,8 @@ pub struct Shared {
     pub jobs_in: ArrayQueue<(u64, JobAction)>,
     /// Loop → job thread: the answers (token, answer).
     pub jobs_out: ArrayQueue<(u64, JobAnswer)>,
+    /// Job thread → telemetry: "publish a status record taken after my reply's cause".
+    pub status_barrier: crate::telemetry::StatusBarrier,
 }
 
 impl Shared {
@@ -72,6 +74,7 @@ impl Shared {
             telemetry_stop: AtomicBool::new(false),
             jobs_in: ArrayQueue::new(JOB_QUEUE),
             jobs_out: ArrayQueue::new(JOB_QUEUE),
+            status_barrier: Default::default(),
         }
     }
 }

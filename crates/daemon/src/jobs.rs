@@ -154,39 +154,68 @@ impl<'a> JobDesk<'a> {
         }
     }
 
-    /// Answer one request (blocking for as long as its plan takes).
+    /// Answer one request (blocking for as long as its plan takes). A request that reached the
+    /// planner or the loop is answered only after a status record taken after its effect was
+    /// published ([`crate::telemetry::StatusBarrier`]; docs/ABI.md "Replies and the status
+    /// record").
     pub fn handle(&mut self, req: &JobRequest) -> JobReply {
+        let (reply, settled) = self.answer(req);
+        if settled {
+            self.await_status();
+        }
+        reply
+    }
+
+    /// Wait until the telemetry thread has published a status record taken after now (bounded:
+    /// a telemetry thread that does not answer within [`ANSWER_TIMEOUT`] is a dead one, which
+    /// the supervisor sees by itself).
+    fn await_status(&self) {
+        let barrier = &self.shared.status_barrier;
+        let ticket = barrier.request();
+        let t0 = Instant::now();
+        while !barrier.served(ticket) {
+            if self.shared.telemetry_stop.load(Acquire) || t0.elapsed() > ANSWER_TIMEOUT {
+                tracing::warn!("no status record published before a job reply");
+                return;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+
+    /// The reply, and whether the request reached the planner or the loop (so the status
+    /// record may have changed because of it).
+    fn answer(&mut self, req: &JobRequest) -> (JobReply, bool) {
         let kind = match precheck(req) {
             Ok(k) => k,
-            Err(code) => return JobReply::to(req, code),
+            Err(code) => return (JobReply::to(req, code), false),
         };
         if self.shutting_down() {
-            return JobReply::to(req, JOB_SHUTTING_DOWN);
+            return (JobReply::to(req, JOB_SHUTTING_DOWN), false);
         }
         if let Some(action) = action_of(kind, req) {
             let answer = self.ask_loop(action);
-            return JobReply::to(req, answer.result);
+            return (JobReply::to(req, answer.result), true);
         }
         // Submit.
         let c = &self.shared.counters;
         let state = JobState::from_u32(c.job_state.load(Relaxed)).unwrap_or(JobState::None);
         if state.is_active() {
-            return JobReply::to(req, JOB_BUSY);
+            return (JobReply::to(req, JOB_BUSY), false);
         }
         if self.planner.is_none() {
-            return JobReply::to(req, JOB_NOT_SUPPORTED);
+            return (JobReply::to(req, JOB_NOT_SUPPORTED), false);
         }
         // A submit that arrives before the loop's first command (a client that connected as the
         // daemon started) waits for it: the pose to plan from is not known before.
         let t0 = Instant::now();
         while !c.cmd_valid.load(Acquire) {
             if self.shutting_down() || t0.elapsed() > ANSWER_TIMEOUT {
-                return JobReply::to(req, JOB_SHUTTING_DOWN);
+                return (JobReply::to(req, JOB_SHUTTING_DOWN), false);
             }
             std::thread::sleep(POLL);
         }
         let Some(planner) = self.planner.as_mut() else {
-            return JobReply::to(req, JOB_NOT_SUPPORTED);
+            return (JobReply::to(req, JOB_NOT_SUPPORTED), false);
         };
         c.job_planning_id.store(req.job_id, Relaxed);
         let now = JobContext {
@@ -196,7 +225,7 @@ impl<'a> JobDesk<'a> {
         };
         let planned = planner.plan(req, &now);
         c.job_planning_id.store(0, Relaxed);
-        match planned {
+        let reply = match planned {
             Err(code) => JobReply::to(req, code),
             Ok(p) => {
                 let answer = self.ask_loop(JobAction::Load {
@@ -215,7 +244,10 @@ impl<'a> JobDesk<'a> {
                     JobReply::to(req, answer.result)
                 }
             }
-        }
+        };
+        // The status said `planning` meanwhile: the reply comes after a record that no longer
+        // does.
+        (reply, true)
     }
 
     /// Drop answers nobody waits for (and the plans in them).

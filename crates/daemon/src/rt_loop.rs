@@ -9,8 +9,8 @@
 
 use crate::clock::Clock;
 use crate::config::LoopConfig;
-use crate::controller::{CycleController, CycleInfo, JobAction, JobAnswer};
-use crate::counters::{add, bump};
+use crate::controller::{CycleController, CycleInfo, JobAction, JobAnswer, JobProgress};
+use crate::counters::{add, bump, Counters};
 use crate::events::{ChangeLimiter, LogEvent, OverrunCause, RateLimiter, RejectReason};
 use crate::schedule::Schedule;
 use crate::Shared;
@@ -343,6 +343,16 @@ fn accept_or_stale(
 }
 
 /// The end of a stream's lock: no live stream, a new one (any publisher, any sequence) may start.
+/// The job fields of the status record (the status thread reads them).
+fn store_job(c: &Counters, job: &JobProgress) {
+    c.job_id.store(job.job_id, Relaxed);
+    c.job_state.store(job.state as u32, Relaxed);
+    c.job_result.store(job.result, Relaxed);
+    c.job_s.store(job.s.to_bits(), Relaxed);
+    c.job_remaining_s.store(job.remaining_s.to_bits(), Relaxed);
+    c.job_feed.store(job.feed.to_bits(), Relaxed);
+}
+
 fn release(st: &mut LoopState, state: DaemonState) {
     st.state = state;
     st.floor = 0;
@@ -517,6 +527,11 @@ impl Loop {
         // At most one job action, answered before the step.
         if let Some((token, action)) = shared.jobs_in.pop() {
             let answer = self.job_action(ctl, action, w.cycle, shared);
+            // The state the action left is in the counters before the answer is: the job
+            // thread answers only after a status record taken later was published
+            // (docs/ABI.md "Replies and the status record"); the queue's push is the release.
+            store_job(c, &ctl.job_progress());
+            c.state.store(self.st.state as u32, Relaxed);
             if let Err((_, a)) = shared.jobs_out.push((token, answer)) {
                 // The queue holds more answers than the job thread has asked for: impossible
                 // (one action in flight); never drop a plan on this thread.
@@ -572,12 +587,7 @@ impl Loop {
             release(&mut self.st, DaemonState::Idle);
             self.st.finishing = true;
         }
-        c.job_id.store(job.job_id, Relaxed);
-        c.job_state.store(job.state as u32, Relaxed);
-        c.job_result.store(job.result, Relaxed);
-        c.job_s.store(job.s.to_bits(), Relaxed);
-        c.job_remaining_s.store(job.remaining_s.to_bits(), Relaxed);
-        c.job_feed.store(job.feed.to_bits(), Relaxed);
+        store_job(c, &job);
         for i in 0..6 {
             c.cmd_x[i].store(self.st.cmd.x[i].to_bits(), Relaxed);
             c.cmd_theta[i].store(self.st.cmd.theta[i].to_bits(), Relaxed);
@@ -714,6 +724,7 @@ mod tests {
             telemetry_stop: AtomicBool::new(false),
             jobs_in: ArrayQueue::new(4),
             jobs_out: ArrayQueue::new(4),
+            status_barrier: Default::default(),
         }
     }
 
