@@ -248,7 +248,7 @@ pub fn demo_arm(out_dir: &Path, keep_rt: bool) -> CliResult {
         c.dt_s,
         &|client, pid| {
             let info = client
-                .robot_info(Duration::from_secs(2))
+                .robot_info(Duration::from_secs(10))
                 .map_err(|e| format!("robot info: {e}"))?;
             println!(
                 "daemon running (pid {pid}), robot info: kind {} (6R arm), {} joints, {} actuated; streaming at 1 kHz ...",
@@ -310,7 +310,7 @@ pub fn demo_arm(out_dir: &Path, keep_rt: bool) -> CliResult {
     )?;
     println!("plot: {}", png.display());
     let bad = r.invalid_commands + r.limit_violations + r.sequence_errors + r.step_violations;
-    if bad > 0 || r.max_residual > 1e-9 || !exit.success() {
+    if bad > 0 || r.max_residual > 1e-9 || !exit.success() || r.ended_cleanly != Some(true) {
         return Err("demo finished with errors (see above)".into());
     }
     Ok(())

@@ -625,6 +625,9 @@ pub struct StreamReport {
     pub final_phi_z_deg: f64,
     pub final_cond: f64,
     pub nonzero_status: u64,
+    /// The daemon's status after the stream: it ended by its end flag (`stream_ends` + 1) and
+    /// did not go stale meanwhile (`stale_events` unchanged). `None`: no status record told.
+    pub ended_cleanly: Option<bool>,
     pub t_s: Vec<f64>,
     pub phi_z_deg: Vec<f64>,
     pub cond: Vec<f64>,
@@ -851,7 +854,8 @@ pub fn stream_trajectory(
             return Err("the daemon did not reach the trajectory start within 60 s".into());
         }
     }
-    // 2. Track the trajectory.
+    // 2. Track the trajectory; the last sample carries the end-of-stream flag.
+    let before = client.latest_status();
     let n = (traj.duration_s() / dt_s).round() as u64 + 1;
     let t0 = monotonic_ns() + period_ns;
     let mut last_progress = Instant::now();
@@ -860,7 +864,7 @@ pub fn stream_trajectory(
         let t = k as f64 * dt_s;
         let (sp, _) = traj.sample(t);
         seq += 1;
-        let msg = TaskSetpoint::new(
+        let mut msg = TaskSetpoint::new(
             seq,
             monotonic_ns(),
             SetpointMode::Track,
@@ -868,6 +872,9 @@ pub fn stream_trajectory(
             sp.yd.into(),
             sp.ydd.into(),
         );
+        if k + 1 == n {
+            msg.flags = motiongen_ipc::messages::SetpointFlags::END_OF_STREAM;
+        }
         sleep_until_ns(t0 + k * period_ns);
         client
             .send_setpoint(&msg)
@@ -909,6 +916,20 @@ pub fn stream_trajectory(
         r.final_phi_z_deg = c.x[5] / DEG;
         r.final_cond = c.h;
     }
+    // 4. How the stream ended, from the status record (published at its own rate: wait up to
+    // 2 s for the record that counts the end, or the stale event).
+    let (ends0, stale0) = before.map_or((0, 0), |s| (s.stream_ends, s.stale_events));
+    let t_status = Instant::now();
+    while t_status.elapsed() < Duration::from_secs(2) {
+        if let Some(s) = client.latest_status() {
+            if s.stream_ends > ends0 || s.stale_events > stale0 {
+                r.ended_cleanly = Some(s.stream_ends > ends0 && s.stale_events == stale0);
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+        drain(client, &mut chk, &mut r, &mut last);
+    }
     Ok(r)
 }
 
@@ -918,7 +939,7 @@ fn report_json(r: &StreamReport) -> serde_json::Value {
         "invalid_commands": r.invalid_commands, "limit_violations": r.limit_violations,
         "step_violations": r.step_violations,
         "max_residual": r.max_residual, "sequence_errors": r.sequence_errors,
-        "answer_order_errors": r.answer_order_errors, "max_cond": r.max_cond_tracking,
+        "answer_order_errors": r.answer_order_errors, "ended_cleanly": r.ended_cleanly, "max_cond": r.max_cond_tracking,
         "final_phi_z_deg": r.final_phi_z_deg, "final_cond": r.final_cond, "nonzero_status": r.nonzero_status,
     })
 }
@@ -935,6 +956,14 @@ pub fn print_report(r: &StreamReport) {
         r.sequence_errors,
         r.answer_order_errors,
         r.nonzero_status
+    );
+    println!(
+        "stream end: {}",
+        match r.ended_cleanly {
+            Some(true) => "ended by its end-of-stream flag (no stale event)",
+            Some(false) => "went stale (the client fell behind by more than the stale timeout)",
+            None => "not seen in the status record within 2 s",
+        }
     );
     println!(
         "max cond while tracking {:.1}; final phi_z {:.2} deg, cond {:.2}",
@@ -985,6 +1014,9 @@ pub fn stream(
     }
     if r.invalid_commands + r.limit_violations + r.sequence_errors + r.step_violations > 0 {
         return Err("the daemon sent commands that failed the client's checks".into());
+    }
+    if r.ended_cleanly != Some(true) {
+        return Err("the stream did not end by its end-of-stream flag (see above)".into());
     }
     Ok(())
 }
@@ -1355,6 +1387,7 @@ fn demo_stream(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
     println!("plot: {}", png.display());
     if r.invalid_commands + r.limit_violations + r.sequence_errors + r.step_violations > 0
         || !exit.success()
+        || r.ended_cleanly != Some(true)
     {
         return Err("demo finished with errors (see above)".into());
     }

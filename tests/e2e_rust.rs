@@ -499,8 +499,9 @@ fn client_sigkill_mid_stream_then_a_new_client_resumes() {
     report(format!("kill client: final status: {}", status_line(&s)));
     assert_final_status_ok(&s, exit, &stdout);
     assert_eq!(
-        s.stale_events, 2,
-        "stale twice: the killed client, the end of the new one"
+        (s.stale_events, s.stream_ends),
+        (1, 1),
+        "stale once (the killed client); the new one ends by its end-of-stream flag"
     );
     report(format!(
         "kill client: test took {:.1} s",

@@ -54,11 +54,11 @@ impl Drop for Load {
 fn received_line(stdout: &str) -> (u64, u64, u64) {
     let line = stdout
         .lines()
-        .find(|l| l.starts_with("received ") && l.contains(" commands: "))
+        .find(|l| l.contains("received ") && l.contains(" commands: "))
         .unwrap_or_else(|| panic!("no 'received … commands' line in:\n{stdout}"));
     let num = |after: &str| -> u64 {
         let rest = if after.is_empty() {
-            line.strip_prefix("received ").unwrap()
+            &line[line.find("received ").unwrap() + "received ".len()..]
         } else {
             &line[line
                 .find(after)
@@ -103,6 +103,12 @@ fn run_demo(args: &[&str], what: &str) {
     ));
     assert!(n > 30_000, "{what}: only {n} commands");
     assert_eq!((invalid, outside), (0, 0), "{what}:\n{stdout}");
+    if what == "ur5" {
+        assert!(
+            stdout.contains("stream end: ended by its end-of-stream flag"),
+            "{what}: the stream did not end by its flag:\n{stdout}"
+        );
+    }
     assert!(
         stdout.contains("daemon exit: exit status: 0"),
         "{what}: the daemon's own exit:\n{stdout}"
