@@ -162,6 +162,16 @@ fn d_level() -> String {
     "info".into()
 }
 
+/// `[jobs]`: the path-job planner's bounds (docs/ABI.md "Path jobs").
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawJobs {
+    /// Longest planning time of one job, ms (default and maximum
+    /// `motiongen_ipc::MAX_JOB_PLANNING_MS`).
+    #[serde(default)]
+    max_planning_time_ms: Option<u64>,
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawApp {
@@ -171,6 +181,8 @@ struct RawApp {
     motion: RawMotion,
     #[serde(default)]
     logging: Option<RawLogging>,
+    #[serde(default)]
+    jobs: Option<RawJobs>,
     service: RawService,
     #[serde(rename = "loop")]
     loop_: Option<RawLoop>,
@@ -197,6 +209,8 @@ pub struct AppConfig {
     pub daemon: DaemonConfig,
     /// Log filter.
     pub log_level: String,
+    /// Longest planning time of one path job, ms (`[jobs] max_planning_time_ms`).
+    pub job_max_planning_ms: u32,
 }
 
 /// The robot the daemon drives, with what its motion layer starts from.
@@ -631,6 +645,18 @@ pub fn parse(
             })
         }
     };
+    let max_ms = motiongen_ipc::MAX_JOB_PLANNING_MS;
+    let job_max_planning_ms = match raw.jobs.as_ref().and_then(|j| j.max_planning_time_ms) {
+        None => max_ms,
+        Some(t) if (10..=u64::from(max_ms)).contains(&t) => t as u32,
+        Some(t) => {
+            return Err(err(
+                "jobs",
+                "max_planning_time_ms",
+                format!("must be in 10..={max_ms} (got {t})"),
+            ))
+        }
+    };
     let on_jump = match m.on_jump.as_str() {
         "reject" => motiongen_motion::JumpPolicy::Reject,
         "blend" => motiongen_motion::JumpPolicy::Blend,
@@ -679,6 +705,7 @@ pub fn parse(
         joint_state,
         daemon,
         log_level: raw.logging.map(|l| l.level).unwrap_or_else(d_level),
+        job_max_planning_ms,
     })
 }
 

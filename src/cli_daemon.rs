@@ -274,11 +274,14 @@ pub fn build_arm_controller(cfg: &AppConfig) -> Result<ArmMotion, String> {
 /// The path-job planner of a config's robot (hexapod or arm) and task limits.
 pub fn job_planner(cfg: &AppConfig) -> Result<Box<dyn motiongen_daemon::JobPlanner>, String> {
     let (v, dt) = (cfg.motion.task_v_max, cfg.motion.controller.dt_s);
+    let ms = cfg.job_max_planning_ms;
     Ok(match &cfg.model {
-        DaemonModel::Hexapod(m) => Box::new(crate::job_planner::HexapodJobPlanner::new(m, v, dt)),
-        DaemonModel::Arm { model, .. } => {
-            Box::new(crate::job_planner::ArmJobPlanner::new(model, v, dt))
-        }
+        DaemonModel::Hexapod(m) => Box::new(
+            crate::job_planner::HexapodJobPlanner::new(m, v, dt).with_max_planning_time_ms(ms),
+        ),
+        DaemonModel::Arm { model, .. } => Box::new(
+            crate::job_planner::ArmJobPlanner::new(model, v, dt).with_max_planning_time_ms(ms),
+        ),
     })
 }
 

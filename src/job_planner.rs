@@ -18,10 +18,19 @@
 //! (the planner's map and DP). It checks what the job thread's generic checks do not: finite
 //! numbers, limits that are positive and within the daemon's `[motion]` task limits, and — via
 //! the planner — that every waypoint is reachable and a plan inside every joint limit exists.
+//!
+//! **Bounds** (DESIGN.md §9, docs/ABI.md "Path jobs"): a path whose unstretched timing needs
+//! more than [`MAX_JOB_SAMPLES`] samples at the loop period is refused (`JOB_TOO_LONG`) from
+//! its S-curve timing alone (O(waypoints), before the planner allocates anything); the planner
+//! holds the same bound on the approach-extended and stretched timings of every round
+//! (`PlanOptions::max_samples`) and gives up after `[jobs] max_planning_time_ms`
+//! (`PlanOptions::max_planning_time_s`, checked inside its loops: `JOB_PLAN_TIMEOUT`).
 
 use motiongen_daemon::{JobContext, JobPlanner, Planned};
 use motiongen_ipc::codes;
-use motiongen_ipc::{JobFlags, JobReply, JobRequest, MAX_JOB_SEGMENTS};
+use motiongen_ipc::{
+    JobFlags, JobReply, JobRequest, MAX_JOB_PLANNING_MS, MAX_JOB_SAMPLES, MAX_JOB_SEGMENTS,
+};
 use motiongen_kinematics::hexapod::{HexapodModel, NQ};
 use motiongen_kinematics::serial::{SerialModel, N_JOINTS};
 use motiongen_motion::JobPlan;
@@ -62,13 +71,30 @@ pub type ArmJobPlanner = PathJobPlanner<SerialModel, N_JOINTS>;
 impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
     /// A planner for `model` whose paths may not exceed `task_v_max` (the `[motion]` limits),
     /// sampled at `dt_s` (the loop period).
+    /// Bounded by [`MAX_JOB_SAMPLES`] and [`MAX_JOB_PLANNING_MS`].
     pub fn new(model: &M, task_v_max: Vector5<f64>, dt_s: f64) -> Self {
         Self {
             model: *model,
             task_v_max,
             dt_s,
-            options: job_plan_options(),
+            options: PlanOptions {
+                max_samples: MAX_JOB_SAMPLES,
+                max_planning_time_s: f64::from(MAX_JOB_PLANNING_MS) * 1e-3,
+                ..job_plan_options()
+            },
         }
+    }
+
+    /// The same planner giving up after `ms` of planning (`[jobs] max_planning_time_ms`;
+    /// clamped to 1..=[`MAX_JOB_PLANNING_MS`]).
+    pub fn with_max_planning_time_ms(mut self, ms: u32) -> Self {
+        self.options.max_planning_time_s = f64::from(ms.clamp(1, MAX_JOB_PLANNING_MS)) * 1e-3;
+        self
+    }
+
+    /// The planner options in use.
+    pub fn options(&self) -> &PlanOptions {
+        &self.options
     }
 
     /// The path of a submit request (SI), or the reason it is refused.
@@ -114,6 +140,9 @@ impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
             t_jerk_s: req.t_jerk_s,
             dt_s: self.dt_s,
         };
+        if estimated_samples(&path)? > self.options.max_samples {
+            return Err(codes::JOB_TOO_LONG);
+        }
         Ok((path, fixed.then_some(req.start_phi_z)))
     }
 
@@ -142,16 +171,38 @@ impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
         })
     }
 
-    /// [`plan_from`] with the robot's start joints for `path`'s first waypoint.
+    /// [`plan_from`] with the robot's start joints for `path`'s first waypoint, with what is
+    /// left of the job's planning time since `t0` (the fallback plan shares one bound).
     fn plan_path(
         &self,
         path: &PathSpec,
         start: Option<f64>,
         now: &JobContext,
+        t0: std::time::Instant,
     ) -> Result<motiongen_planning::Plan, PlanError> {
+        let left = self.options.max_planning_time_s - t0.elapsed().as_secs_f64();
+        if left <= 0.0 {
+            return Err(PlanError::TimeLimit);
+        }
+        let opts = PlanOptions {
+            max_planning_time_s: left,
+            ..self.options
+        };
         let joints = self.start_joints(now, &path.waypoints[0]);
-        plan_from(&self.model, path, start, joints.as_ref(), &self.options)
+        plan_from(&self.model, path, start, joints.as_ref(), &opts)
     }
+}
+
+/// The samples a plan of `path` holds at least: its unstretched S-curve timing (the one the
+/// client's `v_max`, `t_acc`, `t_jerk` give; the planner only stretches it) at the sample
+/// time, without the approach. O(waypoints): no sample is computed or allocated. `Err` is
+/// `JOB_BAD_LIMITS` for limits the timing refuses.
+pub fn estimated_samples(path: &PathSpec) -> Result<usize, u32> {
+    let ones = vec![1.0; path.waypoints.len().saturating_sub(1)];
+    let timing = path.timing(&ones).map_err(job_code)?;
+    Ok(motiongen_planning::verify::sample_count(
+        &timing, path.dt_s,
+    ))
 }
 
 /// The job result code of a planner error.
@@ -165,7 +216,11 @@ pub fn job_code(e: PlanError) -> u32 {
         PlanError::UnreachableWaypoint | PlanError::StartInfeasible | PlanError::NoStartJoints => {
             codes::JOB_UNREACHABLE
         }
-        _ => codes::JOB_NO_PLAN,
+        PlanError::TooManySamples => codes::JOB_TOO_LONG,
+        PlanError::TimeLimit => codes::JOB_PLAN_TIMEOUT,
+        PlanError::NoFeasiblePath
+        | PlanError::InvalidOptions
+        | PlanError::NotMultipoint => codes::JOB_NO_PLAN,
     }
 }
 
@@ -195,6 +250,7 @@ pub fn with_approach(
 
 impl<M: PlanModel<N>, const N: usize> JobPlanner for PathJobPlanner<M, N> {
     fn plan(&mut self, req: &JobRequest, now: &JobContext) -> Result<Planned, u32> {
+        let t0 = std::time::Instant::now();
         let (path, fixed) = self.path_of(req)?;
         let finite_now = now.x.iter().all(|v| v.is_finite());
         if fixed.is_none() && !finite_now {
@@ -204,7 +260,7 @@ impl<M: PlanModel<N>, const N: usize> JobPlanner for PathJobPlanner<M, N> {
             with_approach(path.clone(), fixed, now);
         // A waypoint in the gimbal lock or outside the workspace: the planner's reachability
         // check refuses it (JOB_UNREACHABLE).
-        let first = self.plan_path(&planned, start, now);
+        let first = self.plan_path(&planned, start, now, t0);
         // (A plan from the robot's pose that leaves a joint limit is treated like none: seen
         // for milling segments 0–1 submitted with the robot at rest on waypoint 1 — 287
         // samples up to 1.8× a limit with the approach prepended.)
@@ -228,7 +284,7 @@ impl<M: PlanModel<N>, const N: usize> JobPlanner for PathJobPlanner<M, N> {
                     job_id = req.job_id,
                     "no plan from the current pose; planning from the first waypoint"
                 );
-                let p = self.plan_path(&path, None, now);
+                let p = self.plan_path(&path, None, now, t0);
                 (p, false, false)
             }
             other => (other, from_current_pose, approach_segment),

@@ -76,7 +76,7 @@ JOB_RESULTS = {0: "JOB_OK", 1: "JOB_BAD_ABI", 2: "JOB_UNKNOWN_KIND", 3: "JOB_BAD
                7: "JOB_UNREACHABLE", 8: "JOB_NO_PLAN", 9: "JOB_BUSY", 10: "JOB_UNKNOWN_JOB",
                11: "JOB_STREAM_ACTIVE", 12: "JOB_BAD_FEED", 13: "JOB_WRONG_STATE",
                14: "JOB_BAD_FLAGS", 15: "JOB_FOLLOW_FAILED", 16: "JOB_SHUTTING_DOWN",
-               17: "JOB_NOT_SUPPORTED"}
+               17: "JOB_NOT_SUPPORTED", 18: "JOB_TOO_LONG", 19: "JOB_PLAN_TIMEOUT"}
 JOB_CODE = {v: k for k, v in JOB_RESULTS.items()}
 
 _u32, _u64, _f64 = ctypes.c_uint32, ctypes.c_uint64, ctypes.c_double

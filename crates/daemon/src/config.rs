@@ -106,6 +106,15 @@ impl Default for DaemonConfig {
     }
 }
 
+/// Largest `[loop] setpoint_timeout_ms`: how long a silent track stream is still followed
+/// (extrapolated, then slowed) before the controlled stop.
+pub const MAX_SETPOINT_TIMEOUT_MS: u64 = 1_000;
+/// Largest `[loop] max_catch_up_cycles`.
+pub const MAX_CATCH_UP_CYCLES: u64 = 1_000;
+/// Longest controlled stop at shutdown, `max_stop_cycles` × period, ms: below the shipped
+/// unit's `TimeoutStopSec=30s`, after which systemd sends SIGKILL (docs/systemd.md).
+pub const MAX_STOP_TIME_MS: u64 = 25_000;
+
 /// Raw `[service]` section.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -259,7 +268,14 @@ pub fn validate(raw: RawDaemonConfig, path: &Path) -> Result<DaemonConfig, Confi
             }
             c.period_ns = us * 1000;
         }
+        let period_us = c.period_ns / 1000;
         let cap = l.max_catch_up_cycles.unwrap_or(10);
+        if cap > MAX_CATCH_UP_CYCLES {
+            return Err(bad(
+                "loop.max_catch_up_cycles",
+                format!("{cap} not in 0..={MAX_CATCH_UP_CYCLES}"),
+            ));
+        }
         c.overrun_policy = match l.overrun_policy.as_deref() {
             Some("skip") => OverrunPolicy::Skip,
             None | Some("catch-up") => OverrunPolicy::CatchUp { max_cycles: cap },
@@ -271,6 +287,13 @@ pub fn validate(raw: RawDaemonConfig, path: &Path) -> Result<DaemonConfig, Confi
             }
         };
         if let Some(us) = l.wakeup_budget_us {
+            // Compared before it is scaled: a huge value must not wrap into range.
+            if us >= period_us {
+                return Err(bad(
+                    "loop.wakeup_budget_us",
+                    format!("{us} must be shorter than the period ({period_us} us)"),
+                ));
+            }
             c.wakeup_budget_ns = us * 1000;
         }
         if c.wakeup_budget_ns >= c.period_ns {
@@ -280,6 +303,12 @@ pub fn validate(raw: RawDaemonConfig, path: &Path) -> Result<DaemonConfig, Confi
             ));
         }
         if let Some(ms) = l.setpoint_timeout_ms {
+            if ms > MAX_SETPOINT_TIMEOUT_MS {
+                return Err(bad(
+                    "loop.setpoint_timeout_ms",
+                    format!("{ms} not in 2 periods..={MAX_SETPOINT_TIMEOUT_MS} ms"),
+                ));
+            }
             c.setpoint_timeout_ns = ms * 1_000_000;
         }
         if c.setpoint_timeout_ns < 2 * c.period_ns {
@@ -289,8 +318,14 @@ pub fn validate(raw: RawDaemonConfig, path: &Path) -> Result<DaemonConfig, Confi
             ));
         }
         if let Some(n) = l.max_stop_cycles {
-            if n == 0 {
-                return Err(bad("loop.max_stop_cycles", "must be > 0".into()));
+            let max = MAX_STOP_TIME_MS * 1000 / period_us.max(1);
+            if !(1..=max).contains(&n) {
+                return Err(bad(
+                    "loop.max_stop_cycles",
+                    format!(
+                        "{n} not in 1..={max} (at most {MAX_STOP_TIME_MS} ms of controlled stop at this period)"
+                    ),
+                ));
             }
             c.max_stop_cycles = n;
         }
@@ -312,6 +347,17 @@ pub fn validate(raw: RawDaemonConfig, path: &Path) -> Result<DaemonConfig, Confi
             }
             c.log_queue_capacity = n;
         }
+    }
+    // The default stop bound must fit a period set without `max_stop_cycles`.
+    if cfg.loop_.max_stop_cycles * (cfg.loop_.period_ns / 1000) > MAX_STOP_TIME_MS * 1000 {
+        return Err(bad(
+            "loop.max_stop_cycles",
+            format!(
+                "{} cycles of {} us exceed {MAX_STOP_TIME_MS} ms of controlled stop: set it lower",
+                cfg.loop_.max_stop_cycles,
+                cfg.loop_.period_ns / 1000
+            ),
+        ));
     }
     if let Some(r) = raw.rt {
         let prio = |field: &'static str, p: Option<i32>| match p {

@@ -78,7 +78,9 @@ pub fn render() -> String {
          #define MOTIONGEN_N_POSE {N_POSE}\n\
          #define MOTIONGEN_NAME_BYTES {NAME_BYTES}\n\
          #define MOTIONGEN_MAX_JOB_WAYPOINTS {MAX_JOB_WAYPOINTS}\n\
-         #define MOTIONGEN_MAX_JOB_SEGMENTS {MAX_JOB_SEGMENTS}\n\n",
+         #define MOTIONGEN_MAX_JOB_SEGMENTS {MAX_JOB_SEGMENTS}\n\
+         #define MOTIONGEN_MAX_JOB_SAMPLES {MAX_JOB_SAMPLES}\n\
+         #define MOTIONGEN_MAX_JOB_PLANNING_MS {MAX_JOB_PLANNING_MS}\n\n",
         crate::ABI_ATTRIBUTE_KEY
     ));
     out.push_str("/* Service suffixes: \"{prefix}/<suffix>\". */\n");

@@ -202,6 +202,12 @@ pub const JOB_FOLLOW_FAILED: u32 = 15;
 pub const JOB_SHUTTING_DOWN: u32 = 16;
 /// This daemon serves no path jobs (no planner for its robot).
 pub const JOB_NOT_SUPPORTED: u32 = 17;
+/// The path needs more than [`crate::MAX_JOB_SAMPLES`] plan samples (its duration at the
+/// loop period; e.g. a tiny `v_max`): refused before it is planned or allocated.
+pub const JOB_TOO_LONG: u32 = 18;
+/// Planning took longer than the daemon's bound (`[jobs] max_planning_time_ms`, at most
+/// [`crate::MAX_JOB_PLANNING_MS`]): no plan.
+pub const JOB_PLAN_TIMEOUT: u32 = 19;
 
 /// One row of the job result table.
 #[derive(Clone, Copy, Debug)]
@@ -234,7 +240,19 @@ pub const JOB_CODES: &[JobCode] = &[
     JobCode { code: JOB_FOLLOW_FAILED, name: "JOB_FOLLOW_FAILED", meaning: "the motion layer could not follow the plan: controlled stop (job_result of a failed job)" },
     JobCode { code: JOB_SHUTTING_DOWN, name: "JOB_SHUTTING_DOWN", meaning: "the daemon is shutting down" },
     JobCode { code: JOB_NOT_SUPPORTED, name: "JOB_NOT_SUPPORTED", meaning: "this daemon serves no path jobs" },
+    JobCode { code: JOB_TOO_LONG, name: "JOB_TOO_LONG", meaning: "the path needs more than MAX_JOB_SAMPLES (200000) plan samples at the loop period: refused before planning" },
+    JobCode { code: JOB_PLAN_TIMEOUT, name: "JOB_PLAN_TIMEOUT", meaning: "planning took longer than the daemon's bound ([jobs] max_planning_time_ms, at most MAX_JOB_PLANNING_MS = 20000)" },
 ];
+
+/// The row of a job result code, `None` for an unknown one.
+pub fn job_describe(code: u32) -> Option<&'static JobCode> {
+    JOB_CODES.iter().find(|c| c.code == code)
+}
+
+/// The constant name of a job result code (`"unknown"` for an unknown one), for log lines.
+pub fn job_name(code: u32) -> &'static str {
+    job_describe(code).map_or("unknown", |c| c.name)
+}
 
 /// The job result table as Markdown (part of the generated section of `docs/ABI.md`).
 pub fn job_markdown() -> String {

@@ -646,6 +646,15 @@ const _: () = assert!(offset_of!(ActuatorState, theta) == 24);
 pub const MAX_JOB_WAYPOINTS: usize = 64;
 /// Most segments of a path job (= [`MAX_JOB_WAYPOINTS`] − 1, [`JobReply::max_cond_per_segment`]).
 pub const MAX_JOB_SEGMENTS: usize = MAX_JOB_WAYPOINTS - 1;
+/// Most samples (one per loop period) a path job's plan may hold: 200 s at the default 1 ms
+/// period, 36.8 MB of plan samples. A submit whose path needs more — at its own `v_max` and
+/// timing, before any stretch — is refused with `codes::JOB_TOO_LONG` before it is planned,
+/// and so is one whose plan grows beyond it while it is planned.
+pub const MAX_JOB_SAMPLES: usize = 200_000;
+/// Longest time the daemon plans one path job, ms (the default of `[jobs]
+/// max_planning_time_ms`, which may only lower it): beyond it the submit is refused with
+/// `codes::JOB_PLAN_TIMEOUT`. The milling path plans in ≈ 1.4 s on a 2-core VM.
+pub const MAX_JOB_PLANNING_MS: u32 = 20_000;
 
 /// What a [`JobRequest`] asks for. Travels as `u32` in [`JobRequest::kind`] and
 /// [`JobReply::kind`] (ABI 5).

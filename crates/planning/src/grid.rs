@@ -9,6 +9,7 @@
 //! Cold code: allocates its result and runs on scoped threads.
 
 use crate::model::{PlanModel, SeedMap};
+use crate::Deadline;
 use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose, JointLimitArrays, NQ};
 use motiongen_kinematics::rotation::{cardan_rate_matrix, cardan_xyz_to_matrix, skew};
 use nalgebra::{Matrix6, SVector, Vector3, Vector5, Vector6};
@@ -182,6 +183,7 @@ pub fn compute_grid<M: PlanModel<N>, const N: usize>(
     passive_margin_rad: f64,
     start: Option<(&SVector<f64, N>, f64)>,
     threads: usize,
+    deadline: Deadline,
 ) -> (CondGrid, SeedMap<N>) {
     let n_phi = phi_rad.len();
     let mut h = vec![f64::INFINITY; s.len() * n_phi];
@@ -212,6 +214,7 @@ pub fn compute_grid<M: PlanModel<N>, const N: usize>(
                 &mut h,
                 &mut seeds,
                 threads,
+                deadline,
             );
         }
     } else if n_phi > 0 {
@@ -225,7 +228,7 @@ pub fn compute_grid<M: PlanModel<N>, const N: usize>(
                 let (cells, blocks, zero) = (&cells, &blocks, &zero);
                 sc.spawn(move || {
                     let mut wc = WarmCond::new();
-                    loop {
+                    while !deadline.passed() {
                         let next = blocks.lock().map(|mut it| it.next());
                         let Ok(Some((hc, sc_s))) = next else { break };
                         for (i, &si) in sc_s.iter().enumerate() {
@@ -263,6 +266,7 @@ fn seeded_grid<M: PlanModel<N>, const N: usize>(
     h: &mut [f64],
     seeds: &mut SeedMap<N>,
     threads: usize,
+    deadline: Deadline,
 ) {
     let n_phi = seeds.n_phi;
     let n_s = seeds.s.len();
@@ -309,7 +313,7 @@ fn seeded_grid<M: PlanModel<N>, const N: usize>(
             sc.spawn(move || {
                 let mut wc = WarmCond::new();
                 let mut row: Vec<(f64, SVector<f64, N>)> = Vec::with_capacity(n_s);
-                loop {
+                while !deadline.passed() {
                     let b = next_block.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     if b * ROW_BLOCK >= n_phi {
                         break;
@@ -395,6 +399,7 @@ pub fn rate_bounds<M: PlanModel<N>, const N: usize>(
     margin: f64,
     stride: usize,
     threads: usize,
+    deadline: Deadline,
 ) -> Vec<(f32, f32)> {
     let n_phi = grid.n_phi();
     let n_s = grid.s.len();
@@ -411,7 +416,7 @@ pub fn rate_bounds<M: PlanModel<N>, const N: usize>(
             let (lim, coarse_rows, blocks) = (&lim, &coarse_rows, &blocks);
             sc.spawn(move || {
                 let mut cache: Vec<(f32, f32)> = vec![(1.0, -1.0); coarse_rows.len()];
-                loop {
+                while !deadline.passed() {
                     let next = blocks.lock().map(|mut it| it.next());
                     let Ok(Some((c, oc))) = next else { break };
                     let i0 = c * COLUMN_BLOCK;

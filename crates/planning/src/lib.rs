@@ -49,6 +49,15 @@
 //!    most `max_rounds` rounds; the
 //!    best round (fewest violations, then lowest max h) is returned with its honest counts.
 //!
+//! # Bounds (DESIGN.md §9 "Bounded requests")
+//! Two options bound every call: [`PlanOptions::max_samples`] (the plan's samples, and so its
+//! memory: 184 bytes each, up to four copies while planning) is checked on the unstretched
+//! timing before anything is computed and on every round's timing before its check allocates
+//! the samples ([`PlanError::TooManySamples`]); [`PlanOptions::max_planning_time_s`] is a
+//! [`Deadline`] that the map, the rate intervals and the sample checks look at before each
+//! block they take, and every round at its start ([`PlanError::TimeLimit`]). The defaults
+//! bound neither; the daemon's job planner sets both.
+//!
 //! # Measured on the Sec. 6.2 milling path (10 ms acceleration/jerk times)
 //! 0 samples outside a limit; max h 344 (free start and every Table 3 start), s ∈ [1, 2] 312,
 //! s ∈ [5, 6] 344 (the local settings: 315 and 546); 63.24 s instead of 63.146 s. The map's
@@ -115,6 +124,12 @@ pub enum PlanError {
     /// A robot whose IK needs a seed (an arm) was planned without the joints at the path's
     /// first pose, or those joints are not finite or do not solve that pose.
     NoStartJoints = 12,
+    /// The plan would hold more samples than `PlanOptions::max_samples` (its duration at the
+    /// sample time): refused before they are allocated.
+    TooManySamples = 13,
+    /// Planning took longer than `PlanOptions::max_planning_time_s` (checked inside the map,
+    /// the rate intervals, every round and the sample checks): no plan.
+    TimeLimit = 14,
 }
 
 impl PlanError {
@@ -139,6 +154,8 @@ impl PlanError {
             Self::InvalidOptions => "a planner option is out of range",
             Self::NotMultipoint => "the scenario task is not a multipoint path",
             Self::NoStartJoints => "the robot's joints at the path's first pose are not known",
+            Self::TooManySamples => "the plan would exceed the largest number of samples",
+            Self::TimeLimit => "planning took longer than its time limit",
         }
     }
 }
@@ -150,6 +167,44 @@ impl core::fmt::Display for PlanError {
 }
 
 impl std::error::Error for PlanError {}
+
+/// When planning must give up ([`PlanOptions::max_planning_time_s`] after its start), or
+/// never. `Copy`, shared by the planner's worker threads: each checks it before it takes the
+/// next block of map columns, rate-interval columns or check samples, so an exceeded limit
+/// ends planning within one block's time (a few ms).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Deadline(Option<std::time::Instant>);
+
+impl Deadline {
+    /// No deadline.
+    pub const NONE: Self = Self(None);
+
+    /// `limit_s` from now (+∞, or a limit beyond what `Instant` holds: none).
+    pub fn after_s(limit_s: f64) -> Self {
+        let now = std::time::Instant::now();
+        Self(
+            std::time::Duration::try_from_secs_f64(limit_s)
+                .ok()
+                .and_then(|d| now.checked_add(d)),
+        )
+    }
+
+    /// Whether it has passed.
+    #[inline]
+    pub fn passed(&self) -> bool {
+        self.0.is_some_and(|t| std::time::Instant::now() >= t)
+    }
+
+    /// `Err(TimeLimit)` once it has passed.
+    #[inline]
+    pub fn check(&self) -> Result<(), PlanError> {
+        if self.passed() {
+            Err(PlanError::TimeLimit)
+        } else {
+            Ok(())
+        }
+    }
+}
 
 /// A pointing-task path in the scenario's `multipoint` form, SI units.
 #[derive(Clone, Debug, PartialEq)]
@@ -294,6 +349,14 @@ pub struct PlanOptions {
     pub max_stretch: f64,
     /// Threads for the map and the check.
     pub threads: usize,
+    /// Most samples a plan may hold (its duration / dt + 2): a path whose timing needs more
+    /// — unstretched before anything is planned, or stretched in a later round — is refused
+    /// ([`PlanError::TooManySamples`]) before its samples are allocated. Each sample is
+    /// `size_of::<PlanSample>()` = 184 bytes; planning holds up to four copies of them.
+    pub max_samples: usize,
+    /// Longest planning time, s (+∞: no limit): checked inside the planner's loops
+    /// ([`Deadline`]); beyond it planning ends with [`PlanError::TimeLimit`].
+    pub max_planning_time_s: f64,
 }
 
 impl Default for PlanOptions {
@@ -302,7 +365,7 @@ impl Default for PlanOptions {
     /// margin 5°, σ = 0.3 s, 2000 fairing iterations, ≤ 5° from the DP path, tube slack 2 %,
     /// 98 % of the joint limits, ramp window 2·(t_acc + t_jerk), ±2 rows excluded around an
     /// incurable violation, ≤ 12 rounds, sparse checks at every 16th sample outside the ramps,
-    /// stretch ≤ 8, all available cores. (Measured on the
+    /// stretch ≤ 8, all available cores, no limit on samples or planning time. (Measured on the
     /// Sec. 6.2 path: see the crate README figures in the integration test output.)
     fn default() -> Self {
         Self {
@@ -325,6 +388,8 @@ impl Default for PlanOptions {
             threads: std::thread::available_parallelism()
                 .map(|n| n.get())
                 .unwrap_or(2),
+            max_samples: usize::MAX,
+            max_planning_time_s: f64::INFINITY,
         }
     }
 }
@@ -357,7 +422,9 @@ impl PlanOptions {
             && self.sparse_stride >= 1
             && self.max_stretch.is_finite()
             && self.max_stretch >= 1.0
-            && self.threads >= 1;
+            && self.threads >= 1
+            && self.max_samples >= 2
+            && self.max_planning_time_s > 0.0;
         if ok {
             Ok(())
         } else {
@@ -535,6 +602,7 @@ pub fn plan_from<M: PlanModel<N>, const N: usize>(
 ) -> Result<Plan, PlanError> {
     let t_start = std::time::Instant::now();
     opts.validate()?;
+    let deadline = Deadline::after_s(opts.max_planning_time_s);
     path.validate()?;
     if start_phi_z_rad.is_some_and(|p| !p.is_finite()) {
         return Err(PlanError::NonFiniteStart);
@@ -557,21 +625,41 @@ pub fn plan_from<M: PlanModel<N>, const N: usize>(
     let unscaled = path
         .timing(&vec![1.0; path.waypoints.len() - 1])?
         .duration_s();
+    // The bound on samples (and memory) before anything is allocated for them.
+    if verify::sample_count_of(unscaled, path.dt_s) > opts.max_samples {
+        return Err(PlanError::TooManySamples);
+    }
     let step = opts.phi_step_deg * DEG;
     let omega = opts.max_phi_rate_deg_s * DEG;
     let columns = opts
         .columns
         .min(1 + (unscaled * omega / (MIN_REACH_ROWS * step) + 1e-9).floor() as usize)
         .max(2);
-    let first = plan_on(model, path, start_phi_z_rad, joints, opts, columns);
-    if columns == opts.columns || first.as_ref().is_ok_and(|p| p.limit_violations == 0) {
+    let first = plan_on(model, path, start_phi_z_rad, joints, opts, columns, deadline);
+    // A bound exceeded is the answer: no second attempt on the dense grid.
+    if columns == opts.columns
+        || first.as_ref().is_ok_and(|p| p.limit_violations == 0)
+        || matches!(
+            first,
+            Err(PlanError::TimeLimit | PlanError::TooManySamples)
+        )
+    {
         return first.map(|mut p| {
             p.planning_time_s = t_start.elapsed().as_secs_f64();
             p
         });
     }
-    let dense = plan_on(model, path, start_phi_z_rad, joints, opts, opts.columns);
+    let dense = plan_on(
+        model,
+        path,
+        start_phi_z_rad,
+        joints,
+        opts,
+        opts.columns,
+        deadline,
+    );
     let best = match (first, dense) {
+        (_, Err(e @ (PlanError::TimeLimit | PlanError::TooManySamples))) => Err(e),
         (Ok(a), Ok(b)) => Ok(
             if (b.limit_violations, b.max_cond) < (a.limit_violations, a.max_cond) {
                 b
@@ -599,6 +687,7 @@ fn plan_on<M: PlanModel<N>, const N: usize>(
     joints: Option<&StartJoints<N>>,
     opts: &PlanOptions,
     columns: usize,
+    deadline: Deadline,
 ) -> Result<Plan, PlanError> {
     let t_start = std::time::Instant::now();
     if start_phi_z_rad.is_some_and(|p| !p.is_finite()) {
@@ -651,7 +740,10 @@ fn plan_on<M: PlanModel<N>, const N: usize>(
         opts.passive_margin_deg * DEG,
         joints.map(|j| (&j.q, j.phi_z_rad)),
         opts.threads,
+        deadline,
     );
+    // A map cut short by the deadline has unevaluated cells: never used.
+    deadline.check()?;
     let map_time_s = t_map.elapsed().as_secs_f64();
     let n_phi = rows.len();
     for (i, &si) in s_cols.iter().enumerate() {
@@ -693,10 +785,12 @@ fn plan_on<M: PlanModel<N>, const N: usize>(
             opts.rate_margin,
             opts.rate_stride,
             opts.threads,
+            deadline,
         )
     } else {
         Vec::new()
     };
+    deadline.check()?;
     let mut h_work = grid.h.clone();
     let mut prev_samples: Vec<PlanSample> = Vec::new();
     let mut prev_smooth: Option<smooth::Smoothed> = None;
@@ -705,11 +799,17 @@ fn plan_on<M: PlanModel<N>, const N: usize>(
     // The last round decided on a sparse check alone: timing, φz*, grid max h, stretch.
     let mut pending: Option<PendingRound> = None;
     // The round's sample check (module docs, step 5), taking over from `prev` what it can.
+    // Refused before the samples are allocated if the timing needs more than the options
+    // allow; a check cut short by the deadline is never used.
     let check = |timing: &MultipointSCurve<6>,
                  phi: &smooth::QuinticHermite,
                  prev: &[PlanSample],
-                 sparse: Option<&verify::Sparse>| {
-        verify::check_seeded(
+                 sparse: Option<&verify::Sparse>|
+     -> Result<verify::Check, PlanError> {
+        if verify::sample_count(timing, path.dt_s) > opts.max_samples {
+            return Err(PlanError::TooManySamples);
+        }
+        let chk = verify::check_seeded(
             model,
             &seeds,
             timing,
@@ -718,7 +818,10 @@ fn plan_on<M: PlanModel<N>, const N: usize>(
             opts.threads,
             prev,
             sparse,
-        )
+            deadline,
+        );
+        deadline.check()?;
+        Ok(chk)
     };
     // The plan of a fully checked round.
     let assemble = |chk: verify::Check,
@@ -812,6 +915,7 @@ fn plan_on<M: PlanModel<N>, const N: usize>(
         (next, changed)
     };
     loop {
+        deadline.check()?;
         rounds += 1;
         let timing = path.timing(&stretch)?;
         let t_cols = column_times(&timing, &s_cols);
@@ -837,7 +941,7 @@ fn plan_on<M: PlanModel<N>, const N: usize>(
             // (checked in full if its check was sparse and no round was returned yet).
             if last.is_none() {
                 if let Some((timing, phi, max_h, st)) = pending.take() {
-                    let chk = check(&timing, &phi, &prev_samples, None);
+                    let chk = check(&timing, &phi, &prev_samples, None)?;
                     last = Some(assemble(chk, &timing, max_h, &st, rounds - 1));
                 }
             }
@@ -901,7 +1005,7 @@ fn plan_on<M: PlanModel<N>, const N: usize>(
                 windows,
                 refine_above: opts.limit_margin,
             };
-            let chk = check(&timing, &phi, &prev_samples, Some(&sparse));
+            let chk = check(&timing, &phi, &prev_samples, Some(&sparse))?;
             if chk.violations > 0 {
                 let (next, changed) =
                     decide(&chk.samples, &timing, &stretch, &mut h_work, start_row);
@@ -914,7 +1018,7 @@ fn plan_on<M: PlanModel<N>, const N: usize>(
             }
             prev_samples = chk.samples;
         }
-        let chk = check(&timing, &phi, &prev_samples, None);
+        let chk = check(&timing, &phi, &prev_samples, None)?;
         prev_samples.clone_from(&chk.samples);
         let (next, changed) = decide(&chk.samples, &timing, &stretch, &mut h_work, start_row);
 

@@ -31,7 +31,7 @@
 use crate::grid::WarmCond;
 use crate::model::{PlanModel, SeedMap};
 use crate::smooth::QuinticHermite;
-use crate::PlanSample;
+use crate::{Deadline, PlanSample};
 use motiongen_control::trajectory::MultipointSCurve;
 use motiongen_kinematics::pointing::JointLimitArrays;
 use nalgebra::{Vector5, Vector6};
@@ -317,11 +317,35 @@ pub fn check_all_reusing<M: PlanModel<N>, const N: usize>(
         threads,
         prev,
         sparse,
+        Deadline::NONE,
     )
 }
 
+/// The samples of a check of `timing` at `dt_s`: t_k = k·dt, k = 0..n, the last one at or
+/// after the end. What a plan of that timing holds (and allocates): the planner refuses a
+/// timing with more than `PlanOptions::max_samples` before it allocates them.
+pub fn sample_count(timing: &MultipointSCurve<6>, dt_s: f64) -> usize {
+    sample_count_of(timing.duration_s(), dt_s)
+}
+
+/// [`sample_count`] of a duration (saturating: a duration too long for `usize` samples gives
+/// `usize::MAX`).
+pub fn sample_count_of(duration_s: f64, dt_s: f64) -> usize {
+    let k = (duration_s / dt_s).ceil().max(0.0);
+    if !(k < (usize::MAX / 2) as f64) {
+        return usize::MAX;
+    }
+    let mut n = k as usize + 1;
+    if ((n - 1) as f64 * dt_s) < duration_s {
+        n += 1;
+    }
+    n
+}
+
 /// As [`check_all_reusing`], a seeded model's samples solved from the map's joints `seeds`
-/// (`SeedMap::near`; an unseeded model ignores them).
+/// (`SeedMap::near`; an unseeded model ignores them). Once `deadline` has passed the threads
+/// take no further block: the check is then incomplete and the caller must not use it (the
+/// planner returns [`crate::PlanError::TimeLimit`]).
 #[allow(clippy::too_many_arguments)]
 pub fn check_seeded<M: PlanModel<N>, const N: usize>(
     model: &M,
@@ -332,14 +356,11 @@ pub fn check_seeded<M: PlanModel<N>, const N: usize>(
     threads: usize,
     prev: &[PlanSample],
     sparse: Option<&Sparse>,
+    deadline: Deadline,
 ) -> Check {
     // The last sample at or after the end (at rest there: the timing is clamped), so that a
     // plan ends exactly at rest whatever the rounding of its duration.
-    let t_end = timing.duration_s();
-    let mut n = (t_end / dt_s).ceil().max(0.0) as usize + 1;
-    if ((n - 1) as f64 * dt_s) < t_end {
-        n += 1;
-    }
+    let n = sample_count(timing, dt_s);
     let n_seg = timing.num_segments();
     let lim = model.limits_of();
     let empty = PlanSample {
@@ -378,7 +399,7 @@ pub fn check_seeded<M: PlanModel<N>, const N: usize>(
                         violations: 0,
                     };
                     let mut wc = WarmCond::new();
-                    loop {
+                    while !deadline.passed() {
                         let next = blocks.lock().map(|mut it| it.next());
                         let Ok(Some((c, out))) = next else { break };
                         let k0 = c * BLOCK;

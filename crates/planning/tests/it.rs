@@ -795,3 +795,73 @@ fn the_local_layer_follows_the_plan() {
     );
     assert!(max_cond <= 1.02 * p.max_cond, "max cond {max_cond}");
 }
+
+/// The two bounds of every planning call (crate docs "Bounds"): a path whose timing needs more
+/// samples than allowed is refused before anything is computed (v_max = 1e-6 m/s on the
+/// milling path: ≈ 10⁸ samples of 184 bytes, 18 GB, were it planned), and a planning time limit
+/// ends the milling plan (≈ 1.4 s unbounded) soon after the limit, inside the map, a round or
+/// a check, with the planner's worker threads joined.
+#[test]
+fn sample_and_time_bounds_refuse_by_name_before_allocating_and_soon_after_the_limit() {
+    let (s, m) = scenario(MILLING);
+    let good = PathSpec::from_scenario(&s).expect("multipoint");
+    let mut slow = good.clone();
+    slow.v_max_m_s = 1e-6;
+    slow.v_max_rad_s = 1e-6;
+    let bounded = PlanOptions {
+        max_samples: 200_000,
+        ..Default::default()
+    };
+    let t0 = std::time::Instant::now();
+    assert_eq!(
+        plan(&m, &slow, None, &bounded).map(|_| ()),
+        Err(PlanError::TooManySamples)
+    );
+    let refuse_s = t0.elapsed().as_secs_f64();
+    // The milling path itself (63 237 samples) is below the bound; 60 000 is below it.
+    let tight = PlanOptions {
+        max_samples: 60_000,
+        ..Default::default()
+    };
+    assert_eq!(
+        plan(&m, &good, None, &tight).map(|_| ()),
+        Err(PlanError::TooManySamples)
+    );
+    // Time: the limits below the unbounded planning time end it with TimeLimit.
+    let mut ends = Vec::new();
+    for limit_s in [0.02, 0.3] {
+        let opts = PlanOptions {
+            max_planning_time_s: limit_s,
+            ..Default::default()
+        };
+        let t0 = std::time::Instant::now();
+        let r = plan(&m, &good, None, &opts).map(|_| ());
+        let took = t0.elapsed().as_secs_f64();
+        assert_eq!(r, Err(PlanError::TimeLimit), "limit {limit_s} s");
+        ends.push((limit_s, took));
+    }
+    println!("refused 1e-6 m/s in {:.2} ms; time limits (limit s, ended after s): {ends:?}", refuse_s * 1e3);
+    assert!(refuse_s < 0.1, "{refuse_s} s");
+    for (limit, took) in ends {
+        assert!(took >= limit, "ended before its limit: {took} < {limit}");
+        // Generous for a noisy 2-core VM: one block (a few ms) plus scheduling.
+        assert!(took < limit + 0.5, "ended {took} s after a {limit} s limit");
+    }
+    // Invalid bounds are options errors.
+    for o in [
+        PlanOptions {
+            max_samples: 1,
+            ..Default::default()
+        },
+        PlanOptions {
+            max_planning_time_s: 0.0,
+            ..Default::default()
+        },
+        PlanOptions {
+            max_planning_time_s: f64::NAN,
+            ..Default::default()
+        },
+    ] {
+        assert_eq!(plan(&m, &good, None, &o).map(|_| ()), Err(PlanError::InvalidOptions));
+    }
+}
