@@ -287,6 +287,8 @@ pub fn job_planner(cfg: &AppConfig) -> Result<Box<dyn motiongen_daemon::JobPlann
 
 /// `motiongen run --config FILE`.
 pub fn run(config: &Path) -> CliResult {
+    // Any panic on any thread ends the service at once, named on stderr (the journal).
+    motiongen_daemon::supervise::install_panic_hook();
     let cfg = app_config::load(config)?;
     init_logging(&cfg.log_level);
     tracing::info!(

@@ -200,9 +200,7 @@ impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
 pub fn estimated_samples(path: &PathSpec) -> Result<usize, u32> {
     let ones = vec![1.0; path.waypoints.len().saturating_sub(1)];
     let timing = path.timing(&ones).map_err(job_code)?;
-    Ok(motiongen_planning::verify::sample_count(
-        &timing, path.dt_s,
-    ))
+    Ok(motiongen_planning::verify::sample_count(&timing, path.dt_s))
 }
 
 /// The job result code of a planner error.
@@ -218,9 +216,9 @@ pub fn job_code(e: PlanError) -> u32 {
         }
         PlanError::TooManySamples => codes::JOB_TOO_LONG,
         PlanError::TimeLimit => codes::JOB_PLAN_TIMEOUT,
-        PlanError::NoFeasiblePath
-        | PlanError::InvalidOptions
-        | PlanError::NotMultipoint => codes::JOB_NO_PLAN,
+        PlanError::NoFeasiblePath | PlanError::InvalidOptions | PlanError::NotMultipoint => {
+            codes::JOB_NO_PLAN
+        }
     }
 }
 

@@ -119,6 +119,23 @@ pub struct Counters {
     // --- path job: written by the job thread ---
     /// Id of the job being planned (0 = none planning).
     pub job_planning_id: AtomicU64,
+    /// Job requests received.
+    pub job_requests: AtomicU64,
+    /// Job requests refused (any result ≠ 0).
+    pub job_refused: AtomicU64,
+    /// Job-request log lines held back by the job thread's rate limit.
+    pub job_log_suppressed: AtomicU64,
+    // --- heartbeats of the threads other than the loop (each written by its own thread;
+    // the loop's is `heartbeat`), read by the supervisor (`crate::supervise`) ---
+    /// +1 per pass of the publisher thread (at least every 20 ms).
+    pub publisher_beat: AtomicU64,
+    /// +1 per pass of the telemetry thread (at least every 10 ms).
+    pub telemetry_beat: AtomicU64,
+    /// +1 per pass of the job thread (every 1 ms while idle, after each request).
+    pub job_beat: AtomicU64,
+    /// CLOCK_MONOTONIC ns when the job thread took the request it is answering (0 = none):
+    /// planning blocks it for up to the planning bound, which the supervisor allows.
+    pub job_busy_since_ns: AtomicU64,
 }
 
 impl Counters {

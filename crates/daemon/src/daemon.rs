@@ -5,7 +5,10 @@
 //! them), creates the three services, spawns the publisher, telemetry and loop threads (each
 //! creates its own node and port) and returns once the loop has executed its first period.
 //! [`Daemon::shutdown`] requests the controlled stop and joins everything, releasing all iceoryx2
-//! resources. [`run`] adds what the binary needs: signals, sd_notify READY/WATCHDOG/STOPPING.
+//! resources. [`run`] adds what the binary needs: signals, sd_notify READY/WATCHDOG/STOPPING,
+//! and the supervision of every thread ([`crate::supervise`]): the watchdog is fed only while
+//! all four heartbeats advance, and a thread that ends on its own stops the daemon with a
+//! non-zero exit naming it.
 
 use crate::clock::Monotonic;
 use crate::config::DaemonConfig;
@@ -19,6 +22,7 @@ use crate::rt::{self, RtRefusal};
 use crate::rt_loop::Stamped;
 use crate::services::{create_node, open_or_create, Factory};
 use crate::signals::TerminationSignals;
+use crate::supervise::{Heartbeats, ThreadKind};
 use crate::{publisher, rt_loop, telemetry};
 use core::sync::atomic::{
     AtomicBool,
@@ -97,6 +101,9 @@ pub struct Daemon<C> {
     publisher_thread: Option<JoinHandle<()>>,
     telemetry_thread: Option<JoinHandle<DaemonStatus>>,
     job_thread: Option<JoinHandle<()>>,
+    /// iceoryx2 nodes of dead processes removed at start (a previous daemon that died leaves
+    /// its nodes; so do crashed clients).
+    dead_nodes_cleaned: u64,
     // Dropped last: the services stay alive until every thread's ports are gone.
     _services: Services,
     _node: Node<ipc::Service>,
@@ -171,6 +178,7 @@ impl<C: CycleController + Send + 'static> Daemon<C> {
             publisher_thread: None,
             telemetry_thread: None,
             job_thread: None,
+            dead_nodes_cleaned: cleanup.cleanups,
             _services: (sp, cmd, st, jobs, replies),
             _node: node,
         };
@@ -229,6 +237,8 @@ impl<C: CycleController + Send + 'static> Daemon<C> {
             }
             std::thread::sleep(Duration::from_millis(1));
         }
+        #[cfg(feature = "fault-injection")]
+        crate::fault::arm_from_env();
         Ok(daemon)
     }
 }
@@ -252,6 +262,29 @@ impl<C> Daemon<C> {
     /// Whether the loop thread has left its loop.
     pub fn loop_finished(&self) -> bool {
         self.shared.counters.loop_done.load(Acquire)
+    }
+
+    /// A thread that has ended (the loop first), or `None` while all four run.
+    pub fn ended_thread(&self) -> Option<ThreadKind> {
+        fn done<T>(h: &Option<JoinHandle<T>>) -> bool {
+            h.as_ref().is_none_or(JoinHandle::is_finished)
+        }
+        if self.loop_finished() || done(&self.loop_thread) {
+            Some(ThreadKind::Loop)
+        } else if done(&self.publisher_thread) {
+            Some(ThreadKind::Publisher)
+        } else if done(&self.telemetry_thread) {
+            Some(ThreadKind::Telemetry)
+        } else if done(&self.job_thread) {
+            Some(ThreadKind::Jobs)
+        } else {
+            None
+        }
+    }
+
+    /// iceoryx2 nodes of dead processes removed at start.
+    pub fn dead_nodes_cleaned(&self) -> u64 {
+        self.dead_nodes_cleaned
     }
 
     /// Controlled stop, join all threads, publish and return the final status and the
@@ -490,8 +523,12 @@ fn loop_thread<C: CycleController>(
 }
 
 /// Run the daemon until SIGTERM or SIGINT, as the `motiongen run` binary does: block the
-/// signals, start, send `READY=1` once the loop runs, feed the watchdog only while the loop's
-/// heartbeat advances, and on a signal perform the controlled stop and return the final status.
+/// signals, start, send `READY=1` once the loop runs, feed the watchdog only while every
+/// thread's heartbeat advances ([`crate::supervise`]), and on a signal perform the controlled
+/// stop and return the final status. A thread that ends on its own also stops the daemon (a
+/// controlled stop where the loop still runs) and returns [`StartError::LoopEnded`] or
+/// [`StartError::ThreadEnded`]: `motiongen run` then exits 2, which `Restart=on-failure`
+/// restarts.
 pub fn run<C: CycleController + Send + 'static>(
     cfg: &DaemonConfig,
     controller: C,
@@ -508,50 +545,82 @@ pub fn run_with_planner<C: CycleController + Send + 'static>(
     let signals = TerminationSignals::block().map_err(|_| StartError::Thread)?;
     let notifier = Notifier::from_env();
     let daemon = Daemon::start_with_planner(cfg, controller, planner)?;
-    tracing::info!(prefix = daemon.names().prefix(), "daemon ready");
+    tracing::info!(
+        prefix = daemon.names().prefix(),
+        pid = std::process::id(),
+        version = env!("CARGO_PKG_VERSION"),
+        dead_nodes_cleaned = daemon.dead_nodes_cleaned(),
+        "daemon ready"
+    );
     notifier.notify("READY=1");
 
-    let feed_every = watchdog_interval().map(|d| d / 2);
-    let mut last_beat = daemon.counters().heartbeat.load(Relaxed);
-    let mut last_feed = Instant::now();
-    let mut stall_logged = false;
-    let mut loop_died = false;
+    let watchdog = watchdog_interval().map(|d| d / 2);
+    let every = watchdog.unwrap_or(crate::supervise::DEFAULT_INTERVAL);
+    let mut beats = Heartbeats::new(daemon.counters());
+    let mut last_check = Instant::now();
+    let mut ended = None;
     loop {
         if let Some(sig) = signals.wait(Duration::from_millis(20)) {
-            tracing::info!(signal = sig, "termination signal: controlled stop");
+            tracing::info!(
+                signal = sig,
+                cause = "signal",
+                "termination signal: controlled stop"
+            );
             break;
         }
-        if daemon.loop_finished() {
-            tracing::error!("the loop thread ended on its own");
-            loop_died = true;
+        if let Some(k) = daemon.ended_thread() {
+            tracing::error!(
+                thread = k.name(),
+                cause = "thread_ended",
+                "the {} thread ended on its own: controlled stop, exit non-zero",
+                k.name()
+            );
+            ended = Some(k);
             break;
         }
-        if let Some(every) = feed_every {
-            if last_feed.elapsed() >= every {
-                let beat = daemon.counters().heartbeat.load(Relaxed);
-                if beat != last_beat {
-                    notifier.notify("WATCHDOG=1");
-                    last_beat = beat;
-                    last_feed = Instant::now();
-                    stall_logged = false;
-                } else if !stall_logged {
-                    tracing::error!("loop heartbeat stalled: not feeding the watchdog");
-                    stall_logged = true;
-                }
+        if last_check.elapsed() >= every {
+            last_check = Instant::now();
+            let health = beats.check(
+                daemon.counters(),
+                crate::clock::monotonic_ns(),
+                |k, stalled| {
+                    if stalled {
+                        tracing::error!(
+                            thread = k.name(),
+                            watchdog = watchdog.is_some(),
+                            "{} heartbeat stalled: not feeding the watchdog",
+                            k.name()
+                        );
+                    } else {
+                        tracing::info!(thread = k.name(), "{} heartbeat advancing again", k.name());
+                    }
+                },
+            );
+            if watchdog.is_some() && health.all_alive() {
+                notifier.notify("WATCHDOG=1");
             }
         }
     }
     notifier.notify("STOPPING=1");
+    let shared = daemon.shared.clone();
     let (status, _) = daemon.shutdown();
+    let (c, j) = (&status, &shared.counters);
     tracing::info!(
-        cycles = status.cycles,
-        published = status.commands_published,
-        skipped = status.skipped_periods,
+        cycles = c.cycles,
+        published = c.commands_published,
+        skipped = c.skipped_periods,
+        deadline_misses = c.deadline_misses,
+        job_requests = j.job_requests.load(Relaxed),
+        job_refused = j.job_refused.load(Relaxed),
+        job_log_suppressed = j.job_log_suppressed.load(Relaxed),
+        log_drops = c.log_drops,
+        exit = ended.map_or("ok", |k| k.name()),
         "daemon stopped"
     );
-    if loop_died {
+    match ended {
         // Exit non-zero so that systemd's Restart=on-failure restarts the service.
-        return Err(StartError::LoopEnded);
+        Some(ThreadKind::Loop) => Err(StartError::LoopEnded),
+        Some(k) => Err(StartError::ThreadEnded(k)),
+        None => Ok(status),
     }
-    Ok(status)
 }

@@ -1,5 +1,6 @@
 //! The daemon's start-up error: one small `Copy` enum, one variant per way start-up can fail.
 
+use crate::supervise::ThreadKind;
 use core::fmt;
 use iceoryx2::port::publisher::PublisherCreateError;
 use iceoryx2::port::subscriber::SubscriberCreateError;
@@ -37,6 +38,8 @@ pub enum StartError {
     LoopNotRunning,
     /// The loop thread ended on its own while running (not by a stop request).
     LoopEnded,
+    /// Another thread the daemon needs ended on its own while running.
+    ThreadEnded(ThreadKind),
 }
 
 impl fmt::Display for StartError {
@@ -66,6 +69,7 @@ impl fmt::Display for StartError {
             Self::Thread => write!(f, "a daemon thread could not be started"),
             Self::LoopNotRunning => write!(f, "the loop did not start within the timeout"),
             Self::LoopEnded => write!(f, "the loop thread ended on its own"),
+            Self::ThreadEnded(k) => write!(f, "the {} thread ended on its own", k.name()),
         }
     }
 }

@@ -4,7 +4,13 @@
 //! `ArrayQueue`; the telemetry thread pops them and turns them into `tracing` lines
 //! ([`emit`]). A full queue drops the event and counts it (`log_drops`): the loop never waits,
 //! formats or allocates for logging. Frequent events are rate-limited at the source
-//! ([`RateLimiter`]), their exact totals are in the counters.
+//! ([`RateLimiter`], [`TokenBucket`]), their exact totals are in the counters.
+//!
+//! **On record** (issue 25 item 8): every job transition the loop sees — started, running,
+//! pausing, paused, done, aborted, failed, with the job's result — is one event
+//! ([`LogEvent::JobStarted`], [`LogEvent::JobState`]); every controlled stop the loop begins
+//! names its cause in the line's `cause` field (`stream_stale`, `shutdown`; a job's abort or
+//! failure in its `JobState` line); the controller's status changes carry the code's name.
 
 use crate::counters::bump;
 use core::sync::atomic::AtomicU64;
@@ -102,6 +108,22 @@ pub enum LogEvent {
         cycle: u64,
         /// The job's id.
         job_id: u64,
+        /// Job events held back by the rate limit since the previous one.
+        suppressed: u64,
+    },
+    /// The loop's job changed state after its start (running, pausing, paused, done, aborted,
+    /// failed; the end states with the job's result code).
+    JobState {
+        /// Period index.
+        cycle: u64,
+        /// The job's id.
+        job_id: u64,
+        /// Its new state.
+        state: motiongen_ipc::JobState,
+        /// Its result code (`codes::JOB_*`, 0 = none / ok).
+        result: u32,
+        /// Job events held back by the rate limit since the previous one.
+        suppressed: u64,
     },
     /// The last accepted setpoint was a `target`, `hold` or `stop` and the timeout passed
     /// without another: not a fault (those never go stale); the lock onto the publisher is
@@ -231,6 +253,60 @@ impl RateLimiter {
     }
 }
 
+/// A token bucket: bursts of up to `burst` events pass at once, then `per_s` per second on
+/// average; the ones held back are counted and handed to the next event let through. `Copy`,
+/// no allocation: usable on the loop thread.
+#[derive(Clone, Copy, Debug)]
+pub struct TokenBucket {
+    burst: f64,
+    per_ns: f64,
+    tokens: f64,
+    last_ns: Option<u64>,
+    suppressed: u64,
+}
+
+impl TokenBucket {
+    /// Full: `burst` events may pass at once; refilled at `per_s`.
+    pub const fn new(burst: u32, per_s: f64) -> Self {
+        Self {
+            burst: burst as f64,
+            per_ns: per_s * 1e-9,
+            tokens: burst as f64,
+            last_ns: None,
+            suppressed: 0,
+        }
+    }
+
+    /// `Some(suppressed_since_last)` if an event may pass at `now_ns`, else `None` (counted).
+    #[inline]
+    pub fn allow(&mut self, now_ns: u64) -> Option<u64> {
+        if let Some(t) = self.last_ns {
+            let dt = now_ns.saturating_sub(t) as f64;
+            self.tokens = (self.tokens + dt * self.per_ns).min(self.burst);
+        }
+        self.last_ns = Some(now_ns);
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            let s = self.suppressed;
+            self.suppressed = 0;
+            Some(s)
+        } else {
+            self.suppressed += 1;
+            None
+        }
+    }
+
+    /// Events held back since the last one let through.
+    pub fn pending(&self) -> u64 {
+        self.suppressed
+    }
+
+    /// Take the held-back count (after reporting it in a summary line).
+    pub fn take_pending(&mut self) -> u64 {
+        core::mem::take(&mut self.suppressed)
+    }
+}
+
 /// Reports changes of a code (the controller status) at most once per `interval_ns`, always
 /// ending on the newest value: a change inside the interval is held back and counted; once the
 /// interval has passed, the code in force then is reported (if it differs from the last one
@@ -327,14 +403,58 @@ pub fn emit(ev: &LogEvent) {
             cycle,
             last_sequence,
             foreign_ignored,
+            cause = "stream_stale",
             "setpoint stream stale: controlled stop"
         ),
         LogEvent::StreamEnded {
             cycle,
             last_sequence,
         } => tracing::info!(cycle, last_sequence, "setpoint stream ended by the client"),
-        LogEvent::JobStarted { cycle, job_id } => {
-            tracing::info!(cycle, job_id, "path job started")
+        LogEvent::JobStarted {
+            cycle,
+            job_id,
+            suppressed,
+        } => tracing::info!(cycle, job_id, suppressed, "path job started"),
+        LogEvent::JobState {
+            cycle,
+            job_id,
+            state,
+            result,
+            suppressed,
+        } => {
+            let (state, result_name) = (state.name(), motiongen_ipc::codes::job_name(result));
+            match state {
+                "failed" => tracing::error!(
+                    cycle,
+                    job_id,
+                    state,
+                    result,
+                    result_name,
+                    cause = "job_failed",
+                    suppressed,
+                    "path job failed: controlled stop"
+                ),
+                "aborted" => tracing::warn!(
+                    cycle,
+                    job_id,
+                    state,
+                    result,
+                    result_name,
+                    cause = "job_aborted",
+                    suppressed,
+                    "path job aborted: controlled stop"
+                ),
+                "done" => tracing::info!(
+                    cycle,
+                    job_id,
+                    state,
+                    result,
+                    result_name,
+                    suppressed,
+                    "path job done"
+                ),
+                _ => tracing::info!(cycle, job_id, state, suppressed, "path job {state}"),
+            }
         }
         LogEvent::ClientSilent {
             cycle,
@@ -366,14 +486,19 @@ pub fn emit(ev: &LogEvent) {
             code,
             suppressed,
         } => {
+            let name = motiongen_ipc::codes::describe(code).map_or("unknown", |c| c.name);
             if code == 0 {
-                tracing::info!(cycle, code, suppressed, "controller status ok")
+                tracing::info!(cycle, code, name, suppressed, "controller status ok")
             } else {
-                tracing::warn!(cycle, code, suppressed, "controller status changed")
+                tracing::warn!(cycle, code, name, suppressed, "controller status changed")
             }
         }
         LogEvent::ShutdownRequested { cycle } => {
-            tracing::info!(cycle, "termination requested: controlled stop")
+            tracing::info!(
+                cycle,
+                cause = "shutdown",
+                "termination requested: controlled stop"
+            )
         }
         LogEvent::StopIncomplete { cycles } => tracing::error!(
             cycles,
@@ -393,6 +518,25 @@ mod tests {
     use super::*;
 
     const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_token_bucket_passes_its_burst_then_its_rate_and_counts_the_rest() {
+        let mut b = TokenBucket::new(5, 10.0);
+        // 10 kHz for 2 s: 5 at once, then 10 per second.
+        let mut passed = Vec::new();
+        for k in 0..20_000u64 {
+            if let Some(s) = b.allow(k * MS / 10) {
+                passed.push((k, s));
+            }
+        }
+        assert_eq!(passed.len(), 5 + 20, "{passed:?}");
+        assert!(passed[..5].iter().all(|p| p.1 == 0));
+        let total: u64 = passed.iter().map(|p| p.1).sum::<u64>() + b.pending();
+        assert_eq!(total + passed.len() as u64, 20_000);
+        let held = b.pending();
+        assert!(held > 0);
+        assert_eq!((b.take_pending(), b.pending()), (held, 0));
+    }
 
     #[test]
     fn status_changes_alternating_every_few_cycles_give_one_line_per_second_ending_on_the_newest() {

@@ -14,6 +14,15 @@
 //! reachability) is the [`JobPlanner`]'s to check. Everything that depends on the robot's state
 //! (a live stream, start twice, pause a finished job) is answered by the loop and the
 //! controller.
+//!
+//! **On record, bounded** ([`serve`]): every submit is one `job submitted` line when it
+//! arrives and one `job accepted` / `job refused` line (result code and name) when it is
+//! answered; every other request one line with its result. The lines pass a token bucket
+//! ([`LOG_BURST`] at once, [`LOG_PER_S`] per second): a client's normal traffic is logged
+//! line by line, a flood (10 kHz of requests) costs a few lines per second, each carrying the
+//! number held back since the previous one (`suppressed`), and a summary line once the flood
+//! has passed; the totals are in the counters (`job_requests`, `job_refused`,
+//! `job_log_suppressed`) and in the `daemon stopped` line.
 
 use crate::controller::{JobAction, JobAnswer, PlanBox};
 use crate::daemon::Shared;
@@ -243,14 +252,131 @@ pub(crate) fn lower_priority() {
     }
 }
 
-/// The job thread's body: serve `{prefix}/job` until the daemon stops.
+/// Job-request log lines let through at once (module docs).
+pub const LOG_BURST: u32 = 20;
+/// Job-request log lines per second beyond the burst.
+pub const LOG_PER_S: f64 = 5.0;
+
+/// The request kind's name in log lines.
+fn kind_name(kind: u32) -> &'static str {
+    match JobRequestKind::from_u32(kind) {
+        Some(JobRequestKind::Submit) => "submit",
+        Some(JobRequestKind::Start) => "start",
+        Some(JobRequestKind::Feed) => "feed",
+        Some(JobRequestKind::Pause) => "pause",
+        Some(JobRequestKind::Resume) => "resume",
+        Some(JobRequestKind::Abort) => "abort",
+        None => "unknown",
+    }
+}
+
+/// The job thread's log lines (module docs): rate-limited, counted.
+struct RequestLog {
+    bucket: crate::events::TokenBucket,
+    last_line_ns: u64,
+}
+
+impl RequestLog {
+    fn new() -> Self {
+        Self {
+            bucket: crate::events::TokenBucket::new(LOG_BURST, LOG_PER_S),
+            last_line_ns: 0,
+        }
+    }
+
+    /// Let one line through `line(suppressed)` if the bucket allows, else count it.
+    fn line(&mut self, c: &crate::counters::Counters, now_ns: u64, line: impl FnOnce(u64)) {
+        match self.bucket.allow(now_ns) {
+            Some(suppressed) => {
+                self.last_line_ns = now_ns;
+                line(suppressed);
+            }
+            None => crate::counters::bump(&c.job_log_suppressed),
+        }
+    }
+
+    /// Once a second without a line: report the lines held back since the last one.
+    fn flush(&mut self, c: &crate::counters::Counters, now_ns: u64) {
+        if self.bucket.pending() > 0 && now_ns.saturating_sub(self.last_line_ns) >= 1_000_000_000 {
+            self.last_line_ns = now_ns;
+            tracing::warn!(
+                suppressed = self.bucket.take_pending(),
+                job_requests = c.job_requests.load(Relaxed),
+                job_refused = c.job_refused.load(Relaxed),
+                "job request lines held back by the rate limit"
+            );
+        }
+    }
+
+    /// The lines of one answered request.
+    fn answered(
+        &mut self,
+        c: &crate::counters::Counters,
+        now_ns: u64,
+        req: &JobRequest,
+        reply: &JobReply,
+    ) {
+        let kind = kind_name(req.kind);
+        let (job_id, request_id, result) = (req.job_id, req.request_id, reply.result);
+        let result_name = motiongen_ipc::codes::job_name(result);
+        self.line(c, now_ns, |suppressed| {
+            if result != 0 {
+                tracing::warn!(
+                    job_id,
+                    request_id,
+                    kind,
+                    result,
+                    result_name,
+                    suppressed,
+                    "job refused"
+                );
+            } else if req.kind == JobRequestKind::Submit as u32 {
+                tracing::info!(
+                    job_id,
+                    request_id,
+                    kind,
+                    result,
+                    result_name,
+                    planned_duration_s = reply.planned_duration_s,
+                    predicted_max_cond = reply.predicted_max_cond,
+                    planning_time_s = reply.planning_time_s,
+                    suppressed,
+                    "job accepted"
+                );
+            } else {
+                tracing::info!(
+                    job_id,
+                    request_id,
+                    kind,
+                    result,
+                    result_name,
+                    suppressed,
+                    "job request accepted"
+                );
+            }
+        });
+    }
+}
+
+/// The job thread's body: serve `{prefix}/job` until the daemon stops. One `job_beat` per
+/// pass; `job_busy_since_ns` set while a request is answered (the supervisor's heartbeat
+/// rule, [`crate::supervise`]).
 pub(crate) fn serve(
     desk: &mut JobDesk<'_>,
     subscriber: &iceoryx2::port::subscriber::Subscriber<ipc::Service, JobRequest, ()>,
     publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, JobReply, ()>,
 ) {
+    use crate::clock::monotonic_ns;
+    use crate::counters::bump;
     lower_priority();
+    let c = &desk.shared.counters;
+    let mut log = RequestLog::new();
     while !desk.shared.telemetry_stop.load(Acquire) {
+        #[cfg(feature = "fault-injection")]
+        if crate::fault::hit(crate::ThreadKind::Jobs, monotonic_ns()) {
+            return;
+        }
+        bump(&c.job_beat);
         let mut idle = true;
         loop {
             match subscriber.receive() {
@@ -258,16 +384,32 @@ pub(crate) fn serve(
                     idle = false;
                     let req = *sample.payload();
                     drop(sample);
+                    let t_ns = monotonic_ns();
+                    bump(&c.job_requests);
+                    if req.kind == JobRequestKind::Submit as u32 {
+                        log.line(c, t_ns, |suppressed| {
+                            tracing::info!(
+                                job_id = req.job_id,
+                                request_id = req.request_id,
+                                n_waypoints = req.n_waypoints,
+                                v_max_m_s = req.v_max_m_s,
+                                v_max_rad_s = req.v_max_rad_s,
+                                suppressed,
+                                "job submitted"
+                            )
+                        });
+                    }
+                    c.job_busy_since_ns.store(t_ns.max(1), Relaxed);
                     let reply = desk.handle(&req);
+                    c.job_busy_since_ns.store(0, Relaxed);
+                    bump(&c.job_beat);
+                    if reply.result != 0 {
+                        bump(&c.job_refused);
+                    }
                     if publisher.send_copy(reply).is_err() {
                         tracing::warn!(job_id = req.job_id, "job reply publish failed");
                     }
-                    tracing::info!(
-                        job_id = req.job_id,
-                        kind = req.kind,
-                        result = reply.result,
-                        "job request answered"
-                    );
+                    log.answered(c, monotonic_ns(), &req, &reply);
                 }
                 Ok(None) => break,
                 Err(e) => {
@@ -277,6 +419,7 @@ pub(crate) fn serve(
             }
         }
         desk.collect();
+        log.flush(c, monotonic_ns());
         if idle {
             std::thread::sleep(POLL);
         }

@@ -9,6 +9,8 @@
 //! - [`schedule`], [`clock`], [`histogram`], [`counters`], [`events`]: the loop's preallocated
 //!   building blocks.
 //! - [`config`], [`rt`], [`notify`], [`signals`], [`services`]: cold-path set-up.
+//! - [`supervise`]: the threads' heartbeats, the watchdog rule and the service's panic hook;
+//!   `fault` (feature `fault-injection`, tests only): faults injected into the threads.
 //!
 //! This crate knows nothing of kinematics: the math arrives through [`CycleController`].
 //! See `crates/daemon/README.md` for the threading and publishing design and its measured cost.
@@ -20,6 +22,8 @@ pub mod counters;
 pub mod daemon;
 pub mod error;
 pub mod events;
+#[cfg(feature = "fault-injection")]
+pub mod fault;
 pub mod histogram;
 pub mod jobs;
 pub mod notify;
@@ -29,6 +33,7 @@ pub mod rt_loop;
 pub mod schedule;
 pub mod services;
 pub mod signals;
+pub mod supervise;
 pub mod telemetry;
 
 pub use config::DaemonConfig;
@@ -38,3 +43,4 @@ pub use controller::{
 pub use daemon::{run, run_with_planner, Daemon, Shared};
 pub use error::StartError;
 pub use jobs::{JobContext, JobPlanner, Planned};
+pub use supervise::ThreadKind;

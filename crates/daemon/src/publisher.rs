@@ -42,12 +42,18 @@ pub fn publish_pending(publisher: &CommandPublisher, shared: &Shared) -> usize {
     n
 }
 
-/// Thread body: publish on every unpark until the loop is done and the queue is empty.
+/// Thread body: publish on every unpark until the loop is done and the queue is empty; one
+/// `publisher_beat` per pass (the supervisor's heartbeat).
 pub fn run(publisher: &CommandPublisher, shared: &Shared) {
     loop {
         // Read `loop_done` before draining: every command pushed before it was set is drained.
         let done = shared.counters.loop_done.load(Acquire);
+        #[cfg(feature = "fault-injection")]
+        if crate::fault::hit(crate::ThreadKind::Publisher, monotonic_ns()) {
+            return;
+        }
         publish_pending(publisher, shared);
+        bump(&shared.counters.publisher_beat);
         if done {
             return;
         }

@@ -11,7 +11,9 @@ use crate::clock::Clock;
 use crate::config::LoopConfig;
 use crate::controller::{CycleController, CycleInfo, JobAction, JobAnswer};
 use crate::counters::{add, bump};
-use crate::events::{ChangeLimiter, LogEvent, OverrunCause, RateLimiter, RejectReason};
+use crate::events::{
+    ChangeLimiter, LogEvent, OverrunCause, RateLimiter, RejectReason, TokenBucket,
+};
 use crate::schedule::Schedule;
 use crate::Shared;
 use core::sync::atomic::Ordering::{Relaxed, Release};
@@ -92,6 +94,9 @@ struct Limiters {
     receive: RateLimiter,
     foreign: RateLimiter,
     status: ChangeLimiter,
+    /// Job starts and state changes: every one of a client's job is on record; a client
+    /// that cycles jobs at the loop's rate is held to 10 lines per second (counted).
+    job: TokenBucket,
 }
 
 impl Limiters {
@@ -105,6 +110,7 @@ impl Limiters {
             receive: r,
             foreign: r,
             status: ChangeLimiter::new(LOG_INTERVAL_NS, 0),
+            job: TokenBucket::new(20, 10.0),
         }
     }
 }
@@ -138,6 +144,8 @@ pub struct LoopState {
     cmd_sequence: u64,
     stop_cycles: u64,
     at_rest: bool,
+    /// The job (id, state) last seen after a step, for the transition events.
+    last_job: (u64, motiongen_ipc::JobState),
     limits: Limiters,
 }
 
@@ -166,6 +174,7 @@ impl LoopState {
             cmd_sequence: 0,
             stop_cycles: 0,
             at_rest: false,
+            last_job: (0, motiongen_ipc::JobState::None),
             limits: Limiters::new(),
         }
     }
@@ -442,15 +451,57 @@ impl Loop {
             release(&mut self.st, DaemonState::Job);
             self.st.finishing = false;
             let job = ctl.job_progress();
+            let now_ns = cycle.saturating_mul(shared.counters.period_ns.load(Relaxed));
+            if let Some(suppressed) = self.st.limits.job.allow(now_ns) {
+                shared.events.push(
+                    LogEvent::JobStarted {
+                        cycle,
+                        job_id: job.job_id,
+                        suppressed,
+                    },
+                    &shared.counters.log_drops,
+                );
+            }
+        }
+        answer
+    }
+
+    /// The job's state after this period's step: a change to running, pausing, paused, done,
+    /// aborted or failed is one [`LogEvent::JobState`] (the start is
+    /// [`LogEvent::JobStarted`], from the start action; ready comes from the job thread's
+    /// accepted reply), rate-limited like every job event.
+    fn job_transition(
+        &mut self,
+        job: &crate::JobProgress,
+        cycle: u64,
+        now_ns: u64,
+        shared: &Shared,
+    ) {
+        use motiongen_ipc::JobState as J;
+        let key = (job.job_id, job.state);
+        if key == self.st.last_job {
+            return;
+        }
+        self.st.last_job = key;
+        let logged = matches!(
+            job.state,
+            J::Running | J::Pausing | J::Paused | J::Done | J::Aborted | J::Failed
+        );
+        if !logged || job.job_id == 0 {
+            return;
+        }
+        if let Some(suppressed) = self.st.limits.job.allow(now_ns) {
             shared.events.push(
-                LogEvent::JobStarted {
+                LogEvent::JobState {
                     cycle,
                     job_id: job.job_id,
+                    state: job.state,
+                    result: job.result,
+                    suppressed,
                 },
                 &shared.counters.log_drops,
             );
         }
-        answer
     }
 
     /// One period: sleep to its release, drain, one controller call, hand-off, count. Returns
@@ -468,6 +519,10 @@ impl Loop {
         let c = &shared.counters;
         clock.sleep_until_ns(self.sched.next_release_ns());
         let wake_ns = clock.now_ns();
+        #[cfg(feature = "fault-injection")]
+        if crate::fault::hit(crate::ThreadKind::Loop, wake_ns) {
+            return false;
+        }
         let w = self.sched.on_wake(wake_ns);
         if w.skipped > 0 {
             add(&c.skipped_periods, w.skipped);
@@ -566,6 +621,9 @@ impl Loop {
             self.st.stop_cycles += 1;
         }
         let job = ctl.job_progress();
+        // Job events are rate-limited on the loop's own time (cycle × period), as in
+        // `job_action`.
+        self.job_transition(&job, w.cycle, w.cycle.saturating_mul(cfg.period_ns), shared);
         if self.st.state == DaemonState::Job && !job.state.is_active() {
             // The job is over (done, aborted or failed): the controller finishes its stop or
             // holds the path's end, as after a stream.

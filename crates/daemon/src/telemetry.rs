@@ -5,10 +5,11 @@
 //! would otherwise hold the service's publisher slots).
 //!
 //! Not real-time: it may allocate, format and block on the log sink; the loop never waits for
-//! it (a full event queue only costs counted drops).
+//! it (a full event queue only costs counted drops). One `telemetry_beat` per pass (at least
+//! every 10 ms): a thread blocked on its log sink stops the watchdog feed
+//! ([`crate::supervise`]).
 
 use crate::clock::monotonic_ns;
-use crate::events::emit;
 use crate::Shared;
 use core::sync::atomic::Ordering::Acquire;
 use iceoryx2::port::publisher::Publisher;
@@ -44,8 +45,13 @@ pub fn run(
     let mut next_cleanup_ns = next_ns;
     loop {
         let last = shared.telemetry_stop.load(Acquire);
+        #[cfg(feature = "fault-injection")]
+        if crate::fault::hit(crate::ThreadKind::Telemetry, monotonic_ns()) {
+            return shared.counters.snapshot(monotonic_ns());
+        }
+        crate::counters::bump(&shared.counters.telemetry_beat);
         while let Some(ev) = shared.events.pop() {
-            emit(&ev);
+            crate::events::emit(&ev);
         }
         let now = monotonic_ns();
         if last || now >= next_ns {

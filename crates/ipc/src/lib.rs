@@ -19,9 +19,8 @@ pub mod qos;
 pub use messages::{
     fnv1a64, ActiveLimits, ActuatorState, DaemonState, DaemonStatus, JobFlags, JobReply,
     JobRequest, JobRequestKind, JobState, JointCommand, JointKind, RobotInfo, RobotKind, RtFlags,
-    SetpointFlags, SetpointMode, TaskSetpoint, ABI_VERSION, MAX_JOB_PLANNING_MS, MAX_JOB_SAMPLES, MAX_JOB_SEGMENTS,
-    MAX_JOB_WAYPOINTS,
-    MAX_JOINTS, NAME_BYTES, N_ACTUATED_MAX, N_POSE, N_TASK,
+    SetpointFlags, SetpointMode, TaskSetpoint, ABI_VERSION, MAX_JOB_PLANNING_MS, MAX_JOB_SAMPLES,
+    MAX_JOB_SEGMENTS, MAX_JOB_WAYPOINTS, MAX_JOINTS, NAME_BYTES, N_ACTUATED_MAX, N_POSE, N_TASK,
 };
 pub use names::{
     abi_attribute, NameError, ServiceKind, ServiceNames, ABI_ATTRIBUTE_KEY, ACTUATOR_STATE_SUFFIX,

@@ -635,14 +635,19 @@ pub fn plan_from<M: PlanModel<N>, const N: usize>(
         .columns
         .min(1 + (unscaled * omega / (MIN_REACH_ROWS * step) + 1e-9).floor() as usize)
         .max(2);
-    let first = plan_on(model, path, start_phi_z_rad, joints, opts, columns, deadline);
+    let first = plan_on(
+        model,
+        path,
+        start_phi_z_rad,
+        joints,
+        opts,
+        columns,
+        deadline,
+    );
     // A bound exceeded is the answer: no second attempt on the dense grid.
     if columns == opts.columns
         || first.as_ref().is_ok_and(|p| p.limit_violations == 0)
-        || matches!(
-            first,
-            Err(PlanError::TimeLimit | PlanError::TooManySamples)
-        )
+        || matches!(first, Err(PlanError::TimeLimit | PlanError::TooManySamples))
     {
         return first.map(|mut p| {
             p.planning_time_s = t_start.elapsed().as_secs_f64();

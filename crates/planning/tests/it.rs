@@ -840,7 +840,10 @@ fn sample_and_time_bounds_refuse_by_name_before_allocating_and_soon_after_the_li
         assert_eq!(r, Err(PlanError::TimeLimit), "limit {limit_s} s");
         ends.push((limit_s, took));
     }
-    println!("refused 1e-6 m/s in {:.2} ms; time limits (limit s, ended after s): {ends:?}", refuse_s * 1e3);
+    println!(
+        "refused 1e-6 m/s in {:.2} ms; time limits (limit s, ended after s): {ends:?}",
+        refuse_s * 1e3
+    );
     assert!(refuse_s < 0.1, "{refuse_s} s");
     for (limit, took) in ends {
         assert!(took >= limit, "ended before its limit: {took} < {limit}");
@@ -862,6 +865,9 @@ fn sample_and_time_bounds_refuse_by_name_before_allocating_and_soon_after_the_li
             ..Default::default()
         },
     ] {
-        assert_eq!(plan(&m, &good, None, &o).map(|_| ()), Err(PlanError::InvalidOptions));
+        assert_eq!(
+            plan(&m, &good, None, &o).map(|_| ()),
+            Err(PlanError::InvalidOptions)
+        );
     }
 }
