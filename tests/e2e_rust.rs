@@ -17,12 +17,18 @@
 //!   SIGKILLed and a third connecting at once, a restarted daemon refusing an old stream (7).
 //! - `jobs::path_jobs_through_the_real_daemon_from_the_rust_client`: path jobs (ABI 5) —
 //!   refusals by name without motion, feed 50 %, pause/resume, restart and abort.
+//! - `bounds::*` (issue 25 items 6–8): a loop panic ends the process within 10 ms with one
+//!   line naming it; every thread supervised under a fake watchdog; job bounds refused by name
+//!   within 1 s with the RSS < 50 MB up; a 10 kHz job-request flood beside idle windows;
+//!   every job transition one log line with its fields.
 //! - `arm::an_arm_streams_its_path_through_the_real_daemon`: a 6R arm (the UR5 of its URDF with
 //!   a spindle) streamed one lap of its path; every command checked by the stranger's rules and
 //!   the arm's FK, on the client's path, ending where the offline simulation ends.
 
 #[path = "e2e_rust/arm.rs"]
 mod arm;
+#[path = "e2e_rust/bounds.rs"]
+mod bounds;
 mod common;
 #[path = "e2e_rust/jobs.rs"]
 mod jobs;

@@ -3,7 +3,10 @@
 //! field. Cases: unknown key, a key with the wrong unit suffix, a value with a unit string,
 //! negative gain, unreachable initial pose, bad robot geometry; for the arm config (issue 12):
 //! no start joints, a start pose besides them, a start joint outside its limits, a singular
-//! start, and start joints given to a hexapod.
+//! start, and start joints given to a hexapod; values out of range (issue 25): a setpoint
+//! timeout above 1 s or one that would wrap when scaled, a wake-up budget that would wrap, a
+//! period below 100 µs, a catch-up cap, a controlled stop longer than the unit's stop timeout,
+//! a status rate, a planning bound above MAX_JOB_PLANNING_MS.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -253,6 +256,70 @@ fn cases(d: &Dir) -> Vec<Case> {
         PathBuf::new(),
         line_of(&t, "joints_deg"),
         "initial.joints_deg",
+        true,
+    );
+    // Range checks (issue 25 item 7): timeouts, periods, rates, caps; a value that would
+    // wrap when scaled to ns is refused, not wrapped into range.
+    for (name, from, to, field) in [
+        (
+            "timeout-above-1s",
+            "setpoint_timeout_ms =",
+            "setpoint_timeout_ms = 60000",
+            "loop.setpoint_timeout_ms",
+        ),
+        (
+            "timeout-wraps",
+            "setpoint_timeout_ms =",
+            "setpoint_timeout_ms = 18446744073709",
+            "loop.setpoint_timeout_ms",
+        ),
+        (
+            "wakeup-budget-wraps",
+            "wakeup_budget_us =",
+            "wakeup_budget_us = 18446744073709552",
+            "loop.wakeup_budget_us",
+        ),
+        (
+            "period-too-short",
+            "period_us =",
+            "period_us = 10",
+            "loop.period_us",
+        ),
+        (
+            "catch-up-cap",
+            "max_catch_up_cycles =",
+            "max_catch_up_cycles = 100000",
+            "loop.max_catch_up_cycles",
+        ),
+        (
+            "stop-beyond-the-unit-timeout",
+            "max_stop_cycles =",
+            "max_stop_cycles = 60000",
+            "loop.max_stop_cycles",
+        ),
+        (
+            "status-rate",
+            "status_rate_hz =",
+            "status_rate_hz = 5000.0",
+            "telemetry.status_rate_hz",
+        ),
+    ] {
+        let t = edit(CONFIG, from, to);
+        let line = line_of(&t, to.split(" =").next().unwrap());
+        put(name, t, PathBuf::new(), line, field, true);
+    }
+    let t = edit(
+        CONFIG,
+        "max_planning_time_ms =",
+        "max_planning_time_ms = 60000",
+    );
+    let line = line_of(&t, "max_planning_time_ms");
+    put(
+        "planning-bound",
+        t,
+        PathBuf::new(),
+        line,
+        "jobs.max_planning_time_ms",
         true,
     );
     let robot = edit(ROBOT, "platform_radius_m =", "platform_radius_m = -0.15");

@@ -158,11 +158,25 @@ pub struct DaemonProc {
 
 impl DaemonProc {
     pub fn start(dir: &Path, config: &Path, prefix: &str, tag: &str) -> Self {
+        Self::start_with_env(dir, config, prefix, tag, &[])
+    }
+
+    /// As [`Self::start`] with extra environment variables (`MOTIONGEN_FAULT`, `NOTIFY_SOCKET`,
+    /// `WATCHDOG_USEC`, ...).
+    pub fn start_with_env(
+        dir: &Path,
+        config: &Path,
+        prefix: &str,
+        tag: &str,
+        env: &[(&str, &str)],
+    ) -> Self {
         let stdout = dir.join(format!("{tag}.stdout"));
         let stderr = dir.join(format!("{tag}.stderr"));
         let child = Command::new(BIN)
             .args(["run", "--config"])
             .arg(config)
+            .envs(env.iter().copied())
+            .env_remove("WATCHDOG_PID")
             .env("RUST_LOG", "info")
             .stdin(Stdio::null())
             .stdout(std::fs::File::create(&stdout).unwrap())

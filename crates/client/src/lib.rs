@@ -461,6 +461,17 @@ impl JobClient {
         }
     }
 
+    /// Send `req` (its `request_id` replaced by this client's next number) without waiting
+    /// for the answer; returns the request id (a load generator, or a client that reads the
+    /// answers itself).
+    pub fn send(&mut self, mut req: JobRequest) -> Result<u64, JobError> {
+        req.request_id = self.next_request;
+        self.next_request += 1;
+        self.requests.send_copy(req).map_err(JobError::Send)?;
+        while let Ok(Some(_)) = self.replies.receive() {}
+        Ok(req.request_id)
+    }
+
     /// Submit `job` as `job_id` and wait for the plan (accepted: `result` 0 with the plan's
     /// figures; refused: a `codes::JOB_*` reason).
     pub fn submit(
