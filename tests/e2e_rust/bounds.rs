@@ -87,7 +87,7 @@ fn a_loop_panic_ends_the_daemon_at_once_with_one_line_naming_it() {
         "daemon",
         &[("MOTIONGEN_FAULT", "panic:loop:1500")],
     );
-    let mut client = d.connect(Duration::from_secs(20));
+    let client = d.connect(Duration::from_secs(20));
     let mut before = 0usize;
     client.drain_commands(|_| before += 1).unwrap();
     // Block in waitpid on another thread: the moment it returns is the moment the process is
@@ -322,6 +322,12 @@ fn requests_are_bounded_refused_by_name_and_a_flood_is_rate_limited() {
             ("telemetry", "status_rate_hz", "50.0"),
             // The milling path plans in ≈ 1.4 s: 200 ms is a bound it exceeds.
             ("jobs", "max_planning_time_ms", "200"),
+            // As deployed: the loop and the publisher SCHED_FIFO, the job thread at nice 10
+            // (refused without the privilege: logged, and the comparison is then between
+            // normal-priority threads on a shared 2-core VM — seen there: idle 61 / 124,
+            // flood 389 misses in 3 s).
+            ("rt", "loop_priority", "80"),
+            ("rt", "publisher_priority", "79"),
         ],
     );
     let mut d = DaemonProc::start(dir.path(), &cfg, &prefix, "daemon");
