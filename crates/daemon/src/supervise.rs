@@ -179,7 +179,7 @@ impl core::fmt::Write for LineBuf {
 }
 
 /// The text of a panic payload (`&str` or `String`; anything else: a placeholder).
-fn payload_text<'a>(p: &'a (dyn core::any::Any + Send)) -> &'a str {
+fn payload_text(p: &(dyn core::any::Any + Send)) -> &str {
     p.downcast_ref::<&str>()
         .copied()
         .or_else(|| p.downcast_ref::<String>().map(String::as_str))

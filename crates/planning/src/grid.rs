@@ -175,6 +175,9 @@ impl CondGrid {
 /// nearest that φz (mod 2π) both ways round, then every row along the columns (blocks of rows
 /// taken in turn), each cell solved from its predecessor's joints. Without `start` a seeded
 /// model's map is all excluded. Returns the map and (seeded models) every cell's joints.
+/// Once `deadline` has passed the threads take no further block (the grid is then incomplete:
+/// the planner refuses it, `PlanError::TimeLimit`).
+#[allow(clippy::too_many_arguments)]
 pub fn compute_grid<M: PlanModel<N>, const N: usize>(
     model: &M,
     waypoints: &[Vector5<f64>],
@@ -258,6 +261,7 @@ const ROW_BLOCK: usize = 8;
 
 /// The seeded map of [`compute_grid`]: the first column by continuation along φz, then each
 /// row along s.
+#[allow(clippy::too_many_arguments)]
 fn seeded_grid<M: PlanModel<N>, const N: usize>(
     model: &M,
     cells: &M::Cells,

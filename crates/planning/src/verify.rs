@@ -332,7 +332,7 @@ pub fn sample_count(timing: &MultipointSCurve<6>, dt_s: f64) -> usize {
 /// `usize::MAX`).
 pub fn sample_count_of(duration_s: f64, dt_s: f64) -> usize {
     let k = (duration_s / dt_s).ceil().max(0.0);
-    if !(k < (usize::MAX / 2) as f64) {
+    if k >= (usize::MAX / 2) as f64 {
         return usize::MAX;
     }
     let mut n = k as usize + 1;
