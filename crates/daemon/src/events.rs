@@ -522,14 +522,15 @@ mod tests {
     #[test]
     fn a_token_bucket_passes_its_burst_then_its_rate_and_counts_the_rest() {
         let mut b = TokenBucket::new(5, 10.0);
-        // 10 kHz for 2 s: 5 at once, then 10 per second.
+        // 10 kHz for 2 s: 5 at once, then one every 100 ms (t = 0.1 … 1.9 s).
         let mut passed = Vec::new();
         for k in 0..20_000u64 {
             if let Some(s) = b.allow(k * MS / 10) {
                 passed.push((k, s));
             }
         }
-        assert_eq!(passed.len(), 5 + 20, "{passed:?}");
+        assert_eq!(passed.len(), 5 + 19, "{passed:?}");
+        assert!(passed[5..].iter().all(|p| p.0 % 1000 == 0));
         assert!(passed[..5].iter().all(|p| p.1 == 0));
         let total: u64 = passed.iter().map(|p| p.1).sum::<u64>() + b.pending();
         assert_eq!(total + passed.len() as u64, 20_000);
