@@ -1059,3 +1059,88 @@ fn a_10_khz_client_numbering_every_0_1_ms_is_refused_and_only_safe_commands_go_o
         "at rest at the end"
     );
 }
+
+/// Issue 25 item 9 (an outside client): with the jitter buffer (`[motion] stream_delay_ms` =
+/// 30), an end-of-stream flag at rest was never honoured — the daemon stayed `tracking` with the
+/// playback 30 samples short of the end, `stream_ends` 0, no stale event, a second client's
+/// target ignored (`rejected_publisher`). Now, as with delay 0: at rest on the target (status
+/// 24), 1 000 samples of that pose with the end flag on the last; the last sample is played
+/// (`played_sequence`), the state goes idle within the delay, `stream_ends` 1, no stale event,
+/// and a second client's target is taken.
+#[test]
+fn with_a_stream_delay_an_end_of_stream_at_rest_is_played_and_the_stream_ends() {
+    use motiongen_daemon::rt_loop::PublisherKey;
+    for delay in [0u32, 30] {
+        let mut r = Rig::with(World::Milling, |c| c.motion.stream_delay_samples = delay);
+        let x = r.y0();
+        let y0 = [x[0] + 0.001, x[1], x[2], x[3], x[4]];
+        let mut reached = false;
+        for _ in 0..5_000 {
+            let m = r.sp(SetpointMode::Target, y0, [0.0; 5], [0.0; 5]);
+            if r.cycle(&[m]).status == codes::TARGET_REACHED {
+                reached = true;
+                break;
+            }
+        }
+        assert!(reached, "delay {delay}: status 24 reached");
+        let mut last_seq = 0;
+        for k in 0..999 {
+            let m = r.sp(SetpointMode::Track, y0, [0.0; 5], [0.0; 5]);
+            let c = r.cycle(&[m]);
+            assert_eq!(
+                c.daemon_state,
+                DaemonState::Tracking as u32,
+                "delay {delay}, sample {k}"
+            );
+        }
+        // The end sample, then silence: the buffered samples are played, then the stream ends.
+        let mut m = Some(
+            r.sp(SetpointMode::Track, y0, [0.0; 5], [0.0; 5])
+                .end_of_stream(),
+        );
+        if let Some(e) = &m {
+            last_seq = e.sequence;
+        }
+        let mut ended_at = None;
+        for k in 0..200u32 {
+            let c = r.cycle(m.take().as_slice());
+            if c.daemon_state == DaemonState::Idle as u32 {
+                assert_eq!(
+                    c.played_sequence, last_seq,
+                    "delay {delay}: the end sample played"
+                );
+                ended_at = Some(k);
+                break;
+            }
+        }
+        let s = r.counters();
+        println!(
+            "delay {delay}: ended {ended_at:?} cycles after the end sample; stream_ends {}, stale_events {}",
+            s.stream_ends, s.stale_events
+        );
+        let ended_at = ended_at.unwrap_or_else(|| panic!("delay {delay}: still tracking: {s:?}"));
+        assert!(
+            ended_at <= delay + 1,
+            "delay {delay}: ended after {ended_at} cycles"
+        );
+        assert_eq!((s.stream_ends, s.stale_events), (1, 0), "delay {delay}");
+        // A second client's target is taken (the lock is released).
+        let goal = [y0[0] + 0.002, y0[1], y0[2], y0[3], y0[4]];
+        let mut taken = false;
+        for k in 0..5_000u64 {
+            let m = TaskSetpoint::new(k + 1, 0, SetpointMode::Target, goal, [0.0; 5], [0.0; 5]);
+            r.lp.publish(PublisherKey(2), &[m]);
+            let c = r.cycle(&[]);
+            if c.status == codes::TARGET_REACHED && c.x[0] == goal[0] {
+                taken = true;
+                break;
+            }
+        }
+        assert!(
+            taken,
+            "delay {delay}: the second client's target: {:?}",
+            r.counters()
+        );
+        assert_eq!(r.counters().rejected_publisher, 0, "delay {delay}");
+    }
+}
