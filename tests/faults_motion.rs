@@ -1144,3 +1144,49 @@ fn with_a_stream_delay_an_end_of_stream_at_rest_is_played_and_the_stream_ends() 
         assert_eq!(r.counters().rejected_publisher, 0, "delay {delay}");
     }
 }
+
+/// Issue 25 item 9 (an outside client): with the jitter buffer the stale timeout came 50 ms
+/// after the last arrival (16–29 samples extrapolated) instead of after the buffered samples
+/// were played, as docs/ABI.md "Delay" states. On the published commands: a client streaming a
+/// motion falls silent; the buffered samples are played (`played_sequence` reaches the newest
+/// received), and the stale event comes `setpoint_timeout_ms` after that — as it comes that long
+/// after the last arrival without a delay, where nothing is buffered.
+#[test]
+fn with_a_stream_delay_the_stale_timeout_starts_after_the_buffered_samples_are_played() {
+    for delay in [0u32, 30] {
+        let mut r = Rig::with(World::Milling, |c| c.motion.stream_delay_samples = delay);
+        r.hold(20);
+        r.track_cosine([0.03, -0.02, 0.0, 0.0, 0.0], 4.0, 400);
+        let newest = r.seq;
+        let timeout = r.cfg.daemon.loop_.setpoint_timeout_ns / r.cfg.daemon.loop_.period_ns;
+        // Without a delay the newest sample was played when it arrived (silent cycle "−1").
+        let streamed = r.log.last().map_or(0, |c| c.played_sequence);
+        let (mut played_at, mut stale_at, mut extrapolated) =
+            ((streamed >= newest).then_some(-1i64), None, 0u64);
+        for k in 0..3_000i64 {
+            let c = r.cycle(&[]);
+            if c.daemon_state == DaemonState::Stale as u32 {
+                stale_at = Some(k);
+                break;
+            }
+            if c.played_sequence >= newest && played_at.is_none() {
+                played_at = Some(k);
+            }
+            if c.played_sequence > newest {
+                extrapolated += 1;
+            }
+        }
+        let stale_at = stale_at.expect("went stale");
+        let played_at = played_at.expect("the buffer was played");
+        println!(
+            "delay {delay}: buffer played at silent cycle {played_at}, stale at {stale_at} (timeout {timeout}), {extrapolated} commands extrapolated past the newest sample"
+        );
+        assert_eq!(
+            stale_at - played_at,
+            timeout as i64 + 1,
+            "delay {delay}: the stale timeout counts from the end of the buffer"
+        );
+        assert_eq!(r.counters().stale_events, 1);
+        r.assert_no_jump_in_q(0);
+    }
+}
