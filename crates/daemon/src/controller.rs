@@ -143,9 +143,13 @@ pub trait CycleController {
     /// keeps it; the default ignores it. Same real-time contract as `step`.
     fn superseded(&mut self, _setpoint: &TaskSetpoint) {}
 
-    /// Samples of the stream the controller holds but has not played yet (a command that lags
-    /// its stream). The loop's stale timeout starts only after them: a stream is stale when no
-    /// setpoint arrived for `setpoint_timeout` plus this many periods. Default 0.
+    /// Samples of the stream the controller holds and is still playing (a command that lags
+    /// its stream, a jitter buffer), in periods at its current rate; 0 once they are played or
+    /// while it plays none of them (held at rest, paused). The loop's stale timeout starts only
+    /// after them: a stream is stale when no setpoint arrived for `setpoint_timeout` since the
+    /// later of the last accepted setpoint and the last period that began with this > 0. While
+    /// an end-of-stream sample waits to be played this must reach 0 once it is (the loop ends
+    /// the stream then, and never lets it go stale before). Default 0.
     fn pending_samples(&self) -> u64 {
         0
     }

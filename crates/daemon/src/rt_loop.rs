@@ -135,6 +135,10 @@ pub struct LoopState {
     /// Id of the live (or last) stream; +1 per new stream.
     stream_id: u64,
     last_accept_ns: u64,
+    /// Release time of the last period that began with samples still to play
+    /// (`CycleController::pending_samples` > 0): the stale timeout counts from the later of
+    /// this and `last_accept_ns`, i.e. from the end of the buffered samples.
+    playing_ns: u64,
     cmd_sequence: u64,
     stop_cycles: u64,
     at_rest: bool,
@@ -163,6 +167,7 @@ impl LoopState {
             finishing: false,
             stream_id: 0,
             last_accept_ns: 0,
+            playing_ns: 0,
             cmd_sequence: 0,
             stop_cycles: 0,
             at_rest: false,
@@ -263,7 +268,9 @@ fn drain<S: SetpointSource>(
 }
 
 /// Accept this cycle's newest valid setpoint (locking onto its publisher if no stream is
-/// live), or detect the stale timeout (which also releases the lock). Not while shutting down.
+/// live), or detect the stale timeout (which also releases the lock): no valid setpoint for
+/// `timeout_ns` since the later of the last accepted one and the last period that began with
+/// samples still to play (`LoopState::playing_ns`). Not while shutting down.
 fn accept_or_stale(
     st: &mut LoopState,
     shared: &Shared,
@@ -305,7 +312,8 @@ fn accept_or_stale(
         }
         Some(sp)
     } else {
-        let silent = now_ns.saturating_sub(st.last_accept_ns) > timeout_ns;
+        let since = st.last_accept_ns.max(st.playing_ns);
+        let silent = now_ns.saturating_sub(since) > timeout_ns;
         if st.state == DaemonState::Tracking
             && silent
             && !st.ending
@@ -503,15 +511,22 @@ impl Loop {
                 .events
                 .push(LogEvent::ShutdownRequested { cycle: w.cycle }, &c.log_drops);
         }
-        // Samples the controller still has to play extend the timeout (a lagging command).
-        let backlog_ns = ctl.pending_samples().saturating_mul(cfg.period_ns);
+        // While the controller still plays samples it received (a lagging command, the jitter
+        // buffer) the client is not silent yet: the stale timeout starts after the last of them
+        // (docs/ABI.md, "Delay"). Re-estimating the backlog every period instead (timeout +
+        // pending·T from the last arrival) let the time spent playing count against the
+        // timeout: with a 30 ms buffer the stream went stale 50 ms after the last arrival, 20 ms
+        // after the buffer ran out (issue 25).
+        if ctl.pending_samples() > 0 {
+            self.st.playing_ns = wake_ns;
+        }
         let accepted = accept_or_stale(
             &mut self.st,
             shared,
             newest,
             w.cycle,
             wake_ns,
-            cfg.setpoint_timeout_ns.saturating_add(backlog_ns),
+            cfg.setpoint_timeout_ns,
         );
 
         // At most one job action, answered before the step.

@@ -80,6 +80,13 @@
 //! stalls, with D = 20: 0 samples extrapolated, every command on the client's path to 1e-15,
 //! every cycle ok — the same load without a delay ends the stream at its first stall on the
 //! path's first samples, status 10). D = 0 is the behaviour above exactly.
+//!
+//! An end-of-stream sample as the newest ends the delay's job: nothing follows it, so the clock
+//! neither holds on the delayed goal (at rest that kept it D samples short of the end for ever,
+//! the stream never ended — issue 25) nor slows down for a late client; the buffered samples are
+//! played at ρ = 1 to the end sample. And the loop's stale timeout counts from the last cycle
+//! that still played buffered samples (`pending_cycles` > 0), so a silent
+//! client's buffer is played first and then it is extrapolated for the timeout as with D = 0.
 
 use super::*;
 
@@ -150,6 +157,9 @@ pub(crate) struct StreamClock {
     /// Cycles the pace has been measured over (saturating; the mean is a plain running mean
     /// until 1/[`ARRIVAL_ALPHA`] of them).
     pub arrival_cycles: u32,
+    /// Stream samples τ advanced by in the last cycle (0: held — at rest on the delayed goal,
+    /// or paused): whether the command is still playing the ring (`pending_cycles`).
+    pub advance: f64,
 }
 
 impl StreamClock {
@@ -160,6 +170,7 @@ impl StreamClock {
         newest_seen: 0,
         arrival_rate: 1.0,
         arrival_cycles: 0,
+        advance: 0.0,
     };
 }
 
@@ -478,10 +489,20 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     }
 
     /// Cycles the command needs to play the ring's samples ahead of it at the current rate (the
-    /// loop's stale timeout starts after them).
+    /// loop's stale timeout starts after them, `CycleController::pending_samples`). 0 while the
+    /// clock holds (it did not advance in the last cycle: at rest on the delayed goal, whose
+    /// samples ahead are that rest again) or is paused on the path (ρ below [`SLOW_GAIN`]: a
+    /// silent client's command brought to rest): nothing is being played, so the timeout runs
+    /// ("A client that falls silent is paused on its path at rest, then the stale timeout
+    /// applies"). An end of stream received is always played out (the clock neither holds nor
+    /// slows for it: [`Self::aligned`]), so its samples count until it is played.
     pub(crate) fn pending_cycles(&self) -> u64 {
         let ahead = self.ring.ahead_of(self.clock.tau);
         if ahead == 0 {
+            return 0;
+        }
+        let ending = self.end_seq != 0;
+        if !ending && (self.clock.advance <= 0.0 || self.clock.rate < SLOW_GAIN) {
             return 0;
         }
         let r = self.clock.rate.max(SLOW_GAIN);
@@ -513,25 +534,40 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let delay = f64::from(self.p.stream_delay_samples);
         let first = self.ring.first as f64;
         let goal = (n as f64 - delay).max(first);
-        let slow_goal = (n as f64 - 0.5 * delay).max(first);
-        // Where the stream's sample at the goal continues the commanded task anyway (in
-        // practice: the stream at rest), the offset costs nothing to drop: re-synchronise there.
-        let at_goal = if goal == n as f64 {
-            newest
+        // The newest sample ends the stream: nothing will follow it, so there is no stall left
+        // for the delay to cover and the client is not late. The buffered samples are played
+        // out as sent, at ρ = 1 to the end sample: no hold on the delayed goal (at rest it
+        // would keep the clock D samples short of the end for ever — issue 25), no slow-down.
+        let ending = self.end_seq == n && n != 0;
+        let slow_goal = if ending {
+            n as f64
         } else {
-            self.ring.at(goal, dt)?
+            (n as f64 - 0.5 * delay).max(first)
+        };
+        // Where the stream's sample at the goal continues the commanded task anyway (in
+        // practice: the stream at rest), the offset costs nothing to drop: re-synchronise there
+        // (at an end only onto the end sample itself).
+        let at_goal = if goal == n as f64 {
+            Some(newest)
+        } else if ending {
+            None
+        } else {
+            Some(self.ring.at(goal, dt)?)
         };
         let (y_pred, yd_pred) = self.predicted();
-        let continues = (0..5).all(|i| {
-            (at_goal.0[i] - y_pred[i]).abs() <= RESYNC_TOL
-                && (at_goal.1[i] - yd_pred[i]).abs() <= RESYNC_TOL
-                && (at_goal.2[i] - self.ydd[i]).abs() <= RESYNC_TOL
+        let continues = at_goal.is_some_and(|g| {
+            (0..5).all(|i| {
+                (g.0[i] - y_pred[i]).abs() <= RESYNC_TOL
+                    && (g.1[i] - yd_pred[i]).abs() <= RESYNC_TOL
+                    && (g.2[i] - self.ydd[i]).abs() <= RESYNC_TOL
+            })
         });
-        if continues {
+        if let (true, Some(at_goal)) = (continues, at_goal) {
             return Some((
                 at_goal,
                 StreamClock {
                     tau: goal,
+                    advance: goal - c.tau,
                     ..resync
                 },
             ));
@@ -540,7 +576,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         let rate = self.warp_rate(
             goal - (c.tau + 1.0),
             slow_goal - (c.tau + 1.0),
-            arrival_rate,
+            if ending { 1.0 } else { arrival_rate },
         );
         // Below 1 (a late client) the stream time advances by the mean of the two rates, so
         // the position step is what the last command's velocity and this one's tangential
@@ -567,6 +603,7 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 newest_seen: n,
                 arrival_rate,
                 arrival_cycles: c.arrival_cycles.saturating_add(1),
+                advance: tau - c.tau,
             },
         ))
     }
