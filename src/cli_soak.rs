@@ -1043,6 +1043,15 @@ impl<C: CycleController> CycleController for Observed<'_, C> {
     fn pending_samples(&self) -> u64 {
         self.inner.pending_samples()
     }
+    fn job(
+        &mut self,
+        action: motiongen_daemon::controller::JobAction,
+    ) -> motiongen_daemon::JobAnswer {
+        self.inner.job(action)
+    }
+    fn job_progress(&self) -> motiongen_daemon::JobProgress {
+        self.inner.job_progress()
+    }
     fn controlled_stop(&mut self, info: &CycleInfo, cmd: &mut JointCommand) -> StopStatus {
         let r = self.inner.controlled_stop(info, cmd);
         self.at_rest = r.at_rest;

@@ -1190,3 +1190,101 @@ fn with_a_stream_delay_the_stale_timeout_starts_after_the_buffered_samples_are_p
         r.assert_no_jump_in_q(0);
     }
 }
+
+/// One job action through the real loop (as the job thread hands it over): the loop's answer.
+fn job_action(r: &mut Rig, action: motiongen_daemon::controller::JobAction) -> u32 {
+    r.lp.shared
+        .jobs_in
+        .push((1, action))
+        .unwrap_or_else(|_| panic!("the job queue is free"));
+    r.cycle(&[]);
+    let (_, answer) = r.lp.shared.jobs_out.pop().expect("answered in that period");
+    drop(answer.retired);
+    answer.result
+}
+
+/// Issue 25 item 9 (an outside client): at the default pose after the daemon idled, the job
+/// `[x0, x0 + 10 mm in x]` (50 mm/s, 10 °/s, 10 ms) was planned with a free start φz, and the
+/// motion layer turned φz at rest to it the shorter way round — through a type-II singularity
+/// the reply's predicted max cond (52.1) did not show: cond 5.1·10⁵, 20 commands with status 30.
+/// Planned by the daemon's job planner and run through the real loop: every command of the job
+/// (approach and path) has h ≤ the predicted max cond (+1 %: the prediction samples the turn
+/// every 0.1° and the path at the plan's 1 ms samples; the controller tracks the plan's φz*
+/// within a few 1e-4 rad), and none has status 30.
+#[test]
+fn a_jobs_start_turn_is_planned_over_the_map_and_stays_inside_the_predicted_cond() {
+    use motiongen::job_planner::HexapodJobPlanner;
+    use motiongen_daemon::controller::JobAction;
+    use motiongen_daemon::{JobContext, JobPlanner};
+    use motiongen_ipc::{JobRequest, JobRequestKind, JobState};
+    let mut r = Rig::new(World::Milling);
+    for _ in 0..500 {
+        r.cycle(&[]);
+    }
+    let c = *r.log.last().unwrap();
+    assert!(c.qd.iter().all(|v| *v == 0.0), "idle at rest");
+    let mut req = JobRequest::new(JobRequestKind::Submit, 1, 7);
+    req.n_waypoints = 2;
+    req.waypoints[..5].copy_from_slice(&c.x[..5]);
+    req.waypoints[5..10].copy_from_slice(&c.x[..5]);
+    req.waypoints[5] += 0.010;
+    (req.v_max_m_s, req.v_max_rad_s) = (0.05, 10.0 * DEG);
+    (req.t_acc_s, req.t_jerk_s) = (0.01, 0.01);
+    let model = *r.cfg.hexapod().expect("hexapod");
+    let mut planner = HexapodJobPlanner::new(
+        &model,
+        r.cfg.motion.task_v_max,
+        r.cfg.motion.controller.dt_s,
+    );
+    let now = JobContext {
+        x: c.x,
+        theta: c.theta,
+        at_rest: true,
+    };
+    let planned = planner.plan(&req, &now).expect("planned");
+    let predicted = planned.reply.predicted_max_cond;
+    assert_eq!(
+        job_action(
+            &mut r,
+            JobAction::Load {
+                job_id: 7,
+                plan: planned.plan
+            }
+        ),
+        0
+    );
+    let from = r.log.len();
+    assert_eq!(job_action(&mut r, JobAction::Start { job_id: 7 }), 0);
+    let mut state = JobState::Approaching;
+    for _ in 0..30_000 {
+        r.cycle(&[]);
+        state = JobState::from_u32(r.counters().job_state).expect("a job state");
+        if !state.is_active() {
+            break;
+        }
+    }
+    let job = &r.log[from..];
+    let (max_h, at) =
+        job.iter().enumerate().fold(
+            (0.0f64, 0),
+            |m, (k, c)| if c.h > m.0 { (c.h, k) } else { m },
+        );
+    let singular = job
+        .iter()
+        .filter(|c| c.status == codes::DEGRADED_SINGULAR)
+        .count();
+    let phi = (job[0].x[5], job.last().unwrap().x[5]);
+    println!(
+        "predicted max cond {predicted:.1}; job: {} commands, max h {max_h:.1} at command {at} (phi_z {:.1} deg), phi_z {:.1} -> {:.1} deg, {singular} with status 30, final state {state:?}",
+        job.len(),
+        job[at].x[5] / DEG,
+        phi.0 / DEG,
+        phi.1 / DEG
+    );
+    assert_eq!(state, JobState::Done);
+    assert_eq!(singular, 0, "commands with status 30");
+    assert!(
+        max_h <= predicted * 1.01,
+        "max h {max_h:.1} beyond the predicted {predicted:.1}"
+    );
+}
