@@ -5,8 +5,10 @@
 //! The plan starts where the robot is at submit ([`with_approach`]): the approach to the
 //! path's first waypoint is the plan's first segment, its φz planned with the rest (fixed to
 //! the robot's φz at its start); a robot already on the first waypoint gets a free start φz,
-//! turned at rest; a job with a fixed start φz is planned from its first waypoint and the motion
-//! layer approaches it itself.
+//! turned at rest — that turn planned over the map too ([`motiongen_planning::turn`]: the way
+//! round with the lower max h, or no turn at all where starting at the robot's φz is better) and
+//! included in the reply's predicted max cond; a job with a fixed start φz is planned from its
+//! first waypoint and the motion layer approaches it itself.
 //!
 //! An arm is planned from the branch it is on ([`motiongen_planning::model`] module docs): its
 //! joints at submit ([`JobContext::theta`]), continued along the straight line in x to the
@@ -25,8 +27,9 @@ use motiongen_ipc::{JobFlags, JobReply, JobRequest, MAX_JOB_SEGMENTS};
 use motiongen_kinematics::hexapod::{HexapodModel, NQ};
 use motiongen_kinematics::serial::{SerialModel, N_JOINTS};
 use motiongen_motion::JobPlan;
+use motiongen_planning::turn::{start_turn, StartTurn};
 use motiongen_planning::{
-    continue_joints, plan_from, PathSpec, PlanError, PlanModel, PlanOptions, StartJoints,
+    continue_joints, plan_from, PathSpec, Plan, PlanError, PlanModel, PlanOptions, StartJoints,
 };
 use nalgebra::{SVector, Vector5, Vector6};
 
@@ -154,6 +157,45 @@ impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
     }
 }
 
+impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
+    /// A plan `p` of `path` with a free start φz, for a robot at rest on its first waypoint:
+    /// the turn of φz there at rest from the robot's φz to φz*(0), the way round with the lower
+    /// max h ([`motiongen_planning::turn`]). Where that turn's max h exceeds the path's, the
+    /// path is also planned from the robot's φz (no turn) and the plan with the lower max h
+    /// over turn and path is taken. The turn is stored in the plan (the motion layer turns
+    /// that way) and returned.
+    fn with_start_turn(
+        &self,
+        path: &PathSpec,
+        p: Plan,
+        now: &JobContext,
+    ) -> (Plan, Option<StartTurn>) {
+        let y0 = &path.waypoints[0];
+        let from = now.x[5];
+        let seed = self.start_joints(now, y0).map_or(SVector::zeros(), |j| j.q);
+        let margin = self.options.passive_margin_deg.to_radians();
+        let turn = start_turn(&self.model, y0, from, p.start_phi_z_rad, &seed, margin);
+        let (mut p, turn) = if turn.max_cond > p.max_cond {
+            match self.plan_path(path, Some(from), now) {
+                Ok(q) if q.limit_violations == 0 && q.max_cond < turn.max_cond => {
+                    let none = start_turn(&self.model, y0, from, q.start_phi_z_rad, &seed, margin);
+                    tracing::info!(
+                        turn_max_cond = turn.max_cond,
+                        max_cond = q.max_cond,
+                        "the start turn costs more than starting at the robot's phi_z: planned from there"
+                    );
+                    (q, none)
+                }
+                _ => (p, turn),
+            }
+        } else {
+            (p, turn)
+        };
+        p.start_turn = Some(turn);
+        (p, Some(turn))
+    }
+}
+
 /// The job result code of a planner error.
 pub fn job_code(e: PlanError) -> u32 {
     match e {
@@ -246,6 +288,11 @@ impl<M: PlanModel<N>, const N: usize> JobPlanner for PathJobPlanner<M, N> {
             );
             return Err(codes::JOB_NO_PLAN);
         }
+        let (p, turn) = if from_current_pose && !approach_segment && start.is_none() {
+            self.with_start_turn(&path, p, now)
+        } else {
+            (p, None)
+        };
         let mut reply = JobReply::to(req, 0);
         reply.planned_duration_s = p.duration_s;
         reply.planning_time_s = p.planning_time_s;
@@ -254,7 +301,10 @@ impl<M: PlanModel<N>, const N: usize> JobPlanner for PathJobPlanner<M, N> {
         let n = segs.len().min(MAX_JOB_SEGMENTS);
         reply.n_segments = n as u32;
         reply.max_cond_per_segment[..n].copy_from_slice(&segs[..n]);
-        reply.predicted_max_cond = segs.iter().fold(0.0, |m: f64, v| m.max(*v));
+        // The path's segments and the start turn at rest before them (module docs).
+        reply.predicted_max_cond = segs
+            .iter()
+            .fold(turn.map_or(0.0, |t| t.max_cond), |m: f64, v| m.max(*v));
         tracing::info!(
             job_id = req.job_id,
             duration_s = p.duration_s,

@@ -7,8 +7,11 @@
 //! - **Approach** (`Approaching`): first a `target` approach to the path's first pose (the
 //!   jerk-limited generator at the `[motion]` limits, its feed and retries as for a client's
 //!   target) with φz held by the reference at its value at the start; then, at rest there, φz moves to the plan's start
-//!   φz*(0) — the shorter way round unless a joint position limit lies on it (checked every
-//!   [`ROUTE_STEP_RAD`]), else the longer; neither: `Failed`, [`codes::JOB_UNREACHABLE`] — on a
+//!   φz*(0) — the way round the plan chose over the map where it starts at the robot's pose
+//!   with φz free (`Plan::start_turn`, predicted with the path; φz within
+//!   [`PLANNED_TURN_TOL_RAD`] of where it starts), else the shorter way round unless a joint
+//!   position limit lies on it (checked every [`ROUTE_STEP_RAD`]), else the longer; the planned
+//!   way or neither inside the limits: `Failed`, [`codes::JOB_UNREACHABLE`] — on a
 //!   quintic reference (peak rate ≤ [`APPROACH_PHI_RATE`], peak acceleration ≤
 //!   [`APPROACH_PHI_ACC`], at least [`APPROACH_MIN_S`]) with h* = ∞ (pure reference tracking).
 //!   The path starts once φz is within [`START_PHI_TOL`] of φz*(0) at a rate below
@@ -83,6 +86,10 @@ const FEEDFORWARD_ONLY: ReferenceGains = ReferenceGains {
     omega_rad_s: 1e-9,
     avoid_band: 0.25,
 };
+/// How far φz may be at the start of the turn at the first pose from where the plan's turn
+/// starts (`Plan::start_turn`, the robot's φz at submit) for the planned way round to be taken,
+/// rad (1°); farther (φz moved since), the shorter way unless a position limit lies on it.
+pub const PLANNED_TURN_TOL_RAD: f64 = core::f64::consts::PI / 180.0;
 /// How far the task may be from a plan's first pose (the pose at submit) at its start: the
 /// commanded pose is held exactly, so only a robot that moved since is refused.
 pub const START_POSE_TOL_M: f64 = 1e-9;
@@ -482,16 +489,31 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
     /// check goes on; then the end φz of the route, or None if neither way keeps the joints
     /// inside their limits.
     fn route_step(&mut self, y0: &Vector5<f64>, phi0: f64) -> Option<Option<f64>> {
+        let planned = self
+            .job
+            .plan
+            .as_ref()
+            .and_then(|p| p.plan.start_turn)
+            .filter(|t| (self.ctrl.phi_z_rad() - t.from_rad).abs() <= PLANNED_TURN_TOL_RAD);
         let mut r = match self.job.route {
             Some(r) => r,
             None => {
                 let from = self.ctrl.phi_z_rad();
                 self.route_seed = self.out.q;
-                RouteCheck {
-                    from,
-                    to: from + wrap_pi(phi0 - from),
-                    far: false,
-                    k: 0,
+                match planned {
+                    // The turn the planner chose over the map (and predicted): that way only.
+                    Some(t) => RouteCheck {
+                        from,
+                        to: t.to_rad,
+                        far: true,
+                        k: 0,
+                    },
+                    None => RouteCheck {
+                        from,
+                        to: from + wrap_pi(phi0 - from),
+                        far: false,
+                        k: 0,
+                    },
                 }
             }
         };

@@ -60,6 +60,7 @@ pub mod dp;
 pub mod grid;
 pub mod model;
 pub mod smooth;
+pub mod turn;
 pub mod verify;
 
 pub use model::{continue_joints, PlanModel, SeedMap};
@@ -447,6 +448,10 @@ pub struct Plan {
     pub start_phi_z_rad: f64,
     /// Grid size (columns, φz rows).
     pub grid_size: (usize, usize),
+    /// The turn of φz at rest at the first waypoint before the path, where the plan starts at
+    /// the robot's pose with φz free ([`turn`]; set by the caller that knows the robot's φz —
+    /// the daemon's job planner; None from [`plan`]): the motion layer turns that way round.
+    pub start_turn: Option<turn::StartTurn>,
 }
 
 impl Plan {
@@ -750,6 +755,7 @@ fn plan_on<M: PlanModel<N>, const N: usize>(
             rounds,
             start_phi_z_rad: samples.first().map_or(0.0, |x| x.phi_z),
             grid_size: (n_s, n_phi),
+            start_turn: None,
             samples,
         }
     };
