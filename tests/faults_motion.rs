@@ -1288,3 +1288,42 @@ fn a_jobs_start_turn_is_planned_over_the_map_and_stays_inside_the_predicted_cond
         "max h {max_h:.1} beyond the predicted {predicted:.1}"
     );
 }
+
+/// docs/ABI.md's numbers on ring overflow, gaps, re-synchronisation and job limits ("Limits of
+/// a stream, in numbers", "Job limits") are the code's constants.
+#[test]
+fn the_abi_pages_stream_numbers_are_the_codes() {
+    use motiongen_ipc::qos::SETPOINT;
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/ABI.md"))
+        .expect("docs/ABI.md");
+    let said = |text: String| assert!(doc.contains(&text), "docs/ABI.md should say {text:?}");
+    said(format!(
+        "up to {} per publisher",
+        SETPOINT.subscriber_buffer_size
+    ));
+    said(format!(
+        "{} per period in all,\n    `rt_loop::MAX_DRAIN`",
+        motiongen_daemon::rt_loop::MAX_DRAIN
+    ));
+    said(format!(
+        "up to {} samples (`GAP_SCAN`)",
+        motiongen_motion::GAP_SCAN
+    ));
+    said(format!(
+        "keeps {} samples (`RING_SAMPLES`)",
+        motiongen_motion::RING_SAMPLES
+    ));
+    said(format!(
+        "at most {} samples (`MAX_ALIGN_SAMPLES`)",
+        motiongen_motion::MAX_ALIGN_SAMPLES
+    ));
+    said(format!(
+        "at most {} %",
+        ((motiongen_motion::RATE_MAX - 1.0) * 100.0).round()
+    ));
+    said(format!(
+        "2..={} waypoints (`MAX_JOB_WAYPOINTS`;\n{} segments",
+        motiongen_ipc::MAX_JOB_WAYPOINTS,
+        motiongen_ipc::MAX_JOB_SEGMENTS
+    ));
+}

@@ -95,6 +95,7 @@ use motiongen_kinematics::serial::{SerialModel, N_JOINTS};
 use nalgebra::{SVector, Vector5, Vector6};
 
 pub use brake::{BrakeStats, BRAKE_SAMPLES_PER_CYCLE};
+pub use clock::{GAP_SCAN, MAX_ALIGN_SAMPLES, RATE_MAX, RING_SAMPLES};
 use gate::Verdict;
 pub use job::JobPlan;
 
