@@ -311,7 +311,7 @@ fn cases(d: &Dir) -> Vec<Case> {
     let t = edit(
         CONFIG,
         "max_planning_time_ms =",
-        "max_planning_time_ms = 60000",
+        "max_planning_time_ms = 60001",
     );
     let line = line_of(&t, "max_planning_time_ms");
     put(

@@ -26,7 +26,7 @@ extern "C" {
 #define MOTIONGEN_MAX_JOB_WAYPOINTS 64
 #define MOTIONGEN_MAX_JOB_SEGMENTS 63
 #define MOTIONGEN_MAX_JOB_SAMPLES 200000
-#define MOTIONGEN_MAX_JOB_PLANNING_MS 20000
+#define MOTIONGEN_MAX_JOB_PLANNING_MS 60000
 
 /* Service suffixes: "{prefix}/<suffix>". */
 #define MOTIONGEN_SERVICE_SETPOINT "setpoint"
@@ -128,7 +128,7 @@ extern "C" {
 #define MOTIONGEN_JOB_SHUTTING_DOWN 16u /**< the daemon is shutting down */
 #define MOTIONGEN_JOB_NOT_SUPPORTED 17u /**< this daemon serves no path jobs */
 #define MOTIONGEN_JOB_TOO_LONG 18u /**< the path needs more than MAX_JOB_SAMPLES (200000) plan samples at the loop period: refused before planning */
-#define MOTIONGEN_JOB_PLAN_TIMEOUT 19u /**< planning took longer than the daemon's bound ([jobs] max_planning_time_ms, at most MAX_JOB_PLANNING_MS = 20000) */
+#define MOTIONGEN_JOB_PLAN_TIMEOUT 19u /**< planning took longer than the daemon's bound ([jobs] max_planning_time_ms, at most MAX_JOB_PLANNING_MS = 60000) */
 
 /** iceoryx2 type name "motiongen.TaskSetpoint", 152 bytes, alignment 8. */
 typedef struct motiongen_TaskSetpoint {

@@ -241,7 +241,7 @@ pub const JOB_CODES: &[JobCode] = &[
     JobCode { code: JOB_SHUTTING_DOWN, name: "JOB_SHUTTING_DOWN", meaning: "the daemon is shutting down" },
     JobCode { code: JOB_NOT_SUPPORTED, name: "JOB_NOT_SUPPORTED", meaning: "this daemon serves no path jobs" },
     JobCode { code: JOB_TOO_LONG, name: "JOB_TOO_LONG", meaning: "the path needs more than MAX_JOB_SAMPLES (200000) plan samples at the loop period: refused before planning" },
-    JobCode { code: JOB_PLAN_TIMEOUT, name: "JOB_PLAN_TIMEOUT", meaning: "planning took longer than the daemon's bound ([jobs] max_planning_time_ms, at most MAX_JOB_PLANNING_MS = 20000)" },
+    JobCode { code: JOB_PLAN_TIMEOUT, name: "JOB_PLAN_TIMEOUT", meaning: "planning took longer than the daemon's bound ([jobs] max_planning_time_ms, at most MAX_JOB_PLANNING_MS = 60000)" },
 ];
 
 /// The row of a job result code, `None` for an unknown one.

@@ -654,7 +654,7 @@ pub const MAX_JOB_SAMPLES: usize = 200_000;
 /// Longest time the daemon plans one path job, ms (the default of `[jobs]
 /// max_planning_time_ms`, which may only lower it): beyond it the submit is refused with
 /// `codes::JOB_PLAN_TIMEOUT`. The milling path plans in ≈ 1.4 s on a 2-core VM.
-pub const MAX_JOB_PLANNING_MS: u32 = 20_000;
+pub const MAX_JOB_PLANNING_MS: u32 = 60_000;
 
 /// What a [`JobRequest`] asks for. Travels as `u32` in [`JobRequest::kind`] and
 /// [`JobReply::kind`] (ABI 5).
