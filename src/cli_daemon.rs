@@ -181,16 +181,21 @@ fn prepared<C>(
 /// The path-job planner of a config's robot (hexapod or arm) and task limits.
 pub fn job_planner(cfg: &AppConfig) -> Result<Box<dyn motiongen_daemon::JobPlanner>, String> {
     let (v, dt) = (cfg.motion.task_v_max, cfg.motion.controller.dt_s);
+    let ms = cfg.job_max_planning_ms;
     Ok(match &cfg.model {
-        DaemonModel::Hexapod(m) => Box::new(crate::job_planner::HexapodJobPlanner::new(m, v, dt)),
-        DaemonModel::Arm { model, .. } => {
-            Box::new(crate::job_planner::ArmJobPlanner::new(model, v, dt))
-        }
+        DaemonModel::Hexapod(m) => Box::new(
+            crate::job_planner::HexapodJobPlanner::new(m, v, dt).with_max_planning_time_ms(ms),
+        ),
+        DaemonModel::Arm { model, .. } => Box::new(
+            crate::job_planner::ArmJobPlanner::new(model, v, dt).with_max_planning_time_ms(ms),
+        ),
     })
 }
 
 /// `motiongen run --config FILE`.
 pub fn run(config: &Path) -> CliResult {
+    // Any panic on any thread ends the service at once, named on stderr (the journal).
+    motiongen_daemon::supervise::install_panic_hook();
     let cfg = app_config::load(config)?;
     init_logging(&cfg.log_level);
     tracing::info!(
@@ -536,6 +541,9 @@ pub struct StreamReport {
     pub final_phi_z_deg: f64,
     pub final_cond: f64,
     pub nonzero_status: u64,
+    /// The daemon's status after the stream: it ended by its end flag (`stream_ends` + 1) and
+    /// did not go stale meanwhile (`stale_events` unchanged). `None`: no status record told.
+    pub ended_cleanly: Option<bool>,
     pub t_s: Vec<f64>,
     pub phi_z_deg: Vec<f64>,
     pub cond: Vec<f64>,
@@ -765,7 +773,8 @@ pub fn stream_trajectory(
             return Err("the daemon did not reach the trajectory start within 60 s".into());
         }
     }
-    // 2. Track the trajectory.
+    // 2. Track the trajectory; the last sample carries the end-of-stream flag.
+    let before = client.latest_status();
     let n = (traj.duration_s() / dt_s).round() as u64 + 1;
     let t0 = monotonic_ns() + period_ns;
     let mut last_progress = Instant::now();
@@ -774,7 +783,7 @@ pub fn stream_trajectory(
         let t = k as f64 * dt_s;
         let (sp, _) = traj.sample(t);
         seq += 1;
-        let msg = TaskSetpoint::new(
+        let mut msg = TaskSetpoint::new(
             seq,
             monotonic_ns(),
             SetpointMode::Track,
@@ -782,6 +791,9 @@ pub fn stream_trajectory(
             sp.yd.into(),
             sp.ydd.into(),
         );
+        if k + 1 == n {
+            msg.flags = motiongen_ipc::messages::SetpointFlags::END_OF_STREAM;
+        }
         sleep_until_ns(t0 + k * period_ns);
         client
             .send_setpoint(&msg)
@@ -823,6 +835,20 @@ pub fn stream_trajectory(
         r.final_phi_z_deg = c.x[5] / DEG;
         r.final_cond = c.h;
     }
+    // 4. How the stream ended, from the status record (published at its own rate: wait up to
+    // 2 s for the record that counts the end, or the stale event).
+    let (ends0, stale0) = before.map_or((0, 0), |s| (s.stream_ends, s.stale_events));
+    let t_status = Instant::now();
+    while t_status.elapsed() < Duration::from_secs(2) {
+        if let Some(s) = client.latest_status() {
+            if s.stream_ends > ends0 || s.stale_events > stale0 {
+                r.ended_cleanly = Some(s.stream_ends > ends0 && s.stale_events == stale0);
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+        drain(client, &mut chk, &mut r, &mut last);
+    }
     Ok(r)
 }
 
@@ -832,7 +858,7 @@ fn report_json(r: &StreamReport) -> serde_json::Value {
         "invalid_commands": r.invalid_commands, "limit_violations": r.limit_violations,
         "step_violations": r.step_violations,
         "max_residual": r.max_residual, "sequence_errors": r.sequence_errors,
-        "answer_order_errors": r.answer_order_errors, "max_cond": r.max_cond_tracking,
+        "answer_order_errors": r.answer_order_errors, "ended_cleanly": r.ended_cleanly, "max_cond": r.max_cond_tracking,
         "final_phi_z_deg": r.final_phi_z_deg, "final_cond": r.final_cond, "nonzero_status": r.nonzero_status,
     })
 }
@@ -849,6 +875,14 @@ pub fn print_report(r: &StreamReport) {
         r.sequence_errors,
         r.answer_order_errors,
         r.nonzero_status
+    );
+    println!(
+        "stream end: {}",
+        match r.ended_cleanly {
+            Some(true) => "ended by its end-of-stream flag (no stale event)",
+            Some(false) => "went stale (the client fell behind by more than the stale timeout)",
+            None => "not seen in the status record within 2 s",
+        }
     );
     println!(
         "max cond while tracking {:.1}; final phi_z {:.2} deg, cond {:.2}",
@@ -899,6 +933,9 @@ pub fn stream(
     }
     if r.invalid_commands + r.limit_violations + r.sequence_errors + r.step_violations > 0 {
         return Err("the daemon sent commands that failed the client's checks".into());
+    }
+    if r.ended_cleanly != Some(true) {
+        return Err("the stream did not end by its end-of-stream flag (see above)".into());
     }
     Ok(())
 }
@@ -1150,12 +1187,16 @@ fn demo_job(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
         let mut chk = Checker::new(CheckedRobot::Hexapod(&model), path.dt_s);
         let mut last: Option<JointCommand> = None;
         let mut per_seg = vec![0.0f64; n_seg];
-        let mut state = JobState::Approaching;
+        // docs/ABI.md "Replies and the status record": the status read after the start reply
+        // shows the job started (or later), so the job is over when it is no longer active.
+        let mut status = client.latest_status();
+        let mut state = status.map_or(JobState::None, |s| {
+            JobState::from_u32(s.job_state).unwrap_or(JobState::None)
+        });
         let mut s_now = 0.0f64;
-        let mut status = None;
         let t0 = Instant::now();
         let mut last_progress = Instant::now();
-        while state.is_active() || state == JobState::Ready {
+        while state.is_active() {
             std::thread::sleep(Duration::from_millis(5));
             let _ = client.drain_commands(|c| {
                 chk.check(c, &mut r);
@@ -1347,6 +1388,7 @@ fn demo_stream(setting: &str, out_dir: &Path, keep_rt: bool) -> CliResult {
     println!("plot: {}", png.display());
     if r.invalid_commands + r.limit_violations + r.sequence_errors + r.step_violations > 0
         || !exit.success()
+        || r.ended_cleanly != Some(true)
     {
         return Err("demo finished with errors (see above)".into());
     }

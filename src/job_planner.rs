@@ -5,8 +5,10 @@
 //! The plan starts where the robot is at submit ([`with_approach`]): the approach to the
 //! path's first waypoint is the plan's first segment, its φz planned with the rest (fixed to
 //! the robot's φz at its start); a robot already on the first waypoint gets a free start φz,
-//! turned at rest; a job with a fixed start φz is planned from its first waypoint and the motion
-//! layer approaches it itself.
+//! turned at rest — that turn planned over the map too ([`motiongen_planning::turn`]: the way
+//! round with the lower max h, or no turn at all where starting at the robot's φz is better) and
+//! included in the reply's predicted max cond; a job with a fixed start φz is planned from its
+//! first waypoint and the motion layer approaches it itself.
 //!
 //! An arm is planned from the branch it is on ([`motiongen_planning::model`] module docs): its
 //! joints at submit ([`JobContext::theta`]), continued along the straight line in x to the
@@ -18,15 +20,25 @@
 //! (the planner's map and DP). It checks what the job thread's generic checks do not: finite
 //! numbers, limits that are positive and within the daemon's `[motion]` task limits, and — via
 //! the planner — that every waypoint is reachable and a plan inside every joint limit exists.
+//!
+//! **Bounds** (DESIGN.md §9, docs/ABI.md "Path jobs"): a path whose unstretched timing needs
+//! more than [`MAX_JOB_SAMPLES`] samples at the loop period is refused (`JOB_TOO_LONG`) from
+//! its S-curve timing alone (O(waypoints), before the planner allocates anything); the planner
+//! holds the same bound on the approach-extended and stretched timings of every round
+//! (`PlanOptions::max_samples`) and gives up after `[jobs] max_planning_time_ms`
+//! (`PlanOptions::max_planning_time_s`, checked inside its loops: `JOB_PLAN_TIMEOUT`).
 
 use motiongen_daemon::{JobContext, JobPlanner, Planned};
 use motiongen_ipc::codes;
-use motiongen_ipc::{JobFlags, JobReply, JobRequest, MAX_JOB_SEGMENTS};
+use motiongen_ipc::{
+    JobFlags, JobReply, JobRequest, MAX_JOB_PLANNING_MS, MAX_JOB_SAMPLES, MAX_JOB_SEGMENTS,
+};
 use motiongen_kinematics::hexapod::{HexapodModel, NQ};
 use motiongen_kinematics::serial::{SerialModel, N_JOINTS};
 use motiongen_motion::JobPlan;
+use motiongen_planning::turn::{start_turn, StartTurn};
 use motiongen_planning::{
-    continue_joints, plan_from, PathSpec, PlanError, PlanModel, PlanOptions, StartJoints,
+    continue_joints, plan_from, PathSpec, Plan, PlanError, PlanModel, PlanOptions, StartJoints,
 };
 use nalgebra::{SVector, Vector5, Vector6};
 
@@ -62,13 +74,30 @@ pub type ArmJobPlanner = PathJobPlanner<SerialModel, N_JOINTS>;
 impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
     /// A planner for `model` whose paths may not exceed `task_v_max` (the `[motion]` limits),
     /// sampled at `dt_s` (the loop period).
+    /// Bounded by [`MAX_JOB_SAMPLES`] and [`MAX_JOB_PLANNING_MS`].
     pub fn new(model: &M, task_v_max: Vector5<f64>, dt_s: f64) -> Self {
         Self {
             model: *model,
             task_v_max,
             dt_s,
-            options: job_plan_options(),
+            options: PlanOptions {
+                max_samples: MAX_JOB_SAMPLES,
+                max_planning_time_s: f64::from(MAX_JOB_PLANNING_MS) * 1e-3,
+                ..job_plan_options()
+            },
         }
+    }
+
+    /// The same planner giving up after `ms` of planning (`[jobs] max_planning_time_ms`;
+    /// clamped to 1..=[`MAX_JOB_PLANNING_MS`]).
+    pub fn with_max_planning_time_ms(mut self, ms: u32) -> Self {
+        self.options.max_planning_time_s = f64::from(ms.clamp(1, MAX_JOB_PLANNING_MS)) * 1e-3;
+        self
+    }
+
+    /// The planner options in use.
+    pub fn options(&self) -> &PlanOptions {
+        &self.options
     }
 
     /// The path of a submit request (SI), or the reason it is refused.
@@ -114,6 +143,9 @@ impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
             t_jerk_s: req.t_jerk_s,
             dt_s: self.dt_s,
         };
+        if estimated_samples(&path)? > self.options.max_samples {
+            return Err(codes::JOB_TOO_LONG);
+        }
         Ok((path, fixed.then_some(req.start_phi_z)))
     }
 
@@ -142,15 +174,75 @@ impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
         })
     }
 
-    /// [`plan_from`] with the robot's start joints for `path`'s first waypoint.
+    /// [`plan_from`] with the robot's start joints for `path`'s first waypoint, with what is
+    /// left of the job's planning time since `t0` (the fallback plan shares one bound).
     fn plan_path(
         &self,
         path: &PathSpec,
         start: Option<f64>,
         now: &JobContext,
+        t0: std::time::Instant,
     ) -> Result<motiongen_planning::Plan, PlanError> {
+        let left = self.options.max_planning_time_s - t0.elapsed().as_secs_f64();
+        if left <= 0.0 {
+            return Err(PlanError::TimeLimit);
+        }
+        let opts = PlanOptions {
+            max_planning_time_s: left,
+            ..self.options
+        };
         let joints = self.start_joints(now, &path.waypoints[0]);
-        plan_from(&self.model, path, start, joints.as_ref(), &self.options)
+        plan_from(&self.model, path, start, joints.as_ref(), &opts)
+    }
+}
+
+/// The samples a plan of `path` holds at least: its unstretched S-curve timing (the one the
+/// client's `v_max`, `t_acc`, `t_jerk` give; the planner only stretches it) at the sample
+/// time, without the approach. O(waypoints): no sample is computed or allocated. `Err` is
+/// `JOB_BAD_LIMITS` for limits the timing refuses.
+pub fn estimated_samples(path: &PathSpec) -> Result<usize, u32> {
+    let ones = vec![1.0; path.waypoints.len().saturating_sub(1)];
+    let timing = path.timing(&ones).map_err(job_code)?;
+    Ok(motiongen_planning::verify::sample_count(&timing, path.dt_s))
+}
+
+impl<M: PlanModel<N>, const N: usize> PathJobPlanner<M, N> {
+    /// A plan `p` of `path` with a free start φz, for a robot at rest on its first waypoint:
+    /// the turn of φz there at rest from the robot's φz to φz*(0), the way round with the lower
+    /// max h ([`motiongen_planning::turn`]). Where that turn's max h exceeds the path's, the
+    /// path is also planned from the robot's φz (no turn) and the plan with the lower max h
+    /// over turn and path is taken. The turn is stored in the plan (the motion layer turns
+    /// that way) and returned.
+    fn with_start_turn(
+        &self,
+        path: &PathSpec,
+        p: Plan,
+        now: &JobContext,
+        t0: std::time::Instant,
+    ) -> (Plan, Option<StartTurn>) {
+        let y0 = &path.waypoints[0];
+        let from = now.x[5];
+        let seed = self.start_joints(now, y0).map_or(SVector::zeros(), |j| j.q);
+        let margin = self.options.passive_margin_deg.to_radians();
+        let turn = start_turn(&self.model, y0, from, p.start_phi_z_rad, &seed, margin);
+        let (mut p, turn) = if turn.max_cond > p.max_cond {
+            match self.plan_path(path, Some(from), now, t0) {
+                Ok(q) if q.limit_violations == 0 && q.max_cond < turn.max_cond => {
+                    let none = start_turn(&self.model, y0, from, q.start_phi_z_rad, &seed, margin);
+                    tracing::info!(
+                        turn_max_cond = turn.max_cond,
+                        max_cond = q.max_cond,
+                        "the start turn costs more than starting at the robot's phi_z: planned from there"
+                    );
+                    (q, none)
+                }
+                _ => (p, turn),
+            }
+        } else {
+            (p, turn)
+        };
+        p.start_turn = Some(turn);
+        (p, Some(turn))
     }
 }
 
@@ -165,7 +257,11 @@ pub fn job_code(e: PlanError) -> u32 {
         PlanError::UnreachableWaypoint | PlanError::StartInfeasible | PlanError::NoStartJoints => {
             codes::JOB_UNREACHABLE
         }
-        _ => codes::JOB_NO_PLAN,
+        PlanError::TooManySamples => codes::JOB_TOO_LONG,
+        PlanError::TimeLimit => codes::JOB_PLAN_TIMEOUT,
+        PlanError::NoFeasiblePath | PlanError::InvalidOptions | PlanError::NotMultipoint => {
+            codes::JOB_NO_PLAN
+        }
     }
 }
 
@@ -195,6 +291,7 @@ pub fn with_approach(
 
 impl<M: PlanModel<N>, const N: usize> JobPlanner for PathJobPlanner<M, N> {
     fn plan(&mut self, req: &JobRequest, now: &JobContext) -> Result<Planned, u32> {
+        let t0 = std::time::Instant::now();
         let (path, fixed) = self.path_of(req)?;
         let finite_now = now.x.iter().all(|v| v.is_finite());
         if fixed.is_none() && !finite_now {
@@ -204,7 +301,7 @@ impl<M: PlanModel<N>, const N: usize> JobPlanner for PathJobPlanner<M, N> {
             with_approach(path.clone(), fixed, now);
         // A waypoint in the gimbal lock or outside the workspace: the planner's reachability
         // check refuses it (JOB_UNREACHABLE).
-        let first = self.plan_path(&planned, start, now);
+        let first = self.plan_path(&planned, start, now, t0);
         // (A plan from the robot's pose that leaves a joint limit is treated like none: seen
         // for milling segments 0–1 submitted with the robot at rest on waypoint 1 — 287
         // samples up to 1.8× a limit with the approach prepended.)
@@ -228,7 +325,7 @@ impl<M: PlanModel<N>, const N: usize> JobPlanner for PathJobPlanner<M, N> {
                     job_id = req.job_id,
                     "no plan from the current pose; planning from the first waypoint"
                 );
-                let p = self.plan_path(&path, None, now);
+                let p = self.plan_path(&path, None, now, t0);
                 (p, false, false)
             }
             other => (other, from_current_pose, approach_segment),
@@ -246,6 +343,11 @@ impl<M: PlanModel<N>, const N: usize> JobPlanner for PathJobPlanner<M, N> {
             );
             return Err(codes::JOB_NO_PLAN);
         }
+        let (p, turn) = if from_current_pose && !approach_segment && start.is_none() {
+            self.with_start_turn(&path, p, now, t0)
+        } else {
+            (p, None)
+        };
         let mut reply = JobReply::to(req, 0);
         reply.planned_duration_s = p.duration_s;
         reply.planning_time_s = p.planning_time_s;
@@ -254,7 +356,10 @@ impl<M: PlanModel<N>, const N: usize> JobPlanner for PathJobPlanner<M, N> {
         let n = segs.len().min(MAX_JOB_SEGMENTS);
         reply.n_segments = n as u32;
         reply.max_cond_per_segment[..n].copy_from_slice(&segs[..n]);
-        reply.predicted_max_cond = segs.iter().fold(0.0, |m: f64, v| m.max(*v));
+        // The path's segments and the start turn at rest before them (module docs).
+        reply.predicted_max_cond = segs
+            .iter()
+            .fold(turn.map_or(0.0, |t| t.max_cond), |m: f64, v| m.max(*v));
         tracing::info!(
             job_id = req.job_id,
             duration_s = p.duration_s,

@@ -19,13 +19,24 @@
 //!   after a SIGKILL mid-motion, a daemon waiting for a moving drive, a second instance refused.
 //! - `jobs::path_jobs_through_the_real_daemon_from_the_rust_client`: path jobs (ABI 5) —
 //!   refusals by name without motion, feed 50 %, pause/resume, restart and abort.
+//! - `demo::the_readme_demo_runs_to_done_beside_a_two_core_load` and `demo::the_readme_arm_demo_…`:
+//!   the README's main command (`motiongen demo`, `demo --robot ur5`) as a process beside two
+//!   busy threads: exit 0, the job done / the stream followed, 0 invalid commands.
+//! - `bounds::*` (issue 25 items 6–8): a loop panic ends the process within 10 ms with one
+//!   line naming it; every thread supervised under a fake watchdog; job bounds refused by name
+//!   within 1 s with the RSS < 50 MB up; a 10 kHz job-request flood beside idle windows;
+//!   every job transition one log line with its fields.
 //! - `arm::an_arm_streams_its_path_through_the_real_daemon`: a 6R arm (the UR5 of its URDF with
 //!   a spindle) streamed one lap of its path; every command checked by the stranger's rules and
 //!   the arm's FK, on the client's path, ending where the offline simulation ends.
 
 #[path = "e2e_rust/arm.rs"]
 mod arm;
+#[path = "e2e_rust/bounds.rs"]
+mod bounds;
 mod common;
+#[path = "e2e_rust/demo.rs"]
+mod demo;
 #[path = "e2e_rust/drive.rs"]
 mod drive;
 #[path = "e2e_rust/jobs.rs"]
@@ -498,8 +509,9 @@ fn client_sigkill_mid_stream_then_a_new_client_resumes() {
     report(format!("kill client: final status: {}", status_line(&s)));
     assert_final_status_ok(&s, exit, &stdout);
     assert_eq!(
-        s.stale_events, 2,
-        "stale twice: the killed client, the end of the new one"
+        (s.stale_events, s.stream_ends),
+        (1, 1),
+        "stale once (the killed client); the new one ends by its end-of-stream flag"
     );
     report(format!(
         "kill client: test took {:.1} s",

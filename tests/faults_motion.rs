@@ -1059,3 +1059,271 @@ fn a_10_khz_client_numbering_every_0_1_ms_is_refused_and_only_safe_commands_go_o
         "at rest at the end"
     );
 }
+
+/// Issue 25 item 9 (an outside client): with the jitter buffer (`[motion] stream_delay_ms` =
+/// 30), an end-of-stream flag at rest was never honoured — the daemon stayed `tracking` with the
+/// playback 30 samples short of the end, `stream_ends` 0, no stale event, a second client's
+/// target ignored (`rejected_publisher`). Now, as with delay 0: at rest on the target (status
+/// 24), 1 000 samples of that pose with the end flag on the last; the last sample is played
+/// (`played_sequence`), the state goes idle within the delay, `stream_ends` 1, no stale event,
+/// and a second client's target is taken.
+#[test]
+fn with_a_stream_delay_an_end_of_stream_at_rest_is_played_and_the_stream_ends() {
+    use motiongen_daemon::rt_loop::PublisherKey;
+    for delay in [0u32, 30] {
+        let mut r = Rig::with(World::Milling, |c| c.motion.stream_delay_samples = delay);
+        let x = r.y0();
+        let y0 = [x[0] + 0.001, x[1], x[2], x[3], x[4]];
+        let mut reached = false;
+        for _ in 0..5_000 {
+            let m = r.sp(SetpointMode::Target, y0, [0.0; 5], [0.0; 5]);
+            if r.cycle(&[m]).status == codes::TARGET_REACHED {
+                reached = true;
+                break;
+            }
+        }
+        assert!(reached, "delay {delay}: status 24 reached");
+        let mut last_seq = 0;
+        for k in 0..999 {
+            let m = r.sp(SetpointMode::Track, y0, [0.0; 5], [0.0; 5]);
+            let c = r.cycle(&[m]);
+            assert_eq!(
+                c.daemon_state,
+                DaemonState::Tracking as u32,
+                "delay {delay}, sample {k}"
+            );
+        }
+        // The end sample, then silence: the buffered samples are played, then the stream ends.
+        let mut m = Some(
+            r.sp(SetpointMode::Track, y0, [0.0; 5], [0.0; 5])
+                .end_of_stream(),
+        );
+        if let Some(e) = &m {
+            last_seq = e.sequence;
+        }
+        let mut ended_at = None;
+        for k in 0..200u32 {
+            let c = r.cycle(m.take().as_slice());
+            if c.daemon_state == DaemonState::Idle as u32 {
+                assert_eq!(
+                    c.played_sequence, last_seq,
+                    "delay {delay}: the end sample played"
+                );
+                ended_at = Some(k);
+                break;
+            }
+        }
+        let s = r.counters();
+        println!(
+            "delay {delay}: ended {ended_at:?} cycles after the end sample; stream_ends {}, stale_events {}",
+            s.stream_ends, s.stale_events
+        );
+        let ended_at = ended_at.unwrap_or_else(|| panic!("delay {delay}: still tracking: {s:?}"));
+        assert!(
+            ended_at <= delay + 1,
+            "delay {delay}: ended after {ended_at} cycles"
+        );
+        assert_eq!((s.stream_ends, s.stale_events), (1, 0), "delay {delay}");
+        // A second client's target is taken (the lock is released).
+        let goal = [y0[0] + 0.002, y0[1], y0[2], y0[3], y0[4]];
+        let mut taken = false;
+        for k in 0..5_000u64 {
+            let m = TaskSetpoint::new(k + 1, 0, SetpointMode::Target, goal, [0.0; 5], [0.0; 5]);
+            r.lp.publish(PublisherKey(2), &[m]);
+            let c = r.cycle(&[]);
+            if c.status == codes::TARGET_REACHED && c.x[0] == goal[0] {
+                taken = true;
+                break;
+            }
+        }
+        assert!(
+            taken,
+            "delay {delay}: the second client's target: {:?}",
+            r.counters()
+        );
+        assert_eq!(r.counters().rejected_publisher, 0, "delay {delay}");
+    }
+}
+
+/// Issue 25 item 9 (an outside client): with the jitter buffer the stale timeout came 50 ms
+/// after the last arrival (16–29 samples extrapolated) instead of after the buffered samples
+/// were played, as docs/ABI.md "Delay" states. On the published commands: a client streaming a
+/// motion falls silent; the buffered samples are played (`played_sequence` reaches the newest
+/// received), and the stale event comes `setpoint_timeout_ms` after that — as it comes that long
+/// after the last arrival without a delay, where nothing is buffered.
+#[test]
+fn with_a_stream_delay_the_stale_timeout_starts_after_the_buffered_samples_are_played() {
+    for delay in [0u32, 30] {
+        let mut r = Rig::with(World::Milling, |c| c.motion.stream_delay_samples = delay);
+        r.hold(20);
+        r.track_cosine([0.03, -0.02, 0.0, 0.0, 0.0], 4.0, 400);
+        let newest = r.seq;
+        let timeout = r.cfg.daemon.loop_.setpoint_timeout_ns / r.cfg.daemon.loop_.period_ns;
+        // Without a delay the newest sample was played when it arrived (silent cycle "−1").
+        let streamed = r.log.last().map_or(0, |c| c.played_sequence);
+        let (mut played_at, mut stale_at, mut extrapolated) =
+            ((streamed >= newest).then_some(-1i64), None, 0u64);
+        for k in 0..3_000i64 {
+            let c = r.cycle(&[]);
+            if c.daemon_state == DaemonState::Stale as u32 {
+                stale_at = Some(k);
+                break;
+            }
+            if c.played_sequence >= newest && played_at.is_none() {
+                played_at = Some(k);
+            }
+            if c.played_sequence > newest {
+                extrapolated += 1;
+            }
+        }
+        let stale_at = stale_at.expect("went stale");
+        let played_at = played_at.expect("the buffer was played");
+        println!(
+            "delay {delay}: buffer played at silent cycle {played_at}, stale at {stale_at} (timeout {timeout}), {extrapolated} commands extrapolated past the newest sample"
+        );
+        assert_eq!(
+            stale_at - played_at,
+            timeout as i64 + 1,
+            "delay {delay}: the stale timeout counts from the end of the buffer"
+        );
+        assert_eq!(r.counters().stale_events, 1);
+        r.assert_no_jump_in_q(0);
+    }
+}
+
+/// One job action through the real loop (as the job thread hands it over): the loop's answer.
+fn job_action(r: &mut Rig, action: motiongen_daemon::controller::JobAction) -> u32 {
+    r.lp.shared
+        .jobs_in
+        .push((1, action))
+        .unwrap_or_else(|_| panic!("the job queue is free"));
+    r.cycle(&[]);
+    let (_, answer) = r.lp.shared.jobs_out.pop().expect("answered in that period");
+    drop(answer.retired);
+    answer.result
+}
+
+/// Issue 25 item 9 (an outside client): at the default pose after the daemon idled, the job
+/// `[x0, x0 + 10 mm in x]` (50 mm/s, 10 °/s, 10 ms) was planned with a free start φz, and the
+/// motion layer turned φz at rest to it the shorter way round — through a type-II singularity
+/// the reply's predicted max cond (52.1) did not show: cond 5.1·10⁵, 20 commands with status 30.
+/// Planned by the daemon's job planner and run through the real loop: every command of the job
+/// (approach and path) has h ≤ the predicted max cond (+1 %: the prediction samples the turn
+/// every 0.1° and the path at the plan's 1 ms samples; the controller tracks the plan's φz*
+/// within a few 1e-4 rad), and none has status 30.
+#[test]
+fn a_jobs_start_turn_is_planned_over_the_map_and_stays_inside_the_predicted_cond() {
+    use motiongen::job_planner::HexapodJobPlanner;
+    use motiongen_daemon::controller::JobAction;
+    use motiongen_daemon::{JobContext, JobPlanner};
+    use motiongen_ipc::{JobRequest, JobRequestKind, JobState};
+    let mut r = Rig::new(World::Milling);
+    for _ in 0..500 {
+        r.cycle(&[]);
+    }
+    let c = *r.log.last().unwrap();
+    assert!(c.qd.iter().all(|v| *v == 0.0), "idle at rest");
+    let mut req = JobRequest::new(JobRequestKind::Submit, 1, 7);
+    req.n_waypoints = 2;
+    req.waypoints[..5].copy_from_slice(&c.x[..5]);
+    req.waypoints[5..10].copy_from_slice(&c.x[..5]);
+    req.waypoints[5] += 0.010;
+    (req.v_max_m_s, req.v_max_rad_s) = (0.05, 10.0 * DEG);
+    (req.t_acc_s, req.t_jerk_s) = (0.01, 0.01);
+    let model = *r.cfg.hexapod().expect("hexapod");
+    let mut planner = HexapodJobPlanner::new(
+        &model,
+        r.cfg.motion.task_v_max,
+        r.cfg.motion.controller.dt_s,
+    );
+    let now = JobContext {
+        x: c.x,
+        theta: c.theta,
+        at_rest: true,
+    };
+    let planned = planner.plan(&req, &now).expect("planned");
+    let predicted = planned.reply.predicted_max_cond;
+    assert_eq!(
+        job_action(
+            &mut r,
+            JobAction::Load {
+                job_id: 7,
+                plan: planned.plan
+            }
+        ),
+        0
+    );
+    let from = r.log.len();
+    assert_eq!(job_action(&mut r, JobAction::Start { job_id: 7 }), 0);
+    let mut state = JobState::Approaching;
+    for _ in 0..30_000 {
+        r.cycle(&[]);
+        state = JobState::from_u32(r.counters().job_state).expect("a job state");
+        if !state.is_active() {
+            break;
+        }
+    }
+    let job = &r.log[from..];
+    let (max_h, at) =
+        job.iter().enumerate().fold(
+            (0.0f64, 0),
+            |m, (k, c)| if c.h > m.0 { (c.h, k) } else { m },
+        );
+    let singular = job
+        .iter()
+        .filter(|c| c.status == codes::DEGRADED_SINGULAR)
+        .count();
+    let phi = (job[0].x[5], job.last().unwrap().x[5]);
+    println!(
+        "predicted max cond {predicted:.1}; job: {} commands, max h {max_h:.1} at command {at} (phi_z {:.1} deg), phi_z {:.1} -> {:.1} deg, {singular} with status 30, final state {state:?}",
+        job.len(),
+        job[at].x[5] / DEG,
+        phi.0 / DEG,
+        phi.1 / DEG
+    );
+    assert_eq!(state, JobState::Done);
+    assert_eq!(singular, 0, "commands with status 30");
+    assert!(
+        max_h <= predicted * 1.01,
+        "max h {max_h:.1} beyond the predicted {predicted:.1}"
+    );
+}
+
+/// docs/ABI.md's numbers on ring overflow, gaps, re-synchronisation and job limits ("Limits of
+/// a stream, in numbers", "Job limits") are the code's constants.
+#[test]
+fn the_abi_pages_stream_numbers_are_the_codes() {
+    use motiongen_ipc::qos::SETPOINT;
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/ABI.md"))
+        .expect("docs/ABI.md");
+    let said = |text: String| assert!(doc.contains(&text), "docs/ABI.md should say {text:?}");
+    said(format!(
+        "up to {} per publisher",
+        SETPOINT.subscriber_buffer_size
+    ));
+    said(format!(
+        "{} per period in all,\n    `rt_loop::MAX_DRAIN`",
+        motiongen_daemon::rt_loop::MAX_DRAIN
+    ));
+    said(format!(
+        "up to {} samples (`GAP_SCAN`)",
+        motiongen_motion::GAP_SCAN
+    ));
+    said(format!(
+        "keeps {} samples (`RING_SAMPLES`)",
+        motiongen_motion::RING_SAMPLES
+    ));
+    said(format!(
+        "at most {} samples (`MAX_ALIGN_SAMPLES`)",
+        motiongen_motion::MAX_ALIGN_SAMPLES
+    ));
+    said(format!(
+        "at most {} %",
+        ((motiongen_motion::RATE_MAX - 1.0) * 100.0).round()
+    ));
+    said(format!(
+        "2..={} waypoints (`MAX_JOB_WAYPOINTS`;\n{} segments",
+        motiongen_ipc::MAX_JOB_WAYPOINTS,
+        motiongen_ipc::MAX_JOB_SEGMENTS
+    ));
+}

@@ -437,6 +437,10 @@ impl JobClient {
 
     /// Send `req` (its `request_id` replaced by this client's next number) and wait up to
     /// `timeout` for its answer. Answers to other requests are skipped.
+    ///
+    /// Ordering (docs/ABI.md "Replies and the status record"): the daemon sends a reply only
+    /// after a status record showing its effect, so [`Client::latest_status`] called after this
+    /// returns shows the job in the state the reply leads to, or a later one.
     pub fn request(
         &mut self,
         mut req: JobRequest,
@@ -459,6 +463,17 @@ impl JobClient {
             }
             std::thread::sleep(std::time::Duration::from_millis(2));
         }
+    }
+
+    /// Send `req` (its `request_id` replaced by this client's next number) without waiting
+    /// for the answer; returns the request id (a load generator, or a client that reads the
+    /// answers itself).
+    pub fn send(&mut self, mut req: JobRequest) -> Result<u64, JobError> {
+        req.request_id = self.next_request;
+        self.next_request += 1;
+        self.requests.send_copy(req).map_err(JobError::Send)?;
+        while let Ok(Some(_)) = self.replies.receive() {}
+        Ok(req.request_id)
     }
 
     /// Submit `job` as `job_id` and wait for the plan (accepted: `result` 0 with the plan's

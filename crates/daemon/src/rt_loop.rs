@@ -9,9 +9,11 @@
 
 use crate::clock::Clock;
 use crate::config::LoopConfig;
-use crate::controller::{CycleController, CycleInfo, JobAction, JobAnswer};
-use crate::counters::{add, bump};
-use crate::events::{ChangeLimiter, LogEvent, OverrunCause, RateLimiter, RejectReason};
+use crate::controller::{CycleController, CycleInfo, JobAction, JobAnswer, JobProgress};
+use crate::counters::{add, bump, Counters};
+use crate::events::{
+    ChangeLimiter, LogEvent, OverrunCause, RateLimiter, RejectReason, TokenBucket,
+};
 use crate::schedule::Schedule;
 use crate::Shared;
 use core::sync::atomic::Ordering::{Relaxed, Release};
@@ -92,6 +94,9 @@ struct Limiters {
     receive: RateLimiter,
     foreign: RateLimiter,
     status: ChangeLimiter,
+    /// Job starts and state changes: every one of a client's job is on record; a client
+    /// that cycles jobs at the loop's rate is held to 10 lines per second (counted).
+    job: TokenBucket,
 }
 
 impl Limiters {
@@ -105,6 +110,7 @@ impl Limiters {
             receive: r,
             foreign: r,
             status: ChangeLimiter::new(LOG_INTERVAL_NS, 0),
+            job: TokenBucket::new(20, 10.0),
         }
     }
 }
@@ -135,9 +141,15 @@ pub struct LoopState {
     /// Id of the live (or last) stream; +1 per new stream.
     stream_id: u64,
     last_accept_ns: u64,
+    /// Release time of the last period that began with samples still to play
+    /// (`CycleController::pending_samples` > 0): the stale timeout counts from the later of
+    /// this and `last_accept_ns`, i.e. from the end of the buffered samples.
+    playing_ns: u64,
     cmd_sequence: u64,
     stop_cycles: u64,
     at_rest: bool,
+    /// The job (id, state) last seen after a step, for the transition events.
+    last_job: (u64, motiongen_ipc::JobState),
     limits: Limiters,
 }
 
@@ -163,9 +175,11 @@ impl LoopState {
             finishing: false,
             stream_id: 0,
             last_accept_ns: 0,
+            playing_ns: 0,
             cmd_sequence: 0,
             stop_cycles: 0,
             at_rest: false,
+            last_job: (0, motiongen_ipc::JobState::None),
             limits: Limiters::new(),
         }
     }
@@ -263,7 +277,9 @@ fn drain<S: SetpointSource>(
 }
 
 /// Accept this cycle's newest valid setpoint (locking onto its publisher if no stream is
-/// live), or detect the stale timeout (which also releases the lock). Not while shutting down.
+/// live), or detect the stale timeout (which also releases the lock): no valid setpoint for
+/// `timeout_ns` since the later of the last accepted one and the last period that began with
+/// samples still to play (`LoopState::playing_ns`). Not while shutting down.
 fn accept_or_stale(
     st: &mut LoopState,
     shared: &Shared,
@@ -305,7 +321,8 @@ fn accept_or_stale(
         }
         Some(sp)
     } else {
-        let silent = now_ns.saturating_sub(st.last_accept_ns) > timeout_ns;
+        let since = st.last_accept_ns.max(st.playing_ns);
+        let silent = now_ns.saturating_sub(since) > timeout_ns;
         if st.state == DaemonState::Tracking
             && silent
             && !st.ending
@@ -343,6 +360,16 @@ fn accept_or_stale(
 }
 
 /// The end of a stream's lock: no live stream, a new one (any publisher, any sequence) may start.
+/// The job fields of the status record (the status thread reads them).
+fn store_job(c: &Counters, job: &JobProgress) {
+    c.job_id.store(job.job_id, Relaxed);
+    c.job_state.store(job.state as u32, Relaxed);
+    c.job_result.store(job.result, Relaxed);
+    c.job_s.store(job.s.to_bits(), Relaxed);
+    c.job_remaining_s.store(job.remaining_s.to_bits(), Relaxed);
+    c.job_feed.store(job.feed.to_bits(), Relaxed);
+}
+
 fn release(st: &mut LoopState, state: DaemonState) {
     st.state = state;
     st.floor = 0;
@@ -442,15 +469,57 @@ impl Loop {
             release(&mut self.st, DaemonState::Job);
             self.st.finishing = false;
             let job = ctl.job_progress();
+            let now_ns = cycle.saturating_mul(shared.counters.period_ns.load(Relaxed));
+            if let Some(suppressed) = self.st.limits.job.allow(now_ns) {
+                shared.events.push(
+                    LogEvent::JobStarted {
+                        cycle,
+                        job_id: job.job_id,
+                        suppressed,
+                    },
+                    &shared.counters.log_drops,
+                );
+            }
+        }
+        answer
+    }
+
+    /// The job's state after this period's step: a change to running, pausing, paused, done,
+    /// aborted or failed is one [`LogEvent::JobState`] (the start is
+    /// [`LogEvent::JobStarted`], from the start action; ready comes from the job thread's
+    /// accepted reply), rate-limited like every job event.
+    fn job_transition(
+        &mut self,
+        job: &crate::JobProgress,
+        cycle: u64,
+        now_ns: u64,
+        shared: &Shared,
+    ) {
+        use motiongen_ipc::JobState as J;
+        let key = (job.job_id, job.state);
+        if key == self.st.last_job {
+            return;
+        }
+        self.st.last_job = key;
+        let logged = matches!(
+            job.state,
+            J::Running | J::Pausing | J::Paused | J::Done | J::Aborted | J::Failed
+        );
+        if !logged || job.job_id == 0 {
+            return;
+        }
+        if let Some(suppressed) = self.st.limits.job.allow(now_ns) {
             shared.events.push(
-                LogEvent::JobStarted {
+                LogEvent::JobState {
                     cycle,
                     job_id: job.job_id,
+                    state: job.state,
+                    result: job.result,
+                    suppressed,
                 },
                 &shared.counters.log_drops,
             );
         }
-        answer
     }
 
     /// One period: sleep to its release, drain, one controller call, hand-off, count. Returns
@@ -468,6 +537,10 @@ impl Loop {
         let c = &shared.counters;
         clock.sleep_until_ns(self.sched.next_release_ns());
         let wake_ns = clock.now_ns();
+        #[cfg(feature = "fault-injection")]
+        if crate::fault::hit(crate::ThreadKind::Loop, wake_ns) {
+            return false;
+        }
         let w = self.sched.on_wake(wake_ns);
         if w.skipped > 0 {
             add(&c.skipped_periods, w.skipped);
@@ -503,20 +576,32 @@ impl Loop {
                 .events
                 .push(LogEvent::ShutdownRequested { cycle: w.cycle }, &c.log_drops);
         }
-        // Samples the controller still has to play extend the timeout (a lagging command).
-        let backlog_ns = ctl.pending_samples().saturating_mul(cfg.period_ns);
+        // While the controller still plays samples it received (a lagging command, the jitter
+        // buffer) the client is not silent yet: the stale timeout starts after the last of them
+        // (docs/ABI.md, "Delay"). Re-estimating the backlog every period instead (timeout +
+        // pending·T from the last arrival) let the time spent playing count against the
+        // timeout: with a 30 ms buffer the stream went stale 50 ms after the last arrival, 20 ms
+        // after the buffer ran out (issue 25).
+        if ctl.pending_samples() > 0 {
+            self.st.playing_ns = wake_ns;
+        }
         let accepted = accept_or_stale(
             &mut self.st,
             shared,
             newest,
             w.cycle,
             wake_ns,
-            cfg.setpoint_timeout_ns.saturating_add(backlog_ns),
+            cfg.setpoint_timeout_ns,
         );
 
         // At most one job action, answered before the step.
         if let Some((token, action)) = shared.jobs_in.pop() {
             let answer = self.job_action(ctl, action, w.cycle, shared);
+            // The state the action left is in the counters before the answer is: the job
+            // thread answers only after a status record taken later was published
+            // (docs/ABI.md "Replies and the status record"); the queue's push is the release.
+            store_job(c, &ctl.job_progress());
+            c.state.store(self.st.state as u32, Relaxed);
             if let Err((_, a)) = shared.jobs_out.push((token, answer)) {
                 // The queue holds more answers than the job thread has asked for: impossible
                 // (one action in flight); never drop a plan on this thread.
@@ -566,18 +651,16 @@ impl Loop {
             self.st.stop_cycles += 1;
         }
         let job = ctl.job_progress();
+        // Job events are rate-limited on the loop's own time (cycle × period), as in
+        // `job_action`.
+        self.job_transition(&job, w.cycle, w.cycle.saturating_mul(cfg.period_ns), shared);
         if self.st.state == DaemonState::Job && !job.state.is_active() {
             // The job is over (done, aborted or failed): the controller finishes its stop or
             // holds the path's end, as after a stream.
             release(&mut self.st, DaemonState::Idle);
             self.st.finishing = true;
         }
-        c.job_id.store(job.job_id, Relaxed);
-        c.job_state.store(job.state as u32, Relaxed);
-        c.job_result.store(job.result, Relaxed);
-        c.job_s.store(job.s.to_bits(), Relaxed);
-        c.job_remaining_s.store(job.remaining_s.to_bits(), Relaxed);
-        c.job_feed.store(job.feed.to_bits(), Relaxed);
+        store_job(c, &job);
         for i in 0..6 {
             c.cmd_x[i].store(self.st.cmd.x[i].to_bits(), Relaxed);
             c.cmd_theta[i].store(self.st.cmd.theta[i].to_bits(), Relaxed);
@@ -714,6 +797,7 @@ mod tests {
             telemetry_stop: AtomicBool::new(false),
             jobs_in: ArrayQueue::new(4),
             jobs_out: ArrayQueue::new(4),
+            status_barrier: Default::default(),
         }
     }
 

@@ -9,6 +9,7 @@
 //! Cold code: allocates its result and runs on scoped threads.
 
 use crate::model::{PlanModel, SeedMap};
+use crate::Deadline;
 use motiongen_kinematics::hexapod::{HexapodModel, HexapodPose, JointLimitArrays, NQ};
 use motiongen_kinematics::rotation::{cardan_rate_matrix, cardan_xyz_to_matrix, skew};
 use nalgebra::{Matrix6, SVector, Vector3, Vector5, Vector6};
@@ -174,6 +175,9 @@ impl CondGrid {
 /// nearest that φz (mod 2π) both ways round, then every row along the columns (blocks of rows
 /// taken in turn), each cell solved from its predecessor's joints. Without `start` a seeded
 /// model's map is all excluded. Returns the map and (seeded models) every cell's joints.
+/// Once `deadline` has passed the threads take no further block (the grid is then incomplete:
+/// the planner refuses it, `PlanError::TimeLimit`).
+#[allow(clippy::too_many_arguments)]
 pub fn compute_grid<M: PlanModel<N>, const N: usize>(
     model: &M,
     waypoints: &[Vector5<f64>],
@@ -182,6 +186,7 @@ pub fn compute_grid<M: PlanModel<N>, const N: usize>(
     passive_margin_rad: f64,
     start: Option<(&SVector<f64, N>, f64)>,
     threads: usize,
+    deadline: Deadline,
 ) -> (CondGrid, SeedMap<N>) {
     let n_phi = phi_rad.len();
     let mut h = vec![f64::INFINITY; s.len() * n_phi];
@@ -212,6 +217,7 @@ pub fn compute_grid<M: PlanModel<N>, const N: usize>(
                 &mut h,
                 &mut seeds,
                 threads,
+                deadline,
             );
         }
     } else if n_phi > 0 {
@@ -225,7 +231,7 @@ pub fn compute_grid<M: PlanModel<N>, const N: usize>(
                 let (cells, blocks, zero) = (&cells, &blocks, &zero);
                 sc.spawn(move || {
                     let mut wc = WarmCond::new();
-                    loop {
+                    while !deadline.passed() {
                         let next = blocks.lock().map(|mut it| it.next());
                         let Ok(Some((hc, sc_s))) = next else { break };
                         for (i, &si) in sc_s.iter().enumerate() {
@@ -255,6 +261,7 @@ const ROW_BLOCK: usize = 8;
 
 /// The seeded map of [`compute_grid`]: the first column by continuation along φz, then each
 /// row along s.
+#[allow(clippy::too_many_arguments)]
 fn seeded_grid<M: PlanModel<N>, const N: usize>(
     model: &M,
     cells: &M::Cells,
@@ -263,6 +270,7 @@ fn seeded_grid<M: PlanModel<N>, const N: usize>(
     h: &mut [f64],
     seeds: &mut SeedMap<N>,
     threads: usize,
+    deadline: Deadline,
 ) {
     let n_phi = seeds.n_phi;
     let n_s = seeds.s.len();
@@ -309,7 +317,7 @@ fn seeded_grid<M: PlanModel<N>, const N: usize>(
             sc.spawn(move || {
                 let mut wc = WarmCond::new();
                 let mut row: Vec<(f64, SVector<f64, N>)> = Vec::with_capacity(n_s);
-                loop {
+                while !deadline.passed() {
                     let b = next_block.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     if b * ROW_BLOCK >= n_phi {
                         break;
@@ -395,6 +403,7 @@ pub fn rate_bounds<M: PlanModel<N>, const N: usize>(
     margin: f64,
     stride: usize,
     threads: usize,
+    deadline: Deadline,
 ) -> Vec<(f32, f32)> {
     let n_phi = grid.n_phi();
     let n_s = grid.s.len();
@@ -411,7 +420,7 @@ pub fn rate_bounds<M: PlanModel<N>, const N: usize>(
             let (lim, coarse_rows, blocks) = (&lim, &coarse_rows, &blocks);
             sc.spawn(move || {
                 let mut cache: Vec<(f32, f32)> = vec![(1.0, -1.0); coarse_rows.len()];
-                loop {
+                while !deadline.passed() {
                     let next = blocks.lock().map(|mut it| it.next());
                     let Ok(Some((c, oc))) = next else { break };
                     let i0 = c * COLUMN_BLOCK;
