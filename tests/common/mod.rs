@@ -215,11 +215,14 @@ impl Drop for DriveProc {
     }
 }
 
+/// One drive sample as [`JointStateLog`] records it: (sequence, receive time ns, θ).
+pub type DriveSample = (u64, u64, [f64; 6]);
+
 /// A thread that records every `ActuatorState` sample the drive publishes on `service`
 /// (sequence, receive time, θ) until [`JointStateLog::stop`].
 pub struct JointStateLog {
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-    thread: Option<std::thread::JoinHandle<Vec<(u64, u64, [f64; 6])>>>,
+    thread: Option<std::thread::JoinHandle<Vec<DriveSample>>>,
 }
 
 impl JointStateLog {
@@ -252,7 +255,7 @@ impl JointStateLog {
         }
     }
 
-    pub fn stop(mut self) -> Vec<(u64, u64, [f64; 6])> {
+    pub fn stop(mut self) -> Vec<DriveSample> {
         self.stop.store(true, Ordering::Relaxed);
         self.thread.take().unwrap().join().unwrap()
     }

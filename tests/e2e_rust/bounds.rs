@@ -119,7 +119,9 @@ fn loop_panic_run(attempt: usize) -> f64 {
     });
     let err = d.stderr_text();
     let panics = lines_with(&err, &["motiongen: panic on thread"]);
-    report(format!("loop panic: exit {exit:?}; panic lines: {panics:?}"));
+    report(format!(
+        "loop panic: exit {exit:?}; panic lines: {panics:?}"
+    ));
     assert_eq!(exit.signal(), Some(libc::SIGABRT), "exit {exit:?}\n{err}");
     assert_eq!(panics.len(), 1, "{err}");
     let line = panics[0];

@@ -120,7 +120,14 @@ fn max_leg_speed(c: &JointCommand) -> f64 {
 fn kill_mid_motion(
     tag: &str,
     drive_args: &[&str],
-) -> (TestDir, String, std::path::PathBuf, DriveProc, JointStateLog, JointCommand) {
+) -> (
+    TestDir,
+    String,
+    std::path::PathBuf,
+    DriveProc,
+    JointStateLog,
+    JointCommand,
+) {
     let dir = TestDir::new(tag);
     let prefix = unique_prefix(tag);
     let cfg = write_drive_config(dir.path(), &prefix, &[]);
@@ -138,7 +145,10 @@ fn kill_mid_motion(
         if let Some(c) = cmds.iter().rev().find(|c| max_leg_speed(c) > 0.05) {
             break *c;
         }
-        assert!(t0.elapsed() < Duration::from_secs(5), "the robot does not move");
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "the robot does not move"
+        );
     };
     d.kill9();
     drop(client);
@@ -179,13 +189,19 @@ fn the_drive_quick_stops_inside_its_limits_when_the_daemon_is_killed_mid_motion(
         motiongen_ipc::drive::COMMAND_TIMEOUT_PERIODS
     ));
     assert!(triples > 200, "{triples} triples");
-    assert!(stop_ms < 20.0 + brake_ms + 150.0, "at rest only after {stop_ms:.1} ms");
+    assert!(
+        stop_ms < 20.0 + brake_ms + 150.0,
+        "at rest only after {stop_ms:.1} ms"
+    );
     assert_eq!(rep["violations"], 0);
     assert_eq!(rep["refused"], 0);
     assert_eq!(rep["stop_beyond_limits"], 0);
     assert!(rep["quick_stops_by_cause"]["timeout"].as_u64().unwrap() >= 1);
     assert!(rep["max_stop_decel_ratio"].as_f64().unwrap() <= 1.0 + 1e-12);
-    assert!(rep["max_stop_decel_ratio"].as_f64().unwrap() > 0.5, "it braked from speed");
+    assert!(
+        rep["max_stop_decel_ratio"].as_f64().unwrap() > 0.5,
+        "it braked from speed"
+    );
 }
 
 #[test]
@@ -227,7 +243,10 @@ fn a_daemon_started_while_the_drive_moves_waits_until_it_is_at_rest() {
             }
         }
         assert!(b.alive(), "daemon B exited: {}", b.stderr_text());
-        assert!(t0.elapsed() < Duration::from_secs(10), "daemon B never started");
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "daemon B never started"
+        );
         std::thread::sleep(Duration::from_millis(1));
     }
     let first = first.unwrap();
@@ -253,11 +272,17 @@ fn a_daemon_started_while_the_drive_moves_waits_until_it_is_at_rest() {
     let dev = (0..6)
         .map(|i| (first.theta[i] - meas.2[i]).abs())
         .fold(0.0, f64::max);
-    assert!(dev <= 1e-9, "first command {dev:e} m from the measured state");
+    assert!(
+        dev <= 1e-9,
+        "first command {dev:e} m from the measured state"
+    );
     // And the drive had come to rest before it: the 50 samples before are identical.
     let i = samples.iter().position(|s| s.0 == meas.0).unwrap();
     let before: Vec<_> = samples[..=i].iter().rev().take(50).collect();
-    assert!(before.iter().all(|s| s.2 == meas.2), "started before the drive was at rest");
+    assert!(
+        before.iter().all(|s| s.2 == meas.2),
+        "started before the drive was at rest"
+    );
     assert_eq!(first.abi_version, motiongen_ipc::ABI_VERSION);
     check_drive_samples(&samples, "drive wait");
     assert_eq!(rep["violations"], 0);
