@@ -7,7 +7,8 @@
 //! - [`cli_offline`], [`cli_ik`], [`cli_daemon`], [`cli_arm`]: the subcommands (I/O at the edge).
 //! - [`plot`]: PNG plots.
 //! - [`joint_state`]: the robot's measured state at start-up (at rest); [`sim_drive`] and
-//!   [`cli_drive`]: the simulated drive (`motiongen sim-drive`).
+//!   [`cli_drive`]: the simulated drive (`motiongen sim-drive`); [`soak_restart`]: the daemon
+//!   killed and restarted beside it (`motiongen soak --kill-daemon`).
 
 pub mod app_config;
 pub mod cli_arm;
@@ -21,3 +22,4 @@ pub mod job_planner;
 pub mod joint_state;
 pub mod plot;
 pub mod sim_drive;
+pub mod soak_restart;

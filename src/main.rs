@@ -226,6 +226,18 @@ enum Cmd {
         /// Run the real daemon and SIGKILL its client on average every K cycles.
         #[arg(long, value_name = "K")]
         kill_clients: Option<u64>,
+        /// Run the real daemon beside `motiongen sim-drive` with a client streaming and running
+        /// path jobs, SIGKILL the daemon on average every K of its commands and restart it as
+        /// systemd would (docs/faults.md "Daemon restarts"); --cycles counts commands.
+        #[arg(long, value_name = "K", conflicts_with = "kill_clients")]
+        kill_daemon: Option<u64>,
+        /// With --kill-daemon: delay between a kill and the restart, ms (the unit's RestartSec).
+        #[arg(long, default_value_t = 1000)]
+        restart_delay_ms: u64,
+        /// With --kill-daemon: the simulated drive's command timeout, ms (the daemons run
+        /// without SCHED_FIFO here, as `motiongen demo` without --rt).
+        #[arg(long, default_value_t = motiongen::cli_daemon::DEMO_DRIVE_TIMEOUT_MS as u64)]
+        drive_timeout_ms: u64,
         /// World: milling (the hexapod's rotation of worlds; the daemon soak: its default
         /// config) or ur5 (the 6R arm's config and blocks).
         #[arg(long, default_value = "milling")]
@@ -480,9 +492,26 @@ fn main() -> ExitCode {
             cycles,
             seed,
             kill_clients,
+            kill_daemon,
+            restart_delay_ms,
+            drive_timeout_ms,
             world,
             json,
-        } => cli_soak::soak(cycles, seed, kill_clients, &world, json),
+        } => match kill_daemon {
+            Some(k) => cli_soak_restart(
+                motiongen::soak_restart::RestartSoakOptions {
+                    kill_every: k,
+                    cycles,
+                    seed,
+                    restart_delay_ms,
+                    drive_timeout_ms,
+                    progress: !json,
+                },
+                &world,
+                json,
+            ),
+            None => cli_soak::soak(cycles, seed, kill_clients, &world, json),
+        },
         Cmd::Map {
             scenario,
             phi_step,
@@ -511,5 +540,34 @@ fn main() -> ExitCode {
             eprintln!("motiongen: error: {e}");
             ExitCode::from(2)
         }
+    }
+}
+
+/// `motiongen soak --kill-daemon K`: run, print, fail on any problem.
+fn cli_soak_restart(
+    o: motiongen::soak_restart::RestartSoakOptions,
+    world: &str,
+    json: bool,
+) -> Result<(), String> {
+    if world != "milling" {
+        return Err(format!(
+            "--kill-daemon runs the hexapod's default config (--world milling), not '{world}'"
+        ));
+    }
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let r = motiongen::soak_restart::soak_restarts(&exe, o)?;
+    if json {
+        println!("{}", r.json());
+    } else {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&r.json()).unwrap_or_default()
+        );
+    }
+    let p = r.problems();
+    if p.is_empty() {
+        Ok(())
+    } else {
+        Err(p.join("; "))
     }
 }

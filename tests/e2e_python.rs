@@ -791,3 +791,102 @@ fn abi_mismatch_is_refused_by_both_clients() {
         other => panic!("Rust client: {other:?}"),
     }
 }
+
+/// The Python client's `JobWatch` (docs/ABI.md "Restarts") gives the Rust client's verdicts on
+/// the same status records, and its job result names are the Rust table's.
+#[test]
+fn python_job_watch_matches_the_rust_rule() {
+    use motiongen_client::{DaemonStatus, JobProgress, JobState, JobWatch};
+    let _serial = serial();
+    // (sequence, cycles, job_id, job_state) records, fed in order to a watch of job 7.
+    let recs: [(u64, u64, u64, JobState); 6] = [
+        (5, 500, 2, JobState::Done),
+        (10, 1000, 7, JobState::Running),
+        (11, 1100, 7, JobState::Running),
+        (1, 5, 0, JobState::None),
+        (50, 9000, 7, JobState::Running),
+        (51, 9100, 7, JobState::Done),
+    ];
+    let mut w = JobWatch::new(7);
+    let rust: Vec<String> = recs
+        .iter()
+        .map(|&(sequence, cycles, job_id, st)| {
+            let s = DaemonStatus {
+                sequence,
+                cycles,
+                job_id,
+                job_state: st as u32,
+                ..Default::default()
+            };
+            match w.update(&s) {
+                JobProgress::Active(_) => "active".to_string(),
+                JobProgress::Ended { state, .. } => format!("ended {}", state as u32),
+                JobProgress::DaemonRestarted => "restarted".to_string(),
+                JobProgress::Other => "other".to_string(),
+            }
+        })
+        .collect();
+    let script = format!(
+        r#"
+import json, motiongen_client as mg
+w = mg.JobWatch(7)
+out = []
+for (seq, cyc, job, st) in {recs}:
+    s = mg.DaemonStatus()
+    s.sequence, s.cycles, s.job_id, s.job_state = seq, cyc, job, st
+    state, result = w.update(s)
+    if w.restarted:
+        assert (state, result) == ("failed", mg.JOB_CODE["JOB_DAEMON_RESTARTED"])
+        out.append("restarted")
+    elif state == "other":
+        out.append("other")
+    elif state in ("done", "aborted", "failed"):
+        out.append("ended %d" % mg.JOB_STATES[state])
+    else:
+        out.append("active")
+print(json.dumps({{"verdicts": out, "results": mg.JOB_RESULTS}}))
+"#,
+        recs = serde_json::to_string(
+            &recs
+                .iter()
+                .map(|r| (r.0, r.1, r.2, r.3 as u32))
+                .collect::<Vec<_>>()
+        )
+        .unwrap()
+    );
+    let out = run(
+        Command::new(python()).args(["-I", "-c", &script]),
+        "python JobWatch",
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let py: Vec<String> = v["verdicts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(py, rust);
+    assert_eq!(
+        rust,
+        [
+            "other",
+            "active",
+            "active",
+            "restarted",
+            "restarted",
+            "restarted"
+        ]
+    );
+    for c in motiongen_ipc::codes::JOB_CODES {
+        assert_eq!(
+            v["results"][c.code.to_string()].as_str(),
+            Some(c.name),
+            "Python JOB_RESULTS[{}]",
+            c.code
+        );
+    }
+    report(format!(
+        "python JobWatch: {py:?} as the Rust client; {} job result names as the Rust table",
+        motiongen_ipc::codes::JOB_CODES.len()
+    ));
+}

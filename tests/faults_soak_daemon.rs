@@ -9,6 +9,10 @@
 //! kills): `MOTIONGEN_SOAK_CYCLES=300000 MOTIONGEN_SOAK_KILL_EVERY=2000 cargo test --release
 //! --test faults_soak_daemon -- --nocapture`, or `motiongen soak --cycles 300000
 //! --kill-clients 2000 [--world ur5]` (docs/faults.md).
+//!
+//! And the daemon itself killed and restarted beside the simulated drive (issue 25 item 5):
+//! `restarted_daemons_start_from_the_drive_and_nothing_steps`, the long run `motiongen soak
+//! --kill-daemon 2000 --cycles 300000`.
 
 use motiongen::cli_soak::{
     client_env, daemon_json, daemon_ok, parse_client_env, soak_client, soak_daemon, World,
@@ -96,4 +100,47 @@ fn soak_world(world: World) {
         r.max_gap_ms
     );
     assert!(daemon_ok(&r));
+}
+
+/// Issue 25 item 5, CI size: `motiongen soak --kill-daemon` in-process — the real daemon beside
+/// the real `motiongen sim-drive`, a client streaming and running path jobs in turn, the daemon
+/// SIGKILLed on average every 1500 of its commands and restarted after 200 ms (the unit waits
+/// 1 s; the long run in docs/faults.md uses that). Asserted: no command breaks the invariant,
+/// no drive sample steps (consecutive samples within q̇_max/q̈_max across every quick stop and
+/// restart), every restarted daemon's first command is the drive's measured state, the drive
+/// refused nothing, and every client whose stream or job the kill cut learned of it by name.
+#[test]
+fn restarted_daemons_start_from_the_drive_and_nothing_steps() {
+    use motiongen::soak_restart::{soak_restarts, RestartSoakOptions};
+    let o = RestartSoakOptions {
+        kill_every: env_u64("MOTIONGEN_RESTART_KILL_EVERY", 1500),
+        cycles: env_u64("MOTIONGEN_RESTART_CYCLES", 15_000),
+        seed: 3,
+        restart_delay_ms: 200,
+        drive_timeout_ms: 100,
+        progress: false,
+    };
+    let r = soak_restarts(std::path::Path::new(env!("CARGO_BIN_EXE_motiongen")), o)
+        .expect("the restart soak runs");
+    let j = r.json();
+    println!("restart soak: {j}");
+    assert!(r.problems().is_empty(), "{:?}\n{j:#}", r.problems());
+    assert!(r.restarts >= 5, "{} restarts", r.restarts);
+    assert_eq!((r.violations, r.jumps), (0, 0), "{j:#}");
+    assert_eq!(r.restarts_from_drive_state, r.restarts, "{j:#}");
+    assert!(r.max_first_command_dev <= 1e-9);
+    assert!(r.drive_samples_checked > 10_000, "{j:#}");
+    // Each kill ended the drive's following by its own timeout, inside its limits.
+    let by_cause = &j["drive"]["quick_stops_by_cause"];
+    assert!(by_cause["timeout"].as_u64().unwrap() >= r.restarts, "{j:#}");
+    assert_eq!(by_cause["invalid_command"], 0, "{j:#}");
+    assert!(j["drive"]["max_stop_decel_ratio"].as_f64().unwrap() <= 1.0 + 1e-12);
+    // The kills hit streams and jobs, and their owners were told.
+    let c = &j["client"];
+    let told = c["streams_told"].as_u64().unwrap() + c["jobs_told"].as_u64().unwrap();
+    assert!(told >= 1, "{j:#}");
+    assert!(
+        c["streams_done"].as_u64().unwrap() + c["jobs_done"].as_u64().unwrap() >= 1,
+        "{j:#}"
+    );
 }

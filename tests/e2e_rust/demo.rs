@@ -3,7 +3,9 @@
 //! (a CPU load on both cores of the CI VM). Asserted: exit 0 — which `demo` gives only when the
 //! job ended `done` at the last waypoint (hexapod) or the stream was followed to its end (arm),
 //! with 0 invalid commands, 0 outside a limit, 0 sequence errors, 0 steps beyond q̈_max and the
-//! daemon's own exit 0 — and, read back from its output, those counts as printed.
+//! daemon's own exit 0 — and, read back from its output, those counts as printed, and the
+//! simulated drive's line (the daemon ran beside `motiongen sim-drive`, started from its
+//! state: one instance followed, 0 violations, 0 refused).
 //!
 //! On a slower 2-core VM the hexapod demo failed 3 of 3 runs before the reply/status ordering
 //! of docs/ABI.md ("Replies and the status record"): it read `planning` after the start reply.
@@ -112,6 +114,17 @@ fn run_demo(args: &[&str], what: &str) {
     assert!(
         stdout.contains("daemon exit: exit status: 0"),
         "{what}: the daemon's own exit:\n{stdout}"
+    );
+    // The deployment shape: the daemon ran beside the simulated drive, which followed one
+    // daemon instance from start to end and found nothing to refuse.
+    let drive = stdout
+        .lines()
+        .find(|l| l.starts_with("simulated drive: "))
+        .unwrap_or_else(|| panic!("{what}: no 'simulated drive:' line in:\n{stdout}"));
+    report(format!("demo {what}: {drive}"));
+    assert!(
+        drive.contains("from 1 daemon instance(s), 0 violations, 0 refused"),
+        "{what}: {drive}"
     );
     assert!(
         dir.path()

@@ -28,7 +28,7 @@ fn leg_limits() -> ([f64; 2], f64, f64) {
 /// Consecutive drive samples (by sequence, each one period of motion apart): finite, inside
 /// the stroke, speed within q̇_max, second difference within 2·q̈_max·T² (constant acceleration
 /// over each sample, the acceleration itself within q̈_max). Returns the checked triples.
-fn check_drive_samples(log: &[(u64, u64, [f64; 6])], what: &str) -> usize {
+pub fn check_drive_samples(log: &[(u64, u64, [f64; 6])], what: &str) -> usize {
     let ([lo, hi], vmax, amax) = leg_limits();
     let dt = 1e-3;
     let mut seq: Vec<&(u64, u64, [f64; 6])> = Vec::new();

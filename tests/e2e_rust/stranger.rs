@@ -4,9 +4,10 @@
 //! uses only the documented rules: approach with `target` until status 24, stream from there
 //! one sample per period with `sequence` = time, resume after its own 100 ms stall at the
 //! sequence of the current time, end the stream with the end-of-stream flag (no stale event);
-//! then two clients SIGKILLed and a third that connects at once; then a daemon restarted beside
-//! a client that goes on streaming its old pose refuses that stream by name (status 7) and
-//! holds.
+//! then two clients SIGKILLed and a third that connects at once; then the daemon SIGKILLed
+//! while that client's stream moves the robot: the drive (`motiongen sim-drive`) stops by
+//! itself, the restarted daemon's first command is the drive's measured state (≤ 1e-9 m), it
+//! refuses the old stream by name (status 7) and holds, and no drive sample steps.
 
 use super::common::*;
 use motiongen_client::{codes, Client, DaemonState, JointCommand, RobotInfo, TaskSetpoint};
@@ -263,11 +264,16 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     let dir = TestDir::new("stranger");
     let prefix = unique_prefix("stranger");
     // A stall of 100 ms is inside this deployment's stale timeout (a documented knob).
-    let cfg = write_config(
+    // The service configuration's start: the daemon beside a drive, from its measured state.
+    let cfg = write_drive_config(
         dir.path(),
         &prefix,
         &[("loop", "setpoint_timeout_ms", "250")],
     );
+    // The drive's command timeout for a daemon without SCHED_FIFO on a shared machine (as
+    // `motiongen demo` without --rt).
+    let drive = DriveProc::start(dir.path(), &cfg, &["--timeout-ms", "100"], "drive");
+    let drive_log = JointStateLog::start(&format!("{prefix}/actuator_state"));
     let mut d = DaemonProc::start(dir.path(), &cfg, &prefix, "daemon");
     drop(d.connect(Duration::from_secs(20)));
     let mut client = Client::connect(&prefix).unwrap();
@@ -515,9 +521,12 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
         answered.stream_id
     ));
 
-    // 6. The third client moves the robot 15 mm away (target until status 24), then the daemon
-    //    is restarted beside it while it goes on streaming `track` samples at that pose (not
-    //    where a restarted daemon starts): refused by name (status 7), held.
+    // 6. The third client moves the robot 15 mm away (target until status 24), then streams a
+    //    slow motion in y from there (5 mm/s after a 0.5 s rest-to-speed ramp) and the daemon
+    //    is SIGKILLed 0.4 s into it, while the robot moves. The drive quick-stops by itself;
+    //    the client goes on streaming its motion; the restarted daemon starts exactly where the
+    //    drive stands (its first command is the drive's measured state), refuses the old
+    //    stream by name (status 7: it does not continue the robot's pose) and holds.
     let mut chk3 = StrangerCheck::new(info);
     let mut log3 = Vec::new();
     let mut away = task_of(&answered);
@@ -525,30 +534,71 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     s += 1;
     reach(&third, &mut chk3, &mut log3, &mut s, away);
     assert!(chk3.problems.is_empty(), "{:#?}", chk3.problems);
-    let held = away;
-    d.kill9();
-    let mut d2 = DaemonProc::start(dir.path(), &cfg, &prefix, "daemon2");
-    let t0 = Instant::now();
-    let mut after = Vec::new();
-    while t0.elapsed() < Duration::from_secs(4) {
-        s += 1;
-        let sp = TaskSetpoint::new(
-            s,
-            monotonic_ns(),
-            SetpointMode::Track,
-            held,
-            [0.0; 5],
-            [0.0; 5],
+    let (v_y, t_ramp) = (0.005, 0.5);
+    let moving = |t: f64| -> ([f64; 5], [f64; 5], [f64; 5]) {
+        // Velocity v_y·s(t/T_r) with the quintic s (zero acceleration at both ends of the
+        // ramp); position its integral.
+        let tau = (t / t_ramp).min(1.0);
+        let (big_s, small_s, ds) = (
+            2.5 * tau.powi(4) - 3.0 * tau.powi(5) + tau.powi(6),
+            tau.powi(3) * (10.0 - 15.0 * tau + 6.0 * tau * tau),
+            30.0 * tau * tau * (1.0 - tau) * (1.0 - tau),
         );
+        let (mut y, mut yd, mut ydd) = (away, [0.0; 5], [0.0; 5]);
+        y[1] += if t < t_ramp {
+            v_y * t_ramp * big_s
+        } else {
+            v_y * (0.5 * t_ramp + (t - t_ramp))
+        };
+        yd[1] = v_y * small_s;
+        ydd[1] = if t < t_ramp { v_y / t_ramp * ds } else { 0.0 };
+        (y, yd, ydd)
+    };
+    let t_stream = monotonic_ns();
+    let mut next = t_stream;
+    let mut d2 = None;
+    let mut t_kill = 0;
+    let mut after = Vec::new();
+    let mut before_kill = Vec::new();
+    while monotonic_ns() < t_stream + 4_400_000_000 {
+        let t = monotonic_ns().saturating_sub(t_stream) as f64 * 1e-9;
+        s += 1;
+        let (y, yd, ydd) = moving(t);
+        let sp = TaskSetpoint::new(s, monotonic_ns(), SetpointMode::Track, y, yd, ydd);
         let _ = third.send_setpoint(&sp);
-        std::thread::sleep(Duration::from_millis(1));
-        let _ = third.drain_commands(|c| after.push(*c));
-        assert!(d2.alive(), "restarted daemon died: {}", d2.stderr_text());
+        next += 1_000_000;
+        sleep_until_ns(next);
+        if d2.is_none() && t >= 0.4 {
+            let _ = third.drain_commands(|c| before_kill.push(*c));
+            d.kill9();
+            t_kill = monotonic_ns();
+            d2 = Some(DaemonProc::start(dir.path(), &cfg, &prefix, "daemon2"));
+        }
+        let _ = third.drain_commands(|c| {
+            if d2.is_some() {
+                after.push(*c)
+            } else {
+                before_kill.push(*c)
+            }
+        });
+        if let Some(d2) = d2.as_mut() {
+            assert!(d2.alive(), "restarted daemon died: {}", d2.stderr_text());
+        }
     }
-    // The restarted daemon's commands (its sequence restarts at 1).
+    let mut d2 = d2.expect("the daemon was restarted");
+    let last_old = *before_kill.last().expect("commands before the kill");
+    assert_eq!(
+        last_old.daemon_state,
+        DaemonState::Tracking as u32,
+        "killed while tracking"
+    );
+    let moving_at_kill = last_old.thetad[..6]
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    // The restarted daemon's commands (its sequence restarts at 1, stamped after the kill).
     let first_new = after
         .iter()
-        .rposition(|c| c.sequence == 1)
+        .position(|c| c.sequence == 1 && c.timestamp_ns > t_kill)
         .expect("commands of the restarted daemon");
     let new = &after[first_new..];
     let chk2 = &mut StrangerCheck::new(info);
@@ -565,11 +615,33 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
         }
     }
     let y_init = task_of(&new[0]);
+    // The drive's samples: the restarted daemon's first command is the newest one before it.
+    std::thread::sleep(Duration::from_millis(50));
+    let samples = drive_log.stop();
+    let meas = samples
+        .iter()
+        .rev()
+        .find(|x| x.1 < new[0].timestamp_ns)
+        .expect("a drive sample before the restarted daemon's first command");
+    let dev = (0..6)
+        .map(|i| (new[0].theta[i] - meas.2[i]).abs())
+        .fold(0.0, f64::max);
+    let triples = super::drive::check_drive_samples(&samples, "stranger restart");
     report(format!(
-        "stranger: restarted daemon: {} commands, {answers} answered a new sample of the old stream, {refused} of them refused it (status 7), statuses {:?}",
+        "stranger: killed while tracking at leg speed {:.2} mm/s; restarted daemon: {} commands, first {:.1} ms after the kill, {dev:.1e} m from the drive's state; {answers} answered a new sample of the old stream, {refused} of them refused it (status 7), statuses {:?}; {triples} drive sample triples consistent",
+        moving_at_kill * 1e3,
         new.len(),
+        new[0].timestamp_ns.saturating_sub(t_kill) as f64 * 1e-6,
         chk2.by_status
     ));
+    assert!(
+        moving_at_kill > 1e-4,
+        "the robot was not moving at the kill"
+    );
+    assert!(
+        dev <= 1e-9,
+        "the restarted daemon's first command is {dev:e} m from the drive's measured state"
+    );
     assert!(answers > 1000, "{answers} answers");
     assert_eq!(refused, answers);
     let allowed = [codes::REJECT_STREAM_START, codes::HOLDING, codes::STOPPING];
@@ -580,7 +652,9 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     );
     // The task never moves (the nullspace motion may still turn phi_z while holding).
     assert!(new.iter().all(|c| task_of(c) == y_init), "the task moved");
-    assert_ne!(y_init, held);
+    // No step anywhere: the drive's samples across the kill, its quick stop and the restart
+    // are consistent sample to sample (checked above), and the drive saw nothing to refuse.
+    assert!(triples > 1000, "{triples} drive sample triples");
     assert!(chk2.problems.is_empty(), "{:#?}", chk2.problems);
     // `motiongen status --watch` as a person watching the machine sees it (an observer).
     let out = Command::new(BIN)
@@ -611,6 +685,12 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
     let mut watcher = d2.connect(Duration::from_secs(5));
     let (_st, exit, _) = terminate(&mut d2, &mut watcher, None);
     assert!(exit.success());
+    let rep = drive.finish();
+    report(format!("stranger: drive: {rep}"));
+    assert_eq!(rep["violations"], 0);
+    assert_eq!(rep["refused"], 0);
+    assert_eq!(rep["instances"], 2);
+    assert_eq!(rep["stop_beyond_limits"], 0);
     report(format!(
         "stranger: test took {:.1} s",
         t_test.elapsed().as_secs_f64()

@@ -79,7 +79,8 @@ JOB_RESULTS = {0: "JOB_OK", 1: "JOB_BAD_ABI", 2: "JOB_UNKNOWN_KIND", 3: "JOB_BAD
                7: "JOB_UNREACHABLE", 8: "JOB_NO_PLAN", 9: "JOB_BUSY", 10: "JOB_UNKNOWN_JOB",
                11: "JOB_STREAM_ACTIVE", 12: "JOB_BAD_FEED", 13: "JOB_WRONG_STATE",
                14: "JOB_BAD_FLAGS", 15: "JOB_FOLLOW_FAILED", 16: "JOB_SHUTTING_DOWN",
-               17: "JOB_NOT_SUPPORTED", 18: "JOB_TOO_LONG", 19: "JOB_PLAN_TIMEOUT"}
+               17: "JOB_NOT_SUPPORTED", 18: "JOB_TOO_LONG", 19: "JOB_PLAN_TIMEOUT",
+               20: "JOB_DAEMON_RESTARTED"}
 JOB_CODE = {v: k for k, v in JOB_RESULTS.items()}
 
 _u32, _u64, _f64 = ctypes.c_uint32, ctypes.c_uint64, ctypes.c_double
@@ -695,6 +696,35 @@ class JobClient:
                 port.delete()
                 setattr(self, attr, None)
 
+
+
+class JobWatch:
+    """The owner's view of one job across status records, daemon restarts included (docs/ABI.md
+    "Restarts"; the Rust client's ``JobWatch``). A restarted daemon's status starts again at
+    ``sequence`` 1 and ``cycles`` 0 and shows ``job_id`` 0: any of these after the job was seen
+    means the daemon that had the job is gone, and ``update`` returns
+    ``("failed", JOB_CODE["JOB_DAEMON_RESTARTED"])`` from then on — a job is never resumed.
+    ``update(status)`` returns ``(state name, result)``, state ``"other"`` for another job."""
+
+    def __init__(self, job_id: int):
+        self.job_id = job_id
+        self._last = None
+        self._seen = False
+        self.restarted = False
+
+    def update(self, s) -> tuple:
+        if not self.restarted:
+            went_back = self._last is not None and (s.sequence < self._last[0]
+                                                    or s.cycles < self._last[1])
+            self._last = (s.sequence, s.cycles)
+            if went_back or (self._seen and s.job_id == 0):
+                self.restarted = True
+        if self.restarted:
+            return ("failed", JOB_CODE["JOB_DAEMON_RESTARTED"])
+        if s.job_id != self.job_id:
+            return ("other", s.job_result)
+        self._seen = True
+        return (JOB_STATE_NAMES.get(s.job_state, "other"), s.job_result)
 
 def ball_omega_alpha(q, qd, qdd):
     """|omega| and |alpha| of a ball joint from its three angles, rates and accelerations

@@ -509,3 +509,157 @@ impl JobClient {
         self.request(r, timeout)
     }
 }
+
+/// What the owner of a job learns from one status record ([`JobWatch::update`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JobProgress {
+    /// The daemon has the job, in this (active or ready) state.
+    Active(JobState),
+    /// The job ended: `done`, `aborted` or `failed`, with the record's `job_result`.
+    Ended {
+        /// The end state.
+        state: JobState,
+        /// `codes::JOB_*` (0 for done).
+        result: u32,
+    },
+    /// The daemon restarted while the job was active: the job existed only in the old
+    /// instance's memory, so it is over — failed with
+    /// [`motiongen_ipc::codes::JOB_DAEMON_RESTARTED`]. A restarted daemon never resumes it.
+    DaemonRestarted,
+    /// The record shows another job (this one was replaced after it ended, or never seen).
+    Other,
+}
+
+/// The owner's view of one job across status records, restarts of the daemon included
+/// (docs/ABI.md "Restarts"). A restarted daemon's status record starts again at `sequence` 1
+/// and `cycles` 0 and shows `job_id` 0: any of these after the job was seen means the daemon
+/// that had the job is gone. Feed it every status record you read (or the newest one, as
+/// [`Client::latest_status`] gives it); once [`JobProgress::DaemonRestarted`], it stays so.
+#[derive(Clone, Copy, Debug)]
+pub struct JobWatch {
+    job_id: u64,
+    last_sequence: u64,
+    last_cycles: u64,
+    seen: bool,
+    restarted: bool,
+}
+
+impl JobWatch {
+    /// Watch `job_id` (after its submit or start reply).
+    pub const fn new(job_id: u64) -> Self {
+        Self {
+            job_id,
+            last_sequence: 0,
+            last_cycles: 0,
+            seen: false,
+            restarted: false,
+        }
+    }
+
+    /// The job's progress by status record `s`.
+    pub fn update(&mut self, s: &DaemonStatus) -> JobProgress {
+        if self.restarted {
+            return JobProgress::DaemonRestarted;
+        }
+        let went_back = self.last_sequence != 0
+            && (s.sequence < self.last_sequence || s.cycles < self.last_cycles);
+        let forgotten = self.seen && s.job_id == 0;
+        self.last_sequence = s.sequence;
+        self.last_cycles = s.cycles;
+        if went_back || forgotten {
+            self.restarted = true;
+            return JobProgress::DaemonRestarted;
+        }
+        if s.job_id != self.job_id {
+            return JobProgress::Other;
+        }
+        self.seen = true;
+        match JobState::from_u32(s.job_state) {
+            Some(st @ (JobState::Done | JobState::Aborted | JobState::Failed)) => {
+                JobProgress::Ended {
+                    state: st,
+                    result: s.job_result,
+                }
+            }
+            Some(st) => JobProgress::Active(st),
+            None => JobProgress::Other,
+        }
+    }
+}
+
+#[cfg(test)]
+mod job_watch_tests {
+    use super::*;
+
+    fn rec(sequence: u64, cycles: u64, job_id: u64, state: JobState) -> DaemonStatus {
+        DaemonStatus {
+            sequence,
+            cycles,
+            job_id,
+            job_state: state as u32,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_restart_ends_the_job_by_name_and_stays_ended() {
+        let mut w = JobWatch::new(7);
+        assert_eq!(
+            w.update(&rec(10, 1000, 7, JobState::Running)),
+            JobProgress::Active(JobState::Running)
+        );
+        // The restarted daemon's first records: sequence and cycles start again, no job.
+        assert_eq!(
+            w.update(&rec(1, 5, 0, JobState::None)),
+            JobProgress::DaemonRestarted
+        );
+        // Later records of the new daemon (even a sequence above the old one) do not revive it.
+        assert_eq!(
+            w.update(&rec(50, 9000, 7, JobState::Running)),
+            JobProgress::DaemonRestarted
+        );
+    }
+
+    #[test]
+    fn a_restart_seen_late_is_still_seen() {
+        // The owner read nothing while the new daemon published 100 records: the newest shows
+        // a higher sequence but job_id 0.
+        let mut w = JobWatch::new(3);
+        w.update(&rec(20, 2000, 3, JobState::Approaching));
+        assert_eq!(
+            w.update(&rec(120, 12_000, 0, JobState::None)),
+            JobProgress::DaemonRestarted
+        );
+        // Cycles going back alone is a restart too.
+        let mut w = JobWatch::new(3);
+        w.update(&rec(20, 2000, 3, JobState::Running));
+        assert_eq!(
+            w.update(&rec(21, 100, 3, JobState::Running)),
+            JobProgress::DaemonRestarted
+        );
+    }
+
+    #[test]
+    fn done_and_other_jobs() {
+        let mut w = JobWatch::new(3);
+        assert_eq!(
+            w.update(&rec(5, 500, 2, JobState::Done)),
+            JobProgress::Other
+        );
+        assert_eq!(
+            w.update(&rec(6, 600, 3, JobState::Failed)),
+            JobProgress::Ended {
+                state: JobState::Failed,
+                result: 0
+            }
+        );
+        let mut w = JobWatch::new(4);
+        assert_eq!(
+            w.update(&rec(6, 600, 4, JobState::Done)),
+            JobProgress::Ended {
+                state: JobState::Done,
+                result: 0
+            }
+        );
+    }
+}

@@ -224,6 +224,11 @@ pub const JOB_TOO_LONG: u32 = 18;
 /// Planning took longer than the daemon's bound (`[jobs] max_planning_time_ms`, at most
 /// [`crate::MAX_JOB_PLANNING_MS`]): no plan.
 pub const JOB_PLAN_TIMEOUT: u32 = 19;
+/// The daemon restarted while the job was active: the job lived only in the old instance's
+/// memory and is over — failed, never resumed. Never sent by a daemon: the client's verdict
+/// when the status record shows a restarted daemon (its `sequence` or `cycles` went back, or
+/// `job_id` 0 after the job was seen): `motiongen_client::JobWatch`, Python `JobWatch`.
+pub const JOB_DAEMON_RESTARTED: u32 = 20;
 
 /// One row of the job result table.
 #[derive(Clone, Copy, Debug)]
@@ -258,6 +263,7 @@ pub const JOB_CODES: &[JobCode] = &[
     JobCode { code: JOB_NOT_SUPPORTED, name: "JOB_NOT_SUPPORTED", meaning: "this daemon serves no path jobs" },
     JobCode { code: JOB_TOO_LONG, name: "JOB_TOO_LONG", meaning: "the path needs more than MAX_JOB_SAMPLES (200000) plan samples at the loop period: refused before planning" },
     JobCode { code: JOB_PLAN_TIMEOUT, name: "JOB_PLAN_TIMEOUT", meaning: "planning took longer than the daemon's bound ([jobs] max_planning_time_ms, at most MAX_JOB_PLANNING_MS = 60000)" },
+    JobCode { code: JOB_DAEMON_RESTARTED, name: "JOB_DAEMON_RESTARTED", meaning: "client-side verdict, never sent: the daemon restarted while the job was active (status sequence or cycles went back, or job_id 0): the job failed, it is never resumed" },
 ];
 
 /// The row of a job result code, `None` for an unknown one.
