@@ -119,6 +119,8 @@ pub struct RestartSoakReport {
     pub drive: serde_json::Value,
     /// Client-side counts.
     pub client: serde_json::Value,
+    /// Commands per status code (all instances), code → count.
+    pub status: std::collections::BTreeMap<u64, u64>,
     /// First invariant violation, if any.
     pub first_violation: Option<String>,
     /// First drive jump, if any.
@@ -142,6 +144,7 @@ impl RestartSoakReport {
             "kills": {"streaming": self.kills_streaming, "in_job": self.kills_in_job, "idle": self.kills_idle},
             "drive_samples_checked": self.drive_samples_checked,
             "drive": self.drive, "client": self.client,
+            "status": self.status.iter().map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
             "first_violation": self.first_violation, "first_jump": self.first_jump,
         })
     }
@@ -263,6 +266,16 @@ impl DriveCheck {
         }
         self.prev2 = self.prev;
         self.prev = Some((seq, th));
+    }
+}
+
+/// Add one daemon instance's invariant counts to the report.
+fn add_instance(rep: &mut RestartSoakReport, inv: &Invariant) {
+    rep.violations += inv.s.violations();
+    for (code, n) in inv.s.status.iter().enumerate() {
+        if *n > 0 {
+            *rep.status.entry(code as u64).or_default() += n;
+        }
     }
 }
 
@@ -455,7 +468,7 @@ pub fn soak_restarts(exe: &Path, o: RestartSoakOptions) -> Result<RestartSoakRep
                     let _ = d.kill();
                     let _ = d.wait();
                 }
-                rep.violations += inv.s.violations();
+                add_instance(&mut rep, &inv);
                 inv = Invariant::for_config(&cfg);
                 rep.restarts += 1;
                 awaiting_first = Some((Instant::now(), u64::MAX));
@@ -471,7 +484,7 @@ pub fn soak_restarts(exe: &Path, o: RestartSoakOptions) -> Result<RestartSoakRep
             }
             std::thread::sleep(Duration::from_micros(500));
         }
-        rep.violations += inv.s.violations();
+        add_instance(&mut rep, &inv);
         rep.jumps = dcheck.jumps;
         rep.drive_samples_checked = dcheck.checked;
         rep.first_jump = dcheck.first.clone();
@@ -594,7 +607,7 @@ fn quintic(tau: f64) -> (f64, f64, f64) {
     )
 }
 
-/// One track stream: 15 mm out in x and back (2 s each way, rest to rest), the end flag on
+/// One track stream: 15 mm out in x and back (1 s each way, rest to rest), the end flag on
 /// the last sample. If the daemon goes silent or restarts meanwhile, the client keeps
 /// streaming (the path's samples, then its last one) until a new daemon answers: status 7
 /// (told) or accepted (resumed — only where its pose is within the jump tolerance of the
@@ -610,7 +623,7 @@ fn stream_episode(
 ) -> Result<(), String> {
     c.activity.store(STREAMING, Relaxed);
     let x0 = [c0.x[0], c0.x[1], c0.x[2], c0.x[3], c0.x[4]];
-    let (amp, leg_s) = (0.015 * sign, 2.0);
+    let (amp, leg_s) = (0.015 * sign, 1.0);
     let n = (2.0 * leg_s / dt).round() as u64 + 1;
     let sample = |k: u64| -> ([f64; 5], [f64; 5], [f64; 5]) {
         let t = (k.min(n - 1)) as f64 * dt;

@@ -104,7 +104,7 @@ fn soak_world(world: World) {
 
 /// Issue 25 item 5, CI size: `motiongen soak --kill-daemon` in-process — the real daemon beside
 /// the real `motiongen sim-drive`, a client streaming and running path jobs in turn, the daemon
-/// SIGKILLed on average every 1500 of its commands and restarted after 200 ms (the unit waits
+/// SIGKILLed on average every 3000 of its commands and restarted after 200 ms (the unit waits
 /// 1 s; the long run in docs/faults.md uses that). Asserted: no command breaks the invariant,
 /// no drive sample steps (consecutive samples within q̇_max/q̈_max across every quick stop and
 /// restart), every restarted daemon's first command is the drive's measured state, the drive
@@ -113,8 +113,8 @@ fn soak_world(world: World) {
 fn restarted_daemons_start_from_the_drive_and_nothing_steps() {
     use motiongen::soak_restart::{soak_restarts, RestartSoakOptions};
     let o = RestartSoakOptions {
-        kill_every: env_u64("MOTIONGEN_RESTART_KILL_EVERY", 1500),
-        cycles: env_u64("MOTIONGEN_RESTART_CYCLES", 15_000),
+        kill_every: env_u64("MOTIONGEN_RESTART_KILL_EVERY", 3000),
+        cycles: env_u64("MOTIONGEN_RESTART_CYCLES", 21_000),
         seed: 3,
         restart_delay_ms: 200,
         drive_timeout_ms: 100,

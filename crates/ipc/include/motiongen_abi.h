@@ -133,6 +133,7 @@ extern "C" {
 #define MOTIONGEN_JOB_NOT_SUPPORTED 17u /**< this daemon serves no path jobs */
 #define MOTIONGEN_JOB_TOO_LONG 18u /**< the path needs more than MAX_JOB_SAMPLES (200000) plan samples at the loop period: refused before planning */
 #define MOTIONGEN_JOB_PLAN_TIMEOUT 19u /**< planning took longer than the daemon's bound ([jobs] max_planning_time_ms, at most MAX_JOB_PLANNING_MS = 60000) */
+#define MOTIONGEN_JOB_DAEMON_RESTARTED 20u /**< client-side verdict, never sent: the daemon restarted while the job was active (status sequence or cycles went back, or job_id 0): the job failed, it is never resumed */
 
 /** iceoryx2 type name "motiongen.TaskSetpoint", 152 bytes, alignment 8. */
 typedef struct motiongen_TaskSetpoint {
