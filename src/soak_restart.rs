@@ -121,6 +121,8 @@ pub struct RestartSoakReport {
     pub client: serde_json::Value,
     /// Commands per status code (all instances), code → count.
     pub status: std::collections::BTreeMap<u64, u64>,
+    /// Restarts whose first command was not the drive's rest (the first ten, with details).
+    pub start_deviations: Vec<String>,
     /// First invariant violation, if any.
     pub first_violation: Option<String>,
     /// First drive jump, if any.
@@ -146,6 +148,7 @@ impl RestartSoakReport {
             "drive": self.drive, "client": self.client,
             "status": self.status.iter().map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
             "first_violation": self.first_violation, "first_jump": self.first_jump,
+            "start_deviations": self.start_deviations,
         })
     }
 
@@ -196,7 +199,7 @@ fn write_config(dir: &Path, prefix: &str) -> Result<PathBuf, String> {
     let mut t = DEFAULT_CONFIG.to_string();
     for (tab, k, v) in [
         ("service", "prefix", format!("\"{prefix}\"")),
-        ("logging", "level", "\"warn\"".into()),
+        ("logging", "level", "\"info\"".into()),
         ("rt", "loop_priority", "0".into()),
         ("rt", "publisher_priority", "0".into()),
         ("rt", "mlockall", "false".into()),
@@ -369,6 +372,7 @@ pub fn soak_restarts(exe: &Path, o: RestartSoakOptions) -> Result<RestartSoakRep
         let mut last_seq = 0u64;
         let mut last_rx: Option<Instant> = None;
         let mut newest_drive: Option<[f64; 6]> = None;
+        let (mut hold, mut hold_frozen): (Option<[f64; 6]>, bool) = (None, false);
         // Set at a kill: (kill time, spawn time once restarted).
         let mut awaiting_first: Option<(Instant, u64)> = None;
         let mut restart_at: Option<Instant> = None;
@@ -379,6 +383,18 @@ pub fn soak_restarts(exe: &Path, o: RestartSoakOptions) -> Result<RestartSoakRep
                 let mut th = [0.0; 6];
                 th.copy_from_slice(&a.theta[..6]);
                 dcheck.push(a.sequence, th);
+                // The drive's rest before the new daemon's first command: after the spawn, the
+                // θ it holds (repeated exactly); frozen once it moves again (it follows the new
+                // daemon — the monitor may read those samples before that daemon's commands).
+                if let Some((_, t_spawn_ns)) = awaiting_first {
+                    if t_spawn_ns != u64::MAX && !hold_frozen {
+                        if newest_drive == Some(th) {
+                            hold = Some(th);
+                        } else if hold.is_some() {
+                            hold_frozen = true;
+                        }
+                    }
+                }
                 newest_drive = Some(th);
             }
             let mut cmds: Vec<JointCommand> = Vec::new();
@@ -391,16 +407,34 @@ pub fn soak_restarts(exe: &Path, o: RestartSoakOptions) -> Result<RestartSoakRep
                         continue;
                     }
                     awaiting_first = None;
+                    let hold_seen = hold.is_some();
                     if c.sequence != 1 {
                         rep.first_command_missed += 1;
                     }
-                    let meas = newest_drive.unwrap_or([f64::NAN; 6]);
+                    let meas = hold.or(newest_drive).unwrap_or([f64::NAN; 6]);
+                    (hold, hold_frozen) = (None, false);
                     let dev = (0..6)
                         .map(|i| (c.theta[i] - meas[i]).abs())
                         .fold(0.0, f64::max);
                     rep.max_first_command_dev = rep.max_first_command_dev.max(dev);
                     if dev <= 1e-9 && c.sequence == 1 {
                         rep.restarts_from_drive_state += 1;
+                    } else if rep.start_deviations.len() < 10 {
+                        let used = std::fs::read_to_string(log(n_daemon))
+                            .unwrap_or_default()
+                            .lines()
+                            .filter(|l| l.contains("start pose") || l.contains("at rest"))
+                            .map(str::to_string)
+                            .collect::<Vec<_>>();
+                        rep.start_deviations.push(format!(
+                            "daemon {n_daemon}: first command (sequence {}, status {}, state {}) θ {:?} θ̇ {:?}; the drive's rest θ {meas:?} (hold seen: {}); daemon log: {used:?}",
+                            c.sequence,
+                            c.status,
+                            c.daemon_state,
+                            &c.theta[..6],
+                            &c.thetad[..6],
+                            hold_seen,
+                        ));
                     }
                     rep.max_restart_ms =
                         rep.max_restart_ms.max(t_kill.elapsed().as_secs_f64() * 1e3);

@@ -1327,3 +1327,59 @@ fn the_abi_pages_stream_numbers_are_the_codes() {
         motiongen_ipc::MAX_JOB_SEGMENTS
     ));
 }
+
+/// Issue 25 item 9 (the intermittent status 11 after a joint-state restart), found by
+/// `motiongen soak --kill-daemon`: a daemon started from the measured actuators took, as its
+/// very first command, a track sample 75 µm from the robot (inside the 0.2 mm jump tolerance:
+/// an old client's stream going on after the restart) in one step — the gate had no previous
+/// command to check it against, so the drive saw a 7.5e-5 m step at rest and refused the
+/// instance. The start state is the previous command: the first command stays within one
+/// sample of it (|Δθ| ≤ ½·q̈_max·T², |θ̇| ≤ q̈_max·T), the stream approached partially.
+/// Fails before the fix (command 0 steps 4.2e-5 m on leg 0).
+#[test]
+fn the_first_command_after_a_start_from_measured_actuators_continues_them() {
+    let mut r = Rig::new(World::Milling);
+    let model = r.cfg.hexapod().expect("hexapod").clone();
+    let mut x = r.cfg.motion.initial_x;
+    x[1] += 0.005;
+    x[5] += 3.0 * DEG;
+    let theta = model.ik(&x).expect("ik").theta_m();
+    r.ctl
+        .start_from_theta(&model, &theta)
+        .expect("start from the measured legs");
+    let y = [x[0] + 75e-6, x[1], x[2], x[3], x[4]];
+    let (dt, lim) = (r.dt(), r.lim);
+    let mut prev: (nalgebra::Vector6<f64>, nalgebra::Vector6<f64>) =
+        (theta, nalgebra::Vector6::zeros());
+    let mut statuses = std::collections::BTreeSet::new();
+    for k in 0..200 {
+        let m = r.sp(SetpointMode::Track, y, [0.0; 5], [0.0; 5]);
+        let c = r.cycle(&[m]);
+        statuses.insert(c.status);
+        for i in 0..6 {
+            let a = lim.qdd_max[6 * i + 2];
+            let (p, v) = (prev.0[i], prev.1[i]);
+            let step = c.theta[i] - p - v * dt;
+            assert!(
+                step.abs() <= 0.5 * a * dt * dt * (1.0 + 1e-6) + 1e-12,
+                "command {k}, leg {i}: {step:e} m beyond the previous sample (status {})",
+                c.status
+            );
+            assert!((c.thetad[i] - v).abs() <= a * dt * (1.0 + 1e-6) + 1e-12);
+        }
+        prev = (
+            nalgebra::Vector6::from_column_slice(&c.theta[..6]),
+            nalgebra::Vector6::from_column_slice(&c.thetad[..6]),
+        );
+    }
+    // Never a step: the sample, 75 µm away at rest, is approached partially (status 33)
+    // — at zero velocity no single sample may close that gap, so the daemon holds where the
+    // robot stands — and never refused by the gate (11).
+    assert!(
+        statuses
+            .iter()
+            .all(|c| [codes::OK, codes::TRACK_PARTIAL].contains(c)),
+        "statuses {statuses:?}"
+    );
+    assert!(!statuses.contains(&codes::REJECT_UNSAFE), "{statuses:?}");
+}

@@ -458,8 +458,14 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
         self.ctrl.set_seed(seed_q);
         match self.rest_command(y) {
             Ok(out) => {
+                // The start state is the previous command: the robot stands there at rest, so
+                // the first command is gate-checked against it like every later one (without
+                // it a track sample inside the jump tolerance was taken in one step: a
+                // 7.5e-5 m step at rest, refused by the drive — issue 25).
                 self.out = out;
-                self.have_out = false;
+                self.have_out = true;
+                self.out_safe = true;
+                self.follow_brake_length(0);
                 (self.y, self.yd, self.ydd) = (y, Vector5::zeros(), Vector5::zeros());
                 self.mode = TaskMode::Holding;
                 Ok(())
