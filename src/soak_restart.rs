@@ -759,8 +759,9 @@ fn stream_episode(
     }
 }
 
-/// One path job: 15 mm in x, then 15 mm in y, from where the robot stands (20 mm/s); submit,
-/// start, watch the status with [`JobWatch`] until it ends or the daemon restarted.
+/// One path job: 15 mm in x, 15 mm in y and straight back, from where the robot stands
+/// (20 mm/s; a closed path, so the soak does not wander off); submit, start, watch the status
+/// with [`JobWatch`] until it ends or the daemon restarted.
 fn job_episode(
     client: &mut Client,
     jobs: &mut JobClient,
@@ -777,7 +778,7 @@ fn job_episode(
     let mut w2 = w1;
     w2[1] += 0.015 * sign;
     let spec = JobSpec {
-        waypoints: vec![x0, w1, w2],
+        waypoints: vec![x0, w1, w2, x0],
         v_max_m_s: 0.02,
         v_max_rad_s: 0.2,
         t_acc_s: 0.1,

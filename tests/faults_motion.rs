@@ -1334,8 +1334,9 @@ fn the_abi_pages_stream_numbers_are_the_codes() {
 /// an old client's stream going on after the restart) in one step — the gate had no previous
 /// command to check it against, so the drive saw a 7.5e-5 m step at rest and refused the
 /// instance. The start state is the previous command: the first command stays within one
-/// sample of it (|Δθ| ≤ ½·q̈_max·T², |θ̇| ≤ q̈_max·T), the stream approached partially.
-/// Fails before the fix (command 0 steps 4.2e-5 m on leg 0).
+/// sample of it (|Δθ| ≤ ½·q̈_max·T², |θ̇| ≤ q̈_max·T) — the first command is the measured
+/// state itself (≤ 1e-9 m, at rest) — and the stream is approached partially. Fails before
+/// the fix (command 0 steps 4.2e-5 m on leg 0).
 #[test]
 fn the_first_command_after_a_start_from_measured_actuators_continues_them() {
     let mut r = Rig::new(World::Milling);
@@ -1355,7 +1356,21 @@ fn the_first_command_after_a_start_from_measured_actuators_continues_them() {
     for k in 0..200 {
         let m = r.sp(SetpointMode::Track, y, [0.0; 5], [0.0; 5]);
         let c = r.cycle(&[m]);
-        statuses.insert(c.status);
+        if k == 0 {
+            // The first command is the measured state at rest, exactly (docs/ABI.md
+            // "Restarts"); the sample of that period is handled in the next.
+            let dev = (0..6)
+                .map(|i| (c.theta[i] - theta[i]).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                dev <= 1e-9,
+                "first command {dev:e} m from the measured legs"
+            );
+            assert!(c.thetad[..6].iter().all(|v| *v == 0.0));
+            assert_eq!(c.status, codes::HOLDING);
+        } else {
+            statuses.insert(c.status);
+        }
         for i in 0..6 {
             let a = lim.qdd_max[6 * i + 2];
             let (p, v) = (prev.0[i], prev.1[i]);

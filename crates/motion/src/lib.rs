@@ -276,6 +276,12 @@ pub struct PointingMotion<K: PointingModel<N>, const N: usize> {
     out: CtrlCommand<N>,
     /// `out` is a command that was written (continuity is checked against it).
     have_out: bool,
+    /// Started from a measured state ([`Self::start_at`]): the next command is that state
+    /// at rest, whatever arrives (the setpoint of that period is kept in `deferred`).
+    start_hold: bool,
+    /// The setpoint that arrived in the start-hold period, handled in the next one unless a
+    /// newer one arrives.
+    deferred: Option<TaskSetpoint>,
     status: Option<StepStatus>,
     /// The stream clock (sample and rate of the tracked stream).
     clock: clock::StreamClock,
@@ -383,6 +389,8 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
             pending_target: None,
             out: CtrlCommand::<N>::default(),
             have_out: false,
+            start_hold: false,
+            deferred: None,
             status: None,
             clock: clock::StreamClock::START,
             ring: clock::StreamRing::new(),
@@ -466,6 +474,10 @@ impl<K: PointingModel<N>, const N: usize> PointingMotion<K, N> {
                 self.have_out = true;
                 self.out_safe = true;
                 self.follow_brake_length(0);
+                // And the first command *is* that state (docs/ABI.md "Restarts"): a drive sees
+                // its own measured position come back, exactly.
+                self.start_hold = true;
+                self.deferred = None;
                 (self.y, self.yd, self.ydd) = (y, Vector5::zeros(), Vector5::zeros());
                 self.mode = TaskMode::Holding;
                 Ok(())
@@ -830,6 +842,15 @@ impl<K: PointingModel<N>, const N: usize> CycleController for PointingMotion<K, 
         cmd: &mut JointCommand,
     ) -> StatusCode {
         self.brake_budget.set(brake::BRAKE_SAMPLES_PER_CYCLE);
+        if self.start_hold {
+            // The first command after a start from the robot's measured state: that state at
+            // rest. A setpoint of this period is handled in the next (unless a newer comes).
+            self.start_hold = false;
+            self.deferred = setpoint.copied();
+            return self.finish(false, codes::HOLDING, cmd);
+        }
+        let deferred = self.deferred.take();
+        let setpoint = setpoint.or(deferred.as_ref());
         let drift = self.sync_state();
         if self.probe_continuation {
             self.continuation_probe();
