@@ -3,7 +3,8 @@
 //! - `a_loop_panic_ends_the_daemon_at_once_with_one_line_naming_it`: a panic injected on the
 //!   loop thread (test-only `MOTIONGEN_FAULT`, `crates/daemon/src/fault.rs`) → SIGABRT within
 //!   10 ms of the panic (the panic line's CLOCK_MONOTONIC time against the moment `waitpid`
-//!   returned), one stderr line naming the thread, the message and the location;
+//!   returned), one stderr line naming the thread, the message and the location; the robot
+//!   moving (a target) beside `motiongen sim-drive`, which stops it by itself inside its limits;
 //! - `every_thread_is_supervised_a_dead_or_stalled_one_stops_the_watchdog_feed`: the publisher,
 //!   telemetry and job threads stalled or ended (and a panic on the job thread) under a fake
 //!   systemd watchdog: `WATCHDOG=1` stops, the log names the thread, an ended thread makes the
@@ -78,7 +79,11 @@ fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
 fn loop_panic_run(attempt: usize) -> f64 {
     let dir = TestDir::new(&format!("panic-{attempt}"));
     let prefix = unique_prefix("panic");
-    let cfg = write_config(dir.path(), &prefix, &[]);
+    // Beside the simulated drive (command timeout 100 ms: this daemon runs without SCHED_FIFO
+    // on a shared machine), started from its state.
+    let cfg = write_drive_config(dir.path(), &prefix, &[]);
+    let drive = DriveProc::start(dir.path(), &cfg, &["--timeout-ms", "100"], "drive");
+    let drive_log = JointStateLog::start(&format!("{prefix}/actuator_state"));
     // Armed when the daemon runs its first period; the client connects within that time.
     let mut d = DaemonProc::start_with_env(
         dir.path(),
@@ -89,7 +94,46 @@ fn loop_panic_run(attempt: usize) -> f64 {
     );
     let client = d.connect(Duration::from_secs(20));
     let mut before = 0usize;
-    client.drain_commands(|_| before += 1).unwrap();
+    let mut c0 = None;
+    let t0 = Instant::now();
+    while c0.is_none() {
+        client
+            .drain_commands(|c| {
+                before += 1;
+                c0 = Some(*c);
+            })
+            .unwrap();
+        assert!(t0.elapsed() < Duration::from_secs(10), "no command");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    // The robot moves when the panic comes: a target 20 mm away in x, re-sent every period.
+    let c0 = c0.unwrap();
+    let mut goal = [c0.x[0], c0.x[1], c0.x[2], c0.x[3], c0.x[4]];
+    goal[0] += 0.020;
+    let mover_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (flag, p2) = (mover_stop.clone(), prefix.clone());
+    let mover = std::thread::spawn(move || {
+        let cl = motiongen_client::Client::connect(&p2).unwrap();
+        let mut seq = 0;
+        let mut fastest = 0.0f64;
+        while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+            seq += 1;
+            let sp = motiongen_client::TaskSetpoint::new(
+                seq,
+                monotonic_ns(),
+                motiongen_client::SetpointMode::Target,
+                goal,
+                [0.0; 5],
+                [0.0; 5],
+            );
+            let _ = cl.send_setpoint(&sp);
+            let _ = cl.drain_commands(|c| {
+                fastest = c.thetad[..6].iter().fold(fastest, |m, v| m.max(v.abs()));
+            });
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        fastest
+    });
     // Block in waitpid on another thread: the moment it returns is the moment the process is
     // gone.
     let pid = d.pid();
@@ -117,6 +161,27 @@ fn loop_panic_run(attempt: usize) -> f64 {
         done.store(true, std::sync::atomic::Ordering::Relaxed);
         r
     });
+    // The drive stops by itself: at rest inside its limits, every sample consistent.
+    std::thread::sleep(Duration::from_millis(400));
+    mover_stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let fastest = mover.join().unwrap();
+    let samples = drive_log.stop();
+    let rep = drive.finish();
+    let triples = super::drive::check_drive_samples(&samples, "loop panic");
+    let tail = &samples[samples.len() - 100..];
+    report(format!(
+        "loop panic: robot moving at up to {:.1} mm/s (a leg); drive: {triples} sample triples consistent, {rep}",
+        fastest * 1e3
+    ));
+    assert!(fastest > 1e-3, "the robot was not moving");
+    assert!(
+        tail.iter().all(|x| x.2 == tail[0].2),
+        "the drive is not at rest"
+    );
+    assert_eq!(rep["violations"], 0);
+    assert_eq!(rep["stop_beyond_limits"], 0);
+    assert!(rep["quick_stops_by_cause"]["timeout"].as_u64().unwrap() >= 1);
+    assert!(rep["max_stop_decel_ratio"].as_f64().unwrap() <= 1.0 + 1e-12);
     let err = d.stderr_text();
     let panics = lines_with(&err, &["motiongen: panic on thread"]);
     report(format!(
@@ -146,7 +211,8 @@ fn loop_panic_run(attempt: usize) -> f64 {
     gone_ms
 }
 
-/// The process is gone within 10 ms of the panic. A shared 2-core VM can take a vCPU away for
+/// The process is gone within 10 ms of the panic, and the simulated drive beside it (the robot
+/// moving toward a target when the panic comes) stops by itself inside its limits. A shared 2-core VM can take a vCPU away for
 /// up to ~20 ms at any moment, so one late measurement is the machine's, not the daemon's: up to
 /// three daemons are tried and the fastest must be under 10 ms (an unwinding daemon — controlled
 /// stop, joins — takes hundreds of ms every time, and each run asserts the abort and the line).
