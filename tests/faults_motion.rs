@@ -1340,7 +1340,7 @@ fn the_abi_pages_stream_numbers_are_the_codes() {
 #[test]
 fn the_first_command_after_a_start_from_measured_actuators_continues_them() {
     let mut r = Rig::new(World::Milling);
-    let model = r.cfg.hexapod().expect("hexapod").clone();
+    let model = *r.cfg.hexapod().expect("hexapod");
     let mut x = r.cfg.motion.initial_x;
     x[1] += 0.005;
     x[5] += 3.0 * DEG;
