@@ -334,7 +334,12 @@ fn path_jobs_through_the_real_daemon_from_the_rust_client() {
         "paused off the path"
     );
     let (_, _, s_paused) = w.job_state().unwrap();
-    assert!(s_paused > 0.0 && s_paused < 2.0, "paused at s = {s_paused}");
+    // On the plan: its path (0..2) or the approach from the robot's pose at submit that the
+    // planner may put in front of it (-1..0; here the robot stood at the end of job 3).
+    assert!(
+        s_paused > -1.0 && s_paused < 2.0,
+        "paused at s = {s_paused}"
+    );
     assert_eq!(
         jobs.simple(JobRequestKind::Resume, 4, ANSWER_WAIT)
             .unwrap()

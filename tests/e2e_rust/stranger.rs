@@ -568,10 +568,14 @@ fn a_stranger_client_from_the_abi_page_and_the_robot_info() {
         let _ = third.send_setpoint(&sp);
         next += 1_000_000;
         sleep_until_ns(next);
-        if d2.is_none() && t >= 0.4 {
+        if t_kill == 0 && t >= 0.4 {
             let _ = third.drain_commands(|c| before_kill.push(*c));
             d.kill9();
             t_kill = monotonic_ns();
+        }
+        // Restarted after 200 ms, as systemd's RestartSec would (longer than this drive's
+        // 100 ms command timeout: docs/ABI.md "Drive side").
+        if d2.is_none() && t_kill != 0 && monotonic_ns() > t_kill + 200_000_000 {
             d2 = Some(DaemonProc::start(dir.path(), &cfg, &prefix, "daemon2"));
         }
         let _ = third.drain_commands(|c| {

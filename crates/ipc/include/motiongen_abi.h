@@ -256,7 +256,7 @@ typedef struct motiongen_DaemonStatus {
     uint64_t job_id; /**< id of the newest path job submitted, 0 = none (ABI 5) [count] */
     uint32_t job_state; /**< JobState: 0 none, 1 planning, 2 ready, 3 approaching, 4 running, 5 pausing, 6 paused, 7 done, 8 aborted, 9 failed (ABI 5) [enum] */
     uint32_t job_result; /**< 0, or the job result code it was refused or failed with (ABI 5) [code] */
-    double job_s; /**< path parameter of the command: waypoint index + fraction of the segment (ABI 5) [1] */
+    double job_s; /**< path parameter of the command: waypoint index + fraction of the segment, -1..0 on a planned approach from the robot's pose (ABI 5) [1] */
     double job_remaining_s; /**< planned time left on the path / feed; +inf while paused (ABI 5) [s] */
     double job_feed; /**< feed override in effect, 0..1 (ABI 5) [1] */
 } motiongen_DaemonStatus;

@@ -150,7 +150,7 @@ pub const MESSAGES: [Message; 3] = [
         job_id: u64 => "uint64_t", "count", "id of the newest path job submitted, 0 = none (ABI 5)";
         job_state: u32 => "uint32_t", "enum", "JobState: 0 none, 1 planning, 2 ready, 3 approaching, 4 running, 5 pausing, 6 paused, 7 done, 8 aborted, 9 failed (ABI 5)";
         job_result: u32 => "uint32_t", "code", "0, or the job result code it was refused or failed with (ABI 5)";
-        job_s: f64 => "double", "1", "path parameter of the command: waypoint index + fraction of the segment (ABI 5)";
+        job_s: f64 => "double", "1", "path parameter of the command: waypoint index + fraction of the segment, -1..0 on a planned approach from the robot's pose (ABI 5)";
         job_remaining_s: f64 => "double", "s", "planned time left on the path / feed; +inf while paused (ABI 5)";
         job_feed: f64 => "double", "1", "feed override in effect, 0..1 (ABI 5)";
     }),
