@@ -718,9 +718,13 @@ fn stream_episode(
             last_cmd_at = Instant::now();
             if restarted && outcome.is_none() && x.setpoint_sequence != 0 {
                 // The new daemon's answer to a sample of this stream.
+                // (Its first command is the robot's state, status HOLDING, whatever arrived:
+                // no answer yet.)
                 if x.status == codes::REJECT_STREAM_START {
                     outcome = Some(true);
-                } else if x.daemon_state == DaemonState::Tracking as u32 {
+                } else if x.daemon_state == DaemonState::Tracking as u32
+                    && (x.status == codes::OK || x.status == codes::TRACK_PARTIAL)
+                {
                     outcome = Some(false);
                 }
             }
