@@ -22,8 +22,8 @@
 //! A test tool: it allocates and sleeps freely. What it may not do: touch the daemon other
 //! than through its documented services, signals and config.
 
-use crate::app_config::{self, DEFAULT_CONFIG, DEFAULT_ROBOT};
-use crate::cli_soak::{set_key, Invariant, Rng};
+use crate::app_config;
+use crate::cli_soak::{set_key, write_soak_config, Invariant, Rng, World};
 use crate::sim_drive::DriveLimits;
 use motiongen_client::{
     codes, Client, DaemonState, JobClient, JobProgress, JobSpec, JobState, JobWatch, JointCommand,
@@ -187,28 +187,20 @@ impl RestartSoakReport {
     }
 }
 
-/// The soak's daemon config: the shipped default (it starts from the joint-state service) with
-/// `prefix`, no RT requests, warnings only.
+/// The soak's daemon config: the client soak's ([`write_soak_config`]: the shipped default
+/// with `prefix`, no RT requests) but starting from the joint-state service, as the service
+/// configuration does, logging at info (the start pose each daemon read is on record) and a
+/// 50 Hz status record.
 fn write_config(dir: &Path, prefix: &str) -> Result<PathBuf, String> {
-    std::fs::create_dir_all(dir.join("robots")).map_err(|e| e.to_string())?;
-    std::fs::write(
-        dir.join("robots/hexapod_icinco2021_traj.toml"),
-        DEFAULT_ROBOT,
-    )
-    .map_err(|e| e.to_string())?;
-    let mut t = DEFAULT_CONFIG.to_string();
+    let p = write_soak_config(dir, prefix, World::Milling)?;
+    let mut t = std::fs::read_to_string(&p).map_err(|e| e.to_string())?;
     for (tab, k, v) in [
-        ("service", "prefix", format!("\"{prefix}\"")),
-        ("logging", "level", "\"info\"".into()),
-        ("rt", "loop_priority", "0".into()),
-        ("rt", "publisher_priority", "0".into()),
-        ("rt", "mlockall", "false".into()),
-        ("telemetry", "status_rate_hz", "50.0".into()),
-        ("initial", "source", "\"joint_state\"".into()),
+        ("logging", "level", "\"info\""),
+        ("telemetry", "status_rate_hz", "50.0"),
+        ("initial", "source", "\"joint_state\""),
     ] {
-        t = set_key(&t, tab, k, &v);
+        t = set_key(&t, tab, k, v);
     }
-    let p = dir.join("motiongen.toml");
     std::fs::write(&p, t).map_err(|e| e.to_string())?;
     Ok(p)
 }
